@@ -1,0 +1,7 @@
+//! Subcommands of the `aadc` binary, one module each.
+
+pub mod config;
+pub mod doctor;
+pub mod model;
+pub mod run;
+pub mod solve;

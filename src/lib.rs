@@ -1,0 +1,15 @@
+//! `aadc`: active anti-disturbance control for an unmanned aerial manipulator.
+//!
+//! Pure cores (model, solver, observer, airframe, core) take time and inputs as arguments;
+//! the tokio shell (`shell`) and the in-process simulation drive the same core.
+
+pub mod airframe;
+pub mod cli;
+pub mod config;
+pub mod core;
+pub mod flightlog;
+pub mod model;
+pub mod observer;
+pub mod servo_cli;
+pub mod shell;
+pub mod solver;

@@ -1,0 +1,49 @@
+//! The `aadc` command line: one subcommand per job, each implemented in its own module.
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "aadc",
+    version,
+    about = "Active anti-disturbance control for an aerial manipulator: the arm swings so its gravity torque cancels the disturbance"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the companion daemon (MAVLink in, observer, swing solver, servos out).
+    Run(aadc::cli::run::Args),
+    /// Solve the swing NLP for JSON lines read from standard input.
+    Solve(aadc::cli::solve::Args),
+    /// Print the arm model's torque and centres of mass for one pose.
+    Model(aadc::cli::model::Args),
+    /// Print the configuration (the built-in default, or FILE checked) as commented TOML.
+    Config(aadc::cli::config::Args),
+    /// Tools for a DYNAMIXEL bus: scan, ping, read, write, reboot, setup.
+    Servo(aadc::servo_cli::Args),
+    /// Check the autopilot link and the servo bus; exit 0 only when ready to fly.
+    Doctor(aadc::cli::doctor::Args),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run(a) => aadc::cli::run::run(a),
+        Command::Solve(a) => aadc::cli::solve::run(a),
+        Command::Model(a) => aadc::cli::model::run(a),
+        Command::Config(a) => aadc::cli::config::run(a),
+        Command::Servo(a) => aadc::servo_cli::run(a),
+        Command::Doctor(a) => aadc::cli::doctor::run(a),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("aadc: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
