@@ -1,1 +1,260 @@
-//! TODO(owner): see /work/plan.md
+//! The airframe: rotor geometry and rotor model, and what the autopilot's motor reports mean.
+//!
+//! Turns the motor outputs an autopilot reports (method.md, "Vehicle") into the torque and
+//! thrust the propellers make, for the observer's known input:
+//! - ACTUATOR_OUTPUT_STATUS: normalised `u_i = Ω_cmd,i / Ω_max`,
+//! - SERVO_OUTPUT_RAW: `1000 + 1000 u_i` µs,
+//! - ESC_STATUS: the actual speed in rpm.
+//!
+//! Rotor i at `(x_i, y_i)` (FRD) makes thrust `F_i = k_f Ω_i²` along -z and a drag reaction
+//! `s_i k_m F_i` about z, with `s_i = +1` for a rotor spinning counter-clockwise seen from
+//! above (its reaction turns the body clockwise seen from above: positive yaw in FRD).
+//! So `τ_x = -Σ y_i F_i`, `τ_y = Σ x_i F_i`, `τ_z = k_m Σ s_i F_i`.
+
+use nalgebra::Vector3;
+
+/// Spin direction of a rotor seen from above.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Spin {
+    /// Clockwise seen from above.
+    Cw,
+    /// Counter-clockwise seen from above.
+    Ccw,
+}
+
+/// One rotor: position in the body frame (m, FRD; z ignored) and spin.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rotor {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub spin: Spin,
+}
+
+/// Where the airframe's parameters are wrong.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AirframeError {
+    #[error("airframe parameter `{field}` must be positive and finite, got {value}")]
+    BadParameter { field: &'static str, value: f64 },
+    #[error("airframe needs at least one rotor")]
+    NoRotors,
+    #[error("motor report has {got} outputs, the airframe has {want} rotors")]
+    WrongCount { got: usize, want: usize },
+    #[error("motor {index} ({source_kind}) is not a usable value: {value}")]
+    BadOutput {
+        index: usize,
+        source_kind: &'static str,
+        value: f64,
+    },
+}
+
+/// Rotor geometry and model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Airframe {
+    rotors: Vec<Rotor>,
+    /// Thrust coefficient, N/(rad/s)².
+    k_f: f64,
+    /// Drag torque per thrust, m.
+    k_m: f64,
+    /// The speed a normalised output of 1 commands, rad/s.
+    omega_max: f64,
+}
+
+/// What the propellers make.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PropellerWrench {
+    /// Torque about the body origin, N·m, FRD.
+    pub torque: Vector3<f64>,
+    /// Total thrust (along -z), N.
+    pub thrust: f64,
+}
+
+/// PX4's (and ArduPilot's) hex-X order: angle from forward towards the right (deg) and spin:
+/// 1 right CW, 2 left CCW, 3 front-left CW, 4 rear-right CCW, 5 front-right CCW, 6 rear-left CW.
+const HEX_X: [(f64, Spin); 6] = [
+    (90.0, Spin::Cw),
+    (-90.0, Spin::Ccw),
+    (-30.0, Spin::Cw),
+    (150.0, Spin::Ccw),
+    (30.0, Spin::Ccw),
+    (-150.0, Spin::Cw),
+];
+
+impl Airframe {
+    /// An airframe from explicit rotors.
+    pub fn new(
+        rotors: Vec<Rotor>,
+        k_f: f64,
+        k_m: f64,
+        omega_max: f64,
+    ) -> Result<Self, AirframeError> {
+        if rotors.is_empty() {
+            return Err(AirframeError::NoRotors);
+        }
+        for (field, value) in [("k_f", k_f), ("k_m", k_m), ("omega_max", omega_max)] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(AirframeError::BadParameter { field, value });
+            }
+        }
+        for r in &rotors {
+            for v in [r.x_m, r.y_m] {
+                if !v.is_finite() {
+                    return Err(AirframeError::BadParameter {
+                        field: "rotor position",
+                        value: v,
+                    });
+                }
+            }
+        }
+        Ok(Self {
+            rotors,
+            k_f,
+            k_m,
+            omega_max,
+        })
+    }
+
+    /// PX4's hex-X with rotor arms of `arm_length_m` (half the wheelbase).
+    pub fn hex_x(
+        arm_length_m: f64,
+        k_f: f64,
+        k_m: f64,
+        omega_max: f64,
+    ) -> Result<Self, AirframeError> {
+        if !(arm_length_m.is_finite() && arm_length_m > 0.0) {
+            return Err(AirframeError::BadParameter {
+                field: "arm_length_m",
+                value: arm_length_m,
+            });
+        }
+        let rotors = HEX_X
+            .iter()
+            .map(|&(deg, spin)| {
+                let a = deg.to_radians();
+                Rotor {
+                    x_m: arm_length_m * a.cos(),
+                    y_m: arm_length_m * a.sin(),
+                    spin,
+                }
+            })
+            .collect();
+        Self::new(rotors, k_f, k_m, omega_max)
+    }
+
+    /// The paper's hexarotor: 0.55 m wheelbase, `k_f = 8.54858e-6`, `k_m = 0.016`, 1100 rad/s.
+    pub fn paper_hexarotor() -> Self {
+        Self::hex_x(0.275, 8.54858e-6, 0.016, 1100.0).expect("the built-in airframe is valid")
+    }
+
+    pub fn rotor_count(&self) -> usize {
+        self.rotors.len()
+    }
+
+    pub fn rotors(&self) -> &[Rotor] {
+        &self.rotors
+    }
+
+    pub fn omega_max(&self) -> f64 {
+        self.omega_max
+    }
+
+    /// The wrench from rotor speeds (rad/s).
+    pub fn wrench_from_speeds(&self, omega: &[f64]) -> Result<PropellerWrench, AirframeError> {
+        self.check_count(omega.len())?;
+        let mut torque = Vector3::zeros();
+        let mut thrust = 0.0;
+        for (i, (r, &w)) in self.rotors.iter().zip(omega).enumerate() {
+            if !(w.is_finite() && w >= 0.0) {
+                return Err(AirframeError::BadOutput {
+                    index: i,
+                    source_kind: "rotor speed",
+                    value: w,
+                });
+            }
+            let f = self.k_f * w * w;
+            let s = match r.spin {
+                Spin::Ccw => 1.0,
+                Spin::Cw => -1.0,
+            };
+            torque += Vector3::new(-r.y_m * f, r.x_m * f, self.k_m * s * f);
+            thrust += f;
+        }
+        Ok(PropellerWrench { torque, thrust })
+    }
+
+    /// The wrench from normalised outputs (ACTUATOR_OUTPUT_STATUS), `Ω = u · Ω_max`.
+    /// Outputs are clamped to [0, 1] as the mixer does; NaN is an error.
+    pub fn wrench_from_normalised(&self, u: &[f32]) -> Result<PropellerWrench, AirframeError> {
+        self.check_count(u.len())?;
+        let omega =
+            self.map_outputs(u.iter().map(|&v| f64::from(v)), "normalised output", |v| {
+                v.clamp(0.0, 1.0) * self.omega_max
+            })?;
+        self.wrench_from_speeds(&omega)
+    }
+
+    /// The wrench from PWM (SERVO_OUTPUT_RAW), `u = (pwm - 1000) / 1000`. A pulse outside
+    /// 800..=2200 µs (0 = channel not driven) is an error, not a rotor at rest.
+    pub fn wrench_from_pwm(&self, pwm_us: &[u16]) -> Result<PropellerWrench, AirframeError> {
+        self.check_count(pwm_us.len())?;
+        let mut omega = Vec::with_capacity(pwm_us.len());
+        for (i, &p) in pwm_us.iter().enumerate() {
+            if !(800..=2200).contains(&p) {
+                return Err(AirframeError::BadOutput {
+                    index: i,
+                    source_kind: "PWM µs",
+                    value: f64::from(p),
+                });
+            }
+            let u = ((f64::from(p) - 1000.0) / 1000.0).clamp(0.0, 1.0);
+            omega.push(u * self.omega_max);
+        }
+        self.wrench_from_speeds(&omega)
+    }
+
+    /// The wrench from measured speeds in rpm (ESC_STATUS). Negative rpm (an ESC reporting
+    /// reversed rotation) is an error.
+    pub fn wrench_from_rpm(&self, rpm: &[i32]) -> Result<PropellerWrench, AirframeError> {
+        self.check_count(rpm.len())?;
+        let omega = self.map_outputs(rpm.iter().map(|&v| f64::from(v)), "rpm", |v| {
+            v * std::f64::consts::TAU / 60.0
+        })?;
+        self.wrench_from_speeds(&omega)
+    }
+
+    fn map_outputs(
+        &self,
+        values: impl Iterator<Item = f64>,
+        source_kind: &'static str,
+        to_speed: impl Fn(f64) -> f64,
+    ) -> Result<Vec<f64>, AirframeError> {
+        values
+            .enumerate()
+            .map(|(index, v)| {
+                if v.is_finite() && v >= 0.0 {
+                    Ok(to_speed(v))
+                } else {
+                    Err(AirframeError::BadOutput {
+                        index,
+                        source_kind,
+                        value: v,
+                    })
+                }
+            })
+            .collect()
+    }
+
+    fn check_count(&self, got: usize) -> Result<(), AirframeError> {
+        if got == self.rotors.len() {
+            Ok(())
+        } else {
+            Err(AirframeError::WrongCount {
+                got,
+                want: self.rotors.len(),
+            })
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;
