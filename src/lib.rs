@@ -12,4 +12,6 @@ pub mod model;
 pub mod observer;
 pub mod servo_cli;
 pub mod shell;
+#[cfg(feature = "sim")]
+pub mod sim;
 pub mod solver;

@@ -17,6 +17,9 @@ struct Cli {
 enum Command {
     /// Run the companion daemon (MAVLink in, observer, swing solver, servos out).
     Run(aadc::cli::run::Args),
+    /// Run a scenario on the built-in SITL faster than real time, with metrics, figures and a report.
+    #[cfg(feature = "sim")]
+    Sim(aadc::cli::sim::Args),
     /// Solve the swing NLP for JSON lines read from standard input.
     Solve(aadc::cli::solve::Args),
     /// Print the arm model's torque and centres of mass for one pose.
@@ -33,6 +36,8 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(a) => aadc::cli::run::run(a),
+        #[cfg(feature = "sim")]
+        Command::Sim(a) => aadc::cli::sim::run(a),
         Command::Solve(a) => aadc::cli::solve::run(a),
         Command::Model(a) => aadc::cli::model::run(a),
         Command::Config(a) => aadc::cli::config::run(a),

@@ -4,4 +4,6 @@ pub mod config;
 pub mod doctor;
 pub mod model;
 pub mod run;
+#[cfg(feature = "sim")]
+pub mod sim;
 pub mod solve;
