@@ -1,0 +1,126 @@
+//! What goes into and out of the core, apart from MAVLink messages (which use the `mavlink`
+//! crate's types directly): servo requests and their outcomes, and the per-cycle log record.
+
+use nalgebra::Vector3;
+
+/// Raw DYNAMIXEL position units per radian: 4096 per turn, 2048 = 0 rad.
+const RAW_PER_RAD: f64 = 4096.0 / std::f64::consts::TAU;
+const RAW_ZERO: f64 = 2048.0;
+
+/// Joint angle (rad) → raw servo position, with the joint's sign and zero offset
+/// (`q = sign · servo_rad + offset`, interfaces.md "Servo conventions").
+pub fn joint_to_raw(q_rad: f64, sign: f64, offset_rad: f64) -> i32 {
+    let servo_rad = (q_rad - offset_rad) / sign;
+    (RAW_ZERO + servo_rad * RAW_PER_RAD).round() as i32
+}
+
+/// Raw servo position → joint angle (rad).
+pub fn raw_to_joint(raw: i32, sign: f64, offset_rad: f64) -> f64 {
+    sign * (f64::from(raw) - RAW_ZERO) / RAW_PER_RAD + offset_rad
+}
+
+/// One thing the core wants done on the servo bus. The shell runs it with the DYNAMIXEL
+/// client (the simulation with the mock bus) and feeds the outcome back.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ServoRequest {
+    /// Sync Write of Goal Position (raw units) to these servos; no replies expected.
+    WriteGoals { goals: Vec<(u8, i32)> },
+    /// Read Present Position of these servos (Fast Sync Read, or Sync Read where the servos do
+    /// not support it); the outcome goes to [`crate::core::Core::handle_servo_readings`].
+    ReadPositions { ids: Vec<u8> },
+    /// Write Goal Position of the gripper servo (raw units).
+    WriteGripper { id: u8, raw: i32 },
+}
+
+/// Why a servo gave no usable reading.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ServoFailure {
+    #[error("no reply")]
+    NoReply,
+    #[error("corrupt reply")]
+    Corrupt,
+    #[error("{0}")]
+    Other(String),
+}
+
+/// One servo's reading.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ServoReading {
+    pub position_raw: i32,
+    /// The status packet's Alert bit: the servo has a hardware error (overload, overheating,
+    /// voltage...) and has turned its torque off or will.
+    pub hardware_alert: bool,
+}
+
+/// The outcome of one [`ServoRequest::ReadPositions`], per ID.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServoReadings {
+    pub outcomes: Vec<(u8, Result<ServoReading, ServoFailure>)>,
+}
+
+/// The daemon's supervisor state (interfaces.md: AADC_STATE 0..3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SupervisorState {
+    /// Not swinging: the arm goes to (or holds) the home pose at a limited speed.
+    Idle,
+    /// Swinging: every cycle the arm goes where its torque cancels the disturbance.
+    Active,
+    /// The autopilot's data stopped: the arm returns home at a limited speed.
+    Failsafe,
+    /// A servo reported a hardware error or stopped answering: hold, command nothing.
+    Fault,
+}
+
+impl SupervisorState {
+    pub fn code(self) -> u8 {
+        match self {
+            Self::Idle => 0,
+            Self::Active => 1,
+            Self::Failsafe => 2,
+            Self::Fault => 3,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Idle => "idle",
+            Self::Active => "active",
+            Self::Failsafe => "failsafe",
+            Self::Fault => "fault",
+        }
+    }
+}
+
+/// One control cycle, for the flight log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CycleRecord {
+    pub t_s: f64,
+    pub state: SupervisorState,
+    /// Attitude quaternion (w, x, y, z), body to NED; NaN before the first sample.
+    pub attitude: [f64; 4],
+    pub rates: Vector3<f64>,
+    pub tau_lum: Vector3<f64>,
+    pub tau_target: Vector3<f64>,
+    /// The pose commanded this cycle, or `None` when nothing was commanded (fault, no pose yet).
+    pub q_cmd: Option<[f64; 4]>,
+    /// The last measured pose, if any.
+    pub q_meas: Option<[f64; 4]>,
+    /// The solver's time this cycle, µs (0 when no solve ran).
+    pub solve_us: f64,
+    pub solver_status: &'static str,
+}
+
+/// Counts of what the core refused or noticed, for tests, logs and `aadc doctor`.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Counters {
+    pub rejected_non_finite: u64,
+    pub rejected_quaternion: u64,
+    pub rejected_rates: u64,
+    pub rejected_time: u64,
+    pub rejected_motor_reports: u64,
+    pub refused_poses: u64,
+    pub refused_unsigned: u64,
+    pub solver_failures: u64,
+    pub servo_misses: u64,
+    pub branch_escapes: u64,
+}
