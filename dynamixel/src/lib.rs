@@ -1,1 +1,6 @@
-//! DYNAMIXEL Protocol 2.0.
+//! DYNAMIXEL Protocol 2.0: the codec ([`protocol`]), the XM430-W350's control table and
+//! units ([`xm430`]), sans-IO transactions ([`transaction`]), an async client
+//! ([`client`]), simulated servos ([`mock`]), and bus recording and replay ([`record`]).
+
+pub mod protocol;
+pub mod xm430;
