@@ -1,1 +1,111 @@
-//! TODO(owner): see /work/plan.md
+//! The flight log: one CSV line per control cycle, written so that a crash or SIGTERM loses at
+//! most the last second. Lines are formatted whole into a buffer and written whole, so the file
+//! only ever holds complete lines; the buffer goes to the file at least once a second (the
+//! caller passes the time) and on [`FlightLog::close`] or drop.
+
+use std::fmt::Write as _;
+use std::fs::File;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use crate::core::CycleRecord;
+
+/// The CSV header; one column per value of [`CycleRecord`].
+pub const HEADER: &str = "t_s,state,qw,qx,qy,qz,p_rad_s,q_rad_s,r_rad_s,\
+tau_lum_x_nm,tau_lum_y_nm,tau_lum_z_nm,tau_target_x_nm,tau_target_y_nm,tau_target_z_nm,\
+q1_cmd_rad,q2_cmd_rad,q3_cmd_rad,q4_cmd_rad,q1_meas_rad,q2_meas_rad,q3_meas_rad,q4_meas_rad,\
+solve_us,solver_status";
+
+/// How often buffered lines reach the file, at least.
+const FLUSH_INTERVAL_S: f64 = 1.0;
+
+/// Appends one record as a CSV line (with its newline). Unknown values are empty fields.
+pub fn format_record(out: &mut String, r: &CycleRecord) {
+    let _ = write!(out, "{:.6},{}", r.t_s, r.state.name());
+    let mut num = |v: f64| {
+        if v.is_finite() {
+            let _ = write!(out, ",{v:.6}");
+        } else {
+            out.push(',');
+        }
+    };
+    r.attitude.iter().for_each(|v| num(*v));
+    r.rates.iter().for_each(|v| num(*v));
+    r.tau_lum.iter().for_each(|v| num(*v));
+    r.tau_target.iter().for_each(|v| num(*v));
+    r.q_cmd
+        .unwrap_or([f64::NAN; 4])
+        .iter()
+        .for_each(|v| num(*v));
+    r.q_meas
+        .unwrap_or([f64::NAN; 4])
+        .iter()
+        .for_each(|v| num(*v));
+    num(r.solve_us);
+    let _ = writeln!(out, ",{}", r.solver_status);
+}
+
+/// A CSV flight log file.
+pub struct FlightLog {
+    file: File,
+    path: PathBuf,
+    buffer: String,
+    last_flush_s: f64,
+}
+
+impl FlightLog {
+    /// Creates `DIR/aadc-<unix seconds>.csv` (DIR is created if missing) and writes the header.
+    pub fn create(dir: &Path, unix_s: u64, now_s: f64) -> std::io::Result<Self> {
+        std::fs::create_dir_all(dir)?;
+        let path = dir.join(format!("aadc-{unix_s}.csv"));
+        let mut file = File::create(&path)?;
+        file.write_all(format!("{HEADER}\n").as_bytes())?;
+        Ok(Self {
+            file,
+            path,
+            buffer: String::new(),
+            last_flush_s: now_s,
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Buffers one record; writes the buffer out if the last write is a second old.
+    pub fn append(&mut self, record: &CycleRecord, now_s: f64) -> std::io::Result<()> {
+        format_record(&mut self.buffer, record);
+        if now_s - self.last_flush_s >= FLUSH_INTERVAL_S {
+            self.flush(now_s)?;
+        }
+        Ok(())
+    }
+
+    /// Writes the buffered lines to the file.
+    pub fn flush(&mut self, now_s: f64) -> std::io::Result<()> {
+        self.last_flush_s = now_s;
+        if !self.buffer.is_empty() {
+            self.file.write_all(self.buffer.as_bytes())?;
+            self.buffer.clear();
+        }
+        self.file.flush()
+    }
+
+    /// Writes everything and syncs the file to disk.
+    pub fn close(mut self) -> std::io::Result<()> {
+        self.flush(self.last_flush_s)?;
+        self.file.sync_all()
+    }
+}
+
+impl Drop for FlightLog {
+    fn drop(&mut self) {
+        if !self.buffer.is_empty() {
+            let _ = self.file.write_all(self.buffer.as_bytes());
+            self.buffer.clear();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;
