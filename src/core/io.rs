@@ -39,6 +39,9 @@ pub enum ServoFailure {
     NoReply,
     #[error("corrupt reply")]
     Corrupt,
+    /// The servo refused the instruction with its Alert bit set (a hardware error stands).
+    #[error("hardware error")]
+    HardwareAlert,
     #[error("{0}")]
     Other(String),
 }

@@ -305,7 +305,8 @@ impl Core {
                 .find(|(i, _)| i == id)
                 .map(|(_, r)| r)
             {
-                Some(Ok(r)) if r.hardware_alert => {
+                Some(Ok(ServoReading { hardware_alert: true, .. }))
+                | Some(Err(ServoFailure::HardwareAlert)) => {
                     self.servo_fault
                         .get_or_insert_with(|| format!("servo {id} hardware error"));
                     complete = false;
