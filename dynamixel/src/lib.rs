@@ -2,5 +2,6 @@
 //! units ([`xm430`]), sans-IO transactions ([`transaction`]), an async client
 //! ([`client`]), simulated servos ([`mock`]), and bus recording and replay ([`record`]).
 
+pub mod mock;
 pub mod protocol;
 pub mod xm430;

@@ -1,0 +1,1 @@
+//! Serving a MockBus on a pseudo-terminal.
