@@ -2,6 +2,9 @@
 //! units ([`xm430`]), sans-IO transactions ([`transaction`]), an async client
 //! ([`client`]), simulated servos ([`mock`]), and bus recording and replay ([`record`]).
 
+pub mod client;
 pub mod mock;
 pub mod protocol;
+pub mod transaction;
+pub mod transport;
 pub mod xm430;

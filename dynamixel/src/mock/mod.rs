@@ -137,7 +137,8 @@ impl MockBus {
                 let mut ids = self.listening_ids();
                 ids.sort_unstable();
                 for id in ids {
-                    self.reply_one(id, Self::ping_answer(), out);
+                    let alert = self.servo(id).is_some_and(MockServo::alert);
+                    self.reply_one(id, Self::ping_answer(alert), out);
                 }
             }
             Instruction::SyncRead {
@@ -195,7 +196,9 @@ impl MockBus {
         }
     }
 
-    /// Instructions for one ID (or broadcast, then applied to all without replies).
+    /// Instructions for one ID (or broadcast, then applied to all without replies). The
+    /// reply is decided by the Status Return Level in force when the instruction arrived and
+    /// carries the ID it was addressed to, even if the instruction changes either.
     fn handle_single(&mut self, instruction: Instruction, t: f64, out: &mut Vec<(f64, Vec<u8>)>) {
         let id = instruction.id();
         let broadcast = id == BROADCAST_ID;
@@ -205,9 +208,15 @@ impl MockBus {
             vec![id]
         };
         for target in targets {
-            match &instruction {
+            let Some(index) = self.listening_index(target) else {
+                continue;
+            };
+            let s = &mut self.servos[index];
+            let acknowledges = !broadcast && s.status_return_level() >= 2;
+            let result = match &instruction {
                 Instruction::Ping { .. } => {
-                    self.reply_one(target, Self::ping_answer(), out);
+                    let answer = Self::ping_answer(s.alert());
+                    self.reply_at(index, target, answer, out);
                     continue;
                 }
                 Instruction::Read {
@@ -215,7 +224,7 @@ impl MockBus {
                 } => {
                     if !broadcast {
                         let answer = self.read_answer(target, *address, *length, t);
-                        self.reply_one(target, answer, out);
+                        self.reply_at(index, target, answer, out);
                     }
                     continue;
                 }
@@ -225,22 +234,9 @@ impl MockBus {
                         FactoryReset::KeepId => (true, false),
                         FactoryReset::KeepIdAndBaud => (true, true),
                     };
-                    // The reply goes out before the reset takes the old ID and baud away.
-                    if !broadcast {
-                        let answer = self.write_answer(target, Ok(()));
-                        self.reply_one(target, answer, out);
-                    }
-                    if let Some(s) = self.listening_mut(target) {
-                        s.factory_reset(keep_id, keep_baud, t);
-                    }
-                    continue;
+                    s.factory_reset(keep_id, keep_baud, t);
+                    Ok(())
                 }
-                _ => {}
-            }
-            let Some(s) = self.listening_mut(target) else {
-                continue;
-            };
-            let result = match &instruction {
                 Instruction::Write { address, data, .. } => s.write(*address, data, t),
                 Instruction::RegWrite { address, data, .. } => s.reg_write(*address, data),
                 Instruction::Action { .. } => s.action(t),
@@ -254,27 +250,22 @@ impl MockBus {
                 }
                 _ => Ok(()),
             };
-            if !broadcast {
-                let answer = self.write_answer(target, result);
-                self.reply_one(target, answer, out);
+            if acknowledges {
+                let alert = self.servos[index].alert();
+                self.reply_at(
+                    index,
+                    target,
+                    Answer::Status(StatusByte::new(alert, result.err()), vec![]),
+                    out,
+                );
             }
         }
     }
 
-    /// The reply to a non-read instruction, which only Status Return Level 2 sends.
-    fn write_answer(&mut self, id: u8, result: Result<(), ErrorCode>) -> Answer {
-        match self.listening_mut(id) {
-            Some(s) if s.status_return_level() >= 2 => {
-                Answer::Status(StatusByte::new(s.alert(), result.err()), vec![])
-            }
-            _ => Answer::Silent,
-        }
-    }
-
-    fn ping_answer() -> Answer {
+    fn ping_answer(alert: bool) -> Answer {
         let mut p = xm430::MODEL_NUMBER.to_le_bytes().to_vec();
         p.push(xm430::MOCK_FIRMWARE);
-        Answer::Status(StatusByte(0), p)
+        Answer::Status(StatusByte::new(alert, None), p)
     }
 
     fn read_answer(&mut self, id: u8, address: u16, length: u16, t: f64) -> Answer {
@@ -300,21 +291,30 @@ impl MockBus {
     }
 
     fn listening_mut(&mut self, id: u8) -> Option<&mut MockServo> {
-        let baud = self.baud;
+        let index = self.listening_index(id)?;
+        Some(&mut self.servos[index])
+    }
+
+    fn listening_index(&self, id: u8) -> Option<usize> {
         self.servos
-            .iter_mut()
-            .find(|s| s.id() == id && hears(baud, s))
+            .iter()
+            .position(|s| s.id() == id && hears(self.baud, s))
     }
 
     /// Schedules servo `id`'s reply after the line frees up, applying its faults.
     fn reply_one(&mut self, id: u8, answer: Answer, out: &mut Vec<(f64, Vec<u8>)>) {
+        if let Some(index) = self.listening_index(id) {
+            self.reply_at(index, id, answer, out);
+        }
+    }
+
+    /// Schedules a reply from the servo at `index`, with `id` in its header.
+    fn reply_at(&mut self, index: usize, id: u8, answer: Answer, out: &mut Vec<(f64, Vec<u8>)>) {
         let Answer::Status(error, params) = answer else {
             return;
         };
         let bt = byte_time(self.baud);
-        let Some(s) = self.listening_mut(id) else {
-            return;
-        };
+        let s = &mut self.servos[index];
         let delay = s.return_delay_s() + s.faults.extra_delay_s;
         let mut bytes = Vec::new();
         if (Status { id, error, params })
