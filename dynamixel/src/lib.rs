@@ -5,6 +5,7 @@
 pub mod client;
 pub mod mock;
 pub mod protocol;
+pub mod record;
 pub mod transaction;
 pub mod transport;
 pub mod xm430;
