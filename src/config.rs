@@ -1,1 +1,390 @@
-//! TODO(owner): see /work/plan.md
+//! The one typed configuration of `aadc`: vehicle, arm, solver, observer, MAVLink, servos, daemon.
+//!
+//! Defaults are the paper's hexarotor with the OpenMANIPULATOR-X exactly as in method.md.
+//! `Config::load` reads TOML, rejects unknown keys and checks every value, so a bad file fails
+//! with an error naming the file, the key and what was expected.
+
+mod comments;
+mod validate;
+
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+pub use comments::to_commented_toml;
+
+/// Why a configuration could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read configuration file {path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML or does not match the schema (toml's message names the
+    /// line, column and key).
+    #[error("configuration file {origin}: {message}")]
+    Parse { origin: String, message: String },
+    /// A value is out of range or inconsistent with another.
+    #[error("configuration file {origin}: key `{key}`: expected {expected}, got {got}")]
+    Invalid {
+        origin: String,
+        key: String,
+        expected: String,
+        got: String,
+    },
+}
+
+/// The whole configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub vehicle: VehicleConfig,
+    pub arm: ArmConfig,
+    pub solver: SolverConfig,
+    pub observer: ObserverConfig,
+    pub mavlink: MavlinkConfig,
+    pub servos: ServoConfig,
+    pub daemon: DaemonConfig,
+}
+
+impl Config {
+    /// Reads, parses and validates the TOML file at `path`.
+    pub fn load(path: &Path) -> Result<Config, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Config::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Parses and validates TOML text; `origin` names the source in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Config, ConfigError> {
+        let config: Config = toml::from_str(text).map_err(|e| {
+            let key = e.span().and_then(|s| key_at(text, s.start));
+            let message = e.to_string().trim_end().to_string();
+            ConfigError::Parse {
+                origin: origin.to_string(),
+                message: match key {
+                    Some(k) => format!("key `{k}`: {message}"),
+                    None => message,
+                },
+            }
+        })?;
+        config.validate(origin)?;
+        Ok(config)
+    }
+
+    /// The configuration at `path`, or the built-in default without one.
+    pub fn load_or_default(path: Option<&Path>) -> Result<Config, ConfigError> {
+        match path {
+            Some(p) => Config::load(p),
+            None => Ok(Config::default()),
+        }
+    }
+
+    /// Checks every value; `origin` names the source in errors.
+    pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        validate::check(self).map_err(|v| ConfigError::Invalid {
+            origin: origin.to_string(),
+            key: v.key,
+            expected: v.expected,
+            got: v.got,
+        })
+    }
+}
+
+/// The dotted key whose line holds byte `offset` of `text` (section from the header above it).
+fn key_at(text: &str, offset: usize) -> Option<String> {
+    let before = text.get(..offset)?;
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let line = text[line_start..].lines().next()?;
+    let key = line.split_once('=')?.0.trim();
+    let section = before[..line_start].lines().rev().find_map(|l| {
+        let t = l.trim();
+        t.starts_with('[')
+            .then(|| t.trim_matches(|c| c == '[' || c == ']').trim().to_string())
+    });
+    Some(match section {
+        Some(s) => format!("{s}.{key}"),
+        None => key.to_string(),
+    })
+}
+
+/// The multirotor (paper §4.1 and method.md's defaults for what the paper leaves open).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VehicleConfig {
+    pub mass_kg: f64,
+    pub inertia_kg_m2: [f64; 3],
+    pub gravity_m_s2: f64,
+    pub rotor_arm_m: f64,
+    pub rotor_thrust_coeff: f64,
+    pub rotor_drag_coeff_m: f64,
+    pub motor_lag_s: f64,
+    pub motor_speed_max_rad_s: f64,
+}
+
+impl Default for VehicleConfig {
+    fn default() -> Self {
+        VehicleConfig {
+            mass_kg: 2.65,
+            inertia_kg_m2: [0.067, 0.067, 0.127],
+            gravity_m_s2: 9.81,
+            rotor_arm_m: 0.275,
+            rotor_thrust_coeff: 8.54858e-6,
+            rotor_drag_coeff_m: 0.016,
+            motor_lag_s: 0.02,
+            motor_speed_max_rad_s: 1100.0,
+        }
+    }
+}
+
+/// One row of the modified-DH (Craig) table: `T = RotX(alpha) TransX(a) RotZ(q + theta_offset) TransZ(d)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DhRow {
+    pub alpha_rad: f64,
+    pub a_m: f64,
+    pub d_m: f64,
+    pub theta_offset_rad: f64,
+}
+
+/// One link's mass properties, in its own DH frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkConfig {
+    pub mass_kg: f64,
+    pub com_m: [f64; 3],
+    pub inertia_kg_m2: [[f64; 3]; 3],
+}
+
+/// The arm: kinematics, mass properties, mount, limits, payload.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArmConfig {
+    pub mount_m: [f64; 3],
+    pub q_min_rad: [f64; 4],
+    pub q_max_rad: [f64; 4],
+    pub payload_kg: f64,
+    pub payload_point_m: [f64; 3],
+    pub dh: [DhRow; 4],
+    pub links: [LinkConfig; 4],
+}
+
+/// OpenMANIPULATOR-X link 4 centre of mass (paper Table 1), also the default payload point.
+const LINK4_COM_M: [f64; 3] = [0.060527, -0.006058, -0.000021];
+
+impl Default for ArmConfig {
+    fn default() -> Self {
+        let e4 = 1e-4;
+        let row = |alpha_rad, a_m, d_m, theta_offset_rad| DhRow {
+            alpha_rad,
+            a_m,
+            d_m,
+            theta_offset_rad,
+        };
+        let link = |mass_kg, com_m, i: [[f64; 3]; 3]| LinkConfig {
+            mass_kg,
+            com_m,
+            inertia_kg_m2: i.map(|r| r.map(|v| v * e4)),
+        };
+        ArmConfig {
+            mount_m: [0.0, 0.0, 0.05],
+            q_min_rad: [-std::f64::consts::PI, -2.05, -2.0, -1.8],
+            q_max_rad: [std::f64::consts::PI, 2.05, 1.53, 2.0],
+            payload_kg: 0.4,
+            payload_point_m: LINK4_COM_M,
+            dh: [
+                row(0.0, 0.012, 0.0935, 0.0),
+                row(-std::f64::consts::FRAC_PI_2, 0.0, 0.0, -1.3855),
+                row(0.0, 0.13023, 0.0, 1.3855),
+                row(0.0, 0.124, 0.0, 0.0),
+            ],
+            links: [
+                link(
+                    0.238,
+                    [-0.006794, 0.000253, -0.048813],
+                    [
+                        [2.90202, 0.00335, 0.32543],
+                        [0.00335, 3.24158, 0.02059],
+                        [0.32543, 0.02059, 1.41275],
+                    ],
+                ),
+                link(
+                    0.123,
+                    [0.107084, -0.010616, 0.000467],
+                    [
+                        [0.33028, -0.06189, 0.01212],
+                        [-0.06189, 1.84812, -0.0002],
+                        [0.01212, -0.0002, 1.89169],
+                    ],
+                ),
+                link(
+                    0.118,
+                    [0.094329, 0.0, 0.000489],
+                    [
+                        [0.20796, 0.00002, 0.01064],
+                        [0.00002, 1.45545, 0.0],
+                        [0.01064, 0.0, 1.38574],
+                    ],
+                ),
+                link(
+                    0.224,
+                    LINK4_COM_M,
+                    [
+                        [1.43765, 0.21123, 0.00001],
+                        [0.21123, 2.12697, 0.00485],
+                        [0.00001, 0.00485, 1.80588],
+                    ],
+                ),
+            ],
+        }
+    }
+}
+
+/// The swing NLP's weights and constraint, and the SQP's limits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverConfig {
+    pub w1: [f64; 3],
+    pub w2: [f64; 4],
+    pub d_s_m: f64,
+    pub max_iterations: u32,
+    pub max_time_us: u64,
+    pub step_tolerance_rad: f64,
+    pub max_step_rad: f64,
+}
+
+impl Default for SolverConfig {
+    fn default() -> Self {
+        SolverConfig {
+            w1: [3.0; 3],
+            w2: [1.0; 4],
+            d_s_m: 0.0,
+            max_iterations: 30,
+            max_time_us: 2000,
+            step_tolerance_rad: 1e-10,
+            max_step_rad: 1.0,
+        }
+    }
+}
+
+/// The extended state observer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObserverConfig {
+    pub bandwidth_rad_s: [f64; 3],
+}
+
+impl Default for ObserverConfig {
+    fn default() -> Self {
+        ObserverConfig {
+            bandwidth_rad_s: [8.0, 8.0, 2.0],
+        }
+    }
+}
+
+/// Where the propellers' torque is reconstructed from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TorqueSource {
+    ActuatorOutputStatus,
+    ServoOutputRaw,
+    EscStatus,
+}
+
+/// The autopilot link.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MavlinkConfig {
+    pub url: String,
+    pub system_id: u8,
+    pub component_id: u8,
+    pub attitude_hz: f64,
+    pub actuator_hz: f64,
+    pub torque_source: TorqueSource,
+    pub telemetry_hz: f64,
+    pub heartbeat_timeout_s: f64,
+    pub signing_key_file: String,
+}
+
+impl Default for MavlinkConfig {
+    fn default() -> Self {
+        MavlinkConfig {
+            url: "udpin:0.0.0.0:14540".to_string(),
+            system_id: 0,
+            component_id: 191,
+            attitude_hz: 100.0,
+            actuator_hz: 100.0,
+            torque_source: TorqueSource::ActuatorOutputStatus,
+            telemetry_hz: 20.0,
+            heartbeat_timeout_s: 3.0,
+            signing_key_file: String::new(),
+        }
+    }
+}
+
+/// The DYNAMIXEL bus and the joint/servo conventions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServoConfig {
+    pub path: String,
+    pub baud: u32,
+    pub joint_ids: [u8; 4],
+    pub gripper_id: u8,
+    pub signs: [f64; 4],
+    pub zero_offsets_rad: [f64; 4],
+    pub profile_velocity_raw: u32,
+    pub profile_acceleration_raw: u32,
+    pub home_pose_rad: [f64; 4],
+    pub max_joint_speed_rad_s: f64,
+    pub gripper_open_rad: f64,
+    pub gripper_closed_rad: f64,
+    pub read_timeout_ms: u64,
+}
+
+impl Default for ServoConfig {
+    fn default() -> Self {
+        ServoConfig {
+            path: "/dev/ttyUSB0".to_string(),
+            baud: 1_000_000,
+            joint_ids: [11, 12, 13, 14],
+            gripper_id: 15,
+            signs: [1.0; 4],
+            zero_offsets_rad: [0.0; 4],
+            profile_velocity_raw: 0,
+            profile_acceleration_raw: 0,
+            home_pose_rad: [0.0, -1.0, 1.0, 0.0],
+            max_joint_speed_rad_s: 2.0,
+            gripper_open_rad: 0.8,
+            gripper_closed_rad: 0.0,
+            read_timeout_ms: 10,
+        }
+    }
+}
+
+/// The daemon's loop and safety.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DaemonConfig {
+    pub enable_at_start: bool,
+    pub cycle_hz: f64,
+    pub failsafe_timeout_s: f64,
+    pub log_dir: String,
+}
+
+impl Default for DaemonConfig {
+    fn default() -> Self {
+        DaemonConfig {
+            enable_at_start: false,
+            cycle_hz: 100.0,
+            failsafe_timeout_s: 0.5,
+            log_dir: "aadc-logs".to_string(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,273 @@
+//! The configuration as commented TOML: serialised by `toml`, then each section and key gets the
+//! line of explanation (meaning and unit) from the table below.
+
+use super::Config;
+
+/// `(path, comment)`: a section path (`arm`, `arm.dh`) or a key path (`arm.mount_m`).
+const COMMENTS: &[(&str, &str)] = &[
+    (
+        "vehicle",
+        "The multirotor (paper §4.1; what the paper leaves open as in method.md).",
+    ),
+    (
+        "vehicle.mass_kg",
+        "Mass of the vehicle without the arm, kg.",
+    ),
+    (
+        "vehicle.inertia_kg_m2",
+        "Principal inertia about body x, y, z (FRD), kg·m².",
+    ),
+    ("vehicle.gravity_m_s2", "Gravitational acceleration, m/s²."),
+    (
+        "vehicle.rotor_arm_m",
+        "Distance of each rotor from the centre (hex-X, PX4 numbering), m.",
+    ),
+    (
+        "vehicle.rotor_thrust_coeff",
+        "Rotor thrust k_f·Ω², k_f in N/(rad/s)².",
+    ),
+    (
+        "vehicle.rotor_drag_coeff_m",
+        "Rotor drag torque k_m·thrust, k_m in m.",
+    ),
+    ("vehicle.motor_lag_s", "First-order motor time constant, s."),
+    (
+        "vehicle.motor_speed_max_rad_s",
+        "Motor speed at full output (normalised output 1), rad/s.",
+    ),
+    (
+        "arm",
+        "The arm (OpenMANIPULATOR-X, paper Tables 1 and 2). Frames: modified DH after Craig.",
+    ),
+    (
+        "arm.mount_m",
+        "Origin of the arm's base frame in the body frame (same orientation as the body), m.",
+    ),
+    ("arm.q_min_rad", "Lower joint limits q1..q4, rad."),
+    ("arm.q_max_rad", "Upper joint limits q1..q4, rad."),
+    (
+        "arm.payload_kg",
+        "Payload held at start (the paper's ball), kg; AADC_LOAD_KG starts here.",
+    ),
+    (
+        "arm.payload_point_m",
+        "Where the payload sits, in link 4's frame, m (default: link 4's centre of mass).",
+    ),
+    (
+        "arm.dh",
+        "Modified-DH rows i = 1..4: T = RotX(alpha) TransX(a) RotZ(q_i + theta_offset) TransZ(d).",
+    ),
+    ("arm.dh.alpha_rad", "Twist alpha_{i-1}, rad."),
+    ("arm.dh.a_m", "Length a_{i-1}, m."),
+    ("arm.dh.d_m", "Offset d_i, m."),
+    (
+        "arm.dh.theta_offset_rad",
+        "Joint angle offset: theta_i = q_i + theta_offset, rad.",
+    ),
+    (
+        "arm.links",
+        "Links 1..4: mass properties in each link's own DH frame.",
+    ),
+    ("arm.links.mass_kg", "Link mass, kg."),
+    ("arm.links.com_m", "Centre of mass in the link frame, m."),
+    (
+        "arm.links.inertia_kg_m2",
+        "Inertia about the centre of mass, link-frame axes, kg·m² (the SITL plant uses it).",
+    ),
+    (
+        "solver",
+        "The swing NLP (method.md eqs 12, 14, 15) and the SQP's limits.",
+    ),
+    (
+        "solver.w1",
+        "Diagonal of W1, the weight on the torque error, 1/(N·m)².",
+    ),
+    (
+        "solver.w2",
+        "Diagonal of W2, the weight on the step from the present pose, 1/rad².",
+    ),
+    (
+        "solver.d_s_m",
+        "Every link's centre of mass stays at least this far below the propeller plane (body z >= d_s), m.",
+    ),
+    (
+        "solver.max_iterations",
+        "SQP iteration cap per solve; the best feasible pose so far is returned when hit.",
+    ),
+    (
+        "solver.max_time_us",
+        "Wall-clock budget per solve, µs (0: none); the best feasible pose so far is returned when hit.",
+    ),
+    (
+        "solver.step_tolerance_rad",
+        "Converged when the SQP step is shorter than this (max norm), rad.",
+    ),
+    (
+        "solver.max_step_rad",
+        "Trust region: no joint moves more than this in one SQP iteration, rad.",
+    ),
+    ("observer", "The extended state observer (method.md eq 16)."),
+    (
+        "observer.bandwidth_rad_s",
+        "ESO bandwidth per axis roll, pitch, yaw, rad/s.",
+    ),
+    (
+        "mavlink",
+        "The autopilot link (MAVLink 2, common + ardupilotmega).",
+    ),
+    (
+        "mavlink.url",
+        "Connection: udpin:HOST:PORT, udpout:HOST:PORT, tcpin:, tcpout:, serial:DEV:BAUD.",
+    ),
+    (
+        "mavlink.system_id",
+        "Our system id; 0 = learn it from the autopilot's heartbeat.",
+    ),
+    (
+        "mavlink.component_id",
+        "Our component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER).",
+    ),
+    (
+        "mavlink.attitude_hz",
+        "Requested rate of ATTITUDE (body rates), Hz.",
+    ),
+    (
+        "mavlink.actuator_hz",
+        "Requested rate of the torque source's message, Hz.",
+    ),
+    (
+        "mavlink.torque_source",
+        "Propeller torque from: actuator_output_status | servo_output_raw | esc_status.",
+    ),
+    (
+        "mavlink.telemetry_hz",
+        "Rate of our DEBUG_VECT / NAMED_VALUE_FLOAT telemetry, Hz.",
+    ),
+    (
+        "mavlink.heartbeat_timeout_s",
+        "The autopilot counts as lost after this long without a heartbeat, s.",
+    ),
+    (
+        "mavlink.signing_key_file",
+        "File with the 32-byte MAVLink 2 signing key; empty = no signing.",
+    ),
+    (
+        "servos",
+        "The DYNAMIXEL bus (XM430-W350, protocol 2.0; raw 2048 = 0 rad).",
+    ),
+    ("servos.path", "Serial device of the bus (U2D2 or OpenCR)."),
+    ("servos.baud", "Bus baud rate, bit/s."),
+    ("servos.joint_ids", "Servo ids of joints 1..4."),
+    ("servos.gripper_id", "Servo id of the gripper."),
+    (
+        "servos.signs",
+        "Per joint: +1 or -1, joint angle = sign·servo angle + offset.",
+    ),
+    (
+        "servos.zero_offsets_rad",
+        "Per joint: joint angle when the servo reads 0 rad (raw 2048), rad.",
+    ),
+    (
+        "servos.profile_velocity_raw",
+        "Profile Velocity written at setup, 0.229 rev/min per unit (0 = no limit).",
+    ),
+    (
+        "servos.profile_acceleration_raw",
+        "Profile Acceleration written at setup, 214.577 rev/min² per unit (0 = no limit).",
+    ),
+    (
+        "servos.home_pose_rad",
+        "Pose the arm goes to when enabled and when idle, rad.",
+    ),
+    (
+        "servos.max_joint_speed_rad_s",
+        "Commanded joint speed limit applied by the daemon, rad/s.",
+    ),
+    (
+        "servos.gripper_open_rad",
+        "Gripper servo angle for release, rad.",
+    ),
+    (
+        "servos.gripper_closed_rad",
+        "Gripper servo angle for grab, rad.",
+    ),
+    (
+        "servos.read_timeout_ms",
+        "Status packet timeout on the bus, ms.",
+    ),
+    ("daemon", "The daemon's loop and safety."),
+    (
+        "daemon.enable_at_start",
+        "AADC_ENABLE at start: false = the arm only swings once someone enables it.",
+    ),
+    (
+        "daemon.cycle_hz",
+        "Control cycle rate (observer, solver, servo command), Hz.",
+    ),
+    (
+        "daemon.failsafe_timeout_s",
+        "Inputs older than this put the daemon in failsafe (arm holds), s.",
+    ),
+    ("daemon.log_dir", "Directory for flight logs."),
+];
+
+fn comment_for(path: &str) -> Option<&'static str> {
+    COMMENTS.iter().find(|(p, _)| *p == path).map(|(_, c)| *c)
+}
+
+/// The section path of a header line: `[arm]` → `arm`, `[[arm.dh]]` → `arm.dh`.
+fn header_path(line: &str) -> Option<&str> {
+    let t = line.trim();
+    let inner = t
+        .strip_prefix("[[")
+        .and_then(|s| s.strip_suffix("]]"))
+        .or_else(|| t.strip_prefix('[').and_then(|s| s.strip_suffix(']')))?;
+    Some(inner.trim())
+}
+
+/// The configuration as TOML with a comment line before every section and key.
+pub fn to_commented_toml(config: &Config) -> String {
+    let plain = toml::to_string(config).expect("the configuration types always serialise");
+    let mut out = String::from(
+        "# aadc configuration. Every key is optional: a missing key takes the default shown here.\n\
+         # Units are SI (m, kg, s, rad) unless the key's name says otherwise.\n",
+    );
+    let mut section = String::new();
+    let mut seen_sections: Vec<String> = Vec::new();
+    // Keys of a repeated array table (`[[arm.dh]]`) are explained at its first instance only.
+    let mut first_instance = true;
+    for line in plain.lines() {
+        if let Some(path) = header_path(line) {
+            section = path.to_string();
+            first_instance = !seen_sections.contains(&section);
+            if first_instance {
+                if let Some(c) = comment_for(&section) {
+                    out.push_str(&format!("\n# {c}\n"));
+                }
+                seen_sections.push(section.clone());
+            } else {
+                out.push('\n');
+            }
+        } else if let Some((key, _)) = line.split_once(" = ") {
+            if !first_instance {
+                out.push_str(line);
+                out.push('\n');
+                continue;
+            }
+            let path = format!("{section}.{}", key.trim());
+            if let Some(c) = comment_for(&path) {
+                out.push_str(&format!("# {c}\n"));
+            }
+        } else if line.trim().is_empty() {
+            continue;
+        }
+        out.push_str(line);
+        out.push('\n');
+    }
+    out
+}
+
+#[cfg(test)]
+pub(super) fn documented_paths() -> impl Iterator<Item = &'static str> {
+    COMMENTS.iter().map(|(p, _)| *p)
+}

@@ -1,0 +1,157 @@
+use super::*;
+
+#[test]
+fn default_is_valid() {
+    Config::default().validate("default").unwrap();
+}
+
+#[test]
+fn commented_toml_round_trips_to_the_default() {
+    let text = to_commented_toml(&Config::default());
+    let back = Config::from_toml_str(&text, "printed").unwrap();
+    assert_eq!(back, Config::default());
+}
+
+#[test]
+fn every_key_and_section_of_the_printed_file_has_a_comment() {
+    let text = to_commented_toml(&Config::default());
+    let lines: Vec<&str> = text.lines().collect();
+    let mut commented_keys = 0;
+    let mut seen = std::collections::HashSet::new();
+    for (i, line) in lines.iter().enumerate() {
+        let is_header = line.starts_with('[');
+        let is_key = line.contains(" = ") && !line.starts_with('#');
+        let first = if is_header {
+            seen.insert(line.to_string())
+        } else {
+            true
+        };
+        // Keys of repeated array tables are explained once, at the first instance.
+        let in_repeat = !is_header && {
+            let header = lines[..i].iter().rev().find(|l| l.starts_with('['));
+            header.is_some_and(|h| lines[..i].iter().filter(|l| *l == h).count() > 1)
+        };
+        if (is_header && first) || (is_key && !in_repeat) {
+            assert!(lines[i - 1].starts_with("# "), "no comment before {line:?}");
+            commented_keys += 1;
+        }
+    }
+    assert!(commented_keys > 50, "{commented_keys}");
+    // And every documented path is a real key (no stale comments).
+    for path in comments::documented_paths() {
+        let leaf = path.rsplit('.').next().unwrap();
+        assert!(
+            text.contains(&format!("{leaf} = ")) || text.contains(&format!("{path}]")),
+            "{path}"
+        );
+    }
+}
+
+#[test]
+fn defaults_are_the_paper_vehicle() {
+    let c = Config::default();
+    assert_eq!(c.arm.links.map(|l| l.mass_kg), [0.238, 0.123, 0.118, 0.224]);
+    assert_eq!(c.arm.dh[2].a_m, 0.13023);
+    assert_eq!(c.arm.dh[1].theta_offset_rad, -1.3855);
+    assert!((c.arm.links[0].inertia_kg_m2[0][0] - 2.90202e-4).abs() < 1e-15);
+    assert_eq!(c.solver.w1, [3.0; 3]);
+    assert_eq!(c.arm.q_max_rad[2], 1.53);
+    assert_eq!(c.observer.bandwidth_rad_s, [8.0, 8.0, 2.0]);
+    assert_eq!(c.mavlink.url, "udpin:0.0.0.0:14540");
+    assert_eq!(c.mavlink.component_id, 191);
+    assert_eq!(c.servos.joint_ids, [11, 12, 13, 14]);
+    assert_eq!(c.servos.gripper_id, 15);
+}
+
+#[test]
+fn partial_file_keeps_other_defaults() {
+    let c = Config::from_toml_str("[solver]\nd_s_m = 0.02\n", "t.toml").unwrap();
+    assert_eq!(c.solver.d_s_m, 0.02);
+    assert_eq!(c.solver.w1, [3.0; 3]);
+    assert_eq!(c.arm, ArmConfig::default());
+}
+
+#[test]
+fn unknown_key_is_named_with_line_and_file() {
+    let e = Config::from_toml_str("[solver]\nw1 = [1.0, 1.0, 1.0]\nwl = 3\n", "bad.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("bad.toml"), "{e}");
+    assert!(e.contains("wl"), "{e}");
+    assert!(e.contains("line 3"), "{e}");
+}
+
+#[test]
+fn wrong_type_says_what_was_expected() {
+    let e = Config::from_toml_str("[servos]\nbaud = \"fast\"\n", "bad.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("`servos.baud`") && e.contains("line 2"), "{e}");
+    assert!(e.contains("expected u32"), "{e}");
+}
+
+#[test]
+fn wrong_array_length_is_an_error() {
+    let e = Config::from_toml_str("[solver]\nw2 = [1.0, 1.0]\n", "bad.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("w2") && e.contains("4"), "{e}");
+}
+
+#[test]
+fn invalid_values_name_the_key() {
+    let cases = [
+        (
+            "[arm]\nq_min_rad = [0.0, -2.05, 2.0, -1.8]\n",
+            "arm.q_max_rad[2]",
+        ),
+        ("[solver]\nw2 = [1.0, 0.0, 1.0, 1.0]\n", "solver.w2[1]"),
+        (
+            "[[arm.links]]\nmass_kg = -1.0\ncom_m = [0,0,0]\ninertia_kg_m2 = [[1,0,0],[0,1,0],[0,0,1]]\n",
+            "",
+        ),
+        (
+            "[servos]\njoint_ids = [11, 12, 12, 14]\n",
+            "servos.joint_ids[2]",
+        ),
+        (
+            "[servos]\nsigns = [1.0, 0.5, 1.0, 1.0]\n",
+            "servos.signs[1]",
+        ),
+        (
+            "[servos]\nhome_pose_rad = [0.0, -3.0, 1.0, 0.0]\n",
+            "servos.home_pose_rad[1]",
+        ),
+        ("[mavlink]\nurl = \"http://x\"\n", "mavlink.url"),
+        ("[vehicle]\nmass_kg = 0.0\n", "vehicle.mass_kg"),
+        (
+            "[observer]\nbandwidth_rad_s = [8.0, -1.0, 2.0]\n",
+            "observer.bandwidth_rad_s[1]",
+        ),
+    ];
+    for (text, key) in cases {
+        let e = Config::from_toml_str(text, "bad.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bad.toml"), "{e}");
+        assert!(e.contains(key), "{text}: {e}");
+    }
+}
+
+#[test]
+fn links_must_be_exactly_four() {
+    // A file giving one [[arm.links]] replaces the whole array, so four are required.
+    let text = "[[arm.links]]\nmass_kg = 1.0\ncom_m = [0,0,0]\ninertia_kg_m2 = [[1,0,0],[0,1,0],[0,0,1]]\n";
+    let e = Config::from_toml_str(text, "bad.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("links"), "{e}");
+}
+
+#[test]
+fn missing_file_names_the_path() {
+    let e = Config::load(Path::new("/nonexistent/aadc.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("/nonexistent/aadc.toml"), "{e}");
+}
