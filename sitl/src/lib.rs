@@ -1,4 +1,8 @@
 //! The simulated vehicle: a hexarotor carrying an OpenMANIPULATOR-X arm, its
 //! autopilot, its MAVLink endpoint and its servo bus, all on an injected clock.
 
+pub mod arm;
+pub mod joint_path;
+pub mod plant;
+pub mod rotors;
 pub mod scenario;

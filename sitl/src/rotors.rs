@@ -1,0 +1,114 @@
+//! The six rotors in PX4's hex-X layout (reference/vehicle.md) and their
+//! motor model: thrust `k_f Ω²` along -z_B, drag torque `k_m · thrust`
+//! against the spin, first-order speed lag and a speed limit.
+
+use crate::arm::V3;
+
+pub const ROTORS: usize = 6;
+
+/// Rotor geometry and motor model (method.md defaults).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RotorParams {
+    /// Rotor positions in B (FRD), metres.
+    pub positions: [V3; ROTORS],
+    /// +1 for a rotor spinning counter-clockwise seen from above, -1 for clockwise.
+    pub spin: [f64; ROTORS],
+    /// Thrust coefficient, N/(rad/s)².
+    pub k_f: f64,
+    /// Drag torque per thrust, m.
+    pub k_m: f64,
+    /// First-order motor time constant, s.
+    pub tau_s: f64,
+    /// Speed limit, rad/s.
+    pub max_speed: f64,
+}
+
+impl RotorParams {
+    /// PX4 `hex_x` numbering and spin directions on an arm of `arm_m`.
+    pub fn hex_x(arm_m: f64) -> RotorParams {
+        let c = 3f64.sqrt() / 2.0;
+        let unit = [
+            (0.0, 1.0),
+            (0.0, -1.0),
+            (c, -0.5),
+            (-c, 0.5),
+            (c, 0.5),
+            (-c, -0.5),
+        ];
+        RotorParams {
+            positions: unit.map(|(x, y)| V3::new(x * arm_m, y * arm_m, 0.0)),
+            // 1 CW, 2 CCW, 3 CW, 4 CCW, 5 CCW, 6 CW.
+            spin: [-1.0, 1.0, -1.0, 1.0, 1.0, -1.0],
+            k_f: 8.54858e-6,
+            k_m: 0.016,
+            tau_s: 0.02,
+            max_speed: 1100.0,
+        }
+    }
+
+    /// Total force and torque about the B origin (body frame) from rotor speeds.
+    pub fn wrench(&self, speeds: &[f64; ROTORS]) -> (V3, V3) {
+        let mut force_z = 0.0;
+        let mut torque = V3::zeros();
+        for ((omega, r), spin) in speeds.iter().zip(&self.positions).zip(&self.spin) {
+            let thrust = self.k_f * omega * omega;
+            force_z -= thrust;
+            // r × (0, 0, -T), plus the reaction to the spin about z.
+            torque += V3::new(-r.y * thrust, r.x * thrust, spin * self.k_m * thrust);
+        }
+        (V3::new(0.0, 0.0, force_z), torque)
+    }
+
+    /// Thrust of one rotor at speed `omega`.
+    pub fn thrust(&self, omega: f64) -> f64 {
+        self.k_f * omega * omega
+    }
+
+    /// The command a motor can follow: within `[0, max_speed]`, NaN treated as 0.
+    pub fn limit(&self, cmd: f64) -> f64 {
+        if cmd.is_nan() {
+            0.0
+        } else {
+            cmd.clamp(0.0, self.max_speed)
+        }
+    }
+}
+
+impl Default for RotorParams {
+    /// The paper's 0.55 m wheelbase: 0.275 m rotor arms.
+    fn default() -> Self {
+        RotorParams::hex_x(0.275)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hex_x_rows_match_reference_mixer() {
+        let p = RotorParams::default();
+        // Reference rows (vehicle.md): τx ∝ [-1, 1, 0.5, -0.5, -0.5, 0.5], τy ∝ 0.866[0, 0, 1, -1, 1, -1],
+        // τz ∝ [-1, 1, -1, 1, 1, -1].
+        let roll = [-1.0, 1.0, 0.5, -0.5, -0.5, 0.5];
+        let pitch = [0.0, 0.0, 1.0, -1.0, 1.0, -1.0];
+        let yaw = [-1.0, 1.0, -1.0, 1.0, 1.0, -1.0];
+        let omega = 700.0;
+        let t = p.thrust(omega);
+        for i in 0..ROTORS {
+            let mut s = [0.0; ROTORS];
+            s[i] = omega;
+            let (f, tau) = p.wrench(&s);
+            assert!((f.z + t).abs() < 1e-12);
+            assert!((tau.x - 0.275 * roll[i] * t).abs() < 1e-12, "roll {i}");
+            assert!(
+                (tau.y - 0.275 * 0.8660254037844386 * pitch[i] * t).abs() < 1e-12,
+                "pitch {i}"
+            );
+            assert!((tau.z - 0.016 * yaw[i] * t).abs() < 1e-12, "yaw {i}");
+        }
+        // Equal speeds: pure thrust.
+        let (_, tau) = p.wrench(&[omega; ROTORS]);
+        assert!(tau.norm() < 1e-12);
+    }
+}
