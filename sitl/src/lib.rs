@@ -2,7 +2,11 @@
 //! autopilot, its MAVLink endpoint and its servo bus, all on an injected clock.
 
 pub mod arm;
+pub mod autopilot;
+pub mod flight;
 pub mod joint_path;
 pub mod plant;
 pub mod rotors;
 pub mod scenario;
+pub mod sensors;
+pub mod truth;

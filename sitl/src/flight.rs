@@ -1,0 +1,306 @@
+//! Plant + autopilot + scenario on a virtual clock: the flying part of the
+//! vehicle, without the buses. Time advances only through `step`.
+
+use nalgebra::{Matrix4, UnitQuaternion, Vector4};
+
+use crate::arm::{JointState, V3};
+use crate::autopilot::{Autopilot, AutopilotParams, Measurement, Output, Setpoint};
+use crate::plant::{BodyState, Plant, PlantParams};
+use crate::scenario::Scenario;
+use crate::sensors::Gyro;
+use crate::truth::TruthRow;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlightConfig {
+    pub plant: PlantParams,
+    pub autopilot: AutopilotParams,
+    /// Plant integration rate, Hz (≥ 1000 recommended).
+    pub plant_rate_hz: f64,
+    pub gyro_noise: bool,
+    pub seed: u64,
+    pub setpoint: Setpoint,
+}
+
+impl FlightConfig {
+    /// Paper vehicle; the autopilot's mass is the vehicle's at the start,
+    /// payload included (after a drop its position integral re-trims).
+    pub fn for_scenario(scenario: &Scenario) -> FlightConfig {
+        let plant = PlantParams::default();
+        let autopilot = AutopilotParams {
+            mass: plant.body_mass + plant.arm.mass() + scenario.load_kg,
+            inertia: plant.body_inertia,
+            gravity: plant.gravity,
+            rotors: plant.rotors.clone(),
+            ..AutopilotParams::default()
+        };
+        FlightConfig {
+            plant,
+            autopilot,
+            plant_rate_hz: 1000.0,
+            gyro_noise: true,
+            seed: 1,
+            setpoint: Setpoint::default(),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum FlightError {
+    #[error("{field} must be a positive finite rate, got {value}")]
+    BadRate { field: &'static str, value: f64 },
+    #[error(
+        "no trimmed hover for this pose and payload (residual {residual:e}): the rotors cannot hold it"
+    )]
+    NoTrim { residual: f64 },
+}
+
+#[derive(Debug, Clone)]
+pub struct Flight {
+    plant: Plant,
+    autopilot: Autopilot,
+    scenario: Scenario,
+    gyro: Gyro,
+    dt: f64,
+    control_period: f64,
+    steps: u64,
+    next_control_s: f64,
+    last_gyro: V3,
+}
+
+impl Flight {
+    /// Starts in trimmed hover at the setpoint for the joints and payload given.
+    pub fn new(
+        config: FlightConfig,
+        scenario: Scenario,
+        joints: JointState,
+    ) -> Result<Flight, FlightError> {
+        for (field, value) in [
+            ("plant_rate_hz", config.plant_rate_hz),
+            ("autopilot.rate_hz", config.autopilot.rate_hz),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(FlightError::BadRate { field, value });
+            }
+        }
+        let still = JointState {
+            q: joints.q,
+            ..JointState::default()
+        };
+        let plant = Plant::new(config.plant, still, scenario.load_kg);
+        let gyro = Gyro::new(config.gyro_noise, config.autopilot.rate_hz, config.seed);
+        let control_period = 1.0 / config.autopilot.rate_hz;
+        let autopilot = Autopilot::new(config.autopilot, config.setpoint);
+        let mut flight = Flight {
+            plant,
+            autopilot,
+            scenario,
+            gyro,
+            dt: 1.0 / config.plant_rate_hz,
+            control_period,
+            steps: 0,
+            next_control_s: 0.0,
+            last_gyro: V3::zeros(),
+        };
+        flight.trim()?;
+        Ok(flight)
+    }
+
+    /// Finds the hover equilibrium: yaw and position integral for which the
+    /// controller's rotor commands hold the still vehicle exactly (Newton).
+    fn trim(&mut self) -> Result<(), FlightError> {
+        let sp = *self.autopilot.setpoint();
+        let hold = |x: &Vector4<f64>| -> (BodyState, Measurement) {
+            let attitude = UnitQuaternion::from_euler_angles(0.0, 0.0, sp.yaw + x[3]);
+            let body = BodyState {
+                position: sp.position,
+                attitude: attitude.into_inner(),
+                ..BodyState::default()
+            };
+            let m = Measurement {
+                position: sp.position,
+                velocity: V3::zeros(),
+                attitude,
+                gyro: V3::zeros(),
+            };
+            (body, m)
+        };
+        let residual = |plant: &mut Plant, x: &Vector4<f64>| -> Vector4<f64> {
+            let (body, m) = hold(x);
+            let out = self.autopilot.steady_output(&m, &x.xyz());
+            plant.set_body(body);
+            plant.set_rotor_speeds(out.rotor_cmd);
+            let (lin, ang) = plant.current_accelerations();
+            Vector4::new(lin.z, ang.x, ang.y, ang.z)
+        };
+        let mut plant = self.plant.clone();
+        let mut x = Vector4::zeros();
+        let mut r = residual(&mut plant, &x);
+        for _ in 0..30 {
+            if r.norm() < 1e-12 {
+                break;
+            }
+            let mut jac = Matrix4::zeros();
+            for k in 0..4 {
+                let mut xk = x;
+                xk[k] += 1e-6;
+                jac.set_column(k, &((residual(&mut plant, &xk) - r) / 1e-6));
+            }
+            let Some(dx) = jac.lu().solve(&-r) else { break };
+            x += dx;
+            r = residual(&mut plant, &x);
+        }
+        let (body, m) = hold(&x);
+        let out = self.autopilot.steady_output(&m, &x.xyz());
+        let converged = r.norm() < 1e-9;
+        if !converged || out.saturated {
+            return Err(FlightError::NoTrim { residual: r.norm() });
+        }
+        self.plant.set_body(body);
+        self.plant.set_rotor_speeds(out.rotor_cmd);
+        self.autopilot.set_trim(-self.control_period, &m, x.xyz());
+        Ok(())
+    }
+
+    /// One plant step; the joints end it at `joints_end` (the servos' state).
+    pub fn step(&mut self, joints_end: &JointState) {
+        let t = self.time();
+        if t + 1e-9 >= self.next_control_s {
+            self.control(t);
+            self.next_control_s += self.control_period;
+        }
+        let ts = self.scenario_time();
+        if self.plant.load_kg() > 0.0 && !self.scenario.load_held(ts) {
+            self.plant.release_load();
+        }
+        let dist = self.scenario.disturbance(ts + 0.5 * self.dt);
+        let cmd = self.autopilot.output().rotor_cmd;
+        self.plant.step(self.dt, &cmd, joints_end, dist);
+        self.steps += 1;
+    }
+
+    fn control(&mut self, t: f64) {
+        let body = self.plant.body();
+        self.last_gyro = self.gyro.sample(&body.rate);
+        let m = Measurement {
+            position: body.position,
+            velocity: body.velocity,
+            attitude: UnitQuaternion::new_normalize(body.attitude),
+            gyro: self.last_gyro,
+        };
+        self.autopilot.update(t, &m);
+    }
+
+    /// Seconds since the start of the pre-roll.
+    pub fn time(&self) -> f64 {
+        self.steps as f64 * self.dt
+    }
+    /// Scenario time: negative during the pre-roll.
+    pub fn scenario_time(&self) -> f64 {
+        self.time() - self.scenario.settle_s
+    }
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+    pub fn autopilot(&self) -> &Autopilot {
+        &self.autopilot
+    }
+    pub fn autopilot_output(&self) -> &Output {
+        self.autopilot.output()
+    }
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+    /// The last gyro reading the autopilot used (noisy), rad/s.
+    pub fn gyro(&self) -> V3 {
+        self.last_gyro
+    }
+
+    pub fn truth(&self) -> TruthRow {
+        let b = self.plant.body();
+        let (roll, pitch, yaw) = self.plant.euler();
+        let ts = self.scenario_time();
+        TruthRow {
+            t_s: ts,
+            position: b.position.into(),
+            euler: [roll, pitch, yaw],
+            rate: b.rate.into(),
+            motors: *self.plant.rotor_speeds(),
+            joints: self.plant.joints().q,
+            disturbance: self.scenario.disturbance(ts).into(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fly(flight: &mut Flight, seconds: f64, mut each: impl FnMut(&Flight)) {
+        let joints = *flight.plant().joints();
+        let n = (seconds / flight.dt()).round() as usize;
+        for _ in 0..n {
+            flight.step(&joints);
+            each(flight);
+        }
+    }
+
+    fn horizontal(f: &Flight) -> f64 {
+        f.plant().body().position.xy().norm()
+    }
+
+    #[test]
+    fn trimmed_hover_stays_within_a_millimetre() {
+        let scenario = Scenario {
+            disturbances: vec![],
+            ..Scenario::builtin("sim2").unwrap()
+        };
+        let config = FlightConfig::for_scenario(&scenario);
+        let mut flight = Flight::new(config, scenario, JointState::default()).unwrap();
+        // The arm's static torque (1.54 N·m with the ball) is trimmed by tilting R_d.
+        assert!(flight.autopilot().integral().norm() > 1e-3);
+        let mut worst = 0.0f64;
+        fly(&mut flight, 30.0, |f| {
+            worst = worst.max(f.plant().body().position.norm())
+        });
+        assert!(worst < 1e-3, "hover wandered {worst} m");
+        assert!(
+            flight.gyro() != flight.plant().body().rate,
+            "gyro noise is on by default"
+        );
+    }
+
+    #[test]
+    fn sim2_disturbance_pushes_the_vehicle_off_and_it_recovers() {
+        let scenario = Scenario::builtin("sim2").unwrap();
+        let config = FlightConfig::for_scenario(&scenario);
+        let mut flight = Flight::new(config, scenario, JointState::default()).unwrap();
+        let (mut max_off, mut max_tilt, mut sum_sq, mut n) = (0.0f64, 0.0f64, 0.0, 0usize);
+        let mut worst_pre = 0.0f64;
+        fly(&mut flight, 50.0, |f| {
+            let off = horizontal(f);
+            if f.scenario_time() < 0.0 {
+                worst_pre = worst_pre.max(off);
+                return;
+            }
+            let (r, p, _) = f.plant().euler();
+            max_off = max_off.max(off);
+            max_tilt = max_tilt.max((r.cos() * p.cos()).acos());
+            sum_sq += off * off;
+            n += 1;
+        });
+        let rms = (sum_sq / n as f64).sqrt();
+        eprintln!(
+            "sim2 no swing: max offset {max_off:.4} m, rms {rms:.4} m, max tilt {:.2} deg, final {:.4} m",
+            max_tilt.to_degrees(),
+            horizontal(&flight)
+        );
+        assert!(worst_pre < 1e-3);
+        // Up to 1.2 N·m against a vehicle whose only defence is its
+        // position loop: decimetres, not millimetres, and not a crash.
+        assert!(max_off > 0.05 && max_off < 1.0, "{max_off}");
+        assert!(horizontal(&flight) < 0.5 * max_off);
+    }
+}
