@@ -1,1 +1,32 @@
-//! TODO(owner): see /work/plan.md
+//! `aadc sim`: the daemon's core flown on the built-in SITL faster than real time, with the
+//! paper's figures of merit, its figures and a report.
+//!
+//! `trace` is what a run records, `metrics` what it scores, `figures` and `report` how it is
+//! shown, `output` where it is written.
+
+pub mod figures;
+pub mod metrics;
+pub mod output;
+pub mod progress;
+pub mod report;
+pub mod targets;
+pub mod trace;
+
+/// How the daemon flies a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Mode {
+    /// The control group: `AADC_ENABLE = 0`, the arm held at its pose.
+    NoSwing,
+    /// The experimental group: the swing enabled.
+    Aadc,
+}
+
+impl Mode {
+    /// The name used on the command line, in `metrics.json` and as a directory name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Mode::NoSwing => "no-swing",
+            Mode::Aadc => "aadc",
+        }
+    }
+}

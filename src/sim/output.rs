@@ -1,0 +1,128 @@
+//! Writes a set of runs into the output directory in the layout interfaces.md fixes:
+//! one run: `metrics.json`, `trace.csv`; compare: `no-swing/` and `aadc/` with those, and
+//! `comparison.json`; in both, the PNG figures and `report.md` at the top.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::Context as _;
+
+use super::Mode;
+use super::figures::{self, AADC_COLOR, NO_SWING_COLOR, RunSeries};
+use super::metrics::{Comparison, Metrics, RotorDrag};
+use super::report::{self, ReportInput, ReportRun};
+use super::trace::{self, TraceRow};
+
+/// What one run recorded.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunRecord {
+    pub mode: Mode,
+    pub rows: Vec<TraceRow>,
+    /// `(scenario time s, solve µs)` of every solve the daemon made.
+    pub solve_times: Vec<(f64, f64)>,
+}
+
+/// What the scenario is, for the metrics and the report.
+pub struct ScenarioSummary {
+    pub name: String,
+    pub duration_s: f64,
+    /// Markdown lines describing it.
+    pub description: String,
+}
+
+/// The scores written.
+pub struct Written {
+    pub metrics: Vec<Metrics>,
+    pub comparison: Option<Comparison>,
+}
+
+fn write_file(path: &Path, contents: &str) -> anyhow::Result<()> {
+    std::fs::write(path, contents).with_context(|| format!("writing {}", path.display()))
+}
+
+fn write_json(path: &Path, value: &impl serde::Serialize) -> anyhow::Result<()> {
+    let mut text = serde_json::to_string_pretty(value)?;
+    text.push('\n');
+    write_file(path, &text)
+}
+
+/// Scores `runs` (one, or no-swing and AADC) and writes everything into `out`.
+pub fn write(
+    out: &Path,
+    scenario: &ScenarioSummary,
+    runs: &[RunRecord],
+    rotors: RotorDrag,
+    command: &str,
+    started: Instant,
+) -> anyhow::Result<Written> {
+    let compare = runs.len() > 1;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut metrics = Vec::new();
+    for run in runs {
+        let dir = if compare {
+            out.join(run.mode.as_str())
+        } else {
+            out.to_path_buf()
+        };
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        let m = Metrics::from_trace(
+            &scenario.name,
+            run.mode,
+            scenario.duration_s,
+            &run.rows,
+            &run.solve_times,
+            rotors,
+        )
+        .with_context(|| format!("scoring the {} run", run.mode.as_str()))?;
+        write_json(&dir.join("metrics.json"), &m)?;
+        write_file(&dir.join("trace.csv"), &trace::to_csv(&run.rows))?;
+        metrics.push(m);
+    }
+    let comparison = match (
+        runs.iter().position(|r| r.mode == Mode::NoSwing),
+        runs.iter().position(|r| r.mode == Mode::Aadc),
+    ) {
+        (Some(ns), Some(a)) if compare => Some(Comparison::new(&metrics[ns], &metrics[a])),
+        _ => None,
+    };
+    if let Some(c) = &comparison {
+        write_json(&out.join("comparison.json"), c)?;
+    }
+    let series: Vec<RunSeries<'_>> = runs
+        .iter()
+        .map(|r| RunSeries {
+            label: if r.mode == Mode::Aadc {
+                "AADC"
+            } else {
+                "no swing"
+            },
+            color: if r.mode == Mode::Aadc {
+                AADC_COLOR
+            } else {
+                NO_SWING_COLOR
+            },
+            rows: &r.rows,
+        })
+        .collect();
+    let figures = figures::write_all(out, &series, scenario.duration_s)?;
+    let text = report::render(&ReportInput {
+        command: command.to_string(),
+        scenario_description: scenario.description.clone(),
+        runs: runs
+            .iter()
+            .zip(&metrics)
+            .map(|(r, m)| ReportRun {
+                metrics: m,
+                rows: &r.rows,
+            })
+            .collect(),
+        comparison: comparison.as_ref(),
+        figures,
+        wall_s: started.elapsed().as_secs_f64(),
+    });
+    write_file(&out.join("report.md"), &text)?;
+    Ok(Written {
+        metrics,
+        comparison,
+    })
+}
