@@ -1,10 +1,136 @@
-//! `aadc sim`.
+//! `aadc sim`: a scenario flown on the built-in SITL with the daemon's core in the loop, in
+//! one mode or both, scored, plotted and reported into `--out DIR`.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context as _;
+use sitl::scenario::Scenario;
+
+use crate::sim::Mode;
+use crate::sim::describe::describe;
+use crate::sim::output::{self, RunRecord, ScenarioSummary};
+use crate::sim::progress::ProgressBoard;
+use crate::sim::runner;
+
+/// Which runs to make.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ModeArg {
+    /// The swing enabled.
+    Aadc,
+    /// The control group: AADC_ENABLE = 0, the arm held at its pose.
+    NoSwing,
+    /// Both, with comparison.json and overlaid figures.
+    Compare,
+}
+
+impl ModeArg {
+    fn modes(self) -> &'static [Mode] {
+        match self {
+            ModeArg::Aadc => &[Mode::Aadc],
+            ModeArg::NoSwing => &[Mode::NoSwing],
+            ModeArg::Compare => &[Mode::NoSwing, Mode::Aadc],
+        }
+    }
+}
 
 /// Arguments of `aadc sim`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// A built-in scenario (`sim1`: payload release, `sim2`: lumped disturbance) or a scenario
+    /// TOML file.
+    #[arg(long, value_name = "NAME|FILE")]
+    pub scenario: String,
+    /// `aadc`, `no-swing`, or `compare` (both).
+    #[arg(long, value_enum, default_value = "compare")]
+    pub mode: ModeArg,
+    /// Where to write metrics, traces, figures and the report (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// The daemon's configuration (default: the built-in one, as `aadc config` prints it).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+}
 
 /// Runs `aadc sim`.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`aadc sim` is not implemented yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let scenario = Scenario::load(&args.scenario)
+        .with_context(|| format!("loading scenario `{}`", args.scenario))?;
+    let setup = runner::Setup::new(&scenario, args.config.as_deref())?;
+    let board = ProgressBoard::new();
+    let total_s = scenario.settle_s + scenario.duration_s;
+    let modes = args.mode.modes();
+    // The runs are independent and deterministic: fly them on parallel threads.
+    let records: Vec<RunRecord> = std::thread::scope(|scope| {
+        let handles: Vec<_> = modes
+            .iter()
+            .map(|&mode| {
+                let bar = board.bar(mode.as_str(), total_s);
+                let setup = &setup;
+                scope.spawn(move || {
+                    let record = runner::run(setup, mode, &mut |t| bar.set(t));
+                    bar.finish();
+                    record
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("a simulation thread panicked"))
+            .collect::<anyhow::Result<Vec<_>>>()
+    })?;
+    let summary = ScenarioSummary {
+        name: scenario.name.clone(),
+        duration_s: scenario.duration_s,
+        description: describe(&scenario),
+    };
+    let command = format!(
+        "aadc sim --scenario {} --mode {} --out {}",
+        args.scenario,
+        match args.mode {
+            ModeArg::Compare => "compare",
+            _ => modes[0].as_str(),
+        },
+        args.out.display()
+    );
+    let written = output::write(
+        &args.out,
+        &summary,
+        &records,
+        setup.rotor_drag(),
+        &command,
+        started,
+    )?;
+    print_summary(&written, &args.out, started);
+    Ok(())
+}
+
+fn print_summary(written: &output::Written, out: &std::path::Path, started: Instant) {
+    for m in &written.metrics {
+        println!(
+            "{:>8}: max offset {:.3} m, RMS offset {:.3} m, control torque {:.3} N·m, rotor energy {:.1} J",
+            m.mode,
+            m.max_horizontal_offset_m,
+            m.rms_horizontal_offset_m,
+            m.mean_abs_control_torque_nm,
+            m.rotor_energy_j
+        );
+    }
+    if let Some(c) = &written.comparison {
+        for (t, r, met) in crate::sim::targets::judge(c) {
+            println!(
+                "  {} aadc/no-swing = {} (target {}): {}",
+                t.field,
+                r.map_or("undefined".into(), |r| format!("{r:.3}")),
+                t.describe(),
+                if met { "met" } else { "MISSED" }
+            );
+        }
+    }
+    println!(
+        "wrote {} in {:.2} s",
+        out.join("report.md").display(),
+        started.elapsed().as_secs_f64()
+    );
 }

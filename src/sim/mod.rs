@@ -4,11 +4,14 @@
 //! `trace` is what a run records, `metrics` what it scores, `figures` and `report` how it is
 //! shown, `output` where it is written.
 
+pub mod describe;
 pub mod figures;
+pub mod mav_wire;
 pub mod metrics;
 pub mod output;
 pub mod progress;
 pub mod report;
+pub mod runner;
 pub mod targets;
 pub mod trace;
 

@@ -1,47 +1,77 @@
-//! A progress bar on the terminal for runs that take more than a second of wall time; nothing
+//! Progress bars on the terminal for runs that take more than a second of wall time; nothing
 //! when standard error is not a terminal (indicatif's stderr target hides itself then).
+//! One board holds a bar per run, so runs on parallel threads draw cleanly.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-/// Shown only once a run has taken this long, so quick runs print nothing.
+/// Shown only once the command has taken this long, so quick runs print nothing.
 const SHOW_AFTER: Duration = Duration::from_secs(1);
 
-pub struct Progress {
-    bar: ProgressBar,
+/// The bars of one command.
+#[derive(Clone)]
+pub struct ProgressBoard {
+    multi: MultiProgress,
     started: Instant,
-    shown: bool,
+    shown: Arc<AtomicBool>,
 }
 
-impl Progress {
-    /// A bar for `label` going to `total_s` simulated seconds; hidden until [`SHOW_AFTER`].
-    pub fn new(label: &str, total_s: f64) -> Self {
-        let bar =
-            ProgressBar::with_draw_target(Some(millis(total_s)), ProgressDrawTarget::hidden());
+impl Default for ProgressBoard {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl ProgressBoard {
+    pub fn new() -> Self {
+        Self {
+            multi: MultiProgress::with_draw_target(ProgressDrawTarget::hidden()),
+            started: Instant::now(),
+            shown: Arc::new(AtomicBool::new(false)),
+        }
+    }
+
+    /// A bar for `label` going to `total_s` simulated seconds.
+    pub fn bar(&self, label: &str, total_s: f64) -> RunProgress {
+        let bar = self.multi.add(ProgressBar::new(millis(total_s)));
         bar.set_style(
             ProgressStyle::with_template("{prefix:>9} [{bar:40}] {msg} simulated, {elapsed} wall")
                 .expect("the template is valid")
                 .progress_chars("=> "),
         );
         bar.set_prefix(label.to_string());
-        Self {
+        RunProgress {
+            board: self.clone(),
             bar,
-            started: Instant::now(),
-            shown: false,
+            total_s,
         }
     }
 
-    /// Reports `done_s` simulated seconds of `total_s`.
-    pub fn set(&mut self, done_s: f64, total_s: f64) {
-        if !self.shown && self.started.elapsed() >= SHOW_AFTER {
-            self.bar.set_draw_target(ProgressDrawTarget::stderr());
-            self.shown = true;
+    fn show_if_slow(&self) {
+        if !self.shown.load(Ordering::Relaxed) && self.started.elapsed() >= SHOW_AFTER {
+            self.shown.store(true, Ordering::Relaxed);
+            self.multi.set_draw_target(ProgressDrawTarget::stderr());
         }
-        if self.shown {
-            self.bar.set_position(millis(done_s));
-            self.bar.set_message(format!("{done_s:.1}/{total_s:.1} s"));
-        }
+    }
+}
+
+/// One run's bar.
+pub struct RunProgress {
+    board: ProgressBoard,
+    bar: ProgressBar,
+    total_s: f64,
+}
+
+impl RunProgress {
+    /// Reports `done_s` simulated seconds (of the pre-roll and the measured part together).
+    pub fn set(&self, done_s: f64) {
+        self.board.show_if_slow();
+        self.bar.set_position(millis(done_s));
+        self.bar
+            .set_message(format!("{done_s:.1}/{:.1} s", self.total_s));
     }
 
     pub fn finish(self) {

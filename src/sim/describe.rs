@@ -1,0 +1,68 @@
+//! A scenario in a few markdown lines, for `report.md`.
+
+use std::fmt::Write as _;
+
+use sitl::scenario::{Axis, Profile, Scenario};
+
+fn axis_name(axis: Axis) -> &'static str {
+    match axis {
+        Axis::Roll => "roll",
+        Axis::Pitch => "pitch",
+        Axis::Yaw => "yaw",
+    }
+}
+
+pub fn describe(s: &Scenario) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "Hover at the origin, yaw 0, holding {} kg; {} s settling pre-roll, then {} s measured.",
+        s.load_kg, s.settle_s, s.duration_s
+    );
+    if let Some(t) = s.drop_load_at_s {
+        let _ = writeln!(
+            out,
+            "The gripper opens at t = {t} s and the payload falls free."
+        );
+    }
+    if !s.disturbances.is_empty() {
+        let _ = writeln!(out, "\nDisturbance torques on the body:\n");
+    }
+    for d in &s.disturbances {
+        let shape = match d.profile {
+            Profile::Sine { period_s } => format!(
+                "{} sin(2π (t − {}) / {period_s}) N·m",
+                d.amplitude_nm, d.start_s
+            ),
+            Profile::Step => format!("{} N·m", d.amplitude_nm),
+        };
+        let _ = writeln!(
+            out,
+            "- {}: {shape} for {} ≤ t ≤ {} s",
+            axis_name(d.axis),
+            d.start_s,
+            d.end_s
+        );
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sim2_lists_both_disturbances() {
+        let text = describe(&Scenario::builtin("sim2").unwrap());
+        assert!(
+            text.contains("- roll: -0.6 sin(2π (t − 10) / 10) N·m for 10 ≤ t ≤ 25 s"),
+            "{text}"
+        );
+        assert!(
+            text.contains("- pitch: 1.2 sin(2π (t − 5) / 30) N·m for 5 ≤ t ≤ 20 s"),
+            "{text}"
+        );
+        let sim1 = describe(&Scenario::builtin("sim1").unwrap());
+        assert!(sim1.contains("opens at t = 10 s"), "{sim1}");
+    }
+}

@@ -1,0 +1,136 @@
+//! MAVLink 2 frames over in-memory byte streams: what goes between the daemon's core and the
+//! SITL's autopilot in `aadc sim` is serialised and parsed by the `mavlink` crate, exactly as
+//! over UDP, only without the socket.
+
+use std::collections::VecDeque;
+use std::io::Read;
+
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::error::MessageReadError;
+use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
+
+/// Bytes written by one side, not yet read by the other. Reading an empty queue is the end
+/// of what has arrived so far, not of the stream.
+#[derive(Debug, Default)]
+pub struct ByteQueue(VecDeque<u8>);
+
+impl Read for ByteQueue {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        self.0.read(buf)
+    }
+}
+
+/// One direction of a MAVLink link: frames are written as bytes and parsed back from them.
+pub struct MavWire {
+    /// The sender's sequence number, per link as MAVLink counts it.
+    sequence: u8,
+    reader: MavlinkReader<ByteQueue>,
+    /// Bytes sent over the wire in total.
+    pub bytes_sent: u64,
+}
+
+impl Default for MavWire {
+    fn default() -> Self {
+        Self {
+            sequence: 0,
+            reader: MavlinkReader::new(ByteQueue::default()),
+            bytes_sent: 0,
+        }
+    }
+}
+
+impl MavWire {
+    /// Serialises `msg` as a MAVLink 2 frame from `header`'s system and component; the
+    /// sequence number is the wire's own.
+    pub fn send(&mut self, header: MavHeader, msg: &MavMessage) {
+        let header = MavHeader {
+            sequence: self.sequence,
+            ..header
+        };
+        self.sequence = self.sequence.wrapping_add(1);
+        let mut frame = Vec::with_capacity(64);
+        // Writing into a Vec cannot fail.
+        let _ = mavlink::write_v2_msg(&mut frame, header, msg);
+        self.push_bytes(&frame);
+    }
+
+    /// Raw bytes onto the wire (frames produced elsewhere, e.g. by the SITL's endpoint).
+    pub fn push_bytes(&mut self, bytes: &[u8]) {
+        self.bytes_sent += bytes.len() as u64;
+        self.reader.get_mut().0.extend(bytes);
+    }
+
+    /// Every whole frame that has arrived, parsed; a partial frame stays for later, and
+    /// bytes that are not a valid frame (bad CRC, unknown message) are skipped, as a UDP
+    /// receiver skips them.
+    pub fn receive(&mut self) -> Vec<(MavHeader, MavMessage)> {
+        let mut out = Vec::new();
+        loop {
+            match self.reader.read_message::<MavMessage>(MavlinkVersion::V2) {
+                Ok(frame) => out.push(frame),
+                Err(MessageReadError::Io(_)) => break,
+                Err(MessageReadError::Parse(_)) => continue,
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::ardupilotmega::{
+        COMMAND_LONG_DATA, HEARTBEAT_DATA, MavCmd, NAMED_VALUE_FLOAT_DATA,
+    };
+
+    fn header(system_id: u32) -> MavHeader {
+        MavHeader {
+            system_id,
+            component_id: 191,
+            sequence: 99,
+        }
+    }
+
+    #[test]
+    fn frames_round_trip_with_the_wires_sequence() {
+        let mut wire = MavWire::default();
+        let gripper = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            command: MavCmd::MAV_CMD_DO_GRIPPER,
+            param1: 1.0,
+            param2: 0.0,
+            target_system: 1,
+            target_component: 191,
+            ..Default::default()
+        });
+        wire.send(header(255), &gripper);
+        wire.send(header(1), &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
+        let got = wire.receive();
+        assert_eq!(got.len(), 2);
+        assert_eq!(got[0].1, gripper);
+        assert_eq!((got[0].0.system_id, got[0].0.sequence), (255, 0));
+        assert_eq!((got[1].0.system_id, got[1].0.sequence), (1, 1));
+        assert!(wire.receive().is_empty());
+    }
+
+    #[test]
+    fn a_split_frame_waits_and_garbage_is_skipped() {
+        let mut frame = Vec::new();
+        let msg = MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
+            time_boot_ms: 7,
+            value: 1.5,
+            name: "AADC_US".into(),
+        });
+        mavlink::write_v2_msg(&mut frame, header(1), &msg).unwrap();
+        let mut corrupt = frame.clone();
+        let last = corrupt.len() - 1;
+        corrupt[last] ^= 0xFF; // CRC broken
+        let mut wire = MavWire::default();
+        wire.push_bytes(&corrupt);
+        wire.push_bytes(&frame[..5]);
+        assert!(wire.receive().is_empty());
+        wire.push_bytes(&frame[5..]);
+        let got = wire.receive();
+        assert_eq!(got.len(), 1);
+        assert_eq!(got[0].1, msg);
+    }
+}

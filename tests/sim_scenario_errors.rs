@@ -1,0 +1,84 @@
+//! `aadc sim` refuses a bad scenario file before flying anything, naming the field at fault.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("aadc-sim-scenario-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Runs `aadc sim` on a scenario file with `text`; returns (success, stderr).
+fn sim_with(name: &str, text: &str) -> (bool, String, PathBuf) {
+    let dir = scratch(name);
+    let file = dir.join("scenario.toml");
+    std::fs::write(&file, text).unwrap();
+    let out = dir.join("out");
+    let result = Command::new(env!("CARGO_BIN_EXE_aadc"))
+        .args(["sim", "--scenario"])
+        .arg(&file)
+        .args(["--mode", "compare", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    (
+        result.status.success(),
+        String::from_utf8_lossy(&result.stderr).into_owned(),
+        out,
+    )
+}
+
+const GOOD_HEAD: &str = "name = \"gusty\"\nduration_s = 5.0\nload_kg = 0.4\n";
+
+#[test]
+fn a_sine_without_period_names_the_field() {
+    let text = format!(
+        "{GOOD_HEAD}[[disturbance]]\naxis = \"pitch\"\nkind = \"sine\"\namplitude_nm = 1.0\nstart_s = 1.0\nend_s = 2.0\n"
+    );
+    let (ok, stderr, out) = sim_with("period", &text);
+    assert!(!ok);
+    assert!(stderr.contains("disturbance[0].period_s"), "{stderr}");
+    assert!(!out.exists(), "nothing is written for a refused scenario");
+}
+
+#[test]
+fn a_negative_duration_names_the_field() {
+    let (ok, stderr, _) = sim_with(
+        "duration",
+        "name = \"x\"\nduration_s = -1.0\nload_kg = 0.0\n",
+    );
+    assert!(!ok);
+    assert!(stderr.contains("duration_s"), "{stderr}");
+}
+
+#[test]
+fn an_unknown_field_and_an_unknown_axis_are_named() {
+    let (ok, stderr, _) = sim_with("unknown", &format!("{GOOD_HEAD}wind = 3.0\n"));
+    assert!(!ok);
+    assert!(stderr.contains("wind"), "{stderr}");
+    let text = format!(
+        "{GOOD_HEAD}[[disturbance]]\naxis = \"heave\"\nkind = \"step\"\namplitude_nm = 1.0\nstart_s = 1.0\nend_s = 2.0\n"
+    );
+    let (ok, stderr, _) = sim_with("axis", &text);
+    assert!(!ok);
+    assert!(
+        stderr.contains("heave") && stderr.contains("axis"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn an_unknown_builtin_is_named() {
+    let out = Command::new(env!("CARGO_BIN_EXE_aadc"))
+        .args(["sim", "--scenario", "sim9", "--mode", "aadc", "--out"])
+        .arg(scratch("builtin").join("out"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("sim9") && stderr.contains("sim1, sim2"),
+        "{stderr}"
+    );
+}
