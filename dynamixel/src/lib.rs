@@ -2,5 +2,10 @@
 //! units ([`xm430`]), sans-IO transactions ([`transaction`]), an async client
 //! ([`client`]), simulated servos ([`mock`]), and bus recording and replay ([`record`]).
 
+pub mod client;
+pub mod mock;
 pub mod protocol;
+pub mod record;
+pub mod transaction;
+pub mod transport;
 pub mod xm430;
