@@ -4,7 +4,7 @@
 use nalgebra::Vector3;
 
 /// The arm's model: coupling torque and link centres of mass, body frame.
-pub trait ArmModel: Send {
+pub trait ArmPhysics: Send {
     /// The hover coupling torque `τ_cd(q, m_l)` (method.md eq 11/13), N·m.
     fn torque(&self, q: &[f64; 4], load_kg: f64, g_body: &Vector3<f64>) -> Vector3<f64>;
     /// The four links' centres of mass in the body frame, m.

@@ -6,7 +6,7 @@
 
 use nalgebra::Vector3;
 
-use super::arm::{ArmModel, SwingPlan, SwingPlanner, SwingRequest};
+use super::arm::{ArmPhysics, SwingPlan, SwingPlanner, SwingRequest};
 use super::safety::check_pose;
 
 /// A residual counts as large above this fraction of the target torque...
@@ -54,7 +54,7 @@ impl BranchEscape {
         request: &SwingRequest,
         plan: &SwingPlan,
         planner: &mut dyn SwingPlanner,
-        arm: &dyn ArmModel,
+        arm: &dyn ArmPhysics,
     ) -> Decision {
         if let Some(t) = self.target {
             let arrived = t
@@ -103,7 +103,7 @@ fn best_branch(
     request: &SwingRequest,
     plan: &SwingPlan,
     planner: &mut dyn SwingPlanner,
-    arm: &dyn ArmModel,
+    arm: &dyn ArmPhysics,
     better_than: f64,
 ) -> Option<[f64; 4]> {
     let (lo, hi) = arm.limits();
@@ -133,12 +133,12 @@ fn best_branch(
     best.map(|(q, _)| q)
 }
 
-fn residual_of(arm: &dyn ArmModel, q: &[f64; 4], request: &SwingRequest) -> f64 {
+fn residual_of(arm: &dyn ArmPhysics, q: &[f64; 4], request: &SwingRequest) -> f64 {
     let tau: Vector3<f64> = arm.torque(q, request.load_kg, &request.g_body);
     (tau - request.tau_target).norm()
 }
 
-fn path_is_feasible(arm: &dyn ArmModel, from: &[f64; 4], to: &[f64; 4], d_s: f64) -> bool {
+fn path_is_feasible(arm: &dyn ArmPhysics, from: &[f64; 4], to: &[f64; 4], d_s: f64) -> bool {
     (0..=PATH_CHECKS).all(|k| {
         let s = k as f64 / PATH_CHECKS as f64;
         let q = std::array::from_fn(|i| from[i] + s * (to[i] - from[i]));

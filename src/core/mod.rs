@@ -4,6 +4,7 @@
 //! `now_s` (seconds on the driver's monotonic clock), and the observer runs on the autopilot's
 //! sample timestamps. The tokio shell (`aadc run`) and the in-process simulation drive it.
 
+pub mod adapters;
 pub mod arm;
 mod branch;
 mod inputs;
@@ -21,7 +22,8 @@ use mavlink::dialects::ardupilotmega::{
 };
 use nalgebra::{UnitQuaternion, Vector3};
 
-pub use arm::{ArmModel, SwingPlan, SwingPlanner, SwingRequest};
+pub use adapters::SolverPlanner;
+pub use arm::{ArmPhysics, SwingPlan, SwingPlanner, SwingRequest};
 pub use io::{
     Counters, CycleRecord, ServoFailure, ServoReading, ServoReadings, ServoRequest, SupervisorState,
 };
@@ -93,7 +95,7 @@ const CLOCK_RESTART_AFTER: u32 = 50;
 /// The daemon's state machine.
 pub struct Core {
     settings: CoreSettings,
-    arm: Box<dyn ArmModel>,
+    arm: Box<dyn ArmPhysics>,
     planner: Box<dyn SwingPlanner>,
     eso: Eso,
     params: ParamValues,
@@ -132,7 +134,7 @@ pub struct Core {
 impl Core {
     pub fn new(
         settings: CoreSettings,
-        arm: Box<dyn ArmModel>,
+        arm: Box<dyn ArmPhysics>,
         planner: Box<dyn SwingPlanner>,
         now_s: f64,
     ) -> Result<Self, CoreError> {
@@ -155,11 +157,8 @@ impl Core {
         };
         let mut streams = vec![Stream::new(31, "ATTITUDE_QUATERNION", settings.attitude_hz)];
         streams.extend(rate_stream);
-        streams.push(Stream::new(
-            settings.torque_source.message_id(),
-            settings.torque_source.message_name(),
-            settings.actuator_hz,
-        ));
+        let (torque_id, torque_name) = settings::torque_source_message(settings.torque_source);
+        streams.push(Stream::new(torque_id, torque_name, settings.actuator_hz));
         let motors = MotorAssembler::new(settings.airframe.rotor_count());
         Ok(Self {
             load_held: settings.load_held_at_start,
@@ -305,7 +304,10 @@ impl Core {
                 .find(|(i, _)| i == id)
                 .map(|(_, r)| r)
             {
-                Some(Ok(ServoReading { hardware_alert: true, .. }))
+                Some(Ok(ServoReading {
+                    hardware_alert: true,
+                    ..
+                }))
                 | Some(Err(ServoFailure::HardwareAlert)) => {
                     self.servo_fault
                         .get_or_insert_with(|| format!("servo {id} hardware error"));
@@ -441,7 +443,7 @@ impl Core {
                 if result.is_none() {
                     return;
                 }
-                self.settings.torque_source.message_id()
+                settings::torque_source_message(self.settings.torque_source).0
             }
         };
         if let Some(stream) = self.streams.iter_mut().find(|s| s.message_id == id) {

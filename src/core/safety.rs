@@ -1,6 +1,6 @@
 //! Checks every commanded pose independently of the solver, and limits joint speed.
 
-use super::arm::ArmModel;
+use super::arm::ArmPhysics;
 
 /// Why a pose may not be commanded.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -22,7 +22,7 @@ pub enum PoseError {
 const TOLERANCE: f64 = 1e-9;
 
 /// The joint limits and the propeller-plane constraint (method.md eq 15).
-pub fn check_pose(arm: &dyn ArmModel, q: &[f64; 4], d_s: f64) -> Result<(), PoseError> {
+pub fn check_pose(arm: &dyn ArmPhysics, q: &[f64; 4], d_s: f64) -> Result<(), PoseError> {
     let (lo, hi) = arm.limits();
     for (joint, &value) in q.iter().enumerate() {
         if !value.is_finite() {

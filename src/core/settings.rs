@@ -4,33 +4,14 @@ use nalgebra::Matrix3;
 
 use crate::airframe::Airframe;
 
-/// Which autopilot message carries the motor outputs the propeller torque is rebuilt from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TorqueSource {
-    /// ACTUATOR_OUTPUT_STATUS, normalised (PX4).
-    ActuatorOutputStatus,
-    /// SERVO_OUTPUT_RAW, PWM µs (PX4 and ArduPilot).
-    ServoOutputRaw,
-    /// ESC_STATUS, measured rpm (PX4).
-    EscStatus,
-}
+pub use crate::config::TorqueSource;
 
-impl TorqueSource {
-    /// The MAVLink message id to request.
-    pub fn message_id(self) -> u32 {
-        match self {
-            Self::ActuatorOutputStatus => 375,
-            Self::ServoOutputRaw => 36,
-            Self::EscStatus => 291,
-        }
-    }
-
-    pub fn message_name(self) -> &'static str {
-        match self {
-            Self::ActuatorOutputStatus => "ACTUATOR_OUTPUT_STATUS",
-            Self::ServoOutputRaw => "SERVO_OUTPUT_RAW",
-            Self::EscStatus => "ESC_STATUS",
-        }
+/// The MAVLink message id and name of a torque source, to request and report it.
+pub fn torque_source_message(source: TorqueSource) -> (u32, &'static str) {
+    match source {
+        TorqueSource::ActuatorOutputStatus => (375, "ACTUATOR_OUTPUT_STATUS"),
+        TorqueSource::ServoOutputRaw => (36, "SERVO_OUTPUT_RAW"),
+        TorqueSource::EscStatus => (291, "ESC_STATUS"),
     }
 }
 
@@ -128,5 +109,101 @@ impl CoreSettings {
             });
         }
         Ok(())
+    }
+}
+
+impl CoreSettings {
+    /// The core's settings from the configuration. `require_signed` follows whether a signing
+    /// key is configured.
+    pub fn from_config(config: &crate::config::Config) -> Result<Self, SettingsError> {
+        let v = &config.vehicle;
+        let m = &config.mavlink;
+        let s = &config.servos;
+        let d = &config.daemon;
+        let airframe = Airframe::hex_x(
+            v.rotor_arm_m,
+            v.rotor_thrust_coeff,
+            v.rotor_drag_coeff_m,
+            v.motor_speed_max_rad_s,
+        )
+        .map_err(|e| SettingsError {
+            field: "vehicle",
+            problem: e.to_string(),
+        })?;
+        let scalar = |field: &'static str, values: &[f64]| {
+            let first = values[0];
+            if values.iter().all(|v| *v == first) {
+                Ok(first)
+            } else {
+                Err(SettingsError {
+                    field,
+                    problem: format!(
+                        "the daemon uses one weight for the whole diagonal, got {values:?}"
+                    ),
+                })
+            }
+        };
+        let settings = CoreSettings {
+            system_id: m.system_id,
+            component_id: m.component_id,
+            attitude_hz: m.attitude_hz,
+            actuator_hz: m.actuator_hz,
+            torque_source: m.torque_source,
+            rate_source: RateSource::AttitudeQuaternion,
+            telemetry_hz: m.telemetry_hz,
+            heartbeat_timeout_s: m.heartbeat_timeout_s,
+            require_signed: !m.signing_key_file.is_empty(),
+            cycle_hz: d.cycle_hz,
+            failsafe_timeout_s: d.failsafe_timeout_s,
+            enable_at_start: d.enable_at_start,
+            inertia: Matrix3::from_diagonal(&v.inertia_kg_m2.into()),
+            gravity_m_s2: v.gravity_m_s2,
+            airframe,
+            eso_bandwidth: config.observer.bandwidth_rad_s,
+            w1: scalar("solver.w1", &config.solver.w1)?,
+            w2: scalar("solver.w2", &config.solver.w2)?,
+            d_s: config.solver.d_s_m,
+            load_kg: config.arm.payload_kg,
+            load_held_at_start: config.arm.payload_kg > 0.0,
+            joint_ids: s.joint_ids,
+            gripper_id: s.gripper_id,
+            signs: s.signs,
+            zero_offsets_rad: s.zero_offsets_rad,
+            home_pose: s.home_pose_rad,
+            max_joint_speed_rad_s: s.max_joint_speed_rad_s,
+            return_speed_rad_s: (0.25 * s.max_joint_speed_rad_s).min(0.5),
+            gripper_open_rad: s.gripper_open_rad,
+            gripper_closed_rad: s.gripper_closed_rad,
+            servo_miss_limit: 3,
+        };
+        settings.validate()?;
+        Ok(settings)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_configuration_gives_valid_settings() {
+        let s = CoreSettings::from_config(&crate::config::Config::default()).unwrap();
+        assert_eq!(
+            (s.component_id, s.cycle_hz, s.failsafe_timeout_s),
+            (191, 100.0, 0.5)
+        );
+        assert_eq!(s.w1, 3.0);
+        assert!(!s.require_signed && !s.enable_at_start);
+        assert_eq!(s.airframe, Airframe::paper_hexarotor());
+    }
+
+    #[test]
+    fn unequal_weights_are_refused_with_the_key() {
+        let mut c = crate::config::Config::default();
+        c.solver.w1 = [3.0, 3.0, 1.0];
+        assert_eq!(
+            CoreSettings::from_config(&c).unwrap_err().field,
+            "solver.w1"
+        );
     }
 }

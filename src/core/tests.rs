@@ -34,7 +34,7 @@ impl PointArm {
     }
 }
 
-impl ArmModel for PointArm {
+impl ArmPhysics for PointArm {
     fn torque(&self, q: &[f64; 4], load_kg: f64, g: &Vector3<f64>) -> Vector3<f64> {
         (ARM_MASS + load_kg) * Self::com(q, 1.0).cross(g)
     }
@@ -160,10 +160,25 @@ struct Rig {
     logs: Vec<CycleRecord>,
     allocation_pinv: DMatrix<f64>,
     sample_ms: u32,
+    /// The arm's true torque (the same model the core uses: perfect knowledge).
+    truth: Box<dyn ArmPhysics>,
 }
 
 impl Rig {
     fn new(s: CoreSettings) -> Self {
+        let planner = Box::new(GradientPlanner {
+            calls: 0,
+            forced: None,
+        });
+        Self::with(s, Box::new(PointArm), planner, Box::new(PointArm))
+    }
+
+    fn with(
+        s: CoreSettings,
+        arm: Box<dyn ArmPhysics>,
+        planner: Box<dyn SwingPlanner>,
+        truth: Box<dyn ArmPhysics>,
+    ) -> Self {
         let af = s.airframe.clone();
         let columns: Vec<DVector<f64>> = (0..6)
             .map(|i| {
@@ -174,16 +189,7 @@ impl Rig {
             })
             .collect();
         let b = DMatrix::from_columns(&columns);
-        let core = Core::new(
-            s,
-            Box::new(PointArm),
-            Box::new(GradientPlanner {
-                calls: 0,
-                forced: None,
-            }),
-            0.0,
-        )
-        .unwrap();
+        let core = Core::new(s, arm, planner, 0.0).unwrap();
         Self {
             core,
             t: 0.0,
@@ -197,6 +203,7 @@ impl Rig {
             logs: Vec::new(),
             allocation_pinv: b.pseudo_inverse(1e-12).unwrap(),
             sample_ms: 1000,
+            truth,
         }
     }
 
@@ -246,7 +253,9 @@ impl Rig {
     /// Motor outputs making `-(τ_lum + τ_arm)` (the vehicle stays level) and hover thrust.
     fn motor_outputs(&self) -> [f64; 6] {
         let q = self.measured_q();
-        let tau_arm = PointArm.torque(&q, self.core.load_kg(), &Vector3::new(0.0, 0.0, 9.81));
+        let tau_arm = self
+            .truth
+            .torque(&q, self.core.load_kg(), &Vector3::new(0.0, 0.0, 9.81));
         let tau = -(self.tau_lum + tau_arm);
         let thrusts = &self.allocation_pinv * DVector::from_row_slice(&[tau.x, tau.y, tau.z, 33.8]);
         std::array::from_fn(|i| (thrusts[i].max(0.0) / 8.54858e-6).sqrt())
@@ -945,4 +954,38 @@ fn branch_escape_leaves_a_base_joint_stuck_at_its_bound() {
             assert!(safety::check_pose(&PointArm, &q, 0.0).is_ok());
         }
     }
+}
+
+/// The same loop with the real OpenMANIPULATOR-X model and the SQP solver, the default
+/// configuration and the 0.4 kg ball held: the swing cancels a lumped torque it can reach.
+#[test]
+fn with_the_real_model_and_solver_the_swing_cancels_a_reachable_torque() {
+    let config = crate::config::Config::default();
+    let s = CoreSettings::from_config(&config).unwrap();
+    let planner = Box::new(SolverPlanner::new(&config).unwrap());
+    let model = || Box::new(crate::model::ArmModel::new(&config));
+    let mut rig = Rig::with(s, model(), planner, model());
+    rig.servo_raw =
+        std::array::from_fn(|j| io::joint_to_raw(config.servos.home_pose_rad[j], 1.0, 0.0));
+    rig.run(1.0);
+    // Hover at home with the ball already makes a torque; the lumped part adds to it.
+    rig.tau_lum = Vector3::new(-0.3, 0.6, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(8.0);
+    assert_eq!(rig.core.state(), SupervisorState::Active);
+    let q = rig.core.commanded_pose().unwrap();
+    let arm = rig.truth.torque(&q, 0.4, &Vector3::new(0.0, 0.0, 9.81));
+    assert!(
+        (rig.core.tau_lum() - rig.tau_lum).norm() < 0.03,
+        "estimate {:?}",
+        rig.core.tau_lum()
+    );
+    assert!(
+        (arm + rig.tau_lum).norm() < 0.05,
+        "arm {arm:?} vs needed {:?}",
+        -rig.tau_lum
+    );
+    let plan = rig.core.last_plan().unwrap();
+    assert!(plan.solve_us > 0.0);
+    assert!(rig.max_step(usize::MAX) <= 2.0 * 0.01 + 1e-12);
 }
