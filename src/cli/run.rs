@@ -1,10 +1,48 @@
-//! `aadc run`.
+//! `aadc run`: the companion daemon.
+
+use std::path::PathBuf;
+
+use crate::config::Config;
+use crate::shell::{self, RunOptions};
 
 /// Arguments of `aadc run`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Configuration file (TOML, as `aadc config` prints); the built-in default without it.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Directory for the flight log CSV (default: the configuration's `daemon.log_dir`).
+    #[arg(long)]
+    pub log_dir: Option<PathBuf>,
+    /// Autopilot link, overriding the configuration (udpin:, udpout:, tcpout:, serial:PORT:BAUD).
+    #[arg(long)]
+    pub mavlink: Option<String>,
+    /// Servo bus device, overriding the configuration.
+    #[arg(long)]
+    pub servo: Option<String>,
+}
 
-/// Runs `aadc run`.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`aadc run` is not implemented yet")
+/// Runs `aadc run` until SIGINT/SIGTERM.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .try_init();
+    let config = Config::load_or_default(args.config.as_deref())?;
+    let options = RunOptions {
+        log_dir: args
+            .log_dir
+            .unwrap_or_else(|| PathBuf::from(&config.daemon.log_dir)),
+        mavlink_url: args.mavlink.unwrap_or_else(|| config.mavlink.url.clone()),
+        servo_path: args.servo.unwrap_or_else(|| config.servos.path.clone()),
+        config,
+    };
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    runtime.block_on(shell::run(options))
 }

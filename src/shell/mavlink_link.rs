@@ -26,12 +26,20 @@ pub struct Received {
 pub fn read_signing_key(path: &Path) -> anyhow::Result<[u8; 32]> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read signing key file {}", path.display()))?;
-    parse_hex_key(text.trim())
-        .with_context(|| format!("signing key file {}: expected 64 hexadecimal characters", path.display()))
+    parse_hex_key(text.trim()).with_context(|| {
+        format!(
+            "signing key file {}: expected 64 hexadecimal characters",
+            path.display()
+        )
+    })
 }
 
 fn parse_hex_key(text: &str) -> anyhow::Result<[u8; 32]> {
-    anyhow::ensure!(text.len() == 64 && text.is_ascii(), "got {} characters", text.len());
+    anyhow::ensure!(
+        text.len() == 64 && text.is_ascii(),
+        "got {} characters",
+        text.len()
+    );
     let mut key = [0u8; 32];
     for (i, byte) in key.iter_mut().enumerate() {
         *byte = u8::from_str_radix(&text[2 * i..2 * i + 2], 16)?;
@@ -73,7 +81,9 @@ pub fn spawn_reader(link: Link, tx: mpsc::Sender<Received>) -> tokio::task::Join
                     continue;
                 }
             };
-            let Some(received) = decode(&raw) else { continue };
+            let Some(received) = decode(&raw) else {
+                continue;
+            };
             if tx.send(received).await.is_err() {
                 return;
             }
@@ -92,7 +102,11 @@ fn decode(raw: &MAVLinkMessageRaw) -> Option<Received> {
         component_id: raw.component_id(),
         sequence: raw.sequence(),
     };
-    Some(Received { header, message, signed })
+    Some(Received {
+        header,
+        message,
+        signed,
+    })
 }
 
 #[cfg(test)]

@@ -1,0 +1,273 @@
+//! The servo bus side of the shell: start-up (find the servos, check their model, apply the
+//! settings, torque on) and a task that runs the core's [`ServoRequest`]s with the DYNAMIXEL
+//! client and hands back each servo's outcome.
+
+use anyhow::{Context as _, bail};
+use dynamixel::client::{Client, ClientError};
+use dynamixel::transaction::{Outcomes, ServoError, Timing};
+use dynamixel::xm430::{self, Register};
+use tokio::io::{AsyncRead, AsyncWrite};
+use tokio::sync::mpsc;
+
+use crate::core::{ServoFailure, ServoReading, ServoReadings, ServoRequest};
+
+/// How present positions are read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReadMode {
+    /// One Fast Sync Read (a single combined reply).
+    Fast,
+    /// Ordinary Sync Read, for servos (older firmware) that do not answer Fast Sync Read.
+    Plain,
+}
+
+/// What start-up applies.
+#[derive(Debug, Clone)]
+pub struct BusSetup {
+    pub joint_ids: [u8; 4],
+    pub gripper_id: u8,
+    pub profile_velocity_raw: u32,
+    pub profile_acceleration_raw: u32,
+}
+
+/// Operating Mode value for position control.
+const POSITION_MODE: i64 = 3;
+
+/// Opens the serial port (or pty) at `path`.
+pub fn open(path: &str, baud: u32) -> anyhow::Result<Client<tokio_serial::SerialStream>> {
+    let port = tokio_serial::SerialStream::open(&tokio_serial::new(path, baud))
+        .with_context(|| format!("cannot open the servo bus {path}"))?;
+    Ok(Client::new(port, Timing::new(baud)))
+}
+
+/// Finds every servo, checks it is an XM430-W350, applies Return Delay Time 0, position mode
+/// and the profile, enables torque, and finds out whether Fast Sync Read works.
+pub async fn start_up<T: AsyncRead + AsyncWrite + Unpin>(
+    client: &mut Client<T>,
+    setup: &BusSetup,
+) -> anyhow::Result<ReadMode> {
+    let all: Vec<u8> = setup
+        .joint_ids
+        .iter()
+        .copied()
+        .chain([setup.gripper_id])
+        .collect();
+    for &id in &all {
+        let info = client.ping(id).await.with_context(|| {
+            format!("servo {id} does not answer a ping: check power, wiring, ID and baud")
+        })?;
+        if info.model != xm430::MODEL_NUMBER {
+            bail!(
+                "servo {id} is model {}, expected an XM430-W350 ({})",
+                info.model,
+                xm430::MODEL_NUMBER
+            );
+        }
+        if info.alert {
+            bail!(
+                "servo {id} reports a hardware error: read Hardware Error Status, then reboot it"
+            );
+        }
+    }
+    for &id in &all {
+        // EEPROM settings can only be written with torque off: touch them only when needed.
+        let eeprom = [
+            (&xm430::RETURN_DELAY_TIME, 0),
+            (&xm430::OPERATING_MODE, POSITION_MODE),
+        ];
+        let mut needs = Vec::new();
+        for (reg, want) in eeprom {
+            if read(client, id, reg).await? != want {
+                needs.push((reg, want));
+            }
+        }
+        if !needs.is_empty() {
+            if read(client, id, &xm430::TORQUE_ENABLE).await? != 0 {
+                tracing::warn!("servo {id}: torque off briefly to change its EEPROM settings");
+            }
+            client
+                .set_torque(id, false)
+                .await
+                .with_context(|| format!("servo {id}: torque off"))?;
+            for (reg, want) in needs {
+                write(client, id, reg, want).await?;
+            }
+        }
+        write(
+            client,
+            id,
+            &xm430::PROFILE_ACCELERATION,
+            i64::from(setup.profile_acceleration_raw),
+        )
+        .await?;
+        write(
+            client,
+            id,
+            &xm430::PROFILE_VELOCITY,
+            i64::from(setup.profile_velocity_raw),
+        )
+        .await?;
+        client
+            .set_torque(id, true)
+            .await
+            .with_context(|| format!("servo {id}: torque on"))?;
+    }
+    client.timing_mut().return_delay_s = 0.0;
+    let joints = setup.joint_ids.to_vec();
+    let fast = read_positions(client, ReadMode::Fast, &joints).await;
+    if fast.outcomes.iter().all(|(_, r)| r.is_ok()) {
+        return Ok(ReadMode::Fast);
+    }
+    let plain = read_positions(client, ReadMode::Plain, &joints).await;
+    if let Some((id, Err(e))) = plain.outcomes.iter().find(|(_, r)| r.is_err()) {
+        bail!("servo {id}: present position cannot be read: {e}");
+    }
+    tracing::warn!("Fast Sync Read not answered: using Sync Read");
+    Ok(ReadMode::Plain)
+}
+
+async fn read<T: AsyncRead + AsyncWrite + Unpin>(
+    client: &mut Client<T>,
+    id: u8,
+    reg: &Register,
+) -> anyhow::Result<i64> {
+    client
+        .read_register(id, reg)
+        .await
+        .with_context(|| format!("servo {id}: cannot read {}", reg.name))
+}
+
+async fn write<T: AsyncRead + AsyncWrite + Unpin>(
+    client: &mut Client<T>,
+    id: u8,
+    reg: &Register,
+    value: i64,
+) -> anyhow::Result<()> {
+    client
+        .write_register(id, reg, value)
+        .await
+        .with_context(|| format!("servo {id}: cannot write {} = {value}", reg.name))
+}
+
+/// Runs requests until the request channel closes. Requests that queued up while the bus was
+/// busy are coalesced: only the newest goals are written, and one read answers all reads.
+pub fn spawn<T: AsyncRead + AsyncWrite + Unpin + Send + 'static>(
+    mut client: Client<T>,
+    mode: ReadMode,
+    mut requests: mpsc::Receiver<ServoRequest>,
+    readings: mpsc::Sender<ServoReadings>,
+) -> tokio::task::JoinHandle<()> {
+    tokio::spawn(async move {
+        while let Some(first) = requests.recv().await {
+            let mut batch = vec![first];
+            while let Ok(more) = requests.try_recv() {
+                batch.push(more);
+            }
+            let goals = batch.iter().rev().find_map(|r| match r {
+                ServoRequest::WriteGoals { goals } => Some(goals.clone()),
+                _ => None,
+            });
+            if let Some(goals) = goals {
+                write_goals(&mut client, &goals).await;
+            }
+            for r in &batch {
+                if let ServoRequest::WriteGripper { id, raw } = r
+                    && let Err(e) = client
+                        .write_register(*id, &xm430::GOAL_POSITION, i64::from(*raw))
+                        .await
+                {
+                    tracing::error!("gripper servo {id}: {e}");
+                }
+            }
+            let read_ids = batch.iter().rev().find_map(|r| match r {
+                ServoRequest::ReadPositions { ids } => Some(ids.clone()),
+                _ => None,
+            });
+            if let Some(ids) = read_ids {
+                let result = read_positions(&mut client, mode, &ids).await;
+                if readings.send(result).await.is_err() {
+                    return;
+                }
+            }
+        }
+    })
+}
+
+async fn write_goals<T: AsyncRead + AsyncWrite + Unpin>(
+    client: &mut Client<T>,
+    goals: &[(u8, i32)],
+) {
+    let reg = &xm430::GOAL_POSITION;
+    let data = goals
+        .iter()
+        .map(|(id, raw)| (*id, raw.to_le_bytes().to_vec()))
+        .collect();
+    if let Err(e) = client
+        .sync_write(reg.address, u16::from(reg.size), data)
+        .await
+    {
+        tracing::error!("goal Sync Write: {e}");
+    }
+}
+
+/// Present positions by Fast Sync Read or Sync Read, each servo's outcome.
+pub async fn read_positions<T: AsyncRead + AsyncWrite + Unpin>(
+    client: &mut Client<T>,
+    mode: ReadMode,
+    ids: &[u8],
+) -> ServoReadings {
+    let reg = &xm430::PRESENT_POSITION;
+    let result = match mode {
+        ReadMode::Fast => {
+            client
+                .fast_sync_read(reg.address, u16::from(reg.size), ids)
+                .await
+        }
+        ReadMode::Plain => {
+            client
+                .sync_read(reg.address, u16::from(reg.size), ids)
+                .await
+        }
+    };
+    ServoReadings {
+        outcomes: to_readings(ids, result),
+    }
+}
+
+/// The client's outcomes in the core's terms.
+pub fn to_readings(
+    ids: &[u8],
+    result: Result<Outcomes, ClientError>,
+) -> Vec<(u8, Result<ServoReading, ServoFailure>)> {
+    let reg = &xm430::PRESENT_POSITION;
+    match result {
+        Err(e) => ids
+            .iter()
+            .map(|id| (*id, Err(ServoFailure::Other(e.to_string()))))
+            .collect(),
+        Ok(outcomes) => outcomes
+            .into_iter()
+            .map(|(id, r)| {
+                let reading = match r {
+                    Ok(reply) => match reg.decode(&reply.data) {
+                        Some(raw) => Ok(ServoReading {
+                            position_raw: raw as i32,
+                            hardware_alert: reply.alert,
+                        }),
+                        None => Err(ServoFailure::Corrupt),
+                    },
+                    Err(ServoError::Refused { alert: true, .. }) => {
+                        Err(ServoFailure::HardwareAlert)
+                    }
+                    Err(ServoError::Timeout) => Err(ServoFailure::NoReply),
+                    Err(
+                        ServoError::Corrupt(_)
+                        | ServoError::CorruptFastBlock
+                        | ServoError::Length { .. },
+                    ) => Err(ServoFailure::Corrupt),
+                    Err(e) => Err(ServoFailure::Other(e.to_string())),
+                };
+                (id, reading)
+            })
+            .collect(),
+    }
+}
