@@ -89,6 +89,9 @@ const STREAM_REREQUEST_S: f64 = 2.0;
 const OBSERVER_MAX_GAP_S: f64 = 0.25;
 /// Reject rates beyond this (rad/s): no multirotor turns that fast; it is a bad sample.
 const MAX_RATE_RAD_S: f64 = 35.0;
+/// A servo counts as no longer answering after this long without a reply (and
+/// `servo_miss_limit` missed reads in a row): one late reply on a busy bus is not a fault.
+const SERVO_SILENCE_S: f64 = 0.1;
 /// The time a PX4/ArduPilot sample clock may jump back before it counts as a reboot.
 const CLOCK_RESTART_AFTER: u32 = 50;
 
@@ -119,6 +122,8 @@ pub struct Core {
     last_plan: Option<SwingPlan>,
     tau_target: Vector3<f64>,
     misses: [u32; 4],
+    /// When each joint servo last answered (driver clock).
+    last_answer_s: [Option<f64>; 4],
     servo_fault: Option<String>,
     /// The last reading had every joint servo answering without a hardware alert.
     servos_clean: bool,
@@ -181,6 +186,7 @@ impl Core {
             last_plan: None,
             tau_target: Vector3::zeros(),
             misses: [0; 4],
+            last_answer_s: [None; 4],
             servo_fault: None,
             servos_clean: false,
             branch: BranchEscape::default(),
@@ -293,7 +299,7 @@ impl Core {
     }
 
     /// The outcome of a [`ServoRequest::ReadPositions`].
-    pub fn handle_servo_readings(&mut self, readings: &ServoReadings) {
+    pub fn handle_servo_readings(&mut self, now_s: f64, readings: &ServoReadings) {
         let s = &self.settings;
         let mut q = self.q_meas.unwrap_or([f64::NAN; 4]);
         let mut complete = true;
@@ -315,6 +321,7 @@ impl Core {
                 }
                 Some(Ok(r)) => {
                     self.misses[joint] = 0;
+                    self.last_answer_s[joint] = Some(now_s);
                     q[joint] =
                         io::raw_to_joint(r.position_raw, s.signs[joint], s.zero_offsets_rad[joint]);
                 }
@@ -322,7 +329,8 @@ impl Core {
                     self.counters.servo_misses += 1;
                     self.misses[joint] += 1;
                     complete = false;
-                    if self.misses[joint] >= s.servo_miss_limit {
+                    let silent_s = self.last_answer_s[joint].map_or(f64::INFINITY, |t| now_s - t);
+                    if self.misses[joint] >= s.servo_miss_limit && silent_s >= SERVO_SILENCE_S {
                         self.servo_fault
                             .get_or_insert_with(|| format!("servo {id} stopped answering"));
                     }
@@ -649,16 +657,16 @@ impl Core {
         for s in &mut self.streams {
             let stale_after = (5.0 / s.rate_hz).max(self.settings.failsafe_timeout_s);
             let fresh = s.last_seen_s.is_some_and(|t| now_s - t <= stale_after);
-            if fresh {
-                continue;
-            }
-            if s.last_seen_s.is_some() && !s.reported_stopped {
+            if !fresh && s.last_seen_s.is_some() && !s.reported_stopped {
                 s.reported_stopped = true;
                 notices.push(format!("AADC: {} stopped", s.name));
             }
-            if s.last_request_s
-                .is_none_or(|t| now_s - t >= STREAM_REREQUEST_S)
-            {
+            // Always once (the autopilot's own rate may be lower than ours), then while missing.
+            let due = match s.last_request_s {
+                None => true,
+                Some(t) => !fresh && now_s - t >= STREAM_REREQUEST_S,
+            };
+            if due {
                 s.last_request_s = Some(now_s);
                 self.outbox.mavlink.push(messages::set_message_interval(
                     s.message_id,

@@ -333,7 +333,8 @@ impl Rig {
                             (*id, r)
                         })
                         .collect();
-                    self.core.handle_servo_readings(&ServoReadings { outcomes });
+                    self.core
+                        .handle_servo_readings(self.t, &ServoReadings { outcomes });
                 }
                 ServoRequest::WriteGripper { .. } => {}
             }
@@ -788,17 +789,17 @@ fn a_servo_hardware_error_is_a_fault_that_holds_and_clears_only_when_disabled() 
 }
 
 #[test]
-fn a_servo_that_stops_answering_is_a_fault_after_three_misses() {
+fn a_servo_that_stops_answering_is_a_fault_after_a_tenth_of_a_second() {
     let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
     rig.run(1.0);
     rig.servo_mode = ServoMode::Silent;
-    rig.run(0.02);
+    rig.run(0.08);
     assert_eq!(
         rig.core.state(),
         SupervisorState::Idle,
-        "two misses tolerated"
+        "late replies tolerated"
     );
-    rig.run(0.02);
+    rig.run(0.04);
     assert_eq!(rig.core.state(), SupervisorState::Fault);
     assert!(
         rig.status_texts()

@@ -49,6 +49,7 @@ pub async fn run(options: RunOptions) -> anyhow::Result<()> {
         gripper_id: config.servos.gripper_id,
         profile_velocity_raw: config.servos.profile_velocity_raw,
         profile_acceleration_raw: config.servos.profile_acceleration_raw,
+        reply_margin_s: config.servos.read_timeout_ms as f64 * 1e-3,
     };
     let mode = servo::start_up(&mut client, &setup)
         .await
@@ -87,7 +88,7 @@ pub async fn run(options: RunOptions) -> anyhow::Result<()> {
             biased;
             _ = sigterm.recv() => break,
             _ = sigint.recv() => break,
-            Some(r) = readings_rx.recv() => core.handle_servo_readings(&r),
+            Some(r) = readings_rx.recv() => core.handle_servo_readings(now(), &r),
             Some(m) = mav_rx.recv() => core.handle_mavlink(now(), &m.header, &m.message, m.signed),
             _ = tokio::time::sleep_until(deadline) => core.poll(now()),
             else => break,

@@ -27,7 +27,14 @@ pub struct BusSetup {
     pub gripper_id: u8,
     pub profile_velocity_raw: u32,
     pub profile_acceleration_raw: u32,
+    /// Extra wait for replies in the control loop (USB and scheduling latency), s.
+    pub reply_margin_s: f64,
 }
+
+/// Start-up is not in a hurry: a longer wait and a few tries per step, so one late reply
+/// on a busy computer does not stop the daemon from starting.
+const START_MARGIN_S: f64 = 0.05;
+const START_TRIES: usize = 3;
 
 /// Operating Mode value for position control.
 const POSITION_MODE: i64 = 3;
@@ -51,8 +58,16 @@ pub async fn start_up<T: AsyncRead + AsyncWrite + Unpin>(
         .copied()
         .chain([setup.gripper_id])
         .collect();
+    client.timing_mut().margin_s = START_MARGIN_S;
     for &id in &all {
-        let info = client.ping(id).await.with_context(|| {
+        let mut ping = client.ping(id).await;
+        for _ in 1..START_TRIES {
+            if ping.is_ok() {
+                break;
+            }
+            ping = client.ping(id).await;
+        }
+        let info = ping.with_context(|| {
             format!("servo {id} does not answer a ping: check power, wiring, ID and baud")
         })?;
         if info.model != xm430::MODEL_NUMBER {
@@ -84,10 +99,7 @@ pub async fn start_up<T: AsyncRead + AsyncWrite + Unpin>(
             if read(client, id, &xm430::TORQUE_ENABLE).await? != 0 {
                 tracing::warn!("servo {id}: torque off briefly to change its EEPROM settings");
             }
-            client
-                .set_torque(id, false)
-                .await
-                .with_context(|| format!("servo {id}: torque off"))?;
+            write(client, id, &xm430::TORQUE_ENABLE, 0).await?;
             for (reg, want) in needs {
                 write(client, id, reg, want).await?;
             }
@@ -106,15 +118,13 @@ pub async fn start_up<T: AsyncRead + AsyncWrite + Unpin>(
             i64::from(setup.profile_velocity_raw),
         )
         .await?;
-        client
-            .set_torque(id, true)
-            .await
-            .with_context(|| format!("servo {id}: torque on"))?;
+        write(client, id, &xm430::TORQUE_ENABLE, 1).await?;
     }
     client.timing_mut().return_delay_s = 0.0;
     let joints = setup.joint_ids.to_vec();
     let fast = read_positions(client, ReadMode::Fast, &joints).await;
     if fast.outcomes.iter().all(|(_, r)| r.is_ok()) {
+        client.timing_mut().margin_s = setup.reply_margin_s;
         return Ok(ReadMode::Fast);
     }
     let plain = read_positions(client, ReadMode::Plain, &joints).await;
@@ -122,6 +132,7 @@ pub async fn start_up<T: AsyncRead + AsyncWrite + Unpin>(
         bail!("servo {id}: present position cannot be read: {e}");
     }
     tracing::warn!("Fast Sync Read not answered: using Sync Read");
+    client.timing_mut().margin_s = setup.reply_margin_s;
     Ok(ReadMode::Plain)
 }
 
@@ -130,10 +141,14 @@ async fn read<T: AsyncRead + AsyncWrite + Unpin>(
     id: u8,
     reg: &Register,
 ) -> anyhow::Result<i64> {
-    client
-        .read_register(id, reg)
-        .await
-        .with_context(|| format!("servo {id}: cannot read {}", reg.name))
+    let mut result = client.read_register(id, reg).await;
+    for _ in 1..START_TRIES {
+        if result.is_ok() {
+            break;
+        }
+        result = client.read_register(id, reg).await;
+    }
+    result.with_context(|| format!("servo {id}: cannot read {}", reg.name))
 }
 
 async fn write<T: AsyncRead + AsyncWrite + Unpin>(
@@ -142,10 +157,14 @@ async fn write<T: AsyncRead + AsyncWrite + Unpin>(
     reg: &Register,
     value: i64,
 ) -> anyhow::Result<()> {
-    client
-        .write_register(id, reg, value)
-        .await
-        .with_context(|| format!("servo {id}: cannot write {} = {value}", reg.name))
+    let mut result = client.write_register(id, reg, value).await;
+    for _ in 1..START_TRIES {
+        if result.is_ok() {
+            break;
+        }
+        result = client.write_register(id, reg, value).await;
+    }
+    result.with_context(|| format!("servo {id}: cannot write {} = {value}", reg.name))
 }
 
 /// Runs requests until the request channel closes. Requests that queued up while the bus was

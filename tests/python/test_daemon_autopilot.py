@@ -1,0 +1,259 @@
+"""`aadc run` against independent peers: pymavlink as an ArduPilot-like autopilot (its own
+system id, SERVO_OUTPUT_RAW as the torque source) and `dxl-mockbus` as the servo bus.
+
+Covers the MAVLink surface of interfaces.md (heartbeat, stream requests, parameters, gripper
+command, acks), the failsafe on a cut link, and garbage on the link.
+"""
+
+import os
+import random
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: rust-mavlink drops MAVLink 1
+
+import pytest
+from pymavlink import mavutil
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN_DIR = Path(os.environ.get("AADC_BIN_DIR", ROOT / "target" / "debug"))
+AP_SYSID = 42
+DAEMON_COMP = 191
+HOVER_PWM = 1770  # equal outputs: no propeller torque
+
+CONFIG = """
+[mavlink]
+torque_source = "servo_output_raw"
+attitude_hz = 50.0
+actuator_hz = 50.0
+"""
+
+
+def free_udp_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Autopilot:
+    """The ArduPilot-like peer: streams heartbeat, attitude and PWM outputs, collects replies."""
+
+    def __init__(self, port):
+        self.port = port
+        self.mav = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{port}", source_system=AP_SYSID, source_component=1, dialect="ardupilotmega"
+        )
+        self.streaming = True
+        self.armed = True
+        self.t0 = time.monotonic()
+        self.next_hb = 0.0
+        self.next_data = 0.0
+        self.received = []
+
+    def ms(self):
+        return int((time.monotonic() - self.t0) * 1000) + 1000
+
+    def send_due(self):
+        now = time.monotonic()
+        m = self.mav.mav
+        if now >= self.next_hb:
+            self.next_hb = now + 1.0
+            mode = mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0
+            m.heartbeat_send(
+                mavutil.mavlink.MAV_TYPE_HEXAROTOR,
+                mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                mode,
+                0,
+                mavutil.mavlink.MAV_STATE_ACTIVE,
+            )
+        if self.streaming and now >= self.next_data:
+            self.next_data = now + 0.02
+            t = self.ms()
+            m.attitude_quaternion_send(t, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, repr_offset_q=[0, 0, 0, 0])
+            m.servo_output_raw_send(t * 1000, 0, *([HOVER_PWM] * 6), 0, 0)
+
+    def pump(self, seconds, until=None):
+        """Runs the peer for up to `seconds`; returns the first message satisfying `until`."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.send_due()
+            msg = self.mav.recv_match(blocking=True, timeout=0.005)
+            if msg is None or msg.get_type() == "BAD_DATA":
+                continue
+            self.received.append((time.monotonic(), msg))
+            if until is not None and until(msg):
+                return msg
+        return None
+
+    def from_daemon(self, msg, kind):
+        return msg.get_type() == kind and msg.get_srcComponent() == DAEMON_COMP
+
+
+@pytest.fixture
+def daemon(tmp_path):
+    """dxl-mockbus and `aadc run`; yields (autopilot peer, log dir, daemon process)."""
+    link = tmp_path / "ttyDXL"
+    bus = subprocess.Popen([str(BIN_DIR / "dxl-mockbus"), "--link", str(link)], stdout=subprocess.PIPE, text=True)
+    procs = [bus]
+    try:
+        assert bus.stdout.readline().strip() == "ready"
+        config = tmp_path / "aadc.toml"
+        config.write_text(CONFIG)
+        port = free_udp_port()
+        logs = tmp_path / "logs"
+        stderr = tmp_path / "aadc-run.stderr"
+        run = subprocess.Popen(
+            [
+                str(BIN_DIR / "aadc"), "run", "--config", str(config), "--log-dir", str(logs),
+                "--mavlink", f"udpin:127.0.0.1:{port}", "--servo", str(link),
+            ],
+            stderr=stderr.open("w"),
+        )
+        procs.append(run)
+        deadline = time.monotonic() + 30
+        while "aadc run: ready" not in stderr.read_text():
+            assert run.poll() is None, f"aadc run exited before it was ready:\n{stderr.read_text()}"
+            assert time.monotonic() < deadline, "aadc run not ready in 30 s"
+            time.sleep(0.05)
+        yield Autopilot(port), logs, run
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.terminate()
+                p.wait(timeout=10)
+
+
+def test_heartbeat_streams_parameters_and_gripper(daemon):
+    ap, _, _ = daemon
+    hb = ap.pump(5, lambda m: ap.from_daemon(m, "HEARTBEAT"))
+    assert hb is not None, "no heartbeat from the daemon"
+    assert hb.get_srcSystem() == AP_SYSID, "the daemon takes the autopilot's system id"
+    assert hb.type == mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER
+    assert hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_INVALID
+    assert hb.system_status == mavutil.mavlink.MAV_STATE_STANDBY
+
+    # Streams requested from this autopilot at the configured rates.
+    ap.pump(3)
+    intervals = {
+        int(m.param1): m.param2
+        for _, m in ap.received
+        if m.get_type() == "COMMAND_LONG"
+        and m.command == mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+        and m.target_system == AP_SYSID
+    }
+    assert intervals.get(31) == pytest.approx(20000), intervals  # ATTITUDE_QUATERNION at 50 Hz
+    assert intervals.get(36) == pytest.approx(20000), intervals  # SERVO_OUTPUT_RAW at 50 Hz
+
+    # Parameters.
+    ap.received.clear()
+    ap.mav.mav.param_request_list_send(AP_SYSID, DAEMON_COMP)
+    ap.pump(2)
+    params = {m.param_id: m for _, m in ap.received if m.get_type() == "PARAM_VALUE"}
+    assert set(params) == {
+        "AADC_ENABLE", "AADC_ESO_W_R", "AADC_ESO_W_P", "AADC_ESO_W_Y",
+        "AADC_W1", "AADC_W2", "AADC_D_S", "AADC_LOAD_KG",
+    }
+    assert all(p.param_count == 8 and p.param_type == mavutil.mavlink.MAV_PARAM_TYPE_REAL32 for p in params.values())
+    assert params["AADC_ENABLE"].param_value == 0.0
+    assert params["AADC_ESO_W_P"].param_value == 8.0
+
+    ap.mav.mav.param_set_send(AP_SYSID, DAEMON_COMP, b"AADC_LOAD_KG", 0.3, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+    reply = ap.pump(2, lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "AADC_LOAD_KG")
+    assert reply is not None and reply.param_value == pytest.approx(0.3)
+
+    ap.received.clear()
+    ap.mav.mav.param_set_send(AP_SYSID, DAEMON_COMP, b"AADC_ESO_W_R", 5000.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+    reply = ap.pump(2, lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "AADC_ESO_W_R")
+    assert reply is not None and reply.param_value == 8.0, "refused: the reply carries the unchanged value"
+    ap.pump(0.3)
+    texts = [m.text for _, m in ap.received if m.get_type() == "STATUSTEXT"]
+    assert any("AADC_ESO_W_R" in t and "out of range" in t for t in texts), texts
+
+    # The gripper command and an unknown one.
+    ap.mav.mav.command_long_send(AP_SYSID, DAEMON_COMP, mavutil.mavlink.MAV_CMD_DO_GRIPPER, 0, 1, 0, 0, 0, 0, 0, 0)
+    ack = ap.pump(2, lambda m: m.get_type() == "COMMAND_ACK")
+    assert ack is not None and ack.command == mavutil.mavlink.MAV_CMD_DO_GRIPPER
+    assert ack.result == mavutil.mavlink.MAV_RESULT_ACCEPTED
+    assert ack.target_system == AP_SYSID and ack.target_component == 1
+    ap.mav.mav.command_long_send(AP_SYSID, DAEMON_COMP, mavutil.mavlink.MAV_CMD_DO_SET_SERVO, 0, 1, 1500, 0, 0, 0, 0, 0)
+    ack = ap.pump(2, lambda m: m.get_type() == "COMMAND_ACK")
+    assert ack is not None and ack.result == mavutil.mavlink.MAV_RESULT_UNSUPPORTED
+
+
+def state_values(ap, since):
+    return [m.value for t, m in ap.received if t >= since and m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "AADC_STATE"]
+
+
+def test_link_cut_mid_flight_is_failsafe_with_statustext_and_clean_exit(daemon):
+    ap, logs, run = daemon
+    assert ap.pump(5, lambda m: ap.from_daemon(m, "HEARTBEAT") and m.get_srcSystem() == AP_SYSID)
+    ap.mav.mav.param_set_send(AP_SYSID, DAEMON_COMP, b"AADC_ENABLE", 1.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+    active = ap.pump(8, lambda m: m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "AADC_STATE" and m.value == 1.0)
+    assert active is not None, "never active while enabled, armed and streaming"
+
+    ap.streaming = False  # the autopilot's data stops; its heartbeat goes on
+    cut = time.monotonic()
+    failsafe = ap.pump(3, lambda m: m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "AADC_STATE" and m.value == 2.0)
+    assert failsafe is not None, "no failsafe after the data stopped"
+    t_failsafe = ap.received[-1][0]
+    assert 0.4 <= t_failsafe - cut <= 1.0, f"failsafe after {t_failsafe - cut:.2f} s, timeout is 0.5 s"
+    ap.pump(1.5)
+    texts = [m.text for t, m in ap.received if t >= cut and m.get_type() == "STATUSTEXT"]
+    assert any("failsafe" in t for t in texts), texts
+    hbs = [m for t, m in ap.received if t >= cut + 1.0 and ap.from_daemon(m, "HEARTBEAT")]
+    assert hbs and all(m.system_status == mavutil.mavlink.MAV_STATE_CRITICAL for m in hbs)
+
+    # Data back: active again.
+    ap.streaming = True
+    back = ap.pump(5, lambda m: m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "AADC_STATE" and m.value == 1.0)
+    assert back is not None
+
+    # SIGTERM: exit 0 with a complete flight log.
+    run.terminate()
+    assert run.wait(timeout=10) == 0
+    (csv,) = logs.glob("aadc-*.csv")
+    text = csv.read_text()
+    assert text.endswith("\n")
+    lines = text.splitlines()
+    header = lines[0].split(",")
+    assert header[:2] == ["t_s", "state"]
+    states = {line.split(",")[1] for line in lines[1:]}
+    assert {"idle", "active", "failsafe"} <= states
+    assert all(len(line.split(",")) == len(header) for line in lines[1:])
+
+
+def test_garbage_and_malformed_frames_are_ignored_and_the_rate_holds(daemon):
+    ap, _, run = daemon
+    ap.pump(2)
+    rng = random.Random(7)
+    # Through the autopilot's own socket: rust-mavlink's udpin answers the last sender.
+    start = time.monotonic()
+    sent = 0
+    while time.monotonic() - start < 3.0:
+        ap.send_due()
+        kind = sent % 3
+        if kind == 0:
+            data = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 300)))
+        elif kind == 1:
+            # A MAVLink 2 frame start with a wrong checksum.
+            frame = bytearray(ap.mav.mav.heartbeat_encode(6, 8, 0, 0, 0).pack(ap.mav.mav))
+            frame[-1] ^= 0xFF
+            data = bytes(frame)
+        else:
+            # A truncated frame followed by a valid one.
+            whole = ap.mav.mav.heartbeat_encode(6, 8, 0, 0, 0).pack(ap.mav.mav)
+            data = bytes(whole[:7]) + bytes(whole)
+        ap.mav.write(data)
+        sent += 1
+        msg = ap.mav.recv_match(blocking=True, timeout=0.002)
+        if msg is not None and msg.get_type() != "BAD_DATA":
+            ap.received.append((time.monotonic(), msg))
+    assert run.poll() is None, "the daemon died on garbage"
+    telemetry = state_values(ap, start + 0.5)
+    # 20 Hz telemetry over the last 2.5 s of garbage (UDP on loopback: allow a little loss).
+    assert len(telemetry) >= 40, f"only {len(telemetry)} AADC_STATE messages in 2.5 s"
+    ap.mav.mav.param_request_read_send(AP_SYSID, DAEMON_COMP, b"AADC_W1", -1)
+    reply = ap.pump(2, lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "AADC_W1")
+    assert reply is not None and reply.param_value == 3.0
