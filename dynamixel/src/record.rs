@@ -24,7 +24,7 @@ use crate::protocol::{DecodeError, Decoder, Packet};
 use std::collections::VecDeque;
 use std::io::{self, Write};
 use std::pin::Pin;
-use std::task::{Context, Poll};
+use std::task::{Context, Poll, Waker};
 use std::time::Instant;
 use thiserror::Error;
 use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
@@ -300,6 +300,7 @@ pub struct ReplayTransport {
     events: VecDeque<(usize, Event)>,
     expected: VecDeque<(usize, u8)>,
     readable: VecDeque<u8>,
+    reader: Option<Waker>,
 }
 
 impl ReplayTransport {
@@ -309,6 +310,7 @@ impl ReplayTransport {
             events,
             expected: VecDeque::new(),
             readable: VecDeque::new(),
+            reader: None,
         };
         t.release_replies();
         t
@@ -319,8 +321,8 @@ impl ReplayTransport {
         self.events.is_empty() && self.expected.is_empty() && self.readable.is_empty()
     }
 
-    /// Moves the next host bytes into `expected` or replies into `readable`, up to the next
-    /// host chunk that is still to be written.
+    /// Once the host has written everything expected so far: makes the recorded replies
+    /// up to the next host chunk readable, and expects that chunk.
     fn release_replies(&mut self) {
         while self.expected.is_empty() {
             let Some((i, e)) = self.events.pop_front() else {
@@ -331,13 +333,10 @@ impl ReplayTransport {
                 Direction::ToServos => self.expected.extend(e.bytes.into_iter().map(|b| (i, b))),
             }
         }
-        while let Some((_, e)) = self.events.front() {
-            if e.direction != Direction::ToHost {
-                break;
-            }
-            if let Some((_, e)) = self.events.pop_front() {
-                self.readable.extend(e.bytes);
-            }
+        if !self.readable.is_empty()
+            && let Some(w) = self.reader.take()
+        {
+            w.wake();
         }
     }
 }
@@ -390,12 +389,13 @@ impl AsyncWrite for ReplayTransport {
 impl AsyncRead for ReplayTransport {
     fn poll_read(
         self: Pin<&mut Self>,
-        _cx: &mut Context<'_>,
+        cx: &mut Context<'_>,
         buf: &mut ReadBuf<'_>,
     ) -> Poll<io::Result<()>> {
         let this = self.get_mut();
         if this.readable.is_empty() {
             // Nothing was recorded here: the client's timeout ends the wait, as it did.
+            this.reader = Some(cx.waker().clone());
             return Poll::Pending;
         }
         let n = this.readable.len().min(buf.remaining());

@@ -544,4 +544,41 @@ mod tests {
             .is_complete()
         );
     }
+
+    #[test]
+    fn replies_from_unexpected_ids_and_duplicates_are_ignored() {
+        let timing = Timing::new(1_000_000);
+        let req = Instruction::SyncRead {
+            address: 132,
+            length: 4,
+            ids: vec![11, 12],
+        };
+        let mut tx = Transaction::new(&req, &timing).unwrap();
+        let status = |id: u8, v: u8| {
+            let mut b = Vec::new();
+            Status {
+                id,
+                error: crate::protocol::StatusByte(0),
+                params: vec![v, 0, 0, 0],
+            }
+            .encode_into(&mut b)
+            .unwrap();
+            b
+        };
+        let mut d = Decoder::new();
+        for (id, v) in [(99, 1), (11, 2), (11, 3), (12, 4)] {
+            d.push(&status(id, v));
+        }
+        for item in d.by_ref() {
+            tx.on_packet(item);
+        }
+        assert!(tx.is_complete());
+        let out = tx.finish(&[]);
+        assert_eq!(
+            out.iter()
+                .map(|o| (o.0, o.1.as_ref().unwrap().data[0]))
+                .collect::<Vec<_>>(),
+            [(11, 2), (12, 4)]
+        );
+    }
 }
