@@ -91,7 +91,14 @@ async fn own_client_over_tokio_serial_on_the_pty() {
     let (server, bus, link) = serve("own", &[11, 12, 13, 14]);
     let port =
         tokio_serial::SerialStream::open(&tokio_serial::new(link.to_string_lossy(), BAUD)).unwrap();
-    let mut c = Client::new(port, Timing::new(BAUD));
+    // A pty on a loaded test machine is slower than a U2D2: a wide margin.
+    let mut c = Client::new(
+        port,
+        Timing {
+            margin_s: 0.15,
+            ..Timing::new(BAUD)
+        },
+    );
     assert_eq!(c.ping(11).await.unwrap().model, 1020);
     let found: Vec<u8> = c.scan().await.unwrap().into_iter().map(|f| f.0).collect();
     assert_eq!(found, [11, 12, 13, 14]);
@@ -116,7 +123,7 @@ async fn own_client_over_tokio_serial_on_the_pty() {
         .servo_mut(12)
         .unwrap()
         .faults
-        .extra_delay_s = 0.05;
+        .extra_delay_s = 0.6;
     let out = c
         .sync_read(xm430::PRESENT_POSITION.address, 4, &[11, 12, 13])
         .await
@@ -129,7 +136,7 @@ async fn own_client_over_tokio_serial_on_the_pty() {
         .unwrap()
         .faults
         .extra_delay_s = 0.0;
-    tokio::time::sleep(Duration::from_millis(100)).await;
+    tokio::time::sleep(Duration::from_millis(700)).await;
     let model = c.read_register(13, &xm430::MODEL).await.unwrap();
     assert_eq!(model, 1020);
     let e = c.write_register(12, &xm430::ID, 3).await.unwrap_err();

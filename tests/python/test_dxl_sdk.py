@@ -20,6 +20,12 @@ from dynamixel_sdk import (
     PortHandler,
 )
 
+import dynamixel_sdk.port_handler as sdk_port
+
+# The SDK waits 2 × LATENCY_TIMER (16 ms, an FTDI's default) + 2 ms beyond the wire time.
+# A pty on a loaded two-core CI machine can be late by more than that; give it 50 ms.
+sdk_port.LATENCY_TIMER = 50
+
 ROOT = Path(__file__).resolve().parents[2]
 BIN_DIR = Path(os.environ.get("AADC_BIN_DIR", ROOT / "target" / "debug"))
 IDS = [11, 12, 13, 14, 15]
@@ -108,11 +114,11 @@ def test_error_codes(bus):
     ok(*ph.write1ByteTxRx(port, 13, RETURN_DELAY, 0))
 
 
-def move_joints(port, ph, goals):
-    """Time-based 200 ms profiles, torque on, one Sync Write of the goals."""
+def move_joints(port, ph, goals, profile_ms=200):
+    """Time-based profiles of `profile_ms`, torque on, one Sync Write of the goals."""
     for dxl_id in goals:
         ok(*ph.write1ByteTxRx(port, dxl_id, DRIVE_MODE, 4))
-        ok(*ph.write4ByteTxRx(port, dxl_id, PROFILE_VELOCITY, 200))
+        ok(*ph.write4ByteTxRx(port, dxl_id, PROFILE_VELOCITY, profile_ms))
         ok(*ph.write4ByteTxRx(port, dxl_id, PROFILE_ACCELERATION, 50))
         ok(*ph.write1ByteTxRx(port, dxl_id, TORQUE_ENABLE, 1))
     writer = GroupSyncWrite(port, ph, GOAL_POSITION, 4)
@@ -124,16 +130,16 @@ def move_joints(port, ph, goals):
 def test_sync_write_then_sync_read_and_fast_sync_read(bus):
     port, ph = bus
     goals = {11: 2048, 12: 1500, 13: 2600, 14: 3100}
-    move_joints(port, ph, goals)
+    move_joints(port, ph, goals, profile_ms=1000)
     reader = GroupSyncRead(port, ph, PRESENT_POSITION, 4)
     for dxl_id in goals:
         assert reader.addParam(dxl_id)
-    time.sleep(0.05)
+    time.sleep(0.1)
     ok(reader.txRxPacket())
     mid = {i: reader.getData(i, PRESENT_POSITION, 4) for i in goals}
     assert 1500 < mid[12] < 2048 and 2048 < mid[13] < 2600, f"moving along the profile: {mid}"
     assert ph.read1ByteTxRx(port, 12, MOVING)[0] == 1
-    time.sleep(0.3)
+    time.sleep(1.1)
     ok(reader.txRxPacket())
     assert {i: reader.getData(i, PRESENT_POSITION, 4) for i in goals} == goals
     ok(reader.fastSyncRead())
