@@ -1,10 +1,94 @@
-//! `aadc solve`.
+//! `aadc solve`: the swing NLP for JSON lines on standard input, one JSON answer per line.
+
+use crate::config::Config;
+use crate::solver::{SwingProblem, SwingSolver};
+use serde::Deserialize;
+use std::io::{BufRead, Write};
+use std::path::PathBuf;
 
 /// Arguments of `aadc solve`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Configuration file (default: the built-in configuration).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+}
+
+/// One input line.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Request {
+    tau_target: [f64; 3],
+    q_now: [f64; 4],
+    #[serde(default)]
+    load_kg: f64,
+    gravity_body: Option<[f64; 3]>,
+    w1: Option<[f64; 3]>,
+    w2: Option<[f64; 4]>,
+}
+
+/// The answer to one line (a solution, or `{"error": ...}`).
+fn answer(solver: &mut SwingSolver, config: &Config, line: &str) -> serde_json::Value {
+    let request: Request = match serde_json::from_str(line) {
+        Ok(r) => r,
+        Err(e) => return serde_json::json!({ "error": format!("malformed request: {e}") }),
+    };
+    let mut problem = SwingProblem::new(
+        &config.solver,
+        request.tau_target,
+        request.q_now,
+        request.load_kg,
+        config.vehicle.gravity_m_s2,
+    );
+    if let Some(g) = request.gravity_body {
+        problem.gravity_body = g;
+    }
+    if let Some(w1) = request.w1 {
+        problem.w1 = w1;
+    }
+    if let Some(w2) = request.w2 {
+        problem.w2 = w2;
+    }
+    match solver.solve(&problem, None) {
+        Ok(s) => serde_json::json!({
+            "q": s.q,
+            "tau": s.tau,
+            "objective": s.objective,
+            "status": s.status.as_str(),
+            "iterations": s.iterations,
+            "solve_us": s.solve_time.as_secs_f64() * 1e6,
+        }),
+        Err(e) => serde_json::json!({ "error": e.to_string() }),
+    }
+}
+
+/// Answers every line of `input` on `output`, flushing each answer; blank lines are skipped.
+pub fn serve(
+    solver: &mut SwingSolver,
+    config: &Config,
+    input: impl BufRead,
+    mut output: impl Write,
+) -> anyhow::Result<()> {
+    for line in input.lines() {
+        let line = line?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let value = answer(solver, config, &line);
+        writeln!(output, "{value}")?;
+        output.flush()?;
+    }
+    Ok(())
+}
 
 /// Runs `aadc solve`.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`aadc solve` is not implemented yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let config = Config::load_or_default(args.config.as_deref())?;
+    let mut solver = SwingSolver::new(&config)?;
+    serve(
+        &mut solver,
+        &config,
+        std::io::stdin().lock(),
+        std::io::stdout().lock(),
+    )
 }
