@@ -1,0 +1,258 @@
+use super::*;
+use std::collections::HashMap;
+
+fn snapshot(t: f64) -> Snapshot {
+    Snapshot {
+        time_s: t,
+        position: V3::new(0.1, -0.2, -5.0),
+        velocity: V3::new(0.01, 0.02, -0.03),
+        attitude: UnitQuaternion::from_euler_angles(0.05, -0.1, 0.3),
+        gyro: V3::new(0.01, -0.02, 0.03),
+        accel: V3::new(0.0, 0.0, -9.81),
+        rotor_cmd: [550.0, 660.0, 770.0, 880.0, 990.0, 1100.0],
+        rotor_speed: [500.0, 600.0, 700.0, 800.0, 900.0, 1000.0],
+        max_rotor_speed: 1100.0,
+        rotor_power_w: [10.0, 20.0, 30.0, 40.0, 50.0, 60.0],
+    }
+}
+
+/// Runs the endpoint at 1 kHz over [t0, t1) and decodes everything it sends.
+fn run(ep: &mut Endpoint, t0: f64, t1: f64) -> Vec<(Link, MavHeader, MavMessage)> {
+    let mut out = Vec::new();
+    let mut k = 0;
+    loop {
+        let t = t0 + k as f64 * 1e-3;
+        if t >= t1 - 1e-9 {
+            break;
+        }
+        if ep.due(t) {
+            let mut bytes = Vec::new();
+            ep.poll(&snapshot(t), &mut bytes);
+            for (link, b) in bytes {
+                for (h, m) in frame::decode(&b) {
+                    out.push((link, h, m));
+                }
+            }
+        }
+        k += 1;
+    }
+    out
+}
+
+fn counts(msgs: &[(Link, MavHeader, MavMessage)]) -> HashMap<(Link, u32), usize> {
+    let mut c = HashMap::new();
+    for (l, _, m) in msgs {
+        *c.entry((*l, mavlink::Message::message_id(m))).or_default() += 1;
+    }
+    c
+}
+
+fn command(target_comp: u8, cmd: apm::MavCmd, p1: f32, p2: f32) -> Vec<u8> {
+    let msg = MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {
+        param1: p1,
+        param2: p2,
+        command: cmd,
+        target_system: 1,
+        target_component: target_comp,
+        ..Default::default()
+    });
+    frame::encode(
+        MavHeader {
+            system_id: 1,
+            component_id: 191,
+            sequence: 0,
+        },
+        &msg,
+    )
+}
+
+#[test]
+fn default_streams_at_px4_onboard_rates_on_both_links() {
+    let mut ep = Endpoint::new(1);
+    let c = counts(&run(&mut ep, 0.0, 2.0));
+    for link in Link::ALL {
+        for (id, per_2s) in [
+            (0, 2),
+            (30, 200),
+            (31, 100),
+            (105, 100),
+            (32, 60),
+            (375, 100),
+            (36, 20),
+        ] {
+            let n = c.get(&(link, id)).copied().unwrap_or(0);
+            assert!(n.abs_diff(per_2s) <= 1, "{link:?} msg {id}: {n}");
+        }
+        // Six ESCs: two ESC_STATUS messages per period.
+        assert_eq!(c[&(link, 291)], 40);
+    }
+}
+
+#[test]
+fn fields_carry_the_motor_outputs_and_armed_hexarotor() {
+    let mut ep = Endpoint::new(1);
+    let msgs = run(&mut ep, 0.0, 0.11);
+    let mut esc_seen = 0;
+    for (_, h, m) in &msgs {
+        assert_eq!((h.system_id, h.component_id), (1, 1));
+        match m {
+            MavMessage::HEARTBEAT(hb) => {
+                assert_eq!(hb.mavtype, apm::MavType::MAV_TYPE_HEXAROTOR);
+                assert_eq!(hb.autopilot, apm::MavAutopilot::MAV_AUTOPILOT_PX4);
+                assert!(
+                    hb.base_mode
+                        .contains(apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED)
+                );
+            }
+            MavMessage::ACTUATOR_OUTPUT_STATUS(a) => {
+                assert_eq!(a.active, 0x3F);
+                assert!((a.actuator[0] - 0.5).abs() < 1e-6 && (a.actuator[5] - 1.0).abs() < 1e-6);
+            }
+            MavMessage::SERVO_OUTPUT_RAW(s) => {
+                assert_eq!(
+                    (s.servo1_raw, s.servo4_raw, s.servo6_raw, s.servo7_raw),
+                    (1500, 1800, 2000, 0)
+                );
+            }
+            MavMessage::ESC_STATUS(e) => {
+                esc_seen += 1;
+                let first = if e.index == 0 { 500.0 } else { 900.0 };
+                assert_eq!(
+                    e.rpm[0],
+                    (first * 60.0 / std::f64::consts::TAU).round() as i32
+                );
+                if e.index == 4 {
+                    assert_eq!(e.rpm[2], 0);
+                }
+            }
+            MavMessage::ATTITUDE(a) => {
+                assert!((a.roll - 0.05).abs() < 1e-6 && (a.yaw - 0.3).abs() < 1e-6);
+                assert!((a.pitchspeed + 0.02).abs() < 1e-7);
+            }
+            MavMessage::LOCAL_POSITION_NED(p) => assert!((p.z + 5.0).abs() < 1e-6),
+            _ => {}
+        }
+    }
+    assert!(esc_seen >= 2);
+}
+
+#[test]
+fn set_message_interval_is_acknowledged_and_applies_to_its_link() {
+    let mut ep = Endpoint::new(1);
+    ep.receive(
+        Link::Onboard,
+        &command(1, apm::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 30.0, 20_000.0),
+        0.0,
+    );
+    ep.receive(
+        Link::Onboard,
+        &command(1, apm::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 36.0, -1.0),
+        0.0,
+    );
+    ep.receive(
+        Link::Onboard,
+        &command(
+            1,
+            apm::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            12345.0,
+            1000.0,
+        ),
+        0.0,
+    );
+    let msgs = run(&mut ep, 0.0, 1.0);
+    let acks: Vec<_> = msgs
+        .iter()
+        .filter_map(|(l, _, m)| match m {
+            MavMessage::COMMAND_ACK(a) => Some((*l, a.result, a.target_component)),
+            _ => None,
+        })
+        .collect();
+    use apm::MavResult::*;
+    assert_eq!(
+        acks,
+        vec![
+            (Link::Onboard, MAV_RESULT_ACCEPTED, 191),
+            (Link::Onboard, MAV_RESULT_ACCEPTED, 191),
+            (Link::Onboard, MAV_RESULT_DENIED, 191)
+        ]
+    );
+    let c = counts(&msgs);
+    assert!(c[&(Link::Onboard, 30)].abs_diff(50) <= 1);
+    assert!(c[&(Link::Gcs, 30)].abs_diff(100) <= 1);
+    assert_eq!(c.get(&(Link::Onboard, 36)), None);
+    // The command addressed to the autopilot alone is not forwarded.
+    assert!(
+        !msgs
+            .iter()
+            .any(|(l, _, m)| *l == Link::Gcs && matches!(m, MavMessage::COMMAND_LONG(_)))
+    );
+}
+
+#[test]
+fn messages_for_other_components_are_forwarded_raw() {
+    let mut ep = Endpoint::new(1);
+    // GCS → daemon (component 191): forwarded to the onboard link untouched, not acked.
+    let to_daemon = command(191, apm::MavCmd::MAV_CMD_DO_GRIPPER, 1.0, 0.0);
+    ep.receive(Link::Gcs, &to_daemon, 0.0);
+    let mut out = Vec::new();
+    ep.poll(&snapshot(0.0), &mut out);
+    assert!(
+        out.iter()
+            .any(|(l, b)| *l == Link::Onboard && *b == to_daemon)
+    );
+    assert!(
+        !out.iter()
+            .flat_map(|(_, b)| frame::decode(b))
+            .any(|(_, m)| matches!(m, MavMessage::COMMAND_ACK(_)))
+    );
+    // A broadcast from the daemon (heartbeat) reaches the GCS.
+    let hb = frame::encode(
+        MavHeader {
+            system_id: 1,
+            component_id: 191,
+            sequence: 4,
+        },
+        &MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA::default()),
+    );
+    ep.receive(Link::Onboard, &hb, 0.0005);
+    let mut out = Vec::new();
+    ep.poll(&snapshot(0.001), &mut out);
+    assert!(out.iter().any(|(l, b)| *l == Link::Gcs && *b == hb));
+    // Unknown commands for the autopilot get UNSUPPORTED.
+    ep.receive(
+        Link::Gcs,
+        &command(1, apm::MavCmd::MAV_CMD_DO_GRIPPER, 1.0, 0.0),
+        0.002,
+    );
+    let mut out = Vec::new();
+    ep.poll(&snapshot(0.002), &mut out);
+    let ack = out
+        .iter()
+        .filter(|(l, _)| *l == Link::Gcs)
+        .flat_map(|(_, b)| frame::decode(b))
+        .find_map(|(_, m)| match m {
+            MavMessage::COMMAND_ACK(a) => Some(a.result),
+            _ => None,
+        });
+    assert_eq!(ack, Some(apm::MavResult::MAV_RESULT_UNSUPPORTED));
+}
+
+#[test]
+fn malformed_input_is_counted_and_the_endpoint_goes_on() {
+    let mut ep = Endpoint::new(1);
+    let good = command(1, apm::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 30.0, 0.0);
+    let mut bad = good.clone();
+    bad[12] ^= 0xFF;
+    ep.receive(Link::Gcs, &[0xFD, 1, 2, 3], 0.0);
+    ep.receive(Link::Gcs, &bad, 0.0);
+    ep.receive(Link::Gcs, &good[..good.len() - 3], 0.0);
+    ep.receive(Link::Gcs, &good, 0.0);
+    let s = ep.stats(Link::Gcs);
+    assert_eq!(s.frames, 1);
+    assert!(s.malformed >= 3, "{s:?}");
+    let msgs = run(&mut ep, 0.0, 0.01);
+    assert!(
+        msgs.iter()
+            .any(|(_, _, m)| matches!(m, MavMessage::COMMAND_ACK(_)))
+    );
+}

@@ -1,0 +1,297 @@
+//! The whole simulated vehicle on a virtual clock: the flight (plant,
+//! autopilot, scenario), the arm's servo bus, the MAVLink endpoint and the
+//! truth record. Pure: no sockets, no OS clock. `aadc sim` drives it
+//! in-process; `aadc-sitl` wraps it in tokio.
+
+use nalgebra::UnitQuaternion;
+
+use crate::arm::{JOINTS, JointState};
+use crate::flight::{Flight, FlightConfig, FlightError};
+use crate::mav::{Endpoint, Link, Snapshot};
+use crate::rotors::ROTORS;
+use crate::scenario::Scenario;
+use crate::truth::TruthRow;
+
+/// The arm's servos as the plant sees them: whatever is commanded over the
+/// bus is what the joints do.
+pub trait ServoBus {
+    /// Instruction bytes from a bus client at `now_s`; status replies with
+    /// the times at which they finish arriving.
+    fn receive(&mut self, bytes: &[u8], now_s: f64) -> Vec<(f64, Vec<u8>)>;
+    /// Moves every servo's profile on to `now_s`.
+    fn advance(&mut self, now_s: f64);
+    /// The joints' present angles, rates and accelerations.
+    fn joints(&self) -> JointState;
+}
+
+/// An arm that holds its pose and ignores the bus (tests, benchmarks).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct HeldArm(pub [f64; JOINTS]);
+
+impl ServoBus for HeldArm {
+    fn receive(&mut self, _bytes: &[u8], _now_s: f64) -> Vec<(f64, Vec<u8>)> {
+        Vec::new()
+    }
+    fn advance(&mut self, _now_s: f64) {}
+    fn joints(&self) -> JointState {
+        JointState {
+            q: self.0,
+            ..JointState::default()
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct VehicleConfig {
+    pub flight: FlightConfig,
+    /// Truth rows per simulated second.
+    pub truth_rate_hz: f64,
+    /// MAVLink system id of the autopilot.
+    pub system_id: u8,
+}
+
+impl VehicleConfig {
+    pub fn for_scenario(scenario: &Scenario) -> VehicleConfig {
+        VehicleConfig {
+            flight: FlightConfig::for_scenario(scenario),
+            truth_rate_hz: 200.0,
+            system_id: 1,
+        }
+    }
+}
+
+pub struct Vehicle<B: ServoBus> {
+    flight: Flight,
+    bus: B,
+    mav: Endpoint,
+    outbox: Vec<(Link, Vec<u8>)>,
+    truth: Vec<TruthRow>,
+    truth_period_s: f64,
+    next_truth_s: f64,
+}
+
+impl<B: ServoBus> Vehicle<B> {
+    /// Boots at time 0 in trimmed hover for the bus's present pose.
+    pub fn new(
+        config: VehicleConfig,
+        scenario: Scenario,
+        mut bus: B,
+    ) -> Result<Vehicle<B>, FlightError> {
+        if !(config.truth_rate_hz.is_finite() && config.truth_rate_hz > 0.0) {
+            return Err(FlightError::BadRate {
+                field: "truth_rate_hz",
+                value: config.truth_rate_hz,
+            });
+        }
+        bus.advance(0.0);
+        let flight = Flight::new(config.flight, scenario, bus.joints())?;
+        let mut v = Vehicle {
+            flight,
+            bus,
+            mav: Endpoint::new(config.system_id),
+            outbox: Vec::new(),
+            truth: Vec::new(),
+            truth_period_s: 1.0 / config.truth_rate_hz,
+            next_truth_s: 0.0,
+        };
+        v.record_and_publish();
+        Ok(v)
+    }
+
+    /// Seconds since boot (the start of the pre-roll).
+    pub fn time(&self) -> f64 {
+        self.flight.time()
+    }
+    /// Scenario time: negative during the pre-roll.
+    pub fn scenario_time(&self) -> f64 {
+        self.flight.scenario_time()
+    }
+    /// Whether the scenario's measured part is over.
+    pub fn finished(&self) -> bool {
+        self.scenario_time() >= self.flight.scenario().duration_s - 1e-9
+    }
+
+    /// Advances in plant steps to the last step boundary at or before `t`.
+    pub fn step_to(&mut self, t: f64) {
+        let dt = self.flight.dt();
+        while self.time() + dt <= t + 1e-9 {
+            let next = self.time() + dt;
+            self.bus.advance(next);
+            let joints = self.bus.joints();
+            self.flight.step(&joints);
+            self.record_and_publish();
+        }
+    }
+
+    fn record_and_publish(&mut self) {
+        let now = self.time();
+        if now + 1e-9 >= self.next_truth_s {
+            self.truth.push(self.flight.truth());
+            self.next_truth_s += self.truth_period_s;
+        }
+        if self.mav.due(now) {
+            let snap = self.snapshot();
+            self.mav.poll(&snap, &mut self.outbox);
+        }
+    }
+
+    fn snapshot(&self) -> Snapshot {
+        let plant = self.flight.plant();
+        let body = plant.body();
+        let rotors = &plant.params().rotors;
+        let speeds = *plant.rotor_speeds();
+        Snapshot {
+            time_s: self.time(),
+            position: body.position,
+            velocity: body.velocity,
+            attitude: UnitQuaternion::new_normalize(body.attitude),
+            gyro: self.flight.gyro(),
+            accel: plant.specific_force(),
+            rotor_cmd: self.flight.autopilot_output().rotor_cmd,
+            rotor_speed: speeds,
+            max_rotor_speed: rotors.max_speed,
+            rotor_power_w: std::array::from_fn(|i| {
+                rotors.k_m * rotors.thrust(speeds[i]) * speeds[i]
+            }),
+        }
+    }
+
+    /// MAVLink bytes that arrived on `link` now.
+    pub fn mavlink_in(&mut self, link: Link, bytes: &[u8]) {
+        let now = self.time();
+        self.mav.receive(link, bytes, now);
+        // Forwards and acknowledgements leave without waiting for the next step.
+        if self.mav.due(now) {
+            let snap = self.snapshot();
+            self.mav.poll(&snap, &mut self.outbox);
+        }
+    }
+
+    /// MAVLink frames to send, each tagged with its link, oldest first.
+    pub fn mavlink_out(&mut self) -> Vec<(Link, Vec<u8>)> {
+        std::mem::take(&mut self.outbox)
+    }
+
+    /// Servo-bus bytes from a client now; replies with their arrival times.
+    pub fn servo_in(&mut self, bytes: &[u8]) -> Vec<(f64, Vec<u8>)> {
+        let now = self.time();
+        self.bus.receive(bytes, now)
+    }
+
+    pub fn flight(&self) -> &Flight {
+        &self.flight
+    }
+    pub fn bus(&self) -> &B {
+        &self.bus
+    }
+    pub fn bus_mut(&mut self) -> &mut B {
+        &mut self.bus
+    }
+    pub fn mavlink(&self) -> &Endpoint {
+        &self.mav
+    }
+    pub fn truth(&self) -> &[TruthRow] {
+        &self.truth
+    }
+    pub fn take_truth(&mut self) -> Vec<TruthRow> {
+        std::mem::take(&mut self.truth)
+    }
+    /// The rotors' actual speeds now, rad/s.
+    pub fn rotor_speeds(&self) -> [f64; ROTORS] {
+        *self.flight.plant().rotor_speeds()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mav::decode;
+    use mavlink::dialects::ardupilotmega::MavMessage;
+
+    /// A bus whose servos swing joint 2 on their own, as if commanded.
+    struct Swinging {
+        t: f64,
+    }
+    impl ServoBus for Swinging {
+        fn receive(&mut self, _b: &[u8], _t: f64) -> Vec<(f64, Vec<u8>)> {
+            Vec::new()
+        }
+        fn advance(&mut self, t: f64) {
+            self.t = t;
+        }
+        fn joints(&self) -> JointState {
+            let w = 3.0;
+            let mut j = JointState::default();
+            j.q[1] = 0.5 * (w * self.t).sin();
+            j.qd[1] = 0.5 * w * (w * self.t).cos();
+            j.qdd[1] = -0.5 * w * w * (w * self.t).sin();
+            j
+        }
+    }
+
+    #[test]
+    fn the_arm_does_what_the_servos_do() {
+        let scenario = Scenario::builtin("sim1").unwrap();
+        let config = VehicleConfig::for_scenario(&scenario);
+        let mut v = Vehicle::new(config, scenario, Swinging { t: 0.0 }).unwrap();
+        v.step_to(0.7);
+        let expected = v.bus().joints();
+        assert_eq!(v.flight().plant().joints().q, expected.q);
+        assert_eq!(v.truth().last().unwrap().joints, expected.q);
+        // Swinging the arm fore and aft pitches the vehicle.
+        let (_, pitch, _) = v.flight().plant().euler();
+        assert!(pitch.abs() > 1e-3, "{pitch}");
+    }
+
+    #[test]
+    fn truth_rows_cover_the_pre_roll_and_the_scenario() {
+        let scenario = Scenario {
+            settle_s: 1.0,
+            duration_s: 2.0,
+            ..Scenario::builtin("sim2").unwrap()
+        };
+        let config = VehicleConfig::for_scenario(&scenario);
+        let mut v = Vehicle::new(config, scenario, HeldArm::default()).unwrap();
+        assert!((v.scenario_time() + 1.0).abs() < 1e-12);
+        while !v.finished() {
+            let t = v.time() + 0.05;
+            v.step_to(t);
+        }
+        let rows = v.truth();
+        assert_eq!(rows.first().unwrap().t_s, -1.0);
+        assert!((rows.last().unwrap().t_s - 2.0).abs() < 1e-9);
+        // At least 100 rows per simulated second.
+        assert!(rows.len() >= 300, "{}", rows.len());
+        assert!(rows.windows(2).all(|w| w[1].t_s > w[0].t_s));
+    }
+
+    #[test]
+    fn mavlink_streams_flow_on_the_virtual_clock() {
+        let scenario = Scenario::builtin("sim1").unwrap();
+        let config = VehicleConfig::for_scenario(&scenario);
+        let mut v = Vehicle::new(config, scenario, HeldArm::default()).unwrap();
+        v.step_to(1.0);
+        let out = v.mavlink_out();
+        let attitudes: Vec<u32> = out
+            .iter()
+            .filter(|(l, _)| *l == Link::Onboard)
+            .flat_map(|(_, b)| decode(b))
+            .filter_map(|(_, m)| match m {
+                MavMessage::ATTITUDE(a) => Some(a.time_boot_ms),
+                _ => None,
+            })
+            .collect();
+        assert!(attitudes.len().abs_diff(101) <= 1, "{}", attitudes.len());
+        assert_eq!(attitudes[1] - attitudes[0], 10);
+        // HIGHRES_IMU's accelerometer sees the hover: specific force ≈ -g along z.
+        let zacc = out
+            .iter()
+            .flat_map(|(_, b)| decode(b))
+            .find_map(|(_, m)| match m {
+                MavMessage::HIGHRES_IMU(i) => Some(i.zacc),
+                _ => None,
+            })
+            .unwrap();
+        assert!((zacc + 9.81).abs() < 0.01, "{zacc}");
+    }
+}
