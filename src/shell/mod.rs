@@ -34,15 +34,28 @@ const SERVO_QUEUE: usize = 16;
 /// Runs the daemon until SIGINT or SIGTERM, then holds the arm (torque stays on, nothing more
 /// is commanded), flushes the log and returns.
 pub async fn run(options: RunOptions) -> anyhow::Result<()> {
+    let mut sigterm = signal(SignalKind::terminate())?;
+    let mut sigint = signal(SignalKind::interrupt())?;
+    let stop = async move {
+        tokio::select! {
+            _ = sigterm.recv() => {}
+            _ = sigint.recv() => {}
+        }
+    };
+    run_until(options, stop).await
+}
+
+/// As [`run`], stopping when `stop` completes (tests run the daemon in-process with this).
+pub async fn run_until(
+    options: RunOptions,
+    stop: impl std::future::Future<Output = ()>,
+) -> anyhow::Result<()> {
     let config = &options.config;
     let settings = CoreSettings::from_config(config)?;
     let key = match config.mavlink.signing_key_file.as_str() {
         "" => None,
         path => Some(mavlink_link::read_signing_key(path.as_ref())?),
     };
-    let mut sigterm = signal(SignalKind::terminate())?;
-    let mut sigint = signal(SignalKind::interrupt())?;
-
     let mut client = servo::open(&options.servo_path, config.servos.baud)?;
     let setup = servo::BusSetup {
         joint_ids: config.servos.joint_ids,
@@ -82,12 +95,12 @@ pub async fn run(options: RunOptions) -> anyhow::Result<()> {
     eprintln!("aadc run: ready");
 
     let mut dropped_servo_requests = 0u64;
+    tokio::pin!(stop);
     loop {
         let deadline = epoch + Duration::from_secs_f64(core.next_deadline().max(0.0));
         tokio::select! {
             biased;
-            _ = sigterm.recv() => break,
-            _ = sigint.recv() => break,
+            _ = &mut stop => break,
             Some(r) = readings_rx.recv() => core.handle_servo_readings(now(), &r),
             Some(m) = mav_rx.recv() => core.handle_mavlink(now(), &m.header, &m.message, m.signed),
             _ = tokio::time::sleep_until(deadline) => core.poll(now()),
