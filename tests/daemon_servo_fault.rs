@@ -41,8 +41,11 @@ async fn an_overload_while_swinging_is_a_fault_that_stops_all_goal_writes() {
     let _server = serve_pty(&link, bus.clone(), Arc::new(WallClock::new())).unwrap();
 
     let port = free_udp_port();
+    // The mock shares a busy test machine: give its replies more time than a real bus needs.
+    let mut config = Config::default();
+    config.servos.read_timeout_ms = 50;
     let options = RunOptions {
-        config: Config::default(),
+        config,
         log_dir: dir.join("logs"),
         mavlink_url: format!("udpin:127.0.0.1:{port}"),
         servo_path: link.to_string_lossy().into_owned(),

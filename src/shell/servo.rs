@@ -203,6 +203,11 @@ pub fn spawn<T: AsyncRead + AsyncWrite + Unpin + Send + 'static>(
             });
             if let Some(ids) = read_ids {
                 let result = read_positions(&mut client, mode, &ids).await;
+                for (id, r) in &result.outcomes {
+                    if let Err(e) = r {
+                        tracing::debug!("servo {id}: {e}");
+                    }
+                }
                 if readings.send(result).await.is_err() {
                     return;
                 }

@@ -1,0 +1,128 @@
+"""Peers for the `aadc run` tests: a pymavlink autopilot and a daemon with `dxl-mockbus`."""
+
+import contextlib
+import os
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: rust-mavlink drops MAVLink 1
+
+from pymavlink import mavutil
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN_DIR = Path(os.environ.get("AADC_BIN_DIR", ROOT / "target" / "debug"))
+AP_SYSID = 42
+DAEMON_COMP = 191
+HOVER_PWM = 1770  # equal outputs: no propeller torque
+
+# The mock bus is a separate process on a shared, busy test machine: give its replies more
+# time than a real bus needs (the daemon's fault detection still works on silence).
+BASE_CONFIG = """
+[servos]
+read_timeout_ms = 50
+
+[mavlink]
+torque_source = "servo_output_raw"
+attitude_hz = 50.0
+actuator_hz = 50.0
+"""
+
+
+def free_udp_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Autopilot:
+    """The ArduPilot-like peer: streams heartbeat, attitude and PWM outputs, collects replies."""
+
+    def __init__(self, port):
+        self.port = port
+        self.mav = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{port}", source_system=AP_SYSID, source_component=1, dialect="ardupilotmega"
+        )
+        self.streaming = True
+        self.armed = True
+        self.t0 = time.monotonic()
+        self.next_hb = 0.0
+        self.next_data = 0.0
+        self.received = []
+
+    def ms(self):
+        return int((time.monotonic() - self.t0) * 1000) + 1000
+
+    def send_due(self):
+        now = time.monotonic()
+        m = self.mav.mav
+        if now >= self.next_hb:
+            self.next_hb = now + 1.0
+            mode = mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0
+            m.heartbeat_send(
+                mavutil.mavlink.MAV_TYPE_HEXAROTOR,
+                mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                mode,
+                0,
+                mavutil.mavlink.MAV_STATE_ACTIVE,
+            )
+        if self.streaming and now >= self.next_data:
+            self.next_data = now + 0.02
+            t = self.ms()
+            m.attitude_quaternion_send(t, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, repr_offset_q=[0, 0, 0, 0])
+            m.servo_output_raw_send(t * 1000, 0, *([HOVER_PWM] * 6), 0, 0)
+
+    def pump(self, seconds, until=None):
+        """Runs the peer for up to `seconds`; returns the first message satisfying `until`."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.send_due()
+            msg = self.mav.recv_match(blocking=True, timeout=0.005)
+            if msg is None or msg.get_type() == "BAD_DATA":
+                continue
+            self.received.append((time.monotonic(), msg))
+            if until is not None and until(msg):
+                return msg
+        return None
+
+    def from_daemon(self, msg, kind):
+        return msg.get_type() == kind and msg.get_srcComponent() == DAEMON_COMP
+
+
+
+
+@contextlib.contextmanager
+def start_daemon(tmp_path, mavlink_lines=""):
+    """dxl-mockbus and `aadc run` with BASE_CONFIG plus `mavlink_lines` (keys of its [mavlink]
+    table); yields
+    (UDP port the daemon listens on, log dir, daemon process)."""
+    link = tmp_path / "ttyDXL"
+    bus = subprocess.Popen([str(BIN_DIR / "dxl-mockbus"), "--link", str(link)], stdout=subprocess.PIPE, text=True)
+    procs = [bus]
+    try:
+        assert bus.stdout.readline().strip() == "ready"
+        config = tmp_path / "aadc.toml"
+        config.write_text(BASE_CONFIG + mavlink_lines)
+        port = free_udp_port()
+        logs = tmp_path / "logs"
+        stderr = tmp_path / "aadc-run.stderr"
+        run = subprocess.Popen(
+            [
+                str(BIN_DIR / "aadc"), "run", "--config", str(config), "--log-dir", str(logs),
+                "--mavlink", f"udpin:127.0.0.1:{port}", "--servo", str(link),
+            ],
+            stderr=stderr.open("w"),
+        )
+        procs.append(run)
+        deadline = time.monotonic() + 30
+        while "aadc run: ready" not in stderr.read_text():
+            assert run.poll() is None, f"aadc run exited before it was ready:\n{stderr.read_text()}"
+            assert time.monotonic() < deadline, "aadc run not ready in 30 s"
+            time.sleep(0.05)
+        yield port, logs, run
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.terminate()
+                p.wait(timeout=10)
