@@ -82,6 +82,12 @@ impl SwingSolver {
         self.max_time = max_time;
     }
 
+    /// Forgets the working set and multipliers of earlier solves (the next solve is cold).
+    pub fn forget_warm_start(&mut self) {
+        self.working_set = ActiveSet::default();
+        self.plane_lambda = [0.0; JOINTS];
+    }
+
     /// F at `q` for `problem`.
     pub fn objective(&self, problem: &SwingProblem, q: &[f64; JOINTS]) -> f64 {
         objective_and_constraints(&self.model, problem, q).0
