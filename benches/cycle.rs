@@ -87,7 +87,7 @@ impl Rig {
             core,
             k: 0,
             goals: home,
-            now: 0.0,
+            now: 0.0005, // polled just after each cycle is due, as a driver at its deadline
         };
         // Two seconds to settle into swinging.
         for _ in 0..200 {
@@ -176,7 +176,14 @@ fn cycle(c: &mut Criterion) {
                     let t0 = Instant::now();
                     let n = rig.run_cycle(&att, &act);
                     let dt = t0.elapsed();
-                    assert!(n > 0, "a cycle without a Sync Write");
+                    assert!(
+                        n > 0,
+                        "a cycle without a Sync Write: {:?} {:?} at {} (next {})",
+                        rig.core.state(),
+                        rig.core.counters(),
+                        rig.now,
+                        rig.core.next_deadline()
+                    );
                     samples.push(dt);
                     total += dt;
                 }

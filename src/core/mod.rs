@@ -837,7 +837,16 @@ impl Core {
 
     /// Checks a pose independently of the solver and queues its Sync Write.
     fn command(&mut self, q: [f64; 4]) -> Option<[f64; 4]> {
-        if let Err(e) = safety::check_pose(self.arm.as_ref(), &q, self.params.d_s()) {
+        let d_s = self.params.d_s();
+        let q = match safety::check_pose(self.arm.as_ref(), &q, d_s) {
+            Err(safety::PoseError::AbovePlane { depth, .. })
+                if d_s - depth <= safety::PROJECTION_MAX_M =>
+            {
+                safety::project_below_plane(self.arm.as_ref(), &q, d_s)
+            }
+            _ => q,
+        };
+        if let Err(e) = safety::check_pose(self.arm.as_ref(), &q, d_s) {
             self.counters.refused_poses += 1;
             if self.counters.refused_poses == 1 || self.counters.refused_poses.is_power_of_two() {
                 self.status(

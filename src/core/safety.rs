@@ -49,6 +49,47 @@ pub fn check_pose(arm: &dyn ArmPhysics, q: &[f64; 4], d_s: f64) -> Result<(), Po
     Ok(())
 }
 
+/// How far inside the plane a projected pose is put, m.
+const PROJECTION_MARGIN_M: f64 = 1e-6;
+/// Only poses this close above the plane are projected (a chord's dip); anything further is
+/// a wrong pose and is refused.
+pub const PROJECTION_MAX_M: f64 = 1e-3;
+
+/// The straight joint-space step between two poses on the plane constraint's curved boundary
+/// can dip a fraction of a millimetre above it. Pulls such a pose back below the plane by a
+/// few Gauss-Newton steps on the violated links' depths (finite-difference gradients), within
+/// the joint limits. The result still goes through [`check_pose`].
+pub fn project_below_plane(arm: &dyn ArmPhysics, q: &[f64; 4], d_s: f64) -> [f64; 4] {
+    let (lo, hi) = arm.limits();
+    let mut q = *q;
+    for _ in 0..3 {
+        let coms = arm.link_coms(&q);
+        let Some((link, com)) = coms
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.z < d_s + PROJECTION_MARGIN_M)
+            .min_by(|a, b| a.1.z.total_cmp(&b.1.z))
+        else {
+            break;
+        };
+        let shortfall = d_s + PROJECTION_MARGIN_M - com.z;
+        let h = 1e-7;
+        let grad: [f64; 4] = std::array::from_fn(|j| {
+            let mut qp = q;
+            qp[j] += h;
+            (arm.link_coms(&qp)[link].z - com.z) / h
+        });
+        let norm2: f64 = grad.iter().map(|g| g * g).sum();
+        if norm2 < 1e-12 {
+            break;
+        }
+        for j in 0..4 {
+            q[j] = (q[j] + grad[j] * shortfall / norm2).clamp(lo[j], hi[j]);
+        }
+    }
+    q
+}
+
 /// Moves from `from` towards `to`, no joint faster than `max_speed` over `dt`; the whole step
 /// is scaled by the slowest joint so the path stays the straight line in joint space.
 pub fn limit_step(from: &[f64; 4], to: &[f64; 4], max_speed: f64, dt: f64) -> [f64; 4] {

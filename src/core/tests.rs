@@ -990,3 +990,24 @@ fn with_the_real_model_and_solver_the_swing_cancels_a_reachable_torque() {
     assert!(plan.solve_us > 0.0);
     assert!(rig.max_step(usize::MAX) <= 2.0 * 0.01 + 1e-12);
 }
+
+#[test]
+fn a_pose_a_fraction_of_a_millimetre_above_the_plane_is_pulled_back_below_it() {
+    // Link 4 of the point arm sits at z = 0.05 + 0.25 cos q2: on the plane at cos q2 = -0.2.
+    let q2 = (-0.2f64).acos() + 0.002; // 0.5 mm above
+    let q = [0.3, q2, 0.0, 0.0];
+    assert!(matches!(
+        safety::check_pose(&PointArm, &q, 0.0),
+        Err(safety::PoseError::AbovePlane { link: 3, .. })
+    ));
+    let p = safety::project_below_plane(&PointArm, &q, 0.0);
+    assert!(safety::check_pose(&PointArm, &p, 0.0).is_ok());
+    assert!(
+        (0..4).all(|j| (p[j] - q[j]).abs() < 0.003),
+        "{p:?} vs {q:?}"
+    );
+    assert!(
+        PointArm::com(&p, 1.0).z < 1e-5,
+        "pulled back to the plane, not further"
+    );
+}
