@@ -66,6 +66,8 @@ struct Rig {
     k: u32,
     goals: Vec<(u8, i32)>,
     now: f64,
+    /// STATUSTEXTs the core sent (to explain a failed run).
+    texts: Vec<String>,
 }
 
 impl Rig {
@@ -88,6 +90,7 @@ impl Rig {
             k: 0,
             goals: home,
             now: 0.0005, // polled just after each cycle is due, as a driver at its deadline
+            texts: Vec::new(),
         };
         // Two seconds to settle into swinging.
         for _ in 0..200 {
@@ -142,7 +145,13 @@ impl Rig {
         self.core.handle_mavlink(self.now, &h, &m, false);
         self.core.poll(self.now);
         let mut bytes = 0;
-        for request in self.core.drain().servo {
+        let out = self.core.drain();
+        for m in &out.mavlink {
+            if let MavMessage::STATUSTEXT(t) = m {
+                self.texts.push(t.text.to_str().unwrap_or("").to_string());
+            }
+        }
+        for request in out.servo {
             if let ServoRequest::WriteGoals { goals } = request {
                 let data = goals
                     .iter()
@@ -195,6 +204,15 @@ fn cycle(c: &mut Criterion) {
         rig.core.state().name(),
         "active",
         "still swinging at the end"
+    );
+    let plan = rig.core.last_plan().expect("a solve ran");
+    println!(
+        "last solve: {} in {} iterations, {:.1} µs by the solver's clock, target {:?}; {:?}",
+        plan.status,
+        plan.iterations,
+        plan.solve_us,
+        plan.tau,
+        rig.core.counters()
     );
     samples.sort();
     let pct = |p: f64| samples[((samples.len() - 1) as f64 * p) as usize].as_secs_f64() * 1e6;

@@ -40,8 +40,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         servo_path: args.servo.unwrap_or_else(|| config.servos.path.clone()),
         config,
     };
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+    // One thread: the loop's work per cycle is microseconds, and cross-thread wake-ups would
+    // cost more than they save on a companion computer's small cores.
+    let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
     runtime.block_on(shell::run(options))
