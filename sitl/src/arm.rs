@@ -144,6 +144,54 @@ pub struct JointState {
 }
 
 impl ArmTruth {
+    /// The chain with its constant trigonometry worked out once.
+    pub fn chain(&self) -> Chain {
+        Chain {
+            rows: self.dh.map(|row| {
+                let (sa, ca) = row.alpha.sin_cos();
+                ChainRow {
+                    offset: V3::new(row.a, -row.d * sa, row.d * ca),
+                    sin_alpha: sa,
+                    cos_alpha: ca,
+                    theta_offset: row.theta_offset,
+                }
+            }),
+            mount: self.mount,
+            coms: self.links.map(|l| l.com),
+            payload_point: self.payload_point,
+        }
+    }
+
+    /// The arm's motion relative to B (see [`Chain::motion`]).
+    pub fn motion(&self, j: &JointState) -> ArmMotion {
+        self.chain().motion(j)
+    }
+
+    /// Total arm mass (links only).
+    pub fn mass(&self) -> f64 {
+        self.links.iter().map(|l| l.mass).sum()
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct ChainRow {
+    /// Origin of frame i in frame i-1: (a, -d sα, d cα).
+    offset: V3,
+    sin_alpha: f64,
+    cos_alpha: f64,
+    theta_offset: f64,
+}
+
+/// The kinematic chain ready for fast evaluation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Chain {
+    rows: [ChainRow; JOINTS],
+    mount: V3,
+    coms: [V3; JOINTS],
+    payload_point: V3,
+}
+
+impl Chain {
     /// Forward recursion down the chain: each frame's orientation, origin and
     /// their first and second B-frame derivatives, then each link's CoM.
     pub fn motion(&self, j: &JointState) -> ArmMotion {
@@ -159,13 +207,12 @@ impl ArmTruth {
             w,
             dw,
         }; JOINTS];
-        for (i, (row, link)) in self.dh.iter().zip(&self.links).enumerate() {
-            let (sa, ca) = row.alpha.sin_cos();
+        for (i, (row, com)) in self.rows.iter().zip(&self.coms).enumerate() {
+            let (sa, ca) = (row.sin_alpha, row.cos_alpha);
             let (st, ct) = (j.q[i] + row.theta_offset).sin_cos();
-            // Offset of frame i in frame i-1, and R_{i-1,i} (method.md).
-            let offset = V3::new(row.a, -row.d * sa, row.d * ca);
+            // R_{i-1,i} (method.md's corrected eq 8).
             let r_rel = M3::new(ct, -st, 0.0, st * ca, ct * ca, -sa, st * sa, ct * sa, ca);
-            let d = rot * offset;
+            let d = rot * row.offset;
             // The new origin is fixed in frame i-1, which moves with (w, dw).
             a_o += dw.cross(&d) + w.cross(&w.cross(&d));
             v_o += w.cross(&d);
@@ -176,7 +223,7 @@ impl ArmTruth {
             dw += z * j.qdd[i] + w.cross(&spin);
             w += spin;
             links[i] = LinkMotion {
-                com: point_on(&rot, &origin, &v_o, &a_o, &w, &dw, &link.com),
+                com: point_on(&rot, &origin, &v_o, &a_o, &w, &dw, com),
                 rot,
                 w,
                 dw,
@@ -186,11 +233,6 @@ impl ArmTruth {
             payload: point_on(&rot, &origin, &v_o, &a_o, &w, &dw, &self.payload_point),
             links,
         }
-    }
-
-    /// Total arm mass (links only).
-    pub fn mass(&self) -> f64 {
-        self.links.iter().map(|l| l.mass).sum()
     }
 }
 

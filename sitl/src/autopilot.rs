@@ -3,7 +3,7 @@
 //! It knows the body's mass and inertia, not the arm: the arm is a
 //! disturbance to it, as on a real vehicle.
 
-use nalgebra::{Matrix4, SMatrix, UnitQuaternion, Vector4};
+use nalgebra::{Matrix4, Rotation3, SMatrix, UnitQuaternion, Vector4};
 
 use crate::arm::{M3, V3};
 use crate::rotors::{ROTORS, RotorParams};
@@ -166,7 +166,7 @@ impl Autopilot {
         let thrust = f.dot(&rot.column(2));
         let rd = desired_attitude(&f, self.setpoint.yaw);
         let r_err = rd.transpose() * rot;
-        let mut q_err = *UnitQuaternion::from_matrix(&r_err).quaternion();
+        let mut q_err = *quaternion_of(&r_err).quaternion();
         if q_err.w < 0.0 {
             q_err = -q_err;
         }
@@ -259,9 +259,14 @@ fn desired_attitude(f: &V3, yaw: f64) -> M3 {
     M3::from_columns(&[x, y, z])
 }
 
+/// The quaternion of an orthonormal matrix (closed form, no iteration).
+fn quaternion_of(r: &M3) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r))
+}
+
 /// The rotation vector of a rotation matrix (log map).
 fn vee_log(r: &M3) -> V3 {
-    UnitQuaternion::from_matrix(r).scaled_axis()
+    quaternion_of(r).scaled_axis()
 }
 
 /// Thrust-and-torque to rotor-speed allocation for a rotor set.

@@ -10,5 +10,7 @@ pub mod plant;
 pub mod rotors;
 pub mod scenario;
 pub mod sensors;
+pub mod servos;
+pub mod shell;
 pub mod truth;
 pub mod vehicle;

@@ -21,7 +21,7 @@ mod tests;
 
 use nalgebra::{Quaternion, UnitQuaternion};
 
-use crate::arm::{ArmTruth, JointState, M3, V3};
+use crate::arm::{ArmMotion, ArmTruth, Chain, JOINTS, JointState, M3, V3};
 use crate::joint_path::JointPath;
 use crate::rotors::{ROTORS, RotorParams};
 
@@ -119,6 +119,9 @@ pub const ELEMENTS: usize = 6;
 #[derive(Debug, Clone)]
 pub struct Plant {
     params: PlantParams,
+    chain: Chain,
+    /// Pose-dependent mass properties for `joints` and `load_kg`.
+    frame: ArmFrame,
     body: BodyState,
     rotor_speeds: [f64; ROTORS],
     joints: JointState,
@@ -131,8 +134,13 @@ pub struct Plant {
 impl Plant {
     /// At rest at the origin, level, rotors stopped, joints at `joints`.
     pub fn new(params: PlantParams, joints: JointState, load_kg: f64) -> Plant {
+        let chain = params.arm.chain();
+        let load_kg = load_kg.max(0.0);
+        let frame = ArmFrame::new(&params, &chain, &joints, load_kg);
         Plant {
             params,
+            chain,
+            frame,
             body: BodyState::default(),
             rotor_speeds: [0.0; ROTORS],
             joints,
@@ -164,6 +172,7 @@ impl Plant {
     }
     pub fn set_joints(&mut self, joints: JointState) {
         self.joints = joints;
+        self.refresh_frame();
     }
     pub fn load_kg(&self) -> f64 {
         self.load_kg
@@ -171,9 +180,14 @@ impl Plant {
     /// The gripper opens: the payload leaves the system with its own momentum.
     pub fn release_load(&mut self) {
         self.load_kg = 0.0;
+        self.refresh_frame();
     }
     pub fn set_load(&mut self, load_kg: f64) {
         self.load_kg = load_kg.max(0.0);
+        self.refresh_frame();
+    }
+    fn refresh_frame(&mut self) {
+        self.frame = ArmFrame::new(&self.params, &self.chain, &self.joints, self.load_kg);
     }
     /// Total mass of the flying system now, kg.
     pub fn mass(&self) -> f64 {
@@ -198,16 +212,27 @@ impl Plant {
             std::array::from_fn(|i| cmd[i] + (self.rotor_speeds[i] - cmd[i]) * decay)
         };
         let (w_mid, w_end) = (speeds_at(decay_half), speeds_at(decay_full));
-        let (j_mid, j_end) = (path.at(0.5 * h), *joints_end);
+        // A held arm keeps its mass properties over the step: evaluate them once.
+        let held = *joints_end == self.joints
+            && (0..JOINTS).all(|i| self.joints.qd[i] == 0.0 && self.joints.qdd[i] == 0.0);
+        let (f_mid, f_end) = if held {
+            (self.frame, self.frame)
+        } else {
+            let mid = path.at(0.5 * h);
+            (
+                ArmFrame::new(&self.params, &self.chain, &mid, self.load_kg),
+                ArmFrame::new(&self.params, &self.chain, joints_end, self.load_kg),
+            )
+        };
 
         let y0 = self.body;
-        let k1 = self.derivative(&y0, &self.rotor_speeds, &self.joints, &disturbance);
+        let k1 = self.derivative(&y0, &self.rotor_speeds, &self.frame, &disturbance);
         let y1 = y0.plus(&k1, 0.5 * h);
-        let k2 = self.derivative(&y1, &w_mid, &j_mid, &disturbance);
+        let k2 = self.derivative(&y1, &w_mid, &f_mid, &disturbance);
         let y2 = y0.plus(&k2, 0.5 * h);
-        let k3 = self.derivative(&y2, &w_mid, &j_mid, &disturbance);
+        let k3 = self.derivative(&y2, &w_mid, &f_mid, &disturbance);
         let y3 = y0.plus(&k3, h);
-        let k4 = self.derivative(&y3, &w_end, &j_end, &disturbance);
+        let k4 = self.derivative(&y3, &w_end, &f_end, &disturbance);
         let mut y = y0
             .plus(&k1, h / 6.0)
             .plus(&k2, h / 3.0)
@@ -217,7 +242,8 @@ impl Plant {
 
         self.body = y;
         self.rotor_speeds = w_end;
-        self.joints = j_end;
+        self.joints = *joints_end;
+        self.frame = f_end;
         self.rotor_cmd = cmd;
         self.disturbance = disturbance;
     }
@@ -226,11 +252,11 @@ impl Plant {
         &self,
         y: &BodyState,
         speeds: &[f64; ROTORS],
-        joints: &JointState,
+        frame: &ArmFrame,
         dist: &V3,
     ) -> BodyState {
         let rot = y.rotation();
-        let (lin_body, ang) = self.accelerations(y, &rot, speeds, joints, dist);
+        let (lin_body, ang) = self.accelerations(y, &rot, speeds, frame, dist);
         y.derivative(rot * lin_body, ang)
     }
 
@@ -240,51 +266,40 @@ impl Plant {
         y: &BodyState,
         rot: &M3,
         speeds: &[f64; ROTORS],
-        joints: &JointState,
+        frame: &ArmFrame,
         dist: &V3,
     ) -> (V3, V3) {
         let p = &self.params;
         let w = y.rate;
         let g_b = rot.tr_mul(&V3::new(0.0, 0.0, p.gravity));
-        let arm = p.arm.motion(joints);
+        let arm = &frame.motion;
 
-        let mut sum = Composite {
-            mass: p.body_mass,
-            first_moment: V3::zeros(),
-            inertia_o: p.body_inertia,
-            f_bias: V3::zeros(),
-            t_bias: w.cross(&(p.body_inertia * w)),
+        // The parts of every CoM's inertial acceleration not due to (a, α),
+        // and their moments; then the rotational bias of each rigid body.
+        let mut f_bias = V3::zeros();
+        let mut t_bias = w.cross(&(p.body_inertia * w));
+        let mut add_point = |m: f64, r: &V3, v: &V3, a: &V3| {
+            let acc = m * (w.cross(&w.cross(r)) + 2.0 * w.cross(v) + a);
+            f_bias += acc;
+            t_bias += r.cross(&acc);
         };
         for (link, lm) in p.arm.links.iter().zip(&arm.links) {
-            sum.add_point(&w, link.mass, &lm.com.p, &lm.com.v, &lm.com.a);
-            let inertia_b = lm.rot * link.inertia * lm.rot.transpose();
-            let spin = w + lm.w;
-            sum.inertia_o += inertia_b;
-            sum.t_bias += inertia_b * (lm.dw + w.cross(&lm.w)) + spin.cross(&(inertia_b * spin));
+            add_point(link.mass, &lm.com.p, &lm.com.v, &lm.com.a);
         }
         if self.load_kg > 0.0 {
-            let pl = &arm.payload;
-            sum.add_point(&w, self.load_kg, &pl.p, &pl.v, &pl.a);
+            add_point(self.load_kg, &arm.payload.p, &arm.payload.v, &arm.payload.a);
         }
-        let Composite {
-            mass,
-            first_moment,
-            inertia_o,
-            f_bias,
-            t_bias,
-        } = sum;
+        for (inertia_b, lm) in frame.inertia_b.iter().zip(&arm.links) {
+            let spin = w + lm.w;
+            t_bias += inertia_b * (lm.dw + w.cross(&lm.w)) + spin.cross(&(inertia_b * spin));
+        }
 
         let (f_rot, t_rot) = p.rotors.wrench(speeds);
+        let (mass, s) = (frame.mass, &frame.first_moment);
         let rhs_f = f_rot + mass * g_b - f_bias;
-        let rhs_t = t_rot + first_moment.cross(&g_b) + dist - t_bias;
-        let s_skew = first_moment.cross_matrix();
-        let inertia_com = inertia_o + s_skew * s_skew / mass;
-        // The inertia about the CoM is positive definite for any pose.
-        let ang = inertia_com
-            .cholesky()
-            .map(|c| c.solve(&(rhs_t - first_moment.cross(&rhs_f) / mass)))
-            .unwrap_or_else(V3::zeros);
-        let lin = (rhs_f + first_moment.cross(&ang)) / mass;
+        let rhs_t = t_rot + s.cross(&g_b) + dist - t_bias;
+        let ang = frame.inertia_com_inv * (rhs_t - s.cross(&rhs_f) / mass);
+        let lin = (rhs_f + s.cross(&ang)) / mass;
         (lin, ang)
     }
 
@@ -296,7 +311,7 @@ impl Plant {
             &self.body,
             &rot,
             &self.rotor_speeds,
-            &self.joints,
+            &self.frame,
             &self.disturbance,
         )
     }
@@ -308,7 +323,7 @@ impl Plant {
             &self.body,
             &rot,
             &self.rotor_speeds,
-            &self.joints,
+            &self.frame,
             &self.disturbance,
         );
         lin - rot.tr_mul(&V3::new(0.0, 0.0, self.params.gravity))
@@ -359,25 +374,49 @@ impl Plant {
     }
 }
 
-/// Running sums of the composite-rigid-body system about B's origin.
-struct Composite {
+/// What depends on the pose and payload only: the arm's relative motion,
+/// the links' inertias in B and the composite mass properties about B.
+#[derive(Debug, Clone, Copy)]
+struct ArmFrame {
+    motion: ArmMotion,
+    inertia_b: [M3; JOINTS],
     mass: f64,
     first_moment: V3,
-    inertia_o: M3,
-    /// Σ m_k × (the part of each CoM's inertial acceleration not due to (a, α)).
-    f_bias: V3,
-    /// Moment of the same, plus the rotational bias terms.
-    t_bias: V3,
+    /// Inverse of the system's inertia about its CoM (the Schur complement).
+    inertia_com_inv: M3,
 }
 
-impl Composite {
-    /// A point mass at `r` moving with `v`, `a` relative to B, which rotates with `w`.
-    fn add_point(&mut self, w: &V3, m: f64, r: &V3, v: &V3, a: &V3) {
-        let acc = w.cross(&w.cross(r)) + 2.0 * w.cross(v) + a;
-        self.mass += m;
-        self.first_moment += m * r;
-        self.inertia_o += m * (M3::identity() * r.norm_squared() - r * r.transpose());
-        self.f_bias += m * acc;
-        self.t_bias += m * r.cross(&acc);
+impl ArmFrame {
+    fn new(p: &PlantParams, chain: &Chain, joints: &JointState, load_kg: f64) -> ArmFrame {
+        let motion = chain.motion(joints);
+        let inertia_b: [M3; JOINTS] = std::array::from_fn(|i| {
+            let r = &motion.links[i].rot;
+            r * p.arm.links[i].inertia * r.transpose()
+        });
+        let mut mass = p.body_mass;
+        let mut first_moment = V3::zeros();
+        let mut inertia_o = p.body_inertia + inertia_b.iter().sum::<M3>();
+        let mut add_point = |m: f64, r: &V3| {
+            mass += m;
+            first_moment += m * r;
+            inertia_o += m * (M3::from_diagonal_element(r.norm_squared()) - r * r.transpose());
+        };
+        for (link, lm) in p.arm.links.iter().zip(&motion.links) {
+            add_point(link.mass, &lm.com.p);
+        }
+        if load_kg > 0.0 {
+            add_point(load_kg, &motion.payload.p);
+        }
+        let s_skew = first_moment.cross_matrix();
+        let inertia_com = inertia_o + s_skew * s_skew / mass;
+        // Positive definite for any pose; a singular one would mean a broken model.
+        let inertia_com_inv = inertia_com.try_inverse().unwrap_or_else(M3::zeros);
+        ArmFrame {
+            motion,
+            inertia_b,
+            mass,
+            first_moment,
+            inertia_com_inv,
+        }
     }
 }

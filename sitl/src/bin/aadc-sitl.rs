@@ -1,0 +1,67 @@
+//! `aadc-sitl`: the software-in-the-loop aerial manipulator (interfaces.md).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+use sitl::scenario::Scenario;
+use sitl::shell::{Options, run};
+
+/// The simulated hexarotor with its arm: plant, autopilot, MAVLink and the servo bus.
+#[derive(Debug, Parser)]
+#[command(name = "aadc-sitl", version)]
+struct Args {
+    /// Built-in scenario (sim1, sim2) or a scenario TOML file.
+    #[arg(long)]
+    scenario: String,
+    /// The onboard link, as PX4 SITL offers it to a companion computer.
+    #[arg(long, default_value = "udpout:127.0.0.1:14540")]
+    autopilot: String,
+    /// The ground-station link.
+    #[arg(long, default_value = "udpin:0.0.0.0:14550")]
+    gcs: String,
+    /// Where to link the servo bus pty (default: a temporary path, printed at start).
+    #[arg(long)]
+    servo_link: Option<PathBuf>,
+    /// Real-time factor (1 = wall clock).
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Write the true state as CSV here at exit.
+    #[arg(long)]
+    truth_out: Option<PathBuf>,
+    /// Turn the gyro noise off (it is on by default).
+    #[arg(long)]
+    no_gyro_noise: bool,
+    /// Seed of the sensor noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+#[tokio::main(worker_threads = 2)]
+async fn main() -> ExitCode {
+    let args = Args::parse();
+    let scenario = match Scenario::load(&args.scenario) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("aadc-sitl: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let opts = Options {
+        scenario,
+        autopilot_url: args.autopilot,
+        gcs_url: args.gcs,
+        servo_link: args.servo_link,
+        speed: args.speed,
+        truth_out: args.truth_out,
+        gyro_noise: !args.no_gyro_noise,
+        seed: args.seed,
+    };
+    match run(opts).await {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("aadc-sitl: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

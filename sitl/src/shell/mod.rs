@@ -1,0 +1,128 @@
+//! The tokio shell of `aadc-sitl`: UDP links, the servo pty, real-time
+//! pacing and signals around the pure [`Vehicle`].
+
+pub mod udp;
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use dynamixel::mock::pty::{BusClock, ScaledClock, serve_pty};
+use tokio::signal::unix::{SignalKind, signal};
+use tokio::time::MissedTickBehavior;
+
+use crate::mav::Link;
+use crate::scenario::Scenario;
+use crate::servos::{SharedBus, arm_bus};
+use crate::truth;
+use crate::vehicle::{Vehicle, VehicleConfig};
+use udp::UdpLink;
+
+/// What `aadc-sitl` was asked to do.
+#[derive(Debug, Clone)]
+pub struct Options {
+    pub scenario: Scenario,
+    pub autopilot_url: String,
+    pub gcs_url: String,
+    pub servo_link: Option<PathBuf>,
+    pub speed: f64,
+    pub truth_out: Option<PathBuf>,
+    pub gyro_noise: bool,
+    pub seed: u64,
+}
+
+/// Runs the vehicle until the scenario ends or a signal arrives; writes the
+/// truth file last.
+pub async fn run(opts: Options) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        opts.speed.is_finite() && opts.speed > 0.0,
+        "--speed must be a positive number, got {}",
+        opts.speed
+    );
+    let mut config = VehicleConfig::for_scenario(&opts.scenario);
+    config.flight.gyro_noise = opts.gyro_noise;
+    config.flight.seed = opts.seed;
+
+    let bus = Arc::new(Mutex::new(arm_bus()));
+    let mut vehicle = Vehicle::new(config, opts.scenario.clone(), SharedBus(bus.clone()))?;
+    let mut onboard = UdpLink::open(&opts.autopilot_url).await?;
+    let mut gcs = UdpLink::open(&opts.gcs_url).await?;
+
+    let link_path = match &opts.servo_link {
+        Some(p) => p.clone(),
+        None => std::env::temp_dir().join(format!("aadc-sitl-servos-{}", std::process::id())),
+    };
+    // The bus clock is the vehicle's: it starts at 0 now and runs at --speed.
+    let clock = ScaledClock::new(0.0, opts.speed);
+    let _pty = serve_pty(&link_path, bus, Arc::new(clock))
+        .map_err(|e| anyhow::anyhow!("servo link {}: {e}", link_path.display()))?;
+    eprintln!(
+        "aadc-sitl: scenario {} ({} s after a {} s pre-roll), onboard {}, gcs {}, servos on {}",
+        opts.scenario.name,
+        opts.scenario.duration_s,
+        opts.scenario.settle_s,
+        onboard.url(),
+        gcs.url(),
+        link_path.display()
+    );
+    {
+        let mut out = std::io::stdout().lock();
+        writeln!(out, "ready")?;
+        out.flush()?;
+    }
+
+    let mut sigint = signal(SignalKind::interrupt())?;
+    let mut sigterm = signal(SignalKind::terminate())?;
+    let mut tick = tokio::time::interval(Duration::from_millis(1));
+    tick.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    let end_s = opts.scenario.settle_s + opts.scenario.duration_s;
+    let mut buf_onboard = vec![0u8; 65536];
+    let mut buf_gcs = vec![0u8; 65536];
+    loop {
+        tokio::select! {
+            _ = tick.tick() => {
+                let now = clock.now_s().min(end_s);
+                vehicle.step_to(now);
+            }
+            r = onboard.recv(&mut buf_onboard) => {
+                let n = r?;
+                vehicle.mavlink_in(Link::Onboard, &buf_onboard[..n]);
+            }
+            r = gcs.recv(&mut buf_gcs) => {
+                let n = r?;
+                vehicle.mavlink_in(Link::Gcs, &buf_gcs[..n]);
+            }
+            _ = sigint.recv() => break,
+            _ = sigterm.recv() => break,
+        }
+        for (link, bytes) in vehicle.mavlink_out() {
+            match link {
+                Link::Onboard => onboard.send(&bytes).await,
+                Link::Gcs => gcs.send(&bytes).await,
+            }
+        }
+        if vehicle.finished() {
+            break;
+        }
+    }
+    for link in Link::ALL {
+        let s = vehicle.mavlink().stats(link);
+        eprintln!(
+            "aadc-sitl: {link:?} link: {} frames, {} malformed, {} bytes discarded",
+            s.frames, s.malformed, s.discarded_bytes
+        );
+    }
+    if let Some(path) = &opts.truth_out {
+        write_truth(path, &vehicle)?;
+    }
+    Ok(())
+}
+
+fn write_truth<B: crate::vehicle::ServoBus>(
+    path: &Path,
+    vehicle: &Vehicle<B>,
+) -> anyhow::Result<()> {
+    std::fs::write(path, truth::to_csv(vehicle.truth()))
+        .map_err(|e| anyhow::anyhow!("writing truth file {}: {e}", path.display()))
+}
