@@ -7,7 +7,10 @@ use std::time::Duration;
 
 use sitl::arm::JointState;
 use sitl::flight::{Flight, FlightConfig};
+use sitl::mav::Link;
 use sitl::scenario::Scenario;
+use sitl::servos::arm_bus;
+use sitl::vehicle::{Vehicle, VehicleConfig};
 
 /// sim2 without its pre-roll, in trimmed hover at q = 0 with the ball.
 fn sim2_start() -> Flight {
@@ -60,12 +63,36 @@ fn thirty_seconds_swinging(c: &mut Criterion) {
     });
 }
 
+/// The whole vehicle as `aadc sim` drives it: sim2 with its 20 s pre-roll
+/// (50 s), mock servo bus, MAVLink streams on the onboard link, truth rows.
+fn whole_vehicle_sim2(c: &mut Criterion) {
+    let scenario = Scenario::builtin("sim2").unwrap();
+    let config = VehicleConfig::for_scenario(&scenario);
+    let mut start = Vehicle::new(config, scenario, arm_bus()).unwrap();
+    start.mavlink_mut().silence(Link::Gcs);
+    c.bench_function("vehicle_sim2_50s_mockbus_mavlink", |b| {
+        b.iter_batched(
+            || start.clone(),
+            |mut v| {
+                let mut frames = 0usize;
+                while !v.finished() {
+                    let t = v.time() + 0.004;
+                    v.step_to(t);
+                    frames += v.mavlink_out().len();
+                }
+                black_box(frames)
+            },
+            criterion::BatchSize::LargeInput,
+        )
+    });
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default()
         .sample_size(10)
         .warm_up_time(Duration::from_millis(500))
         .measurement_time(Duration::from_secs(3));
-    targets = thirty_seconds_of_sim2, thirty_seconds_swinging
+    targets = thirty_seconds_of_sim2, thirty_seconds_swinging, whole_vehicle_sim2
 }
 criterion_main!(benches);

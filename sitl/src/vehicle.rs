@@ -60,6 +60,7 @@ impl VehicleConfig {
     }
 }
 
+#[derive(Clone)]
 pub struct Vehicle<B: ServoBus> {
     flight: Flight,
     bus: B,
@@ -84,13 +85,15 @@ impl<B: ServoBus> Vehicle<B> {
             });
         }
         bus.advance(0.0);
+        let rows =
+            ((scenario.settle_s + scenario.duration_s) * config.truth_rate_hz).ceil() as usize + 2;
         let flight = Flight::new(config.flight, scenario, bus.joints())?;
         let mut v = Vehicle {
             flight,
             bus,
             mav: Endpoint::new(config.system_id),
             outbox: Vec::new(),
-            truth: Vec::new(),
+            truth: Vec::with_capacity(rows.min(1 << 24)),
             truth_period_s: 1.0 / config.truth_rate_hz,
             next_truth_s: 0.0,
         };
@@ -189,6 +192,11 @@ impl<B: ServoBus> Vehicle<B> {
     }
     pub fn mavlink(&self) -> &Endpoint {
         &self.mav
+    }
+    /// The endpoint, to change stream intervals directly (e.g. silence the
+    /// GCS link when nobody listens).
+    pub fn mavlink_mut(&mut self) -> &mut Endpoint {
+        &mut self.mav
     }
     pub fn truth(&self) -> &[TruthRow] {
         &self.truth

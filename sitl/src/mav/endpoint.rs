@@ -163,6 +163,33 @@ impl Endpoint {
         self.system_id
     }
 
+    /// Sets a stream's interval on one link, as SET_MESSAGE_INTERVAL would
+    /// (`None` stops it). Returns false for a message the vehicle does not stream.
+    pub fn set_stream_interval(
+        &mut self,
+        link: Link,
+        message_id: u32,
+        interval_s: Option<f64>,
+        now_s: f64,
+    ) -> bool {
+        let Some(s) = Stream::from_message_id(message_id) else {
+            return false;
+        };
+        let sched = self.schedule(link, s);
+        sched.interval_s = interval_s
+            .filter(|iv| iv.is_finite() && *iv > 0.0)
+            .map(|iv| iv.max(1e-3));
+        sched.next_s = now_s;
+        true
+    }
+
+    /// Stops every stream on `link` (an in-process run with nobody on it).
+    pub fn silence(&mut self, link: Link) {
+        for s in &mut self.links[link.index()].schedule {
+            s.interval_s = None;
+        }
+    }
+
     pub fn stats(&self, link: Link) -> LinkStats {
         self.links[link.index()].stats
     }
@@ -281,32 +308,28 @@ impl Endpoint {
                     }
                 }
                 sched.requested = false;
-                for msg in self.messages(*stream, snap) {
-                    let bytes = self.encode(link, &msg);
-                    out.push((link, bytes));
-                }
+                let (sys, comp) = (self.system_id, self.component_id);
+                let sequence = &mut self.links[link.index()].sequence;
+                Self::messages(*stream, snap, &mut |msg| {
+                    out.push((link, encode_as(sys, comp, sequence, &msg)));
+                });
             }
         }
     }
 
     fn encode(&mut self, link: Link, msg: &MavMessage) -> Vec<u8> {
-        let l = &mut self.links[link.index()];
-        let header = MavHeader {
-            system_id: self.system_id as u32,
-            component_id: self.component_id,
-            sequence: l.sequence,
-        };
-        l.sequence = l.sequence.wrapping_add(1);
-        frame::encode(header, msg)
+        let sequence = &mut self.links[link.index()].sequence;
+        encode_as(self.system_id, self.component_id, sequence, msg)
     }
 
-    fn messages(&self, stream: Stream, s: &Snapshot) -> Vec<MavMessage> {
+    /// The messages of one stream, handed to `emit` (ESC_STATUS makes two).
+    fn messages(stream: Stream, s: &Snapshot, emit: &mut impl FnMut(MavMessage)) {
         let time_boot_ms = (s.time_s * 1e3).max(0.0) as u32;
         let time_usec = (s.time_s * 1e6).max(0.0) as u64;
         let (roll, pitch, yaw) = s.attitude.euler_angles();
         let u: [f64; ROTORS] = s.rotor_cmd.map(|w| (w / s.max_rotor_speed).clamp(0.0, 1.0));
         match stream {
-            Stream::Heartbeat => vec![MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
+            Stream::Heartbeat => emit(MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
                 // PX4 custom mode: main mode POSCTL (3) in bits 16-23.
                 custom_mode: 3 << 16,
                 mavtype: apm::MavType::MAV_TYPE_HEXAROTOR,
@@ -317,8 +340,8 @@ impl Endpoint {
                     | apm::MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED,
                 system_status: apm::MavState::MAV_STATE_ACTIVE,
                 mavlink_version: 3,
-            })],
-            Stream::Attitude => vec![MavMessage::ATTITUDE(apm::ATTITUDE_DATA {
+            })),
+            Stream::Attitude => emit(MavMessage::ATTITUDE(apm::ATTITUDE_DATA {
                 time_boot_ms,
                 roll: roll as f32,
                 pitch: pitch as f32,
@@ -326,10 +349,10 @@ impl Endpoint {
                 rollspeed: s.gyro.x as f32,
                 pitchspeed: s.gyro.y as f32,
                 yawspeed: s.gyro.z as f32,
-            })],
+            })),
             Stream::AttitudeQuaternion => {
                 let q = s.attitude.quaternion();
-                vec![MavMessage::ATTITUDE_QUATERNION(
+                emit(MavMessage::ATTITUDE_QUATERNION(
                     apm::ATTITUDE_QUATERNION_DATA {
                         time_boot_ms,
                         q1: q.w as f32,
@@ -341,7 +364,7 @@ impl Endpoint {
                         yawspeed: s.gyro.z as f32,
                         repr_offset_q: [0.0; 4],
                     },
-                )]
+                ))
             }
             Stream::HighresImu => {
                 // A plain earth field (0.21, 0, 0.42) gauss in NED, seen from the body.
@@ -350,7 +373,7 @@ impl Endpoint {
                     .inverse_transform_vector(&V3::new(0.21, 0.0, 0.42));
                 let altitude = -s.position.z;
                 let pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * altitude).powf(5.25588);
-                vec![MavMessage::HIGHRES_IMU(apm::HIGHRES_IMU_DATA {
+                emit(MavMessage::HIGHRES_IMU(apm::HIGHRES_IMU_DATA {
                     time_usec,
                     xacc: s.accel.x as f32,
                     yacc: s.accel.y as f32,
@@ -367,9 +390,9 @@ impl Endpoint {
                     temperature: 25.0,
                     fields_updated: apm::HighresImuUpdatedFlags::from_bits_truncate(0x1FFF),
                     id: 0,
-                })]
+                }))
             }
-            Stream::LocalPositionNed => vec![MavMessage::LOCAL_POSITION_NED(
+            Stream::LocalPositionNed => emit(MavMessage::LOCAL_POSITION_NED(
                 apm::LOCAL_POSITION_NED_DATA {
                     time_boot_ms,
                     x: s.position.x as f32,
@@ -379,23 +402,23 @@ impl Endpoint {
                     vy: s.velocity.y as f32,
                     vz: s.velocity.z as f32,
                 },
-            )],
+            )),
             Stream::ActuatorOutputStatus => {
                 let mut actuator = [0.0f32; 32];
                 for (a, ui) in actuator.iter_mut().zip(&u) {
                     *a = *ui as f32;
                 }
-                vec![MavMessage::ACTUATOR_OUTPUT_STATUS(
+                emit(MavMessage::ACTUATOR_OUTPUT_STATUS(
                     apm::ACTUATOR_OUTPUT_STATUS_DATA {
                         time_usec,
                         active: (1 << ROTORS) - 1,
                         actuator,
                     },
-                )]
+                ))
             }
             Stream::ServoOutputRaw => {
                 let pwm = u.map(|ui| (1000.0 + 1000.0 * ui).round() as u16);
-                vec![MavMessage::SERVO_OUTPUT_RAW(apm::SERVO_OUTPUT_RAW_DATA {
+                emit(MavMessage::SERVO_OUTPUT_RAW(apm::SERVO_OUTPUT_RAW_DATA {
                     time_usec: time_usec as u32,
                     servo1_raw: pwm[0],
                     servo2_raw: pwm[1],
@@ -404,31 +427,40 @@ impl Endpoint {
                     servo5_raw: pwm[4],
                     servo6_raw: pwm[5],
                     ..Default::default()
-                })]
+                }))
             }
             Stream::EscStatus => {
                 // Four ESCs per message: index 0 carries 1-4, index 4 carries 5-6.
                 const VOLTS: f64 = 22.2;
-                (0..ROTORS.div_ceil(4))
-                    .map(|block| {
-                        let mut d = apm::ESC_STATUS_DATA {
-                            time_usec,
-                            index: (block * 4) as u8,
-                            ..Default::default()
-                        };
-                        for k in 0..4 {
-                            if let Some(w) = s.rotor_speed.get(block * 4 + k) {
-                                d.rpm[k] = (w * 60.0 / std::f64::consts::TAU).round() as i32;
-                                d.voltage[k] = VOLTS as f32;
-                                d.current[k] = (s.rotor_power_w[block * 4 + k] / VOLTS) as f32;
-                            }
+                for block in 0..ROTORS.div_ceil(4) {
+                    let mut d = apm::ESC_STATUS_DATA {
+                        time_usec,
+                        index: (block * 4) as u8,
+                        ..Default::default()
+                    };
+                    for k in 0..4 {
+                        if let Some(w) = s.rotor_speed.get(block * 4 + k) {
+                            d.rpm[k] = (w * 60.0 / std::f64::consts::TAU).round() as i32;
+                            d.voltage[k] = VOLTS as f32;
+                            d.current[k] = (s.rotor_power_w[block * 4 + k] / VOLTS) as f32;
                         }
-                        MavMessage::ESC_STATUS(d)
-                    })
-                    .collect()
+                    }
+                    emit(MavMessage::ESC_STATUS(d));
+                }
             }
         }
     }
+}
+
+/// One frame from (system, component), taking the link's next sequence number.
+fn encode_as(system_id: u8, component_id: u8, sequence: &mut u8, msg: &MavMessage) -> Vec<u8> {
+    let header = MavHeader {
+        system_id: system_id as u32,
+        component_id,
+        sequence: *sequence,
+    };
+    *sequence = sequence.wrapping_add(1);
+    frame::encode(header, msg)
 }
 
 fn stream_of(id: f32) -> Option<Stream> {

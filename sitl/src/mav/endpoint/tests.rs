@@ -256,3 +256,14 @@ fn malformed_input_is_counted_and_the_endpoint_goes_on() {
             .any(|(_, _, m)| matches!(m, MavMessage::COMMAND_ACK(_)))
     );
 }
+
+#[test]
+fn a_silenced_link_sends_nothing_and_streams_can_be_set_directly() {
+    let mut ep = Endpoint::new(1);
+    ep.silence(Link::Gcs);
+    assert!(ep.set_stream_interval(Link::Onboard, 30, Some(0.005), 0.0));
+    assert!(!ep.set_stream_interval(Link::Onboard, 4242, Some(0.005), 0.0));
+    let c = counts(&run(&mut ep, 0.0, 1.0));
+    assert!(!c.keys().any(|(l, _)| *l == Link::Gcs));
+    assert!(c[&(Link::Onboard, 30)].abs_diff(200) <= 1);
+}
