@@ -168,14 +168,21 @@ impl Flight {
             self.control(t);
             self.next_control_s += self.control_period;
         }
+        self.release_if_due();
         let ts = self.scenario_time();
-        if self.plant.load_kg() > 0.0 && !self.scenario.load_held(ts) {
-            self.plant.release_load();
-        }
         let dist = self.scenario.disturbance(ts + 0.5 * self.dt);
         let cmd = self.autopilot.output().rotor_cmd;
         self.plant.step(self.dt, &cmd, joints_end, dist);
         self.steps += 1;
+        self.release_if_due();
+    }
+
+    /// The gripper opens at the scenario's drop time: from that instant on
+    /// the plant flies without the payload.
+    fn release_if_due(&mut self) {
+        if self.plant.load_kg() > 0.0 && !self.scenario.load_held(self.scenario_time()) {
+            self.plant.release_load();
+        }
     }
 
     fn control(&mut self, t: f64) {
@@ -302,5 +309,40 @@ mod tests {
         // position loop: decimetres, not millimetres, and not a crash.
         assert!(max_off > 0.05 && max_off < 1.0, "{max_off}");
         assert!(horizontal(&flight) < 0.5 * max_off);
+    }
+
+    #[test]
+    fn sim1_payload_drop_kicks_the_vehicle_and_it_recovers() {
+        let scenario = Scenario::builtin("sim1").unwrap();
+        let config = FlightConfig::for_scenario(&scenario);
+        let mut flight = Flight::new(config, scenario, JointState::default()).unwrap();
+        let (mut before, mut max_off, mut max_climb, mut max_pitch) =
+            (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        let mut late = 0.0f64;
+        fly(&mut flight, 40.0, |f| {
+            let ts = f.scenario_time();
+            let off = horizontal(f);
+            if ts < 10.0 {
+                before = before.max(f.plant().body().position.norm());
+                assert!(f.plant().load_kg() == 0.4);
+                return;
+            }
+            assert!(f.plant().load_kg() == 0.0);
+            max_off = max_off.max(off);
+            max_climb = max_climb.max(-f.plant().body().position.z);
+            max_pitch = max_pitch.max(f.plant().euler().1.abs());
+            if ts > 17.0 {
+                late = late.max(off);
+            }
+        });
+        eprintln!(
+            "sim1 no swing: max offset {max_off:.4} m, max climb {max_climb:.4} m, max pitch {:.2} deg, offset over the last 3 s <= {late:.4} m",
+            max_pitch.to_degrees()
+        );
+        assert!(before < 1e-3);
+        // The ball leaves: 3.9 N of surplus thrust and +0.87 N·m of pitch torque.
+        assert!(max_climb > 0.01, "{max_climb}");
+        assert!(max_off > 0.01, "{max_off}");
+        assert!(late < 0.5 * max_off);
     }
 }
