@@ -282,3 +282,34 @@ def test_malformed_input_is_ignored_counted_and_the_vehicle_goes_on(sitl):
     assert lines[0].startswith("t_s,x_m,y_m,z_m,roll_rad,pitch_rad,yaw_rad,p_rad_s,q_rad_s,r_rad_s,motor1_rad_s")
     assert lines[0].endswith("dist_roll_nm,dist_pitch_nm,dist_yaw_nm")
     assert len(lines) > 100
+
+
+def test_servo_commands_over_the_pty_move_the_plant_arm(tmp_path):
+    """ROBOTIS's SDK on the SITL's servo pty: what it commands is what the arm does."""
+    from dynamixel_sdk import COMM_SUCCESS, PacketHandler, PortHandler
+
+    s = Sitl(tmp_path)
+    try:
+        port, ph = PortHandler(str(s.link)), PacketHandler(2.0)
+        assert port.openPort() and port.setBaudRate(1_000_000)
+        for dxl_id in (11, 12, 13, 14, 15):
+            model, comm, err = ph.ping(port, dxl_id)
+            assert comm == COMM_SUCCESS and err == 0 and model == 1020, (dxl_id, model)
+        assert ph.write1ByteTxRx(port, 12, 64, 1)[0] == COMM_SUCCESS  # Torque Enable
+        goal = 2048 + 400
+        assert ph.write4ByteTxRx(port, 12, 116, goal)[0] == COMM_SUCCESS
+        drain(s.companion)
+        pitches = [m.pitch for m in collect(s.companion, 3.0) if m.get_type() == "ATTITUDE"]
+        present, comm, err = ph.read4ByteTxRx(port, 12, 132)
+        assert comm == COMM_SUCCESS and abs(present - goal) <= 2
+        port.closePort()
+        # The arm's swing moves the vehicle: its pitch leaves trim.
+        assert max(pitches) - min(pitches) > 0.002, (min(pitches), max(pitches))
+    finally:
+        code, err = s.stop()
+    assert code == 0, err
+    rows = s.truth.read_text().splitlines()
+    header = rows[0].split(",")
+    last = dict(zip(header, map(float, rows[-1].split(","))))
+    assert last["joint2_rad"] == pytest.approx(400 * 2 * 3.141592653589793 / 4096, abs=2e-3)
+    assert last["joint1_rad"] == 0.0
