@@ -4,6 +4,7 @@
 
 pub mod client;
 pub mod mock;
+pub mod port;
 pub mod protocol;
 pub mod record;
 pub mod transaction;
