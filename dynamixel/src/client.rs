@@ -8,9 +8,11 @@ use crate::protocol::{
 };
 use crate::transaction::{Outcomes, Reply, ServoError, Timing, Transaction};
 use crate::xm430::{self, Register, UnitError};
+use std::pin::Pin;
+use std::task::{Context, Poll};
 use std::time::Duration;
 use thiserror::Error;
-use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt, ReadBuf};
 use tokio::time::Instant;
 
 /// Why a client call failed.
@@ -125,8 +127,12 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Client<T> {
         self.decoder.clear();
         self.received.clear();
         let mut buf = [0u8; 256];
-        while let Ok(r) = tokio::time::timeout(Duration::ZERO, self.io.read(&mut buf)).await {
-            if r? == 0 {
+        // Poll once per chunk, without a timer: a zero timeout would wait for the next
+        // timer tick (up to 1 ms) whenever nothing is pending, which is the usual case.
+        while let Some(n) =
+            std::future::poll_fn(|cx| poll_read_now(&mut self.io, cx, &mut buf)).await?
+        {
+            if n == 0 {
                 break;
             }
         }
@@ -394,6 +400,21 @@ fn positions_rad(out: Outcomes) -> Positions {
     out.into_iter()
         .map(|(id, res)| (id, res.and_then(|reply| position_rad(r, &reply))))
         .collect()
+}
+
+/// One read attempt: `Some(bytes read)` if the transport had data (or hit EOF: `Some(0)`),
+/// `None` if it would have to wait.
+fn poll_read_now<T: AsyncRead + Unpin>(
+    io: &mut T,
+    cx: &mut Context<'_>,
+    buf: &mut [u8],
+) -> Poll<std::io::Result<Option<usize>>> {
+    let mut rb = ReadBuf::new(buf);
+    match Pin::new(io).poll_read(cx, &mut rb) {
+        Poll::Ready(Ok(())) => Poll::Ready(Ok(Some(rb.filled().len()))),
+        Poll::Ready(Err(e)) => Poll::Ready(Err(e)),
+        Poll::Pending => Poll::Ready(Ok(None)),
+    }
 }
 
 fn position_rad(r: &Register, reply: &Reply) -> Result<f64, ServoError> {
