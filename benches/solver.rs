@@ -34,7 +34,7 @@ struct Instance {
 fn trajectory(config: &Config, load_kg: f64, seed: u64, solver: &mut SwingSolver) -> Vec<Instance> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let base = solver.model().torque(&[0.0; 4], load_kg, &[0.0, 0.0, 9.81]);
-    let amp: [f64; 2] = [rng.random_range(0.6..1.4), rng.random_range(0.8..2.0)];
+    let amp: [f64; 2] = [rng.random_range(0.9..1.3), rng.random_range(1.4..1.8)];
     let period: [f64; 2] = [rng.random_range(3.0..8.0), rng.random_range(4.0..10.0)];
     let phase: [f64; 2] = [rng.random_range(0.0..6.3), rng.random_range(0.0..6.3)];
     let mut q_now = [0.0, -0.3, 0.6, 0.2];
@@ -59,6 +59,29 @@ fn trajectory(config: &Config, load_kg: f64, seed: u64, solver: &mut SwingSolver
         q_now = sol.q;
     }
     out
+}
+
+/// Largest torque magnitude the arm can make in level hover (grid over joints 2-4; joint 1
+/// only turns the torque about the vertical).
+fn max_torque(model: &ArmModel, load_kg: f64) -> f64 {
+    let n = 40;
+    let mut best = 0.0_f64;
+    for a in 0..=n {
+        for b in 0..=n {
+            for c in 0..=n {
+                let at = |j: usize, k: usize| {
+                    model.q_min[j] + (model.q_max[j] - model.q_min[j]) * k as f64 / n as f64
+                };
+                let tau = model.torque(
+                    &[0.0, at(1, a), at(2, b), at(3, c)],
+                    load_kg,
+                    &[0.0, 0.0, 9.81],
+                );
+                best = best.max(tau[0].hypot(tau[1]));
+            }
+        }
+    }
+    best
 }
 
 fn random(config: &Config, model: &ArmModel, solver: &SwingSolver, seed: u64) -> Vec<Instance> {
@@ -102,6 +125,8 @@ struct Outcome {
     violation: Vec<f64>,
     solved: usize,
     clarabel: u64,
+    /// Answers with a higher F than the start (the present pose).
+    worse_than_start: usize,
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -126,6 +151,7 @@ fn ours(solver: &mut SwingSolver, instances: &[Instance], warm: bool, passes: us
                 o.violation.push(solver.max_violation(p, &sol.q));
                 o.solved += usize::from(sol.status == SolveStatus::Solved);
                 o.clarabel += u64::from(sol.clarabel_solves);
+                o.worse_than_start += usize::from(sol.objective > solver.objective(p, &p.q_now));
             }
         }
     }
@@ -144,6 +170,7 @@ fn slsqp(model: &ArmModel, solver: &SwingSolver, instances: &[Instance], passes:
                 o.objective.push(r.objective);
                 o.violation.push(solver.max_violation(p, &r.q));
                 o.solved += usize::from(r.success);
+                o.worse_than_start += usize::from(r.objective > solver.objective(p, &p.q_now));
             }
         }
     }
@@ -204,8 +231,20 @@ fn main() {
         results.push((a, b));
     }
     println!();
+    let reach = [max_torque(&model, 0.0), max_torque(&model, 0.4)];
     for ((name, instances), (a, b)) in sets.iter().zip(&results) {
         let n = instances.len();
+        let beyond = instances
+            .iter()
+            .filter(|i| {
+                let t = i.problem.tau_target;
+                t[0].hypot(t[1]) > reach[usize::from(i.problem.load_kg > 0.0)]
+            })
+            .count();
+        println!(
+            "{name}: target beyond the arm's reach (|τ_t| > {:.2} / {:.2} N·m without / with payload) on {beyond}/{n}",
+            reach[0], reach[1]
+        );
         let agree = (0..n)
             .filter(|&i| {
                 (a.objective[i] - b.objective[i]).abs() <= 1e-6 * (1.0 + b.objective[i].abs())
@@ -215,9 +254,11 @@ fn main() {
             .filter(|&i| a.objective[i] < b.objective[i] - 1e-6 * (1.0 + b.objective[i].abs()))
             .count();
         println!(
-            "{name}: objective within 1e-6 of slsqp on {agree}/{n}, lower on {better}, higher on {}; {} QPs went to clarabel",
+            "{name}: objective within 1e-6 of slsqp on {agree}/{n}, lower on {better}, higher on {}; {} QPs went to clarabel; worse than the start: aadc {}, slsqp {}",
             n - agree - better,
-            a.clarabel
+            a.clarabel,
+            a.worse_than_start,
+            b.worse_than_start
         );
     }
 

@@ -49,7 +49,7 @@ def build(model):
     e = tau - tau_t
     f = 0.5 * ca.sumsqr(ca.sqrt(w1) * e) + 0.5 * ca.sumsqr(ca.sqrt(w2) * (q - q_now))
     cons = ca.vertcat(*[points[i][2] - d_s for i in (1, 2, 3)])
-    return q, p, f, cons
+    return q, p, f, cons, tau
 
 
 def params(inst):
@@ -71,11 +71,15 @@ def main():
         header = json.loads(fh.readline())
         instances = [json.loads(line) for line in fh]
     model = header["model"]
-    q, p, f, cons = build(model)
+    q, p, f, cons, tau = build(model)
+    tau_fun = ca.Function("tau", [q, p], [tau])
     nlp = {"x": q, "p": p, "f": f, "g": cons}
     ipopt = ca.nlpsol("ipopt", "ipopt", nlp, {
         "print_time": False,
-        "ipopt": {"print_level": 0, "tol": 1e-10, "acceptable_iter": 0, "sb": "yes"},
+        # No bound relaxation (IPOPT's default relaxes bounds and constraints by 1e-8, which
+        # buys it a slightly lower F at a slightly infeasible point).
+        "ipopt": {"print_level": 0, "tol": 1e-10, "acceptable_iter": 0, "sb": "yes",
+                  "bound_relax_factor": 0.0, "constr_viol_tol": 1e-12},
     })
     f_fun = ca.Function("f", [q, p], [f, ca.gradient(f, q)])
     g_fun = ca.Function("g", [q, p], [cons, ca.jacobian(cons, q)])
@@ -90,6 +94,9 @@ def main():
         t_ipopt = (time.perf_counter() - t0) * 1e3
         ok_ipopt = ipopt.stats()["success"]
         f_ipopt = float(sol["f"])
+        x_ipopt = np.asarray(sol["x"]).ravel()
+        violation = max(0.0, -float(np.min(np.asarray(sol["g"]))),
+                        float(np.max(np.maximum(lb - x_ipopt, x_ipopt - ub))))
 
         t0 = time.perf_counter()
         res = minimize(
@@ -107,12 +114,17 @@ def main():
         )
         t_scipy = (time.perf_counter() - t0) * 1e3
 
+        tau_at = np.asarray(tau_fun(x_ipopt, pv)).ravel()
+        beyond_reach = np.linalg.norm(tau_at - np.asarray(inst["tau_target"])) > 0.05
         ours = inst["aadc_objective"]
         scale = abs(f_ipopt)
         within = abs(ours - f_ipopt) <= 1e-6 * scale + 1e-12
         not_worse = ours <= f_ipopt + 1e-6 * scale + 1e-12
         r = rows.setdefault(inst["set"], {"ipopt": [], "scipy": [], "n": 0, "within": 0,
-                                           "not_worse": 0, "ipopt_fail": 0, "scipy_within": 0})
+                                           "not_worse": 0, "ipopt_fail": 0, "scipy_within": 0,
+                                           "beyond_reach": 0})
+        r["beyond_reach"] += beyond_reach
+        r["ipopt_violation"] = max(r.get("ipopt_violation", 0.0), violation)
         r["ipopt"].append(t_ipopt)
         r["scipy"].append(t_scipy)
         r["n"] += 1
@@ -127,14 +139,16 @@ def main():
     for name, r in rows.items():
         for solver in ("ipopt", "scipy"):
             med, p99 = summary(r[solver])
-            label = "CasADi/IPOPT (exact Hessian, tol 1e-10)" if solver == "ipopt" else "SciPy SLSQP (CasADi gradients)"
+            label = "CasADi/IPOPT (exact Hessian, tol 1e-10, no bound relaxation)" if solver == "ipopt" else "SciPy SLSQP (CasADi gradients)"
             print(f"| {label} | {name} | {r['n']} | {med:.3f} | {p99:.3f} |")
     print()
     for name, r in rows.items():
         n = r["n"]
         print(f"{name}: aadc objective within 1e-6 rel. of IPOPT on {r['within']}/{n} "
               f"({100.0 * r['within'] / n:.2f}%), not worse on {r['not_worse']}/{n}; "
-              f"SciPy SLSQP within on {r['scipy_within']}/{n}; IPOPT reported failure on {r['ipopt_fail']}")
+              f"SciPy SLSQP within on {r['scipy_within']}/{n}; IPOPT reported failure on {r['ipopt_fail']}; "
+              f"residual > 0.05 N·m at IPOPT's optimum on {r['beyond_reach']}/{n}; "
+              f"IPOPT's max violation {r['ipopt_violation']:.1e}")
 
 
 if __name__ == "__main__":
