@@ -388,3 +388,47 @@ fn lagrangian_hessian_matches_finite_differences_of_the_gradient() {
         }
     }
 }
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        /// Whatever the inputs (starts outside the bounds or above the plane, tilted gravity,
+        /// any weights, tight caps), the answer is a finite pose within the bounds and below
+        /// the plane, or a typed error; never a NaN.
+        #[test]
+        fn answer_is_always_feasible_and_finite(
+            tau in prop::array::uniform3(-4.0..4.0f64),
+            q_now in prop::array::uniform4(-4.0..4.0f64),
+            warm in prop::option::of(prop::array::uniform4(-4.0..4.0f64)),
+            load in 0.0..1.0f64,
+            tilt in prop::array::uniform2(-0.6..0.6f64),
+            w1 in 0.0..50.0f64,
+            w2 in 1e-3..10.0f64,
+            d_s in -0.1..0.09f64,
+            max_iterations in 1u32..40,
+        ) {
+            let mut s = solver();
+            s.set_limits(max_iterations, None);
+            let mut p = problem(tau, q_now, load);
+            p.gravity_body = [-G * tilt[1].sin(), G * tilt[0].sin() * tilt[1].cos(), G * tilt[0].cos() * tilt[1].cos()];
+            p.w1 = [w1; 3];
+            p.w2 = [w2; 4];
+            p.d_s = d_s;
+            let sol = s.solve(&p, warm.as_ref()).unwrap();
+            prop_assert!(sol.q.iter().chain(&sol.tau).all(|v| v.is_finite()));
+            prop_assert!(sol.objective.is_finite());
+            prop_assert!(s.max_violation(&p, &sol.q) <= 1e-10, "{:?}", sol);
+            // Never worse than a feasible start.
+            let projected: [f64; 4] = std::array::from_fn(|j| {
+                warm.unwrap_or(q_now)[j].clamp(s.model().q_min[j], s.model().q_max[j])
+            });
+            if s.max_violation(&p, &projected) == 0.0 {
+                prop_assert!(sol.objective <= s.objective(&p, &projected) + 1e-12);
+            }
+        }
+    }
+}
