@@ -209,30 +209,36 @@ impl Plant {
         let decay_half = (-0.5 * h / self.params.rotors.tau_s).exp();
         let decay_full = decay_half * decay_half;
         let speeds_at = |decay: f64| -> [f64; ROTORS] {
-            std::array::from_fn(|i| cmd[i] + (self.rotor_speeds[i] - cmd[i]) * decay)
+            let mut w = cmd;
+            for (wi, now) in w.iter_mut().zip(&self.rotor_speeds) {
+                *wi += (now - *wi) * decay;
+            }
+            w
         };
         let (w_mid, w_end) = (speeds_at(decay_half), speeds_at(decay_full));
         // A held arm keeps its mass properties over the step: evaluate them once.
         let held = *joints_end == self.joints
             && (0..JOINTS).all(|i| self.joints.qd[i] == 0.0 && self.joints.qdd[i] == 0.0);
-        let (f_mid, f_end) = if held {
-            (self.frame, self.frame)
-        } else {
+        let fresh = (!held).then(|| {
             let mid = path.at(0.5 * h);
             (
                 ArmFrame::new(&self.params, &self.chain, &mid, self.load_kg),
                 ArmFrame::new(&self.params, &self.chain, joints_end, self.load_kg),
             )
+        });
+        let (f_mid, f_end) = match &fresh {
+            Some((mid, end)) => (mid, end),
+            None => (&self.frame, &self.frame),
         };
 
         let y0 = self.body;
         let k1 = self.derivative(&y0, &self.rotor_speeds, &self.frame, &disturbance);
         let y1 = y0.plus(&k1, 0.5 * h);
-        let k2 = self.derivative(&y1, &w_mid, &f_mid, &disturbance);
+        let k2 = self.derivative(&y1, &w_mid, f_mid, &disturbance);
         let y2 = y0.plus(&k2, 0.5 * h);
-        let k3 = self.derivative(&y2, &w_mid, &f_mid, &disturbance);
+        let k3 = self.derivative(&y2, &w_mid, f_mid, &disturbance);
         let y3 = y0.plus(&k3, h);
-        let k4 = self.derivative(&y3, &w_end, &f_end, &disturbance);
+        let k4 = self.derivative(&y3, &w_end, f_end, &disturbance);
         let mut y = y0
             .plus(&k1, h / 6.0)
             .plus(&k2, h / 3.0)
@@ -243,7 +249,9 @@ impl Plant {
         self.body = y;
         self.rotor_speeds = w_end;
         self.joints = *joints_end;
-        self.frame = f_end;
+        if let Some((_, end)) = fresh {
+            self.frame = end;
+        }
         self.rotor_cmd = cmd;
         self.disturbance = disturbance;
     }
@@ -389,10 +397,10 @@ struct ArmFrame {
 impl ArmFrame {
     fn new(p: &PlantParams, chain: &Chain, joints: &JointState, load_kg: f64) -> ArmFrame {
         let motion = chain.motion(joints);
-        let inertia_b: [M3; JOINTS] = std::array::from_fn(|i| {
-            let r = &motion.links[i].rot;
-            r * p.arm.links[i].inertia * r.transpose()
-        });
+        let mut inertia_b = [M3::zeros(); JOINTS];
+        for ((ib, lm), link) in inertia_b.iter_mut().zip(&motion.links).zip(&p.arm.links) {
+            *ib = lm.rot * link.inertia * lm.rot.transpose();
+        }
         let mut mass = p.body_mass;
         let mut first_moment = V3::zeros();
         let mut inertia_o = p.body_inertia + inertia_b.iter().sum::<M3>();
