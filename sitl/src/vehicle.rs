@@ -3,6 +3,8 @@
 //! truth record. Pure: no sockets, no OS clock. `aadc sim` drives it
 //! in-process; `aadc-sitl` wraps it in tokio.
 
+use mavlink::MavHeader;
+use mavlink::dialects::ardupilotmega::MavMessage;
 use nalgebra::UnitQuaternion;
 
 use crate::arm::{JOINTS, JointState};
@@ -170,6 +172,12 @@ impl<B: ServoBus> Vehicle<B> {
         }
     }
 
+    /// A decoded message that arrived on `link` now (an in-process peer).
+    pub fn mavlink_in_message(&mut self, link: Link, header: MavHeader, message: &MavMessage) {
+        let bytes = crate::mav::encode(header, message);
+        self.mavlink_in(link, &bytes);
+    }
+
     /// MAVLink frames to send, each tagged with its link, oldest first.
     pub fn mavlink_out(&mut self) -> Vec<(Link, Vec<u8>)> {
         std::mem::take(&mut self.outbox)
@@ -214,7 +222,7 @@ impl<B: ServoBus> Vehicle<B> {
 mod tests {
     use super::*;
     use crate::mav::decode;
-    use mavlink::dialects::ardupilotmega::MavMessage;
+    use mavlink::dialects::ardupilotmega as apm;
 
     /// A bus whose servos swing joint 2 on their own, as if commanded.
     struct Swinging {
@@ -271,6 +279,45 @@ mod tests {
         // At least 100 rows per simulated second.
         assert!(rows.len() >= 300, "{}", rows.len());
         assert!(rows.windows(2).all(|w| w[1].t_s > w[0].t_s));
+    }
+
+    #[test]
+    fn an_in_process_peer_sets_an_interval_with_a_decoded_message() {
+        let scenario = Scenario::builtin("sim2").unwrap();
+        let config = VehicleConfig::for_scenario(&scenario);
+        let mut v = Vehicle::new(config, scenario, HeldArm::default()).unwrap();
+        let cmd = MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {
+            command: apm::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            param1: 31.0,
+            param2: 5_000.0,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        });
+        let from = MavHeader {
+            system_id: 1,
+            component_id: 191,
+            sequence: 0,
+        };
+        v.mavlink_in_message(Link::Onboard, from, &cmd);
+        v.step_to(1.0);
+        let msgs: Vec<_> = v
+            .mavlink_out()
+            .into_iter()
+            .filter(|(l, _)| *l == Link::Onboard)
+            .flat_map(|(_, b)| decode(&b))
+            .collect();
+        let ack = msgs.iter().find_map(|(_, m)| match m {
+            MavMessage::COMMAND_ACK(a) => Some(a.result),
+            _ => None,
+        });
+        assert_eq!(ack, Some(apm::MavResult::MAV_RESULT_ACCEPTED));
+        let n = msgs
+            .iter()
+            .filter(|(_, m)| matches!(m, MavMessage::ATTITUDE_QUATERNION(_)))
+            .count();
+        // 200 Hz over one second, plus the one sent at boot.
+        assert!(n.abs_diff(202) <= 1, "{n}");
     }
 
     #[test]
