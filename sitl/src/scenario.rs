@@ -25,7 +25,7 @@ pub enum ScenarioError {
     Toml(String),
     #[error("scenario field `{field}`: {problem}")]
     Field { field: String, problem: String },
-    #[error("unknown built-in scenario `{0}` (built-ins: sim1, sim2)")]
+    #[error("`{0}` is neither a built-in scenario (sim1, sim2) nor a scenario file")]
     UnknownBuiltin(String),
 }
 
