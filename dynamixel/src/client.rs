@@ -354,6 +354,20 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Client<T> {
             .await
     }
 
+    /// Goal Velocity (velocity mode), checked against the register before sending.
+    pub async fn set_goal_velocity_rad_s(&mut self, id: u8, rad_s: f64) -> Result<(), ClientError> {
+        let raw = xm430::rad_s_to_velocity_raw(rad_s)?;
+        self.write_register(id, &xm430::GOAL_VELOCITY, i64::from(raw))
+            .await
+    }
+
+    /// Goal Current (current and current-based position modes, e.g. the gripper).
+    pub async fn set_goal_current_a(&mut self, id: u8, amps: f64) -> Result<(), ClientError> {
+        let raw = xm430::a_to_current_raw(amps)?;
+        self.write_register(id, &xm430::GOAL_CURRENT, i64::from(raw))
+            .await
+    }
+
     /// One Sync Write of goal positions. A NaN or out-of-range goal fails the whole call
     /// before anything is sent, so no servo gets half a command.
     pub async fn sync_write_goal_positions_rad(

@@ -180,6 +180,46 @@ async fn one_silent_servo_costs_only_its_own_reply() {
 }
 
 #[tokio::test]
+async fn velocity_and_current_goals_in_physical_units() {
+    let mut c = client(&[1]);
+    c.write_register(1, &xm430::OPERATING_MODE, 1)
+        .await
+        .unwrap();
+    c.set_torque(1, true).await.unwrap();
+    c.set_goal_velocity_rad_s(1, 2.0).await.unwrap();
+    assert_eq!(
+        c.read_register(1, &xm430::GOAL_VELOCITY).await.unwrap(),
+        83,
+        "2 rad/s = 83 × 0.229 rpm"
+    );
+    let t = c.transport().now_s();
+    c.transport_mut().advance_to(t + 1.0);
+    let v = c.present_velocity_rad_s(1).await.unwrap();
+    assert!((v - 2.0).abs() < 0.02, "{v}");
+    // Beyond the Velocity Limit (200 units ≈ 4.8 rad/s): the servo's Data Limit error.
+    let e = c.set_goal_velocity_rad_s(1, 6.0).await.unwrap_err();
+    assert!(
+        matches!(
+            e,
+            ClientError::Servo {
+                error: ServoError::Refused {
+                    code: ErrorCode::DataLimit,
+                    ..
+                },
+                ..
+            }
+        ),
+        "{e}"
+    );
+    c.set_goal_current_a(1, 0.538).await.unwrap();
+    assert_eq!(c.read_register(1, &xm430::GOAL_CURRENT).await.unwrap(), 200);
+    assert!(matches!(
+        c.set_goal_current_a(1, f64::INFINITY).await,
+        Err(ClientError::Unit(_))
+    ));
+}
+
+#[tokio::test]
 async fn status_return_level_one_needs_no_reply_to_writes() {
     let mut c = client(&[1]);
     c.write_register(1, &xm430::STATUS_RETURN_LEVEL, 1)
