@@ -339,9 +339,14 @@ mod tests {
 
     /// Runs a transaction against a mock bus in virtual time, as a client would.
     fn run(bus: &mut MockBus, instruction: &Instruction, timing: &Timing) -> Outcomes {
+        run_at(bus, instruction, timing, 10.0)
+    }
+
+    /// The same, sending at `t`.
+    fn run_at(bus: &mut MockBus, instruction: &Instruction, timing: &Timing, t: f64) -> Outcomes {
         let mut tx = Transaction::new(instruction, timing).unwrap();
-        let deadline = 10.0 + tx.timeout_s();
-        let replies = bus.receive(tx.request(), 10.0);
+        let deadline = t + tx.timeout_s();
+        let replies = bus.receive(tx.request(), t);
         let mut decoder = Decoder::new();
         let mut received = Vec::new();
         for (t, bytes) in replies {
@@ -580,5 +585,57 @@ mod tests {
                 .collect::<Vec<_>>(),
             [(11, 2), (12, 4)]
         );
+    }
+
+    #[test]
+    fn a_healthy_bus_always_answers_within_the_computed_wait_even_without_margin() {
+        for baud in [57_600, 1_000_000, 4_000_000] {
+            for rdt in [0u8, 1, 50, 250] {
+                let mut bus = MockBus::new(&[1, 2, 3, 4, 5], baud);
+                for id in 1..=5 {
+                    bus.servo_mut(id)
+                        .unwrap()
+                        .write(crate::xm430::RETURN_DELAY_TIME.address, &[rdt], 0.0)
+                        .unwrap();
+                }
+                let timing = Timing {
+                    baud,
+                    return_delay_s: f64::from(rdt) * 2e-6,
+                    margin_s: 0.0,
+                    status_return_level: 2,
+                };
+                let requests = [
+                    Instruction::Ping { id: 3 },
+                    Instruction::Read {
+                        id: 2,
+                        address: 0,
+                        length: 148,
+                    },
+                    Instruction::SyncRead {
+                        address: 132,
+                        length: 4,
+                        ids: vec![1, 2, 3, 4, 5],
+                    },
+                    Instruction::FastSyncRead {
+                        address: 126,
+                        length: 10,
+                        ids: vec![5, 4, 3, 2, 1],
+                    },
+                    Instruction::Write {
+                        id: 4,
+                        address: 65,
+                        data: vec![1],
+                    },
+                ];
+                for (k, req) in requests.iter().enumerate() {
+                    // `run_at` asserts each reply lands before the deadline.
+                    let out = run_at(&mut bus, req, &timing, 10.0 + k as f64);
+                    assert!(
+                        out.iter().all(|(_, r)| r.is_ok()),
+                        "{baud} baud, RDT {rdt}, {req:?}: {out:?}"
+                    );
+                }
+            }
+        }
     }
 }
