@@ -137,3 +137,73 @@ proptest! {
         prop_assert_eq!(split_fast_reply(&decoded[0], &vec![4; blocks.len()]).unwrap(), blocks);
     }
 }
+
+/// What one expected servo sends in a Sync Read.
+#[derive(Debug, Clone, Copy)]
+enum Fate {
+    Good,
+    Missing,
+    Corrupt,
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+
+    /// Whatever the others do, and whatever strangers say in between, each servo's outcome
+    /// is its own: a good reply is Ok, a missing one Timeout, a corrupt one Corrupt.
+    #[test]
+    fn each_servo_gets_its_own_outcome(
+        fates in prop::collection::vec(prop_oneof![Just(Fate::Good), Just(Fate::Missing), Just(Fate::Corrupt)], 4),
+        strangers in prop::collection::vec((20u8..30, 0usize..5), 0..4),
+        data in prop::collection::vec(any::<[u8; 4]>(), 4),
+        chunk in 1usize..32,
+    ) {
+        use dynamixel::protocol::{Instruction, Status};
+        use dynamixel::transaction::{ServoError, Timing, Transaction};
+        let ids = [11u8, 12, 13, 14];
+        let status = |id: u8, params: &[u8]| {
+            let mut b = Vec::new();
+            Status { id, error: StatusByte(0), params: params.to_vec() }.encode_into(&mut b).unwrap();
+            b
+        };
+        let mut pieces: Vec<Vec<u8>> = Vec::new();
+        for (k, (&id, fate)) in ids.iter().zip(&fates).enumerate() {
+            match fate {
+                Fate::Good => pieces.push(status(id, &data[k])),
+                Fate::Missing => {}
+                Fate::Corrupt => {
+                    let mut b = status(id, &data[k]);
+                    b[10] ^= 0x5A; // a data byte: header, ID and LEN intact
+                    pieces.push(b);
+                }
+            }
+        }
+        for (id, at) in strangers {
+            let at = at.min(pieces.len());
+            pieces.insert(at, status(id, &[1, 2, 3, 4]));
+        }
+        let stream: Vec<u8> = pieces.concat();
+        let req = Instruction::SyncRead { address: 132, length: 4, ids: ids.to_vec() };
+        let mut tx = Transaction::new(&req, &Timing::new(1_000_000)).unwrap();
+        let mut d = Decoder::new();
+        for c in stream.chunks(chunk) {
+            d.push(c);
+            for item in d.by_ref() {
+                tx.on_packet(item);
+            }
+        }
+        let out = tx.finish(&stream);
+        prop_assert_eq!(out.len(), 4);
+        for (k, ((id, result), fate)) in out.iter().zip(&fates).enumerate() {
+            prop_assert_eq!(*id, ids[k]);
+            match fate {
+                Fate::Good => prop_assert_eq!(&result.as_ref().unwrap().data, &data[k].to_vec()),
+                Fate::Missing => prop_assert_eq!(result, &Err(ServoError::Timeout)),
+                Fate::Corrupt => {
+                    let corrupt = matches!(result, Err(ServoError::Corrupt(DecodeError::BadCrc { .. })));
+                    prop_assert!(corrupt, "{:?}", result);
+                }
+            }
+        }
+    }
+}
