@@ -354,8 +354,11 @@ impl Default for ServoConfig {
             gripper_id: 15,
             signs: [1.0; 4],
             zero_offsets_rad: [0.0; 4],
-            profile_velocity_raw: 0,
-            profile_acceleration_raw: 0,
+            // The XM430-W350's no-load speed (46 rpm) and about 40 rad/s²: a step profile
+            // (0) would kick the vehicle with the arm's reaction torque at every goal, and
+            // in the SITL that destabilises the swing loop.
+            profile_velocity_raw: 200,
+            profile_acceleration_raw: 107,
             home_pose_rad: [0.0, -1.0, 1.0, 0.0],
             max_joint_speed_rad_s: 2.0,
             gripper_open_rad: 0.8,

@@ -169,11 +169,11 @@ const COMMENTS: &[(&str, &str)] = &[
     ),
     (
         "servos.profile_velocity_raw",
-        "Profile Velocity written at setup, 0.229 rev/min per unit (0 = no limit).",
+        "Profile Velocity written at setup, 0.229 rev/min per unit (200 = the XM430-W350's no-load speed; 0 = no limit).",
     ),
     (
         "servos.profile_acceleration_raw",
-        "Profile Acceleration written at setup, 214.577 rev/min² per unit (0 = no limit).",
+        "Profile Acceleration written at setup, 214.577 rev/min² per unit (107 ≈ 40 rad/s²; 0 = a step, which jerks the vehicle).",
     ),
     (
         "servos.home_pose_rad",
