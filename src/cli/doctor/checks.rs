@@ -1,0 +1,177 @@
+//! The doctor's judgement: a pure function from what was seen (and what the configuration
+//! expects) to findings in plain words. No I/O here, so every misconfiguration can be tested.
+
+mod bus;
+mod home;
+mod link;
+mod thrust;
+
+use super::findings::Finding;
+use super::observations::Observations;
+use crate::airframe::Airframe;
+
+/// An input stream the daemon requests, at its configured rate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExpectedStream {
+    pub message_id: u32,
+    pub name: &'static str,
+    pub rate_hz: f64,
+    /// The configuration key that sets the rate, for the fix.
+    pub rate_key: &'static str,
+}
+
+/// What a ready vehicle looks like, from the configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Expectations {
+    pub streams: Vec<ExpectedStream>,
+    /// The stream whose messages carry the motor outputs.
+    pub torque_stream_id: u32,
+    pub airframe: Airframe,
+    /// Vehicle, arm and payload, N.
+    pub weight_n: f64,
+    pub failsafe_timeout_s: f64,
+    /// Joints, then the gripper.
+    pub servo_ids: Vec<u8>,
+    pub servo_model_number: u16,
+    pub servo_baud: u32,
+}
+
+/// Every finding, link first, then streams, torque source, servo bus and home pose.
+pub fn diagnose(expect: &Expectations, seen: &Observations) -> Vec<Finding> {
+    let mut findings = link::check(expect, &seen.link);
+    findings.extend(thrust::check(expect, &seen.link));
+    findings.extend(bus::check(expect, &seen.bus));
+    findings.extend(home::check(&seen.home));
+    findings
+}
+
+/// The home-pose findings alone.
+#[cfg(test)]
+pub fn diagnose_home(home: &super::observations::HomePose) -> Vec<Finding> {
+    home::check(home)
+}
+
+#[cfg(test)]
+pub(crate) mod fixtures {
+    //! A healthy vehicle as observed, for tests to break one thing at a time.
+    use super::*;
+    use crate::cli::doctor::observations::*;
+
+    pub fn expectations() -> Expectations {
+        Expectations {
+            streams: vec![
+                ExpectedStream {
+                    message_id: 31,
+                    name: "ATTITUDE_QUATERNION",
+                    rate_hz: 100.0,
+                    rate_key: "mavlink.attitude_hz",
+                },
+                ExpectedStream {
+                    message_id: 375,
+                    name: "ACTUATOR_OUTPUT_STATUS",
+                    rate_hz: 100.0,
+                    rate_key: "mavlink.actuator_hz",
+                },
+            ],
+            torque_stream_id: 375,
+            airframe: Airframe::paper_hexarotor(),
+            weight_n: 3.752 * 9.81,
+            failsafe_timeout_s: 0.5,
+            servo_ids: vec![11, 12, 13, 14, 15],
+            servo_model_number: 1020,
+            servo_baud: 1_000_000,
+        }
+    }
+
+    pub fn regular_arrivals(rate_hz: f64, window_s: f64) -> Vec<Arrival> {
+        let n = (rate_hz * window_s).round() as usize;
+        (0..n)
+            .map(|i| {
+                let t = i as f64 / rate_hz;
+                Arrival {
+                    at_s: t,
+                    sender_time_s: Some(100.0 + t),
+                }
+            })
+            .collect()
+    }
+
+    /// Normalised outputs that make exactly `thrust_n` over six equal rotors.
+    pub fn hover_outputs(thrust_n: f64) -> MotorOutputs {
+        let omega = (thrust_n / 6.0 / 8.54858e-6).sqrt();
+        MotorOutputs::Normalised(vec![(omega / 1100.0) as f32; 6])
+    }
+
+    pub fn healthy() -> Observations {
+        let e = expectations();
+        let streams = e
+            .streams
+            .iter()
+            .map(|s| StreamObservation {
+                message_id: s.message_id,
+                answer: IntervalAnswer::Accepted,
+                arrivals: regular_arrivals(s.rate_hz, 2.0),
+            })
+            .collect();
+        let ok_servo = ServoState {
+            model_number: 1020,
+            firmware: 48,
+            return_delay_raw: 0,
+            hardware_error: 0,
+        };
+        Observations {
+            link: LinkObservation::Listened {
+                url: "udpin:0.0.0.0:14540".into(),
+                heartbeat_wait_s: 2.5,
+                heartbeat: Some(AutopilotHeartbeat {
+                    system_id: 1,
+                    component_id: 1,
+                    kind: AutopilotKind::Px4,
+                    armed: true,
+                }),
+                other_heartbeats: 0,
+                mavlink1_frames: 0,
+                window_s: 2.0,
+                streams,
+                motor_samples: vec![hover_outputs(e.weight_n); 20],
+            },
+            bus: BusObservation::Probed {
+                path: "/dev/u2d2".into(),
+                adapter: AdapterLatency::Ftdi {
+                    latency_timer_ms: 1,
+                },
+                servos: e
+                    .servo_ids
+                    .iter()
+                    .map(|&id| (id, ServoFound::Answered(ok_servo)))
+                    .collect(),
+            },
+            home: HomePose {
+                q_rad: [0.0, -1.0, 1.0, 0.0],
+                q_min_rad: [-std::f64::consts::PI, -2.05, -2.0, -1.8],
+                q_max_rad: [std::f64::consts::PI, 2.05, 1.53, 2.0],
+                link_com_z_m: [0.1, 0.15, 0.2, 0.25],
+                d_s_m: 0.0,
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cli::doctor::findings::{Severity, ready};
+
+    #[test]
+    fn a_healthy_vehicle_is_ready_and_every_part_is_reported() {
+        let findings = diagnose(&fixtures::expectations(), &fixtures::healthy());
+        let problems: Vec<_> = findings
+            .iter()
+            .filter(|f| f.severity != Severity::Ok)
+            .collect();
+        assert!(problems.is_empty(), "{problems:#?}");
+        assert!(ready(&findings));
+        // link, 2 streams, 2 timings, torque source, adapter, 5 servos, home pose
+        assert_eq!(findings.len(), 13, "{findings:#?}");
+    }
+}

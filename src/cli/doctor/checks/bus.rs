@@ -1,0 +1,229 @@
+//! The servo bus: the adapter's latency timer, and each configured servo's presence, model,
+//! baud, Return Delay Time and hardware error bits.
+
+use super::Expectations;
+use crate::cli::doctor::findings::{Finding, Topic};
+use crate::cli::doctor::observations::{AdapterLatency, BusObservation, ServoFound, ServoState};
+
+/// Hardware Error Status bits (XM430 e-manual, address 70) and what causes each.
+const HARDWARE_ERRORS: [(u8, &str); 5] = [
+    (0, "input voltage out of range"),
+    (2, "overheating"),
+    (3, "motor encoder fault"),
+    (4, "electrical shock"),
+    (5, "overload"),
+];
+
+pub fn check(expect: &Expectations, bus: &BusObservation) -> Vec<Finding> {
+    let (path, adapter, servos) = match bus {
+        BusObservation::CouldNotOpen { path, error } => {
+            return vec![Finding::problem(
+                Topic::Bus,
+                format!("cannot open {path}: {error}"),
+                "check that the U2D2 is plugged in (ls -l /dev/u2d2; dmesg | grep -i ftdi), that \
+                 deploy/99-aadc-u2d2.rules is installed, that this user is in the dialout group, \
+                 and that the daemon is not holding the port (systemctl stop aadc)",
+            )];
+        }
+        BusObservation::Probed {
+            path,
+            adapter,
+            servos,
+        } => (path, adapter, servos),
+    };
+    let mut findings = vec![check_adapter(path, adapter)];
+    for &id in &expect.servo_ids {
+        let found = servos.iter().find(|(i, _)| *i == id).map(|(_, f)| f);
+        findings.push(check_servo(expect, id, found));
+    }
+    findings
+}
+
+fn check_adapter(path: &str, adapter: &AdapterLatency) -> Finding {
+    match adapter {
+        AdapterLatency::NotFtdi => Finding::ok(
+            Topic::Adapter,
+            format!("{path} is not an FTDI adapter: no latency timer to set"),
+        ),
+        AdapterLatency::Ftdi { latency_timer_ms } if *latency_timer_ms <= 1 => Finding::ok(
+            Topic::Adapter,
+            format!("{path}: FTDI latency timer {latency_timer_ms} ms"),
+        ),
+        AdapterLatency::Ftdi { latency_timer_ms } => Finding::problem(
+            Topic::Adapter,
+            format!(
+                "{path}: the FTDI latency timer is {latency_timer_ms} ms, so every servo reply waits up to that long"
+            ),
+            "install deploy/99-aadc-u2d2.rules and re-plug the U2D2, or for now: \
+             echo 1 | sudo tee /sys/bus/usb-serial/devices/ttyUSB0/latency_timer (your ttyUSBn)",
+        ),
+    }
+}
+
+fn check_servo(expect: &Expectations, id: u8, found: Option<&ServoFound>) -> Finding {
+    let topic = Topic::Servo(id);
+    match found.unwrap_or(&ServoFound::Silent) {
+        ServoFound::Silent => Finding::problem(
+            topic,
+            format!("ID {id} does not answer at {} baud", expect.servo_baud),
+            "check the servos' 12 V supply (U2D2 power hub switched on), the daisy-chain cables, \
+             and the ID (`aadc servo scan` lists what answers)",
+        ),
+        ServoFound::AtOtherBaud(baud) => Finding::problem(
+            topic,
+            format!(
+                "ID {id} answers at {baud} baud, not at the configured {}",
+                expect.servo_baud
+            ),
+            format!(
+                "set the servo's Baud Rate register (address 8) to the configured baud with \
+                 `aadc servo write --baud {baud}` or DYNAMIXEL Wizard, or set servos.baud = {baud}"
+            ),
+        ),
+        ServoFound::ReadFailed(error) => Finding::problem(
+            topic,
+            format!("ID {id} answered a ping but reading its registers failed: {error}"),
+            "check the bus wiring and termination; two servos with the same ID corrupt each other's replies",
+        ),
+        ServoFound::Answered(state) => check_state(expect, id, state),
+    }
+}
+
+fn check_state(expect: &Expectations, id: u8, s: &ServoState) -> Finding {
+    let topic = Topic::Servo(id);
+    if s.model_number != expect.servo_model_number {
+        return Finding::problem(
+            topic,
+            format!(
+                "ID {id} is model {}, the configuration expects {}",
+                s.model_number, expect.servo_model_number
+            ),
+            "the arm's model (mass, limits, units) is for the XM430-W350 (model 1020): fit that \
+             servo, or give the servo at this ID another ID",
+        );
+    }
+    if s.hardware_error != 0 {
+        let causes: Vec<&str> = HARDWARE_ERRORS
+            .iter()
+            .filter(|(bit, _)| s.hardware_error & (1 << bit) != 0)
+            .map(|(_, name)| *name)
+            .collect();
+        return Finding::problem(
+            topic,
+            format!(
+                "ID {id} reports a hardware error (0x{:02x}: {}) and has shut its torque off",
+                s.hardware_error,
+                if causes.is_empty() {
+                    "unknown bits".to_string()
+                } else {
+                    causes.join(", ")
+                }
+            ),
+            format!(
+                "remove the cause (12 V supply, let it cool, free the joint), then reboot it: \
+                 `aadc servo reboot --id {id}` or power-cycle"
+            ),
+        );
+    }
+    if s.return_delay_raw != 0 {
+        return Finding::problem(
+            topic,
+            format!(
+                "ID {id} has Return Delay Time {} µs; every read of the arm waits that long per servo",
+                2 * u32::from(s.return_delay_raw)
+            ),
+            "`aadc servo setup` writes the configured settings (Return Delay Time 0, address 9)",
+        );
+    }
+    Finding::ok(
+        topic,
+        format!(
+            "ID {id}: model {}, firmware {}, Return Delay Time 0, no errors",
+            s.model_number, s.firmware
+        ),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::fixtures;
+    use super::*;
+    use crate::cli::doctor::findings::Severity;
+
+    fn with_servo(id: u8, found: ServoFound) -> Vec<Finding> {
+        let mut seen = fixtures::healthy();
+        if let BusObservation::Probed { servos, .. } = &mut seen.bus {
+            servos.iter_mut().find(|(i, _)| *i == id).unwrap().1 = found;
+        }
+        check(&fixtures::expectations(), &seen.bus)
+    }
+
+    fn the_problem(f: &[Finding]) -> &Finding {
+        let p: Vec<_> = f
+            .iter()
+            .filter(|f| f.severity == Severity::Problem)
+            .collect();
+        assert_eq!(p.len(), 1, "{f:#?}");
+        p[0]
+    }
+
+    fn state(model_number: u16, return_delay_raw: u8, hardware_error: u8) -> ServoFound {
+        ServoFound::Answered(ServoState {
+            model_number,
+            firmware: 48,
+            return_delay_raw,
+            hardware_error,
+        })
+    }
+
+    #[test]
+    fn each_servo_fault_is_found_on_its_id() {
+        let p = the_problem(&with_servo(13, state(1020, 250, 0))).clone();
+        assert_eq!(p.topic, Topic::Servo(13));
+        assert!(p.what.contains("500 µs"), "{}", p.what);
+
+        let p = the_problem(&with_servo(11, state(1060, 0, 0))).clone();
+        assert!(p.what.contains("model 1060"), "{}", p.what);
+
+        let p = the_problem(&with_servo(15, state(1020, 0, 0b10_0001))).clone();
+        assert!(
+            p.what.contains("input voltage") && p.what.contains("overload"),
+            "{}",
+            p.what
+        );
+        assert!(p.fix.contains("reboot --id 15"), "{}", p.fix);
+
+        let p = the_problem(&with_servo(12, ServoFound::AtOtherBaud(57_600))).clone();
+        assert!(p.what.contains("57600"), "{}", p.what);
+
+        let p = the_problem(&with_servo(14, ServoFound::Silent)).clone();
+        assert!(p.fix.contains("12 V"), "{}", p.fix);
+    }
+
+    #[test]
+    fn a_servo_not_probed_counts_as_silent() {
+        let mut seen = fixtures::healthy();
+        if let BusObservation::Probed { servos, .. } = &mut seen.bus {
+            servos.retain(|(id, _)| *id != 12);
+        }
+        let f = check(&fixtures::expectations(), &seen.bus);
+        assert_eq!(the_problem(&f).topic, Topic::Servo(12));
+    }
+
+    #[test]
+    fn latency_timer_above_one_ms_is_a_problem_and_a_pty_is_not() {
+        let mut seen = fixtures::healthy();
+        if let BusObservation::Probed { adapter, .. } = &mut seen.bus {
+            *adapter = AdapterLatency::Ftdi {
+                latency_timer_ms: 16,
+            };
+        }
+        let f = check(&fixtures::expectations(), &seen.bus);
+        assert_eq!(the_problem(&f).topic, Topic::Adapter);
+        if let BusObservation::Probed { adapter, .. } = &mut seen.bus {
+            *adapter = AdapterLatency::NotFtdi;
+        }
+        let f = check(&fixtures::expectations(), &seen.bus);
+        assert!(f.iter().all(|f| f.severity == Severity::Ok));
+    }
+}

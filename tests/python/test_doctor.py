@@ -1,0 +1,219 @@
+"""`aadc doctor` against independent peers: a pymavlink autopilot that behaves like PX4's
+Onboard-mode link (heartbeat, ATTITUDE_QUATERNION by default, other streams only when asked with
+MAV_CMD_SET_MESSAGE_INTERVAL, each acknowledged) and `dxl-mockbus` servos set up with the ROBOTIS
+SDK. Each test breaks one thing and checks the doctor names it, exits non-zero, and takes < 5 s."""
+
+import math
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+os.environ["MAVLINK20"] = "1"
+import pytest  # noqa: E402
+from pymavlink import mavutil  # noqa: E402
+from dynamixel_sdk import PacketHandler, PortHandler  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(os.environ.get("AADC_BIN_DIR", ROOT / "target" / "debug"))
+if not BIN.is_absolute():
+    BIN = ROOT / BIN
+SERVO_IDS = [11, 12, 13, 14, 15]
+RETURN_DELAY_TIME = 9  # XM430 control table address
+
+# The built-in configuration's vehicle: 2.65 kg + arm links + 0.4 kg payload, k_f, 1100 rad/s.
+ARM_KG = 0.238 + 0.123 + 0.118 + 0.224
+WEIGHT_N = (2.65 + ARM_KG + 0.4) * 9.81
+HOVER_U = math.sqrt(WEIGHT_N / 6 / 8.54858e-6) / 1100.0
+
+
+def free_udp_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class FakeAutopilot(threading.Thread):
+    """A PX4-like autopilot on UDP: streams at the intervals asked for, except `refuse`d ones."""
+
+    def __init__(self, port, armed=True, refuse=(), rate_cap_hz=None, thrust_scale=1.0):
+        super().__init__(daemon=True)
+        self.mav = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{port}", source_system=1, source_component=1, dialect="common"
+        )
+        self.armed = armed
+        self.refuse = set(refuse)
+        self.rate_cap_hz = rate_cap_hz
+        self.u = HOVER_U * math.sqrt(thrust_scale)
+        self.intervals = {31: 1 / 50.0}  # message id -> s; PX4 Onboard sends attitude by default
+        self.stop = threading.Event()
+        self.requests = []
+
+    def interval_asked(self, msg_id, interval_us):
+        self.requests.append(msg_id)
+        if msg_id in self.refuse:
+            return mavutil.mavlink.MAV_RESULT_DENIED
+        if interval_us < 0:
+            self.intervals.pop(msg_id, None)
+        elif interval_us > 0:
+            interval = interval_us / 1e6
+            if self.rate_cap_hz:
+                interval = max(interval, 1.0 / self.rate_cap_hz)
+            self.intervals[msg_id] = interval
+        return mavutil.mavlink.MAV_RESULT_ACCEPTED
+
+    def send(self, msg_id, t):
+        boot_ms = int(t * 1000)
+        if msg_id == 31:
+            self.mav.mav.attitude_quaternion_send(boot_ms, 1, 0, 0, 0, 0.0, 0.0, 0.0, (0, 0, 0, 0))
+        elif msg_id == 375:
+            out = [self.u if self.armed else 0.0] * 6 + [0.0] * 26
+            self.mav.mav.actuator_output_status_send(int(t * 1e6), 6, out)
+
+    def run(self):
+        t0 = time.monotonic()
+        next_hb = t0
+        due = {}
+        while not self.stop.is_set():
+            now = time.monotonic()
+            if now >= next_hb:
+                base = mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0
+                self.mav.mav.heartbeat_send(
+                    mavutil.mavlink.MAV_TYPE_HEXAROTOR, mavutil.mavlink.MAV_AUTOPILOT_PX4, base, 0,
+                    mavutil.mavlink.MAV_STATE_ACTIVE,
+                )
+                next_hb += 1.0
+            for msg_id, interval in list(self.intervals.items()):
+                at = due.get(msg_id, now)
+                if now >= at:
+                    # Stamped with its schedule, as an autopilot stamps a sample with its own clock;
+                    # this thread's scheduling delays only the sending.
+                    self.send(msg_id, at - t0)
+                    due[msg_id] = at + interval
+            while True:
+                m = self.mav.recv_match(blocking=False)
+                if m is None:
+                    break
+                if m.get_type() == "COMMAND_LONG" and m.command == 511:
+                    result = self.interval_asked(int(m.param1), m.param2)
+                    self.mav.mav.command_ack_send(511, result, 0, 0, m.get_srcSystem(), m.get_srcComponent())
+            time.sleep(0.0005)
+
+
+@pytest.fixture
+def mockbus(tmp_path):
+    """dxl-mockbus with every servo's Return Delay Time set to 0 except those listed later."""
+    link = tmp_path / "dxl"
+    proc = subprocess.Popen(
+        [BIN / "dxl-mockbus", "--link", str(link), "--ids", ",".join(map(str, SERVO_IDS))],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    assert proc.stdout.readline().strip() == "ready"
+
+    def set_return_delay(ids, value):
+        port = PortHandler(str(link))
+        assert port.openPort() and port.setBaudRate(1_000_000)
+        packets = PacketHandler(2.0)
+        for servo in ids:
+            result, error = packets.write1ByteTxRx(port, servo, RETURN_DELAY_TIME, value)
+            assert (result, error) == (0, 0), (servo, result, error)
+        port.closePort()
+
+    set_return_delay(SERVO_IDS, 0)
+    yield link, set_return_delay
+    proc.terminate()
+    proc.wait(timeout=5)
+
+
+def doctor(*args):
+    start = time.monotonic()
+    done = subprocess.run([BIN / "aadc", "doctor", *map(str, args)], capture_output=True, text=True, timeout=30)
+    return done, time.monotonic() - start
+
+
+def problems(out):
+    return [line for line in out.splitlines() if line.startswith("PROBLEM")]
+
+
+def run_against(autopilot, link, port):
+    autopilot.start()
+    try:
+        return doctor("--mavlink", f"udpin:127.0.0.1:{port}", "--servo", link)
+    finally:
+        autopilot.stop.set()
+        autopilot.join()
+
+
+def test_a_healthy_vehicle_is_ready(mockbus):
+    link, _ = mockbus
+    port = free_udp_port()
+    ap = FakeAutopilot(port)
+    done, took = run_against(ap, link, port)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert done.stdout.rstrip().endswith("READY: nothing found that stops a flight."), done.stdout
+    assert "ok      torque source" in done.stdout
+    assert 375 in ap.requests, "the doctor must ask for the torque source's stream"
+    assert took < 5.0, took
+
+
+def test_a_stream_the_autopilot_will_not_send_is_named(mockbus):
+    link, _ = mockbus
+    port = free_udp_port()
+    done, took = run_against(FakeAutopilot(port, refuse=[375]), link, port)
+    assert done.returncode != 0
+    p = problems(done.stdout)
+    assert len(p) == 1 and "ACTUATOR_OUTPUT_STATUS" in p[0] and "refused" in p[0], done.stdout
+    assert took < 5.0, took
+
+
+def test_a_stream_below_its_rate_is_named(mockbus):
+    link, _ = mockbus
+    port = free_udp_port()
+    done, took = run_against(FakeAutopilot(port, rate_cap_hz=50), link, port)
+    assert done.returncode != 0
+    p = problems(done.stdout)
+    assert len(p) == 2 and all("asks for 100" in line for line in p), done.stdout
+    assert took < 5.0, took
+
+
+def test_motor_outputs_that_do_not_hold_the_weight_are_named(mockbus):
+    link, _ = mockbus
+    port = free_udp_port()
+    done, _ = run_against(FakeAutopilot(port, thrust_scale=1.6), link, port)
+    p = problems(done.stdout)
+    assert len(p) == 1 and "torque source" in p[0] and "weighs" in p[0], done.stdout
+
+
+def test_on_the_ground_the_thrust_check_is_skipped_not_failed(mockbus):
+    link, _ = mockbus
+    port = free_udp_port()
+    done, _ = run_against(FakeAutopilot(port, armed=False), link, port)
+    assert done.returncode == 0, done.stdout
+    assert "skipped torque source" in done.stdout
+
+
+def test_a_servo_with_its_default_return_delay_is_named(mockbus):
+    link, set_return_delay = mockbus
+    set_return_delay([13], 250)
+    port = free_udp_port()
+    done, took = run_against(FakeAutopilot(port), link, port)
+    assert done.returncode != 0
+    p = problems(done.stdout)
+    assert len(p) == 1 and p[0].startswith("PROBLEM servo 13") and "500 µs" in p[0], done.stdout
+    assert took < 5.0, took
+
+
+def test_no_autopilot_and_no_servos(tmp_path):
+    port = free_udp_port()
+    done, took = doctor("--mavlink", f"udpin:127.0.0.1:{port}", "--servo", tmp_path / "nothing")
+    assert done.returncode != 0
+    assert "no heartbeat" in done.stdout and "fix:" in done.stdout, done.stdout
+    assert "PROBLEM servo bus: cannot open" in done.stdout, done.stdout
+    assert took < 5.0, took
+
+
+if __name__ == "__main__":
+    sys.exit(pytest.main([__file__, "-q"]))
