@@ -1,0 +1,149 @@
+"""`aadc doctor` against `aadc-sitl`: the simulated PX4-like vehicle (hovering, armed) and its
+servo bus. The SITL's own physics decide whether the motor outputs hold the weight. A UDP relay
+between the SITL and the doctor stands for a link that loses one stream (a MAVLink router
+filter, an instance out of bandwidth): the doctor must name that stream."""
+
+import os
+import select
+import socket
+import struct
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+os.environ["MAVLINK20"] = "1"
+import pytest  # noqa: E402
+from dynamixel_sdk import PacketHandler, PortHandler  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(os.environ.get("AADC_BIN_DIR", ROOT / "target" / "debug"))
+if not BIN.is_absolute():
+    BIN = ROOT / BIN
+
+SCENARIO = """
+name = "doctor-hover"
+duration_s = 600.0
+settle_s = 0.0
+load_kg = 0.4
+"""
+
+
+def free_udp_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def frames(datagram):
+    """Splits a datagram into MAVLink frames: (message id, bytes); unknown bytes stay whole."""
+    i = 0
+    while i < len(datagram):
+        magic = datagram[i]
+        if magic == 0xFD and i + 10 <= len(datagram):
+            length, incompat = datagram[i + 1], datagram[i + 2]
+            msg_id = int.from_bytes(datagram[i + 7 : i + 10], "little")
+            end = i + 12 + length + (13 if incompat & 1 else 0)
+        elif magic == 0xFE and i + 6 <= len(datagram):
+            msg_id, end = datagram[i + 5], i + 8 + datagram[i + 1]
+        else:
+            yield None, datagram[i:]
+            return
+        yield msg_id, datagram[i:end]
+        i = end
+
+
+class Relay(threading.Thread):
+    """Forwards between the SITL's onboard link and the doctor, dropping `drop` message ids."""
+
+    def __init__(self, sitl_side_port, doctor_port, drop=()):
+        super().__init__(daemon=True)
+        self.from_sitl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.from_sitl.bind(("127.0.0.1", sitl_side_port))
+        self.to_doctor = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.to_doctor.bind(("127.0.0.1", 0))
+        self.doctor = ("127.0.0.1", doctor_port)
+        self.drop = set(drop)
+        self.sitl = None
+        self.dropped = 0
+        self.stop = threading.Event()
+
+    def run(self):
+        while not self.stop.is_set():
+            ready, _, _ = select.select([self.from_sitl, self.to_doctor], [], [], 0.05)
+            for sock in ready:
+                data, addr = sock.recvfrom(65536)
+                if sock is self.from_sitl:
+                    self.sitl = addr
+                    kept = b"".join(f for mid, f in frames(data) if mid not in self.drop)
+                    self.dropped += len(data) - len(kept)
+                    if kept:
+                        self.to_doctor.sendto(kept, self.doctor)
+                elif self.sitl is not None:
+                    self.from_sitl.sendto(data, self.sitl)
+
+
+@pytest.fixture
+def sitl(tmp_path):
+    scenario = tmp_path / "hover.toml"
+    scenario.write_text(SCENARIO)
+    onboard, gcs = free_udp_port(), free_udp_port()
+    link = tmp_path / "ttySITL"
+    proc = subprocess.Popen(
+        [
+            BIN / "aadc-sitl", "--scenario", scenario, "--autopilot", f"udpout:127.0.0.1:{onboard}",
+            "--gcs", f"udpin:127.0.0.1:{gcs}", "--servo-link", link, "--speed", "1",
+        ],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    assert proc.stdout.readline().strip() == "ready"
+    # What `aadc servo setup` (or the daemon's start-up) does: Return Delay Time 0 on every servo.
+    port = PortHandler(str(link))
+    assert port.openPort() and port.setBaudRate(1_000_000)
+    for servo in [11, 12, 13, 14, 15]:
+        assert PacketHandler(2.0).write1ByteTxRx(port, servo, 9, 0)[:2] == (0, 0)
+    port.closePort()
+    yield onboard, link
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+def run_doctor(sitl, drop=()):
+    onboard, link = sitl
+    doctor_port = free_udp_port()
+    relay = Relay(onboard, doctor_port, drop)
+    relay.start()
+    try:
+        start = time.monotonic()
+        done = subprocess.run(
+            [BIN / "aadc", "doctor", "--mavlink", f"udpin:127.0.0.1:{doctor_port}", "--servo", link],
+            capture_output=True, text=True, timeout=30,
+        )
+        return done, time.monotonic() - start, relay
+    finally:
+        relay.stop.set()
+        relay.join()
+
+
+def problems(out):
+    return [line for line in out.splitlines() if line.startswith("PROBLEM")]
+
+
+def test_the_hovering_sitl_is_ready(sitl):
+    done, took, _ = run_doctor(sitl)
+    assert done.returncode == 0, done.stdout + done.stderr
+    # The SITL's motors hold its weight: the torque source agrees with the hover thrust.
+    assert "ok      torque source" in done.stdout, done.stdout
+    assert "(PX4), armed" in done.stdout
+    assert took < 5.0, took
+
+
+def test_a_stream_lost_on_the_way_is_named(sitl):
+    done, took, relay = run_doctor(sitl, drop=[375])
+    assert relay.dropped > 0, "the SITL must have sent ACTUATOR_OUTPUT_STATUS for the relay to drop"
+    assert done.returncode != 0
+    p = problems(done.stdout)
+    assert len(p) == 1, done.stdout
+    assert "ACTUATOR_OUTPUT_STATUS does not arrive" in p[0], done.stdout
+    assert "skipped torque source" in done.stdout
+    assert took < 5.0, took
