@@ -75,10 +75,13 @@ fn check_servo(expect: &Expectations, id: u8, found: Option<&ServoFound>) -> Fin
                 "ID {id} answers at {baud} baud, not at the configured {}",
                 expect.servo_baud
             ),
-            format!(
-                "set the servo's Baud Rate register (address 8) to the configured baud with \
-                 `aadc servo write --baud {baud}` or DYNAMIXEL Wizard, or set servos.baud = {baud}"
-            ),
+            match dynamixel::xm430::code_of_baud(expect.servo_baud) {
+                Some(code) => format!(
+                    "set its Baud Rate register to the configured baud (torque off, on the bench): \
+                     `aadc servo --baud {baud} write {id} baud_rate {code}`, or set servos.baud = {baud}"
+                ),
+                None => format!("set servos.baud = {baud}, or the servo's Baud Rate register"),
+            },
         ),
         ServoFound::ReadFailed(error) => Finding::problem(
             topic,
@@ -121,7 +124,7 @@ fn check_state(expect: &Expectations, id: u8, s: &ServoState) -> Finding {
             ),
             format!(
                 "remove the cause (12 V supply, let it cool, free the joint), then reboot it: \
-                 `aadc servo reboot --id {id}` or power-cycle"
+                 `aadc servo reboot {id}` or power-cycle"
             ),
         );
     }
@@ -191,10 +194,17 @@ mod tests {
             "{}",
             p.what
         );
-        assert!(p.fix.contains("reboot --id 15"), "{}", p.fix);
+        assert!(p.fix.contains("aadc servo reboot 15"), "{}", p.fix);
 
         let p = the_problem(&with_servo(12, ServoFound::AtOtherBaud(57_600))).clone();
         assert!(p.what.contains("57600"), "{}", p.what);
+        // Baud Rate code 3 is 1 Mbps.
+        assert!(
+            p.fix
+                .contains("aadc servo --baud 57600 write 12 baud_rate 3"),
+            "{}",
+            p.fix
+        );
 
         let p = the_problem(&with_servo(14, ServoFound::Silent)).clone();
         assert!(p.fix.contains("12 V"), "{}", p.fix);
