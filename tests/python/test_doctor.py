@@ -16,6 +16,11 @@ os.environ["MAVLINK20"] = "1"
 import pytest  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 from dynamixel_sdk import PacketHandler, PortHandler  # noqa: E402
+import dynamixel_sdk.port_handler as sdk_port  # noqa: E402
+
+# The SDK waits 2 × LATENCY_TIMER (16 ms, an FTDI's default) + 2 ms for a reply; a pty on a loaded
+# two-core machine can be later than that (as in test_dxl_sdk.py).
+sdk_port.LATENCY_TIMER = 50
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("AADC_BIN_DIR", ROOT / "target" / "debug"))
@@ -103,6 +108,16 @@ class FakeAutopilot(threading.Thread):
             time.sleep(0.0005)
 
 
+def write_with_retries(packets, port, servo, address, value, tries=5):
+    """Set-up, not the thing under test: on a loaded machine the SDK's 34 ms reply timeout can
+    expire (-3001) before the mock's process is scheduled; a register write is idempotent."""
+    for _ in range(tries):
+        result, error = packets.write1ByteTxRx(port, servo, address, value)
+        if result == 0:
+            break
+    return result, error
+
+
 @pytest.fixture
 def mockbus(tmp_path):
     """dxl-mockbus with every servo's Return Delay Time set to 0 except those listed later."""
@@ -118,8 +133,7 @@ def mockbus(tmp_path):
         assert port.openPort() and port.setBaudRate(1_000_000)
         packets = PacketHandler(2.0)
         for servo in ids:
-            result, error = packets.write1ByteTxRx(port, servo, RETURN_DELAY_TIME, value)
-            assert (result, error) == (0, 0), (servo, result, error)
+            assert write_with_retries(packets, port, servo, RETURN_DELAY_TIME, value) == (0, 0), servo
         port.closePort()
 
     set_return_delay(SERVO_IDS, 0)

@@ -15,6 +15,7 @@ from pathlib import Path
 os.environ["MAVLINK20"] = "1"
 import pytest  # noqa: E402
 from dynamixel_sdk import PacketHandler, PortHandler  # noqa: E402
+from test_doctor import write_with_retries  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("AADC_BIN_DIR", ROOT / "target" / "debug"))
@@ -101,7 +102,7 @@ def sitl(tmp_path):
     port = PortHandler(str(link))
     assert port.openPort() and port.setBaudRate(1_000_000)
     for servo in [11, 12, 13, 14, 15]:
-        assert PacketHandler(2.0).write1ByteTxRx(port, servo, 9, 0)[:2] == (0, 0)
+        assert write_with_retries(PacketHandler(2.0), port, servo, 9, 0) == (0, 0), servo
     port.closePort()
     yield onboard, link
     proc.terminate()
