@@ -229,5 +229,17 @@ def test_no_autopilot_and_no_servos(tmp_path):
     assert took < 5.0, took
 
 
+def test_a_port_held_by_the_running_daemon_says_stop_it(tmp_path):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as held:
+        held.bind(("127.0.0.1", 0))
+        port = held.getsockname()[1]
+        done, took = doctor("--mavlink", f"udpin:127.0.0.1:{port}", "--servo", tmp_path / "nothing")
+    assert done.returncode != 0
+    link = [line for line in problems(done.stdout) if "autopilot link" in line]
+    assert len(link) == 1 and "cannot open" in link[0], done.stdout
+    assert "systemctl stop aadc" in done.stdout, done.stdout
+    assert took < 5.0, took
+
+
 if __name__ == "__main__":
     sys.exit(pytest.main([__file__, "-q"]))

@@ -29,6 +29,7 @@ pub async fn gather(url: &str, component_id: u8, expect: &Expectations) -> LinkO
     let ids: Vec<u32> = expect.streams.iter().map(|s| s.message_id).collect();
     let mut recorder = LinkRecorder::new(
         url,
+        component_id,
         &ids,
         expect.torque_stream_id,
         expect.airframe.rotor_count(),

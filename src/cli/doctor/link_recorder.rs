@@ -16,6 +16,8 @@ const SET_MESSAGE_INTERVAL: u32 = 511;
 #[derive(Debug)]
 pub struct LinkRecorder {
     url: String,
+    /// Our component id: acknowledgements for other components' requests are not ours.
+    own_component: u8,
     torque_stream_id: u32,
     motor_count: usize,
     heartbeat: Option<AutopilotHeartbeat>,
@@ -30,9 +32,16 @@ pub struct LinkRecorder {
 }
 
 impl LinkRecorder {
-    pub fn new(url: &str, stream_ids: &[u32], torque_stream_id: u32, motor_count: usize) -> Self {
+    pub fn new(
+        url: &str,
+        own_component: u8,
+        stream_ids: &[u32],
+        torque_stream_id: u32,
+        motor_count: usize,
+    ) -> Self {
         Self {
             url: url.to_string(),
+            own_component,
             torque_stream_id,
             motor_count,
             heartbeat: None,
@@ -117,7 +126,8 @@ impl LinkRecorder {
             return;
         }
         if let MavMessage::COMMAND_ACK(ack) = msg {
-            if ack.command as u32 == SET_MESSAGE_INTERVAL {
+            let for_us = ack.target_component == 0 || ack.target_component == self.own_component;
+            if for_us && ack.command as u32 == SET_MESSAGE_INTERVAL {
                 // The ack does not say which stream it answers: it answers the oldest open request.
                 if let Some(s) = self
                     .streams
@@ -273,7 +283,7 @@ mod tests {
 
     #[test]
     fn records_the_autopilot_acks_and_arrivals_inside_the_window_only() {
-        let mut r = LinkRecorder::new("udpin:x", &[31, 375], 375, 6);
+        let mut r = LinkRecorder::new("udpin:x", 191, &[31, 375], 375, 6);
         r.record(
             V2,
             255,
@@ -288,6 +298,11 @@ mod tests {
         r.record(V2, 1, 1, &attitude(5), 0.05); // before any autopilot heartbeat: ignored
         r.record(V2, 1, 1, &px4(true), 0.1);
         assert_eq!(r.autopilot().unwrap().kind, AutopilotKind::Px4);
+        let mut for_gcs = ack(MavResult::MAV_RESULT_DENIED);
+        if let MavMessage::COMMAND_ACK(a) = &mut for_gcs {
+            a.target_component = 190;
+        }
+        r.record(V2, 1, 1, &for_gcs, 0.15); // answers a ground station's request, not ours
         r.record(V2, 1, 1, &ack(MavResult::MAV_RESULT_ACCEPTED), 0.2);
         r.record(V2, 1, 1, &ack(MavResult::MAV_RESULT_DENIED), 0.2);
         r.record(V2, 1, 1, &attitude(300), 0.3); // window not open yet
@@ -328,7 +343,7 @@ mod tests {
 
     #[test]
     fn esc_status_is_assembled_across_messages() {
-        let mut r = LinkRecorder::new("udpin:x", &[31, 291], 291, 6);
+        let mut r = LinkRecorder::new("udpin:x", 191, &[31, 291], 291, 6);
         r.record(V2, 1, 1, &px4(true), 0.0);
         r.open_window(0.0);
         let esc = |index, rpm| {
@@ -358,7 +373,7 @@ mod tests {
 
     #[test]
     fn servo_output_raw_of_another_port_is_not_the_motors() {
-        let mut r = LinkRecorder::new("udpin:x", &[36], 36, 6);
+        let mut r = LinkRecorder::new("udpin:x", 191, &[36], 36, 6);
         r.record(
             V2,
             1,
