@@ -44,7 +44,7 @@ def free_udp_port():
 class FakeAutopilot(threading.Thread):
     """A PX4-like autopilot on UDP: streams at the intervals asked for, except `refuse`d ones."""
 
-    def __init__(self, port, armed=True, refuse=(), rate_cap_hz=None, thrust_scale=1.0):
+    def __init__(self, port, armed=True, refuse=(), rate_cap_hz=None, thrust_scale=1.0, ardupilot=False):
         super().__init__(daemon=True)
         self.mav = mavutil.mavlink_connection(
             f"udpout:127.0.0.1:{port}", source_system=1, source_component=1, dialect="common"
@@ -53,6 +53,9 @@ class FakeAutopilot(threading.Thread):
         self.refuse = set(refuse)
         self.rate_cap_hz = rate_cap_hz
         self.u = HOVER_U * math.sqrt(thrust_scale)
+        self.ardupilot = ardupilot
+        if ardupilot:  # ArduPilot has no ACTUATOR_OUTPUT_STATUS or ESC_STATUS stream
+            self.refuse |= {375, 291}
         self.intervals = {31: 1 / 50.0}  # message id -> s; PX4 Onboard sends attitude by default
         self.stop = threading.Event()
         self.requests = []
@@ -77,6 +80,9 @@ class FakeAutopilot(threading.Thread):
         elif msg_id == 375:
             out = [self.u if self.armed else 0.0] * 6 + [0.0] * 26
             self.mav.mav.actuator_output_status_send(int(t * 1e6), 6, out)
+        elif msg_id == 36:
+            pwm = [round(1000 + 1000 * (self.u if self.armed else 0.0))] * 6 + [0, 0]
+            self.mav.mav.servo_output_raw_send(int(t * 1e6) & 0xFFFFFFFF, 0, *pwm)
 
     def run(self):
         t0 = time.monotonic()
@@ -86,8 +92,9 @@ class FakeAutopilot(threading.Thread):
             now = time.monotonic()
             if now >= next_hb:
                 base = mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0
+                kind = mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA if self.ardupilot else mavutil.mavlink.MAV_AUTOPILOT_PX4
                 self.mav.mav.heartbeat_send(
-                    mavutil.mavlink.MAV_TYPE_HEXAROTOR, mavutil.mavlink.MAV_AUTOPILOT_PX4, base, 0,
+                    mavutil.mavlink.MAV_TYPE_HEXAROTOR, kind, base, 0,
                     mavutil.mavlink.MAV_STATE_ACTIVE,
                 )
                 next_hb += 1.0
@@ -152,10 +159,10 @@ def problems(out):
     return [line for line in out.splitlines() if line.startswith("PROBLEM")]
 
 
-def run_against(autopilot, link, port):
+def run_against(autopilot, link, port, *extra):
     autopilot.start()
     try:
-        return doctor("--mavlink", f"udpin:127.0.0.1:{port}", "--servo", link)
+        return doctor("--mavlink", f"udpin:127.0.0.1:{port}", "--servo", link, *extra)
     finally:
         autopilot.stop.set()
         autopilot.join()
@@ -171,6 +178,26 @@ def test_a_healthy_vehicle_is_ready(mockbus):
     assert "ok      torque source" in done.stdout
     assert 375 in ap.requests, "the doctor must ask for the torque source's stream"
     assert took < 5.0, took
+
+
+def test_ardupilot_with_the_deploy_configuration_is_ready_on_servo_output_raw(mockbus):
+    link, _ = mockbus
+    port = free_udp_port()
+    ap = FakeAutopilot(port, ardupilot=True)
+    done, took = run_against(ap, link, port, "--config", ROOT / "deploy" / "ardupilot.toml")
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "(ArduPilot), armed" in done.stdout and "SERVO_OUTPUT_RAW at" in done.stdout, done.stdout
+    assert "ok      torque source" in done.stdout, done.stdout
+    assert 36 in ap.requests and 375 not in ap.requests
+    assert took < 5.0, took
+
+
+def test_ardupilot_asked_for_actuator_output_status_suggests_servo_output_raw(mockbus):
+    link, _ = mockbus
+    port = free_udp_port()
+    done, _ = run_against(FakeAutopilot(port, ardupilot=True), link, port, "--config", ROOT / "deploy" / "px4.toml")
+    assert done.returncode != 0
+    assert 'set mavlink.torque_source = "servo_output_raw"' in done.stdout, done.stdout
 
 
 def test_a_stream_the_autopilot_will_not_send_is_named(mockbus):
