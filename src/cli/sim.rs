@@ -9,7 +9,7 @@ use sitl::scenario::Scenario;
 
 use crate::sim::Mode;
 use crate::sim::describe::describe;
-use crate::sim::output::{self, RunRecord, ScenarioSummary};
+use crate::sim::output::{self, ScenarioSummary};
 use crate::sim::progress::ProgressBoard;
 use crate::sim::runner;
 
@@ -59,27 +59,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_context(|| format!("loading scenario `{}`", args.scenario))?;
     let setup = runner::Setup::new(&scenario, args.config.as_deref())?;
     let board = ProgressBoard::new();
-    let total_s = scenario.settle_s + scenario.duration_s;
     let modes = args.mode.modes();
-    // The runs are independent and deterministic: fly them on parallel threads.
-    let records: Vec<RunRecord> = std::thread::scope(|scope| {
-        let handles: Vec<_> = modes
-            .iter()
-            .map(|&mode| {
-                let bar = board.bar(mode.as_str(), total_s);
-                let setup = &setup;
-                scope.spawn(move || {
-                    let record = runner::run(setup, mode, &mut |t| bar.set(t));
-                    bar.finish();
-                    record
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("a simulation thread panicked"))
-            .collect::<anyhow::Result<Vec<_>>>()
-    })?;
+    let records = runner::run_all(&setup, args.mode.modes(), &board)?;
     let summary = ScenarioSummary {
         name: scenario.name.clone(),
         duration_s: scenario.duration_s,

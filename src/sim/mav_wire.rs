@@ -20,43 +20,40 @@ impl Read for ByteQueue {
     }
 }
 
-/// One direction of a MAVLink link: frames are written as bytes and parsed back from them.
-pub struct MavWire {
-    /// The sender's sequence number, per link as MAVLink counts it.
+/// The sending side of a MAVLink link: frames to bytes, with the link's sequence numbers.
+#[derive(Debug, Default)]
+pub struct MavEncoder {
     sequence: u8,
-    reader: MavlinkReader<ByteQueue>,
-    /// Bytes sent over the wire in total.
-    pub bytes_sent: u64,
 }
 
-impl Default for MavWire {
-    fn default() -> Self {
-        Self {
-            sequence: 0,
-            reader: MavlinkReader::new(ByteQueue::default()),
-            bytes_sent: 0,
-        }
-    }
-}
-
-impl MavWire {
-    /// Serialises `msg` as a MAVLink 2 frame from `header`'s system and component; the
-    /// sequence number is the wire's own.
-    pub fn send(&mut self, header: MavHeader, msg: &MavMessage) {
+impl MavEncoder {
+    /// Appends `msg` to `out` as a MAVLink 2 frame from `header`'s system and component.
+    pub fn encode(&mut self, header: MavHeader, msg: &MavMessage, out: &mut Vec<u8>) {
         let header = MavHeader {
             sequence: self.sequence,
             ..header
         };
         self.sequence = self.sequence.wrapping_add(1);
-        let mut frame = Vec::with_capacity(64);
         // Writing into a Vec cannot fail.
-        let _ = mavlink::write_v2_msg(&mut frame, header, msg);
-        self.push_bytes(&frame);
+        let _ = mavlink::write_v2_msg(out, header, msg);
     }
+}
 
-    /// Raw bytes onto the wire (frames produced elsewhere, e.g. by the SITL's endpoint).
-    pub fn push_bytes(&mut self, bytes: &[u8]) {
-        self.bytes_sent += bytes.len() as u64;
+/// The receiving side: bytes as they arrive, whole frames out.
+pub struct MavDecoder {
+    reader: MavlinkReader<ByteQueue>,
+}
+
+impl Default for MavDecoder {
+    fn default() -> Self {
+        Self {
+            reader: MavlinkReader::new(ByteQueue::default()),
+        }
+    }
+}
+
+impl MavDecoder {
+    pub fn push(&mut self, bytes: &[u8]) {
         self.reader.get_mut().0.extend(bytes);
     }
 
@@ -93,7 +90,8 @@ mod tests {
 
     #[test]
     fn frames_round_trip_with_the_wires_sequence() {
-        let mut wire = MavWire::default();
+        let (mut enc, mut dec) = (MavEncoder::default(), MavDecoder::default());
+        let mut bytes = Vec::new();
         let gripper = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
             command: MavCmd::MAV_CMD_DO_GRIPPER,
             param1: 1.0,
@@ -102,14 +100,19 @@ mod tests {
             target_component: 191,
             ..Default::default()
         });
-        wire.send(header(255), &gripper);
-        wire.send(header(1), &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
-        let got = wire.receive();
+        enc.encode(header(255), &gripper, &mut bytes);
+        enc.encode(
+            header(1),
+            &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()),
+            &mut bytes,
+        );
+        dec.push(&bytes);
+        let got = dec.receive();
         assert_eq!(got.len(), 2);
         assert_eq!(got[0].1, gripper);
         assert_eq!((got[0].0.system_id, got[0].0.sequence), (255, 0));
         assert_eq!((got[1].0.system_id, got[1].0.sequence), (1, 1));
-        assert!(wire.receive().is_empty());
+        assert!(dec.receive().is_empty());
     }
 
     #[test]
@@ -124,12 +127,12 @@ mod tests {
         let mut corrupt = frame.clone();
         let last = corrupt.len() - 1;
         corrupt[last] ^= 0xFF; // CRC broken
-        let mut wire = MavWire::default();
-        wire.push_bytes(&corrupt);
-        wire.push_bytes(&frame[..5]);
-        assert!(wire.receive().is_empty());
-        wire.push_bytes(&frame[5..]);
-        let got = wire.receive();
+        let mut dec = MavDecoder::default();
+        dec.push(&corrupt);
+        dec.push(&frame[..5]);
+        assert!(dec.receive().is_empty());
+        dec.push(&frame[5..]);
+        let got = dec.receive();
         assert_eq!(got.len(), 1);
         assert_eq!(got[0].1, msg);
     }

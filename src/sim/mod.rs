@@ -4,16 +4,20 @@
 //! `trace` is what a run records, `metrics` what it scores, `figures` and `report` how it is
 //! shown, `output` where it is written.
 
+pub mod daemon;
 pub mod describe;
 pub mod figures;
 pub mod mav_wire;
 pub mod metrics;
 pub mod output;
 pub mod progress;
+pub mod recorder;
 pub mod report;
 pub mod runner;
+pub mod servo_wire;
 pub mod targets;
 pub mod trace;
+pub mod vehicle;
 
 /// How the daemon flies a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

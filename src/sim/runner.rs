@@ -1,38 +1,237 @@
-//! The in-process run: the SITL vehicle and the daemon's core on one virtual clock.
+//! The in-process run: the SITL vehicle (plant, autopilot, PX4-like MAVLink endpoint, mock
+//! servo bus) and the daemon's core on one virtual clock. Everything between them goes through
+//! the real codecs: MAVLink 2 frames (the `mavlink` crate) both ways, Protocol 2.0 packets
+//! (`dynamixel`) to the servos and back. Nothing reads the wall clock except the solver's own
+//! timing, which is reported but never steers the run, so a run is a pure function of its
+//! inputs.
 
 use std::path::Path;
 
+use mavlink::MavHeader;
+use mavlink::dialects::ardupilotmega::{
+    COMMAND_LONG_DATA, MavCmd, MavMessage, MavParamType, PARAM_SET_DATA,
+};
 use sitl::scenario::Scenario;
 
 use super::Mode;
+use super::mav_wire::{MavDecoder, MavEncoder};
 use super::metrics::RotorDrag;
 use super::output::RunRecord;
+use super::progress::ProgressBoard;
+use super::recorder::{Recorder, TRACE_HZ};
+use super::servo_wire::ServoWire;
+use super::vehicle::{self, SimVehicle};
+use crate::config::Config;
+use crate::core::{Core, ServoReadings};
+
+/// The ground station the runner plays: it switches the swing on or off and commands the
+/// drop, as an operator would.
+const GCS: MavHeader = MavHeader {
+    system_id: 255,
+    component_id: 190,
+    sequence: 0,
+};
 
 /// What every run of one command shares: the scenario and the daemon's configuration.
 pub struct Setup {
     pub scenario: Scenario,
+    pub config: Config,
 }
 
 impl Setup {
-    pub fn new(scenario: &Scenario, _config: Option<&Path>) -> anyhow::Result<Self> {
+    /// `config`: the daemon's configuration file, or the built-in default.
+    pub fn new(scenario: &Scenario, config: Option<&Path>) -> anyhow::Result<Self> {
+        let config = Config::load_or_default(config)?;
         Ok(Self {
             scenario: scenario.clone(),
+            config,
         })
     }
 
     /// The true vehicle's rotor constants, for the rotor energy.
     pub fn rotor_drag(&self) -> RotorDrag {
-        RotorDrag::default()
+        vehicle::rotor_drag()
     }
 }
 
+/// The GCS's messages to the daemon.
+fn param_set(target_system: u8, name: &str, value: f32) -> MavMessage {
+    MavMessage::PARAM_SET(PARAM_SET_DATA {
+        param_value: value,
+        target_system,
+        target_component: 191,
+        param_id: name.into(),
+        param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+    })
+}
+
+fn gripper_release(target_system: u8, target_component: u8) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        command: MavCmd::MAV_CMD_DO_GRIPPER,
+        param1: 1.0, // gripper instance
+        param2: 0.0, // release
+        target_system,
+        target_component,
+        ..Default::default()
+    })
+}
+
+/// The two ends of the daemon's links, and the bus.
+struct Links {
+    /// Autopilot → daemon.
+    from_autopilot: MavDecoder,
+    /// Daemon → autopilot.
+    to_autopilot: MavEncoder,
+    /// GCS → daemon: encoded by the GCS, parsed by the daemon's side.
+    gcs: MavEncoder,
+    gcs_bytes: MavDecoder,
+    servo: ServoWire,
+    /// When the servo bus is free again.
+    servo_free_at_s: f64,
+    /// Readings in flight, with when their last byte arrives.
+    readings: Vec<(f64, ServoReadings)>,
+}
+
 /// Flies one run of the scenario in `mode`, reporting simulated seconds done to `progress`.
-pub fn run(
-    _setup: &Setup,
-    _mode: Mode,
-    _progress: &mut dyn FnMut(f64),
-) -> anyhow::Result<RunRecord> {
-    anyhow::bail!(
-        "the in-process runner needs the SITL vehicle and the daemon core, not yet on main"
-    )
+pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::Result<RunRecord> {
+    let scenario = &setup.scenario;
+    let mut vehicle = SimVehicle::new(scenario, &setup.config)?;
+    let dt: f64 = vehicle.dt();
+    let steps = ((scenario.settle_s + scenario.duration_s) / dt).round() as u64;
+    let steps_per_sample = (1.0 / (TRACE_HZ * dt)).round().max(1.0) as u64;
+    let steps_per_progress = (0.5 / dt).round().max(1.0) as u64;
+    let mut core = super::daemon::build(&setup.config, scenario.load_kg > 0.0, vehicle.time_s())?;
+    let mut links = Links {
+        from_autopilot: MavDecoder::default(),
+        to_autopilot: MavEncoder::default(),
+        gcs: MavEncoder::default(),
+        gcs_bytes: MavDecoder::default(),
+        servo: ServoWire::new(vehicle::servo_timing(&setup.config)),
+        servo_free_at_s: 0.0,
+        readings: Vec::new(),
+    };
+    let s = &setup.config.servos;
+    let mut ids = s.joint_ids.to_vec();
+    ids.push(s.gripper_id);
+    let boot_s = vehicle.time_s();
+    links.servo_free_at_s = links.servo.prepare(
+        &mut vehicle.servo_bus(),
+        &ids,
+        s.profile_velocity_raw,
+        s.profile_acceleration_raw,
+        boot_s,
+    )?;
+    let mut recorder = Recorder::default();
+    let mut vehicle_system: Option<u8> = None;
+    let mut enable_sent = false;
+    let mut drop_sent = false;
+    for k in 0..=steps {
+        let now = vehicle.time_s();
+        let t_scenario = now - scenario.settle_s;
+        links.from_autopilot.push(&vehicle.take_onboard_bytes());
+        for (header, msg) in links.from_autopilot.receive() {
+            if let MavMessage::HEARTBEAT(_) = msg {
+                vehicle_system.get_or_insert(header.system_id as u8);
+            }
+            core.handle_mavlink(now, &header, &msg, false);
+        }
+        // The operator: the swing on or off once the vehicle is up (addressed to its system,
+        // which the daemon takes as its own), the drop when the scenario says.
+        let target = vehicle_system.unwrap_or(1);
+        let mut gcs_frames = Vec::new();
+        if !enable_sent && vehicle_system.is_some() {
+            let on = if mode == Mode::Aadc { 1.0 } else { 0.0 };
+            links
+                .gcs
+                .encode(GCS, &param_set(target, "AADC_ENABLE", on), &mut gcs_frames);
+            enable_sent = true;
+        }
+        if !drop_sent && scenario.drop_load_at_s.is_some_and(|t| t_scenario >= t) {
+            links
+                .gcs
+                .encode(GCS, &gripper_release(target, 191), &mut gcs_frames);
+            drop_sent = true;
+        }
+        links.gcs_bytes.push(&gcs_frames);
+        for (header, msg) in links.gcs_bytes.receive() {
+            core.handle_mavlink(now, &header, &msg, false);
+        }
+        deliver_readings(&mut core, &mut links, now);
+        core.poll(now);
+        let outbox = core.drain();
+        let mut to_autopilot = Vec::new();
+        for msg in &outbox.mavlink {
+            recorder.on_daemon_message(msg);
+            links
+                .to_autopilot
+                .encode(core.mav_header(), msg, &mut to_autopilot);
+        }
+        vehicle.give_onboard_bytes(&to_autopilot);
+        for request in &outbox.servo {
+            let start = now.max(links.servo_free_at_s);
+            let exchange = links.servo.run(&mut vehicle.servo_bus(), request, start)?;
+            links.servo_free_at_s = exchange.done_at_s;
+            if let Some(r) = exchange.readings {
+                links.readings.push((exchange.done_at_s, r));
+            }
+        }
+        deliver_readings(&mut core, &mut links, now);
+        for record in &outbox.log {
+            recorder.on_cycle(record.t_s - scenario.settle_s, record);
+        }
+        if let Some(plan) = core.last_plan() {
+            recorder.on_objective(plan.objective);
+        }
+        if k % steps_per_sample == 0 {
+            recorder.sample(&vehicle.truth());
+        }
+        if k % steps_per_progress == 0 {
+            progress(now);
+        }
+        if k < steps {
+            vehicle.step();
+        }
+    }
+    let (rows, solve_times) = recorder.finish();
+    Ok(RunRecord {
+        mode,
+        rows,
+        solve_times,
+    })
+}
+
+/// Hands the core the readings whose last byte has arrived by `now`.
+fn deliver_readings(core: &mut Core, links: &mut Links, now: f64) {
+    let (due, later): (Vec<_>, Vec<_>) = links.readings.drain(..).partition(|(at, _)| *at <= now);
+    links.readings = later;
+    for (_, readings) in due {
+        core.handle_servo_readings(&readings);
+    }
+}
+
+/// Flies `modes` on parallel threads (the runs are independent and deterministic), each with
+/// a bar on `board`; the records come back in `modes` order.
+pub fn run_all(
+    setup: &Setup,
+    modes: &[Mode],
+    board: &ProgressBoard,
+) -> anyhow::Result<Vec<RunRecord>> {
+    let total_s = setup.scenario.settle_s + setup.scenario.duration_s;
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = modes
+            .iter()
+            .map(|&mode| {
+                let bar = board.bar(mode.as_str(), total_s);
+                scope.spawn(move || {
+                    let record = run(setup, mode, &mut |t| bar.set(t));
+                    bar.finish();
+                    record
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("a simulation thread panicked"))
+            .collect()
+    })
 }

@@ -1,0 +1,154 @@
+//! The SITL vehicle as the runner drives it: `sitl::vehicle::Vehicle` with the arm's five
+//! XM430-W350 servos on `dynamixel`'s mock bus, stepped one plant step at a time.
+
+use dynamixel::mock::MockBus;
+use dynamixel::transaction::Timing;
+use sitl::arm::{JOINTS, JointState};
+use sitl::mav::Link;
+use sitl::scenario::Scenario;
+use sitl::vehicle::{Vehicle, VehicleConfig};
+
+use super::metrics::RotorDrag;
+use super::recorder::Truth;
+use super::servo_wire::ServoBus;
+use crate::config::Config;
+
+/// The true arm's joints are servos 11-14 (raw 2048 = 0 rad, no sign flip: the plant's own
+/// convention), the gripper 15.
+const JOINT_IDS: [u8; JOINTS] = [11, 12, 13, 14];
+const GRIPPER_ID: u8 = 15;
+const BAUD: u32 = 1_000_000;
+
+/// The mock servos seen by the plant: their present angles are the joints.
+pub struct ArmServos(MockBus);
+
+impl sitl::vehicle::ServoBus for ArmServos {
+    fn receive(&mut self, bytes: &[u8], now_s: f64) -> Vec<(f64, Vec<u8>)> {
+        self.0.receive(bytes, now_s)
+    }
+
+    fn advance(&mut self, now_s: f64) {
+        self.0.advance(now_s);
+    }
+
+    fn joints(&self) -> JointState {
+        let mut j = JointState::default();
+        for (k, id) in JOINT_IDS.iter().enumerate() {
+            if let Some(s) = self.0.servo(*id) {
+                j.q[k] = s.present_position_rad();
+                j.qd[k] = s.present_velocity_rad_s();
+                j.qdd[k] = s.present_acceleration_rad_s2();
+            }
+        }
+        j
+    }
+}
+
+/// The vehicle and its bus.
+pub struct SimVehicle {
+    inner: Vehicle<ArmServos>,
+    dt: f64,
+}
+
+/// The bus as the daemon's side reaches it: through the vehicle, at the vehicle's time.
+struct BusPort<'a>(&'a mut Vehicle<ArmServos>);
+
+impl ServoBus for BusPort<'_> {
+    fn exchange(&mut self, bytes: &[u8], _now_s: f64) -> Vec<(f64, Vec<u8>)> {
+        // The mock queues a request behind one still on the line, so sending at the
+        // vehicle's time is sending as soon as the line is free.
+        self.0.servo_in(bytes)
+    }
+}
+
+impl SimVehicle {
+    /// Boots the vehicle in trimmed hover with the arm at the daemon's home pose (where the
+    /// daemon holds it while idle, so the start is still).
+    pub fn new(scenario: &Scenario, config: &Config) -> anyhow::Result<Self> {
+        let mut bus = MockBus::new(
+            &[
+                JOINT_IDS[0],
+                JOINT_IDS[1],
+                JOINT_IDS[2],
+                JOINT_IDS[3],
+                GRIPPER_ID,
+            ],
+            BAUD,
+        );
+        for (id, q) in JOINT_IDS.iter().zip(config.servos.home_pose_rad) {
+            if let Some(s) = bus.servo_mut(*id) {
+                s.place_at_rad(q);
+            }
+        }
+        let inner = Vehicle::new(
+            VehicleConfig::for_scenario(scenario),
+            scenario.clone(),
+            ArmServos(bus),
+        )?;
+        let dt = inner.flight().dt();
+        Ok(Self { inner, dt })
+    }
+
+    /// Seconds since boot (the start of the pre-roll).
+    pub fn time_s(&self) -> f64 {
+        self.inner.time()
+    }
+
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// One plant step.
+    pub fn step(&mut self) {
+        let t = self.inner.time() + self.dt;
+        self.inner.step_to(t);
+    }
+
+    /// What the autopilot sent the companion computer since the last call.
+    pub fn take_onboard_bytes(&mut self) -> Vec<u8> {
+        self.inner
+            .mavlink_out()
+            .into_iter()
+            .filter(|(link, _)| *link == Link::Onboard)
+            .flat_map(|(_, bytes)| bytes)
+            .collect()
+    }
+
+    /// What the companion computer sent the autopilot now.
+    pub fn give_onboard_bytes(&mut self, bytes: &[u8]) {
+        if !bytes.is_empty() {
+            self.inner.mavlink_in(Link::Onboard, bytes);
+        }
+    }
+
+    pub fn servo_bus(&mut self) -> impl ServoBus + '_ {
+        BusPort(&mut self.inner)
+    }
+
+    /// The true state now.
+    pub fn truth(&self) -> Truth {
+        let flight = self.inner.flight();
+        let (_, torque) = flight.plant().rotor_wrench();
+        Truth {
+            row: flight.truth(),
+            propeller_torque_nm: torque.into(),
+        }
+    }
+}
+
+/// The true vehicle's rotor constants (the plant's, not the daemon's belief).
+pub fn rotor_drag() -> RotorDrag {
+    let rotors = sitl::plant::PlantParams::default().rotors;
+    RotorDrag {
+        thrust_coeff: rotors.k_f,
+        torque_per_thrust_m: rotors.k_m,
+    }
+}
+
+/// How the daemon's side waits for the servos: the configured baud and read timeout.
+pub fn servo_timing(config: &Config) -> Timing {
+    Timing {
+        margin_s: config.servos.read_timeout_ms as f64 * 1e-3,
+        ..Timing::new(config.servos.baud)
+    }
+}
