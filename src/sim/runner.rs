@@ -39,12 +39,13 @@ pub struct Setup {
 }
 
 impl Setup {
-    /// `config`: the daemon's configuration file, or the built-in default.
+    /// `config`: the daemon's configuration file, or the built-in default; adjusted for the
+    /// flight by [`super::daemon::flight_config`].
     pub fn new(scenario: &Scenario, config: Option<&Path>) -> anyhow::Result<Self> {
         let config = Config::load_or_default(config)?;
         Ok(Self {
             scenario: scenario.clone(),
-            config,
+            config: super::daemon::flight_config(&config, scenario),
         })
     }
 
@@ -100,7 +101,7 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
     let steps = ((scenario.settle_s + scenario.duration_s) / dt).round() as u64;
     let steps_per_sample = (1.0 / (TRACE_HZ * dt)).round().max(1.0) as u64;
     let steps_per_progress = (0.5 / dt).round().max(1.0) as u64;
-    let mut core = super::daemon::build(&setup.config, scenario.load_kg > 0.0, vehicle.time_s())?;
+    let mut core = super::daemon::build(&setup.config, vehicle.time_s())?;
     let mut links = Links {
         from_autopilot: MavDecoder::default(),
         to_autopilot: MavEncoder::default(),
@@ -204,8 +205,8 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
 fn deliver_readings(core: &mut Core, links: &mut Links, now: f64) {
     let (due, later): (Vec<_>, Vec<_>) = links.readings.drain(..).partition(|(at, _)| *at <= now);
     links.readings = later;
-    for (_, readings) in due {
-        core.handle_servo_readings(&readings);
+    for (at, readings) in due {
+        core.handle_servo_readings(at, &readings);
     }
 }
 

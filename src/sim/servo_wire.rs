@@ -3,12 +3,14 @@
 //! by its decoder, on the virtual clock at the bus's baud.
 
 use dynamixel::protocol::{Decoder, EncodeError, Instruction};
-use dynamixel::transaction::{Outcomes, Reply, ServoError, Timing, Transaction};
+use dynamixel::transaction::{Outcomes, ServoError, Timing, Transaction};
 use dynamixel::xm430::{
-    GOAL_POSITION, PRESENT_POSITION, PROFILE_ACCELERATION, PROFILE_VELOCITY, TORQUE_ENABLE,
+    GOAL_POSITION, PRESENT_POSITION, PROFILE_ACCELERATION, PROFILE_VELOCITY, RETURN_DELAY_TIME,
+    TORQUE_ENABLE,
 };
 
-use crate::core::{ServoFailure, ServoReading, ServoReadings, ServoRequest};
+use crate::core::{ServoReadings, ServoRequest};
+use crate::shell::servo::to_readings;
 
 /// A servo bus in virtual time: bytes the host sends at `now_s` in, the replies out as
 /// `(time the last byte arrives, bytes)`.
@@ -104,10 +106,12 @@ impl ServoWire {
         now_s: f64,
     ) -> Result<Exchange, EncodeError> {
         let (outcomes, done_at_s) = self.transact(bus, &instruction(request), now_s)?;
-        let readings =
-            matches!(request, ServoRequest::ReadPositions { .. }).then(|| ServoReadings {
-                outcomes: outcomes.iter().map(|(id, r)| (*id, reading(r))).collect(),
-            });
+        let readings = match request {
+            ServoRequest::ReadPositions { ids } => Some(ServoReadings {
+                outcomes: to_readings(ids, Ok(outcomes.clone())),
+            }),
+            _ => None,
+        };
         let write_failures = if readings.is_some() {
             Vec::new()
         } else {
@@ -123,8 +127,9 @@ impl ServoWire {
         })
     }
 
-    /// What `aadc servo setup` leaves on the bus before flight: the profile the configuration
-    /// asks for and torque on, one Write per servo and register. Returns when the bus is free.
+    /// What the daemon's start-up leaves on the bus before flight (as `shell::servo` does it):
+    /// no return delay, the configured profile, torque on, one Write per servo and register.
+    /// Returns when the bus is free; the host then expects replies without delay.
     pub fn prepare(
         &mut self,
         bus: &mut dyn ServoBus,
@@ -136,6 +141,7 @@ impl ServoWire {
         let mut t = now_s;
         for &id in ids {
             for (register, value) in [
+                (&RETURN_DELAY_TIME, 0),
                 (&PROFILE_ACCELERATION, i64::from(profile_acceleration_raw)),
                 (&PROFILE_VELOCITY, i64::from(profile_velocity_raw)),
                 (&TORQUE_ENABLE, 1),
@@ -154,24 +160,8 @@ impl ServoWire {
                 t = done;
             }
         }
+        self.timing.return_delay_s = 0.0;
         Ok(t)
-    }
-}
-
-fn reading(r: &Result<Reply, ServoError>) -> Result<ServoReading, ServoFailure> {
-    match r {
-        Ok(reply) => match PRESENT_POSITION.decode(&reply.data) {
-            Some(raw) => Ok(ServoReading {
-                position_raw: raw as i32,
-                hardware_alert: reply.alert,
-            }),
-            None => Err(ServoFailure::Corrupt),
-        },
-        Err(ServoError::Timeout) => Err(ServoFailure::NoReply),
-        Err(ServoError::Corrupt(_) | ServoError::CorruptFastBlock | ServoError::Length { .. }) => {
-            Err(ServoFailure::Corrupt)
-        }
-        Err(e) => Err(ServoFailure::Other(e.to_string())),
     }
 }
 
