@@ -80,6 +80,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &summary,
         &records,
         setup.rotor_drag(),
+        (setup.config.arm.q_min_rad, setup.config.arm.q_max_rad),
         &command,
         started,
     )?;

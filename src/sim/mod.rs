@@ -6,6 +6,7 @@
 
 pub mod daemon;
 pub mod describe;
+pub mod diagnosis;
 pub mod figures;
 pub mod mav_wire;
 pub mod metrics;

@@ -52,6 +52,7 @@ pub fn write(
     scenario: &ScenarioSummary,
     runs: &[RunRecord],
     rotors: RotorDrag,
+    joint_limits: ([f64; 4], [f64; 4]),
     command: &str,
     started: Instant,
 ) -> anyhow::Result<Written> {
@@ -119,6 +120,7 @@ pub fn write(
         comparison: comparison.as_ref(),
         figures,
         wall_s: started.elapsed().as_secs_f64(),
+        joint_limits,
     });
     write_file(&out.join("report.md"), &text)?;
     Ok(Written {

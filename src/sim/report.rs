@@ -3,6 +3,7 @@
 
 use std::fmt::Write as _;
 
+use super::diagnosis;
 use super::figures::Figure;
 use super::metrics::{COMPARED, Comparison, Metrics};
 use super::targets;
@@ -26,6 +27,8 @@ pub struct ReportInput<'a> {
     pub figures: Vec<&'static Figure>,
     /// Wall time of the whole command so far, s.
     pub wall_s: f64,
+    /// The daemon's joint limits (lower, upper), rad.
+    pub joint_limits: ([f64; 4], [f64; 4]),
 }
 
 fn fmt_num(v: f64) -> String {
@@ -90,6 +93,15 @@ fn table(out: &mut String, input: &ReportInput<'_>) {
     }
 }
 
+/// The rows of the measured part of a run.
+fn measured<'a>(run: &ReportRun<'a>) -> Vec<&'a TraceRow> {
+    let d = run.metrics.duration_s;
+    run.rows
+        .iter()
+        .filter(|r| r.t_s >= 0.0 && r.t_s <= d)
+        .collect()
+}
+
 /// Time-RMS of a roll/pitch vector over the measured rows (uniform weights per sample).
 fn rms_roll_pitch(rows: &[&TraceRow], f: impl Fn(&TraceRow) -> [f64; 2]) -> f64 {
     let n = rows.len().max(1) as f64;
@@ -110,12 +122,7 @@ fn peak_roll_pitch(rows: &[&TraceRow], f: impl Fn(&TraceRow) -> [f64; 2]) -> f64
 /// How much of the true disturbance the commanded swing cancelled: the numbers that show
 /// whether a missed target is the arm's authority or the controller.
 fn authority(out: &mut String, run: &ReportRun<'_>) {
-    let duration = run.metrics.duration_s;
-    let rows: Vec<&TraceRow> = run
-        .rows
-        .iter()
-        .filter(|r| r.t_s >= 0.0 && r.t_s <= duration)
-        .collect();
+    let rows = measured(run);
     if rows.is_empty() {
         return;
     }
@@ -165,6 +172,38 @@ fn authority(out: &mut String, run: &ReportRun<'_>) {
     }
 }
 
+/// How much of each run's control torque is fast, and how long the swing's joints sat on a
+/// bound: the two ways the swing here falls short of cancelling.
+fn effort(out: &mut String, input: &ReportInput<'_>) {
+    let _ = writeln!(out, "\n## Where the control torque goes\n");
+    let _ = writeln!(
+        out,
+        "| run | mean \\|τ\\| (N·m) | RMS of its part faster than 0.5 s (N·m) |\n|---|---|---|"
+    );
+    for r in &input.runs {
+        let rows = measured(r);
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} |",
+            r.metrics.mode,
+            fmt_num(r.metrics.mean_abs_control_torque_nm),
+            fmt_num(diagnosis::fast_control_torque_rms(&rows))
+        );
+    }
+    if let Some(a) = input.runs.iter().find(|r| r.metrics.mode == "aadc") {
+        let rows = measured(a);
+        let (lo, hi) = &input.joint_limits;
+        let t = diagnosis::time_at_bound(&rows, lo, hi, 0.01);
+        let _ = writeln!(
+            out,
+            "\nThe fast part is the vehicle answering the arm's own motion (its reaction torque is not in \
+             the daemon's hover model, so the observer sees it as disturbance). Seconds with a joint \
+             within 0.01 rad of its bound (aadc run): joint 1 {:.1}, joint 2 {:.1}, joint 3 {:.1}, joint 4 {:.1}.",
+            t[0], t[1], t[2], t[3]
+        );
+    }
+}
+
 /// The whole of `report.md`. `figure_prefix` is where the PNGs are relative to the report.
 pub fn render(input: &ReportInput<'_>) -> String {
     let mut out = String::new();
@@ -202,6 +241,7 @@ pub fn render(input: &ReportInput<'_>) -> String {
     if let Some(aadc) = input.runs.iter().find(|r| r.metrics.mode == "aadc") {
         authority(&mut out, aadc);
     }
+    effort(&mut out, input);
     if !input.figures.is_empty() {
         let _ = writeln!(out, "\n## Figures\n");
         for f in &input.figures {
@@ -263,6 +303,7 @@ mod tests {
             comparison: Some(&c),
             figures: vec![],
             wall_s: 0.5,
+            joint_limits: ([-3.0; 4], [3.0; 4]),
         });
         assert!(
             text.contains(

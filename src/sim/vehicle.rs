@@ -1,11 +1,12 @@
 //! The SITL vehicle as the runner drives it: `sitl::vehicle::Vehicle` with the arm's five
-//! XM430-W350 servos on `dynamixel`'s mock bus, stepped one plant step at a time.
+//! XM430-W350 servos on `dynamixel`'s mock bus (`sitl::servos`), stepped one plant step at a
+//! time.
 
 use dynamixel::mock::MockBus;
 use dynamixel::transaction::Timing;
-use sitl::arm::{JOINTS, JointState};
 use sitl::mav::Link;
 use sitl::scenario::Scenario;
+use sitl::servos::{ARM_IDS, arm_bus};
 use sitl::vehicle::{Vehicle, VehicleConfig};
 
 use super::metrics::RotorDrag;
@@ -13,45 +14,14 @@ use super::recorder::Truth;
 use super::servo_wire::ServoBus;
 use crate::config::Config;
 
-/// The true arm's joints are servos 11-14 (raw 2048 = 0 rad, no sign flip: the plant's own
-/// convention), the gripper 15.
-const JOINT_IDS: [u8; JOINTS] = [11, 12, 13, 14];
-const GRIPPER_ID: u8 = 15;
-const BAUD: u32 = 1_000_000;
-
-/// The mock servos seen by the plant: their present angles are the joints.
-pub struct ArmServos(MockBus);
-
-impl sitl::vehicle::ServoBus for ArmServos {
-    fn receive(&mut self, bytes: &[u8], now_s: f64) -> Vec<(f64, Vec<u8>)> {
-        self.0.receive(bytes, now_s)
-    }
-
-    fn advance(&mut self, now_s: f64) {
-        self.0.advance(now_s);
-    }
-
-    fn joints(&self) -> JointState {
-        let mut j = JointState::default();
-        for (k, id) in JOINT_IDS.iter().enumerate() {
-            if let Some(s) = self.0.servo(*id) {
-                j.q[k] = s.present_position_rad();
-                j.qd[k] = s.present_velocity_rad_s();
-                j.qdd[k] = s.present_acceleration_rad_s2();
-            }
-        }
-        j
-    }
-}
-
 /// The vehicle and its bus.
 pub struct SimVehicle {
-    inner: Vehicle<ArmServos>,
+    inner: Vehicle<MockBus>,
     dt: f64,
 }
 
 /// The bus as the daemon's side reaches it: through the vehicle, at the vehicle's time.
-struct BusPort<'a>(&'a mut Vehicle<ArmServos>);
+struct BusPort<'a>(&'a mut Vehicle<MockBus>);
 
 impl ServoBus for BusPort<'_> {
     fn exchange(&mut self, bytes: &[u8], _now_s: f64) -> Vec<(f64, Vec<u8>)> {
@@ -65,26 +35,13 @@ impl SimVehicle {
     /// Boots the vehicle in trimmed hover with the arm at the daemon's home pose (where the
     /// daemon holds it while idle, so the start is still).
     pub fn new(scenario: &Scenario, config: &Config) -> anyhow::Result<Self> {
-        let mut bus = MockBus::new(
-            &[
-                JOINT_IDS[0],
-                JOINT_IDS[1],
-                JOINT_IDS[2],
-                JOINT_IDS[3],
-                GRIPPER_ID,
-            ],
-            BAUD,
-        );
-        for (id, q) in JOINT_IDS.iter().zip(config.servos.home_pose_rad) {
+        let mut bus = arm_bus();
+        for (id, q) in ARM_IDS.iter().zip(config.servos.home_pose_rad) {
             if let Some(s) = bus.servo_mut(*id) {
                 s.place_at_rad(q);
             }
         }
-        let inner = Vehicle::new(
-            VehicleConfig::for_scenario(scenario),
-            scenario.clone(),
-            ArmServos(bus),
-        )?;
+        let inner = Vehicle::new(VehicleConfig::for_scenario(scenario), scenario.clone(), bus)?;
         let dt = inner.flight().dt();
         Ok(Self { inner, dt })
     }
