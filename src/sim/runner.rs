@@ -9,7 +9,7 @@ use std::path::Path;
 
 use mavlink::MavHeader;
 use mavlink::dialects::ardupilotmega::{
-    COMMAND_LONG_DATA, MavCmd, MavMessage, MavParamType, PARAM_SET_DATA,
+    COMMAND_LONG_DATA, MavCmd, MavMessage, MavParamType, MavResult, PARAM_SET_DATA,
 };
 use sitl::scenario::Scenario;
 
@@ -83,6 +83,8 @@ struct Links {
     from_autopilot: MavDecoder,
     /// Daemon → autopilot.
     to_autopilot: MavEncoder,
+    /// Autopilot → GCS: what the operator hears (the daemon's replies, forwarded).
+    at_gcs: MavDecoder,
     /// GCS → daemon: encoded by the GCS, parsed by the daemon's side.
     gcs: MavEncoder,
     gcs_bytes: MavDecoder,
@@ -104,6 +106,7 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
     let mut core = super::daemon::build(&setup.config, vehicle.time_s())?;
     let mut links = Links {
         from_autopilot: MavDecoder::default(),
+        at_gcs: MavDecoder::default(),
         to_autopilot: MavEncoder::default(),
         gcs: MavEncoder::default(),
         gcs_bytes: MavDecoder::default(),
@@ -123,13 +126,19 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
         boot_s,
     )?;
     let mut recorder = Recorder::default();
+    let mut operator = Operator::default();
     let mut vehicle_system: Option<u8> = None;
     let mut enable_sent = false;
     let mut drop_sent = false;
     for k in 0..=steps {
         let now = vehicle.time_s();
         let t_scenario = now - scenario.settle_s;
-        links.from_autopilot.push(&vehicle.take_onboard_bytes());
+        let (onboard, to_gcs) = vehicle.take_link_bytes();
+        links.from_autopilot.push(&onboard);
+        links.at_gcs.push(&to_gcs);
+        for (header, msg) in links.at_gcs.receive() {
+            operator.hears(&header, &msg, mode);
+        }
         for (header, msg) in links.from_autopilot.receive() {
             if let MavMessage::HEARTBEAT(_) = msg {
                 vehicle_system.get_or_insert(header.system_id as u8);
@@ -193,12 +202,55 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
             vehicle.step();
         }
     }
+    operator.check(mode, drop_sent)?;
     let (rows, solve_times) = recorder.finish();
     Ok(RunRecord {
         mode,
         rows,
         solve_times,
     })
+}
+
+/// What the operator has heard back from the daemon over the ground-station link.
+#[derive(Default)]
+struct Operator {
+    /// PARAM_VALUE of AADC_ENABLE with the value asked for.
+    enable_confirmed: bool,
+    /// COMMAND_ACK (accepted) of the gripper release.
+    release_accepted: bool,
+}
+
+impl Operator {
+    fn hears(&mut self, header: &MavHeader, msg: &MavMessage, mode: Mode) {
+        if header.component_id != 191 {
+            return;
+        }
+        match msg {
+            MavMessage::PARAM_VALUE(p) if p.param_id.to_str().is_ok_and(|n| n == "AADC_ENABLE") => {
+                let wanted = if mode == Mode::Aadc { 1.0 } else { 0.0 };
+                self.enable_confirmed = p.param_value == wanted;
+            }
+            MavMessage::COMMAND_ACK(a) if a.command == MavCmd::MAV_CMD_DO_GRIPPER => {
+                self.release_accepted = a.result == MavResult::MAV_RESULT_ACCEPTED;
+            }
+            _ => {}
+        }
+    }
+
+    /// A run whose daemon did not take the operator's word is not the run it claims to be.
+    fn check(&self, mode: Mode, release_sent: bool) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            self.enable_confirmed,
+            "the daemon never confirmed AADC_ENABLE for the {} run",
+            mode.as_str()
+        );
+        anyhow::ensure!(
+            !release_sent || self.release_accepted,
+            "the daemon did not accept the gripper release in the {} run",
+            mode.as_str()
+        );
+        Ok(())
+    }
 }
 
 /// Hands the core the readings whose last byte has arrived by `now`.

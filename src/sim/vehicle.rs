@@ -61,14 +61,17 @@ impl SimVehicle {
         self.inner.step_to(t);
     }
 
-    /// What the autopilot sent the companion computer since the last call.
-    pub fn take_onboard_bytes(&mut self) -> Vec<u8> {
-        self.inner
-            .mavlink_out()
-            .into_iter()
-            .filter(|(link, _)| *link == Link::Onboard)
-            .flat_map(|(_, bytes)| bytes)
-            .collect()
+    /// What the autopilot sent since the last call: (to the companion computer, to the
+    /// ground station).
+    pub fn take_link_bytes(&mut self) -> (Vec<u8>, Vec<u8>) {
+        let (mut onboard, mut gcs) = (Vec::new(), Vec::new());
+        for (link, bytes) in self.inner.mavlink_out() {
+            match link {
+                Link::Onboard => onboard.extend(bytes),
+                Link::Gcs => gcs.extend(bytes),
+            }
+        }
+        (onboard, gcs)
     }
 
     /// What the companion computer sent the autopilot now.
