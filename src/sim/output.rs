@@ -20,6 +20,8 @@ pub struct RunRecord {
     pub rows: Vec<TraceRow>,
     /// `(scenario time s, solve µs)` of every solve the daemon made.
     pub solve_times: Vec<(f64, f64)>,
+    /// What the daemon counted (refusals, solver failures, branch escapes) by the end.
+    pub counters: crate::core::Counters,
 }
 
 /// What the scenario is, for the metrics and the report.
@@ -115,6 +117,7 @@ pub fn write(
             .map(|(r, m)| ReportRun {
                 metrics: m,
                 rows: &r.rows,
+                counters: &r.counters,
             })
             .collect(),
         comparison: comparison.as_ref(),

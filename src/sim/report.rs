@@ -13,6 +13,7 @@ use super::trace::TraceRow;
 pub struct ReportRun<'a> {
     pub metrics: &'a Metrics,
     pub rows: &'a [TraceRow],
+    pub counters: &'a crate::core::Counters,
 }
 
 /// Everything `report.md` shows.
@@ -162,6 +163,32 @@ fn authority(out: &mut String, run: &ReportRun<'_>) {
             fmt_num(rms_roll_pitch(&rows, f))
         );
     }
+    let bins: Vec<String> = (0..(run.metrics.duration_s / 5.0).ceil() as usize)
+        .map(|k| {
+            let (a, b) = (5.0 * k as f64, 5.0 * (k + 1) as f64);
+            let part: Vec<&TraceRow> = rows
+                .iter()
+                .copied()
+                .filter(|r| r.t_s >= a && r.t_s < b)
+                .collect();
+            format!(
+                "| {a:.0}-{b:.0} s | {} | {} |",
+                fmt_num(rms_roll_pitch(&part, dist)),
+                fmt_num(rms_roll_pitch(&part, residual))
+            )
+        })
+        .collect();
+    let _ = writeln!(
+        out,
+        "\n| window | disturbance RMS | residual RMS |\n|---|---|---|\n{}",
+        bins.join("\n")
+    );
+    let c = run.counters;
+    let _ = writeln!(
+        out,
+        "\nThe daemon counted {} branch escapes, {} refused poses, {} solver failures, {} servo misses.",
+        c.branch_escapes, c.refused_poses, c.solver_failures, c.servo_misses
+    );
     if dist_rms > 0.0 {
         let _ = writeln!(
             out,
@@ -294,10 +321,12 @@ mod tests {
                 ReportRun {
                     metrics: &ns,
                     rows: &ns_rows,
+                    counters: &Default::default(),
                 },
                 ReportRun {
                     metrics: &a,
                     rows: &a_rows,
+                    counters: &Default::default(),
                 },
             ],
             comparison: Some(&c),
@@ -317,6 +346,7 @@ mod tests {
         assert!(text.contains("missed: rotor_energy_j"));
         // The swing cancels 0.75 of a 1 N·m disturbance.
         assert!(text.contains("cancelled 75 %"), "{text}");
+        assert!(text.contains("| 0-5 s | 1.000 | 0.2500 |"), "{text}");
         assert!(text.contains("median 40.000 µs"), "{text}");
     }
 }

@@ -208,6 +208,7 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
         mode,
         rows,
         solve_times,
+        counters: core.counters().clone(),
     })
 }
 
