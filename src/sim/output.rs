@@ -20,6 +20,8 @@ pub struct RunRecord {
     pub rows: Vec<TraceRow>,
     /// `(scenario time s, solve µs)` of every solve the daemon made.
     pub solve_times: Vec<(f64, f64)>,
+    /// What the daemon counted (refusals, solver failures, branch escapes) by the end.
+    pub counters: crate::core::Counters,
 }
 
 /// What the scenario is, for the metrics and the report.
@@ -52,6 +54,7 @@ pub fn write(
     scenario: &ScenarioSummary,
     runs: &[RunRecord],
     rotors: RotorDrag,
+    joint_limits: ([f64; 4], [f64; 4]),
     command: &str,
     started: Instant,
 ) -> anyhow::Result<Written> {
@@ -114,11 +117,13 @@ pub fn write(
             .map(|(r, m)| ReportRun {
                 metrics: m,
                 rows: &r.rows,
+                counters: &r.counters,
             })
             .collect(),
         comparison: comparison.as_ref(),
         figures,
         wall_s: started.elapsed().as_secs_f64(),
+        joint_limits,
     });
     write_file(&out.join("report.md"), &text)?;
     Ok(Written {
