@@ -8,9 +8,11 @@ use crate::protocol::{
 };
 use crate::transaction::{Outcomes, Reply, ServoError, Timing, Transaction};
 use crate::xm430::{self, Register, UnitError};
+use std::pin::Pin;
+use std::task::{Context, Poll};
 use std::time::Duration;
 use thiserror::Error;
-use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt, ReadBuf};
 use tokio::time::Instant;
 
 /// Why a client call failed.
@@ -125,8 +127,12 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Client<T> {
         self.decoder.clear();
         self.received.clear();
         let mut buf = [0u8; 256];
-        while let Ok(r) = tokio::time::timeout(Duration::ZERO, self.io.read(&mut buf)).await {
-            if r? == 0 {
+        // Poll once per chunk, without a timer: a zero timeout would wait for the next
+        // timer tick (up to 1 ms) whenever nothing is pending, which is the usual case.
+        while let Some(n) =
+            std::future::poll_fn(|cx| poll_read_now(&mut self.io, cx, &mut buf)).await?
+        {
+            if n == 0 {
                 break;
             }
         }
@@ -348,6 +354,20 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Client<T> {
             .await
     }
 
+    /// Goal Velocity (velocity mode), checked against the register before sending.
+    pub async fn set_goal_velocity_rad_s(&mut self, id: u8, rad_s: f64) -> Result<(), ClientError> {
+        let raw = xm430::rad_s_to_velocity_raw(rad_s)?;
+        self.write_register(id, &xm430::GOAL_VELOCITY, i64::from(raw))
+            .await
+    }
+
+    /// Goal Current (current and current-based position modes, e.g. the gripper).
+    pub async fn set_goal_current_a(&mut self, id: u8, amps: f64) -> Result<(), ClientError> {
+        let raw = xm430::a_to_current_raw(amps)?;
+        self.write_register(id, &xm430::GOAL_CURRENT, i64::from(raw))
+            .await
+    }
+
     /// One Sync Write of goal positions. A NaN or out-of-range goal fails the whole call
     /// before anything is sent, so no servo gets half a command.
     pub async fn sync_write_goal_positions_rad(
@@ -394,6 +414,21 @@ fn positions_rad(out: Outcomes) -> Positions {
     out.into_iter()
         .map(|(id, res)| (id, res.and_then(|reply| position_rad(r, &reply))))
         .collect()
+}
+
+/// One read attempt: `Some(bytes read)` if the transport had data (or hit EOF: `Some(0)`),
+/// `None` if it would have to wait.
+fn poll_read_now<T: AsyncRead + Unpin>(
+    io: &mut T,
+    cx: &mut Context<'_>,
+    buf: &mut [u8],
+) -> Poll<std::io::Result<Option<usize>>> {
+    let mut rb = ReadBuf::new(buf);
+    match Pin::new(io).poll_read(cx, &mut rb) {
+        Poll::Ready(Ok(())) => Poll::Ready(Ok(Some(rb.filled().len()))),
+        Poll::Ready(Err(e)) => Poll::Ready(Err(e)),
+        Poll::Pending => Poll::Ready(Ok(None)),
+    }
 }
 
 fn position_rad(r: &Register, reply: &Reply) -> Result<f64, ServoError> {
