@@ -113,6 +113,9 @@ pub async fn run_until(
         } = core.drain();
         let header = core.mav_header();
         for m in &mavlink {
+            if let mavlink::dialects::ardupilotmega::MavMessage::STATUSTEXT(t) = m {
+                tracing::info!("{}", t.text.to_str().unwrap_or(""));
+            }
             if let Err(e) = link.send(&header, m).await {
                 tracing::warn!("MAVLink send: {e}");
             }
