@@ -86,8 +86,10 @@ def fly_sim2(tmp_path, enable):
 
 
 @pytest.mark.xfail(
-    reason="target not met yet: measured peak offset ratio 0.60 (0.038 m / 0.063 m); the branch "
-    "escape's slow move the long way round the base joint costs the most (see README)",
+    reason="target not met reliably: on the shared 2-core machine three runs of this code gave "
+    "peak offset ratios (enable=1 / enable=0, 0.063 m without swing) of 0.19, 0.60 and 4.7; the "
+    "bad run shows the arm jumping between branches and the lumped estimate overshooting "
+    "(README, daemon: known problems)",
     strict=False,
 )
 def test_sim2_swing_halves_the_peak_offset(tmp_path):
