@@ -1,0 +1,192 @@
+"""End to end, as separate processes: `aadc-sitl` (UDP and a servo pty) and `aadc run`, with a
+pymavlink ground station on the SITL's GCS link. The ground station lists the daemon's
+parameters and sets AADC_ENABLE through the autopilot's forwarding, as an operator would, and
+sim2 runs in real time twice: swing off and swing on. The vehicle's peak horizontal offset over
+the measured part (from the SITL's truth file) must at least halve with the swing on.
+"""
+
+import csv
+import math
+import os
+import signal
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: rust-mavlink drops MAVLink 1
+
+from pymavlink import mavutil
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN_DIR = Path(os.environ.get("AADC_BIN_DIR", ROOT / "target" / "debug"))
+DAEMON_COMP = 191
+PARAMS = {
+    "AADC_ENABLE",
+    "AADC_ESO_W_R",
+    "AADC_ESO_W_P",
+    "AADC_ESO_W_Y",
+    "AADC_W1",
+    "AADC_W2",
+    "AADC_D_S",
+    "AADC_LOAD_KG",
+}
+# The servo pty is served by another process on a shared two-core test machine: give its
+# replies more time than a real bus needs (silence still faults the daemon).
+CONFIG = """
+[servos]
+read_timeout_ms = 50
+"""
+
+
+def free_udp_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for_line(proc, word, timeout):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        line = proc.stdout.readline()
+        if not line:
+            raise AssertionError(f"process exited before printing {word!r}: rc={proc.poll()}")
+        if line.strip() == word:
+            return
+    raise AssertionError(f"no {word!r} within {timeout} s")
+
+
+class GroundStation:
+    def __init__(self, port):
+        self.mav = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{port}", source_system=255, source_component=190, dialect="ardupilotmega"
+        )
+        self.next_hb = 0.0
+
+    def heartbeat_due(self):
+        if time.monotonic() >= self.next_hb:
+            self.next_hb = time.monotonic() + 1.0
+            self.mav.mav.heartbeat_send(
+                mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0
+            )
+
+    def recv(self, kind, timeout, pred=lambda m: True):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.heartbeat_due()
+            m = self.mav.recv_match(type=kind, blocking=True, timeout=0.2)
+            if m is not None and m.get_srcComponent() == DAEMON_COMP and pred(m):
+                return m
+        return None
+
+
+def fly_sim2(tmp, enable):
+    """Flies sim2 once with the daemon in the loop; returns the truth rows and the daemon's log."""
+    tmp.mkdir()
+    onboard, gcs_port = free_udp_port(), free_udp_port()
+    link = tmp / "arm"
+    truth = tmp / "truth.csv"
+    config = tmp / "aadc.toml"
+    config.write_text(CONFIG)
+    sitl = subprocess.Popen(
+        [
+            str(BIN_DIR / "aadc-sitl"),
+            "--scenario", "sim2",
+            "--speed", "1",
+            "--autopilot", f"udpout:127.0.0.1:{onboard}",
+            "--gcs", f"udpin:127.0.0.1:{gcs_port}",
+            "--servo-link", str(link),
+            "--truth-out", str(truth),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=open(tmp / "sitl.err", "w"),
+        text=True,
+    )
+    daemon = None
+    try:
+        wait_for_line(sitl, "ready", 30)
+        daemon = subprocess.Popen(
+            [
+                str(BIN_DIR / "aadc"), "run",
+                "--config", str(config),
+                "--mavlink", f"udpin:127.0.0.1:{onboard}",
+                "--servo", str(link),
+                "--log-dir", str(tmp / "log"),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=open(tmp / "daemon.err", "w"),
+            text=True,
+        )
+        gs = GroundStation(gcs_port)
+        hb = gs.recv("HEARTBEAT", 15)
+        assert hb is not None, "no daemon heartbeat forwarded to the ground station"
+        assert hb.type == mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER
+
+        # List the parameters, as a ground station does on connecting.
+        seen = {}
+        gs.mav.mav.param_request_list_send(1, DAEMON_COMP)
+        end = time.monotonic() + 5
+        while set(seen) != PARAMS and time.monotonic() < end:
+            m = gs.recv("PARAM_VALUE", 1)
+            if m is not None:
+                seen[m.param_id] = m.param_value
+        assert set(seen) == PARAMS, f"parameters listed: {sorted(seen)}"
+        assert seen["AADC_ENABLE"] == 0.0, "the swing must start disabled"
+
+        if enable:
+            for _ in range(5):
+                gs.mav.mav.param_set_send(
+                    1, DAEMON_COMP, b"AADC_ENABLE", 1.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32
+                )
+                m = gs.recv("PARAM_VALUE", 1, lambda m: m.param_id == "AADC_ENABLE")
+                if m is not None and m.param_value == 1.0:
+                    break
+            else:
+                raise AssertionError("AADC_ENABLE = 1 was not confirmed")
+            text = gs.recv("STATUSTEXT", 5, lambda m: "active" in m.text)
+            assert text is not None, "no STATUSTEXT for the change to active"
+
+        # The scenario (20 s pre-roll + 30 s) runs in real time; keep the ground station alive.
+        end = time.monotonic() + 90
+        while sitl.poll() is None and time.monotonic() < end:
+            gs.recv("STATUSTEXT", 0.5)
+        assert sitl.wait(timeout=10) == 0, "aadc-sitl failed"
+        daemon.send_signal(signal.SIGTERM)
+        assert daemon.wait(timeout=10) == 0, "aadc run did not exit 0 on SIGTERM"
+    finally:
+        for p in (daemon, sitl):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
+    rows = list(csv.DictReader(open(truth)))
+    logs = list((tmp / "log").glob("*.csv"))
+    assert len(logs) == 1, f"flight logs: {logs}"
+    return rows, list(csv.DictReader(open(logs[0])))
+
+
+def while_flying(log):
+    end = float(log[-1]["t_s"]) - 1.0
+    return [r for r in log if float(r["t_s"]) < end]
+
+
+def peak_offset(rows):
+    measured = [r for r in rows if float(r["t_s"]) >= 0.0]
+    assert measured and float(measured[-1]["t_s"]) >= 29.9
+    return max(math.hypot(float(r["x_m"]), float(r["y_m"])) for r in measured)
+
+
+def test_swing_halves_the_peak_offset_of_sim2(tmp_path):
+    off_rows, off_log = fly_sim2(tmp_path / "no-swing", enable=False)
+    on_rows, on_log = fly_sim2(tmp_path / "aadc", enable=True)
+
+    # The disabled daemon never swung; the enabled one stayed active (no fault, no failsafe)
+    # while the vehicle flew. Its last second is left out: the SITL has exited and taken the
+    # servo bus with it, which faults the daemon, as it should.
+    assert {r["state"] for r in while_flying(off_log)} == {"idle"}
+    on_states = [r["state"] for r in while_flying(on_log)]
+    assert "active" in on_states and "fault" not in on_states and "failsafe" not in on_states
+
+    off, on = peak_offset(off_rows), peak_offset(on_rows)
+    print(f"sim2 end to end: peak horizontal offset {off:.4f} m without swing, {on:.4f} m with, ratio {on / off:.3f}")
+    assert off > 0.01, "the disturbance should move the vehicle without the swing"
+    assert on <= 0.5 * off
