@@ -198,6 +198,25 @@ impl ArmModel {
         h
     }
 
+    /// The arm's angular momentum about the body origin from its joint motion, N·m·s:
+    /// `L = Σ m_k p_k × ṗ_k − S × Ṡ / M` with `S = Σ m_k p_k` and `M` the whole vehicle's
+    /// mass. The second term is the floating base: the body moves against the arm's CoM,
+    /// so the torque about the body's own CoM is smaller than on a fixed base. The arm's
+    /// reaction torque on the body is `−dL/dt` (link rotational inertias, ~1e-4 kg·m²,
+    /// are left out).
+    pub fn momentum(&self, q: &[f64; JOINTS], qdot: &[f64; JOINTS], load_kg: f64) -> [f64; 3] {
+        let pose = self.pose(q);
+        let qd = nalgebra::Vector4::from(*qdot);
+        let m = self.point_masses(load_kg);
+        let own: Vector3<f64> = (0..POINTS)
+            .map(|k| m[k] * pose.points[k].cross(&(ArmModel::point_jacobian(&pose, k) * qd)))
+            .sum();
+        let total = self.vehicle_mass + m.iter().sum::<f64>();
+        let moment = self.mass_moment(&pose, load_kg);
+        let moment_rate = self.mass_moment_jacobian(&pose, load_kg) * qd;
+        (own - moment.cross(&moment_rate) / total).into()
+    }
+
     /// Whole-vehicle centre of mass offset from the body origin (the UAV's own CoM), m.
     pub fn vehicle_com(&self, q: &[f64; JOINTS], load_kg: f64) -> [f64; 3] {
         let pose = self.pose(q);

@@ -184,6 +184,10 @@ const COMMENTS: &[(&str, &str)] = &[
         "Commanded joint speed limit applied by the daemon, rad/s.",
     ),
     (
+        "servos.max_joint_accel_rad_s2",
+        "Commanded joint acceleration limit while swinging, rad/s² (the arm's reaction torque on the body grows with it and the observer's hover model leaves it out).",
+    ),
+    (
         "servos.gripper_open_rad",
         "Gripper servo angle for release, rad.",
     ),

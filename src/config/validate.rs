@@ -226,6 +226,11 @@ fn servos(c: &Config) -> Check {
         s.max_joint_speed_rad_s,
         "rad/s",
     )?;
+    positive(
+        "servos.max_joint_accel_rad_s2",
+        s.max_joint_accel_rad_s2,
+        "rad/s²",
+    )?;
     finite("servos.gripper_open_rad", s.gripper_open_rad)?;
     finite("servos.gripper_closed_rad", s.gripper_closed_rad)?;
     if s.read_timeout_ms == 0 {

@@ -14,6 +14,7 @@ pub mod params;
 pub mod safety;
 pub mod settings;
 mod supervisor;
+mod trajectory;
 
 use mavlink::MavHeader;
 use mavlink::dialects::ardupilotmega::{
@@ -34,6 +35,7 @@ use branch::BranchEscape;
 use inputs::{AttitudeSample, MotorAssembler};
 use params::{PARAMS, ParamValues};
 use supervisor::Conditions;
+use trajectory::JointShaper;
 
 /// Why the core could not start.
 #[derive(Debug, thiserror::Error)]
@@ -119,6 +121,8 @@ pub struct Core {
     load_held: bool,
     q_meas: Option<[f64; 4]>,
     q_cmd: Option<[f64; 4]>,
+    /// The swing's speed- and acceleration-limited trajectory (only while active).
+    shaper: Option<JointShaper>,
     last_plan: Option<SwingPlan>,
     tau_target: Vector3<f64>,
     misses: [u32; 4],
@@ -183,6 +187,7 @@ impl Core {
             last_data_s: None,
             q_meas: None,
             q_cmd: None,
+            shaper: None,
             last_plan: None,
             tau_target: Vector3::zeros(),
             misses: [0; 4],
@@ -749,6 +754,7 @@ impl Core {
             (SupervisorState::Idle | SupervisorState::Failsafe, Some(q_meas)) => {
                 self.tau_target = Vector3::zeros();
                 self.branch.cancel();
+                self.shaper = None;
                 let from = self.q_cmd.unwrap_or(q_meas);
                 Some(safety::limit_step(
                     &from,
@@ -825,14 +831,29 @@ impl Core {
             self.counters.branch_escapes += 1;
             self.status(MavSeverity::MAV_SEVERITY_INFO, "AADC: changing arm branch");
         }
-        let (target, speed) = match escape.target {
-            Some(q) => (q, self.settings.return_speed_rad_s),
-            None => (plan.q, self.settings.max_joint_speed_rad_s),
+        let s = &self.settings;
+        let goal = match escape.target {
+            // A branch change follows the straight path the escape checked.
+            Some(q) => {
+                let goal = safety::limit_step(&from, &q, s.return_speed_rad_s, dt);
+                self.shaper = Some(JointShaper::at_rest(goal));
+                goal
+            }
+            None => {
+                // A refused or outside command leaves the trajectory: restart it from there.
+                if self.shaper.is_none_or(|sh| sh.pose() != from) {
+                    self.shaper = Some(JointShaper::at_rest(from));
+                }
+                let shaper = self.shaper.get_or_insert(JointShaper::at_rest(from));
+                shaper.step(
+                    &plan.q,
+                    s.max_joint_speed_rad_s,
+                    s.max_joint_accel_rad_s2,
+                    dt,
+                )
+            }
         };
-        (
-            Some(safety::limit_step(&from, &target, speed, dt)),
-            Some(plan),
-        )
+        (Some(goal), Some(plan))
     }
 
     /// Checks a pose independently of the solver and queues its Sync Write.

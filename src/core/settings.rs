@@ -59,6 +59,8 @@ pub struct CoreSettings {
     pub home_pose: [f64; 4],
     /// Joint speed limit while swinging.
     pub max_joint_speed_rad_s: f64,
+    /// Joint acceleration limit while swinging.
+    pub max_joint_accel_rad_s2: f64,
     /// Joint speed when going home (start-up, idle, failsafe) and when changing branch.
     pub return_speed_rad_s: f64,
     pub gripper_open_rad: f64,
@@ -86,6 +88,7 @@ impl CoreSettings {
             ("failsafe_timeout_s", self.failsafe_timeout_s),
             ("gravity_m_s2", self.gravity_m_s2),
             ("max_joint_speed_rad_s", self.max_joint_speed_rad_s),
+            ("max_joint_accel_rad_s2", self.max_joint_accel_rad_s2),
             ("return_speed_rad_s", self.return_speed_rad_s),
         ];
         for (field, v) in positive {
@@ -171,6 +174,7 @@ impl CoreSettings {
             zero_offsets_rad: s.zero_offsets_rad,
             home_pose: s.home_pose_rad,
             max_joint_speed_rad_s: s.max_joint_speed_rad_s,
+            max_joint_accel_rad_s2: s.max_joint_accel_rad_s2,
             return_speed_rad_s: (0.25 * s.max_joint_speed_rad_s).min(0.5),
             gripper_open_rad: s.gripper_open_rad,
             gripper_closed_rad: s.gripper_closed_rad,

@@ -129,6 +129,7 @@ fn settings(torque_source: TorqueSource) -> CoreSettings {
         zero_offsets_rad: [0.0, 0.1, 0.0, 0.0],
         home_pose: [0.0, 0.0, 0.0, 0.0],
         max_joint_speed_rad_s: 2.0,
+        max_joint_accel_rad_s2: 4.0,
         return_speed_rad_s: 0.5,
         gripper_open_rad: 0.8,
         gripper_closed_rad: 0.0,
@@ -854,7 +855,11 @@ fn invalid_samples_are_rejected_and_counted() {
 
 #[test]
 fn a_pose_the_solver_gets_wrong_is_refused_by_the_independent_check() {
-    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    // A brisk trajectory, so the arm meets the plane before the residual has stayed large
+    // long enough for a branch search.
+    let mut s = settings(TorqueSource::ActuatorOutputStatus);
+    s.max_joint_accel_rad_s2 = 40.0;
+    let mut rig = Rig::new(s);
     rig.core.planner = Box::new(GradientPlanner {
         calls: 0,
         forced: Some([0.0, 2.0, 0.0, 0.0]),
@@ -1010,4 +1015,42 @@ fn a_pose_a_fraction_of_a_millimetre_above_the_plane_is_pulled_back_below_it() {
         PointArm::com(&p, 1.0).z < 1e-5,
         "pulled back to the plane, not further"
     );
+}
+
+/// While swinging, the commanded joints follow a trajectory within the speed and acceleration
+/// limits (second differences of the logged commands), however abruptly the target changes.
+#[test]
+fn swing_commands_respect_the_joint_speed_and_acceleration_limits() {
+    let s = settings(TorqueSource::ActuatorOutputStatus);
+    let (vmax, amax) = (s.max_joint_speed_rad_s, s.max_joint_accel_rad_s2);
+    let mut rig = Rig::new(s);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(1.0);
+    rig.logs.clear();
+    for tau in [Vector3::new(0.4, -0.6, 0.0), Vector3::new(-0.4, 0.5, 0.0)] {
+        rig.tau_lum = tau;
+        rig.run(2.0);
+    }
+    let cmds: Vec<[f64; 4]> = rig
+        .logs
+        .iter()
+        .filter(|r| r.state == SupervisorState::Active)
+        .filter_map(|r| r.q_cmd)
+        .collect();
+    assert!(cmds.len() > 300);
+    let dt = 0.01;
+    let mut moved: f64 = 0.0;
+    for w in cmds.windows(3) {
+        for (j, ((a, b), c)) in w[0].iter().zip(&w[1]).zip(&w[2]).enumerate() {
+            let (v1, v2) = ((b - a) / dt, (c - b) / dt);
+            moved = moved.max(v2.abs());
+            assert!(v2.abs() <= vmax + 1e-9, "joint {j} speed {v2}");
+            assert!(
+                ((v2 - v1) / dt).abs() <= amax + 1e-6,
+                "joint {j} accel {}",
+                (v2 - v1) / dt
+            );
+        }
+    }
+    assert!(moved > 0.1, "the arm should have swung");
 }

@@ -187,3 +187,73 @@ fn vehicle_com_is_mass_weighted() {
     assert!((tau[0] - 9.81 * total * com[1]).abs() < 1e-12);
     assert!((tau[1] + 9.81 * total * com[0]).abs() < 1e-12);
 }
+
+/// The arm's reaction, checked against the SITL's floating-base multibody (an independent
+/// implementation of the full eq 2): with gravity and rotors off the total angular momentum
+/// stays zero, so halfway through a move from rest the body turns at `−J_sys⁻¹ L`, `J_sys`
+/// the whole vehicle's inertia about its CoM (to within the links' own rotational inertia).
+#[test]
+fn momentum_matches_the_sitl_plant_reaction() {
+    use sitl::arm::JointState;
+    use sitl::plant::{Plant, PlantParams};
+    let params = PlantParams {
+        gravity: 0.0,
+        ..PlantParams::default()
+    };
+    let load = 0.4;
+    let q0 = [0.3, -0.4, 0.5, 0.2];
+    let mut plant = Plant::new(
+        params,
+        JointState {
+            q: q0,
+            qd: [0.0; 4],
+            qdd: [0.0; 4],
+        },
+        load,
+    );
+    // Joint 2 and 3 follow q = q0 + A (1 − cos(π t / T)) / 2 over T; stop at the middle.
+    let (amp, period, h): ([f64; 4], f64, f64) = ([0.0, 0.6, -0.4, 0.0], 0.4, 1e-4);
+    let steps = (0.5 * period / h).round() as usize;
+    let state_at = |t: f64| {
+        let w = std::f64::consts::PI / period;
+        JointState {
+            q: std::array::from_fn(|j| q0[j] + amp[j] * (1.0 - (w * t).cos()) / 2.0),
+            qd: std::array::from_fn(|j| amp[j] * w * (w * t).sin() / 2.0),
+            qdd: std::array::from_fn(|j| amp[j] * w * w * (w * t).cos() / 2.0),
+        }
+    };
+    for k in 1..=steps {
+        plant.step(
+            h,
+            &[0.0; 6],
+            &state_at(k as f64 * h),
+            nalgebra::Vector3::zeros(),
+        );
+    }
+    let mid = state_at(steps as f64 * h);
+    let m = model();
+    let l = Vector3::from(m.momentum(&mid.q, &mid.qd, load));
+    // The body turned a little over the half move; the system inertia at mid pose is close.
+    let body_rate = plant.body().rate;
+    let j_sys = system_inertia(&m, &mid.q, load);
+    let predicted = -(j_sys.try_inverse().unwrap() * l);
+    let err = (body_rate - predicted).norm();
+    assert!(
+        err <= 0.05 * predicted.norm(),
+        "body rate {body_rate:?}, predicted {predicted:?} (L = {l:?})"
+    );
+}
+
+/// The whole vehicle's inertia about its CoM (body J, the arm's point masses, floating base).
+fn system_inertia(m: &ArmModel, q: &[f64; 4], load: f64) -> Matrix3<f64> {
+    let pose = m.pose(q);
+    let masses = m.point_masses(load);
+    let mut i = Matrix3::from_diagonal(&Vector3::new(0.067, 0.067, 0.127));
+    let mut total = 2.65;
+    for (r, mass) in pose.points.iter().zip(masses) {
+        i += mass * (Matrix3::identity() * r.dot(r) - r * r.transpose());
+        total += mass;
+    }
+    let c = m.mass_moment(&pose, load) / total;
+    i - total * (Matrix3::identity() * c.dot(&c) - c * c.transpose())
+}
