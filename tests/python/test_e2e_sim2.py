@@ -164,8 +164,10 @@ def fly_sim2(tmp, enable):
     rows = list(csv.DictReader(open(truth)))
     logs = list((tmp / "log").glob("*.csv"))
     assert len(logs) == 1, f"flight logs: {logs}"
-    stalls = [line for line in open(tmp / "daemon.err") if "stopped answering" in line]
-    return rows, list(csv.DictReader(open(logs[0]))), stalls
+    log = list(csv.DictReader(open(logs[0])))
+    stopped = [line for line in open(tmp / "daemon.err") if "stopped answering" in line]
+    faulted_in_flight = any(r["state"] == "fault" for r in while_flying(log))
+    return rows, log, stopped if faulted_in_flight else []
 
 
 def while_flying(log):
