@@ -213,9 +213,9 @@ def test_swing_stays_active_and_stable_in_sim2(flights):
 
 
 @pytest.mark.xfail(
-    reason="issue 5 target not met reliably in real time: the ratio varied from 0.31 to 0.62 "
-    "over four runs on the shared 2-core machine (a lightly damped ~1.4 Hz loop that the "
-    "in-process aadc sim, at 0.31, does not show; README, daemon)",
+    reason="issue 5 target not met reliably in real time: the ratio was 0.29-0.62 over seven "
+    "runs on the shared 2-core machine, five of them within 0.5 (a lightly damped ~1.4 Hz "
+    "loop that the in-process aadc sim, at 0.31, does not show; README, daemon)",
     strict=False,
 )
 def test_swing_halves_the_peak_offset_of_sim2(flights):
