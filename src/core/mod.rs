@@ -841,10 +841,10 @@ impl Core {
             }
             None => {
                 // A refused or outside command leaves the trajectory: restart it from there.
-                if self.shaper.is_none_or(|sh| sh.pose() != from) {
-                    self.shaper = Some(JointShaper::at_rest(from));
-                }
-                let shaper = self.shaper.get_or_insert(JointShaper::at_rest(from));
+                let shaper = match &mut self.shaper {
+                    Some(sh) if sh.pose() == from => sh,
+                    slot => slot.insert(JointShaper::at_rest(from)),
+                };
                 shaper.step(
                     &plan.q,
                     s.max_joint_speed_rad_s,

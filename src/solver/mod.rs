@@ -7,7 +7,6 @@
 //! merit line search with a second-order correction globalises; the best feasible iterate is
 //! kept, so the result always satisfies the bounds and the plane constraints.
 
-pub mod branch;
 mod clarabel_qp;
 mod nlp;
 mod problem;
