@@ -286,6 +286,15 @@ impl Default for ObserverConfig {
     }
 }
 
+/// Which message the body rates (and the observer's sample clock) come from. The attitude
+/// (for gravity in the body frame) always comes from ATTITUDE_QUATERNION.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RateSource {
+    AttitudeQuaternion,
+    HighresImu,
+}
+
 /// Where the propellers' torque is reconstructed from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -305,6 +314,7 @@ pub struct MavlinkConfig {
     pub attitude_hz: f64,
     pub actuator_hz: f64,
     pub torque_source: TorqueSource,
+    pub rate_source: RateSource,
     pub telemetry_hz: f64,
     pub heartbeat_timeout_s: f64,
     pub signing_key_file: String,
@@ -319,6 +329,7 @@ impl Default for MavlinkConfig {
             attitude_hz: 100.0,
             actuator_hz: 100.0,
             torque_source: TorqueSource::ActuatorOutputStatus,
+            rate_source: RateSource::AttitudeQuaternion,
             telemetry_hz: 20.0,
             heartbeat_timeout_s: 3.0,
             signing_key_file: String::new(),
@@ -359,7 +370,7 @@ impl Default for ServoConfig {
             // (0) would kick the vehicle with the arm's reaction torque at every goal, and
             // in the SITL that destabilises the swing loop.
             profile_velocity_raw: 200,
-            profile_acceleration_raw: 107,
+            profile_acceleration_raw: 10,
             home_pose_rad: [0.0, -1.0, 1.0, 0.0],
             max_joint_speed_rad_s: 2.0,
             max_joint_accel_rad_s2: 1.5,

@@ -140,6 +140,10 @@ const COMMENTS: &[(&str, &str)] = &[
         "Propeller torque from: actuator_output_status | servo_output_raw | esc_status.",
     ),
     (
+        "mavlink.rate_source",
+        "Body rates (the observer's samples) from: attitude_quaternion | highres_imu (the raw gyro, at attitude_hz; the attitude still comes from ATTITUDE_QUATERNION).",
+    ),
+    (
         "mavlink.telemetry_hz",
         "Rate of our DEBUG_VECT / NAMED_VALUE_FLOAT telemetry, Hz.",
     ),
@@ -173,7 +177,7 @@ const COMMENTS: &[(&str, &str)] = &[
     ),
     (
         "servos.profile_acceleration_raw",
-        "Profile Acceleration written at setup, 214.577 rev/min² per unit (107 ≈ 40 rad/s²; 0 = a step, which jerks the vehicle).",
+        "Profile Acceleration written at setup, 214.577 rev/min² per unit (10 ≈ 3.7 rad/s², above the swing's own limit). A servo re-plans to stop at every streamed goal: at high values (107 ≈ 40 rad/s²) it stops and starts each cycle, kicking the vehicle; 0 = a step, worse still.",
     ),
     (
         "servos.home_pose_rad",

@@ -4,7 +4,7 @@ use nalgebra::Matrix3;
 
 use crate::airframe::Airframe;
 
-pub use crate::config::TorqueSource;
+pub use crate::config::{RateSource, TorqueSource};
 
 /// The MAVLink message id and name of a torque source, to request and report it.
 pub fn torque_source_message(source: TorqueSource) -> (u32, &'static str) {
@@ -13,14 +13,6 @@ pub fn torque_source_message(source: TorqueSource) -> (u32, &'static str) {
         TorqueSource::ServoOutputRaw => (36, "SERVO_OUTPUT_RAW"),
         TorqueSource::EscStatus => (291, "ESC_STATUS"),
     }
-}
-
-/// Which message the body rates (and the observer's sample clock) come from. The attitude
-/// (for gravity in the body frame) always comes from ATTITUDE_QUATERNION.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum RateSource {
-    AttitudeQuaternion,
-    HighresImu,
 }
 
 /// Everything the core needs to know at start.
@@ -152,7 +144,7 @@ impl CoreSettings {
             attitude_hz: m.attitude_hz,
             actuator_hz: m.actuator_hz,
             torque_source: m.torque_source,
-            rate_source: RateSource::AttitudeQuaternion,
+            rate_source: m.rate_source,
             telemetry_hz: m.telemetry_hz,
             heartbeat_timeout_s: m.heartbeat_timeout_s,
             require_signed: !m.signing_key_file.is_empty(),

@@ -5,7 +5,8 @@
 use super::*;
 use mavlink::dialects::ardupilotmega::{
     ACTUATOR_OUTPUT_STATUS_DATA, ATTITUDE_QUATERNION_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA,
-    MavParamType, MavState, PARAM_REQUEST_LIST_DATA, SERVO_OUTPUT_RAW_DATA,
+    HIGHRES_IMU_DATA, HighresImuUpdatedFlags, MavParamType, MavState, PARAM_REQUEST_LIST_DATA,
+    SERVO_OUTPUT_RAW_DATA,
 };
 use nalgebra::{DMatrix, DVector, Matrix3};
 
@@ -161,6 +162,9 @@ struct Rig {
     logs: Vec<CycleRecord>,
     allocation_pinv: DMatrix<f64>,
     sample_ms: u32,
+    /// When set, the gyro comes in HIGHRES_IMU and ATTITUDE_QUATERNION carries rates that
+    /// ramp at this many rad/s² (wrong: the vehicle stays level), to show which one is used.
+    highres_imu_with_bad_quaternion_rates: Option<f32>,
     /// The arm's true torque (the same model the core uses: perfect knowledge).
     truth: Box<dyn ArmPhysics>,
 }
@@ -204,6 +208,7 @@ impl Rig {
             logs: Vec::new(),
             allocation_pinv: b.pseudo_inverse(1e-12).unwrap(),
             sample_ms: 1000,
+            highres_imu_with_bad_quaternion_rates: None,
             truth,
         }
     }
@@ -238,14 +243,17 @@ impl Rig {
     }
 
     fn attitude(&self) -> MavMessage {
+        let bad = self
+            .highres_imu_with_bad_quaternion_rates
+            .map_or(0.0, |ramp| ramp * (self.sample_ms % 10_000) as f32 * 1e-3);
         MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
             time_boot_ms: self.sample_ms,
             q1: 1.0,
             q2: 0.0,
             q3: 0.0,
             q4: 0.0,
-            rollspeed: 0.0,
-            pitchspeed: 0.0,
+            rollspeed: bad,
+            pitchspeed: bad,
             yawspeed: 0.0,
             repr_offset_q: [0.0; 4],
         })
@@ -297,6 +305,15 @@ impl Rig {
                 self.core.handle_mavlink(self.t, &ap, &act, false);
                 let att = self.attitude();
                 self.core.handle_mavlink(self.t, &ap, &att, false);
+                if self.highres_imu_with_bad_quaternion_rates.is_some() {
+                    let imu = MavMessage::HIGHRES_IMU(HIGHRES_IMU_DATA {
+                        time_usec: u64::from(self.sample_ms) * 1000,
+                        zacc: -9.81,
+                        fields_updated: HighresImuUpdatedFlags::all(),
+                        ..Default::default()
+                    });
+                    self.core.handle_mavlink(self.t, &ap, &imu, false);
+                }
             }
             self.core.poll(self.t);
             self.collect();
@@ -702,6 +719,48 @@ fn active_swing_cancels_a_constant_lumped_torque() {
     let last = rig.logs.last().unwrap();
     assert_eq!(last.solve_us, 12.5);
     assert!((last.tau_target + rig.tau_lum).norm() < 0.02);
+}
+
+/// With `rate_source = highres_imu` the observer takes the gyro from HIGHRES_IMU, which the
+/// daemon requests; rates in ATTITUDE_QUATERNION that would bias the estimate are not used.
+#[test]
+fn highres_imu_as_rate_source_is_requested_and_feeds_the_observer() {
+    let mut s = settings(TorqueSource::ActuatorOutputStatus);
+    s.rate_source = RateSource::HighresImu;
+    let mut rig = Rig::new(s);
+    // Rates ramping at 0.5 rad/s² would read as J·0.5 ≈ 0.03 N·m of lumped torque.
+    rig.highres_imu_with_bad_quaternion_rates = Some(0.5);
+    rig.tau_lum = Vector3::new(0.3, -0.5, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(6.0);
+    assert_eq!(rig.core.state(), SupervisorState::Active);
+    let lum = rig.core.tau_lum();
+    assert!((lum - rig.tau_lum).norm() < 0.005, "estimate {lum:?}");
+    let requested: Vec<f32> = rig
+        .sent
+        .iter()
+        .filter_map(|m| match m {
+            MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                Some(c.param1)
+            }
+            _ => None,
+        })
+        .collect();
+    for id in [31.0, 105.0, 375.0] {
+        assert!(
+            requested.contains(&id),
+            "message {id} not requested: {requested:?}"
+        );
+    }
+
+    // The same rig on the quaternion's rates is off by the ramp: the test can fail.
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    rig.highres_imu_with_bad_quaternion_rates = Some(0.5);
+    rig.tau_lum = Vector3::new(0.3, -0.5, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(6.0);
+    let lum = rig.core.tau_lum();
+    assert!((lum - rig.tau_lum).norm() > 0.02, "estimate {lum:?}");
 }
 
 #[test]

@@ -212,12 +212,6 @@ def test_swing_stays_active_and_stable_in_sim2(flights):
     assert on < off, f"peak offset {on:.4f} m with the swing vs {off:.4f} m without"
 
 
-@pytest.mark.xfail(
-    reason="issue 5 target not met reliably in real time: the ratio was 0.29-0.62 over seven "
-    "runs on the shared 2-core machine, five of them within 0.5 (a lightly damped ~1.4 Hz "
-    "loop that the in-process aadc sim, at 0.31, does not show; README, daemon)",
-    strict=False,
-)
 def test_swing_halves_the_peak_offset_of_sim2(flights):
     _, _, off, on, _ = flights
     assert on <= 0.5 * off, f"peak offset {on:.4f} m with the swing vs {off:.4f} m without"
