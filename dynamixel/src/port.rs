@@ -4,16 +4,57 @@
 
 use std::io;
 use std::path::{Path, PathBuf};
+use std::pin::Pin;
+use std::task::{Context, Poll};
+
+use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
+
+/// The bus's serial port. A write on a tty goes straight to the kernel, so there is nothing
+/// to flush; the serial stream's own flush is `tcdrain`, which would block the runtime's
+/// thread until the adapter has sent every byte, twice a control cycle. Flushing here is a
+/// no-op, and replies are awaited by their deadline, which counts the transmission.
+#[derive(Debug)]
+pub struct SerialPort(tokio_serial::SerialStream);
 
 /// Opens `path` at `baud`, raw 8N1, for a [`crate::client::Client`]. Works on ptys too.
-pub fn open(path: &Path, baud: u32) -> io::Result<tokio_serial::SerialStream> {
+pub fn open(path: &Path, baud: u32) -> io::Result<SerialPort> {
     let builder = tokio_serial::new(path.to_string_lossy(), baud);
-    tokio_serial::SerialStream::open(&builder).map_err(|e| {
-        io::Error::other(format!(
-            "cannot open {} at {baud} baud: {e}",
-            path.display()
-        ))
-    })
+    tokio_serial::SerialStream::open(&builder)
+        .map(SerialPort)
+        .map_err(|e| {
+            io::Error::other(format!(
+                "cannot open {} at {baud} baud: {e}",
+                path.display()
+            ))
+        })
+}
+
+impl AsyncRead for SerialPort {
+    fn poll_read(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &mut ReadBuf<'_>,
+    ) -> Poll<io::Result<()>> {
+        Pin::new(&mut self.0).poll_read(cx, buf)
+    }
+}
+
+impl AsyncWrite for SerialPort {
+    fn poll_write(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &[u8],
+    ) -> Poll<io::Result<usize>> {
+        Pin::new(&mut self.0).poll_write(cx, buf)
+    }
+
+    fn poll_flush(self: Pin<&mut Self>, _cx: &mut Context<'_>) -> Poll<io::Result<()>> {
+        Poll::Ready(Ok(()))
+    }
+
+    fn poll_shutdown(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
+        Pin::new(&mut self.0).poll_shutdown(cx)
+    }
 }
 
 /// Where Linux shows the latency timer of USB serial adapter `tty` (e.g. `ttyUSB0`).

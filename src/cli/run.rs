@@ -41,9 +41,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         config,
     };
     // One thread: the loop's work per cycle is microseconds, and cross-thread wake-ups would
-    // cost more than they save on a companion computer's small cores.
+    // cost more than they save on a companion computer's small cores. The loop runs as a
+    // task, not as `block_on`'s own future: waking that one from another task writes the
+    // runtime's eventfd every time (a system call and an extra turn of the poll loop).
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    runtime.block_on(shell::run(options))
+    runtime.block_on(async { tokio::spawn(shell::run(options)).await? })
 }

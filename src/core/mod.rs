@@ -249,9 +249,9 @@ impl Core {
         self.last_plan.as_ref()
     }
 
-    /// When [`Core::poll`] next has something to do.
+    /// When [`Core::poll`] next has something to do (if nothing wakes the driver before).
     pub fn next_deadline(&self) -> f64 {
-        self.next_cycle_s
+        (self.next_cycle_s + self.cycle_window_s())
             .min(self.next_heartbeat_s)
             .min(self.next_telemetry_s)
     }
@@ -351,7 +351,7 @@ impl Core {
     /// Runs whatever is due: the control cycle, heartbeat, telemetry, stream requests.
     pub fn poll(&mut self, now_s: f64) {
         self.request_streams(now_s);
-        if now_s >= self.next_cycle_s {
+        if now_s >= self.next_cycle_s - self.cycle_window_s() {
             let dt = 1.0 / self.settings.cycle_hz;
             self.cycle(now_s, dt);
             self.next_cycle_s = advance(self.next_cycle_s, dt, now_s);
@@ -927,6 +927,19 @@ impl Stream {
             last_request_s: None,
             reported_stopped: false,
         }
+    }
+}
+
+/// A cycle runs when the driver polls within this fraction of a period of its tick, before
+/// or after: a driver that polls on every event (the shell does) then runs the cycle right
+/// after a sample arrives, with the freshest data and without a timer wake-up of its own
+/// (at 200 Hz, wake-ups are most of the daemon's CPU time). The cadence is kept on average;
+/// without samples the cycle runs half a period late.
+const CYCLE_WINDOW: f64 = 0.5;
+
+impl Core {
+    fn cycle_window_s(&self) -> f64 {
+        CYCLE_WINDOW / self.settings.cycle_hz
     }
 }
 

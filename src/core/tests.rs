@@ -763,6 +763,40 @@ fn highres_imu_as_rate_source_is_requested_and_feeds_the_observer() {
     assert!((lum - rig.tau_lum).norm() > 0.02, "estimate {lum:?}");
 }
 
+/// A poll within half a period of the cycle's tick runs the cycle (the shell polls on every
+/// wake-up, so a cycle runs right after a sample arrives); the timer is only needed half a
+/// period after the tick, and the cadence holds.
+#[test]
+fn a_cycle_runs_on_any_poll_within_half_a_period_of_its_tick() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    let cycles = |rig: &mut Rig| {
+        rig.collect();
+        rig.logs.len()
+    };
+    rig.core.poll(0.0);
+    assert_eq!(cycles(&mut rig), 1);
+    assert!((rig.core.next_deadline() - 0.015).abs() < 1e-12);
+    rig.core.poll(0.0049);
+    assert_eq!(cycles(&mut rig), 1, "too early for the next cycle");
+    rig.core.poll(0.0051);
+    assert_eq!(
+        cycles(&mut rig),
+        2,
+        "within the window before the tick at 0.01"
+    );
+    rig.core.poll(0.0149);
+    assert_eq!(cycles(&mut rig), 2, "too early for the tick at 0.02");
+    rig.core.poll(0.0249);
+    assert_eq!(
+        cycles(&mut rig),
+        3,
+        "within the window after the tick at 0.02"
+    );
+    rig.core.poll(0.0249);
+    assert_eq!(cycles(&mut rig), 3, "the tick at 0.03 is still too far off");
+    assert!((rig.core.next_deadline() - 0.035).abs() < 1e-12);
+}
+
 #[test]
 fn not_armed_means_no_swing() {
     let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));

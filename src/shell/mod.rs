@@ -103,9 +103,11 @@ pub async fn run_until(
             _ = &mut stop => break,
             Some(r) = readings_rx.recv() => core.handle_servo_readings(now(), &r),
             Some(m) = mav_rx.recv() => core.handle_mavlink(now(), &m.header, &m.message, m.signed),
-            _ = tokio::time::sleep_until(deadline) => core.poll(now()),
+            _ = tokio::time::sleep_until(deadline) => {}
             else => break,
         }
+        // On every wake-up: a cycle due within its window runs now (see `Core::poll`).
+        core.poll(now());
         let Outbox {
             mavlink,
             servo,

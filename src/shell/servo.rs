@@ -40,8 +40,8 @@ const START_TRIES: usize = 3;
 const POSITION_MODE: i64 = 3;
 
 /// Opens the serial port (or pty) at `path`.
-pub fn open(path: &str, baud: u32) -> anyhow::Result<Client<tokio_serial::SerialStream>> {
-    let port = tokio_serial::SerialStream::open(&tokio_serial::new(path, baud))
+pub fn open(path: &str, baud: u32) -> anyhow::Result<Client<dynamixel::port::SerialPort>> {
+    let port = dynamixel::port::open(path.as_ref(), baud)
         .with_context(|| format!("cannot open the servo bus {path}"))?;
     Ok(Client::new(port, Timing::new(baud)))
 }

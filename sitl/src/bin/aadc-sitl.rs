@@ -23,6 +23,10 @@ struct Args {
     /// Where to link the servo bus pty (default: a temporary path, printed at start).
     #[arg(long)]
     servo_link: Option<PathBuf>,
+    /// Record the servo bus session (both directions, bus time) to this file, in the format
+    /// `dxl-mockbus --record` writes and the replay tests read.
+    #[arg(long)]
+    servo_record: Option<PathBuf>,
     /// Real-time factor (1 = wall clock).
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
@@ -52,6 +56,7 @@ async fn main() -> ExitCode {
         autopilot_url: args.autopilot,
         gcs_url: args.gcs,
         servo_link: args.servo_link,
+        servo_record: args.servo_record,
         speed: args.speed,
         truth_out: args.truth_out,
         gyro_noise: !args.no_gyro_noise,

@@ -8,7 +8,8 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use dynamixel::mock::pty::{BusClock, ScaledClock, serve_pty};
+use dynamixel::mock::pty::{BusClock, ScaledClock, serve_pty_recorded};
+use dynamixel::record::Recorder;
 use tokio::signal::unix::{SignalKind, signal};
 use tokio::time::MissedTickBehavior;
 
@@ -26,6 +27,7 @@ pub struct Options {
     pub autopilot_url: String,
     pub gcs_url: String,
     pub servo_link: Option<PathBuf>,
+    pub servo_record: Option<PathBuf>,
     pub speed: f64,
     pub truth_out: Option<PathBuf>,
     pub gyro_noise: bool,
@@ -55,7 +57,14 @@ pub async fn run(opts: Options) -> anyhow::Result<()> {
     };
     // The bus clock is the vehicle's: it starts at 0 now and runs at --speed.
     let clock = ScaledClock::new(0.0, opts.speed);
-    let _pty = serve_pty(&link_path, bus, Arc::new(clock))
+    let recorder = match &opts.servo_record {
+        Some(path) => Some(Arc::new(Mutex::new(
+            Recorder::create(path, Some(crate::servos::BAUD))
+                .map_err(|e| anyhow::anyhow!("servo record {}: {e}", path.display()))?,
+        ))),
+        None => None,
+    };
+    let _pty = serve_pty_recorded(&link_path, bus, Arc::new(clock), recorder)
         .map_err(|e| anyhow::anyhow!("servo link {}: {e}", link_path.display()))?;
     eprintln!(
         "aadc-sitl: scenario {} ({} s after a {} s pre-roll), onboard {}, gcs {}, servos on {}",
