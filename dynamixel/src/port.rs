@@ -57,6 +57,66 @@ impl AsyncWrite for SerialPort {
     }
 }
 
+/// The bus port of a control loop that reads it on its own wake-ups: the descriptor is
+/// non-blocking and no reactor watches it, so a reply does not wake the process by itself.
+/// (A reply is a wake-up, a scheduler round trip, that a loop already awake each cycle
+/// need not pay.)
+#[derive(Debug)]
+pub struct PolledPort(std::fs::File);
+
+/// Opens `path` at `baud`, raw 8N1, for polling.
+pub fn open_polled(path: &Path, baud: u32) -> io::Result<PolledPort> {
+    use nix::fcntl::{FcntlArg, OFlag, fcntl};
+    use std::os::fd::{FromRawFd, IntoRawFd};
+    let port = tokio_serial::new(path.to_string_lossy(), baud)
+        .open_native()
+        .map_err(|e| {
+            io::Error::other(format!(
+                "cannot open {} at {baud} baud: {e}",
+                path.display()
+            ))
+        })?;
+    // SAFETY: `into_raw_fd` hands over the open descriptor, which the File then owns alone.
+    let file = unsafe { std::fs::File::from_raw_fd(port.into_raw_fd()) };
+    let flags =
+        OFlag::from_bits_truncate(fcntl(&file, FcntlArg::F_GETFL).map_err(io::Error::from)?);
+    fcntl(&file, FcntlArg::F_SETFL(flags | OFlag::O_NONBLOCK)).map_err(io::Error::from)?;
+    Ok(PolledPort(file))
+}
+
+impl PolledPort {
+    /// Writes all of `bytes` without waiting; a full output buffer (the adapter is gone or
+    /// stuck) is an error, not a wait.
+    pub fn write_now(&mut self, mut bytes: &[u8]) -> io::Result<()> {
+        use std::io::Write;
+        while !bytes.is_empty() {
+            match self.0.write(bytes) {
+                Ok(0) => return Err(io::ErrorKind::WriteZero.into()),
+                Ok(n) => bytes = &bytes[n..],
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
+                    return Err(io::Error::other("the port's output buffer is full"));
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(())
+    }
+
+    /// Whatever has arrived, without waiting: 0 bytes when nothing has.
+    pub fn read_now(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        use std::io::Read;
+        loop {
+            match self.0.read(buf) {
+                Ok(n) => return Ok(n),
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(0),
+                Err(e) => return Err(e),
+            }
+        }
+    }
+}
+
 /// Where Linux shows the latency timer of USB serial adapter `tty` (e.g. `ttyUSB0`).
 pub fn latency_timer_path(tty: &str) -> PathBuf {
     Path::new("/sys/bus/usb-serial/devices")

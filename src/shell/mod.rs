@@ -4,6 +4,7 @@
 
 pub mod mavlink_link;
 pub mod servo;
+pub mod servo_pipeline;
 
 use std::path::PathBuf;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
@@ -15,9 +16,10 @@ use tokio::sync::mpsc;
 use tokio::time::Instant;
 
 use crate::config::Config;
-use crate::core::{Core, CoreSettings, Outbox, ServoRequest, SolverPlanner};
+use crate::core::{Core, CoreSettings, Outbox, SolverPlanner};
 use crate::flightlog::FlightLog;
 use crate::model::ArmModel;
+use servo_pipeline::{BusEvent, ServoPipeline};
 
 /// What `aadc run` was asked to do.
 #[derive(Debug, Clone)]
@@ -27,9 +29,6 @@ pub struct RunOptions {
     pub mavlink_url: String,
     pub servo_path: String,
 }
-
-/// Requests that may wait for a busy bus before new ones are dropped (they are coalesced).
-const SERVO_QUEUE: usize = 16;
 
 /// Runs the daemon until SIGINT or SIGTERM, then holds the arm (torque stays on, nothing more
 /// is commanded), flushes the log and returns.
@@ -71,9 +70,13 @@ pub async fn run_until(
     let link = mavlink_link::connect(&options.mavlink_url, key).await?;
     tracing::info!("MAVLink on {}", options.mavlink_url);
 
-    let (servo_tx, servo_rx) = mpsc::channel(SERVO_QUEUE);
-    let (readings_tx, mut readings_rx) = mpsc::channel(4);
-    let servo_task = servo::spawn(client, mode, servo_rx, readings_tx);
+    // The control loop polls the bus itself (see `servo_pipeline`): reopen it without a
+    // reactor watching it.
+    let timing = *client.timing();
+    drop(client);
+    let mut port = dynamixel::port::open_polled(options.servo_path.as_ref(), config.servos.baud)
+        .with_context(|| format!("servo bus {}", options.servo_path))?;
+    let mut bus = ServoPipeline::new(timing, mode);
     let (mav_tx, mut mav_rx) = mpsc::channel(256);
     let reader = mavlink_link::spawn_reader(link.clone(), mav_tx);
 
@@ -94,25 +97,49 @@ pub async fn run_until(
     tracing::info!("flight log {}", log.path().display());
     eprintln!("aadc run: ready");
 
-    let mut dropped_servo_requests = 0u64;
+    let mut servo_bytes = [0u8; 512];
+    let mut to_servos = Vec::with_capacity(128);
     tokio::pin!(stop);
     loop {
         let deadline = epoch + Duration::from_secs_f64(core.next_deadline().max(0.0));
         tokio::select! {
             biased;
             _ = &mut stop => break,
-            Some(r) = readings_rx.recv() => core.handle_servo_readings(now(), &r),
             Some(m) = mav_rx.recv() => core.handle_mavlink(now(), &m.header, &m.message, m.signed),
             _ = tokio::time::sleep_until(deadline) => {}
             else => break,
         }
-        // On every wake-up: a cycle due within its window runs now (see `Core::poll`).
+        // On every wake-up: the servos' replies so far, then whatever is due (a cycle within
+        // its window runs now, see `Core::poll`), then the bus's next instructions.
+        loop {
+            match port.read_now(&mut servo_bytes) {
+                Ok(0) => break,
+                Ok(n) => bus.on_bytes(&servo_bytes[..n]),
+                Err(e) => {
+                    tracing::error!("servo bus: {e}");
+                    break;
+                }
+            }
+        }
+        to_servos.clear();
+        let ended = bus.poll(now(), &mut to_servos);
+        take_bus_event(&mut core, ended, now());
         core.poll(now());
         let Outbox {
             mavlink,
             servo,
             log: records,
         } = core.drain();
+        for r in servo {
+            bus.submit(r);
+        }
+        let ended = bus.poll(now(), &mut to_servos);
+        take_bus_event(&mut core, ended, now());
+        if !to_servos.is_empty()
+            && let Err(e) = port.write_now(&to_servos)
+        {
+            tracing::error!("servo bus: {e}");
+        }
         let header = core.mav_header();
         for m in &mavlink {
             if let mavlink::dialects::ardupilotmega::MavMessage::STATUSTEXT(t) = m {
@@ -120,14 +147,6 @@ pub async fn run_until(
             }
             if let Err(e) = link.send(&header, m).await {
                 tracing::warn!("MAVLink send: {e}");
-            }
-        }
-        for r in servo {
-            if let Err(mpsc::error::TrySendError::Full(r)) = servo_tx.try_send(r) {
-                dropped_servo_requests += 1;
-                if matches!(r, ServoRequest::WriteGripper { .. }) {
-                    tracing::error!("servo bus busy: gripper request dropped");
-                }
             }
         }
         let t = now();
@@ -138,13 +157,22 @@ pub async fn run_until(
         }
     }
     // Hold: no further goals go out; the servos keep the last one with torque on.
-    drop(servo_tx);
     reader.abort();
-    let _ = servo_task.await;
     log.close().context("flushing the flight log")?;
     tracing::info!(
-        "stopped: {:?}, {dropped_servo_requests} servo requests dropped while the bus was busy",
-        core.counters()
+        "stopped: {:?}, {} goal sets superseded while the bus was busy",
+        core.counters(),
+        bus.superseded_goals()
     );
     Ok(())
+}
+
+fn take_bus_event(core: &mut Core, event: Option<BusEvent>, now_s: f64) {
+    match event {
+        Some(BusEvent::Readings(r)) => core.handle_servo_readings(now_s, &r),
+        Some(BusEvent::GripperFailed { id, error }) => {
+            tracing::error!("gripper servo {id}: {error}")
+        }
+        None => {}
+    }
 }

@@ -1,15 +1,14 @@
 //! The servo bus side of the shell: start-up (find the servos, check their model, apply the
-//! settings, torque on) and a task that runs the core's [`ServoRequest`]s with the DYNAMIXEL
-//! client and hands back each servo's outcome.
+//! settings, torque on) with the DYNAMIXEL client, and the client's outcomes in the core's
+//! terms. The control loop's own bus traffic is in [`super::servo_pipeline`].
 
 use anyhow::{Context as _, bail};
 use dynamixel::client::{Client, ClientError};
 use dynamixel::transaction::{Outcomes, ServoError, Timing};
 use dynamixel::xm430::{self, Register};
 use tokio::io::{AsyncRead, AsyncWrite};
-use tokio::sync::mpsc;
 
-use crate::core::{ServoFailure, ServoReading, ServoReadings, ServoRequest};
+use crate::core::{ServoFailure, ServoReading, ServoReadings};
 
 /// How present positions are read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -165,72 +164,6 @@ async fn write<T: AsyncRead + AsyncWrite + Unpin>(
         result = client.write_register(id, reg, value).await;
     }
     result.with_context(|| format!("servo {id}: cannot write {} = {value}", reg.name))
-}
-
-/// Runs requests until the request channel closes. Requests that queued up while the bus was
-/// busy are coalesced: only the newest goals are written, and one read answers all reads.
-pub fn spawn<T: AsyncRead + AsyncWrite + Unpin + Send + 'static>(
-    mut client: Client<T>,
-    mode: ReadMode,
-    mut requests: mpsc::Receiver<ServoRequest>,
-    readings: mpsc::Sender<ServoReadings>,
-) -> tokio::task::JoinHandle<()> {
-    tokio::spawn(async move {
-        while let Some(first) = requests.recv().await {
-            let mut batch = vec![first];
-            while let Ok(more) = requests.try_recv() {
-                batch.push(more);
-            }
-            let goals = batch.iter().rev().find_map(|r| match r {
-                ServoRequest::WriteGoals { goals } => Some(goals.clone()),
-                _ => None,
-            });
-            if let Some(goals) = goals {
-                write_goals(&mut client, &goals).await;
-            }
-            for r in &batch {
-                if let ServoRequest::WriteGripper { id, raw } = r
-                    && let Err(e) = client
-                        .write_register(*id, &xm430::GOAL_POSITION, i64::from(*raw))
-                        .await
-                {
-                    tracing::error!("gripper servo {id}: {e}");
-                }
-            }
-            let read_ids = batch.iter().rev().find_map(|r| match r {
-                ServoRequest::ReadPositions { ids } => Some(ids.clone()),
-                _ => None,
-            });
-            if let Some(ids) = read_ids {
-                let result = read_positions(&mut client, mode, &ids).await;
-                for (id, r) in &result.outcomes {
-                    if let Err(e) = r {
-                        tracing::debug!("servo {id}: {e}");
-                    }
-                }
-                if readings.send(result).await.is_err() {
-                    return;
-                }
-            }
-        }
-    })
-}
-
-async fn write_goals<T: AsyncRead + AsyncWrite + Unpin>(
-    client: &mut Client<T>,
-    goals: &[(u8, i32)],
-) {
-    let reg = &xm430::GOAL_POSITION;
-    let data = goals
-        .iter()
-        .map(|(id, raw)| (*id, raw.to_le_bytes().to_vec()))
-        .collect();
-    if let Err(e) = client
-        .sync_write(reg.address, u16::from(reg.size), data)
-        .await
-    {
-        tracing::error!("goal Sync Write: {e}");
-    }
 }
 
 /// Present positions by Fast Sync Read or Sync Read, each servo's outcome.

@@ -1,0 +1,193 @@
+//! The control loop's servo bus, without I/O: the core's [`ServoRequest`]s in, bytes to write
+//! and each read's outcome out, one instruction with replies on the bus at a time.
+//!
+//! The shell feeds it what arrived on the port and polls it on every wake-up, so a reply is
+//! taken at the next wake-up (the next sample, a cycle later at most) rather than waking the
+//! daemon by itself: at 200 Hz those wake-ups were a third of the daemon's CPU time. The
+//! positions reach the core before the cycle that uses them, as before. Requests that
+//! queue while the bus is busy coalesce: the newest goals go out, one read answers every
+//! read, and gripper writes keep their order.
+
+use std::collections::VecDeque;
+
+use dynamixel::protocol::{Decoder, Instruction};
+use dynamixel::transaction::{Timing, Transaction};
+use dynamixel::xm430;
+
+use super::servo::{ReadMode, to_readings};
+use crate::core::{ServoReadings, ServoRequest};
+
+/// What came of an instruction.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BusEvent {
+    /// The outcome of a position read, for [`crate::core::Core::handle_servo_readings`].
+    Readings(ServoReadings),
+    /// A gripper write that was not acknowledged.
+    GripperFailed { id: u8, error: String },
+}
+
+enum Expecting {
+    Positions(Vec<u8>),
+    Gripper(u8),
+}
+
+struct InFlight {
+    tx: Transaction,
+    deadline_s: f64,
+    expecting: Expecting,
+}
+
+/// The bus schedule of the control loop.
+pub struct ServoPipeline {
+    timing: Timing,
+    mode: ReadMode,
+    goals: Option<Vec<(u8, i32)>>,
+    read: Option<Vec<u8>>,
+    gripper: VecDeque<(u8, i32)>,
+    in_flight: Option<InFlight>,
+    decoder: Decoder,
+    received: Vec<u8>,
+    /// Goal sets replaced by newer ones before they went out.
+    superseded_goals: u64,
+}
+
+impl ServoPipeline {
+    pub fn new(timing: Timing, mode: ReadMode) -> Self {
+        Self {
+            timing,
+            mode,
+            goals: None,
+            read: None,
+            gripper: VecDeque::new(),
+            in_flight: None,
+            decoder: Decoder::new(),
+            received: Vec::with_capacity(256),
+            superseded_goals: 0,
+        }
+    }
+
+    /// Queues a request; it goes out at the next [`ServoPipeline::poll`] with the bus free.
+    pub fn submit(&mut self, request: ServoRequest) {
+        match request {
+            ServoRequest::WriteGoals { goals } => {
+                if self.goals.replace(goals).is_some() {
+                    self.superseded_goals += 1;
+                }
+            }
+            ServoRequest::ReadPositions { ids } => self.read = Some(ids),
+            ServoRequest::WriteGripper { id, raw } => self.gripper.push_back((id, raw)),
+        }
+    }
+
+    /// Bytes read from the port. Bytes with no instruction waiting for them (late replies
+    /// to one that timed out) are dropped, so they cannot pass for the next one's replies.
+    pub fn on_bytes(&mut self, bytes: &[u8]) {
+        let Some(flight) = &mut self.in_flight else {
+            return;
+        };
+        self.received.extend_from_slice(bytes);
+        self.decoder.push(bytes);
+        while let Some(item) = self.decoder.next_packet() {
+            flight.tx.on_packet(item);
+        }
+    }
+
+    /// At `now_s`: ends the instruction in flight when it is answered or past its deadline,
+    /// then, with the bus free, appends to `out` the newest goals (Sync Write, no replies)
+    /// and the next instruction that has replies. Returns what ended.
+    pub fn poll(&mut self, now_s: f64, out: &mut Vec<u8>) -> Option<BusEvent> {
+        let ended = match &self.in_flight {
+            Some(f) if f.tx.is_complete() || now_s >= f.deadline_s => self.finish(),
+            Some(_) => return None,
+            None => None,
+        };
+        if let Some(goals) = self.goals.take() {
+            let reg = &xm430::GOAL_POSITION;
+            let write = Instruction::SyncWrite {
+                address: reg.address,
+                length: u16::from(reg.size),
+                data: goals
+                    .iter()
+                    .map(|(id, raw)| (*id, raw.to_le_bytes().to_vec()))
+                    .collect(),
+            };
+            if let Err(e) = write.encode_into(out) {
+                tracing::error!("goal Sync Write: {e}");
+            }
+        }
+        let next = if let Some((id, raw)) = self.gripper.pop_front() {
+            let reg = &xm430::GOAL_POSITION;
+            let write = Instruction::Write {
+                id,
+                address: reg.address,
+                data: raw.to_le_bytes().to_vec(),
+            };
+            Some((write, Expecting::Gripper(id)))
+        } else {
+            self.read.take().map(|ids| {
+                let reg = &xm430::PRESENT_POSITION;
+                let (address, length) = (reg.address, u16::from(reg.size));
+                let read = match self.mode {
+                    ReadMode::Fast => Instruction::FastSyncRead {
+                        address,
+                        length,
+                        ids: ids.clone(),
+                    },
+                    ReadMode::Plain => Instruction::SyncRead {
+                        address,
+                        length,
+                        ids: ids.clone(),
+                    },
+                };
+                (read, Expecting::Positions(ids))
+            })
+        };
+        if let Some((instruction, expecting)) = next {
+            match Transaction::new(&instruction, &self.timing) {
+                Ok(tx) => {
+                    out.extend_from_slice(tx.request());
+                    // The wait counts from when the goals before it have gone out too.
+                    let deadline_s = now_s + tx.timeout_s() + self.wire_s(out.len())
+                        - self.wire_s(tx.request().len());
+                    self.decoder.clear();
+                    self.received.clear();
+                    self.in_flight = Some(InFlight {
+                        tx,
+                        deadline_s,
+                        expecting,
+                    });
+                }
+                Err(e) => tracing::error!("servo instruction: {e}"),
+            }
+        }
+        ended
+    }
+
+    /// Goal sets replaced by newer ones while the bus was busy.
+    pub fn superseded_goals(&self) -> u64 {
+        self.superseded_goals
+    }
+
+    fn wire_s(&self, bytes: usize) -> f64 {
+        dynamixel::protocol::wire_time_s(bytes, self.timing.baud)
+    }
+
+    fn finish(&mut self) -> Option<BusEvent> {
+        let flight = self.in_flight.take()?;
+        let outcomes = flight.tx.finish(&self.received);
+        match flight.expecting {
+            Expecting::Positions(ids) => Some(BusEvent::Readings(ServoReadings {
+                outcomes: to_readings(&ids, Ok(outcomes)),
+            })),
+            Expecting::Gripper(id) => outcomes.into_iter().find_map(|(_, r)| {
+                r.err().map(|e| BusEvent::GripperFailed {
+                    id,
+                    error: e.to_string(),
+                })
+            }),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;
