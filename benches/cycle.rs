@@ -187,11 +187,12 @@ fn cycle(c: &mut Criterion) {
                     let dt = t0.elapsed();
                     assert!(
                         n > 0,
-                        "a cycle without a Sync Write: {:?} {:?} at {} (next {})",
+                        "a cycle without a Sync Write: {:?} {:?} at {} (next {}) {:?}",
                         rig.core.state(),
                         rig.core.counters(),
                         rig.now,
-                        rig.core.next_deadline()
+                        rig.core.next_deadline(),
+                        rig.texts.last()
                     );
                     samples.push(dt);
                     total += dt;

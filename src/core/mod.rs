@@ -845,8 +845,9 @@ impl Core {
                     Some(sh) if sh.pose() == from => sh,
                     slot => slot.insert(JointShaper::at_rest(from)),
                 };
-                shaper.step(
+                shaper.step_within(
                     &plan.q,
+                    self.arm.limits(),
                     s.max_joint_speed_rad_s,
                     s.max_joint_accel_rad_s2,
                     dt,

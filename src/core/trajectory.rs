@@ -31,6 +31,29 @@ impl JointShaper {
         self.v
     }
 
+    /// As [`JointShaper::step`], and never outside `[lo, hi]`: braking a fraction of a step
+    /// late towards a goal on a joint's bound (or rounding) would pass the bound by a hair,
+    /// and the independent pose check would refuse that command. A joint held at its bound
+    /// stops there.
+    pub fn step_within(
+        &mut self,
+        goal: &[f64; 4],
+        (lo, hi): ([f64; 4], [f64; 4]),
+        max_speed: f64,
+        max_accel: f64,
+        dt: f64,
+    ) -> [f64; 4] {
+        self.step(goal, max_speed, max_accel, dt);
+        for j in 0..4 {
+            let clamped = self.q[j].clamp(lo[j], hi[j]);
+            if clamped != self.q[j] {
+                self.q[j] = clamped;
+                self.v[j] = 0.0;
+            }
+        }
+        self.q
+    }
+
     /// Advances by `dt` towards `goal`, each joint's speed at most `max_speed` and its
     /// acceleration at most `max_accel`; returns the new pose.
     pub fn step(&mut self, goal: &[f64; 4], max_speed: f64, max_accel: f64, dt: f64) -> [f64; 4] {
@@ -92,6 +115,31 @@ mod tests {
             assert!((s.pose()[j] - goal[j]).abs() < 1e-6);
             assert!(s.velocity()[j].abs() < 1e-6);
         }
+    }
+
+    /// Heading for a goal on the bound, the pose never passes it, though the plain step
+    /// does by a hair at some speeds.
+    #[test]
+    fn step_within_stays_inside_the_bounds() {
+        let (vmax, amax) = (2.0, 1.5);
+        let hi = [std::f64::consts::PI, 2.05, 1.53, 2.0];
+        let lo = hi.map(|v| -v);
+        let mut passed_plain = false;
+        for start in [2.0, 2.5, 2.9, 3.0, 3.1] {
+            let goal = [hi[0], 0.0, 0.0, 0.0];
+            let mut within = JointShaper::at_rest([start, 0.0, 0.0, 0.0]);
+            let mut plain = within;
+            for _ in 0..500 {
+                let q = within.step_within(&goal, (lo, hi), vmax, amax, DT);
+                assert!(q[0] <= hi[0], "from {start}: {} past the bound", q[0]);
+                passed_plain |= plain.step(&goal, vmax, amax, DT)[0] > hi[0];
+            }
+            assert!((within.pose()[0] - hi[0]).abs() < 1e-6);
+        }
+        assert!(
+            passed_plain,
+            "no start makes the plain step overshoot: the test shows nothing"
+        );
     }
 
     /// A joint moving fast towards a goal that jumps behind it slows down at the limit
