@@ -7,6 +7,9 @@ the SITL's GCS link). The daemon's CPU time (user + system) and resident memory 
 /proc over the scenario's measured part.
 
     MAVLINK20=1 python3 benches/daemon_sitl_load.py [--bin-dir target/release] [--seconds 25]
+
+With SERVO_RECORD=FILE in the environment the SITL records the servo session there
+(`aadc-sitl --servo-record`), to look at reply timing afterwards.
 """
 
 import argparse
