@@ -36,7 +36,7 @@ def free_port():
 
 
 class Sitl:
-    def __init__(self, tmp):
+    def __init__(self, tmp, servo_record=None):
         self.onboard_port, self.gcs_port = free_port(), free_port()
         scenario = tmp / "hover.toml"
         scenario.write_text(SCENARIO)
@@ -55,7 +55,7 @@ class Sitl:
                 "--servo-link", str(self.link),
                 "--speed", "1",
                 "--truth-out", str(self.truth),
-            ],
+            ] + (["--servo-record", str(servo_record)] if servo_record else []),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
@@ -313,3 +313,31 @@ def test_servo_commands_over_the_pty_move_the_plant_arm(tmp_path):
     last = dict(zip(header, map(float, rows[-1].split(","))))
     assert last["joint2_rad"] == pytest.approx(400 * 2 * 3.141592653589793 / 4096, abs=2e-3)
     assert last["joint1_rad"] == 0.0
+
+
+def test_the_servo_session_can_be_recorded(tmp_path):
+    """`--servo-record`: the SDK's pings and the servos' replies, in the recording format."""
+    from dynamixel_sdk import COMM_SUCCESS, PacketHandler, PortHandler
+
+    record = tmp_path / "servos.rec"
+    s = Sitl(tmp_path, servo_record=record)
+    try:
+        port, ph = PortHandler(str(s.link)), PacketHandler(2.0)
+        assert port.openPort() and port.setBaudRate(1_000_000)
+        for dxl_id in (11, 15):
+            assert ph.ping(port, dxl_id)[1] == COMM_SUCCESS
+        port.closePort()
+    finally:
+        code, err = s.stop()
+    assert code == 0, err
+    lines = record.read_text().splitlines()
+    assert lines[:2] == ["# dxl-bus-recording v1", "# baud 1000000"], lines[:2]
+    events = [line.split(" ", 2) for line in lines[2:]]
+    times = [float(t) for t, _, _ in events]
+    assert times == sorted(times)
+    sent = [b for _, d, b in events if d == ">"]
+    got = [b for _, d, b in events if d == "<"]
+    # Ping of ID 11 (instruction 0x01) and its status: model 1020 (0x03FC), firmware.
+    assert any(b.startswith("FF FF FD 00 0B 03 00 01") for b in sent), sent
+    assert any(b.startswith("FF FF FD 00 0B 07 00 55 00 FC 03") for b in got), got
+    assert any(b.startswith("FF FF FD 00 0F 07 00 55 00 FC 03") for b in got), got
