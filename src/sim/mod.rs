@@ -15,7 +15,7 @@ pub mod progress;
 pub mod recorder;
 pub mod report;
 pub mod runner;
-pub mod servo_wire;
+pub mod servo_bus;
 pub mod targets;
 pub mod trace;
 pub mod vehicle;

@@ -19,10 +19,12 @@ use super::metrics::RotorDrag;
 use super::output::RunRecord;
 use super::progress::ProgressBoard;
 use super::recorder::{Recorder, TRACE_HZ};
-use super::servo_wire::ServoWire;
+use super::servo_bus::{ServoBus as _, ServoWire};
 use super::vehicle::{self, SimVehicle};
 use crate::config::Config;
-use crate::core::{Core, ServoReadings};
+use crate::core::Core;
+use crate::shell::servo::ReadMode;
+use crate::shell::servo_pipeline::{BusEvent, ServoPipeline};
 
 /// The ground station the runner plays: it switches the swing on or off and commands the
 /// drop, as an operator would.
@@ -88,11 +90,11 @@ struct Links {
     /// GCS → daemon: encoded by the GCS, parsed by the daemon's side.
     gcs: MavEncoder,
     gcs_bytes: MavDecoder,
-    servo: ServoWire,
-    /// When the servo bus is free again.
-    servo_free_at_s: f64,
-    /// Readings in flight, with when their last byte arrives.
-    readings: Vec<(f64, ServoReadings)>,
+    /// The daemon's servo traffic, as its shell schedules it.
+    servo: ServoPipeline,
+    /// Servo replies on their way, with when their last byte arrives.
+    servo_replies: Vec<(f64, Vec<u8>)>,
+    servo_bytes: Vec<u8>,
 }
 
 /// Flies one run of the scenario in `mode`, reporting simulated seconds done to `progress`.
@@ -110,21 +112,23 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
         to_autopilot: MavEncoder::default(),
         gcs: MavEncoder::default(),
         gcs_bytes: MavDecoder::default(),
-        servo: ServoWire::new(vehicle::servo_timing(&setup.config)),
-        servo_free_at_s: 0.0,
-        readings: Vec::new(),
+        servo: ServoPipeline::new(vehicle::servo_timing(&setup.config), ReadMode::Fast),
+        servo_replies: Vec::new(),
+        servo_bytes: Vec::new(),
     };
     let s = &setup.config.servos;
     let mut ids = s.joint_ids.to_vec();
     ids.push(s.gripper_id);
     let boot_s = vehicle.time_s();
-    links.servo_free_at_s = links.servo.prepare(
+    let mut start_up = ServoWire::new(vehicle::servo_timing(&setup.config));
+    start_up.prepare(
         &mut vehicle.servo_bus(),
         &ids,
         s.profile_velocity_raw,
         s.profile_acceleration_raw,
         boot_s,
     )?;
+    links.servo = ServoPipeline::new(start_up.timing(), ReadMode::Fast);
     let mut recorder = Recorder::default();
     let mut operator = Operator::default();
     let mut vehicle_system: Option<u8> = None;
@@ -166,7 +170,7 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
         for (header, msg) in links.gcs_bytes.receive() {
             core.handle_mavlink(now, &header, &msg, false);
         }
-        deliver_readings(&mut core, &mut links, now);
+        servo_turn(&mut core, &mut links, &mut vehicle, now);
         core.poll(now);
         let outbox = core.drain();
         let mut to_autopilot = Vec::new();
@@ -177,15 +181,10 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
                 .encode(core.mav_header(), msg, &mut to_autopilot);
         }
         vehicle.give_onboard_bytes(&to_autopilot);
-        for request in &outbox.servo {
-            let start = now.max(links.servo_free_at_s);
-            let exchange = links.servo.run(&mut vehicle.servo_bus(), request, start)?;
-            links.servo_free_at_s = exchange.done_at_s;
-            if let Some(r) = exchange.readings {
-                links.readings.push((exchange.done_at_s, r));
-            }
+        for request in outbox.servo {
+            links.servo.submit(request);
         }
-        deliver_readings(&mut core, &mut links, now);
+        servo_turn(&mut core, &mut links, &mut vehicle, now);
         for record in &outbox.log {
             recorder.on_cycle(record.t_s - scenario.settle_s, record);
         }
@@ -254,12 +253,25 @@ impl Operator {
     }
 }
 
-/// Hands the core the readings whose last byte has arrived by `now`.
-fn deliver_readings(core: &mut Core, links: &mut Links, now: f64) {
-    let (due, later): (Vec<_>, Vec<_>) = links.readings.drain(..).partition(|(at, _)| *at <= now);
-    links.readings = later;
-    for (at, readings) in due {
-        core.handle_servo_readings(at, &readings);
+/// One turn of the daemon's servo pipeline at `now`, as its shell takes one on a wake-up:
+/// the replies that have arrived go in, an ended read goes to the core, and what the bus
+/// sends next reaches the servos.
+fn servo_turn(core: &mut Core, links: &mut Links, vehicle: &mut SimVehicle, now: f64) {
+    let (due, later): (Vec<_>, Vec<_>) = links
+        .servo_replies
+        .drain(..)
+        .partition(|(at, _)| *at <= now);
+    links.servo_replies = later;
+    for (_, bytes) in due {
+        links.servo.on_bytes(&bytes);
+    }
+    links.servo_bytes.clear();
+    if let Some(BusEvent::Readings(r)) = links.servo.poll(now, &mut links.servo_bytes) {
+        core.handle_servo_readings(now, &r);
+    }
+    if !links.servo_bytes.is_empty() {
+        let replies = vehicle.servo_bus().exchange(&links.servo_bytes, now);
+        links.servo_replies.extend(replies);
     }
 }
 

@@ -11,7 +11,7 @@ use sitl::vehicle::{Vehicle, VehicleConfig};
 
 use super::metrics::RotorDrag;
 use super::recorder::Truth;
-use super::servo_wire::ServoBus;
+use super::servo_bus::ServoBus;
 use crate::config::Config;
 
 /// The vehicle and its bus.

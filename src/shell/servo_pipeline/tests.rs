@@ -172,3 +172,18 @@ fn gripper_writes_are_acknowledged_and_failures_reported() {
         other => panic!("expected a gripper failure, got {other:?}"),
     }
 }
+
+/// Replies are matched by ID: a servo that is not on the bus gets no reply, never another's
+/// position.
+#[test]
+fn a_missing_servo_is_no_reply_not_anothers_position() {
+    let mut l = Loop::new(ReadMode::Fast);
+    l.pipeline
+        .submit(ServoRequest::ReadPositions { ids: vec![11, 42] });
+    l.wake(0.0);
+    let outcomes = positions(l.wake(0.015));
+    assert_eq!(outcomes[0].0, 11);
+    assert_eq!(outcomes[0].1.as_ref().unwrap().position_raw, 2048);
+    assert_eq!(outcomes[1].0, 42);
+    assert!(outcomes[1].1.is_err(), "{outcomes:?}");
+}

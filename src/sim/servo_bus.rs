@@ -1,0 +1,130 @@
+//! The SITL's servo bus in virtual time, as the simulation's daemon sees it: bytes in at a
+//! time, replies out with when they arrive. The control loop's traffic goes through the
+//! daemon's own [`crate::shell::servo_pipeline::ServoPipeline`]; here is only what the
+//! daemon's start-up leaves on the bus.
+
+use dynamixel::protocol::{Decoder, EncodeError, Instruction};
+use dynamixel::transaction::{Outcomes, Timing, Transaction};
+use dynamixel::xm430::{PROFILE_ACCELERATION, PROFILE_VELOCITY, RETURN_DELAY_TIME, TORQUE_ENABLE};
+
+/// A servo bus in virtual time: bytes the host sends at `now_s` in, the replies out as
+/// `(time the last byte arrives, bytes)`.
+pub trait ServoBus {
+    fn exchange(&mut self, bytes: &[u8], now_s: f64) -> Vec<(f64, Vec<u8>)>;
+}
+
+impl ServoBus for dynamixel::mock::MockBus {
+    fn exchange(&mut self, bytes: &[u8], now_s: f64) -> Vec<(f64, Vec<u8>)> {
+        self.receive(bytes, now_s)
+    }
+}
+
+/// The host's side of the bus at start-up.
+pub struct ServoWire {
+    timing: Timing,
+    decoder: Decoder,
+}
+
+impl ServoWire {
+    pub fn new(timing: Timing) -> Self {
+        Self {
+            timing,
+            decoder: Decoder::new(),
+        }
+    }
+
+    /// Sends `instruction` at `now_s` and waits (in virtual time) for its replies.
+    fn transact(
+        &mut self,
+        bus: &mut dyn ServoBus,
+        instruction: &Instruction,
+        now_s: f64,
+    ) -> Result<(Outcomes, f64), EncodeError> {
+        let mut tx = Transaction::new(instruction, &self.timing)?;
+        let deadline = now_s + tx.timeout_s();
+        let mut received = Vec::new();
+        let mut last = now_s;
+        self.decoder.clear();
+        for (at, bytes) in bus.exchange(tx.request(), now_s) {
+            if at > deadline {
+                break; // too late: the host has given up on this transaction
+            }
+            last = at;
+            received.extend_from_slice(&bytes);
+            self.decoder.push(&bytes);
+            while let Some(item) = self.decoder.next_packet() {
+                tx.on_packet(item);
+            }
+        }
+        let done_at_s = if tx.is_complete() { last } else { deadline };
+        Ok((tx.finish(&received), done_at_s))
+    }
+
+    /// What the daemon's start-up leaves on the bus before flight (as `shell::servo` does it):
+    /// no return delay, the configured profile, torque on, one Write per servo and register.
+    /// Returns when the bus is free; the host then expects replies without delay
+    /// ([`ServoWire::timing`]).
+    pub fn prepare(
+        &mut self,
+        bus: &mut dyn ServoBus,
+        ids: &[u8],
+        profile_velocity_raw: u32,
+        profile_acceleration_raw: u32,
+        now_s: f64,
+    ) -> Result<f64, anyhow::Error> {
+        let mut t = now_s;
+        for &id in ids {
+            for (register, value) in [
+                (&RETURN_DELAY_TIME, 0),
+                (&PROFILE_ACCELERATION, i64::from(profile_acceleration_raw)),
+                (&PROFILE_VELOCITY, i64::from(profile_velocity_raw)),
+                (&TORQUE_ENABLE, 1),
+            ] {
+                let write = Instruction::Write {
+                    id,
+                    address: register.address,
+                    data: register.encode(value),
+                };
+                let (outcomes, done) = self.transact(bus, &write, t)?;
+                for (id, r) in outcomes {
+                    if let Err(e) = r {
+                        anyhow::bail!("servo {id}: setting {}: {e}", register.name);
+                    }
+                }
+                t = done;
+            }
+        }
+        self.timing.return_delay_s = 0.0;
+        Ok(t)
+    }
+
+    /// The timing the host works with (after [`ServoWire::prepare`], no return delay).
+    pub fn timing(&self) -> Timing {
+        self.timing
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dynamixel::mock::MockBus;
+    use dynamixel::xm430;
+
+    const IDS: [u8; 5] = [11, 12, 13, 14, 15];
+
+    #[test]
+    fn start_up_leaves_the_servos_set_and_the_host_without_return_delay() {
+        let mut bus = MockBus::new(&IDS, 1_000_000);
+        let mut wire = ServoWire::new(Timing::new(1_000_000));
+        let t = wire.prepare(&mut bus, &IDS, 200, 10, 0.0).unwrap();
+        assert!(t > 0.0 && t < 0.05, "{t}");
+        for id in IDS {
+            let s = bus.servo(id).unwrap();
+            assert!(s.torque_enabled());
+            assert_eq!(s.get(&xm430::RETURN_DELAY_TIME), 0);
+            assert_eq!(s.get(&xm430::PROFILE_VELOCITY), 200);
+            assert_eq!(s.get(&xm430::PROFILE_ACCELERATION), 10);
+        }
+        assert_eq!(wire.timing().return_delay_s, 0.0);
+    }
+}
