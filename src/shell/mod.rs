@@ -98,6 +98,7 @@ pub async fn run_until(
     eprintln!("aadc run: ready");
 
     let mut servo_bytes = [0u8; 512];
+    let mut bus_failing = false;
     let mut to_servos = Vec::with_capacity(128);
     tokio::pin!(stop);
     loop {
@@ -109,14 +110,25 @@ pub async fn run_until(
             _ = tokio::time::sleep_until(deadline) => {}
             else => break,
         }
-        // On every wake-up: the servos' replies so far, then whatever is due (a cycle within
-        // its window runs now, see `Core::poll`), then the bus's next instructions.
+        // On every wake-up: every message that has come, the servos' replies so far, then
+        // whatever is due (a cycle within its window runs now, see `Core::poll`), then the
+        // bus's next instructions.
+        while let Ok(m) = mav_rx.try_recv() {
+            core.handle_mavlink(now(), &m.header, &m.message, m.signed);
+        }
         loop {
             match port.read_now(&mut servo_bytes) {
                 Ok(0) => break,
-                Ok(n) => bus.on_bytes(&servo_bytes[..n]),
+                Ok(n) => {
+                    bus_failing = false;
+                    bus.on_bytes(&servo_bytes[..n]);
+                }
                 Err(e) => {
-                    tracing::error!("servo bus: {e}");
+                    // Once per outage: the core faults on the silence that follows.
+                    if !bus_failing {
+                        tracing::error!("servo bus: {e}");
+                    }
+                    bus_failing = true;
                     break;
                 }
             }
@@ -138,7 +150,10 @@ pub async fn run_until(
         if !to_servos.is_empty()
             && let Err(e) = port.write_now(&to_servos)
         {
-            tracing::error!("servo bus: {e}");
+            if !bus_failing {
+                tracing::error!("servo bus: {e}");
+            }
+            bus_failing = true;
         }
         let header = core.mav_header();
         for m in &mavlink {
