@@ -96,6 +96,12 @@ const MAX_RATE_RAD_S: f64 = 35.0;
 const SERVO_SILENCE_S: f64 = 0.1;
 /// The time a PX4/ArduPilot sample clock may jump back before it counts as a reboot.
 const CLOCK_RESTART_AFTER: u32 = 50;
+/// A cycle runs when the driver polls within this fraction of a period of its tick, before
+/// or after: a driver that polls on every event (the shell does) then runs the cycle right
+/// after a sample arrives, with the freshest data and without a timer wake-up of its own
+/// (at 200 Hz, wake-ups are most of the daemon's CPU time). The cadence is kept on average;
+/// without samples the cycle runs half a period late.
+const CYCLE_WINDOW: f64 = 0.5;
 
 /// The daemon's state machine.
 pub struct Core {
@@ -247,6 +253,10 @@ impl Core {
     }
     pub fn last_plan(&self) -> Option<&SwingPlan> {
         self.last_plan.as_ref()
+    }
+
+    fn cycle_window_s(&self) -> f64 {
+        CYCLE_WINDOW / self.settings.cycle_hz
     }
 
     /// When [`Core::poll`] next has something to do (if nothing wakes the driver before).
@@ -928,19 +938,6 @@ impl Stream {
             last_request_s: None,
             reported_stopped: false,
         }
-    }
-}
-
-/// A cycle runs when the driver polls within this fraction of a period of its tick, before
-/// or after: a driver that polls on every event (the shell does) then runs the cycle right
-/// after a sample arrives, with the freshest data and without a timer wake-up of its own
-/// (at 200 Hz, wake-ups are most of the daemon's CPU time). The cadence is kept on average;
-/// without samples the cycle runs half a period late.
-const CYCLE_WINDOW: f64 = 0.5;
-
-impl Core {
-    fn cycle_window_s(&self) -> f64 {
-        CYCLE_WINDOW / self.settings.cycle_hz
     }
 }
 

@@ -106,16 +106,6 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
     let steps_per_sample = (1.0 / (TRACE_HZ * dt)).round().max(1.0) as u64;
     let steps_per_progress = (0.5 / dt).round().max(1.0) as u64;
     let mut core = super::daemon::build(&setup.config, vehicle.time_s())?;
-    let mut links = Links {
-        from_autopilot: MavDecoder::default(),
-        at_gcs: MavDecoder::default(),
-        to_autopilot: MavEncoder::default(),
-        gcs: MavEncoder::default(),
-        gcs_bytes: MavDecoder::default(),
-        servo: ServoPipeline::new(vehicle::servo_timing(&setup.config), ReadMode::Fast),
-        servo_replies: Vec::new(),
-        servo_bytes: Vec::new(),
-    };
     let s = &setup.config.servos;
     let mut ids = s.joint_ids.to_vec();
     ids.push(s.gripper_id);
@@ -128,7 +118,16 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
         s.profile_acceleration_raw,
         boot_s,
     )?;
-    links.servo = ServoPipeline::new(start_up.timing(), ReadMode::Fast);
+    let mut links = Links {
+        from_autopilot: MavDecoder::default(),
+        at_gcs: MavDecoder::default(),
+        to_autopilot: MavEncoder::default(),
+        gcs: MavEncoder::default(),
+        gcs_bytes: MavDecoder::default(),
+        servo: ServoPipeline::new(start_up.timing(), ReadMode::Fast),
+        servo_replies: Vec::new(),
+        servo_bytes: Vec::new(),
+    };
     let mut recorder = Recorder::default();
     let mut operator = Operator::default();
     let mut vehicle_system: Option<u8> = None;
