@@ -21,12 +21,14 @@ pub fn open(path: &Path, baud: u32) -> io::Result<SerialPort> {
     let builder = tokio_serial::new(path.to_string_lossy(), baud);
     tokio_serial::SerialStream::open(&builder)
         .map(SerialPort)
-        .map_err(|e| {
-            io::Error::other(format!(
-                "cannot open {} at {baud} baud: {e}",
-                path.display()
-            ))
-        })
+        .map_err(|e| open_error(path, baud, e))
+}
+
+fn open_error(path: &Path, baud: u32, e: tokio_serial::Error) -> io::Error {
+    io::Error::other(format!(
+        "cannot open {} at {baud} baud: {e}",
+        path.display()
+    ))
 }
 
 impl AsyncRead for SerialPort {
@@ -70,12 +72,7 @@ pub fn open_polled(path: &Path, baud: u32) -> io::Result<PolledPort> {
     use std::os::fd::{FromRawFd, IntoRawFd};
     let port = tokio_serial::new(path.to_string_lossy(), baud)
         .open_native()
-        .map_err(|e| {
-            io::Error::other(format!(
-                "cannot open {} at {baud} baud: {e}",
-                path.display()
-            ))
-        })?;
+        .map_err(|e| open_error(path, baud, e))?;
     // SAFETY: `into_raw_fd` hands over the open descriptor, which the File then owns alone.
     let file = unsafe { std::fs::File::from_raw_fd(port.into_raw_fd()) };
     let flags =

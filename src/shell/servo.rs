@@ -4,6 +4,7 @@
 
 use anyhow::{Context as _, bail};
 use dynamixel::client::{Client, ClientError};
+use dynamixel::protocol::Instruction;
 use dynamixel::transaction::{Outcomes, ServoError, Timing};
 use dynamixel::xm430::{self, Register};
 use tokio::io::{AsyncRead, AsyncWrite};
@@ -17,6 +18,26 @@ pub enum ReadMode {
     Fast,
     /// Ordinary Sync Read, for servos (older firmware) that do not answer Fast Sync Read.
     Plain,
+}
+
+impl ReadMode {
+    /// The instruction that reads Present Position of `ids` this way.
+    pub fn instruction(self, ids: &[u8]) -> Instruction {
+        let reg = &xm430::PRESENT_POSITION;
+        let (address, length, ids) = (reg.address, u16::from(reg.size), ids.to_vec());
+        match self {
+            ReadMode::Fast => Instruction::FastSyncRead {
+                address,
+                length,
+                ids,
+            },
+            ReadMode::Plain => Instruction::SyncRead {
+                address,
+                length,
+                ids,
+            },
+        }
+    }
 }
 
 /// What start-up applies.
@@ -172,19 +193,7 @@ pub async fn read_positions<T: AsyncRead + AsyncWrite + Unpin>(
     mode: ReadMode,
     ids: &[u8],
 ) -> ServoReadings {
-    let reg = &xm430::PRESENT_POSITION;
-    let result = match mode {
-        ReadMode::Fast => {
-            client
-                .fast_sync_read(reg.address, u16::from(reg.size), ids)
-                .await
-        }
-        ReadMode::Plain => {
-            client
-                .sync_read(reg.address, u16::from(reg.size), ids)
-                .await
-        }
-    };
+    let result = client.transact(&mode.instruction(ids)).await;
     ServoReadings {
         outcomes: to_readings(ids, result),
     }

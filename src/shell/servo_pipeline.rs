@@ -124,23 +124,9 @@ impl ServoPipeline {
             };
             Some((write, Expecting::Gripper(id)))
         } else {
-            self.read.take().map(|ids| {
-                let reg = &xm430::PRESENT_POSITION;
-                let (address, length) = (reg.address, u16::from(reg.size));
-                let read = match self.mode {
-                    ReadMode::Fast => Instruction::FastSyncRead {
-                        address,
-                        length,
-                        ids: ids.clone(),
-                    },
-                    ReadMode::Plain => Instruction::SyncRead {
-                        address,
-                        length,
-                        ids: ids.clone(),
-                    },
-                };
-                (read, Expecting::Positions(ids))
-            })
+            self.read
+                .take()
+                .map(|ids| (self.mode.instruction(&ids), Expecting::Positions(ids)))
         };
         if let Some((instruction, expecting)) = next {
             match Transaction::new(&instruction, &self.timing) {
