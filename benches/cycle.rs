@@ -143,9 +143,9 @@ impl Rig {
         self.core.handle_mavlink(self.now, &h, &m, false);
         let (h, m) = decode(att);
         self.core.handle_mavlink(self.now, &h, &m, false);
-        self.core.poll(self.now);
+        self.core.handle_timeout(self.now);
         let mut bytes = 0;
-        let out = self.core.drain();
+        let out = self.core.poll_outbox();
         for m in &out.mavlink {
             if let MavMessage::STATUSTEXT(t) = m {
                 self.texts.push(t.text.to_str().unwrap_or("").to_string());
@@ -191,7 +191,7 @@ fn cycle(c: &mut Criterion) {
                         rig.core.state(),
                         rig.core.counters(),
                         rig.now,
-                        rig.core.next_deadline(),
+                        rig.core.poll_timeout(),
                         rig.texts.last()
                     );
                     samples.push(dt);

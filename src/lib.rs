@@ -1,16 +1,17 @@
 //! `aadc`: active anti-disturbance control for an unmanned aerial manipulator.
 //!
 //! Pure cores (model, solver, observer, airframe, core) take time and inputs as arguments;
-//! the tokio shell (`shell`) and the in-process simulation drive the same core.
+//! `daemon` puts the core and its servo bus schedule behind one sans-IO calling contract,
+//! which the tokio shell (`shell`, `aadc run`) and the in-process simulation (`sim`) drive.
 
 pub mod airframe;
 pub mod cli;
 pub mod config;
 pub mod core;
+pub mod daemon;
 pub mod flightlog;
 pub mod model;
 pub mod observer;
-pub mod servo_cli;
 pub mod shell;
 #[cfg(feature = "sim")]
 pub mod sim;

@@ -27,7 +27,7 @@ enum Command {
     /// Print the configuration (the built-in default, or FILE checked) as commented TOML.
     Config(aadc::cli::config::Args),
     /// Tools for a DYNAMIXEL bus: scan, ping, read, write, reboot, setup.
-    Servo(aadc::servo_cli::Args),
+    Servo(aadc::cli::servo::Args),
     /// Check the autopilot link and the servo bus; exit 0 only when ready to fly.
     Doctor(aadc::cli::doctor::Args),
 }
@@ -41,7 +41,7 @@ fn main() -> std::process::ExitCode {
         Command::Solve(a) => aadc::cli::solve::run(a),
         Command::Model(a) => aadc::cli::model::run(a),
         Command::Config(a) => aadc::cli::config::run(a),
-        Command::Servo(a) => aadc::servo_cli::run(a),
+        Command::Servo(a) => aadc::cli::servo::run(a),
         Command::Doctor(a) => aadc::cli::doctor::run(a),
     };
     match result {

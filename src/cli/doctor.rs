@@ -16,7 +16,7 @@ use anyhow::Context as _;
 
 use crate::config::Config;
 use crate::core::CoreSettings;
-use crate::core::settings::torque_source_message;
+use crate::core::inputs;
 use crate::model::ArmModel;
 use checks::{Expectations, ExpectedStream};
 use observations::{HomePose, Observations};
@@ -82,23 +82,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 fn expectations(config: &Config) -> anyhow::Result<Expectations> {
     let settings = CoreSettings::from_config(config)
         .context("the configuration does not give the daemon's settings")?;
-    let (torque_id, torque_name) = torque_source_message(settings.torque_source);
+    let (torque_id, _) = inputs::torque_source_message(settings.torque_source);
     let arm_kg: f64 = config.arm.links.iter().map(|l| l.mass_kg).sum();
+    let streams = inputs::required_streams(
+        settings.rate_source,
+        settings.torque_source,
+        settings.attitude_hz,
+        settings.actuator_hz,
+    );
     Ok(Expectations {
-        streams: vec![
-            ExpectedStream {
-                message_id: 31,
-                name: "ATTITUDE_QUATERNION",
-                rate_hz: settings.attitude_hz,
-                rate_key: "mavlink.attitude_hz",
-            },
-            ExpectedStream {
-                message_id: torque_id,
-                name: torque_name,
-                rate_hz: settings.actuator_hz,
-                rate_key: "mavlink.actuator_hz",
-            },
-        ],
+        streams: streams
+            .into_iter()
+            .map(|s| ExpectedStream {
+                message_id: s.message_id,
+                name: s.name,
+                rate_hz: s.rate_hz,
+                rate_key: s.rate_key,
+            })
+            .collect(),
         torque_stream_id: torque_id,
         weight_n: (config.vehicle.mass_kg + arm_kg + config.arm.payload_kg)
             * config.vehicle.gravity_m_s2,
@@ -148,5 +149,26 @@ mod tests {
         let home = home_pose(&config);
         let f = checks::diagnose_home(&home);
         assert!(findings::ready(&f), "{f:?}");
+    }
+
+    /// The doctor expects every stream the daemon requests: with the rates from HIGHRES_IMU,
+    /// a vehicle that does not send it is not ready.
+    #[test]
+    fn a_highres_imu_rate_source_expects_highres_imu() {
+        let mut config = Config::default();
+        config.mavlink.rate_source = crate::config::RateSource::HighresImu;
+        config.mavlink.torque_source = crate::config::TorqueSource::ServoOutputRaw;
+        let e = expectations(&config).unwrap();
+        let streams: Vec<(u32, &str)> = e.streams.iter().map(|s| (s.message_id, s.name)).collect();
+        assert_eq!(
+            streams,
+            vec![
+                (31, "ATTITUDE_QUATERNION"),
+                (105, "HIGHRES_IMU"),
+                (36, "SERVO_OUTPUT_RAW")
+            ]
+        );
+        assert_eq!(e.torque_stream_id, 36);
+        assert_eq!(e.streams[1].rate_key, "mavlink.attitude_hz");
     }
 }

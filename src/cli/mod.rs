@@ -4,6 +4,7 @@ pub mod config;
 pub mod doctor;
 pub mod model;
 pub mod run;
+pub mod servo;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod solve;

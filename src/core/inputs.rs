@@ -1,11 +1,77 @@
-//! Validation of the autopilot's messages, and assembling its motor reports into one
-//! propeller wrench.
+//! The rules for what the daemon takes from the autopilot, used by the core and by
+//! `aadc doctor` alike: which heartbeat is an autopilot's, which streams a configuration
+//! needs, how a sample is validated, and how motor reports make one propeller wrench.
 
-use mavlink::dialects::ardupilotmega::{ATTITUDE_QUATERNION_DATA, HIGHRES_IMU_DATA, MavMessage};
+use mavlink::MessageData;
+use mavlink::dialects::ardupilotmega::{
+    ACTUATOR_OUTPUT_STATUS_DATA, ATTITUDE_QUATERNION_DATA, ESC_STATUS_DATA, HEARTBEAT_DATA,
+    HIGHRES_IMU_DATA, MavAutopilot, MavMessage, MavType, SERVO_OUTPUT_RAW_DATA,
+};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
-use super::settings::TorqueSource;
 use crate::airframe::{Airframe, AirframeError, PropellerWrench};
+use crate::config::{RateSource, TorqueSource};
+
+/// Whether a heartbeat is an autopilot's (not a ground station's or a companion computer's).
+pub fn is_autopilot(hb: &HEARTBEAT_DATA) -> bool {
+    hb.autopilot != MavAutopilot::MAV_AUTOPILOT_INVALID
+        && hb.mavtype != MavType::MAV_TYPE_GCS
+        && hb.mavtype != MavType::MAV_TYPE_ONBOARD_CONTROLLER
+}
+
+/// The MAVLink message id and name of a torque source, to request and report it.
+pub fn torque_source_message(source: TorqueSource) -> (u32, &'static str) {
+    match source {
+        TorqueSource::ActuatorOutputStatus => (
+            ACTUATOR_OUTPUT_STATUS_DATA::ID,
+            ACTUATOR_OUTPUT_STATUS_DATA::NAME,
+        ),
+        TorqueSource::ServoOutputRaw => (SERVO_OUTPUT_RAW_DATA::ID, SERVO_OUTPUT_RAW_DATA::NAME),
+        TorqueSource::EscStatus => (ESC_STATUS_DATA::ID, ESC_STATUS_DATA::NAME),
+    }
+}
+
+/// One stream the daemon asks the autopilot for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StreamSpec {
+    pub message_id: u32,
+    pub name: &'static str,
+    pub rate_hz: f64,
+    /// The configuration key that sets the rate.
+    pub rate_key: &'static str,
+}
+
+/// The streams a configuration needs, in the order they are requested: the attitude, the
+/// separate rate source if one is configured, the motor outputs.
+pub fn required_streams(
+    rate_source: RateSource,
+    torque_source: TorqueSource,
+    attitude_hz: f64,
+    actuator_hz: f64,
+) -> Vec<StreamSpec> {
+    let mut streams = vec![StreamSpec {
+        message_id: ATTITUDE_QUATERNION_DATA::ID,
+        name: ATTITUDE_QUATERNION_DATA::NAME,
+        rate_hz: attitude_hz,
+        rate_key: "mavlink.attitude_hz",
+    }];
+    if rate_source == RateSource::HighresImu {
+        streams.push(StreamSpec {
+            message_id: HIGHRES_IMU_DATA::ID,
+            name: HIGHRES_IMU_DATA::NAME,
+            rate_hz: attitude_hz,
+            rate_key: "mavlink.attitude_hz",
+        });
+    }
+    let (message_id, name) = torque_source_message(torque_source);
+    streams.push(StreamSpec {
+        message_id,
+        name,
+        rate_hz: actuator_hz,
+        rate_key: "mavlink.actuator_hz",
+    });
+    streams
+}
 
 /// Why a sample was rejected.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -7,7 +7,7 @@ use mavlink::dialects::ardupilotmega::{
 };
 use nalgebra::Vector3;
 
-use super::io::SupervisorState;
+use super::interface::SupervisorState;
 use super::params::PARAMS;
 
 pub fn heartbeat(state: SupervisorState) -> MavMessage {

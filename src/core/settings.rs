@@ -6,15 +6,6 @@ use crate::airframe::Airframe;
 
 pub use crate::config::{RateSource, TorqueSource};
 
-/// The MAVLink message id and name of a torque source, to request and report it.
-pub fn torque_source_message(source: TorqueSource) -> (u32, &'static str) {
-    match source {
-        TorqueSource::ActuatorOutputStatus => (375, "ACTUATOR_OUTPUT_STATUS"),
-        TorqueSource::ServoOutputRaw => (36, "SERVO_OUTPUT_RAW"),
-        TorqueSource::EscStatus => (291, "ESC_STATUS"),
-    }
-}
-
 /// Everything the core needs to know at start.
 #[derive(Debug, Clone)]
 pub struct CoreSettings {

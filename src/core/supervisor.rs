@@ -1,6 +1,6 @@
 //! The supervisor's rules: which state follows from what the core knows now.
 
-use super::io::SupervisorState;
+use super::interface::SupervisorState;
 
 /// What the supervisor decides from.
 #[derive(Debug, Clone, Copy, PartialEq)]

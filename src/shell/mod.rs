@@ -4,7 +4,6 @@
 
 pub mod mavlink_link;
 pub mod servo;
-pub mod servo_pipeline;
 
 use std::path::PathBuf;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
@@ -16,10 +15,10 @@ use tokio::sync::mpsc;
 use tokio::time::Instant;
 
 use crate::config::Config;
-use crate::core::{Core, CoreSettings, Outbox, SolverPlanner};
+use crate::core::{Core, CoreSettings, SolverPlanner};
+use crate::daemon::{Daemon, Event};
 use crate::flightlog::FlightLog;
 use crate::model::ArmModel;
-use servo_pipeline::{BusEvent, ServoPipeline};
 
 /// What `aadc run` was asked to do.
 #[derive(Debug, Clone)]
@@ -76,7 +75,6 @@ pub async fn run_until(
     drop(client);
     let mut port = dynamixel::port::open_polled(options.servo_path.as_ref(), config.servos.baud)
         .with_context(|| format!("servo bus {}", options.servo_path))?;
-    let mut bus = ServoPipeline::new(timing, mode);
     let (mav_tx, mut mav_rx) = mpsc::channel(256);
     let reader = mavlink_link::spawn_reader(link.clone(), mav_tx);
 
@@ -84,7 +82,7 @@ pub async fn run_until(
     let now = || epoch.elapsed().as_secs_f64();
     let arm = Box::new(ArmModel::new(config));
     let planner = Box::new(SolverPlanner::new(config).context("swing solver")?);
-    let mut core = Core::new(settings, arm, planner, now())?;
+    let mut daemon = Daemon::new(Core::new(settings, arm, planner, now())?, timing, mode);
     let unix_s = SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
@@ -102,26 +100,25 @@ pub async fn run_until(
     let mut to_servos = Vec::with_capacity(128);
     tokio::pin!(stop);
     loop {
-        let deadline = epoch + Duration::from_secs_f64(core.next_deadline().max(0.0));
+        let deadline = epoch + Duration::from_secs_f64(daemon.poll_timeout().max(0.0));
         tokio::select! {
             biased;
             _ = &mut stop => break,
-            Some(m) = mav_rx.recv() => core.handle_mavlink(now(), &m.header, &m.message, m.signed),
+            Some(m) = mav_rx.recv() => daemon.handle_mavlink(now(), &m.header, &m.message, m.signed),
             _ = tokio::time::sleep_until(deadline) => {}
             else => break,
         }
-        // On every wake-up: every message that has come, the servos' replies so far, then
-        // whatever is due (a cycle within its window runs now, see `Core::poll`), then the
-        // bus's next instructions.
+        // Every wake-up follows the daemon's calling contract: every message that has come,
+        // the servos' replies so far, the time, then what it has to send.
         while let Ok(m) = mav_rx.try_recv() {
-            core.handle_mavlink(now(), &m.header, &m.message, m.signed);
+            daemon.handle_mavlink(now(), &m.header, &m.message, m.signed);
         }
         loop {
             match port.read_now(&mut servo_bytes) {
                 Ok(0) => break,
                 Ok(n) => {
                     bus_failing = false;
-                    bus.on_bytes(&servo_bytes[..n]);
+                    daemon.handle_servo_bytes(&servo_bytes[..n]);
                 }
                 Err(e) => {
                     // Once per outage: the core faults on the silence that follows.
@@ -133,20 +130,9 @@ pub async fn run_until(
                 }
             }
         }
+        daemon.handle_timeout(now());
         to_servos.clear();
-        let ended = bus.poll(now(), &mut to_servos);
-        take_bus_event(&mut core, ended, now());
-        core.poll(now());
-        let Outbox {
-            mavlink,
-            servo,
-            log: records,
-        } = core.drain();
-        for r in servo {
-            bus.submit(r);
-        }
-        let ended = bus.poll(now(), &mut to_servos);
-        take_bus_event(&mut core, ended, now());
+        while daemon.poll_servo_transmit(&mut to_servos) {}
         if !to_servos.is_empty()
             && let Err(e) = port.write_now(&to_servos)
         {
@@ -155,18 +141,21 @@ pub async fn run_until(
             }
             bus_failing = true;
         }
-        let header = core.mav_header();
-        for m in &mavlink {
-            if let mavlink::dialects::ardupilotmega::MavMessage::STATUSTEXT(t) = m {
+        while let Some(Event::GripperFailed { id, error }) = daemon.poll_event() {
+            tracing::error!("gripper servo {id}: {error}");
+        }
+        let header = daemon.mav_header();
+        while let Some(m) = daemon.poll_mavlink() {
+            if let mavlink::dialects::ardupilotmega::MavMessage::STATUSTEXT(t) = &m {
                 tracing::info!("{}", t.text.to_str().unwrap_or(""));
             }
-            if let Err(e) = link.send(&header, m).await {
+            if let Err(e) = link.send(&header, &m).await {
                 tracing::warn!("MAVLink send: {e}");
             }
         }
         let t = now();
-        for r in &records {
-            if let Err(e) = log.append(r, t) {
+        while let Some(r) = daemon.poll_log() {
+            if let Err(e) = log.append(&r, t) {
                 tracing::error!("flight log: {e}");
             }
         }
@@ -176,18 +165,8 @@ pub async fn run_until(
     log.close().context("flushing the flight log")?;
     tracing::info!(
         "stopped: {:?}, {} goal sets superseded while the bus was busy",
-        core.counters(),
-        bus.superseded_goals()
+        daemon.core().counters(),
+        daemon.superseded_goals()
     );
     Ok(())
-}
-
-fn take_bus_event(core: &mut Core, event: Option<BusEvent>, now_s: f64) {
-    match event {
-        Some(BusEvent::Readings(r)) => core.handle_servo_readings(now_s, &r),
-        Some(BusEvent::GripperFailed { id, error }) => {
-            tracing::error!("gripper servo {id}: {error}")
-        }
-        None => {}
-    }
 }

@@ -1,44 +1,15 @@
 //! The servo bus side of the shell: start-up (find the servos, check their model, apply the
 //! settings, torque on) with the DYNAMIXEL client, and the client's outcomes in the core's
-//! terms. The control loop's own bus traffic is in [`super::servo_pipeline`].
+//! terms. The control loop's own bus traffic is in [`crate::daemon::servo_pipeline`].
 
 use anyhow::{Context as _, bail};
-use dynamixel::client::{Client, ClientError};
-use dynamixel::protocol::Instruction;
-use dynamixel::transaction::{Outcomes, ServoError, Timing};
+use dynamixel::client::Client;
+use dynamixel::transaction::Timing;
 use dynamixel::xm430::{self, Register};
 use tokio::io::{AsyncRead, AsyncWrite};
 
-use crate::core::{ServoFailure, ServoReading, ServoReadings};
-
-/// How present positions are read.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ReadMode {
-    /// One Fast Sync Read (a single combined reply).
-    Fast,
-    /// Ordinary Sync Read, for servos (older firmware) that do not answer Fast Sync Read.
-    Plain,
-}
-
-impl ReadMode {
-    /// The instruction that reads Present Position of `ids` this way.
-    pub fn instruction(self, ids: &[u8]) -> Instruction {
-        let reg = &xm430::PRESENT_POSITION;
-        let (address, length, ids) = (reg.address, u16::from(reg.size), ids.to_vec());
-        match self {
-            ReadMode::Fast => Instruction::FastSyncRead {
-                address,
-                length,
-                ids,
-            },
-            ReadMode::Plain => Instruction::SyncRead {
-                address,
-                length,
-                ids,
-            },
-        }
-    }
-}
+use crate::core::ServoReadings;
+use crate::daemon::servo_pipeline::{ReadMode, to_readings};
 
 /// What start-up applies.
 #[derive(Debug, Clone)]
@@ -196,44 +167,5 @@ pub async fn read_positions<T: AsyncRead + AsyncWrite + Unpin>(
     let result = client.transact(&mode.instruction(ids)).await;
     ServoReadings {
         outcomes: to_readings(ids, result),
-    }
-}
-
-/// The client's outcomes in the core's terms.
-pub fn to_readings(
-    ids: &[u8],
-    result: Result<Outcomes, ClientError>,
-) -> Vec<(u8, Result<ServoReading, ServoFailure>)> {
-    let reg = &xm430::PRESENT_POSITION;
-    match result {
-        Err(e) => ids
-            .iter()
-            .map(|id| (*id, Err(ServoFailure::Other(e.to_string()))))
-            .collect(),
-        Ok(outcomes) => outcomes
-            .into_iter()
-            .map(|(id, r)| {
-                let reading = match r {
-                    Ok(reply) => match reg.decode(&reply.data) {
-                        Some(raw) => Ok(ServoReading {
-                            position_raw: raw as i32,
-                            hardware_alert: reply.alert,
-                        }),
-                        None => Err(ServoFailure::Corrupt),
-                    },
-                    Err(ServoError::Refused { alert: true, .. }) => {
-                        Err(ServoFailure::HardwareAlert)
-                    }
-                    Err(ServoError::Timeout) => Err(ServoFailure::NoReply),
-                    Err(
-                        ServoError::Corrupt(_)
-                        | ServoError::CorruptFastBlock
-                        | ServoError::Length { .. },
-                    ) => Err(ServoFailure::Corrupt),
-                    Err(e) => Err(ServoFailure::Other(e.to_string())),
-                };
-                (id, reading)
-            })
-            .collect(),
     }
 }

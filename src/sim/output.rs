@@ -22,6 +22,8 @@ pub struct RunRecord {
     pub solve_times: Vec<(f64, f64)>,
     /// What the daemon counted (refusals, solver failures, branch escapes) by the end.
     pub counters: crate::core::Counters,
+    /// Gripper writes the servo did not acknowledge, when and why.
+    pub gripper_failures: Vec<String>,
 }
 
 /// What the scenario is, for the metrics and the report.
@@ -118,6 +120,7 @@ pub fn write(
                 metrics: m,
                 rows: &r.rows,
                 counters: &r.counters,
+                gripper_failures: &r.gripper_failures,
             })
             .collect(),
         comparison: comparison.as_ref(),

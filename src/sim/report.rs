@@ -14,6 +14,7 @@ pub struct ReportRun<'a> {
     pub metrics: &'a Metrics,
     pub rows: &'a [TraceRow],
     pub counters: &'a crate::core::Counters,
+    pub gripper_failures: &'a [String],
 }
 
 /// Everything `report.md` shows.
@@ -189,6 +190,13 @@ fn authority(out: &mut String, run: &ReportRun<'_>) {
         "\nThe daemon counted {} branch escapes, {} refused poses, {} solver failures, {} servo misses.",
         c.branch_escapes, c.refused_poses, c.solver_failures, c.servo_misses
     );
+    if let Some(first) = run.gripper_failures.first() {
+        let _ = writeln!(
+            out,
+            "\nThe gripper servo did not acknowledge {} writes (the first at {first}).",
+            run.gripper_failures.len()
+        );
+    }
     if dist_rms > 0.0 {
         let _ = writeln!(
             out,
@@ -322,11 +330,13 @@ mod tests {
                     metrics: &ns,
                     rows: &ns_rows,
                     counters: &Default::default(),
+                    gripper_failures: &[],
                 },
                 ReportRun {
                     metrics: &a,
                     rows: &a_rows,
                     counters: &Default::default(),
+                    gripper_failures: &[],
                 },
             ],
             comparison: Some(&c),

@@ -22,9 +22,8 @@ use super::recorder::{Recorder, TRACE_HZ};
 use super::servo_bus::{ServoBus as _, ServoWire};
 use super::vehicle::{self, SimVehicle};
 use crate::config::Config;
-use crate::core::Core;
-use crate::shell::servo::ReadMode;
-use crate::shell::servo_pipeline::{BusEvent, ServoPipeline};
+use crate::daemon::servo_pipeline::ReadMode;
+use crate::daemon::{Daemon, Event};
 
 /// The ground station the runner plays: it switches the swing on or off and commands the
 /// drop, as an operator would.
@@ -90,8 +89,6 @@ struct Links {
     /// GCS → daemon: encoded by the GCS, parsed by the daemon's side.
     gcs: MavEncoder,
     gcs_bytes: MavDecoder,
-    /// The daemon's servo traffic, as its shell schedules it.
-    servo: ServoPipeline,
     /// Servo replies on their way, with when their last byte arrives.
     servo_replies: Vec<(f64, Vec<u8>)>,
     servo_bytes: Vec<u8>,
@@ -105,7 +102,7 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
     let steps = ((scenario.settle_s + scenario.duration_s) / dt).round() as u64;
     let steps_per_sample = (1.0 / (TRACE_HZ * dt)).round().max(1.0) as u64;
     let steps_per_progress = (0.5 / dt).round().max(1.0) as u64;
-    let mut core = super::daemon::build(&setup.config, vehicle.time_s())?;
+    let core = super::daemon::build(&setup.config, vehicle.time_s())?;
     let s = &setup.config.servos;
     let mut ids = s.joint_ids.to_vec();
     ids.push(s.gripper_id);
@@ -124,10 +121,11 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
         to_autopilot: MavEncoder::default(),
         gcs: MavEncoder::default(),
         gcs_bytes: MavDecoder::default(),
-        servo: ServoPipeline::new(start_up.timing(), ReadMode::Fast),
         servo_replies: Vec::new(),
         servo_bytes: Vec::new(),
     };
+    let mut daemon = Daemon::new(core, start_up.timing(), ReadMode::Fast);
+    let mut gripper_failures = Vec::new();
     let mut recorder = Recorder::default();
     let mut operator = Operator::default();
     let mut vehicle_system: Option<u8> = None;
@@ -146,7 +144,7 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
             if let MavMessage::HEARTBEAT(_) = msg {
                 vehicle_system.get_or_insert(header.system_id as u8);
             }
-            core.handle_mavlink(now, &header, &msg, false);
+            daemon.handle_mavlink(now, &header, &msg, false);
         }
         // The operator: the swing on or off once the vehicle is up (addressed to its system,
         // which the daemon takes as its own), the drop when the scenario says.
@@ -167,27 +165,41 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
         }
         links.gcs_bytes.push(&gcs_frames);
         for (header, msg) in links.gcs_bytes.receive() {
-            core.handle_mavlink(now, &header, &msg, false);
+            daemon.handle_mavlink(now, &header, &msg, false);
         }
-        servo_turn(&mut core, &mut links, &mut vehicle, now);
-        core.poll(now);
-        let outbox = core.drain();
+        // The servo replies that have arrived by now, then the daemon's turn.
+        let (due, later): (Vec<_>, Vec<_>) = links
+            .servo_replies
+            .drain(..)
+            .partition(|(at, _)| *at <= now);
+        links.servo_replies = later;
+        for (_, bytes) in due {
+            daemon.handle_servo_bytes(&bytes);
+        }
+        daemon.handle_timeout(now);
+        // Each chunk reaches the bus as its own write, as the bus schedule made it.
+        loop {
+            links.servo_bytes.clear();
+            if !daemon.poll_servo_transmit(&mut links.servo_bytes) {
+                break;
+            }
+            let replies = vehicle.servo_bus().exchange(&links.servo_bytes, now);
+            links.servo_replies.extend(replies);
+        }
         let mut to_autopilot = Vec::new();
-        for msg in &outbox.mavlink {
-            recorder.on_daemon_message(msg);
-            links
-                .to_autopilot
-                .encode(core.mav_header(), msg, &mut to_autopilot);
+        let header = daemon.mav_header();
+        while let Some(msg) = daemon.poll_mavlink() {
+            recorder.on_daemon_message(&msg);
+            links.to_autopilot.encode(header, &msg, &mut to_autopilot);
         }
         vehicle.give_onboard_bytes(&to_autopilot);
-        for request in outbox.servo {
-            links.servo.submit(request);
+        while let Some(record) = daemon.poll_log() {
+            recorder.on_cycle(record.t_s - scenario.settle_s, &record);
         }
-        servo_turn(&mut core, &mut links, &mut vehicle, now);
-        for record in &outbox.log {
-            recorder.on_cycle(record.t_s - scenario.settle_s, record);
+        while let Some(Event::GripperFailed { id, error }) = daemon.poll_event() {
+            gripper_failures.push(format!("{:.3} s: servo {id}: {error}", t_scenario));
         }
-        if let Some(plan) = core.last_plan() {
+        if let Some(plan) = daemon.core().last_plan() {
             recorder.on_objective(plan.objective);
         }
         if k % steps_per_sample == 0 {
@@ -206,7 +218,8 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
         mode,
         rows,
         solve_times,
-        counters: core.counters().clone(),
+        counters: daemon.core().counters().clone(),
+        gripper_failures,
     })
 }
 
@@ -249,28 +262,6 @@ impl Operator {
             mode.as_str()
         );
         Ok(())
-    }
-}
-
-/// One turn of the daemon's servo pipeline at `now`, as its shell takes one on a wake-up:
-/// the replies that have arrived go in, an ended read goes to the core, and what the bus
-/// sends next reaches the servos.
-fn servo_turn(core: &mut Core, links: &mut Links, vehicle: &mut SimVehicle, now: f64) {
-    let (due, later): (Vec<_>, Vec<_>) = links
-        .servo_replies
-        .drain(..)
-        .partition(|(at, _)| *at <= now);
-    links.servo_replies = later;
-    for (_, bytes) in due {
-        links.servo.on_bytes(&bytes);
-    }
-    links.servo_bytes.clear();
-    if let Some(BusEvent::Readings(r)) = links.servo.poll(now, &mut links.servo_bytes) {
-        core.handle_servo_readings(now, &r);
-    }
-    if !links.servo_bytes.is_empty() {
-        let replies = vehicle.servo_bus().exchange(&links.servo_bytes, now);
-        links.servo_replies.extend(replies);
     }
 }
 

@@ -1,6 +1,6 @@
 //! The SITL's servo bus in virtual time, as the simulation's daemon sees it: bytes in at a
 //! time, replies out with when they arrive. The control loop's traffic goes through the
-//! daemon's own [`crate::shell::servo_pipeline::ServoPipeline`]; here is only what the
+//! daemon's own [`crate::daemon::servo_pipeline::ServoPipeline`]; here is only what the
 //! daemon's start-up leaves on the bus.
 
 use dynamixel::protocol::{Decoder, EncodeError, Instruction};

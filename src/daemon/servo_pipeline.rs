@@ -10,12 +10,41 @@
 
 use std::collections::VecDeque;
 
+use dynamixel::client::ClientError;
 use dynamixel::protocol::{Decoder, Instruction};
-use dynamixel::transaction::{Timing, Transaction};
+use dynamixel::transaction::{Outcomes, ServoError, Timing, Transaction};
 use dynamixel::xm430;
 
-use super::servo::{ReadMode, to_readings};
-use crate::core::{ServoReadings, ServoRequest};
+use crate::core::{ServoFailure, ServoReading, ServoReadings, ServoRequest};
+
+/// How present positions are read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReadMode {
+    /// One Fast Sync Read (a single combined reply).
+    Fast,
+    /// Ordinary Sync Read, for servos (older firmware) that do not answer Fast Sync Read.
+    Plain,
+}
+
+impl ReadMode {
+    /// The instruction that reads Present Position of `ids` this way.
+    pub fn instruction(self, ids: &[u8]) -> Instruction {
+        let reg = &xm430::PRESENT_POSITION;
+        let (address, length, ids) = (reg.address, u16::from(reg.size), ids.to_vec());
+        match self {
+            ReadMode::Fast => Instruction::FastSyncRead {
+                address,
+                length,
+                ids,
+            },
+            ReadMode::Plain => Instruction::SyncRead {
+                address,
+                length,
+                ids,
+            },
+        }
+    }
+}
 
 /// What came of an instruction.
 #[derive(Debug, Clone, PartialEq)]
@@ -172,6 +201,45 @@ impl ServoPipeline {
                 })
             }),
         }
+    }
+}
+
+/// The client's outcomes in the core's terms.
+pub fn to_readings(
+    ids: &[u8],
+    result: Result<Outcomes, ClientError>,
+) -> Vec<(u8, Result<ServoReading, ServoFailure>)> {
+    let reg = &xm430::PRESENT_POSITION;
+    match result {
+        Err(e) => ids
+            .iter()
+            .map(|id| (*id, Err(ServoFailure::Other(e.to_string()))))
+            .collect(),
+        Ok(outcomes) => outcomes
+            .into_iter()
+            .map(|(id, r)| {
+                let reading = match r {
+                    Ok(reply) => match reg.decode(&reply.data) {
+                        Some(raw) => Ok(ServoReading {
+                            position_raw: raw as i32,
+                            hardware_alert: reply.alert,
+                        }),
+                        None => Err(ServoFailure::Corrupt),
+                    },
+                    Err(ServoError::Refused { alert: true, .. }) => {
+                        Err(ServoFailure::HardwareAlert)
+                    }
+                    Err(ServoError::Timeout) => Err(ServoFailure::NoReply),
+                    Err(
+                        ServoError::Corrupt(_)
+                        | ServoError::CorruptFastBlock
+                        | ServoError::Length { .. },
+                    ) => Err(ServoFailure::Corrupt),
+                    Err(e) => Err(ServoFailure::Other(e.to_string())),
+                };
+                (id, reading)
+            })
+            .collect(),
     }
 }
 

@@ -1,0 +1,570 @@
+//! The core's control part: the observer fed with the autopilot's samples, the measured and
+//! commanded arm poses, the supervisor, and the control cycle (target torque, warm-started
+//! solve, branch escape, trajectory limits, independent pose check, Sync Write request).
+//! It sends nothing itself: what it wants said or done goes into the [`Env`] it is given.
+
+use mavlink::MessageData;
+use mavlink::dialects::ardupilotmega::{
+    ATTITUDE_QUATERNION_DATA, HIGHRES_IMU_DATA, MavMessage, MavSeverity,
+};
+use nalgebra::{UnitQuaternion, Vector3};
+
+use super::arm::{ArmPhysics, SwingPlan, SwingPlanner, SwingRequest};
+use super::branch::BranchEscape;
+use super::inputs::{self, AttitudeSample, MotorAssembler};
+use super::interface::{
+    self, Counters, CycleRecord, ServoFailure, ServoReading, ServoReadings, ServoRequest,
+    SupervisorState,
+};
+use super::link::Autopilot;
+use super::params::ParamValues;
+use super::settings::{CoreSettings, RateSource};
+use super::supervisor::{self, Conditions};
+use super::trajectory::JointShaper;
+use super::{Outbox, messages, safety};
+use crate::observer::{Eso, ObserverError, ObserverInput};
+
+/// Longest gap between observer samples that is still integrated over.
+pub const OBSERVER_MAX_GAP_S: f64 = 0.25;
+/// Reject rates beyond this (rad/s): no multirotor turns that fast; it is a bad sample.
+const MAX_RATE_RAD_S: f64 = 35.0;
+/// A servo counts as no longer answering after this long without a reply (and
+/// `servo_miss_limit` missed reads in a row): one late reply on a busy bus is not a fault.
+const SERVO_SILENCE_S: f64 = 0.1;
+/// The time a PX4/ArduPilot sample clock may jump back before it counts as a reboot.
+const CLOCK_RESTART_AFTER: u32 = 50;
+
+/// What the control part works with but does not own: the settings, the live parameters,
+/// where its messages and requests go, and the counters.
+pub struct Env<'a> {
+    pub settings: &'a CoreSettings,
+    pub params: &'a ParamValues,
+    pub outbox: &'a mut Outbox,
+    pub counters: &'a mut Counters,
+}
+
+impl Env<'_> {
+    pub fn status(&mut self, severity: MavSeverity, text: &str) {
+        self.outbox
+            .mavlink
+            .push(messages::status_text(severity, text));
+    }
+}
+
+/// The control part's state.
+pub struct Control {
+    arm: Box<dyn ArmPhysics>,
+    pub(super) planner: Box<dyn SwingPlanner>,
+    pub(super) eso: Eso,
+    state: SupervisorState,
+    motors: MotorAssembler,
+    /// Latest propeller torque and when it arrived.
+    pub(super) tau_prop: Option<(Vector3<f64>, f64)>,
+    /// Latest attitude (for gravity) and rates.
+    attitude: Option<UnitQuaternion<f64>>,
+    rates: Vector3<f64>,
+    /// Last accepted sample time of the rate source, and how many samples in a row went back.
+    last_sample_t: Option<f64>,
+    backwards_in_row: u32,
+    /// When the rate source last delivered an accepted sample (driver clock).
+    last_data_s: Option<f64>,
+    load_held: bool,
+    q_meas: Option<[f64; 4]>,
+    q_cmd: Option<[f64; 4]>,
+    /// The swing's speed- and acceleration-limited trajectory (only while active).
+    shaper: Option<JointShaper>,
+    last_plan: Option<SwingPlan>,
+    tau_target: Vector3<f64>,
+    misses: [u32; 4],
+    /// When each joint servo last answered (driver clock).
+    last_answer_s: [Option<f64>; 4],
+    servo_fault: Option<String>,
+    /// The last reading had every joint servo answering without a hardware alert.
+    servos_clean: bool,
+    branch: BranchEscape,
+}
+
+impl Control {
+    pub fn new(
+        settings: &CoreSettings,
+        arm: Box<dyn ArmPhysics>,
+        planner: Box<dyn SwingPlanner>,
+        eso: Eso,
+    ) -> Self {
+        Self {
+            arm,
+            planner,
+            eso,
+            state: SupervisorState::Idle,
+            motors: MotorAssembler::new(settings.airframe.rotor_count()),
+            tau_prop: None,
+            attitude: None,
+            rates: Vector3::zeros(),
+            last_sample_t: None,
+            backwards_in_row: 0,
+            last_data_s: None,
+            load_held: settings.load_held_at_start,
+            q_meas: None,
+            q_cmd: None,
+            shaper: None,
+            last_plan: None,
+            tau_target: Vector3::zeros(),
+            misses: [0; 4],
+            last_answer_s: [None; 4],
+            servo_fault: None,
+            servos_clean: false,
+            branch: BranchEscape::default(),
+        }
+    }
+
+    pub fn state(&self) -> SupervisorState {
+        self.state
+    }
+    pub fn tau_lum(&self) -> Vector3<f64> {
+        self.eso.tau_lum()
+    }
+    pub fn commanded_pose(&self) -> Option<[f64; 4]> {
+        self.q_cmd
+    }
+    pub fn measured_pose(&self) -> Option<[f64; 4]> {
+        self.q_meas
+    }
+    pub fn last_plan(&self) -> Option<&SwingPlan> {
+        self.last_plan.as_ref()
+    }
+
+    /// The payload the model counts: the configured one while the gripper holds it.
+    pub fn load_kg(&self, params: &ParamValues) -> f64 {
+        if self.load_held {
+            params.load_kg()
+        } else {
+            0.0
+        }
+    }
+
+    /// Carries a changed observer bandwidth (`axis` 0..3) into the observer.
+    pub fn set_bandwidth(&mut self, axis: usize, w: f64) {
+        // In range by the parameter check, so the observer accepts it.
+        let _ = self.eso.set_bandwidth(axis, w);
+    }
+
+    /// MAV_CMD_DO_GRIPPER's action (param2): 0 = release, 1 = grab; false if neither.
+    pub fn gripper(&mut self, action: f32, env: &mut Env) -> bool {
+        let s = env.settings;
+        let (held, angle) = match action {
+            0.0 => (false, s.gripper_open_rad),
+            1.0 => (true, s.gripper_closed_rad),
+            _ => return false,
+        };
+        self.load_held = held;
+        env.outbox.servo.push(ServoRequest::WriteGripper {
+            id: s.gripper_id,
+            raw: interface::joint_to_raw(angle, 1.0, 0.0),
+        });
+        let text = if held {
+            "AADC: gripper grab"
+        } else {
+            "AADC: gripper release, load 0 kg"
+        };
+        env.status(MavSeverity::MAV_SEVERITY_INFO, text);
+        true
+    }
+
+    /// A message from the autopilot; returns the id of the stream it counts for, if any.
+    pub fn on_autopilot_data(
+        &mut self,
+        now_s: f64,
+        msg: &MavMessage,
+        env: &mut Env,
+    ) -> Option<u32> {
+        let rate_source = env.settings.rate_source;
+        match msg {
+            MavMessage::ATTITUDE_QUATERNION(a) => {
+                match inputs::attitude_quaternion(a, MAX_RATE_RAD_S) {
+                    Ok(sample) => {
+                        self.attitude = Some(sample.attitude);
+                        if rate_source == RateSource::AttitudeQuaternion {
+                            self.take_rate_sample(now_s, sample, env);
+                        }
+                    }
+                    Err(e) => count_rejection(env.counters, e),
+                }
+                Some(ATTITUDE_QUATERNION_DATA::ID)
+            }
+            MavMessage::HIGHRES_IMU(imu) => {
+                if rate_source == RateSource::HighresImu {
+                    match inputs::highres_imu(imu, MAX_RATE_RAD_S) {
+                        Ok((t_s, rates)) => {
+                            let sample = AttitudeSample {
+                                t_s,
+                                attitude: self.attitude.unwrap_or_default(),
+                                rates,
+                            };
+                            self.take_rate_sample(now_s, sample, env);
+                        }
+                        Err(e) => count_rejection(env.counters, e),
+                    }
+                }
+                Some(HIGHRES_IMU_DATA::ID)
+            }
+            _ => {
+                let source = env.settings.torque_source;
+                match self.motors.take(source, msg, &env.settings.airframe)? {
+                    Ok(wrench) => self.tau_prop = Some((wrench.torque, now_s)),
+                    Err(_) => env.counters.rejected_motor_reports += 1,
+                }
+                Some(inputs::torque_source_message(source).0)
+            }
+        }
+    }
+
+    /// One observer sample, at the autopilot's timestamp.
+    fn take_rate_sample(&mut self, now_s: f64, sample: AttitudeSample, env: &mut Env) {
+        if let Some(t_prev) = self.last_sample_t
+            && sample.t_s <= t_prev
+        {
+            env.counters.rejected_time += 1;
+            self.backwards_in_row += 1;
+            if self.backwards_in_row < CLOCK_RESTART_AFTER {
+                return;
+            }
+            // The autopilot's clock restarted (a reboot): start the observer afresh.
+            self.eso.reset();
+            env.status(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "AADC: autopilot clock restarted",
+            );
+        }
+        self.backwards_in_row = 0;
+        let tau_prop = self.tau_prop.map(|(t, _)| t).unwrap_or_default();
+        let tau_arm = match self.q_meas {
+            Some(q) => self.arm.torque(
+                &q,
+                self.load_kg(env.params),
+                &gravity_body(env.settings, &sample.attitude),
+            ),
+            None => Vector3::zeros(),
+        };
+        let input = ObserverInput {
+            t_s: sample.t_s,
+            omega: sample.rates,
+            tau_prop,
+            tau_arm,
+        };
+        match self.eso.update(&input) {
+            Ok(()) => {
+                self.last_sample_t = Some(sample.t_s);
+                self.rates = sample.rates;
+                self.last_data_s = Some(now_s);
+            }
+            Err(ObserverError::TimeNotIncreasing { .. }) => env.counters.rejected_time += 1,
+            Err(_) => env.counters.rejected_non_finite += 1,
+        }
+    }
+
+    /// The outcome of a [`ServoRequest::ReadPositions`].
+    pub fn handle_servo_readings(
+        &mut self,
+        now_s: f64,
+        readings: &ServoReadings,
+        s: &CoreSettings,
+        counters: &mut Counters,
+    ) {
+        let mut q = self.q_meas.unwrap_or([f64::NAN; 4]);
+        let mut complete = true;
+        for (joint, id) in s.joint_ids.iter().enumerate() {
+            match readings
+                .outcomes
+                .iter()
+                .find(|(i, _)| i == id)
+                .map(|(_, r)| r)
+            {
+                Some(Ok(ServoReading {
+                    hardware_alert: true,
+                    ..
+                }))
+                | Some(Err(ServoFailure::HardwareAlert)) => {
+                    self.servo_fault
+                        .get_or_insert_with(|| format!("servo {id} hardware error"));
+                    complete = false;
+                }
+                Some(Ok(r)) => {
+                    self.misses[joint] = 0;
+                    self.last_answer_s[joint] = Some(now_s);
+                    q[joint] = interface::raw_to_joint(
+                        r.position_raw,
+                        s.signs[joint],
+                        s.zero_offsets_rad[joint],
+                    );
+                }
+                Some(Err(_)) | None => {
+                    counters.servo_misses += 1;
+                    self.misses[joint] += 1;
+                    complete = false;
+                    let silent_s = self.last_answer_s[joint].map_or(f64::INFINITY, |t| now_s - t);
+                    if self.misses[joint] >= s.servo_miss_limit && silent_s >= SERVO_SILENCE_S {
+                        self.servo_fault
+                            .get_or_insert_with(|| format!("servo {id} stopped answering"));
+                    }
+                }
+            }
+        }
+        self.servos_clean = complete;
+        if complete || self.q_meas.is_some() && q.iter().all(|v| v.is_finite()) {
+            self.q_meas = Some(q);
+        }
+    }
+
+    /// DEBUG_VECT and NAMED_VALUE_FLOAT telemetry, `t_s` after start.
+    pub fn send_telemetry(&self, t_s: f64, env: &mut Env) {
+        let usec = (t_s * 1e6) as u64;
+        let ms = (t_s * 1e3) as u32;
+        let tau_cmd = match (self.q_cmd, self.attitude) {
+            (Some(q), Some(att)) => self.arm.torque(
+                &q,
+                self.load_kg(env.params),
+                &gravity_body(env.settings, &att),
+            ),
+            _ => Vector3::zeros(),
+        };
+        let solve_us = self.last_plan.map_or(0.0, |p| p.solve_us) as f32;
+        let out = &mut env.outbox.mavlink;
+        out.push(messages::debug_vect("TAU_LUM", usec, &self.eso.tau_lum()));
+        out.push(messages::debug_vect("TAU_CMD", usec, &tau_cmd));
+        out.push(messages::named_value_float("AADC_US", ms, solve_us));
+        out.push(messages::named_value_float(
+            "AADC_STATE",
+            ms,
+            f32::from(self.state.code()),
+        ));
+    }
+
+    fn conditions(&self, now_s: f64, autopilot: Option<&Autopilot>, env: &Env) -> Conditions {
+        let s = env.settings;
+        let fresh = |t: Option<f64>| t.is_some_and(|t| now_s - t <= s.failsafe_timeout_s);
+        let heartbeat_fresh =
+            autopilot.is_some_and(|ap| now_s - ap.last_heartbeat_s <= s.heartbeat_timeout_s);
+        let data_fresh =
+            fresh(self.last_data_s) && fresh(self.tau_prop.map(|(_, t)| t)) && heartbeat_fresh;
+        Conditions {
+            enabled: env.params.enabled(),
+            armed: autopilot.is_some_and(|ap| ap.armed),
+            data_seen: self.last_data_s.is_some(),
+            data_fresh,
+            servo_fault: self.servo_fault.is_some(),
+            pose_known: self.q_meas.is_some(),
+        }
+    }
+
+    /// One control cycle at `now_s` (`t_s` after start), `dt` after the last.
+    pub fn cycle(
+        &mut self,
+        now_s: f64,
+        t_s: f64,
+        dt: f64,
+        autopilot: Option<&Autopilot>,
+        env: &mut Env,
+    ) {
+        // A latched servo fault clears only when someone has disabled swinging and every joint
+        // servo has answered cleanly since.
+        if self.state == SupervisorState::Fault && !env.params.enabled() && self.servos_clean {
+            self.servo_fault = None;
+        }
+        let conditions = self.conditions(now_s, autopilot, env);
+        let next = supervisor::next_state(self.state, &conditions);
+        if next != self.state {
+            self.on_state_change(next, env);
+        }
+        let mut solve_us = 0.0;
+        let mut solver_status = "";
+        let goal = match (self.state, self.q_meas) {
+            (SupervisorState::Fault, _) | (_, None) => None,
+            (SupervisorState::Active, Some(q_meas)) => {
+                let (goal, plan) = self.swing_goal(now_s, q_meas, dt, env);
+                if let Some(p) = plan {
+                    solve_us = p.solve_us;
+                    solver_status = p.status;
+                }
+                goal
+            }
+            (SupervisorState::Idle | SupervisorState::Failsafe, Some(q_meas)) => {
+                self.tau_target = Vector3::zeros();
+                self.branch.cancel();
+                self.shaper = None;
+                let from = self.q_cmd.unwrap_or(q_meas);
+                Some(safety::limit_step(
+                    &from,
+                    &env.settings.home_pose,
+                    env.settings.return_speed_rad_s,
+                    dt,
+                ))
+            }
+        };
+        let commanded = goal.and_then(|q| self.command(q, env));
+        env.outbox.servo.push(ServoRequest::ReadPositions {
+            ids: env.settings.joint_ids.to_vec(),
+        });
+        env.outbox.log.push(CycleRecord {
+            t_s,
+            state: self.state,
+            attitude: self.attitude.map_or([f64::NAN; 4], |a| {
+                let q = a.quaternion();
+                [q.w, q.i, q.j, q.k]
+            }),
+            rates: self.rates,
+            tau_lum: self.eso.tau_lum(),
+            tau_target: self.tau_target,
+            q_cmd: commanded,
+            q_meas: self.q_meas,
+            solve_us,
+            solver_status,
+        });
+    }
+
+    /// Target torque, warm-started solve, branch escape, joint speed limit.
+    fn swing_goal(
+        &mut self,
+        now_s: f64,
+        q_meas: [f64; 4],
+        dt: f64,
+        env: &mut Env,
+    ) -> (Option<[f64; 4]>, Option<SwingPlan>) {
+        let g_body = gravity_body(env.settings, &self.attitude.unwrap_or_default());
+        self.tau_target = -self.eso.tau_lum();
+        let from = self.q_cmd.unwrap_or(q_meas);
+        let request = SwingRequest {
+            tau_target: self.tau_target,
+            q_now: from,
+            warm_start: self.last_plan.map_or(from, |p| p.q),
+            load_kg: self.load_kg(env.params),
+            g_body,
+            w1: env.params.w1(),
+            w2: env.params.w2(),
+            d_s: env.params.d_s(),
+        };
+        let plan = match self.planner.plan(&request) {
+            Ok(p) => p,
+            Err(e) => {
+                env.counters.solver_failures += 1;
+                if env.counters.solver_failures.is_power_of_two() {
+                    env.status(
+                        MavSeverity::MAV_SEVERITY_ERROR,
+                        &format!("AADC: solver: {e}"),
+                    );
+                }
+                // Hold the present command: never guess a pose.
+                return (Some(from), None);
+            }
+        };
+        self.last_plan = Some(plan);
+        let escape = self.branch.update(
+            now_s,
+            &request,
+            &plan,
+            self.planner.as_mut(),
+            self.arm.as_ref(),
+        );
+        if escape.started {
+            env.counters.branch_escapes += 1;
+            env.status(MavSeverity::MAV_SEVERITY_INFO, "AADC: changing arm branch");
+        }
+        let s = env.settings;
+        let goal = match escape.target {
+            // A branch change follows the straight path the escape checked.
+            Some(q) => {
+                let goal = safety::limit_step(&from, &q, s.return_speed_rad_s, dt);
+                self.shaper = Some(JointShaper::at_rest(goal));
+                goal
+            }
+            None => {
+                // A refused or outside command leaves the trajectory: restart it from there.
+                let shaper = match &mut self.shaper {
+                    Some(sh) if sh.pose() == from => sh,
+                    slot => slot.insert(JointShaper::at_rest(from)),
+                };
+                shaper.step_within(
+                    &plan.q,
+                    self.arm.limits(),
+                    s.max_joint_speed_rad_s,
+                    s.max_joint_accel_rad_s2,
+                    dt,
+                )
+            }
+        };
+        (Some(goal), Some(plan))
+    }
+
+    /// Checks a pose independently of the solver and queues its Sync Write.
+    fn command(&mut self, q: [f64; 4], env: &mut Env) -> Option<[f64; 4]> {
+        let d_s = env.params.d_s();
+        let q = match safety::check_pose(self.arm.as_ref(), &q, d_s) {
+            Err(safety::PoseError::AbovePlane { depth, .. })
+                if d_s - depth <= safety::PROJECTION_MAX_M =>
+            {
+                safety::project_below_plane(self.arm.as_ref(), &q, d_s)
+            }
+            _ => q,
+        };
+        if let Err(e) = safety::check_pose(self.arm.as_ref(), &q, d_s) {
+            env.counters.refused_poses += 1;
+            let refused = env.counters.refused_poses;
+            if refused == 1 || refused.is_power_of_two() {
+                env.status(
+                    MavSeverity::MAV_SEVERITY_ERROR,
+                    &format!("AADC: pose refused: {e}"),
+                );
+            }
+            return None;
+        }
+        let s = env.settings;
+        let goals = (0..4)
+            .map(|j| {
+                (
+                    s.joint_ids[j],
+                    interface::joint_to_raw(q[j], s.signs[j], s.zero_offsets_rad[j]),
+                )
+            })
+            .collect();
+        env.outbox.servo.push(ServoRequest::WriteGoals { goals });
+        self.q_cmd = Some(q);
+        Some(q)
+    }
+
+    fn on_state_change(&mut self, next: SupervisorState, env: &mut Env) {
+        let (severity, why) = match next {
+            SupervisorState::Fault => (
+                MavSeverity::MAV_SEVERITY_CRITICAL,
+                self.servo_fault.clone().unwrap_or_default(),
+            ),
+            SupervisorState::Failsafe => (
+                MavSeverity::MAV_SEVERITY_CRITICAL,
+                "autopilot data lost".to_string(),
+            ),
+            SupervisorState::Active => (MavSeverity::MAV_SEVERITY_NOTICE, "swinging".to_string()),
+            SupervisorState::Idle => (MavSeverity::MAV_SEVERITY_NOTICE, "arm home".to_string()),
+        };
+        let text = format!("AADC: {} -> {}: {}", self.state.name(), next.name(), why);
+        if self.state == SupervisorState::Fault {
+            // Leaving fault: the held pose is the measured one, start from there.
+            self.q_cmd = None;
+        }
+        if next == SupervisorState::Active {
+            self.last_plan = None;
+        }
+        self.state = next;
+        env.status(severity, &text);
+    }
+}
+
+fn count_rejection(counters: &mut Counters, e: inputs::InputError) {
+    match e {
+        inputs::InputError::NonFinite => counters.rejected_non_finite += 1,
+        inputs::InputError::NotUnitQuaternion => counters.rejected_quaternion += 1,
+        inputs::InputError::RateTooHigh => counters.rejected_rates += 1,
+    }
+}
+
+/// Gravity in the body frame at `attitude`.
+fn gravity_body(settings: &CoreSettings, attitude: &UnitQuaternion<f64>) -> Vector3<f64> {
+    attitude.inverse_transform_vector(&Vector3::new(0.0, 0.0, settings.gravity_m_s2))
+}

@@ -1,0 +1,113 @@
+//! The autopilot's samples and motor reports: validation, the rate source, assembly.
+
+use super::*;
+
+#[test]
+fn raw_conversion_follows_the_servo_convention_with_sign_and_offset() {
+    assert_eq!(interface::joint_to_raw(0.0, 1.0, 0.0), 2048);
+    assert_eq!(interface::joint_to_raw(PI / 2.0, 1.0, 0.0), 3072);
+    assert_eq!(interface::joint_to_raw(PI / 2.0, -1.0, 0.0), 1024);
+    let q = interface::raw_to_joint(interface::joint_to_raw(0.7, -1.0, 0.1), -1.0, 0.1);
+    assert!((q - 0.7).abs() < PI / 4096.0);
+}
+
+/// With `rate_source = highres_imu` the observer takes the gyro from HIGHRES_IMU, which the
+/// daemon requests; rates in ATTITUDE_QUATERNION that would bias the estimate are not used.
+#[test]
+fn highres_imu_as_rate_source_is_requested_and_feeds_the_observer() {
+    let mut s = settings(TorqueSource::ActuatorOutputStatus);
+    s.rate_source = RateSource::HighresImu;
+    let mut rig = Rig::new(s);
+    // Rates ramping at 0.5 rad/s² would read as J·0.5 ≈ 0.03 N·m of lumped torque.
+    rig.highres_imu_with_bad_quaternion_rates = Some(0.5);
+    rig.tau_lum = Vector3::new(0.3, -0.5, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(6.0);
+    assert_eq!(rig.core.state(), SupervisorState::Active);
+    let lum = rig.core.tau_lum();
+    assert!((lum - rig.tau_lum).norm() < 0.005, "estimate {lum:?}");
+    let requested: Vec<f32> = rig
+        .sent
+        .iter()
+        .filter_map(|m| match m {
+            MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                Some(c.param1)
+            }
+            _ => None,
+        })
+        .collect();
+    for id in [31.0, 105.0, 375.0] {
+        assert!(
+            requested.contains(&id),
+            "message {id} not requested: {requested:?}"
+        );
+    }
+
+    // The same rig on the quaternion's rates is off by the ramp: the test can fail.
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    rig.highres_imu_with_bad_quaternion_rates = Some(0.5);
+    rig.tau_lum = Vector3::new(0.3, -0.5, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(6.0);
+    let lum = rig.core.tau_lum();
+    assert!((lum - rig.tau_lum).norm() > 0.02, "estimate {lum:?}");
+}
+
+#[test]
+fn invalid_samples_are_rejected_and_counted() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    rig.run(1.0);
+    let ap = Rig::header(AP_SYS, AP_COMP);
+    let mut bad = |f: &dyn Fn(&mut ATTITUDE_QUATERNION_DATA)| {
+        let MavMessage::ATTITUDE_QUATERNION(mut a) = rig.attitude() else {
+            unreachable!()
+        };
+        f(&mut a);
+        rig.core
+            .handle_mavlink(rig.t, &ap, &MavMessage::ATTITUDE_QUATERNION(a), false);
+    };
+    bad(&|a| a.rollspeed = f32::NAN);
+    bad(&|a| a.q1 = 0.8);
+    bad(&|a| a.yawspeed = 40.0);
+    bad(&|a| a.time_boot_ms -= 50);
+    let c = rig.core.counters();
+    assert_eq!(
+        (
+            c.rejected_non_finite,
+            c.rejected_quaternion,
+            c.rejected_rates,
+            c.rejected_time
+        ),
+        (1, 1, 1, 1)
+    );
+    assert!(rig.core.tau_lum().iter().all(|v| v.is_finite()));
+    let pwm_zero = MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA::default());
+    let mut rig2 = Rig::new(settings(TorqueSource::ServoOutputRaw));
+    rig2.run(1.0);
+    rig2.core.handle_mavlink(rig2.t, &ap, &pwm_zero, false);
+    assert_eq!(rig2.core.counters().rejected_motor_reports, 1);
+}
+
+#[test]
+fn esc_status_needs_both_halves_of_a_hexarotor() {
+    use mavlink::dialects::ardupilotmega::ESC_STATUS_DATA;
+    let mut rig = Rig::new(settings(TorqueSource::EscStatus));
+    rig.autopilot_alive = false;
+    let ap = Rig::header(AP_SYS, AP_COMP);
+    let hb = rig.heartbeat();
+    rig.core.handle_mavlink(0.0, &ap, &hb, false);
+    let esc = |index: u8| {
+        MavMessage::ESC_STATUS(ESC_STATUS_DATA {
+            time_usec: 1,
+            rpm: [7000; 4],
+            voltage: [0.0; 4],
+            current: [0.0; 4],
+            index,
+        })
+    };
+    rig.core.handle_mavlink(0.0, &ap, &esc(0), false);
+    assert!(rig.core.control.tau_prop.is_none());
+    rig.core.handle_mavlink(0.0, &ap, &esc(4), false);
+    let (tau, _) = rig.core.control.tau_prop.unwrap();
+    assert!(tau.norm() < 1e-9, "equal speeds make no torque: {tau:?}");
+}

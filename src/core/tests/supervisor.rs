@@ -1,0 +1,164 @@
+//! The supervisor's states: idle, failsafe, fault, and when the cycle runs.
+
+use super::*;
+
+#[test]
+fn idle_goes_home_slowly_from_the_start_pose() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    rig.servo_raw = [2048 + 400, 2048, 2048, 2048]; // joint 1 at ~0.61 rad
+    rig.run(0.5);
+    assert_eq!(rig.core.state(), SupervisorState::Idle);
+    let q = rig.core.commanded_pose().unwrap();
+    // 0.5 rad/s for about 0.5 s from 0.614 rad.
+    assert!(q[0] > 0.614 - 0.26 && q[0] < 0.614 - 0.23, "q1 = {}", q[0]);
+    rig.run(2.0);
+    assert!(rig.at_home());
+}
+
+/// A poll within half a period of the cycle's tick runs the cycle (the shell polls on every
+/// wake-up, so a cycle runs right after a sample arrives); the timer is only needed half a
+/// period after the tick, and the cadence holds.
+#[test]
+fn a_cycle_runs_on_any_poll_within_half_a_period_of_its_tick() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    let cycles = |rig: &mut Rig| {
+        rig.collect();
+        rig.logs.len()
+    };
+    rig.core.handle_timeout(0.0);
+    assert_eq!(cycles(&mut rig), 1);
+    assert!((rig.core.poll_timeout() - 0.015).abs() < 1e-12);
+    rig.core.handle_timeout(0.0049);
+    assert_eq!(cycles(&mut rig), 1, "too early for the next cycle");
+    rig.core.handle_timeout(0.0051);
+    assert_eq!(
+        cycles(&mut rig),
+        2,
+        "within the window before the tick at 0.01"
+    );
+    rig.core.handle_timeout(0.0149);
+    assert_eq!(cycles(&mut rig), 2, "too early for the tick at 0.02");
+    rig.core.handle_timeout(0.0249);
+    assert_eq!(
+        cycles(&mut rig),
+        3,
+        "within the window after the tick at 0.02"
+    );
+    rig.core.handle_timeout(0.0249);
+    assert_eq!(cycles(&mut rig), 3, "the tick at 0.03 is still too far off");
+    assert!((rig.core.poll_timeout() - 0.035).abs() < 1e-12);
+}
+
+#[test]
+fn not_armed_means_no_swing() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    rig.armed = false;
+    rig.tau_lum = Vector3::new(0.3, 0.0, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(3.0);
+    assert_eq!(rig.core.state(), SupervisorState::Idle);
+    assert!(rig.at_home());
+}
+
+#[test]
+fn link_cut_gives_failsafe_statustext_and_a_slow_return_home() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    rig.tau_lum = Vector3::new(0.0, -0.6, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(6.0);
+    assert_eq!(rig.core.state(), SupervisorState::Active);
+    let swung = rig.core.commanded_pose().unwrap();
+    assert!(swung.iter().any(|v| v.abs() > 0.2), "{swung:?}");
+    rig.take_sent();
+    rig.autopilot_alive = false;
+    rig.run(0.45);
+    assert_eq!(
+        rig.core.state(),
+        SupervisorState::Active,
+        "within the 0.5 s timeout"
+    );
+    rig.run(0.1);
+    assert_eq!(rig.core.state(), SupervisorState::Failsafe);
+    let texts = rig.status_texts();
+    assert!(
+        texts.iter().any(|t| t.contains("active -> failsafe")),
+        "{texts:?}"
+    );
+    let hb_critical = rig.sent.iter().any(|m| matches!(m, MavMessage::HEARTBEAT(h) if h.system_status == MavState::MAV_STATE_CRITICAL));
+    rig.run(1.0);
+    let hb_critical = hb_critical || rig.sent.iter().any(|m| matches!(m, MavMessage::HEARTBEAT(h) if h.system_status == MavState::MAV_STATE_CRITICAL));
+    assert!(hb_critical);
+    let step = rig.max_step(100);
+    assert!(
+        step <= 0.5 * 0.01 + 1e-12,
+        "return faster than 0.5 rad/s: {step}"
+    );
+    rig.run(10.0);
+    assert!(rig.at_home());
+    // The link comes back: swinging resumes.
+    rig.autopilot_alive = true;
+    rig.run(2.0);
+    assert_eq!(rig.core.state(), SupervisorState::Active);
+}
+
+#[test]
+fn a_servo_hardware_error_is_a_fault_that_holds_and_clears_only_when_disabled() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    rig.tau_lum = Vector3::new(0.0, -0.6, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(3.0);
+    rig.servo_mode = ServoMode::Alert;
+    rig.run(0.05);
+    assert_eq!(rig.core.state(), SupervisorState::Fault);
+    assert!(
+        rig.status_texts()
+            .iter()
+            .any(|t| t.contains("-> fault") && t.contains("servo 12"))
+    );
+    let writes_before = rig.goal_writes().len();
+    rig.run(1.0);
+    assert_eq!(
+        rig.goal_writes().len(),
+        writes_before,
+        "nothing commanded in fault"
+    );
+    rig.servo_mode = ServoMode::Follow;
+    rig.run(0.5);
+    assert_eq!(
+        rig.core.state(),
+        SupervisorState::Fault,
+        "latched while enabled"
+    );
+    rig.set_param("AADC_ENABLE", 0.0, false);
+    rig.run(0.05);
+    assert_eq!(rig.core.state(), SupervisorState::Idle);
+}
+
+#[test]
+fn a_servo_that_stops_answering_is_a_fault_after_a_tenth_of_a_second() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    rig.run(1.0);
+    rig.servo_mode = ServoMode::Silent;
+    rig.run(0.08);
+    assert_eq!(
+        rig.core.state(),
+        SupervisorState::Idle,
+        "late replies tolerated"
+    );
+    rig.run(0.04);
+    assert_eq!(rig.core.state(), SupervisorState::Fault);
+    assert!(
+        rig.status_texts()
+            .iter()
+            .any(|t| t.contains("stopped answering"))
+    );
+}
+
+#[test]
+fn nothing_is_commanded_before_the_servos_have_been_read() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    rig.servo_mode = ServoMode::Silent;
+    rig.run(0.02);
+    assert!(rig.goal_writes().is_empty());
+    assert!(rig.core.commanded_pose().is_none());
+}

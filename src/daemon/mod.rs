@@ -1,0 +1,318 @@
+//! The whole daemon without I/O: the [`Core`] and its servo bus schedule
+//! ([`servo_pipeline::ServoPipeline`]) behind one calling contract. Every driver feeds it what
+//! arrived and the time, and sends what it gives back: the tokio shell (`aadc run`) with a
+//! socket, a serial port and the monotonic clock, the simulation (`aadc sim`) with the SITL's
+//! byte streams and its virtual clock, the tests with hand-made frames. So the order of the
+//! calls, the hand-over of servo requests to the bus and the handling of the bus's outcomes
+//! exist once, here.
+
+pub mod servo_pipeline;
+
+use std::collections::VecDeque;
+
+use dynamixel::transaction::Timing;
+use mavlink::MavHeader;
+use mavlink::dialects::ardupilotmega::MavMessage;
+
+use crate::core::{Core, CycleRecord, Outbox};
+use servo_pipeline::{BusEvent, ReadMode, ServoPipeline};
+
+/// What a driver should report that is not a MAVLink message or a log record.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// A gripper write that the servo did not acknowledge.
+    GripperFailed { id: u8, error: String },
+}
+
+/// The daemon's state machine and its servo bus schedule.
+///
+/// # Calling contract
+///
+/// On every wake-up, in this order (the way `quinn-proto`'s `Connection` is driven):
+///
+/// 1. `handle_*` for each input that has come: [`Daemon::handle_mavlink`] for each decoded
+///    MAVLink message, [`Daemon::handle_servo_bytes`] for each chunk read from the servo port.
+/// 2. [`Daemon::handle_timeout`] with the time now, whether or not the timeout passed: it is
+///    cheap when nothing is due, and it is where a control cycle runs right after the sample
+///    it uses, ends a servo instruction once its replies are in, and gives the bus its next
+///    instruction.
+/// 3. `poll_*` until each returns nothing: [`Daemon::poll_servo_transmit`] (bytes for the
+///    servo port), [`Daemon::poll_mavlink`] (messages for the autopilot link, sent with
+///    [`Daemon::mav_header`]), [`Daemon::poll_log`] (flight log records),
+///    [`Daemon::poll_event`] (to report).
+/// 4. Sleep until [`Daemon::poll_timeout`] or the next input, whichever comes first.
+///
+/// Time is seconds on the driver's monotonic clock, never decreasing. Servo replies are
+/// only looked at in step 2, so a reply waits for the next wake-up rather than causing one:
+/// the next sample comes within a cycle, before the cycle that needs the positions.
+pub struct Daemon {
+    core: Core,
+    servo: ServoPipeline,
+    /// Bytes for the servo port, and where each chunk (one bus turn's worth) ends.
+    servo_tx: Vec<u8>,
+    servo_tx_ends: VecDeque<usize>,
+    servo_tx_sent: usize,
+    mavlink: VecDeque<MavMessage>,
+    log: VecDeque<CycleRecord>,
+    events: VecDeque<Event>,
+}
+
+impl Daemon {
+    /// `timing` and `mode`: how the servos answer, as start-up found them.
+    pub fn new(core: Core, timing: Timing, mode: ReadMode) -> Self {
+        Self {
+            core,
+            servo: ServoPipeline::new(timing, mode),
+            servo_tx: Vec::with_capacity(128),
+            servo_tx_ends: VecDeque::with_capacity(4),
+            servo_tx_sent: 0,
+            mavlink: VecDeque::with_capacity(32),
+            log: VecDeque::with_capacity(4),
+            events: VecDeque::new(),
+        }
+    }
+
+    /// A decoded MAVLink message; `signed`: its frame carried a valid signature.
+    pub fn handle_mavlink(
+        &mut self,
+        now_s: f64,
+        header: &MavHeader,
+        msg: &MavMessage,
+        signed: bool,
+    ) {
+        self.core.handle_mavlink(now_s, header, msg, signed);
+    }
+
+    /// Bytes read from the servo port.
+    pub fn handle_servo_bytes(&mut self, bytes: &[u8]) {
+        self.servo.on_bytes(bytes);
+    }
+
+    /// Runs what is due at `now_s`: a servo instruction that is answered or past its wait
+    /// ends (its outcome goes to the core), the core runs its timers (the control cycle,
+    /// heartbeat, telemetry, stream requests), and its servo requests go to the bus.
+    pub fn handle_timeout(&mut self, now_s: f64) {
+        self.servo_turn(now_s);
+        self.core.handle_timeout(now_s);
+        let Outbox {
+            mavlink,
+            servo,
+            log,
+        } = self.core.poll_outbox();
+        self.mavlink.extend(mavlink);
+        self.log.extend(log);
+        for request in servo {
+            self.servo.submit(request);
+        }
+        self.servo_turn(now_s);
+    }
+
+    /// Appends to `out` the next chunk of bytes for the servo port; false when there is none.
+    /// A chunk is what one turn of the bus schedule sends together (goals, then an instruction
+    /// with replies); a driver may write the chunks of one wake-up in one go.
+    pub fn poll_servo_transmit(&mut self, out: &mut Vec<u8>) -> bool {
+        let Some(end) = self.servo_tx_ends.pop_front() else {
+            self.servo_tx.clear();
+            self.servo_tx_sent = 0;
+            return false;
+        };
+        out.extend_from_slice(&self.servo_tx[self.servo_tx_sent..end]);
+        self.servo_tx_sent = end;
+        true
+    }
+
+    /// The next message for the autopilot link.
+    pub fn poll_mavlink(&mut self) -> Option<MavMessage> {
+        self.mavlink.pop_front()
+    }
+
+    /// The next control cycle's flight log record.
+    pub fn poll_log(&mut self) -> Option<CycleRecord> {
+        self.log.pop_front()
+    }
+
+    /// The next event to report.
+    pub fn poll_event(&mut self) -> Option<Event> {
+        self.events.pop_front()
+    }
+
+    /// When [`Daemon::handle_timeout`] next has something to do if no input comes first.
+    pub fn poll_timeout(&self) -> f64 {
+        self.core.poll_timeout()
+    }
+
+    /// The header to send [`Daemon::poll_mavlink`]'s messages with.
+    pub fn mav_header(&self) -> MavHeader {
+        self.core.mav_header()
+    }
+
+    /// The state machine, to look at.
+    pub fn core(&self) -> &Core {
+        &self.core
+    }
+
+    /// Goal sets replaced by newer ones while the bus was busy.
+    pub fn superseded_goals(&self) -> u64 {
+        self.servo.superseded_goals()
+    }
+
+    /// One turn of the bus schedule: an ended instruction's outcome to the core, the next
+    /// bytes into the transmit queue.
+    fn servo_turn(&mut self, now_s: f64) {
+        let before = self.servo_tx.len();
+        match self.servo.poll(now_s, &mut self.servo_tx) {
+            Some(BusEvent::Readings(r)) => self.core.handle_servo_readings(now_s, &r),
+            Some(BusEvent::GripperFailed { id, error }) => {
+                self.events.push_back(Event::GripperFailed { id, error })
+            }
+            None => {}
+        }
+        if self.servo_tx.len() > before {
+            self.servo_tx_ends.push_back(self.servo_tx.len());
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::core::{CoreSettings, SolverPlanner};
+    use crate::model::ArmModel;
+    use dynamixel::mock::MockBus;
+    use dynamixel::xm430;
+    use mavlink::dialects::ardupilotmega::{
+        COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavType,
+    };
+
+    const BAUD: u32 = 1_000_000;
+
+    /// The daemon and the `dynamixel` crate's simulated bus, woken every millisecond as the
+    /// contract says.
+    struct Rig {
+        daemon: Daemon,
+        bus: MockBus,
+        wire: Vec<(f64, Vec<u8>)>,
+        t: f64,
+    }
+
+    impl Rig {
+        fn new() -> Self {
+            let config = Config::default();
+            let core = Core::new(
+                CoreSettings::from_config(&config).unwrap(),
+                Box::new(ArmModel::new(&config)),
+                Box::new(SolverPlanner::new(&config).unwrap()),
+                0.0,
+            )
+            .unwrap();
+            let mut bus = MockBus::new(&[11, 12, 13, 14, 15], BAUD);
+            for id in [11, 12, 13, 14, 15] {
+                let torque = &xm430::TORQUE_ENABLE;
+                bus.servo_mut(id)
+                    .unwrap()
+                    .write(torque.address, &[1], 0.0)
+                    .unwrap();
+            }
+            let timing = Timing {
+                return_delay_s: 0.0,
+                ..Timing::new(BAUD)
+            };
+            Self {
+                daemon: Daemon::new(core, timing, ReadMode::Fast),
+                bus,
+                wire: Vec::new(),
+                t: 0.0,
+            }
+        }
+
+        fn wake(&mut self, inputs: &[(MavHeader, MavMessage)]) -> Vec<MavMessage> {
+            for (h, m) in inputs {
+                self.daemon.handle_mavlink(self.t, h, m, false);
+            }
+            let (arrived, later): (Vec<_>, Vec<_>) =
+                self.wire.drain(..).partition(|(at, _)| *at <= self.t);
+            self.wire = later;
+            for (_, bytes) in arrived {
+                self.daemon.handle_servo_bytes(&bytes);
+            }
+            self.daemon.handle_timeout(self.t);
+            let mut out = Vec::new();
+            while self.daemon.poll_servo_transmit(&mut out) {}
+            if !out.is_empty() {
+                self.wire.extend(self.bus.receive(&out, self.t));
+            }
+            let sent = std::iter::from_fn(|| self.daemon.poll_mavlink()).collect();
+            self.t += 0.001;
+            sent
+        }
+    }
+
+    fn autopilot() -> (MavHeader, MavMessage) {
+        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            mavtype: MavType::MAV_TYPE_HEXAROTOR,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+            ..Default::default()
+        });
+        let header = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: 0,
+        };
+        (header, hb)
+    }
+
+    /// Each cycle's read goes out, its replies come back through the port and reach the core
+    /// at a later wake-up; the idle arm's goals go out; a log record per cycle.
+    #[test]
+    fn cycles_read_the_servos_and_the_positions_reach_the_core() {
+        let mut rig = Rig::new();
+        rig.wake(&[autopilot()]);
+        for _ in 0..50 {
+            rig.wake(&[]);
+        }
+        // The servos start at 0 rad and the idle arm heads home slowly: what was read is
+        // close to what was commanded a cycle before.
+        let q = rig.daemon.core().measured_pose().expect("positions read");
+        let q_cmd = rig.daemon.core().commanded_pose().expect("goals commanded");
+        for j in 0..4 {
+            assert!((q[j] - q_cmd[j]).abs() < 0.01, "{q:?} against {q_cmd:?}");
+        }
+        assert!(
+            q_cmd.iter().any(|v| v.abs() > 0.005),
+            "moving home: {q_cmd:?}"
+        );
+        let records = std::iter::from_fn(|| rig.daemon.poll_log()).count();
+        assert!(
+            (5..=7).contains(&records),
+            "{records} cycles in 51 ms at 100 Hz"
+        );
+        assert!(rig.daemon.poll_timeout() > rig.t - 0.001);
+    }
+
+    /// A gripper write the servo does not acknowledge comes out as an event for the driver.
+    #[test]
+    fn an_unacknowledged_gripper_write_is_an_event() {
+        let mut rig = Rig::new();
+        rig.wake(&[autopilot()]);
+        rig.bus.servo_mut(15).unwrap().faults.disconnected = true;
+        let release = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            command: MavCmd::MAV_CMD_DO_GRIPPER,
+            param1: 1.0,
+            param2: 0.0,
+            target_system: 1,
+            target_component: 191,
+            ..Default::default()
+        });
+        let (header, _) = autopilot();
+        rig.wake(&[(header, release)]);
+        assert_eq!(rig.daemon.poll_event(), None, "still waiting for the reply");
+        for _ in 0..30 {
+            rig.wake(&[]);
+        }
+        match rig.daemon.poll_event() {
+            Some(Event::GripperFailed { id: 15, .. }) => {}
+            other => panic!("expected the gripper's failure, got {other:?}"),
+        }
+    }
+}
