@@ -318,6 +318,7 @@ pub struct MavlinkConfig {
     pub telemetry_hz: f64,
     pub heartbeat_timeout_s: f64,
     pub signing_key_file: String,
+    pub allow_from: Vec<String>,
 }
 
 impl Default for MavlinkConfig {
@@ -333,6 +334,7 @@ impl Default for MavlinkConfig {
             telemetry_hz: 20.0,
             heartbeat_timeout_s: 3.0,
             signing_key_file: String::new(),
+            allow_from: Vec::new(),
         }
     }
 }

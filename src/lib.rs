@@ -10,6 +10,7 @@ pub mod core;
 pub mod flightlog;
 pub mod model;
 pub mod observer;
+pub mod routing;
 pub mod servo_cli;
 pub mod shell;
 #[cfg(feature = "sim")]

@@ -156,6 +156,10 @@ const COMMENTS: &[(&str, &str)] = &[
         "File with the 32-byte MAVLink 2 signing key; empty = no signing.",
     ),
     (
+        "mavlink.allow_from",
+        "UDP links: read MAVLink only from these senders (\"IP:PORT\", \"IP\" or \"IP/PREFIX\", e.g. [\"127.0.0.1:14550\", \"192.168.1.0/24\"]); empty = anyone.",
+    ),
+    (
         "servos",
         "The DYNAMIXEL bus (XM430-W350, protocol 2.0; raw 2048 = 0 rad).",
     ),

@@ -178,7 +178,17 @@ fn mavlink(c: &Config) -> Check {
     positive("mavlink.attitude_hz", m.attitude_hz, "Hz")?;
     positive("mavlink.actuator_hz", m.actuator_hz, "Hz")?;
     positive("mavlink.telemetry_hz", m.telemetry_hz, "Hz")?;
-    positive("mavlink.heartbeat_timeout_s", m.heartbeat_timeout_s, "s")
+    positive("mavlink.heartbeat_timeout_s", m.heartbeat_timeout_s, "s")?;
+    for (i, entry) in m.allow_from.iter().enumerate() {
+        if let Err(e) = crate::routing::AllowRule::parse(entry) {
+            return fail(
+                format!("mavlink.allow_from[{i}]"),
+                "IP:PORT, IP or IP/PREFIX",
+                e,
+            );
+        }
+    }
+    Ok(())
 }
 
 fn servos(c: &Config) -> Check {

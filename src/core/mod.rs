@@ -226,6 +226,11 @@ impl Core {
         }
     }
 
+    /// The (system, component) of the autopilot being followed, once its heartbeat came.
+    pub fn autopilot_id(&self) -> Option<(u8, u8)> {
+        self.autopilot.map(|ap| (ap.system_id, ap.component_id))
+    }
+
     pub fn state(&self) -> SupervisorState {
         self.state
     }

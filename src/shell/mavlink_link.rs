@@ -1,24 +1,56 @@
-//! The autopilot link: a `mavlink` async connection (`udpin:`, `udpout:`, `tcpout:`,
-//! `serial:` URLs), optional MAVLink 2 signing, and a reader task that hands decoded messages,
-//! with whether their frame was signed, to the main loop.
+//! The autopilot link: MAVLink 2 frames over UDP (our own socket, so that each frame's sender
+//! address is known and output goes where [`crate::routing::Router`] says), or over TCP and
+//! serial through the `mavlink` crate's connection (one peer: nothing to route). Optional
+//! MAVLink 2 signing; a reader task hands each decoded message, its raw frame (for the tlog)
+//! and its sender's address to the main loop. Frames are encoded here, with our own sequence
+//! numbers and signatures, so what the tlog records is byte for byte what was sent.
 
+use std::net::SocketAddr;
 use std::path::Path;
 use std::sync::Arc;
 
 use anyhow::Context as _;
 use mavlink::dialects::ardupilotmega::MavMessage;
-use mavlink::{AsyncMavConnection, MAVLinkMessageRaw, MavHeader, Message};
+use mavlink::{
+    AsyncMavConnection, MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, MavlinkReader,
+    MavlinkVersion, Message, SigningConfig, SigningData,
+};
+use tokio::net::UdpSocket;
 use tokio::sync::mpsc;
 
-/// The connection, shared between the reader task and the sender.
-pub type Link = Arc<mavlink::AsyncConnection<MavMessage>>;
+use crate::routing::{AllowList, Router};
+
+/// A stream connection of the `mavlink` crate, shared between the reader task and the sender.
+type StreamConnection = Arc<mavlink::AsyncConnection<MavMessage>>;
+
+enum Transport {
+    /// `udpin:` (listens; destinations from the routing table) or `udpout:`/`udpbcast:` (a
+    /// fixed destination besides).
+    Datagram {
+        socket: Arc<UdpSocket>,
+        fixed: Option<SocketAddr>,
+    },
+    /// `tcpin:`, `tcpout:`, `serial:`: one peer.
+    Stream(StreamConnection),
+}
+
+/// The open link.
+pub struct Link {
+    transport: Transport,
+    signing: Option<Arc<SigningData>>,
+    sequence: u8,
+}
 
 /// One received message.
 pub struct Received {
     pub header: MavHeader,
     pub message: MavMessage,
-    /// The frame carried a signature the connection verified.
+    /// The frame carried a signature the link verified.
     pub signed: bool,
+    /// The sender's address on a datagram link.
+    pub from: Option<SocketAddr>,
+    /// The frame as it came (for the tlog).
+    pub frame: Vec<u8>,
 }
 
 /// Reads a signing key file: 64 hexadecimal characters (the 32-byte key, as
@@ -51,47 +83,204 @@ fn parse_hex_key(text: &str) -> anyhow::Result<[u8; 32]> {
 /// verified (bad or replayed signatures are dropped); unsigned frames still come through, so
 /// the autopilot's streams need not be signed, and the core refuses unsigned sets and commands.
 pub async fn connect(url: &str, signing_key: Option<[u8; 32]>) -> anyhow::Result<Link> {
-    let mut conn = mavlink::connect_async::<MavMessage>(url)
-        .await
-        .with_context(|| format!("cannot open MAVLink link {url}"))?;
-    conn.set_protocol_version(mavlink::MavlinkVersion::V2);
-    if let Some(key) = signing_key {
-        conn.setup_signing(Some(mavlink::SigningConfig::new(key, 0, true, true)));
-    }
-    Ok(Arc::new(conn))
+    let config = signing_key.map(|key| SigningConfig::new(key, 0, true, true));
+    let transport = match datagram_url(url) {
+        Some((mode, address)) => {
+            let target = tokio::net::lookup_host(address)
+                .await
+                .ok()
+                .and_then(|mut a| a.next())
+                .with_context(|| format!("MAVLink link {url}: cannot resolve {address}"))?;
+            let (bind, fixed) = match mode {
+                "udpin" => (target, None),
+                _ => (SocketAddr::new(unspecified_like(target), 0), Some(target)),
+            };
+            let socket = UdpSocket::bind(bind)
+                .await
+                .with_context(|| format!("cannot open MAVLink link {url}"))?;
+            if mode == "udpbcast" {
+                socket.set_broadcast(true)?;
+            }
+            Transport::Datagram {
+                socket: Arc::new(socket),
+                fixed,
+            }
+        }
+        None => {
+            let mut conn = mavlink::connect_async::<MavMessage>(url)
+                .await
+                .with_context(|| format!("cannot open MAVLink link {url}"))?;
+            conn.set_protocol_version(MavlinkVersion::V2);
+            conn.setup_signing(config.clone());
+            Transport::Stream(Arc::new(conn))
+        }
+    };
+    Ok(Link {
+        transport,
+        signing: config.map(|c| Arc::new(SigningData::from_config(c))),
+        sequence: 0,
+    })
 }
 
-/// Reads frames until the link fails, decoding each; frames that do not decode (unknown
-/// messages, bad enums) are skipped: garbage on the link must not stop the daemon.
-pub fn spawn_reader(link: Link, tx: mpsc::Sender<Received>) -> tokio::task::JoinHandle<()> {
-    tokio::spawn(async move {
-        loop {
-            let raw = match link.recv_raw().await {
-                Ok(raw) => raw,
-                Err(mavlink::error::MessageReadError::Io(e)) => {
-                    tracing::error!("MAVLink link: {e}");
-                    if e.kind() == std::io::ErrorKind::UnexpectedEof {
-                        return;
+/// `udpin:`/`udpout:`/`udpbcast:` URLs as (scheme, HOST:PORT).
+fn datagram_url(url: &str) -> Option<(&str, &str)> {
+    let (scheme, address) = url.split_once(':')?;
+    matches!(scheme, "udpin" | "udpout" | "udpbcast").then_some((scheme, address))
+}
+
+fn unspecified_like(addr: SocketAddr) -> std::net::IpAddr {
+    match addr {
+        SocketAddr::V4(_) => std::net::Ipv4Addr::UNSPECIFIED.into(),
+        SocketAddr::V6(_) => std::net::Ipv6Addr::UNSPECIFIED.into(),
+    }
+}
+
+impl Link {
+    /// The routing table for this link (datagram links only).
+    pub fn router(&self, allow: AllowList, timeout_s: f64) -> Option<Router> {
+        match &self.transport {
+            Transport::Datagram { fixed, .. } => Some(Router::new(allow, *fixed, timeout_s)),
+            Transport::Stream(_) => None,
+        }
+    }
+
+    /// Encodes one message as a MAVLink 2 frame with the next sequence number, signed when
+    /// the link signs.
+    pub fn encode(&mut self, header: &MavHeader, message: &MavMessage) -> MAVLinkV2MessageRaw {
+        let header = MavHeader {
+            sequence: self.sequence,
+            ..*header
+        };
+        self.sequence = self.sequence.wrapping_add(1);
+        let mut frame = MAVLinkV2MessageRaw::new();
+        match &self.signing {
+            Some(signing) => {
+                frame.serialize_message_for_signing(header, message);
+                signing.sign_message(&mut frame);
+            }
+            None => frame.serialize_message(header, message),
+        }
+        frame
+    }
+
+    /// Sends one frame: to each of `destinations` on a datagram link (the router's), to the
+    /// peer on a stream link.
+    pub async fn send(
+        &self,
+        frame: &MAVLinkV2MessageRaw,
+        destinations: &[SocketAddr],
+    ) -> std::io::Result<()> {
+        match &self.transport {
+            Transport::Datagram { socket, .. } => {
+                let mut result = Ok(());
+                for to in destinations {
+                    if let Err(e) = socket.send_to(frame.raw_bytes(), to).await {
+                        result = Err(e);
                     }
-                    tokio::time::sleep(std::time::Duration::from_millis(100)).await;
-                    continue;
                 }
-                Err(e) => {
-                    tracing::debug!("MAVLink frame skipped: {e}");
-                    continue;
-                }
-            };
-            let Some(received) = decode(&raw) else {
+                result
+            }
+            Transport::Stream(conn) => conn
+                .send_raw(&MAVLinkMessageRaw::V2(*frame))
+                .await
+                .map(|_| ())
+                .map_err(std::io::Error::other),
+        }
+    }
+
+    /// Reads frames until the link fails, decoding each; frames that do not decode (unknown
+    /// messages, bad enums, bad signatures) are skipped: garbage on the link must not stop the
+    /// daemon. On a datagram link, datagrams from addresses `allow` refuses are not read.
+    pub fn spawn_reader(
+        &self,
+        tx: mpsc::Sender<Received>,
+        allow: AllowList,
+    ) -> tokio::task::JoinHandle<()> {
+        match &self.transport {
+            Transport::Datagram { socket, .. } => {
+                let socket = socket.clone();
+                let signing = self.signing.clone();
+                tokio::spawn(read_datagrams(socket, signing, allow, tx))
+            }
+            Transport::Stream(conn) => tokio::spawn(read_stream(conn.clone(), tx)),
+        }
+    }
+}
+
+async fn read_datagrams(
+    socket: Arc<UdpSocket>,
+    signing: Option<Arc<SigningData>>,
+    allow: AllowList,
+    tx: mpsc::Sender<Received>,
+) {
+    let mut buffer = vec![0u8; 65_536];
+    let mut refused_reported = false;
+    loop {
+        let (n, from) = match socket.recv_from(&mut buffer).await {
+            Ok(got) => got,
+            Err(e) => {
+                // ICMP port unreachable from a peer that went away, and the like.
+                tracing::debug!("MAVLink link: {e}");
+                continue;
+            }
+        };
+        if !allow.permits(from) {
+            if !refused_reported {
+                tracing::warn!("MAVLink from {from} ignored: not in mavlink.allow_from");
+                refused_reported = true;
+            }
+            continue;
+        }
+        let mut reader = MavlinkReader::new(&buffer[..n]);
+        // Ends at the datagram's end (an EOF error); bad frames are skipped inside.
+        while let Ok(raw) =
+            reader.read_raw_message_signed::<MavMessage>(MavlinkVersion::V2, signing.as_deref())
+        {
+            let Some(received) = decode(&raw, Some(from)) else {
                 continue;
             };
             if tx.send(received).await.is_err() {
                 return;
             }
         }
-    })
+    }
 }
 
-fn decode(raw: &MAVLinkMessageRaw) -> Option<Received> {
+async fn read_stream(conn: StreamConnection, tx: mpsc::Sender<Received>) {
+    loop {
+        let raw = match conn.recv_raw().await {
+            Ok(raw) => raw,
+            Err(mavlink::error::MessageReadError::Io(e)) => {
+                tracing::error!("MAVLink link: {e}");
+                if e.kind() == std::io::ErrorKind::UnexpectedEof {
+                    return;
+                }
+                tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+                continue;
+            }
+            Err(e) => {
+                tracing::debug!("MAVLink frame skipped: {e}");
+                continue;
+            }
+        };
+        let Some(received) = decode(&raw, None) else {
+            continue;
+        };
+        if tx.send(received).await.is_err() {
+            return;
+        }
+    }
+}
+
+/// A raw frame's bytes.
+pub fn frame_bytes(raw: &MAVLinkMessageRaw) -> &[u8] {
+    match raw {
+        MAVLinkMessageRaw::V1(v1) => v1.raw_bytes(),
+        MAVLinkMessageRaw::V2(v2) => v2.raw_bytes(),
+    }
+}
+
+fn decode(raw: &MAVLinkMessageRaw, from: Option<SocketAddr>) -> Option<Received> {
     let message = MavMessage::parse(raw.version(), raw.message_id(), raw.payload()).ok()?;
     let signed = match raw {
         MAVLinkMessageRaw::V2(v2) => v2.incompatibility_flags() & 0x01 != 0,
@@ -106,6 +295,8 @@ fn decode(raw: &MAVLinkMessageRaw) -> Option<Received> {
         header,
         message,
         signed,
+        from,
+        frame: frame_bytes(raw).to_vec(),
     })
 }
 

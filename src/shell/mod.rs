@@ -10,7 +10,7 @@ use std::path::PathBuf;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::Context as _;
-use mavlink::AsyncMavConnection as _;
+use mavlink::Message as _;
 use tokio::signal::unix::{SignalKind, signal};
 use tokio::sync::mpsc;
 use tokio::time::Instant;
@@ -19,6 +19,7 @@ use crate::config::Config;
 use crate::core::{Core, CoreSettings, Outbox, SolverPlanner};
 use crate::flightlog::FlightLog;
 use crate::model::ArmModel;
+use crate::routing::{AllowList, FrameKind, Router, Verdict};
 use servo_pipeline::{BusEvent, ServoPipeline};
 
 /// What `aadc run` was asked to do.
@@ -67,7 +68,10 @@ pub async fn run_until(
         .await
         .with_context(|| format!("servo bus {}", options.servo_path))?;
     tracing::info!("servos {:?} ready ({mode:?} Sync Read)", setup.joint_ids);
-    let link = mavlink_link::connect(&options.mavlink_url, key).await?;
+    let allow = AllowList::parse(&config.mavlink.allow_from)
+        .map_err(|e| anyhow::anyhow!("mavlink.allow_from: {e}"))?;
+    let mut link = mavlink_link::connect(&options.mavlink_url, key).await?;
+    let mut router = link.router(allow.clone(), config.mavlink.heartbeat_timeout_s);
     tracing::info!("MAVLink on {}", options.mavlink_url);
 
     // The control loop polls the bus itself (see `servo_pipeline`): reopen it without a
@@ -78,7 +82,8 @@ pub async fn run_until(
         .with_context(|| format!("servo bus {}", options.servo_path))?;
     let mut bus = ServoPipeline::new(timing, mode);
     let (mav_tx, mut mav_rx) = mpsc::channel(256);
-    let reader = mavlink_link::spawn_reader(link.clone(), mav_tx);
+    let reader = link.spawn_reader(mav_tx, allow);
+    let mut destinations = Vec::new();
 
     let epoch = Instant::now();
     let now = || epoch.elapsed().as_secs_f64();
@@ -106,7 +111,7 @@ pub async fn run_until(
         tokio::select! {
             biased;
             _ = &mut stop => break,
-            Some(m) = mav_rx.recv() => core.handle_mavlink(now(), &m.header, &m.message, m.signed),
+            Some(m) = mav_rx.recv() => take_message(&mut core, router.as_mut(), now(), &m),
             _ = tokio::time::sleep_until(deadline) => {}
             else => break,
         }
@@ -114,7 +119,7 @@ pub async fn run_until(
         // whatever is due (a cycle within its window runs now, see `Core::poll`), then the
         // bus's next instructions.
         while let Ok(m) = mav_rx.try_recv() {
-            core.handle_mavlink(now(), &m.header, &m.message, m.signed);
+            take_message(&mut core, router.as_mut(), now(), &m);
         }
         loop {
             match port.read_now(&mut servo_bytes) {
@@ -156,11 +161,15 @@ pub async fn run_until(
             bus_failing = true;
         }
         let header = core.mav_header();
+        if let Some(router) = &router {
+            router.destinations(now(), core.autopilot_id(), &mut destinations);
+        }
         for m in &mavlink {
             if let mavlink::dialects::ardupilotmega::MavMessage::STATUSTEXT(t) = m {
                 tracing::info!("{}", t.text.to_str().unwrap_or(""));
             }
-            if let Err(e) = link.send(&header, m).await {
+            let frame = link.encode(&header, m);
+            if let Err(e) = link.send(&frame, &destinations).await {
                 tracing::warn!("MAVLink send: {e}");
             }
         }
@@ -180,6 +189,34 @@ pub async fn run_until(
         bus.superseded_goals()
     );
     Ok(())
+}
+
+/// One received message: through the routing table on a datagram link (which drops refused
+/// and spoofed senders), then to the core.
+fn take_message(
+    core: &mut Core,
+    router: Option<&mut Router>,
+    now_s: f64,
+    m: &mavlink_link::Received,
+) {
+    if let (Some(router), Some(from)) = (router, m.from) {
+        let Ok(system_id) = u8::try_from(m.header.system_id) else {
+            return;
+        };
+        let kind = FrameKind::of_message_id(m.message.message_id());
+        match router.on_frame(now_s, from, system_id, m.header.component_id, kind) {
+            Verdict::Accept => {}
+            Verdict::NotAllowed => return,
+            Verdict::Spoofed { bound_to } => {
+                tracing::debug!(
+                    "MAVLink from {from} dropped: system {system_id} component {} is at {bound_to}",
+                    m.header.component_id
+                );
+                return;
+            }
+        }
+    }
+    core.handle_mavlink(now_s, &m.header, &m.message, m.signed);
 }
 
 fn take_bus_event(core: &mut Core, event: Option<BusEvent>, now_s: f64) {
