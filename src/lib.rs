@@ -16,3 +16,4 @@ pub mod shell;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod solver;
+pub mod tlog;
