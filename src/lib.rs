@@ -12,7 +12,9 @@ pub mod daemon;
 pub mod flightlog;
 pub mod model;
 pub mod observer;
+pub mod routing;
 pub mod shell;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod solver;
+pub mod tlog;

@@ -141,6 +141,13 @@ impl Core {
         self.link.mav_header()
     }
 
+    /// The (system, component) of the autopilot being followed, once its heartbeat came.
+    pub fn autopilot_id(&self) -> Option<(u8, u8)> {
+        self.link
+            .autopilot()
+            .map(|ap| (ap.system_id, ap.component_id))
+    }
+
     pub fn state(&self) -> SupervisorState {
         self.control.state()
     }
@@ -194,14 +201,13 @@ impl Core {
             component_id: header.component_id,
         };
         match msg {
-            MavMessage::HEARTBEAT(hb) => {
-                if self.link.on_heartbeat(now_s, sender, hb) {
-                    self.status(
-                        MavSeverity::MAV_SEVERITY_INFO,
-                        &format!("AADC: autopilot {} found", sender.system_id),
-                    );
-                }
+            MavMessage::HEARTBEAT(hb) if self.link.on_heartbeat(now_s, sender, hb) => {
+                self.status(
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    &format!("AADC: autopilot {} found", sender.system_id),
+                );
             }
+            MavMessage::HEARTBEAT(_) => {}
             MavMessage::PARAM_REQUEST_LIST(r)
                 if self
                     .link

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::Context as _;
-use mavlink::AsyncMavConnection as _;
+use mavlink::Message as _;
 use tokio::signal::unix::{SignalKind, signal};
 use tokio::sync::mpsc;
 use tokio::time::Instant;
@@ -19,6 +19,7 @@ use crate::core::{Core, CoreSettings, SolverPlanner};
 use crate::daemon::{Daemon, Event};
 use crate::flightlog::FlightLog;
 use crate::model::ArmModel;
+use crate::routing::{AllowList, FrameKind, Router, Verdict};
 
 /// What `aadc run` was asked to do.
 #[derive(Debug, Clone)]
@@ -66,7 +67,10 @@ pub async fn run_until(
         .await
         .with_context(|| format!("servo bus {}", options.servo_path))?;
     tracing::info!("servos {:?} ready ({mode:?} Sync Read)", setup.joint_ids);
-    let link = mavlink_link::connect(&options.mavlink_url, key).await?;
+    let allow = AllowList::parse(&config.mavlink.allow_from)
+        .map_err(|e| anyhow::anyhow!("mavlink.allow_from: {e}"))?;
+    let mut link = mavlink_link::connect(&options.mavlink_url, key).await?;
+    let mut router = link.router(allow.clone(), config.mavlink.heartbeat_timeout_s);
     tracing::info!("MAVLink on {}", options.mavlink_url);
 
     // The control loop polls the bus itself (see `servo_pipeline`): reopen it without a
@@ -76,7 +80,8 @@ pub async fn run_until(
     let mut port = dynamixel::port::open_polled(options.servo_path.as_ref(), config.servos.baud)
         .with_context(|| format!("servo bus {}", options.servo_path))?;
     let (mav_tx, mut mav_rx) = mpsc::channel(256);
-    let reader = mavlink_link::spawn_reader(link.clone(), mav_tx);
+    let reader = link.spawn_reader(mav_tx, allow);
+    let mut destinations = Vec::new();
 
     let epoch = Instant::now();
     let now = || epoch.elapsed().as_secs_f64();
@@ -104,14 +109,14 @@ pub async fn run_until(
         tokio::select! {
             biased;
             _ = &mut stop => break,
-            Some(m) = mav_rx.recv() => daemon.handle_mavlink(now(), &m.header, &m.message, m.signed),
+            Some(m) = mav_rx.recv() => take_message(&mut daemon, router.as_mut(), now(), &m),
             _ = tokio::time::sleep_until(deadline) => {}
             else => break,
         }
         // Every wake-up follows the daemon's calling contract: every message that has come,
         // the servos' replies so far, the time, then what it has to send.
         while let Ok(m) = mav_rx.try_recv() {
-            daemon.handle_mavlink(now(), &m.header, &m.message, m.signed);
+            take_message(&mut daemon, router.as_mut(), now(), &m);
         }
         loop {
             match port.read_now(&mut servo_bytes) {
@@ -145,11 +150,15 @@ pub async fn run_until(
             tracing::error!("gripper servo {id}: {error}");
         }
         let header = daemon.mav_header();
+        if let Some(router) = &router {
+            router.destinations(now(), daemon.core().autopilot_id(), &mut destinations);
+        }
         while let Some(m) = daemon.poll_mavlink() {
             if let mavlink::dialects::ardupilotmega::MavMessage::STATUSTEXT(t) = &m {
                 tracing::info!("{}", t.text.to_str().unwrap_or(""));
             }
-            if let Err(e) = link.send(&header, &m).await {
+            let frame = link.encode(&header, &m);
+            if let Err(e) = link.send(&frame, &destinations).await {
                 tracing::warn!("MAVLink send: {e}");
             }
         }
@@ -169,4 +178,32 @@ pub async fn run_until(
         daemon.superseded_goals()
     );
     Ok(())
+}
+
+/// One received message: through the routing table on a datagram link (which drops refused
+/// and spoofed senders), then to the core.
+fn take_message(
+    daemon: &mut Daemon,
+    router: Option<&mut Router>,
+    now_s: f64,
+    m: &mavlink_link::Received,
+) {
+    if let (Some(router), Some(from)) = (router, m.from) {
+        let Ok(system_id) = u8::try_from(m.header.system_id) else {
+            return;
+        };
+        let kind = FrameKind::of_message_id(m.message.message_id());
+        match router.on_frame(now_s, from, system_id, m.header.component_id, kind) {
+            Verdict::Accept => {}
+            Verdict::NotAllowed => return,
+            Verdict::Spoofed { bound_to } => {
+                tracing::debug!(
+                    "MAVLink from {from} dropped: system {system_id} component {} is at {bound_to}",
+                    m.header.component_id
+                );
+                return;
+            }
+        }
+    }
+    daemon.handle_mavlink(now_s, &m.header, &m.message, m.signed);
 }
