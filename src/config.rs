@@ -391,6 +391,7 @@ pub struct DaemonConfig {
     pub cycle_hz: f64,
     pub failsafe_timeout_s: f64,
     pub log_dir: String,
+    pub tlog: bool,
 }
 
 impl Default for DaemonConfig {
@@ -400,6 +401,7 @@ impl Default for DaemonConfig {
             cycle_hz: 100.0,
             failsafe_timeout_s: 0.5,
             log_dir: "aadc-logs".to_string(),
+            tlog: true,
         }
     }
 }

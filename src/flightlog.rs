@@ -1,14 +1,13 @@
 //! The flight log: one CSV line per control cycle, written so that a crash or SIGTERM loses at
-//! most the last second. Lines are formatted whole into a buffer and written whole, so the file
-//! only ever holds complete lines; the buffer goes to the file at least once a second (the
-//! caller passes the time) and on [`FlightLog::close`] or drop.
+//! most the last second. The lines go through a [`RecordFile`]: buffered whole, written at
+//! least once a second (the caller passes the time) and on [`FlightLog::close`] or drop, and
+//! never torn, not even by a full disk.
 
 use std::fmt::Write as _;
-use std::fs::File;
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use crate::core::CycleRecord;
+use crate::logfile::{AppendFile, Outage, RecordFile, Sink as _};
 
 /// The CSV header; one column per value of [`CycleRecord`].
 pub const HEADER: &str = "t_s,state,qw,qx,qy,qz,p_rad_s,q_rad_s,r_rad_s,\
@@ -47,10 +46,9 @@ pub fn format_record(out: &mut String, r: &CycleRecord) {
 
 /// A CSV flight log file.
 pub struct FlightLog {
-    file: File,
+    file: RecordFile<AppendFile>,
     path: PathBuf,
-    buffer: String,
-    last_flush_s: f64,
+    line: String,
 }
 
 impl FlightLog {
@@ -58,13 +56,13 @@ impl FlightLog {
     pub fn create(dir: &Path, unix_s: u64, now_s: f64) -> std::io::Result<Self> {
         std::fs::create_dir_all(dir)?;
         let path = dir.join(format!("aadc-{unix_s}.csv"));
-        let mut file = File::create(&path)?;
-        file.write_all(format!("{HEADER}\n").as_bytes())?;
+        let mut sink = AppendFile::create(&path)?;
+        let header = format!("{HEADER}\n");
+        sink.append(header.as_bytes())?;
         Ok(Self {
-            file,
+            file: RecordFile::new(sink, header.len() as u64, FLUSH_INTERVAL_S, now_s),
             path,
-            buffer: String::new(),
-            last_flush_s: now_s,
+            line: String::new(),
         })
     }
 
@@ -72,38 +70,24 @@ impl FlightLog {
         &self.path
     }
 
-    /// Buffers one record; writes the buffer out if the last write is a second old.
-    pub fn append(&mut self, record: &CycleRecord, now_s: f64) -> std::io::Result<()> {
-        format_record(&mut self.buffer, record);
-        if now_s - self.last_flush_s >= FLUSH_INTERVAL_S {
-            self.flush(now_s)?;
-        }
-        Ok(())
+    /// Buffers one record; writes the buffer out if the last write is a second old. Says when
+    /// the disk fills up and when writing works again (see [`RecordFile`]).
+    pub fn append(&mut self, record: &CycleRecord, now_s: f64) -> Option<Outage> {
+        self.line.clear();
+        format_record(&mut self.line, record);
+        let line = self.line.as_bytes();
+        self.file
+            .append(now_s, |buffer| buffer.extend_from_slice(line))
     }
 
     /// Writes the buffered lines to the file.
-    pub fn flush(&mut self, now_s: f64) -> std::io::Result<()> {
-        self.last_flush_s = now_s;
-        if !self.buffer.is_empty() {
-            self.file.write_all(self.buffer.as_bytes())?;
-            self.buffer.clear();
-        }
-        self.file.flush()
+    pub fn flush(&mut self, now_s: f64) -> Option<Outage> {
+        self.file.flush(now_s)
     }
 
-    /// Writes everything and syncs the file to disk.
-    pub fn close(mut self) -> std::io::Result<()> {
-        self.flush(self.last_flush_s)?;
-        self.file.sync_all()
-    }
-}
-
-impl Drop for FlightLog {
-    fn drop(&mut self) {
-        if !self.buffer.is_empty() {
-            let _ = self.file.write_all(self.buffer.as_bytes());
-            self.buffer.clear();
-        }
+    /// Writes everything and syncs the file to disk; see [`RecordFile::close`].
+    pub fn close(self) -> (Option<Outage>, u64) {
+        self.file.close()
     }
 }
 

@@ -8,6 +8,7 @@ pub mod cli;
 pub mod config;
 pub mod core;
 pub mod flightlog;
+pub mod logfile;
 pub mod model;
 pub mod observer;
 pub mod routing;

@@ -49,6 +49,7 @@ async fn an_overload_while_swinging_is_a_fault_that_stops_all_goal_writes() {
         log_dir: dir.join("logs"),
         mavlink_url: format!("udpin:127.0.0.1:{port}"),
         servo_path: link.to_string_lossy().into_owned(),
+        tlog: aadc::shell::TlogTarget::Off,
     };
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
     let daemon = tokio::spawn(run_until(options, async {

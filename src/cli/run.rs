@@ -20,6 +20,10 @@ pub struct Args {
     /// Servo bus device, overriding the configuration.
     #[arg(long)]
     pub servo: Option<String>,
+    /// Record every MAVLink frame received and sent to this .tlog file (default: beside the
+    /// flight log as aadc-<unix seconds>.tlog, unless the configuration's `daemon.tlog` is false).
+    #[arg(long, value_name = "FILE")]
+    pub tlog: Option<PathBuf>,
 }
 
 /// Runs `aadc run` until SIGINT/SIGTERM.
@@ -38,6 +42,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .unwrap_or_else(|| PathBuf::from(&config.daemon.log_dir)),
         mavlink_url: args.mavlink.unwrap_or_else(|| config.mavlink.url.clone()),
         servo_path: args.servo.unwrap_or_else(|| config.servos.path.clone()),
+        tlog: match args.tlog {
+            Some(path) => shell::TlogTarget::File(path),
+            None if config.daemon.tlog => shell::TlogTarget::BesideFlightLog,
+            None => shell::TlogTarget::Off,
+        },
         config,
     };
     // One thread: the loop's work per cycle is microseconds, and cross-thread wake-ups would

@@ -221,6 +221,10 @@ const COMMENTS: &[(&str, &str)] = &[
         "Inputs older than this put the daemon in failsafe (arm holds), s.",
     ),
     ("daemon.log_dir", "Directory for flight logs."),
+    (
+        "daemon.tlog",
+        "Record every MAVLink frame received and sent as a .tlog beside the flight log (aadc-<unix s>.tlog; pymavlink, MAVExplorer and aadc replay read it).",
+    ),
 ];
 
 fn comment_for(path: &str) -> Option<&'static str> {

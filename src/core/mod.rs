@@ -665,6 +665,11 @@ impl Core {
 
     // ---- outputs ----
 
+    /// Queues a STATUSTEXT from the driver (a log outage, say), formatted as the core's own.
+    pub fn notify(&mut self, severity: MavSeverity, text: &str) {
+        self.status(severity, text);
+    }
+
     fn status(&mut self, severity: MavSeverity, text: &str) {
         self.outbox
             .mavlink

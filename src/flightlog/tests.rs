@@ -47,18 +47,20 @@ fn lines_reach_the_file_within_a_second_and_all_on_close() {
     assert_eq!(path.file_name().unwrap(), "aadc-42.csv");
     let lines = |p: &Path| std::fs::read_to_string(p).unwrap().lines().count();
     for k in 0..50 {
-        log.append(&record(k as f64 * 0.01), k as f64 * 0.01)
-            .unwrap();
+        assert!(
+            log.append(&record(k as f64 * 0.01), k as f64 * 0.01)
+                .is_none()
+        );
     }
     assert_eq!(
         lines(&path),
         1,
         "only the header before a second has passed"
     );
-    log.append(&record(1.0), 1.0).unwrap();
+    assert!(log.append(&record(1.0), 1.0).is_none());
     assert_eq!(lines(&path), 52, "everything up to the one-second mark");
-    log.append(&record(1.01), 1.01).unwrap();
-    log.close().unwrap();
+    assert!(log.append(&record(1.01), 1.01).is_none());
+    assert!(matches!(log.close(), (None, 0)));
     let text = std::fs::read_to_string(&path).unwrap();
     assert_eq!(text.lines().count(), 53);
     assert!(text.ends_with('\n'), "complete lines only");
@@ -71,7 +73,7 @@ fn dropping_the_log_keeps_the_buffered_lines() {
     let dir = temp_dir("drop");
     let path = {
         let mut log = FlightLog::create(&dir, 7, 0.0).unwrap();
-        log.append(&record(0.1), 0.1).unwrap();
+        assert!(log.append(&record(0.1), 0.1).is_none());
         log.path().to_path_buf()
     };
     assert_eq!(std::fs::read_to_string(&path).unwrap().lines().count(), 2);

@@ -18,6 +18,7 @@ use tokio::time::Instant;
 use crate::config::Config;
 use crate::core::{Core, CoreSettings, Outbox, SolverPlanner};
 use crate::flightlog::FlightLog;
+use crate::logfile::{AppendFile, Outage, RecordFile};
 use crate::model::ArmModel;
 use crate::routing::{AllowList, FrameKind, Router, Verdict};
 use servo_pipeline::{BusEvent, ServoPipeline};
@@ -29,6 +30,77 @@ pub struct RunOptions {
     pub log_dir: PathBuf,
     pub mavlink_url: String,
     pub servo_path: String,
+    pub tlog: TlogTarget,
+}
+
+/// Where `aadc run` records its MAVLink frames.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum TlogTarget {
+    Off,
+    /// `aadc-<unix seconds>.tlog` in the log directory, beside the flight log.
+    BesideFlightLog,
+    File(PathBuf),
+}
+
+/// The .tlog recording: every frame received (and accepted) and sent, whole, under the same
+/// full-disk rules as the flight log.
+struct TlogFile {
+    file: RecordFile<AppendFile>,
+}
+
+impl TlogFile {
+    fn create(path: &std::path::Path, now_s: f64) -> anyhow::Result<Self> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+        }
+        let sink = AppendFile::create(path)
+            .with_context(|| format!("cannot create the tlog {}", path.display()))?;
+        Ok(Self {
+            file: RecordFile::new(sink, 0, 1.0, now_s),
+        })
+    }
+
+    fn record(&mut self, now_s: f64, frame: &[u8]) -> Option<Outage> {
+        let unix_us = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| d.as_micros() as u64);
+        self.file.append(now_s, |buffer| {
+            crate::tlog::encode_record(buffer, unix_us, frame)
+        })
+    }
+}
+
+/// Tells the operator (log and STATUSTEXT) that a log file stopped or resumed being written.
+fn report_outage(core: &mut Core, what: &str, outage: Option<Outage>) {
+    use mavlink::dialects::ardupilotmega::MavSeverity;
+    match outage {
+        None => {}
+        Some(Outage::Started(e)) => {
+            tracing::warn!("{what}: {e}; records are dropped until a write succeeds");
+            core.notify(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                &format!("AADC: {what} not written: {}", e.kind()),
+            );
+        }
+        Some(Outage::Ended { lost_records }) => {
+            tracing::warn!("{what}: writing again, {lost_records} records lost");
+            core.notify(
+                MavSeverity::MAV_SEVERITY_NOTICE,
+                &format!("AADC: {what} resumed, {lost_records} lost"),
+            );
+        }
+    }
+}
+
+/// The outcome of closing a log at shutdown: a warning, never an error.
+fn report_close(what: &str, (outage, lost): (Option<Outage>, u64)) {
+    if let Some(Outage::Started(e)) = outage {
+        tracing::warn!("{what}: the last records could not be written: {e}");
+    }
+    if lost > 0 {
+        tracing::warn!("{what}: {lost} records lost to write failures");
+    }
 }
 
 /// Runs the daemon until SIGINT or SIGTERM, then holds the arm (torque stays on, nothing more
@@ -100,6 +172,18 @@ pub async fn run_until(
         )
     })?;
     tracing::info!("flight log {}", log.path().display());
+    let tlog_path = match &options.tlog {
+        TlogTarget::Off => None,
+        TlogTarget::BesideFlightLog => Some(log.path().with_extension("tlog")),
+        TlogTarget::File(path) => Some(path.clone()),
+    };
+    let mut tlog = match &tlog_path {
+        Some(path) => {
+            tracing::info!("tlog {}", path.display());
+            Some(TlogFile::create(path, now())?)
+        }
+        None => None,
+    };
     eprintln!("aadc run: ready");
 
     let mut servo_bytes = [0u8; 512];
@@ -111,7 +195,7 @@ pub async fn run_until(
         tokio::select! {
             biased;
             _ = &mut stop => break,
-            Some(m) = mav_rx.recv() => take_message(&mut core, router.as_mut(), now(), &m),
+            Some(m) = mav_rx.recv() => take_message(&mut core, router.as_mut(), tlog.as_mut(), now(), &m),
             _ = tokio::time::sleep_until(deadline) => {}
             else => break,
         }
@@ -119,7 +203,7 @@ pub async fn run_until(
         // whatever is due (a cycle within its window runs now, see `Core::poll`), then the
         // bus's next instructions.
         while let Ok(m) = mav_rx.try_recv() {
-            take_message(&mut core, router.as_mut(), now(), &m);
+            take_message(&mut core, router.as_mut(), tlog.as_mut(), now(), &m);
         }
         loop {
             match port.read_now(&mut servo_bytes) {
@@ -172,17 +256,23 @@ pub async fn run_until(
             if let Err(e) = link.send(&frame, &destinations).await {
                 tracing::warn!("MAVLink send: {e}");
             }
+            if let Some(tlog) = &mut tlog {
+                let outage = tlog.record(now(), frame.raw_bytes());
+                report_outage(&mut core, "tlog", outage);
+            }
         }
         let t = now();
         for r in &records {
-            if let Err(e) = log.append(r, t) {
-                tracing::error!("flight log: {e}");
-            }
+            let outage = log.append(r, t);
+            report_outage(&mut core, "flight log", outage);
         }
     }
     // Hold: no further goals go out; the servos keep the last one with torque on.
     reader.abort();
-    log.close().context("flushing the flight log")?;
+    report_close("flight log", log.close());
+    if let Some(tlog) = tlog {
+        report_close("tlog", tlog.file.close());
+    }
     tracing::info!(
         "stopped: {:?}, {} goal sets superseded while the bus was busy",
         core.counters(),
@@ -196,6 +286,7 @@ pub async fn run_until(
 fn take_message(
     core: &mut Core,
     router: Option<&mut Router>,
+    tlog: Option<&mut TlogFile>,
     now_s: f64,
     m: &mavlink_link::Received,
 ) {
@@ -215,6 +306,10 @@ fn take_message(
                 return;
             }
         }
+    }
+    if let Some(tlog) = tlog {
+        let outage = tlog.record(now_s, &m.frame);
+        report_outage(core, "tlog", outage);
     }
     core.handle_mavlink(now_s, &m.header, &m.message, m.signed);
 }
