@@ -2,6 +2,7 @@
 //! signals and the flight log, and moves bytes and time between them and the core. Nothing
 //! here decides anything; the core does.
 
+mod bus_port;
 pub mod mavlink_link;
 pub mod servo;
 pub mod servo_pipeline;
@@ -11,6 +12,7 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::Context as _;
 use mavlink::Message as _;
+use mavlink::dialects::ardupilotmega::MavSeverity;
 use tokio::signal::unix::{SignalKind, signal};
 use tokio::sync::mpsc;
 use tokio::time::Instant;
@@ -21,6 +23,7 @@ use crate::flightlog::FlightLog;
 use crate::logfile::{AppendFile, Outage, RecordFile};
 use crate::model::ArmModel;
 use crate::routing::{AllowList, FrameKind, Router, Verdict};
+use bus_port::BusPort;
 use servo_pipeline::{BusEvent, ServoPipeline};
 
 /// What `aadc run` was asked to do.
@@ -73,7 +76,6 @@ impl TlogFile {
 
 /// Tells the operator (log and STATUSTEXT) that a log file stopped or resumed being written.
 fn report_outage(core: &mut Core, what: &str, outage: Option<Outage>) {
-    use mavlink::dialects::ardupilotmega::MavSeverity;
     match outage {
         None => {}
         Some(Outage::Started(e)) => {
@@ -128,7 +130,6 @@ pub async fn run_until(
         "" => None,
         path => Some(mavlink_link::read_signing_key(path.as_ref())?),
     };
-    let mut client = servo::open(&options.servo_path, config.servos.baud)?;
     let setup = servo::BusSetup {
         joint_ids: config.servos.joint_ids,
         gripper_id: config.servos.gripper_id,
@@ -136,9 +137,10 @@ pub async fn run_until(
         profile_acceleration_raw: config.servos.profile_acceleration_raw,
         reply_margin_s: config.servos.read_timeout_ms as f64 * 1e-3,
     };
-    let mode = servo::start_up(&mut client, &setup)
-        .await
-        .with_context(|| format!("servo bus {}", options.servo_path))?;
+    // The control loop polls the bus itself (see `servo_pipeline`): `open_bus` reopens it
+    // for that after the start-up checks.
+    let opened = bus_port::open_bus(&options.servo_path, config.servos.baud, &setup).await?;
+    let mode = opened.mode;
     tracing::info!("servos {:?} ready ({mode:?} Sync Read)", setup.joint_ids);
     let allow = AllowList::parse(&config.mavlink.allow_from)
         .map_err(|e| anyhow::anyhow!("mavlink.allow_from: {e}"))?;
@@ -146,13 +148,9 @@ pub async fn run_until(
     let mut router = link.router(allow.clone(), config.mavlink.heartbeat_timeout_s);
     tracing::info!("MAVLink on {}", options.mavlink_url);
 
-    // The control loop polls the bus itself (see `servo_pipeline`): reopen it without a
-    // reactor watching it.
-    let timing = *client.timing();
-    drop(client);
-    let mut port = dynamixel::port::open_polled(options.servo_path.as_ref(), config.servos.baud)
-        .with_context(|| format!("servo bus {}", options.servo_path))?;
-    let mut bus = ServoPipeline::new(timing, mode);
+    let mut bus = ServoPipeline::new(opened.timing, mode);
+    let mut port = BusPort::Open(opened.port);
+    let mut superseded_before = 0;
     let (mav_tx, mut mav_rx) = mpsc::channel(256);
     let reader = link.spawn_reader(mav_tx, allow);
     let mut destinations = Vec::new();
@@ -187,7 +185,6 @@ pub async fn run_until(
     eprintln!("aadc run: ready");
 
     let mut servo_bytes = [0u8; 512];
-    let mut bus_failing = false;
     let mut to_servos = Vec::with_capacity(128);
     tokio::pin!(stop);
     loop {
@@ -205,22 +202,25 @@ pub async fn run_until(
         while let Ok(m) = mav_rx.try_recv() {
             take_message(&mut core, router.as_mut(), tlog.as_mut(), now(), &m);
         }
-        loop {
-            match port.read_now(&mut servo_bytes) {
+        // The core faults on the silence while the port is gone.
+        while let Some(p) = port.port() {
+            match p.read_now(&mut servo_bytes) {
                 Ok(0) => break,
-                Ok(n) => {
-                    bus_failing = false;
-                    bus.on_bytes(&servo_bytes[..n]);
-                }
-                Err(e) => {
-                    // Once per outage: the core faults on the silence that follows.
-                    if !bus_failing {
-                        tracing::error!("servo bus: {e}");
-                    }
-                    bus_failing = true;
-                    break;
-                }
+                Ok(n) => bus.on_bytes(&servo_bytes[..n]),
+                Err(e) => port.lose(now(), &options.servo_path, &e),
             }
+        }
+        if let Some((timing, mode)) = port
+            .poll_reopen(now(), &options.servo_path, config.servos.baud, &setup)
+            .await
+        {
+            superseded_before += bus.superseded_goals();
+            bus = ServoPipeline::new(timing, mode);
+            tracing::info!(
+                "servo bus {} reopened ({mode:?} Sync Read)",
+                options.servo_path
+            );
+            core.notify(MavSeverity::MAV_SEVERITY_NOTICE, "AADC: servo bus reopened");
         }
         to_servos.clear();
         let ended = bus.poll(now(), &mut to_servos);
@@ -237,12 +237,10 @@ pub async fn run_until(
         let ended = bus.poll(now(), &mut to_servos);
         take_bus_event(&mut core, ended, now());
         if !to_servos.is_empty()
-            && let Err(e) = port.write_now(&to_servos)
+            && let Some(p) = port.port()
+            && let Err(e) = p.write_now(&to_servos)
         {
-            if !bus_failing {
-                tracing::error!("servo bus: {e}");
-            }
-            bus_failing = true;
+            port.lose(now(), &options.servo_path, &e);
         }
         let header = core.mav_header();
         if let Some(router) = &router {
@@ -276,7 +274,7 @@ pub async fn run_until(
     tracing::info!(
         "stopped: {:?}, {} goal sets superseded while the bus was busy",
         core.counters(),
-        bus.superseded_goals()
+        superseded_before + bus.superseded_goals()
     );
     Ok(())
 }

@@ -92,16 +92,25 @@ class Autopilot:
 
 
 
+def start_mockbus(link):
+    """`dxl-mockbus` on the pty link `link`, once it is ready."""
+    bus = subprocess.Popen([str(BIN_DIR / "dxl-mockbus"), "--link", str(link)], stdout=subprocess.PIPE, text=True)
+    assert bus.stdout.readline().strip() == "ready"
+    return bus
+
+
 @contextlib.contextmanager
-def start_daemon(tmp_path, mavlink_lines=""):
+def start_daemon(tmp_path, mavlink_lines="", buses=None):
     """dxl-mockbus and `aadc run` with BASE_CONFIG plus `mavlink_lines` (keys of its [mavlink]
     table); yields
-    (UDP port the daemon listens on, log dir, daemon process)."""
+    (UDP port the daemon listens on, log dir, daemon process). The mock bus process is
+    appended to `buses` (a list) when given, and whatever the caller appends there is
+    stopped at the end too."""
     link = tmp_path / "ttyDXL"
-    bus = subprocess.Popen([str(BIN_DIR / "dxl-mockbus"), "--link", str(link)], stdout=subprocess.PIPE, text=True)
-    procs = [bus]
+    buses = [] if buses is None else buses
+    procs = []
     try:
-        assert bus.stdout.readline().strip() == "ready"
+        buses.append(start_mockbus(link))
         config = tmp_path / "aadc.toml"
         config.write_text(BASE_CONFIG + mavlink_lines)
         port = free_udp_port()
@@ -122,7 +131,7 @@ def start_daemon(tmp_path, mavlink_lines=""):
             time.sleep(0.05)
         yield port, logs, run
     finally:
-        for p in reversed(procs):
+        for p in reversed(procs + buses):
             if p.poll() is None:
                 p.terminate()
                 p.wait(timeout=10)
