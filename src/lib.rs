@@ -10,6 +10,7 @@ pub mod config;
 pub mod core;
 pub mod daemon;
 pub mod flightlog;
+pub mod logfile;
 pub mod model;
 pub mod observer;
 pub mod routing;

@@ -283,6 +283,11 @@ impl Core {
         }
     }
 
+    /// Queues a STATUSTEXT from the driver (a log outage, say), formatted as the core's own.
+    pub fn notify(&mut self, severity: MavSeverity, text: &str) {
+        self.status(severity, text);
+    }
+
     // ---- parameters and commands ----
 
     fn status(&mut self, severity: MavSeverity, text: &str) {

@@ -12,7 +12,7 @@ use std::collections::VecDeque;
 
 use dynamixel::transaction::Timing;
 use mavlink::MavHeader;
-use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::dialects::ardupilotmega::{MavMessage, MavSeverity};
 
 use crate::core::{Core, CycleRecord, Outbox};
 use servo_pipeline::{BusEvent, ReadMode, ServoPipeline};
@@ -55,6 +55,8 @@ pub struct Daemon {
     mavlink: VecDeque<MavMessage>,
     log: VecDeque<CycleRecord>,
     events: VecDeque<Event>,
+    /// Goals superseded on the bus schedules replaced by [`Daemon::reset_servo_bus`].
+    superseded_before: u64,
 }
 
 impl Daemon {
@@ -69,6 +71,7 @@ impl Daemon {
             mavlink: VecDeque::with_capacity(32),
             log: VecDeque::with_capacity(4),
             events: VecDeque::new(),
+            superseded_before: 0,
         }
     }
 
@@ -146,6 +149,22 @@ impl Daemon {
         self.core.mav_header()
     }
 
+    /// Queues a STATUSTEXT from the driver (a log outage, say), as the core's own.
+    pub fn notify(&mut self, severity: MavSeverity, text: &str) {
+        self.core.notify(severity, text);
+    }
+
+    /// Replaces the bus schedule after the servo port was reopened: whatever was in flight on
+    /// the old port is forgotten (its silence is the core's to judge), and the servos answer
+    /// as the new start-up found them.
+    pub fn reset_servo_bus(&mut self, timing: Timing, mode: ReadMode) {
+        self.superseded_before += self.servo.superseded_goals();
+        self.servo = ServoPipeline::new(timing, mode);
+        self.servo_tx.clear();
+        self.servo_tx_ends.clear();
+        self.servo_tx_sent = 0;
+    }
+
     /// The state machine, to look at.
     pub fn core(&self) -> &Core {
         &self.core
@@ -153,7 +172,7 @@ impl Daemon {
 
     /// Goal sets replaced by newer ones while the bus was busy.
     pub fn superseded_goals(&self) -> u64 {
-        self.servo.superseded_goals()
+        self.superseded_before + self.servo.superseded_goals()
     }
 
     /// One turn of the bus schedule: an ended instruction's outcome to the core, the next

@@ -2,6 +2,7 @@
 //! signals and the flight log, and moves bytes and time between them and the core. Nothing
 //! here decides anything; the core does.
 
+mod bus_port;
 pub mod mavlink_link;
 pub mod servo;
 
@@ -10,6 +11,7 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::Context as _;
 use mavlink::Message as _;
+use mavlink::dialects::ardupilotmega::MavSeverity;
 use tokio::signal::unix::{SignalKind, signal};
 use tokio::sync::mpsc;
 use tokio::time::Instant;
@@ -18,8 +20,10 @@ use crate::config::Config;
 use crate::core::{Core, CoreSettings, SolverPlanner};
 use crate::daemon::{Daemon, Event};
 use crate::flightlog::FlightLog;
+use crate::logfile::{AppendFile, Outage, RecordFile};
 use crate::model::ArmModel;
 use crate::routing::{AllowList, FrameKind, Router, Verdict};
+use bus_port::BusPort;
 
 /// What `aadc run` was asked to do.
 #[derive(Debug, Clone)]
@@ -28,6 +32,76 @@ pub struct RunOptions {
     pub log_dir: PathBuf,
     pub mavlink_url: String,
     pub servo_path: String,
+    pub tlog: TlogTarget,
+}
+
+/// Where `aadc run` records its MAVLink frames.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum TlogTarget {
+    Off,
+    /// `aadc-<unix seconds>.tlog` in the log directory, beside the flight log.
+    BesideFlightLog,
+    File(PathBuf),
+}
+
+/// The .tlog recording: every frame received (and accepted) and sent, whole, under the same
+/// full-disk rules as the flight log.
+struct TlogFile {
+    file: RecordFile<AppendFile>,
+}
+
+impl TlogFile {
+    fn create(path: &std::path::Path, now_s: f64) -> anyhow::Result<Self> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+        }
+        let sink = AppendFile::create(path)
+            .with_context(|| format!("cannot create the tlog {}", path.display()))?;
+        Ok(Self {
+            file: RecordFile::new(sink, 0, 1.0, now_s),
+        })
+    }
+
+    fn record(&mut self, now_s: f64, frame: &[u8]) -> Option<Outage> {
+        let unix_us = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| d.as_micros() as u64);
+        self.file.append(now_s, |buffer| {
+            crate::tlog::encode_record(buffer, unix_us, frame)
+        })
+    }
+}
+
+/// Tells the operator (log and STATUSTEXT) that a log file stopped or resumed being written.
+fn report_outage(daemon: &mut Daemon, what: &str, outage: Option<Outage>) {
+    match outage {
+        None => {}
+        Some(Outage::Started(e)) => {
+            tracing::warn!("{what}: {e}; records are dropped until a write succeeds");
+            daemon.notify(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                &format!("AADC: {what} not written: {}", e.kind()),
+            );
+        }
+        Some(Outage::Ended { lost_records }) => {
+            tracing::warn!("{what}: writing again, {lost_records} records lost");
+            daemon.notify(
+                MavSeverity::MAV_SEVERITY_NOTICE,
+                &format!("AADC: {what} resumed, {lost_records} lost"),
+            );
+        }
+    }
+}
+
+/// The outcome of closing a log at shutdown: a warning, never an error.
+fn report_close(what: &str, (outage, lost): (Option<Outage>, u64)) {
+    if let Some(Outage::Started(e)) = outage {
+        tracing::warn!("{what}: the last records could not be written: {e}");
+    }
+    if lost > 0 {
+        tracing::warn!("{what}: {lost} records lost to write failures");
+    }
 }
 
 /// Runs the daemon until SIGINT or SIGTERM, then holds the arm (torque stays on, nothing more
@@ -55,7 +129,6 @@ pub async fn run_until(
         "" => None,
         path => Some(mavlink_link::read_signing_key(path.as_ref())?),
     };
-    let mut client = servo::open(&options.servo_path, config.servos.baud)?;
     let setup = servo::BusSetup {
         joint_ids: config.servos.joint_ids,
         gripper_id: config.servos.gripper_id,
@@ -63,9 +136,10 @@ pub async fn run_until(
         profile_acceleration_raw: config.servos.profile_acceleration_raw,
         reply_margin_s: config.servos.read_timeout_ms as f64 * 1e-3,
     };
-    let mode = servo::start_up(&mut client, &setup)
-        .await
-        .with_context(|| format!("servo bus {}", options.servo_path))?;
+    // The control loop polls the bus itself (see `servo_pipeline`): `open_bus` reopens it
+    // for that after the start-up checks.
+    let opened = bus_port::open_bus(&options.servo_path, config.servos.baud, &setup).await?;
+    let mode = opened.mode;
     tracing::info!("servos {:?} ready ({mode:?} Sync Read)", setup.joint_ids);
     let allow = AllowList::parse(&config.mavlink.allow_from)
         .map_err(|e| anyhow::anyhow!("mavlink.allow_from: {e}"))?;
@@ -73,12 +147,7 @@ pub async fn run_until(
     let mut router = link.router(allow.clone(), config.mavlink.heartbeat_timeout_s);
     tracing::info!("MAVLink on {}", options.mavlink_url);
 
-    // The control loop polls the bus itself (see `servo_pipeline`): reopen it without a
-    // reactor watching it.
-    let timing = *client.timing();
-    drop(client);
-    let mut port = dynamixel::port::open_polled(options.servo_path.as_ref(), config.servos.baud)
-        .with_context(|| format!("servo bus {}", options.servo_path))?;
+    let mut port = BusPort::Open(opened.port);
     let (mav_tx, mut mav_rx) = mpsc::channel(256);
     let reader = link.spawn_reader(mav_tx, allow);
     let mut destinations = Vec::new();
@@ -87,7 +156,8 @@ pub async fn run_until(
     let now = || epoch.elapsed().as_secs_f64();
     let arm = Box::new(ArmModel::new(config));
     let planner = Box::new(SolverPlanner::new(config).context("swing solver")?);
-    let mut daemon = Daemon::new(Core::new(settings, arm, planner, now())?, timing, mode);
+    let core = Core::new(settings, arm, planner, now())?;
+    let mut daemon = Daemon::new(core, opened.timing, mode);
     let unix_s = SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
@@ -98,10 +168,21 @@ pub async fn run_until(
         )
     })?;
     tracing::info!("flight log {}", log.path().display());
+    let tlog_path = match &options.tlog {
+        TlogTarget::Off => None,
+        TlogTarget::BesideFlightLog => Some(log.path().with_extension("tlog")),
+        TlogTarget::File(path) => Some(path.clone()),
+    };
+    let mut tlog = match &tlog_path {
+        Some(path) => {
+            tracing::info!("tlog {}", path.display());
+            Some(TlogFile::create(path, now())?)
+        }
+        None => None,
+    };
     eprintln!("aadc run: ready");
 
     let mut servo_bytes = [0u8; 512];
-    let mut bus_failing = false;
     let mut to_servos = Vec::with_capacity(128);
     tokio::pin!(stop);
     loop {
@@ -109,42 +190,42 @@ pub async fn run_until(
         tokio::select! {
             biased;
             _ = &mut stop => break,
-            Some(m) = mav_rx.recv() => take_message(&mut daemon, router.as_mut(), now(), &m),
+            Some(m) = mav_rx.recv() => take_message(&mut daemon, router.as_mut(), tlog.as_mut(), now(), &m),
             _ = tokio::time::sleep_until(deadline) => {}
             else => break,
         }
         // Every wake-up follows the daemon's calling contract: every message that has come,
         // the servos' replies so far, the time, then what it has to send.
         while let Ok(m) = mav_rx.try_recv() {
-            take_message(&mut daemon, router.as_mut(), now(), &m);
+            take_message(&mut daemon, router.as_mut(), tlog.as_mut(), now(), &m);
         }
-        loop {
-            match port.read_now(&mut servo_bytes) {
+        // The core faults on the silence while the port is gone.
+        while let Some(p) = port.port() {
+            match p.read_now(&mut servo_bytes) {
                 Ok(0) => break,
-                Ok(n) => {
-                    bus_failing = false;
-                    daemon.handle_servo_bytes(&servo_bytes[..n]);
-                }
-                Err(e) => {
-                    // Once per outage: the core faults on the silence that follows.
-                    if !bus_failing {
-                        tracing::error!("servo bus: {e}");
-                    }
-                    bus_failing = true;
-                    break;
-                }
+                Ok(n) => daemon.handle_servo_bytes(&servo_bytes[..n]),
+                Err(e) => port.lose(now(), &options.servo_path, &e),
             }
+        }
+        if let Some((timing, mode)) = port
+            .poll_reopen(now(), &options.servo_path, config.servos.baud, &setup)
+            .await
+        {
+            daemon.reset_servo_bus(timing, mode);
+            tracing::info!(
+                "servo bus {} reopened ({mode:?} Sync Read)",
+                options.servo_path
+            );
+            daemon.notify(MavSeverity::MAV_SEVERITY_NOTICE, "AADC: servo bus reopened");
         }
         daemon.handle_timeout(now());
         to_servos.clear();
         while daemon.poll_servo_transmit(&mut to_servos) {}
         if !to_servos.is_empty()
-            && let Err(e) = port.write_now(&to_servos)
+            && let Some(p) = port.port()
+            && let Err(e) = p.write_now(&to_servos)
         {
-            if !bus_failing {
-                tracing::error!("servo bus: {e}");
-            }
-            bus_failing = true;
+            port.lose(now(), &options.servo_path, &e);
         }
         while let Some(Event::GripperFailed { id, error }) = daemon.poll_event() {
             tracing::error!("gripper servo {id}: {error}");
@@ -161,17 +242,23 @@ pub async fn run_until(
             if let Err(e) = link.send(&frame, &destinations).await {
                 tracing::warn!("MAVLink send: {e}");
             }
+            if let Some(tlog) = &mut tlog {
+                let outage = tlog.record(now(), frame.raw_bytes());
+                report_outage(&mut daemon, "tlog", outage);
+            }
         }
         let t = now();
         while let Some(r) = daemon.poll_log() {
-            if let Err(e) = log.append(&r, t) {
-                tracing::error!("flight log: {e}");
-            }
+            let outage = log.append(&r, t);
+            report_outage(&mut daemon, "flight log", outage);
         }
     }
     // Hold: no further goals go out; the servos keep the last one with torque on.
     reader.abort();
-    log.close().context("flushing the flight log")?;
+    report_close("flight log", log.close());
+    if let Some(tlog) = tlog {
+        report_close("tlog", tlog.file.close());
+    }
     tracing::info!(
         "stopped: {:?}, {} goal sets superseded while the bus was busy",
         daemon.core().counters(),
@@ -185,6 +272,7 @@ pub async fn run_until(
 fn take_message(
     daemon: &mut Daemon,
     router: Option<&mut Router>,
+    tlog: Option<&mut TlogFile>,
     now_s: f64,
     m: &mavlink_link::Received,
 ) {
@@ -204,6 +292,10 @@ fn take_message(
                 return;
             }
         }
+    }
+    if let Some(tlog) = tlog {
+        let outage = tlog.record(now_s, &m.frame);
+        report_outage(daemon, "tlog", outage);
     }
     daemon.handle_mavlink(now_s, &m.header, &m.message, m.signed);
 }
