@@ -10,6 +10,8 @@ use std::path::{Path, PathBuf};
 
 use crate::core::CycleRecord;
 
+pub mod read;
+
 /// The CSV header; one column per value of [`CycleRecord`].
 pub const HEADER: &str = "t_s,state,qw,qx,qy,qz,p_rad_s,q_rad_s,r_rad_s,\
 tau_lum_x_nm,tau_lum_y_nm,tau_lum_z_nm,tau_target_x_nm,tau_target_y_nm,tau_target_z_nm,\

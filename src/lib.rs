@@ -10,8 +10,13 @@ pub mod core;
 pub mod flightlog;
 pub mod model;
 pub mod observer;
+#[cfg(feature = "plot")]
+pub mod plot;
+#[cfg(feature = "plot")]
+pub mod postflight;
 pub mod servo_cli;
 pub mod shell;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod solver;
+pub mod tlog;

@@ -30,6 +30,9 @@ enum Command {
     Servo(aadc::servo_cli::Args),
     /// Check the autopilot link and the servo bus; exit 0 only when ready to fly.
     Doctor(aadc::cli::doctor::Args),
+    /// After a flight: figures and a summary of a flight log.
+    #[cfg(feature = "plot")]
+    Log(aadc::cli::log::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -43,6 +46,8 @@ fn main() -> std::process::ExitCode {
         Command::Config(a) => aadc::cli::config::run(a),
         Command::Servo(a) => aadc::servo_cli::run(a),
         Command::Doctor(a) => aadc::cli::doctor::run(a),
+        #[cfg(feature = "plot")]
+        Command::Log(a) => aadc::cli::log::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

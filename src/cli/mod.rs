@@ -2,6 +2,8 @@
 
 pub mod config;
 pub mod doctor;
+#[cfg(feature = "plot")]
+pub mod log;
 pub mod model;
 pub mod run;
 #[cfg(feature = "sim")]

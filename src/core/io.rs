@@ -75,6 +75,14 @@ pub enum SupervisorState {
 }
 
 impl SupervisorState {
+    /// Every state, in code order.
+    pub const ALL: [SupervisorState; 4] = [Self::Idle, Self::Active, Self::Failsafe, Self::Fault];
+
+    /// The state of a [`SupervisorState::name`], as the flight log writes it.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| s.name() == name)
+    }
+
     pub fn code(self) -> u8 {
         match self {
             Self::Idle => 0,

@@ -532,7 +532,7 @@ impl Core {
     }
 
     fn gravity_body(&self, attitude: &UnitQuaternion<f64>) -> Vector3<f64> {
-        attitude.inverse_transform_vector(&Vector3::new(0.0, 0.0, self.settings.gravity_m_s2))
+        gravity_in_body(attitude, self.settings.gravity_m_s2)
     }
 
     // ---- parameters and commands ----
@@ -939,6 +939,12 @@ impl Stream {
             reported_stopped: false,
         }
     }
+}
+
+/// Gravity (`g_m_s2` along NED down) in the body frame of `attitude` (body to NED): what the
+/// arm model's torque is computed with.
+pub fn gravity_in_body(attitude: &UnitQuaternion<f64>, g_m_s2: f64) -> Vector3<f64> {
+    attitude.inverse_transform_vector(&Vector3::new(0.0, 0.0, g_m_s2))
 }
 
 /// The next tick of a periodic timer, skipping ticks missed while the driver was late.

@@ -2,24 +2,9 @@
 //! no-swing and AADC overlaid.
 
 use std::path::Path;
-use std::sync::Once;
-
-use plotters::prelude::*;
 
 use super::trace::TraceRow;
-
-/// The embedded font (DejaVu Sans, licence in `fonts/LICENSE-DejaVu.txt`): no system font
-/// lookup, so figures look the same on every machine.
-static FONT: &[u8] = include_bytes!("fonts/DejaVuSans.ttf");
-const FAMILY: &str = "sans-serif";
-
-fn register_font() -> anyhow::Result<()> {
-    static ONCE: Once = Once::new();
-    let mut ok = true;
-    ONCE.call_once(|| ok = plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
-    anyhow::ensure!(ok, "the embedded DejaVu Sans font could not be loaded");
-    Ok(())
-}
+use crate::plot::{Line, Panel, RGBColor, draw_figure};
 
 /// One run to draw: its rows, a legend label and a colour.
 pub struct RunSeries<'a> {
@@ -39,19 +24,6 @@ pub struct Figure {
     pub caption: &'static str,
 }
 
-struct Line {
-    label: String,
-    color: RGBColor,
-    dashed: bool,
-    points: Vec<(f64, f64)>,
-}
-
-struct Panel {
-    title: String,
-    y_label: &'static str,
-    lines: Vec<Line>,
-}
-
 fn line(
     label: String,
     color: RGBColor,
@@ -59,15 +31,12 @@ fn line(
     rows: &[TraceRow],
     f: impl Fn(&TraceRow) -> Option<f64>,
 ) -> Line {
-    Line {
-        label,
-        color,
-        dashed,
-        points: rows
-            .iter()
-            .filter_map(|r| f(r).map(|v| (r.t_s, v)))
-            .collect(),
-    }
+    let mut l = Line::new(label, color, dashed);
+    l.points = rows
+        .iter()
+        .filter_map(|r| f(r).map(|v| (r.t_s, v)))
+        .collect();
+    l
 }
 
 /// One panel with one solid line per run of `f`.
@@ -77,18 +46,17 @@ fn per_run(
     y_label: &'static str,
     f: impl Fn(&TraceRow) -> f64,
 ) -> Panel {
-    Panel {
-        title: title.into(),
+    Panel::new(
+        title,
         y_label,
-        lines: runs
-            .iter()
+        runs.iter()
             .map(|r| {
                 line(r.label.to_string(), r.color, false, r.rows, |row| {
                     Some(f(row))
                 })
             })
             .collect(),
-    }
+    )
 }
 
 const AXES: [&str; 3] = ["roll", "pitch", "yaw"];
@@ -144,11 +112,7 @@ fn panels_for(figure: &str, runs: &[RunSeries<'_>]) -> Vec<Panel> {
                         |r| Some(r.joint_desired_rad[j]),
                     ));
                 }
-                Panel {
-                    title: format!("Joint {}", j + 1),
-                    y_label: "angle (rad)",
-                    lines,
-                }
+                Panel::new(format!("Joint {}", j + 1), "angle (rad)", lines)
             })
             .collect(),
         "torques" => (0..2)
@@ -176,21 +140,20 @@ fn panels_for(figure: &str, runs: &[RunSeries<'_>]) -> Vec<Panel> {
                         |r| Some(r.swing_torque_nm[a]),
                     ));
                 }
-                Panel {
-                    title: format!(
+                Panel::new(
+                    format!(
                         "{} torque: estimated lumped vs the swing's",
                         capitalise(AXES[a])
                     ),
-                    y_label: "torque (N·m)",
+                    "torque (N·m)",
                     lines,
-                }
+                )
             })
             .collect(),
-        "objective" => vec![Panel {
-            title: "Swing NLP objective F at the solution".into(),
-            y_label: "F",
-            lines: runs
-                .iter()
+        "objective" => vec![Panel::new(
+            "Swing NLP objective F at the solution",
+            "F",
+            runs.iter()
                 .map(|r| {
                     line(r.label.to_string(), r.color, false, r.rows, |row| {
                         row.objective
@@ -198,7 +161,7 @@ fn panels_for(figure: &str, runs: &[RunSeries<'_>]) -> Vec<Panel> {
                 })
                 .filter(|l| !l.points.is_empty())
                 .collect(),
-        }],
+        )],
         other => unreachable!("no figure named {other}"),
     }
 }
@@ -270,96 +233,6 @@ pub const FIGURES: [(&str, Figure, (usize, usize)); 7] = [
     ),
 ];
 
-fn y_range(panel: &Panel) -> (f64, f64) {
-    let (lo, hi) = panel
-        .lines
-        .iter()
-        .flat_map(|l| l.points.iter().map(|p| p.1))
-        .filter(|v| v.is_finite())
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-            (lo.min(v), hi.max(v))
-        });
-    if !lo.is_finite() {
-        return (-1.0, 1.0);
-    }
-    let span = hi - lo;
-    let pad = if span > 1e-9 {
-        0.08 * span
-    } else {
-        0.5 * lo.abs().max(1e-3)
-    };
-    (lo - pad, hi + pad)
-}
-
-fn draw_panel(
-    area: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
-    panel: &Panel,
-    t_max: f64,
-) -> anyhow::Result<()> {
-    let (lo, hi) = y_range(panel);
-    let mut chart = ChartBuilder::on(area)
-        .caption(&panel.title, (FAMILY, 20))
-        .margin(8)
-        .margin_right(24)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..t_max, lo..hi)
-        .map_err(|e| anyhow::anyhow!("chart: {e}"))?;
-    chart
-        .configure_mesh()
-        .x_desc("time (s)")
-        .y_desc(panel.y_label)
-        .label_style((FAMILY, 14))
-        .axis_desc_style((FAMILY, 15))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(|e| anyhow::anyhow!("axes: {e}"))?;
-    for l in &panel.lines {
-        let style = l.color.stroke_width(2);
-        let color = l.color;
-        let anno = if l.dashed {
-            chart.draw_series(DashedLineSeries::new(l.points.iter().copied(), 6, 4, style))
-        } else {
-            chart.draw_series(LineSeries::new(l.points.iter().copied(), style))
-        }
-        .map_err(|e| anyhow::anyhow!("series: {e}"))?;
-        let dashed = l.dashed;
-        anno.label(&l.label).legend(move |(x, y)| {
-            let end = if dashed { x + 8 } else { x + 20 };
-            PathElement::new(vec![(x, y), (end, y)], color.stroke_width(2))
-        });
-    }
-    if !panel.lines.is_empty() {
-        chart
-            .configure_series_labels()
-            .label_font((FAMILY, 13))
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(180, 180, 180))
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(|e| anyhow::anyhow!("legend: {e}"))?;
-    }
-    Ok(())
-}
-
-fn draw_figure(
-    path: &Path,
-    panels: &[Panel],
-    grid: (usize, usize),
-    t_max: f64,
-) -> anyhow::Result<()> {
-    let (rows, cols) = grid;
-    let size = (700 * cols as u32, 330 * rows as u32);
-    let root = BitMapBackend::new(path, size).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
-    for (area, panel) in root.split_evenly((rows, cols)).iter().zip(panels) {
-        draw_panel(area, panel, t_max)?;
-    }
-    root.present()
-        .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
-    Ok(())
-}
-
 /// Writes every figure of [`FIGURES`] into `dir`, showing scenario time 0 to `duration_s`.
 pub fn write_all(
     dir: &Path,
@@ -367,7 +240,6 @@ pub fn write_all(
     duration_s: f64,
 ) -> anyhow::Result<Vec<&'static Figure>> {
     anyhow::ensure!(!runs.is_empty(), "no runs to draw");
-    register_font()?;
     let measured: Vec<Vec<TraceRow>> = runs
         .iter()
         .map(|r| {
@@ -390,10 +262,10 @@ pub fn write_all(
     let mut written = Vec::new();
     for (name, figure, grid) in &FIGURES {
         let panels = panels_for(name, &clipped);
-        if panels.iter().all(|p| p.lines.is_empty()) {
+        if panels.iter().all(Panel::is_empty) {
             continue; // e.g. the objective of a no-swing run: nothing was solved
         }
-        draw_figure(&dir.join(figure.file), &panels, *grid, duration_s)?;
+        draw_figure(&dir.join(figure.file), &panels, *grid, (0.0, duration_s))?;
         written.push(figure);
     }
     Ok(written)

@@ -114,22 +114,6 @@ fn check_finite(rows: &[&TraceRow]) -> Result<(), MetricsError> {
     Ok(())
 }
 
-/// Median, 99th percentile (nearest rank) and maximum of solve times, µs.
-fn solve_time_stats(mut times_us: Vec<f64>) -> Option<(f64, f64, f64)> {
-    if times_us.is_empty() {
-        return None;
-    }
-    times_us.sort_by(f64::total_cmp);
-    let n = times_us.len();
-    let median = if n % 2 == 1 {
-        times_us[n / 2]
-    } else {
-        0.5 * (times_us[n / 2 - 1] + times_us[n / 2])
-    };
-    let rank = ((0.99 * n as f64).ceil() as usize).clamp(1, n);
-    Some((median, times_us[rank - 1], times_us[n - 1]))
-}
-
 impl Metrics {
     /// The figures of merit of a run of `scenario` in `mode` lasting `duration_s` measured
     /// seconds. `solve_times` are `(scenario time s, solve µs)` of every solve; only those in
@@ -152,7 +136,7 @@ impl Metrics {
         let mean_speed = |r: &TraceRow| r.motor_rad_s.iter().sum::<f64>() / 6.0;
         let drag_power = |r: &TraceRow| r.motor_rad_s.iter().map(|&w| rotors.power_w(w)).sum();
         let stats = match mode {
-            Mode::Aadc => solve_time_stats(
+            Mode::Aadc => crate::postflight::summary::solve_time_stats(
                 solve_times
                     .iter()
                     .filter(|(t, _)| *t >= 0.0 && *t <= duration_s)

@@ -1,0 +1,341 @@
+//! Reading a flight log back (for `aadc log plot` and `aadc replay`'s trace, which has the
+//! same columns and more). Columns are found by their header names, so a log with extra
+//! columns (or missing optional ones) still reads. A line that cannot be read (a torn last
+//! line after a crash, a damaged line) is skipped with a warning that names the line and its
+//! byte offset; everything else is still used.
+
+use std::path::Path;
+
+use anyhow::Context as _;
+
+use super::HEADER;
+use crate::core::SupervisorState;
+
+/// One cycle of a flight log. Values the log left empty are NaN.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogRow {
+    pub t_s: f64,
+    pub state: SupervisorState,
+    /// Attitude quaternion (w, x, y, z), body to NED.
+    pub attitude: [f64; 4],
+    pub rates_rad_s: [f64; 3],
+    pub tau_lum_nm: [f64; 3],
+    pub tau_target_nm: [f64; 3],
+    pub q_cmd_rad: [f64; 4],
+    pub q_meas_rad: [f64; 4],
+    pub solve_us: f64,
+    pub solver_status: String,
+    /// The values of [`FlightLogData::extra_columns`], in that order.
+    pub extra: Vec<f64>,
+}
+
+impl LogRow {
+    /// Roll, pitch, yaw (Euler ZYX, rad) of the attitude; NaN when the log has none.
+    pub fn euler_rad(&self) -> [f64; 3] {
+        let [w, x, y, z] = self.attitude;
+        if !(w.is_finite() && x.is_finite() && y.is_finite() && z.is_finite()) {
+            return [f64::NAN; 3];
+        }
+        let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+        let (r, p, yaw) = q.euler_angles();
+        [r, p, yaw]
+    }
+}
+
+/// A flight log as read.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct FlightLogData {
+    pub rows: Vec<LogRow>,
+    /// Columns beyond the flight log's own, in file order.
+    pub extra_columns: Vec<String>,
+    /// What could not be read, each naming the file, line and byte offset.
+    pub warnings: Vec<String>,
+}
+
+impl FlightLogData {
+    /// The values of an extra column, if the file has it.
+    pub fn extra(&self, name: &str) -> Option<usize> {
+        self.extra_columns.iter().position(|c| c == name)
+    }
+}
+
+/// The numeric columns of [`HEADER`], in the order [`LogRow`] keeps them (all but `state`
+/// and `solver_status`).
+fn numeric_columns() -> impl Iterator<Item = &'static str> {
+    HEADER
+        .split(',')
+        .filter(|c| *c != "state" && *c != "solver_status")
+}
+
+/// Reads the flight log at `path`.
+pub fn read(path: &Path) -> anyhow::Result<FlightLogData> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    parse(&bytes, &path.display().to_string())
+}
+
+/// Parses a flight log's bytes; `file` names it in errors and warnings.
+pub fn parse(bytes: &[u8], file: &str) -> anyhow::Result<FlightLogData> {
+    let mut lines = LineIter { bytes, at: 0 };
+    let Some((_, header, complete)) = lines.next() else {
+        anyhow::bail!("{file}: empty file: not a flight log");
+    };
+    let header = std::str::from_utf8(header)
+        .ok()
+        .filter(|h| complete && h.starts_with("t_s,"))
+        .with_context(|| {
+            format!("{file}: line 1 is not a flight log header (it starts with `t_s,state,`)")
+        })?;
+    let names: Vec<&str> = header.trim_end_matches('\r').split(',').collect();
+    let find = |name: &str| names.iter().position(|n| *n == name);
+    let (Some(t_col), Some(state_col)) = (find("t_s"), find("state")) else {
+        anyhow::bail!("{file}: line 1: the header has no `t_s` and `state` columns");
+    };
+    let numeric: Vec<Option<usize>> = numeric_columns().map(find).collect();
+    let status_col = find("solver_status");
+    let mut data = FlightLogData::default();
+    let missing: Vec<&str> = numeric_columns()
+        .zip(&numeric)
+        .filter(|(_, i)| i.is_none())
+        .map(|(n, _)| n)
+        .collect();
+    if !missing.is_empty() {
+        data.warnings.push(format!(
+            "{file}: line 1: no column {}: shown as missing",
+            missing.join(", ")
+        ));
+    }
+    let extra_cols: Vec<usize> = (0..names.len())
+        .filter(|i| !HEADER.split(',').any(|h| h == names[*i]))
+        .collect();
+    data.extra_columns = extra_cols.iter().map(|&i| names[i].to_string()).collect();
+    let mut line_no = 1;
+    for (offset, line, complete) in lines {
+        line_no += 1;
+        let at = format!("{file}: line {line_no} (byte offset {offset})");
+        if !complete {
+            data.warnings.push(format!(
+                "{at}: the last line is incomplete (the log was cut off mid-write): ignored"
+            ));
+            break;
+        }
+        let Ok(text) = std::str::from_utf8(line) else {
+            data.warnings
+                .push(format!("{at}: not text (invalid UTF-8): ignored"));
+            continue;
+        };
+        let text = text.trim_end_matches('\r');
+        if text.is_empty() {
+            continue;
+        }
+        match parse_row(
+            text,
+            &names,
+            t_col,
+            state_col,
+            &numeric,
+            status_col,
+            &extra_cols,
+        ) {
+            Ok(row) => data.rows.push(row),
+            Err(why) => data.warnings.push(format!("{at}: {why}: ignored")),
+        }
+    }
+    Ok(data)
+}
+
+fn parse_row(
+    text: &str,
+    names: &[&str],
+    t_col: usize,
+    state_col: usize,
+    numeric: &[Option<usize>],
+    status_col: Option<usize>,
+    extra_cols: &[usize],
+) -> Result<LogRow, String> {
+    let fields: Vec<&str> = text.split(',').collect();
+    if fields.len() != names.len() {
+        return Err(format!(
+            "{} fields where the header has {}",
+            fields.len(),
+            names.len()
+        ));
+    }
+    let number = |i: usize| -> Result<f64, String> {
+        let f = fields[i];
+        if f.is_empty() {
+            return Ok(f64::NAN);
+        }
+        f.parse::<f64>()
+            .map_err(|_| format!("`{f}` in column {} is not a number", names[i]))
+    };
+    let t_s = number(t_col)?;
+    if !t_s.is_finite() {
+        return Err("no time (t_s)".into());
+    }
+    let state = SupervisorState::from_name(fields[state_col])
+        .ok_or_else(|| format!("unknown state `{}`", fields[state_col]))?;
+    let values: Vec<f64> = numeric
+        .iter()
+        .map(|c| c.map_or(Ok(f64::NAN), number))
+        .collect::<Result<_, _>>()?;
+    // `values` follows HEADER's numeric columns: t_s, qw..qz, p..r, tau_lum, tau_target,
+    // q_cmd, q_meas, solve_us.
+    let take = |from: usize| -> [f64; 4] { std::array::from_fn(|k| values[from + k]) };
+    let take3 = |from: usize| -> [f64; 3] { std::array::from_fn(|k| values[from + k]) };
+    Ok(LogRow {
+        t_s,
+        state,
+        attitude: take(1),
+        rates_rad_s: take3(5),
+        tau_lum_nm: take3(8),
+        tau_target_nm: take3(11),
+        q_cmd_rad: take(14),
+        q_meas_rad: take(18),
+        solve_us: values[22],
+        solver_status: status_col.map_or(String::new(), |c| fields[c].to_string()),
+        extra: extra_cols
+            .iter()
+            .map(|&c| number(c))
+            .collect::<Result<_, _>>()?,
+    })
+}
+
+/// Lines with their byte offsets, and whether each ended with a newline.
+struct LineIter<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Iterator for LineIter<'a> {
+    type Item = (usize, &'a [u8], bool);
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.at >= self.bytes.len() {
+            return None;
+        }
+        let start = self.at;
+        let rest = &self.bytes[start..];
+        match rest.iter().position(|&b| b == b'\n') {
+            Some(n) => {
+                self.at = start + n + 1;
+                Some((start, &rest[..n], true))
+            }
+            None => {
+                self.at = self.bytes.len();
+                Some((start, rest, false))
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::format_record;
+    use super::*;
+    use crate::core::CycleRecord;
+    use nalgebra::Vector3;
+
+    fn log(n: usize) -> String {
+        let mut out = format!("{HEADER}\n");
+        for k in 0..n {
+            format_record(
+                &mut out,
+                &CycleRecord {
+                    t_s: 0.005 * k as f64,
+                    state: if k < 3 {
+                        SupervisorState::Idle
+                    } else {
+                        SupervisorState::Active
+                    },
+                    attitude: [1.0, 0.0, 0.0, 0.0],
+                    rates: Vector3::new(0.1, -0.2, 0.3),
+                    tau_lum: Vector3::new(0.5, -0.25, 0.0),
+                    tau_target: Vector3::new(-0.5, 0.25, 0.0),
+                    q_cmd: (k > 0).then_some([0.1, 0.2, 0.3, 0.4]),
+                    q_meas: Some([0.0; 4]),
+                    solve_us: if k < 3 { 0.0 } else { 40.0 },
+                    solver_status: if k < 3 { "" } else { "solved" },
+                },
+            );
+        }
+        out
+    }
+
+    #[test]
+    fn what_the_daemon_writes_reads_back() {
+        let data = parse(log(5).as_bytes(), "f.csv").unwrap();
+        assert!(data.warnings.is_empty(), "{:?}", data.warnings);
+        assert_eq!(data.rows.len(), 5);
+        let r = &data.rows[4];
+        assert_eq!(r.t_s, 0.02);
+        assert_eq!(r.state, SupervisorState::Active);
+        assert_eq!(r.rates_rad_s, [0.1, -0.2, 0.3]);
+        assert_eq!(r.tau_lum_nm, [0.5, -0.25, 0.0]);
+        assert_eq!(r.tau_target_nm, [-0.5, 0.25, 0.0]);
+        assert_eq!(r.q_cmd_rad, [0.1, 0.2, 0.3, 0.4]);
+        assert_eq!(r.q_meas_rad, [0.0; 4]);
+        assert_eq!((r.solve_us, r.solver_status.as_str()), (40.0, "solved"));
+        assert!(data.rows[0].q_cmd_rad.iter().all(|v| v.is_nan()));
+        assert_eq!(data.rows[0].euler_rad(), [0.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn a_torn_last_line_is_a_warning_with_its_line_and_offset() {
+        let whole = log(4);
+        let torn = &whole[..whole.len() - 30];
+        let last_start = torn.rfind('\n').unwrap() + 1;
+        let data = parse(torn.as_bytes(), "flight.csv").unwrap();
+        assert_eq!(data.rows.len(), 3, "the complete lines are still used");
+        assert_eq!(data.warnings.len(), 1, "{:?}", data.warnings);
+        let w = &data.warnings[0];
+        assert!(
+            w.starts_with(&format!(
+                "flight.csv: line 5 (byte offset {last_start}): the last line is incomplete"
+            )),
+            "{w}"
+        );
+    }
+
+    #[test]
+    fn a_damaged_line_is_skipped_and_named() {
+        let mut text = log(3);
+        let second = text.match_indices('\n').nth(1).unwrap().0 + 1;
+        text.replace_range(second..second + 8, "garbage!");
+        let data = parse(text.as_bytes(), "f.csv").unwrap();
+        assert_eq!(data.rows.len(), 2);
+        assert!(
+            data.warnings[0].starts_with(&format!("f.csv: line 3 (byte offset {second}): ")),
+            "{:?}",
+            data.warnings
+        );
+        assert!(data.warnings[0].contains("not a number"));
+    }
+
+    #[test]
+    fn extra_columns_are_kept_and_a_non_log_is_an_error() {
+        let mut text = log(2).replacen('\n', ",q1_plan_rad\n", 1);
+        text = text
+            .lines()
+            .enumerate()
+            .map(|(i, l)| {
+                if i == 0 {
+                    format!("{l}\n")
+                } else {
+                    format!("{l},0.75\n")
+                }
+            })
+            .collect();
+        let data = parse(text.as_bytes(), "t.csv").unwrap();
+        assert_eq!(data.extra_columns, ["q1_plan_rad"]);
+        assert_eq!(data.rows[1].extra, [0.75]);
+        assert_eq!(data.extra("q1_plan_rad"), Some(0));
+        let e = parse(b"\x89PNG\r\n\x1a\n", "x.png").unwrap_err();
+        assert!(e.to_string().starts_with("x.png: line 1 is not"), "{e}");
+        assert!(
+            parse(b"", "e.csv")
+                .unwrap_err()
+                .to_string()
+                .contains("empty")
+        );
+    }
+}

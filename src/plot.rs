@@ -1,0 +1,265 @@
+//! PNG figures of time series: panels of lines against time, optionally over shaded spans
+//! (the daemon's state), laid out on a grid. `aadc sim`, `aadc replay` and `aadc log plot`
+//! build their panels from their own data and draw them here, so every figure of the product
+//! looks the same.
+
+use std::path::Path;
+use std::sync::Once;
+
+use plotters::prelude::*;
+
+pub use plotters::style::RGBColor;
+
+/// The embedded font (DejaVu Sans, licence in `sim/fonts/LICENSE-DejaVu.txt`): no system font
+/// lookup, so figures look the same on every machine.
+static FONT: &[u8] = include_bytes!("sim/fonts/DejaVuSans.ttf");
+const FAMILY: &str = "sans-serif";
+
+fn register_font() -> anyhow::Result<()> {
+    static ONCE: Once = Once::new();
+    let mut ok = true;
+    ONCE.call_once(|| ok = plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
+    anyhow::ensure!(ok, "the embedded DejaVu Sans font could not be loaded");
+    Ok(())
+}
+
+/// One line of a panel: `(time s, value)` points, joined in order; a non-finite value breaks
+/// the line there.
+pub struct Line {
+    pub label: String,
+    pub color: RGBColor,
+    pub dashed: bool,
+    pub points: Vec<(f64, f64)>,
+}
+
+impl Line {
+    pub fn new(label: impl Into<String>, color: RGBColor, dashed: bool) -> Self {
+        Self {
+            label: label.into(),
+            color,
+            dashed,
+            points: Vec::new(),
+        }
+    }
+}
+
+/// A span of time shaded across a panel's full height.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Band {
+    pub from_s: f64,
+    pub to_s: f64,
+    pub color: RGBColor,
+}
+
+/// One chart: a title, a y-axis label, its lines and shaded spans. `band_legend` names the
+/// span colours in the legend.
+pub struct Panel {
+    pub title: String,
+    pub y_label: &'static str,
+    pub lines: Vec<Line>,
+    pub bands: Vec<Band>,
+    pub band_legend: Vec<(String, RGBColor)>,
+}
+
+impl Panel {
+    pub fn new(title: impl Into<String>, y_label: &'static str, lines: Vec<Line>) -> Self {
+        Self {
+            title: title.into(),
+            y_label,
+            lines,
+            bands: Vec::new(),
+            band_legend: Vec::new(),
+        }
+    }
+
+    /// Whether there is anything to draw.
+    pub fn is_empty(&self) -> bool {
+        self.lines.iter().all(|l| l.points.is_empty()) && self.bands.is_empty()
+    }
+}
+
+/// How many legend entries the panel shows: none for a single line (its title names it).
+fn legend_entries(panel: &Panel) -> usize {
+    let lines = panel
+        .lines
+        .iter()
+        .filter(|l| l.points.iter().any(|p| p.1.is_finite()))
+        .count();
+    let n = lines + panel.band_legend.len();
+    if n >= 2 { n } else { 0 }
+}
+
+fn y_range(panel: &Panel) -> (f64, f64) {
+    let (lo, hi) = panel
+        .lines
+        .iter()
+        .flat_map(|l| l.points.iter().map(|p| p.1))
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+    if !lo.is_finite() {
+        return (-1.0, 1.0);
+    }
+    let span = hi - lo;
+    let pad = if span > 1e-9 {
+        0.08 * span
+    } else {
+        0.5 * lo.abs().max(1e-3)
+    };
+    // Room above the data for a legend of several lines, so it hides none of them.
+    let legend_pad = 0.09 * legend_entries(panel) as f64 * (span + 2.0 * pad);
+    (lo - pad, hi + pad + legend_pad)
+}
+
+/// The runs of finite points of a line: a gap (NaN) in the data is a gap in the line.
+fn segments(points: &[(f64, f64)]) -> impl Iterator<Item = &[(f64, f64)]> {
+    points
+        .split(|p| !(p.0.is_finite() && p.1.is_finite()))
+        .filter(|s| !s.is_empty())
+}
+
+fn draw_panel(
+    area: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+    panel: &Panel,
+    (t_min, t_max): (f64, f64),
+) -> anyhow::Result<()> {
+    let (lo, hi) = y_range(panel);
+    let mut chart = ChartBuilder::on(area)
+        .caption(&panel.title, (FAMILY, 20))
+        .margin(8)
+        .margin_right(24)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(t_min..t_max, lo..hi)
+        .map_err(|e| anyhow::anyhow!("chart: {e}"))?;
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc("time (s)")
+        .y_desc(panel.y_label)
+        .label_style((FAMILY, 14))
+        .axis_desc_style((FAMILY, 15))
+        .light_line_style(RGBColor(235, 235, 235));
+    if panel.lines.is_empty() {
+        // A timeline of spans: its y axis means nothing.
+        mesh.y_labels(0).disable_y_mesh();
+    }
+    mesh.draw().map_err(|e| anyhow::anyhow!("axes: {e}"))?;
+    chart
+        .draw_series(panel.bands.iter().map(|b| {
+            Rectangle::new(
+                [(b.from_s.max(t_min), lo), (b.to_s.min(t_max), hi)],
+                b.color.mix(0.18).filled(),
+            )
+        }))
+        .map_err(|e| anyhow::anyhow!("bands: {e}"))?;
+    for (label, color) in &panel.band_legend {
+        let color = *color;
+        chart
+            .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())
+            .map_err(|e| anyhow::anyhow!("legend: {e}"))?
+            .label(label)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 16, y + 5)], color.filled()));
+    }
+    for l in &panel.lines {
+        let style = l.color.stroke_width(2);
+        let color = l.color;
+        let mut drawn = false;
+        for seg in segments(&l.points) {
+            if l.dashed {
+                chart.draw_series(DashedLineSeries::new(seg.iter().copied(), 6, 4, style))
+            } else {
+                chart.draw_series(LineSeries::new(seg.iter().copied(), style))
+            }
+            .map_err(|e| anyhow::anyhow!("series: {e}"))?;
+            drawn = true;
+        }
+        if drawn {
+            let dashed = l.dashed;
+            chart
+                .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+                .map_err(|e| anyhow::anyhow!("legend: {e}"))?
+                .label(&l.label)
+                .legend(move |(x, y)| {
+                    let end = if dashed { x + 8 } else { x + 20 };
+                    PathElement::new(vec![(x, y), (end, y)], color.stroke_width(2))
+                });
+        }
+    }
+    if legend_entries(panel) > 0 {
+        chart
+            .configure_series_labels()
+            .label_font((FAMILY, 13))
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(180, 180, 180))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(|e| anyhow::anyhow!("legend: {e}"))?;
+    }
+    Ok(())
+}
+
+/// Draws `panels` on a `(rows, cols)` grid into the PNG at `path`, every panel over the time
+/// span `t_range` (s).
+pub fn draw_figure(
+    path: &Path,
+    panels: &[Panel],
+    grid: (usize, usize),
+    t_range: (f64, f64),
+) -> anyhow::Result<()> {
+    register_font()?;
+    let (rows, cols) = grid;
+    let size = (700 * cols as u32, 330 * rows as u32);
+    let t_range = if t_range.1 > t_range.0 {
+        t_range
+    } else {
+        (t_range.0, t_range.0 + 1.0)
+    };
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+    for (area, panel) in root.split_evenly((rows, cols)).iter().zip(panels) {
+        draw_panel(area, panel, t_range)?;
+    }
+    root.present()
+        .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_gap_splits_a_line() {
+        let pts = [
+            (0.0, 1.0),
+            (1.0, 2.0),
+            (2.0, f64::NAN),
+            (3.0, 3.0),
+            (f64::NAN, 0.0),
+        ];
+        let segs: Vec<_> = segments(&pts).collect();
+        assert_eq!(segs, vec![&pts[0..2], &pts[3..4]]);
+    }
+
+    #[test]
+    fn draws_lines_and_bands_to_png() {
+        let dir = std::env::temp_dir().join(format!("aadc-plot-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut line = Line::new("sine", RGBColor(30, 90, 200), false);
+        line.points = (0..100)
+            .map(|k| (0.1 * f64::from(k), (0.1 * f64::from(k)).sin()))
+            .collect();
+        let mut panel = Panel::new("test", "value", vec![line]);
+        panel.bands.push(Band {
+            from_s: 2.0,
+            to_s: 5.0,
+            color: RGBColor(200, 0, 0),
+        });
+        panel.band_legend.push(("on".into(), RGBColor(200, 0, 0)));
+        let path = dir.join("t.png");
+        draw_figure(&path, &[panel], (1, 1), (0.0, 10.0)).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
