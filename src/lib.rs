@@ -8,12 +8,14 @@ pub mod cli;
 pub mod config;
 pub mod core;
 pub mod flightlog;
+pub mod logfile;
 pub mod model;
 pub mod observer;
 #[cfg(feature = "plot")]
 pub mod plot;
 #[cfg(feature = "plot")]
 pub mod postflight;
+pub mod routing;
 pub mod servo_cli;
 pub mod shell;
 #[cfg(feature = "sim")]

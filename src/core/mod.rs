@@ -226,6 +226,11 @@ impl Core {
         }
     }
 
+    /// The (system, component) of the autopilot being followed, once its heartbeat came.
+    pub fn autopilot_id(&self) -> Option<(u8, u8)> {
+        self.autopilot.map(|ap| (ap.system_id, ap.component_id))
+    }
+
     pub fn state(&self) -> SupervisorState {
         self.state
     }
@@ -659,6 +664,11 @@ impl Core {
     }
 
     // ---- outputs ----
+
+    /// Queues a STATUSTEXT from the driver (a log outage, say), formatted as the core's own.
+    pub fn notify(&mut self, severity: MavSeverity, text: &str) {
+        self.status(severity, text);
+    }
 
     fn status(&mut self, severity: MavSeverity, text: &str) {
         self.outbox

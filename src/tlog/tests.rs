@@ -1,143 +1,99 @@
 use super::*;
-use mavlink::dialects::ardupilotmega::{ATTITUDE_QUATERNION_DATA, HEARTBEAT_DATA};
+use mavlink::dialects::ardupilotmega::{HEARTBEAT_DATA, MavMessage};
+use mavlink::{MAVLinkV2MessageRaw, MavHeader};
 
-fn header(seq: u8) -> MavHeader {
-    MavHeader {
+const T0_US: u64 = 1_765_000_000_000_000;
+
+fn frame(sequence: u8) -> Vec<u8> {
+    let mut raw = MAVLinkV2MessageRaw::new();
+    let header = MavHeader {
         system_id: 1,
-        component_id: 1,
-        sequence: seq,
-    }
+        component_id: 191,
+        sequence,
+    };
+    raw.serialize_message(header, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
+    raw.raw_bytes().to_vec()
 }
 
-fn attitude(ms: u32) -> MavMessage {
-    MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
-        time_boot_ms: ms,
-        q1: 1.0,
-        rollspeed: 0.25,
-        ..Default::default()
-    })
-}
-
-/// `n` records, alternating MAVLink 2 and 1, 10 ms apart.
-fn tlog(n: u32) -> Vec<u8> {
+fn file(n: u8) -> Vec<u8> {
     let mut out = Vec::new();
-    for k in 0..n {
-        let mut frame = Vec::new();
-        if k % 2 == 0 {
-            mavlink::write_v2_msg(&mut frame, header(k as u8), &attitude(10 * k)).unwrap();
-        } else {
-            mavlink::write_v1_msg(&mut frame, header(k as u8), &attitude(10 * k)).unwrap();
-        }
-        append_record(
-            &mut out,
-            1_700_000_000_000_000 + 10_000 * u64::from(k),
-            &frame,
-        );
+    for i in 0..n {
+        encode_record(&mut out, T0_US + u64::from(i) * 10_000, &frame(i));
     }
     out
 }
 
 #[test]
-fn mavlink_1_and_2_records_read_in_order_with_their_times() {
-    let t = parse(&tlog(6), "a.tlog").unwrap();
-    assert!(t.warnings.is_empty(), "{:?}", t.warnings);
-    assert_eq!(t.records.len(), 6);
-    for (k, r) in t.records.iter().enumerate() {
-        assert_eq!(r.time_us, 1_700_000_000_000_000 + 10_000 * k as u64);
-        assert_eq!(r.message, attitude(10 * k as u32));
-        assert_eq!(r.header.sequence, k as u8);
-        let v = if k % 2 == 0 {
-            MavlinkVersion::V2
-        } else {
-            MavlinkVersion::V1
-        };
-        assert_eq!(r.version, v);
+fn records_round_trip_with_big_endian_microseconds() {
+    let bytes = file(3);
+    assert_eq!(&bytes[..8], &T0_US.to_be_bytes());
+    assert_eq!(bytes[8], 0xFD);
+    let records: Vec<_> = TlogReader::new(&bytes).collect::<Result<_, _>>().unwrap();
+    assert_eq!(records.len(), 3);
+    assert_eq!(records[2].unix_us, T0_US + 20_000);
+    assert_eq!(records[2].frame, frame(2).as_slice());
+    assert_eq!(records[1].offset, 8 + frame(0).len());
+}
+
+#[test]
+fn frame_lengths_follow_the_header() {
+    assert_eq!(frame_len(&frame(0)), Some(frame(0).len()));
+    // MAVLink 1: 6 header bytes + payload + 2; MAVLink 2 signed: 13 more.
+    assert_eq!(frame_len(&[0xFE, 9]), Some(17));
+    assert_eq!(frame_len(&[0xFD, 9, 0x01]), Some(12 + 9 + 13));
+    assert_eq!(frame_len(&[0x00, 9, 0]), None);
+    assert_eq!(frame_len(&[0xFD]), None);
+}
+
+#[test]
+fn garbage_is_skipped_with_its_offset_and_reading_goes_on() {
+    let mut bytes = file(2);
+    let at = bytes.len();
+    bytes.extend_from_slice(b"not a record at all");
+    let good = file(2);
+    bytes.extend_from_slice(&good);
+    let items: Vec<_> = TlogReader::new(&bytes).collect();
+    assert_eq!(items.len(), 5, "{items:?}");
+    assert_eq!(
+        items[2],
+        Err(TlogDamage::Skipped {
+            offset: at,
+            len: 19
+        })
+    );
+    assert!(items[3].is_ok() && items[4].is_ok());
+}
+
+#[test]
+fn a_cut_last_record_is_reported_and_the_rest_read() {
+    let mut bytes = file(3);
+    let last = bytes.len() - (8 + frame(2).len());
+    for cut in [1, 5, 8, 10, frame(2).len() + 7] {
+        bytes.truncate(last + cut);
+        let items: Vec<_> = TlogReader::new(&bytes).collect();
+        assert_eq!(items.len(), 3, "cut {cut}: {items:?}");
+        assert_eq!(
+            items[2],
+            Err(TlogDamage::Truncated {
+                offset: last,
+                len: cut
+            }),
+            "cut {cut}"
+        );
+        bytes = file(3);
     }
-    let mut first = Vec::new();
-    mavlink::write_v2_msg(&mut first, header(0), &attitude(0)).unwrap();
-    assert_eq!(t.records[1].offset, TIMESTAMP_LEN + first.len());
 }
 
 #[test]
-fn a_truncated_tlog_keeps_every_whole_record_and_names_the_offset() {
-    let whole = tlog(5);
-    let cut = &whole[..whole.len() - 7];
-    let t = parse(cut, "cut.tlog").unwrap();
-    assert_eq!(t.records.len(), 4);
-    assert_eq!(t.warnings.len(), 1);
-    let start = parse(&whole, "whole").unwrap().records[4].offset;
-    assert!(
-        t.warnings[0].starts_with(&format!(
-            "cut.tlog: byte offset {start}: the last record is cut off"
-        )),
-        "{:?}",
-        t.warnings
+fn a_file_that_is_not_a_tlog_is_one_skipped_run() {
+    let text = b"t_s,state,qw\n0.0,idle,1.0\n".repeat(4);
+    let items: Vec<_> = TlogReader::new(&text).collect();
+    assert_eq!(
+        items,
+        vec![Err(TlogDamage::Skipped {
+            offset: 0,
+            len: text.len()
+        })]
     );
-}
-
-#[test]
-fn damage_in_the_middle_is_skipped_to_the_next_record() {
-    let mut bytes = tlog(6);
-    let t0 = parse(&bytes, "x").unwrap();
-    let third = t0.records[2].offset;
-    bytes[third + 8 + 12] ^= 0x55; // a payload byte of record 2: its checksum fails
-    let t = parse(&bytes, "d.tlog").unwrap();
-    assert_eq!(t.records.len(), 5, "{:?}", t.warnings);
-    assert_eq!(t.warnings.len(), 1);
-    let fourth = t0.records[3].offset;
-    assert!(
-        t.warnings[0].starts_with(&format!(
-            "d.tlog: byte offset {third}: a frame whose checksum does not match: skipped {} bytes to the next record at byte offset {fourth}",
-            fourth - third
-        )),
-        "{:?}",
-        t.warnings
-    );
-    // Garbage inserted between records.
-    let mut bytes = tlog(4);
-    let at = t0.records[2].offset;
-    bytes.splice(at..at, b"hello, not mavlink".iter().copied());
-    let t = parse(&bytes, "g.tlog").unwrap();
-    assert_eq!(t.records.len(), 4, "{:?}", t.warnings);
-    assert!(t.warnings[0].contains(&format!("byte offset {at}: no MAVLink start byte")));
-}
-
-#[test]
-fn a_file_that_is_not_a_tlog_is_an_error_naming_it() {
-    let csv = b"t_s,state,qw,qx,qy,qz\n0.0,idle,1,0,0,0\n".repeat(20);
-    let e = parse(&csv, "flight.csv").unwrap_err().to_string();
-    assert!(e.starts_with("flight.csv: not a tlog"), "{e}");
-    assert!(
-        parse(b"", "e.tlog")
-            .unwrap_err()
-            .to_string()
-            .contains("empty")
-    );
-    assert!(parse(b"\0\0\0", "s.tlog").is_err());
-}
-
-#[test]
-fn unknown_messages_are_counted_and_signed_frames_read() {
-    let mut out = Vec::new();
-    // A MAVLink 2 frame of message id 60123 (not in the dialect), 3-byte payload.
-    let unknown = [
-        0xFD, 3, 0, 0, 7, 1, 1, 0xDB, 0xEA, 0x00, 1, 2, 3, 0xAA, 0xBB,
-    ];
-    append_record(&mut out, 1, &unknown);
-    // A signed heartbeat: flag set, checksum over the flagged header, 13 signature bytes.
-    let mut frame = Vec::new();
-    let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
-    mavlink::write_v2_msg(&mut frame, header(9), &hb).unwrap();
-    frame[2] = V2_SIGNED;
-    let crc_at = frame.len() - 2;
-    let crc = mavlink::calculate_crc(&frame[1..crc_at], MavMessage::extra_crc(0));
-    frame[crc_at..].copy_from_slice(&crc.to_le_bytes());
-    frame.extend_from_slice(&[0u8; 13]);
-    append_record(&mut out, 2, &frame);
-    let t = parse(&out, "u.tlog").unwrap();
-    assert!(t.warnings.is_empty(), "{:?}", t.warnings);
-    assert_eq!(t.unknown, [(60123, 1)]);
-    assert_eq!(t.records.len(), 1);
-    assert!(t.records[0].signed);
-    assert_eq!(t.records[0].message, hb);
+    assert_eq!(TlogReader::new(&[]).count(), 0);
 }
