@@ -13,6 +13,10 @@ pub mod flightlog;
 pub mod logfile;
 pub mod model;
 pub mod observer;
+#[cfg(feature = "plot")]
+pub mod plot;
+#[cfg(feature = "plot")]
+pub mod postflight;
 pub mod routing;
 pub mod shell;
 #[cfg(feature = "sim")]

@@ -564,7 +564,6 @@ fn count_rejection(counters: &mut Counters, e: inputs::InputError) {
     }
 }
 
-/// Gravity in the body frame at `attitude`.
 fn gravity_body(settings: &CoreSettings, attitude: &UnitQuaternion<f64>) -> Vector3<f64> {
-    attitude.inverse_transform_vector(&Vector3::new(0.0, 0.0, settings.gravity_m_s2))
+    super::gravity_in_body(attitude, settings.gravity_m_s2)
 }

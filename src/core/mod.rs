@@ -29,7 +29,7 @@ use mavlink::MavHeader;
 use mavlink::dialects::ardupilotmega::{
     MavCmd, MavMessage, MavResult, MavSeverity, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
 };
-use nalgebra::Vector3;
+use nalgebra::{UnitQuaternion, Vector3};
 
 pub use adapters::SolverPlanner;
 pub use arm::{ArmPhysics, SwingPlan, SwingPlanner, SwingRequest};
@@ -400,6 +400,12 @@ impl Core {
             sender.component_id,
         ));
     }
+}
+
+/// Gravity (`g_m_s2` along NED down) in the body frame of `attitude` (body to NED): what the
+/// arm model's torque is computed with.
+pub fn gravity_in_body(attitude: &UnitQuaternion<f64>, g_m_s2: f64) -> Vector3<f64> {
+    attitude.inverse_transform_vector(&Vector3::new(0.0, 0.0, g_m_s2))
 }
 
 #[cfg(test)]
