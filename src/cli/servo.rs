@@ -7,6 +7,8 @@ use clap::Subcommand;
 use dynamixel::client::Client;
 use dynamixel::transaction::Timing;
 use dynamixel::xm430::{self, Register};
+
+use crate::daemon::servo_setup;
 use std::path::PathBuf;
 use tokio::io::{AsyncRead, AsyncWrite};
 
@@ -184,44 +186,25 @@ async fn execute<T: AsyncRead + AsyncWrite + Unpin>(
     Ok(())
 }
 
-/// The settings `setup` applies to one servo, in order (EEPROM first).
-fn wanted_settings(
-    servos: &crate::config::ServoConfig,
-    gripper: bool,
-) -> Vec<(&'static Register, i64)> {
-    let mode = if gripper {
-        xm430::operating_mode::CURRENT_BASED_POSITION
-    } else {
-        xm430::operating_mode::POSITION
-    };
-    vec![
-        (&xm430::RETURN_DELAY_TIME, 0),
-        (&xm430::OPERATING_MODE, i64::from(mode)),
-        (
-            &xm430::PROFILE_VELOCITY,
-            i64::from(servos.profile_velocity_raw),
-        ),
-        (
-            &xm430::PROFILE_ACCELERATION,
-            i64::from(servos.profile_acceleration_raw),
-        ),
-    ]
-}
-
+/// Applies the set-up plan to every servo, reporting each one's changes; a servo that fails
+/// does not stop the others.
 async fn setup<T: AsyncRead + AsyncWrite + Unpin>(
     client: &mut Client<T>,
     servos: &crate::config::ServoConfig,
     out: &mut String,
 ) -> anyhow::Result<()> {
-    let ids = servos
-        .joint_ids
-        .iter()
-        .map(|&id| (id, false))
-        .chain([(servos.gripper_id, true)]);
     let mut failures = Vec::new();
-    for (id, gripper) in ids {
-        match setup_one(client, id, wanted_settings(servos, gripper), out).await {
-            Ok(()) => {}
+    for plan in servo_setup::plan(servos) {
+        let id = plan.id;
+        let result = match client.ping(id).await {
+            Ok(_) => crate::shell::servo::apply(client, &plan).await,
+            Err(e) => Err(anyhow::Error::new(e).context(format!("ping {id}"))),
+        };
+        match result {
+            Ok(changes) if changes.is_empty() => {
+                out.push_str(&format!("ID {id}: already set up\n"));
+            }
+            Ok(changes) => out.push_str(&format!("ID {id}: {}\n", changes.join(", "))),
             Err(e) => {
                 out.push_str(&format!("ID {id}: FAILED: {e:#}\n"));
                 failures.push(id);
@@ -232,45 +215,6 @@ async fn setup<T: AsyncRead + AsyncWrite + Unpin>(
     client.timing_mut().return_delay_s = 0.0;
     if !failures.is_empty() {
         bail!("setup failed for IDs {failures:?}");
-    }
-    Ok(())
-}
-
-async fn setup_one<T: AsyncRead + AsyncWrite + Unpin>(
-    client: &mut Client<T>,
-    id: u8,
-    wanted: Vec<(&'static Register, i64)>,
-    out: &mut String,
-) -> anyhow::Result<()> {
-    client.ping(id).await?;
-    let mut changes = Vec::new();
-    for (r, value) in wanted {
-        let now = client
-            .read_register(id, r)
-            .await
-            .with_context(|| format!("read {}", r.name))?;
-        if now == value {
-            continue;
-        }
-        if r.area == xm430::Area::Eeprom
-            && client.read_register(id, &xm430::TORQUE_ENABLE).await? == 1
-        {
-            client
-                .set_torque(id, false)
-                .await
-                .context("torque off for an EEPROM setting")?;
-            changes.push("Torque Enable 1 -> 0 (to change EEPROM)".to_string());
-        }
-        client
-            .write_register(id, r, value)
-            .await
-            .with_context(|| format!("write {} = {value}", r.name))?;
-        changes.push(format!("{} {now} -> {value}", r.name));
-    }
-    if changes.is_empty() {
-        out.push_str(&format!("ID {id}: already set up\n"));
-    } else {
-        out.push_str(&format!("ID {id}: {}\n", changes.join(", ")));
     }
     Ok(())
 }

@@ -7,6 +7,7 @@
 //! exist once, here.
 
 pub mod servo_pipeline;
+pub mod servo_setup;
 
 use std::collections::VecDeque;
 

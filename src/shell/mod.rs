@@ -130,17 +130,17 @@ pub async fn run_until(
         path => Some(mavlink_link::read_signing_key(path.as_ref())?),
     };
     let setup = servo::BusSetup {
-        joint_ids: config.servos.joint_ids,
-        gripper_id: config.servos.gripper_id,
-        profile_velocity_raw: config.servos.profile_velocity_raw,
-        profile_acceleration_raw: config.servos.profile_acceleration_raw,
+        servos: config.servos.clone(),
         reply_margin_s: config.servos.read_timeout_ms as f64 * 1e-3,
     };
     // The control loop polls the bus itself (see `servo_pipeline`): `open_bus` reopens it
     // for that after the start-up checks.
     let opened = bus_port::open_bus(&options.servo_path, config.servos.baud, &setup).await?;
     let mode = opened.mode;
-    tracing::info!("servos {:?} ready ({mode:?} Sync Read)", setup.joint_ids);
+    tracing::info!(
+        "servos {:?} ready ({mode:?} Sync Read)",
+        setup.servos.joint_ids
+    );
     let allow = AllowList::parse(&config.mavlink.allow_from)
         .map_err(|e| anyhow::anyhow!("mavlink.allow_from: {e}"))?;
     let mut link = mavlink_link::connect(&options.mavlink_url, key).await?;

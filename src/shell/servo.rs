@@ -8,16 +8,16 @@ use dynamixel::transaction::Timing;
 use dynamixel::xm430::{self, Register};
 use tokio::io::{AsyncRead, AsyncWrite};
 
+use crate::config::ServoConfig;
 use crate::core::ServoReadings;
 use crate::daemon::servo_pipeline::{ReadMode, to_readings};
+use crate::daemon::servo_setup::{self, ServoPlan};
 
 /// What start-up applies.
 #[derive(Debug, Clone)]
 pub struct BusSetup {
-    pub joint_ids: [u8; 4],
-    pub gripper_id: u8,
-    pub profile_velocity_raw: u32,
-    pub profile_acceleration_raw: u32,
+    /// The servos and their settings ([`servo_setup::plan`]).
+    pub servos: ServoConfig,
     /// Extra wait for replies in the control loop (USB and scheduling latency), s.
     pub reply_margin_s: f64,
 }
@@ -27,9 +27,6 @@ pub struct BusSetup {
 const START_MARGIN_S: f64 = 0.05;
 const START_TRIES: usize = 3;
 
-/// Operating Mode value for position control.
-const POSITION_MODE: i64 = 3;
-
 /// Opens the serial port (or pty) at `path`.
 pub fn open(path: &str, baud: u32) -> anyhow::Result<Client<dynamixel::port::SerialPort>> {
     let port = dynamixel::port::open(path.as_ref(), baud)
@@ -37,18 +34,14 @@ pub fn open(path: &str, baud: u32) -> anyhow::Result<Client<dynamixel::port::Ser
     Ok(Client::new(port, Timing::new(baud)))
 }
 
-/// Finds every servo, checks it is an XM430-W350, applies Return Delay Time 0, position mode
-/// and the profile, enables torque, and finds out whether Fast Sync Read works.
+/// Finds every servo, checks it is an XM430-W350, applies the set-up plan
+/// ([`servo_setup::plan`]), enables torque, and finds out whether Fast Sync Read works.
 pub async fn start_up<T: AsyncRead + AsyncWrite + Unpin>(
     client: &mut Client<T>,
     setup: &BusSetup,
 ) -> anyhow::Result<ReadMode> {
-    let all: Vec<u8> = setup
-        .joint_ids
-        .iter()
-        .copied()
-        .chain([setup.gripper_id])
-        .collect();
+    let s = &setup.servos;
+    let all: Vec<u8> = s.joint_ids.iter().copied().chain([s.gripper_id]).collect();
     client.timing_mut().margin_s = START_MARGIN_S;
     for &id in &all {
         let mut ping = client.ping(id).await;
@@ -74,45 +67,15 @@ pub async fn start_up<T: AsyncRead + AsyncWrite + Unpin>(
             );
         }
     }
-    for &id in &all {
-        // EEPROM settings can only be written with torque off: touch them only when needed.
-        let eeprom = [
-            (&xm430::RETURN_DELAY_TIME, 0),
-            (&xm430::OPERATING_MODE, POSITION_MODE),
-        ];
-        let mut needs = Vec::new();
-        for (reg, want) in eeprom {
-            if read(client, id, reg).await? != want {
-                needs.push((reg, want));
-            }
+    for servo in servo_setup::plan(&setup.servos) {
+        let changes = apply(client, &servo).await?;
+        if !changes.is_empty() {
+            tracing::warn!("servo {} set up: {}", servo.id, changes.join(", "));
         }
-        if !needs.is_empty() {
-            if read(client, id, &xm430::TORQUE_ENABLE).await? != 0 {
-                tracing::warn!("servo {id}: torque off briefly to change its EEPROM settings");
-            }
-            write(client, id, &xm430::TORQUE_ENABLE, 0).await?;
-            for (reg, want) in needs {
-                write(client, id, reg, want).await?;
-            }
-        }
-        write(
-            client,
-            id,
-            &xm430::PROFILE_ACCELERATION,
-            i64::from(setup.profile_acceleration_raw),
-        )
-        .await?;
-        write(
-            client,
-            id,
-            &xm430::PROFILE_VELOCITY,
-            i64::from(setup.profile_velocity_raw),
-        )
-        .await?;
-        write(client, id, &xm430::TORQUE_ENABLE, 1).await?;
+        write(client, servo.id, &xm430::TORQUE_ENABLE, 1).await?;
     }
     client.timing_mut().return_delay_s = 0.0;
-    let joints = setup.joint_ids.to_vec();
+    let joints = s.joint_ids.to_vec();
     let fast = read_positions(client, ReadMode::Fast, &joints).await;
     if fast.outcomes.iter().all(|(_, r)| r.is_ok()) {
         client.timing_mut().margin_s = setup.reply_margin_s;
@@ -125,6 +88,35 @@ pub async fn start_up<T: AsyncRead + AsyncWrite + Unpin>(
     tracing::warn!("Fast Sync Read not answered: using Sync Read");
     client.timing_mut().margin_s = setup.reply_margin_s;
     Ok(ReadMode::Plain)
+}
+
+/// Applies one servo's plan: each setting is read and written only where it differs, so a
+/// servo that is set up keeps its EEPROM untouched; torque goes off first when an EEPROM
+/// setting must change (EEPROM is locked while torque is on). Returns what changed, as
+/// `Register old -> new`.
+pub async fn apply<T: AsyncRead + AsyncWrite + Unpin>(
+    client: &mut Client<T>,
+    plan: &ServoPlan,
+) -> anyhow::Result<Vec<String>> {
+    let id = plan.id;
+    let mut changes = Vec::new();
+    let mut torque_off = false;
+    for setting in &plan.settings {
+        let (reg, value) = (setting.register, setting.value);
+        let now = read(client, id, reg).await?;
+        if now == value {
+            continue;
+        }
+        if setting.is_eeprom() && !torque_off && read(client, id, &xm430::TORQUE_ENABLE).await? != 0
+        {
+            write(client, id, &xm430::TORQUE_ENABLE, 0).await?;
+            changes.push("Torque Enable 1 -> 0 (to change EEPROM)".to_string());
+            torque_off = true;
+        }
+        write(client, id, reg, value).await?;
+        changes.push(format!("{} {now} -> {value}", reg.name));
+    }
+    Ok(changes)
 }
 
 async fn read<T: AsyncRead + AsyncWrite + Unpin>(
@@ -167,5 +159,56 @@ pub async fn read_positions<T: AsyncRead + AsyncWrite + Unpin>(
     let result = client.transact(&mode.instruction(ids)).await;
     ServoReadings {
         outcomes: to_readings(ids, result),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dynamixel::mock::MockBus;
+    use dynamixel::mock::pty::{WallClock, serve_pty};
+    use std::sync::{Arc, Mutex};
+
+    /// `aadc servo setup` puts the gripper in current-based position mode; the daemon's
+    /// start-up follows the same plan, so it leaves that mode (and the gripper's EEPROM) as it
+    /// is, and sets a fresh servo the same way.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn start_up_keeps_the_gripper_in_the_mode_servo_setup_gave_it() {
+        let mut bus = MockBus::new(&[11, 12, 13, 14, 15], 1_000_000);
+        let gripper = bus.servo_mut(15).unwrap();
+        gripper
+            .write(xm430::OPERATING_MODE.address, &[5], 0.0)
+            .unwrap();
+        gripper
+            .write(xm430::RETURN_DELAY_TIME.address, &[0], 0.0)
+            .unwrap();
+        let link = std::env::temp_dir().join(format!("aadc-start-up-{}", std::process::id()));
+        let bus = Arc::new(Mutex::new(bus));
+        let server = serve_pty(&link, bus.clone(), Arc::new(WallClock::new())).unwrap();
+        let mut client = open(link.to_str().unwrap(), 1_000_000).unwrap();
+        let servos = ServoConfig {
+            profile_velocity_raw: 20,
+            profile_acceleration_raw: 10,
+            ..Default::default()
+        };
+        let setup = BusSetup {
+            servos,
+            reply_margin_s: 0.02,
+        };
+        let mode = start_up(&mut client, &setup).await.unwrap();
+        drop(server);
+        assert_eq!(mode, ReadMode::Fast);
+        let bus = bus.lock().unwrap();
+        for id in [11, 12, 13, 14] {
+            assert_eq!(bus.servo(id).unwrap().get(&xm430::OPERATING_MODE), 3);
+        }
+        let gripper = bus.servo(15).unwrap();
+        assert_eq!(
+            gripper.get(&xm430::OPERATING_MODE),
+            5,
+            "the gripper's mode kept"
+        );
+        assert_eq!(gripper.get(&xm430::PROFILE_VELOCITY), 20);
+        assert!(gripper.torque_enabled());
     }
 }

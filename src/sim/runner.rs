@@ -23,6 +23,7 @@ use super::servo_bus::{ServoBus as _, ServoWire};
 use super::vehicle::{self, SimVehicle};
 use crate::config::Config;
 use crate::daemon::servo_pipeline::ReadMode;
+use crate::daemon::servo_setup;
 use crate::daemon::{Daemon, Event};
 
 /// The ground station the runner plays: it switches the swing on or off and commands the
@@ -103,16 +104,11 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
     let steps_per_sample = (1.0 / (TRACE_HZ * dt)).round().max(1.0) as u64;
     let steps_per_progress = (0.5 / dt).round().max(1.0) as u64;
     let core = super::daemon::build(&setup.config, vehicle.time_s())?;
-    let s = &setup.config.servos;
-    let mut ids = s.joint_ids.to_vec();
-    ids.push(s.gripper_id);
     let boot_s = vehicle.time_s();
     let mut start_up = ServoWire::new(vehicle::servo_timing(&setup.config));
     start_up.prepare(
         &mut vehicle.servo_bus(),
-        &ids,
-        s.profile_velocity_raw,
-        s.profile_acceleration_raw,
+        &servo_setup::plan(&setup.config.servos),
         boot_s,
     )?;
     let mut links = Links {

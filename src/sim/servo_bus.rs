@@ -5,7 +5,9 @@
 
 use dynamixel::protocol::{Decoder, EncodeError, Instruction};
 use dynamixel::transaction::{Outcomes, Timing, Transaction};
-use dynamixel::xm430::{PROFILE_ACCELERATION, PROFILE_VELOCITY, RETURN_DELAY_TIME, TORQUE_ENABLE};
+use dynamixel::xm430::TORQUE_ENABLE;
+
+use crate::daemon::servo_setup::ServoPlan;
 
 /// A servo bus in virtual time: bytes the host sends at `now_s` in, the replies out as
 /// `(time the last byte arrives, bytes)`.
@@ -60,30 +62,28 @@ impl ServoWire {
         Ok((tx.finish(&received), done_at_s))
     }
 
-    /// What the daemon's start-up leaves on the bus before flight (as `shell::servo` does it):
-    /// no return delay, the configured profile, torque on, one Write per servo and register.
-    /// Returns when the bus is free; the host then expects replies without delay
-    /// ([`ServoWire::timing`]).
+    /// What the daemon's start-up leaves on the bus before flight: the set-up plan
+    /// ([`crate::daemon::servo_setup::plan`]), one Write per servo and setting (the SITL's
+    /// servos start with torque off, so EEPROM is writable), then torque on. Returns when the
+    /// bus is free; the host then expects replies without delay ([`ServoWire::timing`]).
     pub fn prepare(
         &mut self,
         bus: &mut dyn ServoBus,
-        ids: &[u8],
-        profile_velocity_raw: u32,
-        profile_acceleration_raw: u32,
+        plan: &[ServoPlan],
         now_s: f64,
     ) -> Result<f64, anyhow::Error> {
         let mut t = now_s;
-        for &id in ids {
-            for (register, value) in [
-                (&RETURN_DELAY_TIME, 0),
-                (&PROFILE_ACCELERATION, i64::from(profile_acceleration_raw)),
-                (&PROFILE_VELOCITY, i64::from(profile_velocity_raw)),
-                (&TORQUE_ENABLE, 1),
-            ] {
+        for servo in plan {
+            let torque_on = crate::daemon::servo_setup::Setting {
+                register: &TORQUE_ENABLE,
+                value: 1,
+            };
+            for setting in servo.settings.iter().chain([&torque_on]) {
+                let register = setting.register;
                 let write = Instruction::Write {
-                    id,
+                    id: servo.id,
                     address: register.address,
-                    data: register.encode(value),
+                    data: register.encode(setting.value),
                 };
                 let (outcomes, done) = self.transact(bus, &write, t)?;
                 for (id, r) in outcomes {
@@ -116,7 +116,13 @@ mod tests {
     fn start_up_leaves_the_servos_set_and_the_host_without_return_delay() {
         let mut bus = MockBus::new(&IDS, 1_000_000);
         let mut wire = ServoWire::new(Timing::new(1_000_000));
-        let t = wire.prepare(&mut bus, &IDS, 200, 10, 0.0).unwrap();
+        let servos = crate::config::ServoConfig {
+            profile_velocity_raw: 200,
+            profile_acceleration_raw: 10,
+            ..Default::default()
+        };
+        let plan = crate::daemon::servo_setup::plan(&servos);
+        let t = wire.prepare(&mut bus, &plan, 0.0).unwrap();
         assert!(t > 0.0 && t < 0.05, "{t}");
         for id in IDS {
             let s = bus.servo(id).unwrap();
@@ -124,6 +130,8 @@ mod tests {
             assert_eq!(s.get(&xm430::RETURN_DELAY_TIME), 0);
             assert_eq!(s.get(&xm430::PROFILE_VELOCITY), 200);
             assert_eq!(s.get(&xm430::PROFILE_ACCELERATION), 10);
+            let mode = if id == 15 { 5 } else { 3 };
+            assert_eq!(s.get(&xm430::OPERATING_MODE), mode, "servo {id}");
         }
         assert_eq!(wire.timing().return_delay_s, 0.0);
     }

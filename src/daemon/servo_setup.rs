@@ -1,0 +1,102 @@
+//! The servo set-up plan: which register settings each servo of the arm should have, from the
+//! configuration. One plan, three executors: `aadc run`'s start-up and `aadc servo setup` with
+//! the DYNAMIXEL client (`shell::servo::apply`), the simulation on its virtual-time wire
+//! (`sim::servo_bus`). So the gripper gets the same operating mode whoever sets it up.
+
+use dynamixel::xm430::{self, Area, Register, operating_mode};
+
+use crate::config::ServoConfig;
+
+/// One register and the value it should hold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Setting {
+    pub register: &'static Register,
+    pub value: i64,
+}
+
+impl Setting {
+    /// EEPROM settings can only be written with torque off.
+    pub fn is_eeprom(&self) -> bool {
+        self.register.area == Area::Eeprom
+    }
+}
+
+/// What a servo does on the arm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    Joint,
+    Gripper,
+}
+
+/// One servo's settings, EEPROM first.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ServoPlan {
+    pub id: u8,
+    pub role: Role,
+    pub settings: Vec<Setting>,
+}
+
+/// The arm's servos and their settings: Return Delay Time 0 (replies without delay), position
+/// control for the joints and current-based position control for the gripper (it squeezes
+/// the payload with a bounded current), the configured profile.
+pub fn plan(servos: &ServoConfig) -> Vec<ServoPlan> {
+    let one = |id: u8, role: Role| {
+        let mode = match role {
+            Role::Joint => operating_mode::POSITION,
+            Role::Gripper => operating_mode::CURRENT_BASED_POSITION,
+        };
+        let setting = |register, value| Setting { register, value };
+        ServoPlan {
+            id,
+            role,
+            settings: vec![
+                setting(&xm430::RETURN_DELAY_TIME, 0),
+                setting(&xm430::OPERATING_MODE, i64::from(mode)),
+                setting(
+                    &xm430::PROFILE_VELOCITY,
+                    i64::from(servos.profile_velocity_raw),
+                ),
+                setting(
+                    &xm430::PROFILE_ACCELERATION,
+                    i64::from(servos.profile_acceleration_raw),
+                ),
+            ],
+        }
+    };
+    servos
+        .joint_ids
+        .iter()
+        .map(|&id| one(id, Role::Joint))
+        .chain([one(servos.gripper_id, Role::Gripper)])
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn joints_in_position_mode_the_gripper_in_current_based_position_eeprom_first() {
+        let servos = ServoConfig {
+            profile_velocity_raw: 20,
+            profile_acceleration_raw: 10,
+            ..Default::default()
+        };
+        let p = plan(&servos);
+        let ids: Vec<u8> = p.iter().map(|s| s.id).collect();
+        assert_eq!(ids, vec![11, 12, 13, 14, 15]);
+        let mode = |s: &ServoPlan| {
+            s.settings
+                .iter()
+                .find(|x| x.register == &xm430::OPERATING_MODE)
+                .unwrap()
+                .value
+        };
+        assert!(p[..4].iter().all(|s| mode(s) == 3 && s.role == Role::Joint));
+        assert_eq!((mode(&p[4]), p[4].role), (5, Role::Gripper));
+        for s in &p {
+            let first_ram = s.settings.iter().position(|x| !x.is_eeprom()).unwrap();
+            assert!(s.settings[first_ram..].iter().all(|x| !x.is_eeprom()));
+        }
+    }
+}
