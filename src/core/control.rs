@@ -34,6 +34,18 @@ const SERVO_SILENCE_S: f64 = 0.1;
 /// The time a PX4/ArduPilot sample clock may jump back before it counts as a reboot.
 const CLOCK_RESTART_AFTER: u32 = 50;
 
+/// When the control cycle may run within its window ([`super::timers`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CycleTrigger {
+    /// No sample stream to follow (none yet, or it stopped): the first poll in the window.
+    AnyPoll,
+    /// The sample the cycle will use has come: as soon as the window opens.
+    SampleIn,
+    /// The stream runs but this cycle's sample has not come: when it does, or at the end of
+    /// the window without it.
+    AwaitSample,
+}
+
 /// What the control part works with but does not own: the settings, the live parameters,
 /// where its messages and requests go, and the counters.
 pub struct Env<'a> {
@@ -68,6 +80,8 @@ pub struct Control {
     backwards_in_row: u32,
     /// When the rate source last delivered an accepted sample (driver clock).
     last_data_s: Option<f64>,
+    /// An accepted sample of the rate source has come since the last cycle.
+    sample_since_cycle: bool,
     load_held: bool,
     q_meas: Option<[f64; 4]>,
     q_cmd: Option<[f64; 4]>,
@@ -103,6 +117,7 @@ impl Control {
             last_sample_t: None,
             backwards_in_row: 0,
             last_data_s: None,
+            sample_since_cycle: false,
             load_held: settings.load_held_at_start,
             q_meas: None,
             q_cmd: None,
@@ -139,6 +154,19 @@ impl Control {
             params.load_kg()
         } else {
             0.0
+        }
+    }
+
+    /// What the next cycle waits for: while the rate source streams, each cycle follows the
+    /// sample it uses, as soon as that sample has come.
+    pub fn cycle_trigger(&self, now_s: f64, failsafe_timeout_s: f64) -> CycleTrigger {
+        let streaming = self
+            .last_data_s
+            .is_some_and(|t| now_s - t <= failsafe_timeout_s);
+        match (streaming, self.sample_since_cycle) {
+            (false, _) => CycleTrigger::AnyPoll,
+            (true, true) => CycleTrigger::SampleIn,
+            (true, false) => CycleTrigger::AwaitSample,
         }
     }
 
@@ -256,6 +284,7 @@ impl Control {
                 self.last_sample_t = Some(sample.t_s);
                 self.rates = sample.rates;
                 self.last_data_s = Some(now_s);
+                self.sample_since_cycle = true;
             }
             Err(ObserverError::TimeNotIncreasing { .. }) => env.counters.rejected_time += 1,
             Err(_) => env.counters.rejected_non_finite += 1,
@@ -365,6 +394,7 @@ impl Control {
         autopilot: Option<&Autopilot>,
         env: &mut Env,
     ) {
+        self.sample_since_cycle = false;
         // A latched servo fault clears only when someone has disabled swinging and every joint
         // servo has answered cleanly since.
         if self.state == SupervisorState::Fault && !env.params.enabled() && self.servos_clean {

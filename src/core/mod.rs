@@ -71,6 +71,8 @@ pub struct Core {
     link: Link,
     control: Control,
     timers: Timers,
+    /// The time of the last [`Core::handle_timeout`], for [`Core::poll_timeout`].
+    last_poll_s: f64,
     start_s: f64,
     counters: Counters,
     outbox: Outbox,
@@ -128,6 +130,7 @@ impl Core {
             link: Link::new(&settings),
             control: Control::new(&settings, arm, planner, eso),
             timers: Timers::new(now_s, settings.cycle_hz, settings.telemetry_hz),
+            last_poll_s: now_s,
             start_s: now_s,
             counters: Counters::default(),
             outbox: Outbox::default(),
@@ -176,7 +179,7 @@ impl Core {
     /// When [`Core::handle_timeout`] next has something to do (if nothing wakes the driver
     /// before).
     pub fn poll_timeout(&self) -> f64 {
-        self.timers.deadline_s()
+        self.timers.deadline_s(self.cycle_trigger(self.last_poll_s))
     }
 
     /// Takes everything the core wants sent.
@@ -265,7 +268,8 @@ impl Core {
                 &format!("AADC: {name} stopped"),
             );
         }
-        if self.timers.fire(Timer::Cycle, now_s) {
+        self.last_poll_s = now_s;
+        if self.timers.fire_cycle(now_s, self.cycle_trigger(now_s)) {
             let dt = self.timers.period_s(Timer::Cycle);
             let t_s = now_s - self.start_s;
             let (control, mut env) = control_env!(self);
@@ -281,6 +285,11 @@ impl Core {
             let (control, mut env) = control_env!(self);
             control.send_telemetry(t_s, &mut env);
         }
+    }
+
+    fn cycle_trigger(&self, now_s: f64) -> control::CycleTrigger {
+        self.control
+            .cycle_trigger(now_s, self.settings.failsafe_timeout_s)
     }
 
     /// Queues a STATUSTEXT from the driver (a log outage, say), formatted as the core's own.

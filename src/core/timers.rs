@@ -1,6 +1,8 @@
 //! The core's periodic timers in one table: when each is next due, how early it may run, and
 //! the driver's wake-up time they give together.
 
+use super::control::CycleTrigger;
+
 /// The core's timers, by index into [`Timers`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Timer {
@@ -26,11 +28,13 @@ struct Periodic {
 #[derive(Debug, Clone)]
 pub struct Timers([Periodic; 3]);
 
-/// A cycle runs when the driver polls within this fraction of a period of its tick, before
-/// or after: a driver that polls on every event (the shell does) then runs the cycle right
-/// after a sample arrives, with the freshest data and without a timer wake-up of its own
-/// (at 200 Hz, wake-ups are most of the daemon's CPU time). The cadence is kept on average;
-/// without samples the cycle runs half a period late.
+/// A cycle may run within this fraction of a period of its tick, before or after. While the
+/// rate source streams, it runs on the first poll in the window after its sample has come
+/// ([`CycleTrigger`]): a driver that polls on every event (the shell does) runs it right after
+/// the sample, with the freshest data and without a timer wake-up of its own (at 200 Hz,
+/// wake-ups are most of the daemon's CPU time), and other messages arriving in the window do
+/// not run it early without its sample. The cadence is kept on average; without its sample
+/// the cycle runs half a period late.
 pub const CYCLE_WINDOW: f64 = 0.5;
 
 impl Timers {
@@ -59,17 +63,39 @@ impl Timers {
         }
     }
 
+    /// Whether the control cycle runs at `now_s`, given what it waits for; if so its next tick
+    /// is set.
+    pub fn fire_cycle(&mut self, now_s: f64, trigger: CycleTrigger) -> bool {
+        let t = &mut self.0[Timer::Cycle as usize];
+        let opens_s = match trigger {
+            CycleTrigger::AnyPoll | CycleTrigger::SampleIn => t.next_s - t.window_s,
+            CycleTrigger::AwaitSample => t.next_s + t.window_s,
+        };
+        if now_s >= opens_s {
+            t.next_s = advance(t.next_s, t.period_s, now_s);
+            true
+        } else {
+            false
+        }
+    }
+
     /// The period of `timer`, s.
     pub fn period_s(&self, timer: Timer) -> f64 {
         self.0[timer as usize].period_s
     }
 
-    /// When the driver must poll again at the latest.
-    pub fn deadline_s(&self) -> f64 {
+    /// When the driver must poll again at the latest: the end of each timer's window, or for
+    /// a cycle whose sample has come, the start of its window.
+    pub fn deadline_s(&self, trigger: CycleTrigger) -> f64 {
+        let cycle = &self.0[Timer::Cycle as usize];
+        let cycle_s = match trigger {
+            CycleTrigger::SampleIn => cycle.next_s - cycle.window_s,
+            CycleTrigger::AnyPoll | CycleTrigger::AwaitSample => cycle.next_s + cycle.window_s,
+        };
         self.0
             .iter()
             .map(|t| t.next_s + t.window_s)
-            .fold(f64::INFINITY, f64::min)
+            .fold(cycle_s, f64::min)
     }
 }
 
@@ -99,12 +125,26 @@ mod tests {
     #[test]
     fn the_cycle_runs_within_half_a_period_of_its_tick() {
         let mut t = Timers::new(0.0, 100.0, 10.0);
-        assert!(t.fire(Timer::Cycle, 0.0));
-        assert!(!t.fire(Timer::Cycle, 0.0049));
-        assert!(t.fire(Timer::Cycle, 0.0051), "early, inside the window");
+        let any = CycleTrigger::AnyPoll;
+        assert!(t.fire_cycle(0.0, any));
+        assert!(!t.fire_cycle(0.0049, any));
+        assert!(t.fire_cycle(0.0051, any), "early, inside the window");
         assert!(t.fire(Timer::Telemetry, 0.0));
         assert!(t.fire(Timer::Heartbeat, 0.0));
         // Next: cycle at 0.02 (+0.005 window), telemetry at 0.1, heartbeat at 1.0.
-        assert!((t.deadline_s() - 0.025).abs() < 1e-12, "{}", t.deadline_s());
+        assert!((t.deadline_s(any) - 0.025).abs() < 1e-12);
+        // With its sample in, the cycle is due from the window's start.
+        assert!((t.deadline_s(CycleTrigger::SampleIn) - 0.015).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_cycle_awaiting_its_sample_runs_at_the_end_of_the_window_without_it() {
+        let mut t = Timers::new(0.0, 100.0, 10.0);
+        let wait = CycleTrigger::AwaitSample;
+        assert!(t.fire(Timer::Heartbeat, 0.0) && t.fire(Timer::Telemetry, 0.0));
+        assert!(!t.fire_cycle(0.0, wait));
+        assert!(!t.fire_cycle(0.0049, wait));
+        assert!(t.fire_cycle(0.005, wait));
+        assert!((t.deadline_s(wait) - 0.015).abs() < 1e-12);
     }
 }

@@ -49,6 +49,48 @@ fn a_cycle_runs_on_any_poll_within_half_a_period_of_its_tick() {
     assert!((rig.core.poll_timeout() - 0.035).abs() < 1e-12);
 }
 
+/// While the rate source streams, the cycle follows its sample: a message that is not the
+/// sample (motor outputs) arriving in the window does not run the cycle without it; the sample
+/// runs it at once; a sample that comes before the window makes the window's start the
+/// deadline; without its sample the cycle runs at the end of the window.
+#[test]
+fn while_the_samples_stream_a_cycle_follows_the_sample_it_uses() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    let ap = Rig::header(AP_SYS, AP_COMP);
+    let hb = rig.heartbeat();
+    rig.core.handle_mavlink(0.0, &ap, &hb, false);
+    let mut cycles = 0;
+    let mut cycles_at = |rig: &mut Rig, t: f64, msgs: &[MavMessage]| {
+        for m in msgs {
+            rig.core.handle_mavlink(t, &ap, m, false);
+        }
+        rig.core.handle_timeout(t);
+        rig.collect();
+        let ran = rig.logs.len() - cycles;
+        cycles = rig.logs.len();
+        ran
+    };
+    // Cycle ticks every 10 ms; the samples come at 10 ms, 3 ms after their ticks.
+    assert_eq!(cycles_at(&mut rig, 0.0, &[]), 1);
+    rig.sample_ms += 10;
+    let att = rig.attitude();
+    assert_eq!(cycles_at(&mut rig, 0.003, &[att]), 0, "before the window");
+    assert_eq!(cycles_at(&mut rig, 0.006, &[]), 1, "runs with it once the window opens");
+    let act = rig.actuator_status();
+    assert_eq!(cycles_at(&mut rig, 0.016, &[act]), 0, "motor outputs are not its sample");
+    assert!((rig.core.poll_timeout() - 0.025).abs() < 1e-12, "waits for it");
+    rig.sample_ms += 10;
+    let att = rig.attitude();
+    assert_eq!(cycles_at(&mut rig, 0.023, &[att]), 1, "right after its sample");
+    rig.sample_ms += 10;
+    let att = rig.attitude();
+    assert_eq!(cycles_at(&mut rig, 0.0245, &[att]), 0, "the next tick's sample, early");
+    assert!((rig.core.poll_timeout() - 0.025).abs() < 1e-12, "due as the window opens");
+    assert_eq!(cycles_at(&mut rig, 0.025, &[]), 1);
+    assert_eq!(cycles_at(&mut rig, 0.044, &[]), 0, "waiting for the sample of 0.04");
+    assert_eq!(cycles_at(&mut rig, 0.045, &[]), 1, "the end of the window without it");
+}
+
 #[test]
 fn not_armed_means_no_swing() {
     let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
