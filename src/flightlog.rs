@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use crate::core::CycleRecord;
 use crate::logfile::{AppendFile, Outage, RecordFile, Sink as _};
+use crate::solver::SolveStatus;
 
 pub mod read;
 
@@ -43,7 +44,8 @@ pub fn format_record(out: &mut String, r: &CycleRecord) {
         .iter()
         .for_each(|v| num(*v));
     num(r.solve_us);
-    let _ = writeln!(out, ",{}", r.solver_status);
+    let status = r.solver_status.map_or("", SolveStatus::as_str);
+    let _ = writeln!(out, ",{status}");
 }
 
 /// A CSV flight log file.

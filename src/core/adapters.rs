@@ -33,7 +33,7 @@ impl SolverPlanner {
 }
 
 impl SwingPlanner for SolverPlanner {
-    fn plan(&mut self, r: &SwingRequest) -> Result<SwingPlan, String> {
+    fn plan(&mut self, r: &SwingRequest) -> Result<SwingPlan, SolveError> {
         let problem = SwingProblem {
             tau_target: r.tau_target.into(),
             q_now: r.q_now,
@@ -43,15 +43,12 @@ impl SwingPlanner for SolverPlanner {
             w2: [r.w2; 4],
             d_s: r.d_s,
         };
-        let s = self
-            .solver
-            .solve(&problem, Some(&r.warm_start))
-            .map_err(|e| e.to_string())?;
+        let s = self.solver.solve(&problem, Some(&r.warm_start))?;
         Ok(SwingPlan {
             q: s.q,
             tau: Vector3::from(s.tau),
             objective: s.objective,
-            status: s.status.as_str(),
+            status: s.status,
             iterations: s.iterations,
             solve_us: s.solve_time.as_secs_f64() * 1e6,
         })

@@ -3,6 +3,8 @@
 
 use nalgebra::Vector3;
 
+use crate::solver::{SolveError, SolveStatus};
+
 /// The arm's model: coupling torque and link centres of mass, body frame.
 pub trait ArmPhysics: Send {
     /// The hover coupling torque `τ_cd(q, m_l)` (method.md eq 11/13), N·m.
@@ -37,7 +39,7 @@ pub struct SwingPlan {
     /// The model torque at `q`.
     pub tau: Vector3<f64>,
     pub objective: f64,
-    pub status: &'static str,
+    pub status: SolveStatus,
     pub iterations: u32,
     /// The solver's own time, µs (measured by the solver or its adapter, never by the core).
     pub solve_us: f64,
@@ -45,5 +47,5 @@ pub struct SwingPlan {
 
 /// The swing solver.
 pub trait SwingPlanner: Send {
-    fn plan(&mut self, request: &SwingRequest) -> Result<SwingPlan, String>;
+    fn plan(&mut self, request: &SwingRequest) -> Result<SwingPlan, SolveError>;
 }

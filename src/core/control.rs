@@ -406,14 +406,14 @@ impl Control {
             self.on_state_change(next, env);
         }
         let mut solve_us = 0.0;
-        let mut solver_status = "";
+        let mut solver_status = None;
         let goal = match (self.state, self.q_meas) {
             (SupervisorState::Fault, _) | (_, None) => None,
             (SupervisorState::Active, Some(q_meas)) => {
                 let (goal, plan) = self.swing_goal(now_s, q_meas, dt, env);
                 if let Some(p) = plan {
                     solve_us = p.solve_us;
-                    solver_status = p.status;
+                    solver_status = Some(p.status);
                 }
                 goal
             }

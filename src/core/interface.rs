@@ -3,6 +3,8 @@
 
 use nalgebra::Vector3;
 
+use crate::solver::SolveStatus;
+
 /// Raw DYNAMIXEL position units per radian: 4096 per turn, 2048 = 0 rad.
 const RAW_PER_RAD: f64 = 4096.0 / std::f64::consts::TAU;
 const RAW_ZERO: f64 = 2048.0;
@@ -118,7 +120,8 @@ pub struct CycleRecord {
     pub q_meas: Option<[f64; 4]>,
     /// The solver's time this cycle, µs (0 when no solve ran).
     pub solve_us: f64,
-    pub solver_status: &'static str,
+    /// How the solve ended, when one ran.
+    pub solver_status: Option<SolveStatus>,
 }
 
 /// Counts of what the core refused or noticed, for tests, logs and `aadc doctor`.

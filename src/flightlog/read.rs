@@ -254,7 +254,7 @@ mod tests {
                     q_cmd: (k > 0).then_some([0.1, 0.2, 0.3, 0.4]),
                     q_meas: Some([0.0; 4]),
                     solve_us: if k < 3 { 0.0 } else { 40.0 },
-                    solver_status: if k < 3 { "" } else { "solved" },
+                    solver_status: (k >= 3).then_some(crate::solver::SolveStatus::Solved),
                 },
             );
         }

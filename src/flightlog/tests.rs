@@ -13,7 +13,7 @@ fn record(t_s: f64) -> CycleRecord {
         q_cmd: Some([0.1, 0.2, 0.3, 0.4]),
         q_meas: None,
         solve_us: 17.0,
-        solver_status: "solved",
+        solver_status: Some(SolveStatus::Solved),
     }
 }
 

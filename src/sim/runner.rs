@@ -19,7 +19,7 @@ use super::metrics::RotorDrag;
 use super::output::RunRecord;
 use super::progress::ProgressBoard;
 use super::recorder::{Recorder, TRACE_HZ};
-use super::servo_bus::{ServoBus as _, ServoWire};
+use super::servo_bus::{ServoWire, TimedBus as _};
 use super::vehicle::{self, SimVehicle};
 use crate::config::Config;
 use crate::daemon::servo_pipeline::ReadMode;

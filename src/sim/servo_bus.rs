@@ -11,11 +11,11 @@ use crate::daemon::servo_setup::ServoPlan;
 
 /// A servo bus in virtual time: bytes the host sends at `now_s` in, the replies out as
 /// `(time the last byte arrives, bytes)`.
-pub trait ServoBus {
+pub trait TimedBus {
     fn exchange(&mut self, bytes: &[u8], now_s: f64) -> Vec<(f64, Vec<u8>)>;
 }
 
-impl ServoBus for dynamixel::mock::MockBus {
+impl TimedBus for dynamixel::mock::MockBus {
     fn exchange(&mut self, bytes: &[u8], now_s: f64) -> Vec<(f64, Vec<u8>)> {
         self.receive(bytes, now_s)
     }
@@ -38,7 +38,7 @@ impl ServoWire {
     /// Sends `instruction` at `now_s` and waits (in virtual time) for its replies.
     fn transact(
         &mut self,
-        bus: &mut dyn ServoBus,
+        bus: &mut dyn TimedBus,
         instruction: &Instruction,
         now_s: f64,
     ) -> Result<(Outcomes, f64), EncodeError> {
@@ -68,7 +68,7 @@ impl ServoWire {
     /// bus is free; the host then expects replies without delay ([`ServoWire::timing`]).
     pub fn prepare(
         &mut self,
-        bus: &mut dyn ServoBus,
+        bus: &mut dyn TimedBus,
         plan: &[ServoPlan],
         now_s: f64,
     ) -> Result<f64, anyhow::Error> {

@@ -11,7 +11,7 @@ use sitl::vehicle::{Vehicle, VehicleConfig};
 
 use super::metrics::RotorDrag;
 use super::recorder::Truth;
-use super::servo_bus::ServoBus;
+use super::servo_bus::TimedBus;
 use crate::config::Config;
 
 /// The vehicle and its bus.
@@ -23,7 +23,7 @@ pub struct SimVehicle {
 /// The bus as the daemon's side reaches it: through the vehicle, at the vehicle's time.
 struct BusPort<'a>(&'a mut Vehicle<MockBus>);
 
-impl ServoBus for BusPort<'_> {
+impl TimedBus for BusPort<'_> {
     fn exchange(&mut self, bytes: &[u8], _now_s: f64) -> Vec<(f64, Vec<u8>)> {
         // The mock queues a request behind one still on the line, so sending at the
         // vehicle's time is sending as soon as the line is free.
@@ -81,7 +81,7 @@ impl SimVehicle {
         }
     }
 
-    pub fn servo_bus(&mut self) -> impl ServoBus + '_ {
+    pub fn servo_bus(&mut self) -> impl TimedBus + '_ {
         BusPort(&mut self.inner)
     }
 

@@ -62,7 +62,7 @@ struct GradientPlanner {
 }
 
 impl SwingPlanner for GradientPlanner {
-    fn plan(&mut self, r: &SwingRequest) -> Result<SwingPlan, String> {
+    fn plan(&mut self, r: &SwingRequest) -> Result<SwingPlan, crate::solver::SolveError> {
         self.calls += 1;
         let arm = PointArm;
         let (lo, hi) = arm.limits();
@@ -100,7 +100,7 @@ impl SwingPlanner for GradientPlanner {
             q,
             tau: arm.torque(&q, r.load_kg, &r.g_body),
             objective: f(&q),
-            status: "solved",
+            status: crate::solver::SolveStatus::Solved,
             iterations: 400,
             solve_us: 12.5,
         })

@@ -75,20 +75,50 @@ fn while_the_samples_stream_a_cycle_follows_the_sample_it_uses() {
     rig.sample_ms += 10;
     let att = rig.attitude();
     assert_eq!(cycles_at(&mut rig, 0.003, &[att]), 0, "before the window");
-    assert_eq!(cycles_at(&mut rig, 0.006, &[]), 1, "runs with it once the window opens");
+    assert_eq!(
+        cycles_at(&mut rig, 0.006, &[]),
+        1,
+        "runs with it once the window opens"
+    );
     let act = rig.actuator_status();
-    assert_eq!(cycles_at(&mut rig, 0.016, &[act]), 0, "motor outputs are not its sample");
-    assert!((rig.core.poll_timeout() - 0.025).abs() < 1e-12, "waits for it");
+    assert_eq!(
+        cycles_at(&mut rig, 0.016, &[act]),
+        0,
+        "motor outputs are not its sample"
+    );
+    assert!(
+        (rig.core.poll_timeout() - 0.025).abs() < 1e-12,
+        "waits for it"
+    );
     rig.sample_ms += 10;
     let att = rig.attitude();
-    assert_eq!(cycles_at(&mut rig, 0.023, &[att]), 1, "right after its sample");
+    assert_eq!(
+        cycles_at(&mut rig, 0.023, &[att]),
+        1,
+        "right after its sample"
+    );
     rig.sample_ms += 10;
     let att = rig.attitude();
-    assert_eq!(cycles_at(&mut rig, 0.0245, &[att]), 0, "the next tick's sample, early");
-    assert!((rig.core.poll_timeout() - 0.025).abs() < 1e-12, "due as the window opens");
+    assert_eq!(
+        cycles_at(&mut rig, 0.0245, &[att]),
+        0,
+        "the next tick's sample, early"
+    );
+    assert!(
+        (rig.core.poll_timeout() - 0.025).abs() < 1e-12,
+        "due as the window opens"
+    );
     assert_eq!(cycles_at(&mut rig, 0.025, &[]), 1);
-    assert_eq!(cycles_at(&mut rig, 0.044, &[]), 0, "waiting for the sample of 0.04");
-    assert_eq!(cycles_at(&mut rig, 0.045, &[]), 1, "the end of the window without it");
+    assert_eq!(
+        cycles_at(&mut rig, 0.044, &[]),
+        0,
+        "waiting for the sample of 0.04"
+    );
+    assert_eq!(
+        cycles_at(&mut rig, 0.045, &[]),
+        1,
+        "the end of the window without it"
+    );
 }
 
 #[test]
