@@ -1,11 +1,9 @@
 //! The async bus client: a thin tokio shell that writes a [`Transaction`]'s request, feeds
-//! what comes back to the decoder and the transaction until it is complete or its wait is
+//! what comes back to the transaction until it is complete or its wait is
 //! over, and reports every servo's outcome. Any byte transport works: a serial port, a pty,
 //! or an in-memory mock ([`crate::transport::MockTransport`]).
 
-use crate::protocol::{
-    BulkReadItem, BulkWriteItem, Decoder, EncodeError, FactoryReset, Instruction,
-};
+use crate::protocol::{BulkReadItem, BulkWriteItem, EncodeError, FactoryReset, Instruction};
 use crate::transaction::{Outcomes, Reply, ServoError, Timing, Transaction};
 use crate::xm430::{self, Register, UnitError};
 use std::pin::Pin;
@@ -60,18 +58,11 @@ impl PingInfo {
 pub struct Client<T> {
     io: T,
     timing: Timing,
-    decoder: Decoder,
-    received: Vec<u8>,
 }
 
 impl<T: AsyncRead + AsyncWrite + Unpin> Client<T> {
     pub fn new(io: T, timing: Timing) -> Client<T> {
-        Client {
-            io,
-            timing,
-            decoder: Decoder::new(),
-            received: Vec::with_capacity(512),
-        }
+        Client { io, timing }
     }
 
     pub fn timing(&self) -> &Timing {
@@ -112,20 +103,14 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Client<T> {
             if n == 0 {
                 return Err(ClientError::Io(std::io::ErrorKind::UnexpectedEof.into()));
             }
-            self.received.extend_from_slice(&buf[..n]);
-            self.decoder.push(&buf[..n]);
-            while let Some(item) = self.decoder.next_packet() {
-                tx.on_packet(item);
-            }
+            tx.on_bytes(&buf[..n]);
         }
-        Ok(tx.finish(&self.received))
+        Ok(tx.finish())
     }
 
     /// Drops bytes left from an earlier transaction (a late reply), so they cannot be
     /// taken for replies to this one.
     async fn discard_stale_input(&mut self) -> Result<(), ClientError> {
-        self.decoder.clear();
-        self.received.clear();
         let mut buf = [0u8; 256];
         // Poll once per chunk, without a timer: a zero timeout would wait for the next
         // timer tick (up to 1 ms) whenever nothing is pending, which is the usual case.

@@ -1,5 +1,9 @@
 //! Sans-IO transactions: for a request, the replies it should get, how long to wait for
-//! them at the bus's baud, and each servo's outcome from the packets that did arrive.
+//! them at the bus's baud, and each servo's outcome from the bytes that did arrive. A
+//! transaction owns its decoder and the bytes it was given (like rustls's `read_tls`): a
+//! driver writes [`Transaction::request`], feeds whatever it reads to
+//! [`Transaction::on_bytes`] until [`Transaction::is_complete`] or the timeout, then takes
+//! [`Transaction::finish`].
 //!
 //! Replies are matched by ID, not by position: a servo that stays silent or answers
 //! garbage gets its own error and never takes another servo's reply (the defect of
@@ -7,7 +11,7 @@
 
 use crate::protocol::packet::OVERHEAD;
 use crate::protocol::{
-    BROADCAST_ID, DecodeError, EncodeError, ErrorCode, Instruction, Packet, Status,
+    BROADCAST_ID, DecodeError, Decoder, EncodeError, ErrorCode, Instruction, Packet, Status,
     split_fast_reply, verified_fast_blocks, wire_time_s,
 };
 use thiserror::Error;
@@ -98,6 +102,10 @@ pub struct Transaction {
     expect: Expect,
     slots: Vec<Slot>,
     timeout_s: f64,
+    decoder: Decoder,
+    /// Every byte given to [`Transaction::on_bytes`], from which a cut-short or partly
+    /// corrupt Fast reply is salvaged at the end.
+    received: Vec<u8>,
 }
 
 impl Transaction {
@@ -179,6 +187,8 @@ impl Transaction {
             expect,
             slots,
             timeout_s,
+            decoder: Decoder::new(),
+            received: Vec::new(),
         })
     }
 
@@ -197,8 +207,16 @@ impl Transaction {
         !matches!(self.expect, Expect::Anyone) && self.slots.iter().all(|s| s.outcome.is_some())
     }
 
-    /// Takes one item from the decoder.
-    pub fn on_packet(&mut self, item: Result<Packet, DecodeError>) {
+    /// Bytes read from the bus since the request went out, in any pieces.
+    pub fn on_bytes(&mut self, bytes: &[u8]) {
+        self.received.extend_from_slice(bytes);
+        self.decoder.push(bytes);
+        while let Some(item) = self.decoder.next_packet() {
+            self.on_packet(item);
+        }
+    }
+
+    fn on_packet(&mut self, item: Result<Packet, DecodeError>) {
         match item {
             Ok(packet) => match self.expect {
                 Expect::Fast => self.on_fast_packet(&packet),
@@ -273,11 +291,11 @@ impl Transaction {
         }
     }
 
-    /// Ends the transaction (complete or timed out). `received` is every byte that came in
-    /// during it, from which a cut-short or partly corrupt Fast reply is salvaged.
-    pub fn finish(mut self, received: &[u8]) -> Outcomes {
+    /// Ends the transaction (complete or timed out): each servo's outcome, in request order.
+    pub fn finish(mut self) -> Outcomes {
         if matches!(self.expect, Expect::Fast) && !self.is_complete() {
-            self.salvage_fast(received);
+            let received = std::mem::take(&mut self.received);
+            self.salvage_fast(&received);
         }
         self.slots
             .into_iter()
@@ -335,7 +353,6 @@ fn outcome(status: Status, expected: usize, got: usize) -> Result<Reply, ServoEr
 mod tests {
     use super::*;
     use crate::mock::MockBus;
-    use crate::protocol::Decoder;
 
     /// Runs a transaction against a mock bus in virtual time, as a client would.
     fn run(bus: &mut MockBus, instruction: &Instruction, timing: &Timing) -> Outcomes {
@@ -347,17 +364,11 @@ mod tests {
         let mut tx = Transaction::new(instruction, timing).unwrap();
         let deadline = t + tx.timeout_s();
         let replies = bus.receive(tx.request(), t);
-        let mut decoder = Decoder::new();
-        let mut received = Vec::new();
         for (t, bytes) in replies {
             assert!(t <= deadline, "reply at {t} after the deadline {deadline}");
-            received.extend(&bytes);
-            decoder.push(&bytes);
-            for item in decoder.by_ref() {
-                tx.on_packet(item);
-            }
+            tx.on_bytes(&bytes);
         }
-        tx.finish(&received)
+        tx.finish()
     }
 
     fn position(raw: i32) -> Vec<u8> {
@@ -570,15 +581,11 @@ mod tests {
             .unwrap();
             b
         };
-        let mut d = Decoder::new();
         for (id, v) in [(99, 1), (11, 2), (11, 3), (12, 4)] {
-            d.push(&status(id, v));
-        }
-        for item in d.by_ref() {
-            tx.on_packet(item);
+            tx.on_bytes(&status(id, v));
         }
         assert!(tx.is_complete());
-        let out = tx.finish(&[]);
+        let out = tx.finish();
         assert_eq!(
             out.iter()
                 .map(|o| (o.0, o.1.as_ref().unwrap().data[0]))

@@ -185,14 +185,10 @@ proptest! {
         let stream: Vec<u8> = pieces.concat();
         let req = Instruction::SyncRead { address: 132, length: 4, ids: ids.to_vec() };
         let mut tx = Transaction::new(&req, &Timing::new(1_000_000)).unwrap();
-        let mut d = Decoder::new();
         for c in stream.chunks(chunk) {
-            d.push(c);
-            for item in d.by_ref() {
-                tx.on_packet(item);
-            }
+            tx.on_bytes(c);
         }
-        let out = tx.finish(&stream);
+        let out = tx.finish();
         prop_assert_eq!(out.len(), 4);
         for (k, ((id, result), fate)) in out.iter().zip(&fates).enumerate() {
             prop_assert_eq!(*id, ids[k]);

@@ -11,7 +11,7 @@
 use std::collections::VecDeque;
 
 use dynamixel::client::ClientError;
-use dynamixel::protocol::{Decoder, Instruction};
+use dynamixel::protocol::Instruction;
 use dynamixel::transaction::{Outcomes, ServoError, Timing, Transaction};
 use dynamixel::xm430;
 
@@ -74,8 +74,6 @@ pub struct ServoPipeline {
     read: Option<Vec<u8>>,
     gripper: VecDeque<(u8, i32)>,
     in_flight: Option<InFlight>,
-    decoder: Decoder,
-    received: Vec<u8>,
     /// Goal sets replaced by newer ones before they went out.
     superseded_goals: u64,
 }
@@ -89,8 +87,6 @@ impl ServoPipeline {
             read: None,
             gripper: VecDeque::new(),
             in_flight: None,
-            decoder: Decoder::new(),
-            received: Vec::with_capacity(256),
             superseded_goals: 0,
         }
     }
@@ -114,11 +110,7 @@ impl ServoPipeline {
         let Some(flight) = &mut self.in_flight else {
             return;
         };
-        self.received.extend_from_slice(bytes);
-        self.decoder.push(bytes);
-        while let Some(item) = self.decoder.next_packet() {
-            flight.tx.on_packet(item);
-        }
+        flight.tx.on_bytes(bytes);
     }
 
     /// At `now_s`: ends the instruction in flight when it is answered or past its deadline,
@@ -164,8 +156,6 @@ impl ServoPipeline {
                     // The wait counts from when the goals before it have gone out too.
                     let deadline_s = now_s + tx.timeout_s() + self.wire_s(out.len())
                         - self.wire_s(tx.request().len());
-                    self.decoder.clear();
-                    self.received.clear();
                     self.in_flight = Some(InFlight {
                         tx,
                         deadline_s,
@@ -189,7 +179,7 @@ impl ServoPipeline {
 
     fn finish(&mut self) -> Option<BusEvent> {
         let flight = self.in_flight.take()?;
-        let outcomes = flight.tx.finish(&self.received);
+        let outcomes = flight.tx.finish();
         match flight.expecting {
             Expecting::Positions(ids) => Some(BusEvent::Readings(ServoReadings {
                 outcomes: to_readings(&ids, Ok(outcomes)),

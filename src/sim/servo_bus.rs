@@ -3,7 +3,7 @@
 //! daemon's own [`crate::daemon::servo_pipeline::ServoPipeline`]; here is only what the
 //! daemon's start-up leaves on the bus.
 
-use dynamixel::protocol::{Decoder, EncodeError, Instruction};
+use dynamixel::protocol::{EncodeError, Instruction};
 use dynamixel::transaction::{Outcomes, Timing, Transaction};
 use dynamixel::xm430::TORQUE_ENABLE;
 
@@ -24,15 +24,11 @@ impl TimedBus for dynamixel::mock::MockBus {
 /// The host's side of the bus at start-up.
 pub struct ServoWire {
     timing: Timing,
-    decoder: Decoder,
 }
 
 impl ServoWire {
     pub fn new(timing: Timing) -> Self {
-        Self {
-            timing,
-            decoder: Decoder::new(),
-        }
+        Self { timing }
     }
 
     /// Sends `instruction` at `now_s` and waits (in virtual time) for its replies.
@@ -44,22 +40,16 @@ impl ServoWire {
     ) -> Result<(Outcomes, f64), EncodeError> {
         let mut tx = Transaction::new(instruction, &self.timing)?;
         let deadline = now_s + tx.timeout_s();
-        let mut received = Vec::new();
         let mut last = now_s;
-        self.decoder.clear();
         for (at, bytes) in bus.exchange(tx.request(), now_s) {
             if at > deadline {
                 break; // too late: the host has given up on this transaction
             }
             last = at;
-            received.extend_from_slice(&bytes);
-            self.decoder.push(&bytes);
-            while let Some(item) = self.decoder.next_packet() {
-                tx.on_packet(item);
-            }
+            tx.on_bytes(&bytes);
         }
         let done_at_s = if tx.is_complete() { last } else { deadline };
-        Ok((tx.finish(&received), done_at_s))
+        Ok((tx.finish(), done_at_s))
     }
 
     /// What the daemon's start-up leaves on the bus before flight: the set-up plan
