@@ -15,6 +15,8 @@ pub mod observer;
 pub mod plot;
 #[cfg(feature = "plot")]
 pub mod postflight;
+#[cfg(feature = "sim")]
+pub mod replay;
 pub mod routing;
 pub mod servo_cli;
 pub mod shell;

@@ -33,6 +33,9 @@ enum Command {
     /// After a flight: figures and a summary of a flight log.
     #[cfg(feature = "plot")]
     Log(aadc::cli::log::Args),
+    /// Replay a recorded autopilot stream (.tlog) through the daemon's core offline: what it would have done.
+    #[cfg(feature = "sim")]
+    Replay(aadc::cli::replay::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -48,6 +51,8 @@ fn main() -> std::process::ExitCode {
         Command::Doctor(a) => aadc::cli::doctor::run(a),
         #[cfg(feature = "plot")]
         Command::Log(a) => aadc::cli::log::run(a),
+        #[cfg(feature = "sim")]
+        Command::Replay(a) => aadc::cli::replay::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

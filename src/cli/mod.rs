@@ -5,6 +5,8 @@ pub mod doctor;
 #[cfg(feature = "plot")]
 pub mod log;
 pub mod model;
+#[cfg(feature = "sim")]
+pub mod replay;
 pub mod run;
 #[cfg(feature = "sim")]
 pub mod sim;

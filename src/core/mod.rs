@@ -28,6 +28,7 @@ pub use arm::{ArmPhysics, SwingPlan, SwingPlanner, SwingRequest};
 pub use io::{
     Counters, CycleRecord, ServoFailure, ServoReading, ServoReadings, ServoRequest, SupervisorState,
 };
+pub use messages::name_of;
 pub use settings::{CoreSettings, RateSource, SettingsError, TorqueSource};
 
 use crate::observer::{Eso, ObserverInput};
@@ -258,6 +259,10 @@ impl Core {
     }
     pub fn last_plan(&self) -> Option<&SwingPlan> {
         self.last_plan.as_ref()
+    }
+    /// The autopilot followed, `(system id, component id)`, once its heartbeat was heard.
+    pub fn autopilot_address(&self) -> Option<(u8, u8)> {
+        self.autopilot.map(|ap| (ap.system_id, ap.component_id))
     }
 
     fn cycle_window_s(&self) -> f64 {
@@ -589,12 +594,19 @@ impl Core {
                 &format!("AADC: unsigned set of {name} refused"),
             );
         } else {
-            match self.params.set(&name, s.param_value) {
-                Ok(_) => self.apply_param(index),
-                Err(e) => self.status(MavSeverity::MAV_SEVERITY_WARNING, &format!("AADC: {e}")),
+            if let Err(e) = self.set_param(&name, s.param_value) {
+                self.status(MavSeverity::MAV_SEVERITY_WARNING, &format!("AADC: {e}"));
             }
         }
         self.send_param(index);
+    }
+
+    /// Sets a parameter by the rules of PARAM_SET (the same range check; on refusal nothing
+    /// changes), without a reply: what a PARAM_SET does once accepted.
+    pub fn set_param(&mut self, name: &str, value: f32) -> Result<(), params::ParamError> {
+        let index = self.params.set(name, value)?;
+        self.apply_param(index);
+        Ok(())
     }
 
     /// Carries a changed parameter into the parts that use it.

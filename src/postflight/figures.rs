@@ -119,6 +119,12 @@ fn timeline(rows: &[LogRow]) -> Panel {
 
 fn panels_for(file: &str, data: &FlightLogData, pose: &PoseTorque) -> Vec<Panel> {
     let rows = &data.rows;
+    // A replay's trace has no measured joints: its "measured" pose is what the replay assumed.
+    let measured = if data.extra("solver_iterations").is_some() {
+        "arm as the replay assumed"
+    } else {
+        "measured"
+    };
     match file {
         "overview.png" => vec![
             timeline(rows),
@@ -177,10 +183,21 @@ fn panels_for(file: &str, data: &FlightLogData, pose: &PoseTorque) -> Vec<Panel>
                     series("commanded pose", COMMANDED, true, rows, |r| {
                         pose.torque_nm(&r.q_cmd_rad, &r.attitude)[a]
                     }),
-                    series("measured pose", MEASURED, false, rows, |r| {
+                    series(format!("{measured} pose"), MEASURED, false, rows, |r| {
                         pose.torque_nm(&r.q_meas_rad, &r.attitude)[a]
                     }),
                 ];
+                let mut lines = lines;
+                let recorded = ["rec_tau_lum_x_nm", "rec_tau_lum_y_nm"][a];
+                if let Some(c) = data.extra(recorded) {
+                    lines.push(series(
+                        "recorded daemon's estimate",
+                        PLANNED,
+                        true,
+                        rows,
+                        |r| r.extra[c],
+                    ));
+                }
                 shaded(
                     Panel::new(format!("{} torque", AXES[a]), "torque (N·m)", lines),
                     rows,
@@ -190,7 +207,7 @@ fn panels_for(file: &str, data: &FlightLogData, pose: &PoseTorque) -> Vec<Panel>
         "joints.png" => (0..4)
             .map(|j| {
                 let mut lines = vec![
-                    series("measured", MEASURED, false, rows, |r| r.q_meas_rad[j]),
+                    series(measured, MEASURED, false, rows, |r| r.q_meas_rad[j]),
                     series("commanded", COMMANDED, true, rows, |r| r.q_cmd_rad[j]),
                 ];
                 if let Some(c) = data.extra(&format!("q{}_plan_rad", j + 1)) {

@@ -1,0 +1,319 @@
+//! The replay itself: the daemon's core, built as `aadc sim` builds it, fed a recording's
+//! frames at their arrival times and polled at its own deadlines in between, as the shell
+//! polls it on every event and timer. The core reads the autopilot's sample times
+//! (`time_boot_ms`, `time_usec`) from the messages, as in flight, so the observer integrates
+//! the recording's own time.
+//!
+//! A recording holds no servo replies, so the replay answers the core's position reads
+//! itself, by one of two assumptions ([`ArmAssumption`]): the arm stayed at the home pose (it
+//! did in a flight with `AADC_ENABLE = 0`: the daemon holds it there), or the servos reached
+//! every goal the replayed daemon commanded, as its shaped trajectory says. Either way the
+//! commanded trajectory goes on from the core's last command, and the recorded vehicle did not
+//! answer the replayed swing: its attitude, rates and motor outputs are the flight's.
+
+use mavlink::dialects::ardupilotmega::{MavMessage, MavType};
+
+use super::input::Frame;
+use crate::config::Config;
+use crate::core::{
+    Core, CoreSettings, Counters, CycleRecord, ServoReading, ServoReadings, ServoRequest, io,
+    name_of, params,
+};
+
+/// Where the replay says the arm was when the core reads the servos.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ArmAssumption {
+    /// At the home pose throughout: right for a flight with AADC_ENABLE = 0, where the
+    /// daemon held it there, so the observer sees the arm the vehicle really carried.
+    Held,
+    /// At each goal the replayed daemon commanded: right when the recorded flight swung with
+    /// the same commands (a replay of a flight with its own parameters).
+    Follows,
+}
+
+impl ArmAssumption {
+    /// What the report says the replay assumed.
+    pub fn describe(self) -> &'static str {
+        match self {
+            ArmAssumption::Held => {
+                "the arm stood still throughout (`--arm held`, at the home pose unless `--arm-pose` says \
+                 otherwise: as in a flight with AADC_ENABLE = 0, where the daemon holds it at home), so the \
+                 observer sees the torque of the arm the vehicle really carried; the commanded trajectory \
+                 goes on as if each shaped goal were reached"
+            }
+            ArmAssumption::Follows => {
+                "the servos reached every goal the replayed daemon commanded, as its shaped trajectory \
+                 says (`--arm follows`: right when the recorded flight swung with these commands)"
+            }
+        }
+    }
+}
+
+/// How to replay.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Parameters fixed for the whole replay, applied by the rules of PARAM_SET, in order.
+    /// AADC_ENABLE is 1 unless set here.
+    pub sets: Vec<(String, f32)>,
+    pub arm: ArmAssumption,
+    /// Where the arm stood for [`ArmAssumption::Held`], rad (default: the home pose).
+    pub held_pose: Option<[f64; 4]>,
+}
+
+/// One cycle of the replayed daemon.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    pub record: CycleRecord,
+    /// The solver's pose this cycle, before shaping, if it solved.
+    pub q_plan: Option<[f64; 4]>,
+    pub iterations: Option<u32>,
+    /// The recording daemon's own TAU_LUM telemetry, held from its last report, if the tlog
+    /// has it.
+    pub recorded_tau_lum: Option<[f64; 3]>,
+}
+
+/// What the replay produced.
+#[derive(Debug, Clone)]
+pub struct Replay {
+    pub rows: Vec<Row>,
+    /// The core's STATUSTEXTs: `(t s, text)`.
+    pub statustexts: Vec<(f64, String)>,
+    pub counters: Counters,
+    /// The autopilot followed, `(system, component)`.
+    pub autopilot: (u8, u8),
+    /// Frames given to the core, and the recording's span, s.
+    pub frames_fed: usize,
+    pub span_s: f64,
+    /// Recorded PARAM_SETs of parameters the replay fixes, not applied: `(t s, name, value)`.
+    pub ignored_sets: Vec<(f64, String, f32)>,
+    /// Recorded PARAM_SETs passed to the core: `(t s, name, value)`.
+    pub recorded_sets: Vec<(f64, String, f32)>,
+    /// Records whose arrival time went back (replayed at the last time instead).
+    pub times_back: usize,
+    /// The parameters the replay started with, after `--set`: `(name, value)`.
+    pub params: Vec<(&'static str, f32)>,
+    /// The recording daemon's own frames (not fed to the core).
+    pub own_frames: usize,
+}
+
+/// The configuration the daemon is replayed with: as `aadc sim`'s, the solver without its
+/// wall-clock budget, so that the replay does not depend on how busy the machine is.
+pub fn replay_config(config: &Config) -> Config {
+    let mut c = config.clone();
+    c.solver.max_time_us = 0;
+    c
+}
+
+/// The servos as the replay answers for them.
+struct Servos {
+    ids: [u8; 4],
+    home_raw: [i32; 4],
+    goal_raw: [i32; 4],
+    arm: ArmAssumption,
+}
+
+impl Servos {
+    fn new(s: &CoreSettings, arm: ArmAssumption, held_pose: Option<[f64; 4]>) -> Self {
+        let pose = held_pose.unwrap_or(s.home_pose);
+        let home_raw: [i32; 4] =
+            std::array::from_fn(|j| io::joint_to_raw(pose[j], s.signs[j], s.zero_offsets_rad[j]));
+        Self {
+            ids: s.joint_ids,
+            home_raw,
+            goal_raw: home_raw,
+            arm,
+        }
+    }
+
+    fn read(&self, ids: &[u8]) -> ServoReadings {
+        let outcomes = ids
+            .iter()
+            .map(|id| {
+                let j = self.ids.iter().position(|i| i == id);
+                let raw = match (self.arm, j) {
+                    (ArmAssumption::Held, Some(j)) => self.home_raw[j],
+                    (ArmAssumption::Follows, Some(j)) => self.goal_raw[j],
+                    (_, None) => 2048,
+                };
+                (
+                    *id,
+                    Ok(ServoReading {
+                        position_raw: raw,
+                        hardware_alert: false,
+                    }),
+                )
+            })
+            .collect();
+        ServoReadings { outcomes }
+    }
+}
+
+struct Run {
+    core: Core,
+    servos: Servos,
+    rows: Vec<Row>,
+    statustexts: Vec<(f64, String)>,
+    recorded_tau_lum: Option<[f64; 3]>,
+}
+
+impl Run {
+    /// Polls the core at `now_s` and carries out what it asked for.
+    fn step(&mut self, now_s: f64) {
+        self.core.poll(now_s);
+        let out = self.core.drain();
+        for request in out.servo {
+            match request {
+                ServoRequest::WriteGoals { goals } => {
+                    for (id, raw) in goals {
+                        if let Some(j) = self.servos.ids.iter().position(|i| *i == id) {
+                            self.servos.goal_raw[j] = raw;
+                        }
+                    }
+                }
+                ServoRequest::ReadPositions { ids } => {
+                    let readings = self.servos.read(&ids);
+                    self.core.handle_servo_readings(now_s, &readings);
+                }
+                ServoRequest::WriteGripper { .. } => {}
+            }
+        }
+        for msg in out.mavlink {
+            if let MavMessage::STATUSTEXT(s) = msg {
+                self.statustexts.push((now_s, name_of(&s.text)));
+            }
+        }
+        let plan = self.core.last_plan().copied();
+        for record in out.log {
+            let solved = record.solve_us > 0.0;
+            self.rows.push(Row {
+                q_plan: plan.filter(|_| solved).map(|p| p.q),
+                iterations: plan.filter(|_| solved).map(|p| p.iterations),
+                recorded_tau_lum: self.recorded_tau_lum,
+                record,
+            });
+        }
+    }
+}
+
+/// Replays `frames` (in file order) through the daemon's core configured by `config`.
+/// `file` names the recording in errors.
+pub fn replay(
+    frames: &[Frame],
+    config: &Config,
+    options: &Options,
+    file: &str,
+) -> anyhow::Result<Replay> {
+    let config = replay_config(config);
+    let settings = CoreSettings::from_config(&config)?;
+    let servos = Servos::new(&settings, options.arm, options.held_pose);
+    let core = crate::sim::daemon::build(&config, 0.0)?;
+    let mut run = Run {
+        core,
+        servos,
+        rows: Vec::new(),
+        statustexts: Vec::new(),
+        recorded_tau_lum: None,
+    };
+    let mut fixed = vec!["AADC_ENABLE".to_string()];
+    run.core.set_param("AADC_ENABLE", 1.0)?;
+    for (name, value) in &options.sets {
+        run.core
+            .set_param(name, *value)
+            .map_err(|e| anyhow::anyhow!("--set {name}={value}: {e}"))?;
+        fixed.push(name.clone());
+    }
+    let Some(first) = frames.first() else {
+        anyhow::bail!("{file}: no MAVLink frames to replay");
+    };
+    let t0 = first.unix_us;
+    let mut now = 0.0;
+    let mut result = Replay {
+        rows: Vec::new(),
+        statustexts: Vec::new(),
+        counters: Counters::default(),
+        autopilot: (0, 0),
+        frames_fed: 0,
+        span_s: 0.0,
+        ignored_sets: Vec::new(),
+        recorded_sets: Vec::new(),
+        times_back: 0,
+        own_frames: 0,
+        params: params::PARAMS
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (p.name, run.core.params().get(i).unwrap_or(f32::NAN)))
+            .collect(),
+    };
+    let mut heartbeats: Vec<(u32, u8, MavType)> = Vec::new();
+    for f in frames {
+        let t = f.unix_us.saturating_sub(t0) as f64 * 1e-6;
+        if t < now {
+            result.times_back += 1;
+        } else {
+            now = t;
+        }
+        while run.core.next_deadline() <= now {
+            let due = run.core.next_deadline();
+            run.step(due);
+        }
+        let ours = run.core.mav_header();
+        if f.header.component_id == ours.component_id && f.header.system_id == ours.system_id {
+            result.own_frames += 1;
+            if let MavMessage::DEBUG_VECT(v) = &f.message
+                && name_of(&v.name) == "TAU_LUM"
+            {
+                run.recorded_tau_lum = Some([v.x, v.y, v.z].map(f64::from));
+            }
+            continue;
+        }
+        match &f.message {
+            MavMessage::PARAM_SET(p) if params::index_of(&name_of(&p.param_id)).is_some() => {
+                let entry = (now, name_of(&p.param_id), p.param_value);
+                if fixed.contains(&entry.1) {
+                    result.ignored_sets.push(entry);
+                    continue;
+                }
+                result.recorded_sets.push(entry);
+            }
+            MavMessage::HEARTBEAT(hb)
+                if !heartbeats
+                    .iter()
+                    .any(|h| h.0 == f.header.system_id && h.1 == f.header.component_id) =>
+            {
+                heartbeats.push((f.header.system_id, f.header.component_id, hb.mavtype));
+            }
+            _ => {}
+        }
+        run.core
+            .handle_mavlink(now, &f.header, &f.message, f.signed);
+        result.frames_fed += 1;
+        run.step(now);
+    }
+    let Some(autopilot) = run.core.autopilot_address() else {
+        let seen: Vec<String> = heartbeats
+            .iter()
+            .map(|(s, c, t)| format!("{s}/{c} ({t:?})"))
+            .collect();
+        anyhow::bail!(
+            "{file}: no autopilot in the recording: {} frames, heartbeats from {} — none from an autopilot \
+             (a heartbeat with an autopilot type, not a ground station or onboard controller{})",
+            frames.len(),
+            if seen.is_empty() {
+                "nobody".to_string()
+            } else {
+                seen.join(", ")
+            },
+            if settings.system_id != 0 {
+                format!(", of system {} as configured", settings.system_id)
+            } else {
+                String::new()
+            }
+        );
+    };
+    result.autopilot = autopilot;
+    result.span_s = now;
+    result.counters = run.core.counters().clone();
+    result.rows = run.rows;
+    result.statustexts = run.statustexts;
+    Ok(result)
+}

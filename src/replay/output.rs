@@ -1,0 +1,257 @@
+//! What `aadc replay` writes into its output directory:
+//! - `trace.csv`: the flight log's columns (so `aadc log plot` reads it too) with the solve
+//!   time left empty, then `q1_plan_rad`..`q4_plan_rad` (the solver's pose before shaping),
+//!   `solver_iterations`, and, when the recording has the daemon's own telemetry,
+//!   `rec_tau_lum_x_nm`..`rec_tau_lum_z_nm` (its τ̂_lum as flown). A pure function of the
+//!   recording, the configuration and the parameters: the same bytes every time;
+//! - `solve_times.csv` (`t_s,solve_us,iterations,status`): this machine's wall-clock solve
+//!   times, which vary from run to run;
+//! - the flight log's PNG figures and `report.md`.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Context as _;
+
+use super::drive::{ArmAssumption, Replay, Row};
+use super::input::Decoded;
+use crate::flightlog::read::{FlightLogData, LogRow};
+use crate::flightlog::{HEADER, format_record};
+use crate::postflight::{PoseTorque, figures, summary};
+
+const PLAN_COLUMNS: [&str; 4] = ["q1_plan_rad", "q2_plan_rad", "q3_plan_rad", "q4_plan_rad"];
+const RECORDED_COLUMNS: [&str; 3] = ["rec_tau_lum_x_nm", "rec_tau_lum_y_nm", "rec_tau_lum_z_nm"];
+
+fn has_recorded(rows: &[Row]) -> bool {
+    rows.iter().any(|r| r.recorded_tau_lum.is_some())
+}
+
+fn extra_columns(rows: &[Row]) -> Vec<&'static str> {
+    let mut cols: Vec<&str> = PLAN_COLUMNS.to_vec();
+    cols.push("solver_iterations");
+    if has_recorded(rows) {
+        cols.extend(RECORDED_COLUMNS);
+    }
+    cols
+}
+
+fn extra_values(row: &Row, recorded: bool) -> Vec<f64> {
+    let mut v: Vec<f64> = row.q_plan.unwrap_or([f64::NAN; 4]).to_vec();
+    v.push(row.iterations.map_or(f64::NAN, f64::from));
+    if recorded {
+        v.extend(row.recorded_tau_lum.unwrap_or([f64::NAN; 3]));
+    }
+    v
+}
+
+/// `trace.csv`'s text.
+pub fn trace_csv(rows: &[Row]) -> String {
+    let recorded = has_recorded(rows);
+    let mut out = format!("{HEADER},{}\n", extra_columns(rows).join(","));
+    for row in rows {
+        let mut record = row.record.clone();
+        record.solve_us = f64::NAN; // wall clock: in solve_times.csv
+        format_record(&mut out, &record);
+        out.pop(); // the newline
+        for v in extra_values(row, recorded) {
+            if v.is_finite() {
+                let _ = write!(out, ",{v:.6}");
+            } else {
+                out.push(',');
+            }
+        }
+        out.push('\n');
+    }
+    out
+}
+
+fn solve_times_csv(rows: &[Row]) -> String {
+    let mut out = String::from("t_s,solve_us,iterations,status\n");
+    for r in rows.iter().filter(|r| r.record.solve_us > 0.0) {
+        let _ = writeln!(
+            out,
+            "{:.6},{:.1},{},{}",
+            r.record.t_s,
+            r.record.solve_us,
+            r.iterations.unwrap_or(0),
+            r.record.solver_status
+        );
+    }
+    out
+}
+
+/// The replay as a flight log in memory (solve times included), for the figures and summary.
+pub fn as_flight_log(rows: &[Row], warnings: Vec<String>) -> FlightLogData {
+    let recorded = has_recorded(rows);
+    let nan4 = [f64::NAN; 4];
+    FlightLogData {
+        rows: rows
+            .iter()
+            .map(|r| {
+                let c = &r.record;
+                LogRow {
+                    t_s: c.t_s,
+                    state: c.state,
+                    attitude: c.attitude,
+                    rates_rad_s: c.rates.into(),
+                    tau_lum_nm: c.tau_lum.into(),
+                    tau_target_nm: c.tau_target.into(),
+                    q_cmd_rad: c.q_cmd.unwrap_or(nan4),
+                    q_meas_rad: c.q_meas.unwrap_or(nan4),
+                    solve_us: c.solve_us,
+                    solver_status: c.solver_status.to_string(),
+                    extra: extra_values(r, recorded),
+                }
+            })
+            .collect(),
+        extra_columns: extra_columns(rows).iter().map(|c| c.to_string()).collect(),
+        warnings,
+    }
+}
+
+/// What the report's head needs.
+pub struct ReportHead<'a> {
+    pub file: &'a str,
+    pub command: &'a str,
+    pub wall_s: f64,
+    pub decoded: &'a Decoded,
+    pub arm: ArmAssumption,
+    pub held_pose: Option<[f64; 4]>,
+}
+
+/// Most STATUSTEXTs listed.
+const LISTED_TEXTS: usize = 30;
+
+fn head(h: &ReportHead<'_>, replay: &Replay) -> Vec<String> {
+    let d = h.decoded;
+    let mut notes = vec![format!(
+        "What the daemon would have done with this recording: {} frames ({} MAVLink 1) over {:.2} s of \
+         the recording, from autopilot {}/{}, fed to the daemon's core at their arrival times{}. \
+         Reproduce with `{}` (took {:.2} s wall time).",
+        replay.frames_fed,
+        d.v1_frames,
+        replay.span_s,
+        replay.autopilot.0,
+        replay.autopilot.1,
+        if replay.own_frames > 0 {
+            format!(
+                "; the recording daemon's own {} frames were not fed",
+                replay.own_frames
+            )
+        } else {
+            String::new()
+        },
+        h.command,
+        h.wall_s
+    )];
+    notes.push(format!(
+        "**Assumed.** The recording has no servo replies: {}. The recorded vehicle did not answer the \
+         replayed swing: attitude, rates and motor outputs are the flight's (what the swing would have \
+         done to the flight is `aadc sim`'s to show). The poses' torques assume the configured payload held.",
+        h.arm.describe()
+    ));
+    if let (ArmAssumption::Held, Some(q)) = (h.arm, h.held_pose) {
+        notes.push(format!("The arm stood at {q:?} rad (`--arm-pose`)."));
+    }
+    let params: Vec<String> = replay
+        .params
+        .iter()
+        .map(|(n, v)| format!("`{n}` = {v}"))
+        .collect();
+    notes.push(format!(
+        "**Parameters** (AADC_ENABLE = 1 unless `--set`): {}.",
+        params.join(", ")
+    ));
+    let sets = |list: &[(f64, String, f32)]| -> String {
+        list.iter()
+            .map(|(t, n, v)| format!("{n} = {v} at {t:.2} s"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    if !replay.recorded_sets.is_empty() {
+        notes.push(format!(
+            "Recorded parameter sets passed to the core: {}.",
+            sets(&replay.recorded_sets)
+        ));
+    }
+    if !replay.ignored_sets.is_empty() {
+        notes.push(format!(
+            "Recorded parameter sets not applied (the replay fixes these): {}.",
+            sets(&replay.ignored_sets)
+        ));
+    }
+    if !d.unknown.is_empty() {
+        let list: Vec<String> = d
+            .unknown
+            .iter()
+            .map(|(id, n)| format!("id {id} ×{n}"))
+            .collect();
+        notes.push(format!(
+            "Frames of messages this build does not know (skipped): {}.",
+            list.join(", ")
+        ));
+    }
+    if replay.times_back > 0 {
+        notes.push(format!(
+            "{} records arrived with an earlier time than the one before; they were replayed at the last time.",
+            replay.times_back
+        ));
+    }
+    if !replay.statustexts.is_empty() {
+        let mut text = String::from("**The daemon would have said** (STATUSTEXT):\n");
+        for (t, s) in replay.statustexts.iter().take(LISTED_TEXTS) {
+            let _ = write!(text, "\n- {t:.2} s: {s}");
+        }
+        if replay.statustexts.len() > LISTED_TEXTS {
+            let _ = write!(
+                text,
+                "\n- … and {} more",
+                replay.statustexts.len() - LISTED_TEXTS
+            );
+        }
+        notes.push(text);
+    }
+    let c = &replay.counters;
+    notes.push(format!(
+        "The core counted {} refused poses, {} solver failures, {} branch escapes, {} rejected samples \
+         (non-finite {}, quaternion {}, rates {}, time {}), {} rejected motor reports.",
+        c.refused_poses,
+        c.solver_failures,
+        c.branch_escapes,
+        c.rejected_non_finite + c.rejected_quaternion + c.rejected_rates + c.rejected_time,
+        c.rejected_non_finite,
+        c.rejected_quaternion,
+        c.rejected_rates,
+        c.rejected_time,
+        c.rejected_motor_reports
+    ));
+    notes.push(
+        "`trace.csv` is a pure function of the recording, the configuration and the parameters (the \
+         same bytes every run); the solve times are this machine's wall clock (`solve_times.csv`)."
+            .into(),
+    );
+    notes
+}
+
+fn write_file(path: &Path, text: &str) -> anyhow::Result<()> {
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Writes everything into `out` (created if missing); returns the report's text.
+pub fn write(
+    out: &Path,
+    replay: &Replay,
+    h: &ReportHead<'_>,
+    pose: &PoseTorque,
+) -> anyhow::Result<String> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    write_file(&out.join("trace.csv"), &trace_csv(&replay.rows))?;
+    write_file(&out.join("solve_times.csv"), &solve_times_csv(&replay.rows))?;
+    let data = as_flight_log(&replay.rows, h.decoded.warnings.clone());
+    let figures = figures::write_all(out, &data, pose)?;
+    let listed: Vec<(&str, &str)> = figures.iter().map(|f| (f.file, f.caption)).collect();
+    let title = format!("`aadc replay`: `{}`", h.file);
+    let text = summary::render(&title, &data, &head(h, replay), &listed);
+    write_file(&out.join("report.md"), &text)?;
+    Ok(text)
+}

@@ -1,0 +1,145 @@
+use super::drive::{ArmAssumption, Options, replay};
+use super::input::decode;
+use super::output::trace_csv;
+use super::synth::{self, START_UNIX_US};
+use crate::config::Config;
+use crate::tlog::encode_record;
+use sitl::scenario::Scenario;
+
+/// sim2's shape, shortened: a 2 s pre-roll, then 10 s of roll and pitch sines.
+fn scenario() -> Scenario {
+    Scenario::from_toml(include_str!("../../tests/scenarios/replay-short.toml")).unwrap()
+}
+
+fn recording() -> Vec<u8> {
+    let s = scenario();
+    synth::record(&s, &Config::default(), s.settle_s + s.duration_s).unwrap()
+}
+
+fn options(sets: &[(&str, f32)]) -> Options {
+    Options {
+        sets: sets.iter().map(|(n, v)| (n.to_string(), *v)).collect(),
+        arm: ArmAssumption::Held,
+        held_pose: None,
+    }
+}
+
+/// RMS of the replayed τ̂ (roll, pitch) against the scenario's disturbance over its
+/// disturbed part, and the disturbance's RMS.
+fn tracking(bytes: &[u8], sets: &[(&str, f32)]) -> (f64, f64, String) {
+    let s = scenario();
+    let d = decode(bytes, "r.tlog").unwrap();
+    let r = replay(&d.frames, &Config::default(), &options(sets), "r.tlog").unwrap();
+    // Replay time 0 is the first frame's arrival; scenario time is the vehicle's less the pre-roll.
+    let t0_s = (d.frames[0].unix_us - START_UNIX_US) as f64 * 1e-6;
+    let (mut err, mut dist, mut n) = (0.0, 0.0, 0.0);
+    for row in &r.rows {
+        let t = row.record.t_s + t0_s - s.settle_s;
+        if !(1.0..=9.0).contains(&t) {
+            continue;
+        }
+        let truth = s.disturbance(t);
+        for a in 0..2 {
+            err += (row.record.tau_lum[a] - truth[a]).powi(2);
+            dist += truth[a].powi(2);
+        }
+        n += 1.0;
+    }
+    assert!(n > 500.0, "{n} cycles in the disturbed part");
+    ((err / n).sqrt(), (dist / n).sqrt(), trace_csv(&r.rows))
+}
+
+#[test]
+fn the_replayed_estimate_follows_the_scenarios_disturbance_and_is_deterministic() {
+    let bytes = recording();
+    let (err, dist, trace) = tracking(&bytes, &[]);
+    // The observer's lag at its 8 rad/s bandwidth is most of the error on these sines
+    // (amplitude × ω / ω_o ≈ 0.06 N·m each); 0.10 of 0.90 N·m measured.
+    assert!(
+        err < 0.15 * dist,
+        "τ̂ error RMS {err:.4} against disturbance RMS {dist:.4}"
+    );
+    // The swing ran: solver poses and commanded goals in the trace.
+    assert!(trace.lines().any(|l| l.contains(",active,")));
+    let (_, _, again) = tracking(&bytes, &[]);
+    assert_eq!(trace, again, "same recording, same trace");
+    // A slower observer lags more: the parameter reached the core.
+    let (slow, _, other) = tracking(&bytes, &[("AADC_ESO_W_R", 1.0), ("AADC_ESO_W_P", 1.0)]);
+    assert!(
+        slow > 2.0 * err,
+        "ω = 1 rad/s: error {slow:.4} against {err:.4}"
+    );
+    assert_ne!(trace, other);
+}
+
+#[test]
+fn parameters_are_checked_as_param_set_checks_them() {
+    let d = decode(&recording()[..200_000], "r.tlog").unwrap();
+    let e = replay(
+        &d.frames,
+        &Config::default(),
+        &options(&[("AADC_ESO_W_P", 500.0)]),
+        "r",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("AADC_ESO_W_P=500") && e.contains("out of range [0.5, 200]"),
+        "{e}"
+    );
+    let e = replay(
+        &d.frames,
+        &Config::default(),
+        &options(&[("AADC_ENABLE", 0.5)]),
+        "r",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("must be 0 or 1"), "{e}");
+}
+
+#[test]
+fn a_truncated_recording_replays_what_it_has() {
+    let bytes = recording();
+    let cut = &bytes[..bytes.len() / 2 + 5];
+    let d = decode(cut, "cut.tlog").unwrap();
+    assert_eq!(d.warnings.len(), 1, "{:?}", d.warnings);
+    assert!(
+        d.warnings[0].starts_with("cut.tlog: byte offset "),
+        "{:?}",
+        d.warnings
+    );
+    assert!(d.warnings[0].contains("the last record is cut off"));
+    let r = replay(&d.frames, &Config::default(), &options(&[]), "cut.tlog").unwrap();
+    assert!(r.span_s > 5.0 && r.span_s < 7.0, "{}", r.span_s);
+}
+
+#[test]
+fn a_recording_without_an_autopilot_is_refused_by_name() {
+    use mavlink::MavHeader;
+    use mavlink::dialects::ardupilotmega::{HEARTBEAT_DATA, MavAutopilot, MavMessage, MavType};
+    let mut bytes = Vec::new();
+    for k in 0..5u64 {
+        let mut frame = Vec::new();
+        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            mavtype: MavType::MAV_TYPE_GCS,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+            ..Default::default()
+        });
+        let h = MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: k as u8,
+        };
+        mavlink::write_v2_msg(&mut frame, h, &hb).unwrap();
+        encode_record(&mut bytes, START_UNIX_US + 1_000_000 * k, &frame);
+    }
+    let d = decode(&bytes, "gcs.tlog").unwrap();
+    let e = replay(&d.frames, &Config::default(), &options(&[]), "gcs.tlog")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("gcs.tlog: no autopilot in the recording: 5 frames, heartbeats from 255/190 (MAV_TYPE_GCS)"),
+        "{e}"
+    );
+}
