@@ -8,6 +8,7 @@ pub mod model;
 #[cfg(feature = "sim")]
 pub mod replay;
 pub mod run;
+pub mod servo;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod solve;

@@ -11,7 +11,8 @@ use dynamixel::port::PolledPort;
 use dynamixel::transaction::Timing;
 use tokio::task::JoinHandle;
 
-use super::servo::{self, BusSetup, ReadMode};
+use super::servo::{self, BusSetup};
+use crate::daemon::servo_pipeline::ReadMode;
 
 /// First wait before reopening, and the longest.
 const FIRST_RETRY_S: f64 = 0.1;
