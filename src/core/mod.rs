@@ -173,10 +173,6 @@ impl Core {
     pub fn last_plan(&self) -> Option<&SwingPlan> {
         self.control.last_plan()
     }
-    /// The autopilot followed, `(system id, component id)`, once its heartbeat was heard.
-    pub fn autopilot_address(&self) -> Option<(u8, u8)> {
-        self.autopilot.map(|ap| (ap.system_id, ap.component_id))
-    }
 
     /// When [`Core::handle_timeout`] next has something to do (if nothing wakes the driver
     /// before).

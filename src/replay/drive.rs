@@ -15,9 +15,10 @@ use mavlink::dialects::ardupilotmega::{MavMessage, MavType};
 
 use super::input::Frame;
 use crate::config::Config;
+use crate::core::interface::joint_to_raw;
 use crate::core::{
-    Core, CoreSettings, Counters, CycleRecord, ServoReading, ServoReadings, ServoRequest, io,
-    name_of, params,
+    Core, CoreSettings, Counters, CycleRecord, ServoReading, ServoReadings, ServoRequest, name_of,
+    params,
 };
 
 /// Where the replay says the arm was when the core reads the servos.
@@ -116,7 +117,7 @@ impl Servos {
     fn new(s: &CoreSettings, arm: ArmAssumption, held_pose: Option<[f64; 4]>) -> Self {
         let pose = held_pose.unwrap_or(s.home_pose);
         let home_raw: [i32; 4] =
-            std::array::from_fn(|j| io::joint_to_raw(pose[j], s.signs[j], s.zero_offsets_rad[j]));
+            std::array::from_fn(|j| joint_to_raw(pose[j], s.signs[j], s.zero_offsets_rad[j]));
         Self {
             ids: s.joint_ids,
             home_raw,
@@ -159,8 +160,8 @@ struct Run {
 impl Run {
     /// Polls the core at `now_s` and carries out what it asked for.
     fn step(&mut self, now_s: f64) {
-        self.core.poll(now_s);
-        let out = self.core.drain();
+        self.core.handle_timeout(now_s);
+        let out = self.core.poll_outbox();
         for request in out.servo {
             match request {
                 ServoRequest::WriteGoals { goals } => {
@@ -252,8 +253,8 @@ pub fn replay(
         } else {
             now = t;
         }
-        while run.core.next_deadline() <= now {
-            let due = run.core.next_deadline();
+        while run.core.poll_timeout() <= now {
+            let due = run.core.poll_timeout();
             run.step(due);
         }
         let ours = run.core.mav_header();
@@ -289,7 +290,7 @@ pub fn replay(
         result.frames_fed += 1;
         run.step(now);
     }
-    let Some(autopilot) = run.core.autopilot_address() else {
+    let Some(autopilot) = run.core.autopilot_id() else {
         let seen: Vec<String> = heartbeats
             .iter()
             .map(|(s, c, t)| format!("{s}/{c} ({t:?})"))
