@@ -143,3 +143,47 @@ fn a_recording_without_an_autopilot_is_refused_by_name() {
         "{e}"
     );
 }
+
+#[test]
+fn the_recording_daemons_own_frames_are_kept_out_and_its_estimate_kept() {
+    use mavlink::MavHeader;
+    use mavlink::dialects::ardupilotmega::{DEBUG_VECT_DATA, MavMessage};
+    let bytes = recording();
+    let d = decode(&bytes, "r.tlog").unwrap();
+    let at_us = d.frames[d.frames.len() / 2].unix_us;
+    let mut frame = Vec::new();
+    let telemetry = MavMessage::DEBUG_VECT(DEBUG_VECT_DATA {
+        name: "TAU_LUM".into(),
+        time_usec: 0,
+        x: 0.25,
+        y: -0.5,
+        z: 0.0,
+    });
+    let daemon = MavHeader {
+        system_id: 1,
+        component_id: 191,
+        sequence: 0,
+    };
+    mavlink::write_v2_msg(&mut frame, daemon, &telemetry).unwrap();
+    let mut with_daemon = Vec::new();
+    encode_record(&mut with_daemon, at_us, &frame);
+    let mut frames = d.frames.clone();
+    let mid = frames.len() / 2;
+    frames.insert(mid, decode(&with_daemon, "t").unwrap().frames.remove(0));
+    let r = replay(&frames, &Config::default(), &options(&[]), "r.tlog").unwrap();
+    assert_eq!(r.own_frames, 1);
+    let t_at = (at_us - frames[0].unix_us) as f64 * 1e-6;
+    for row in &r.rows {
+        let expect = (row.record.t_s >= t_at + 0.01).then_some([0.25, -0.5, 0.0]);
+        if row.record.t_s < t_at - 0.01 || row.record.t_s >= t_at + 0.01 {
+            assert_eq!(row.recorded_tau_lum, expect, "at {}", row.record.t_s);
+        }
+    }
+    assert!(
+        trace_csv(&r.rows)
+            .lines()
+            .next()
+            .unwrap()
+            .ends_with(",rec_tau_lum_z_nm")
+    );
+}
