@@ -6,9 +6,13 @@
 
 use std::f64::consts::PI;
 use std::path::Path;
+use std::sync::Arc;
 
 use nalgebra::Vector3;
-use serde::Deserialize;
+use rand::SeedableRng as _;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution as _, StandardNormal};
+use serde::{Deserialize, Serialize};
 
 /// Default settling pre-roll (method.md): trimmed hover, not measured.
 pub const DEFAULT_SETTLE_S: f64 = 20.0;
@@ -30,7 +34,7 @@ pub enum ScenarioError {
 }
 
 /// The body axis a disturbance torque acts about.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Axis {
     Roll,
@@ -49,19 +53,92 @@ impl Axis {
 }
 
 /// The time profile of one disturbance term, active for `start_s <= t <= end_s`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Profile {
     /// `amplitude * sin(2π (t - start_s) / period_s)`.
     Sine { period_s: f64 },
     /// `amplitude` while active.
     Step,
+    /// Band-limited random torque with RMS `amplitude`.
+    Turbulence(Turbulence),
+}
+
+/// Seeded band-limited random torque, the realistic disturbance: white noise through a
+/// first-order low-pass with corner `corner_hz` (a Gauss-Markov process, the shape of the
+/// Dryden gust model's longitudinal spectrum, `S(f) ∝ 1 / (1 + (f / corner_hz)²)`), of unit
+/// RMS, scaled by the disturbance's amplitude.
+///
+/// The process is drawn once, from `seed` alone, on its own time grid
+/// ([`TURBULENCE_GRID_PER_CORNER`] points per `1 / corner_hz`), with the exact discretisation
+/// of the filter and its stationary law at the first point, and read between grid points by
+/// linear interpolation. So the torque at a given time is the same whatever rate the plant
+/// samples it at, and the same seed gives the same torque on every machine (ChaCha8).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Turbulence {
+    pub corner_hz: f64,
+    pub seed: u64,
+    /// Grid spacing, s.
+    grid_dt_s: f64,
+    /// The unit-RMS process on the grid, from the disturbance's `start_s`.
+    unit: Arc<[f64]>,
+}
+
+/// Grid points per `1 / corner_hz`: the interpolation then keeps ≥ 99 % of the variance.
+pub const TURBULENCE_GRID_PER_CORNER: f64 = 100.0;
+
+/// The most grid points one turbulence term may take (8 bytes each).
+const TURBULENCE_MAX_POINTS: usize = 4_000_000;
+
+impl Turbulence {
+    /// The process from `seed` covering `span_s` seconds from its start.
+    fn new(corner_hz: f64, seed: u64, span_s: f64) -> Result<Self, String> {
+        let grid_dt_s = 1.0 / (TURBULENCE_GRID_PER_CORNER * corner_hz);
+        let points = (span_s.max(0.0) / grid_dt_s).ceil() + 2.0;
+        if points > TURBULENCE_MAX_POINTS as f64 {
+            return Err(format!(
+                "{span_s} s of turbulence at corner_hz = {corner_hz} needs {points:.0} grid points \
+                 (at most {TURBULENCE_MAX_POINTS}): shorten the term (end_s, duration_s) or lower corner_hz"
+            ));
+        }
+        let a = (-2.0 * PI * corner_hz * grid_dt_s).exp();
+        let b = (1.0 - a * a).sqrt();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
+        let mut x = normal();
+        let unit = (0..points as usize)
+            .map(|_| {
+                let now = x;
+                x = a * x + b * normal();
+                now
+            })
+            .collect();
+        Ok(Self {
+            corner_hz,
+            seed,
+            grid_dt_s,
+            unit,
+        })
+    }
+
+    /// The unit-RMS process `since_start_s` seconds after the term's start.
+    fn unit_at(&self, since_start_s: f64) -> f64 {
+        let x = (since_start_s / self.grid_dt_s).max(0.0);
+        let last = self.unit.len() - 1;
+        let i = (x.floor() as usize).min(last);
+        if i == last {
+            return self.unit[last];
+        }
+        let frac = x - i as f64;
+        self.unit[i] + frac * (self.unit[i + 1] - self.unit[i])
+    }
 }
 
 /// One torque term on the body, N·m about a body axis.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Disturbance {
     pub axis: Axis,
     pub profile: Profile,
+    /// The sine's peak, the step's level, the turbulence's RMS, N·m.
     pub amplitude_nm: f64,
     pub start_s: f64,
     pub end_s: f64,
@@ -73,12 +150,35 @@ impl Disturbance {
         if !(self.start_s <= t && t <= self.end_s) {
             return 0.0;
         }
-        match self.profile {
+        match &self.profile {
             Profile::Step => self.amplitude_nm,
             Profile::Sine { period_s } => {
                 self.amplitude_nm * (2.0 * PI * (t - self.start_s) / period_s).sin()
             }
+            Profile::Turbulence(turbulence) => {
+                self.amplitude_nm * turbulence.unit_at(t - self.start_s)
+            }
         }
+    }
+
+    /// A turbulence term: RMS `rms_nm`, drawn from `seed`, covering `[start_s, end_s]` (but
+    /// generated no further than `horizon_s`, the end of the scenario).
+    pub fn turbulence(
+        axis: Axis,
+        rms_nm: f64,
+        corner_hz: f64,
+        seed: u64,
+        (start_s, end_s): (f64, f64),
+        horizon_s: f64,
+    ) -> Result<Self, String> {
+        let span_s = end_s.min(horizon_s) - start_s;
+        Ok(Self {
+            axis,
+            profile: Profile::Turbulence(Turbulence::new(corner_hz, seed, span_s)?),
+            amplitude_nm: rms_nm,
+            start_s,
+            end_s,
+        })
     }
 }
 
@@ -97,35 +197,58 @@ pub struct Scenario {
     pub disturbances: Vec<Disturbance>,
 }
 
-/// The file format, exactly as interfaces.md writes it.
-#[derive(Debug, Deserialize)]
+/// The file format of interfaces.md, plus the `turbulence` kind.
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct ScenarioFile {
     name: String,
     duration_s: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
     settle_s: Option<f64>,
     load_kg: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
     drop_load_at_s: Option<f64>,
     #[serde(default)]
     disturbance: Vec<DisturbanceFile>,
 }
 
-#[derive(Debug, Deserialize)]
+/// One `[[disturbance]]`: `amplitude_nm` for a sine (with `period_s`) or a step, `rms_nm`,
+/// `corner_hz` and `seed` for turbulence.
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct DisturbanceFile {
     axis: Axis,
     kind: Kind,
-    amplitude_nm: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    amplitude_nm: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     period_s: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    rms_nm: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    corner_hz: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    seed: Option<u64>,
     start_s: f64,
     end_s: f64,
 }
 
-#[derive(Debug, Clone, Copy, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 enum Kind {
     Sine,
     Step,
+    Turbulence,
+}
+
+impl Kind {
+    fn as_str(self) -> &'static str {
+        match self {
+            Kind::Sine => "sine",
+            Kind::Step => "step",
+            Kind::Turbulence => "turbulence",
+        }
+    }
 }
 
 fn field_error(field: impl Into<String>, problem: impl Into<String>) -> ScenarioError {
@@ -256,7 +379,7 @@ impl Scenario {
             .disturbance
             .iter()
             .enumerate()
-            .map(|(i, d)| d.validate(i))
+            .map(|(i, d)| d.validate(i, duration_s))
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Scenario {
             name: file.name,
@@ -281,6 +404,19 @@ impl Scenario {
         tau
     }
 
+    /// The scenario in the file format [`Scenario::from_toml`] reads back to the same scenario.
+    pub fn to_toml(&self) -> String {
+        let file = ScenarioFile {
+            name: self.name.clone(),
+            duration_s: self.duration_s,
+            settle_s: Some(self.settle_s),
+            load_kg: self.load_kg,
+            drop_load_at_s: self.drop_load_at_s,
+            disturbance: self.disturbances.iter().map(DisturbanceFile::of).collect(),
+        };
+        toml::to_string(&file).expect("a scenario always has a TOML form")
+    }
+
     /// Whether the payload is still held at scenario time `t`.
     pub fn load_held(&self, t: f64) -> bool {
         self.drop_load_at_s.is_none_or(|drop| t < drop)
@@ -288,9 +424,23 @@ impl Scenario {
 }
 
 impl DisturbanceFile {
-    fn validate(&self, i: usize) -> Result<Disturbance, ScenarioError> {
+    /// `horizon_s`: the scenario's end, as far as a turbulence term is generated.
+    fn validate(&self, i: usize, horizon_s: f64) -> Result<Disturbance, ScenarioError> {
         let name = |f: &str| format!("disturbance[{i}].{f}");
-        let amplitude_nm = finite(&name("amplitude_nm"), self.amplitude_nm)?;
+        let kind = self.kind.as_str();
+        let required = |field: &str, v: Option<f64>| {
+            v.ok_or_else(|| field_error(name(field), format!("required for kind = \"{kind}\"")))
+        };
+        let forbid = |field: &str, given: bool| {
+            if given {
+                Err(field_error(
+                    name(field),
+                    format!("not a field of kind = \"{kind}\""),
+                ))
+            } else {
+                Ok(())
+            }
+        };
         let start_s = finite(&name("start_s"), self.start_s)?;
         let end_s = finite(&name("end_s"), self.end_s)?;
         if end_s < start_s {
@@ -299,23 +449,38 @@ impl DisturbanceFile {
                 format!("{end_s} is before start_s = {start_s}"),
             ));
         }
-        let profile = match (self.kind, self.period_s) {
-            (Kind::Sine, Some(p)) => Profile::Sine {
-                period_s: positive(&name("period_s"), p)?,
+        if self.kind != Kind::Sine {
+            forbid("period_s", self.period_s.is_some())?;
+        }
+        if self.kind == Kind::Turbulence {
+            forbid("amplitude_nm", self.amplitude_nm.is_some())?;
+            let rms_nm = non_negative(&name("rms_nm"), required("rms_nm", self.rms_nm)?)?;
+            let corner_hz = positive(&name("corner_hz"), required("corner_hz", self.corner_hz)?)?;
+            let seed = self
+                .seed
+                .ok_or_else(|| field_error(name("seed"), "required for kind = \"turbulence\""))?;
+            return Disturbance::turbulence(
+                self.axis,
+                rms_nm,
+                corner_hz,
+                seed,
+                (start_s, end_s),
+                horizon_s,
+            )
+            .map_err(|problem| field_error(name("corner_hz"), problem));
+        }
+        forbid("rms_nm", self.rms_nm.is_some())?;
+        forbid("corner_hz", self.corner_hz.is_some())?;
+        forbid("seed", self.seed.is_some())?;
+        let amplitude_nm = finite(
+            &name("amplitude_nm"),
+            required("amplitude_nm", self.amplitude_nm)?,
+        )?;
+        let profile = match self.kind {
+            Kind::Sine => Profile::Sine {
+                period_s: positive(&name("period_s"), required("period_s", self.period_s)?)?,
             },
-            (Kind::Sine, None) => {
-                return Err(field_error(
-                    name("period_s"),
-                    "required for kind = \"sine\"",
-                ));
-            }
-            (Kind::Step, Some(_)) => {
-                return Err(field_error(
-                    name("period_s"),
-                    "only meaningful for kind = \"sine\"",
-                ));
-            }
-            (Kind::Step, None) => Profile::Step,
+            _ => Profile::Step,
         };
         Ok(Disturbance {
             axis: self.axis,
@@ -324,6 +489,27 @@ impl DisturbanceFile {
             start_s,
             end_s,
         })
+    }
+
+    /// The file form of `d`.
+    fn of(d: &Disturbance) -> Self {
+        let (kind, period_s, corner_hz, seed) = match &d.profile {
+            Profile::Sine { period_s } => (Kind::Sine, Some(*period_s), None, None),
+            Profile::Step => (Kind::Step, None, None, None),
+            Profile::Turbulence(t) => (Kind::Turbulence, None, Some(t.corner_hz), Some(t.seed)),
+        };
+        let turbulent = kind == Kind::Turbulence;
+        Self {
+            axis: d.axis,
+            kind,
+            amplitude_nm: (!turbulent).then_some(d.amplitude_nm),
+            period_s,
+            rms_nm: turbulent.then_some(d.amplitude_nm),
+            corner_hz,
+            seed,
+            start_s: d.start_s,
+            end_s: d.end_s,
+        }
     }
 }
 
@@ -460,5 +646,149 @@ end_s = 14.0
             Scenario::load("no-such-scenario"),
             Err(ScenarioError::UnknownBuiltin(_))
         ));
+    }
+
+    const GUSTY_TURBULENCE: &str = r#"
+name = "turbulent"
+duration_s = 2000.0
+load_kg = 0.2
+[[disturbance]]
+axis = "roll"
+kind = "turbulence"
+rms_nm = 0.3
+corner_hz = 0.5
+seed = 42
+start_s = 0.0
+end_s = 2000.0
+"#;
+
+    fn turbulent() -> Scenario {
+        Scenario::from_toml(GUSTY_TURBULENCE).unwrap()
+    }
+
+    /// Mean power at `f_hz` of `x` sampled at `rate_hz`: periodograms of 20 s segments by
+    /// direct DFT at that one frequency (a whole number of cycles per segment), averaged.
+    fn power_at(x: &[f64], rate_hz: f64, f_hz: f64) -> f64 {
+        let seg = (20.0 * rate_hz) as usize;
+        let segments: Vec<&[f64]> = x.chunks_exact(seg).collect();
+        let total: f64 = segments
+            .iter()
+            .map(|s| {
+                let (mut re, mut im) = (0.0, 0.0);
+                for (k, v) in s.iter().enumerate() {
+                    let phase = 2.0 * PI * f_hz * k as f64 / rate_hz;
+                    re += v * phase.cos();
+                    im += v * phase.sin();
+                }
+                (re * re + im * im) / seg as f64
+            })
+            .sum();
+        total / segments.len() as f64
+    }
+
+    #[test]
+    fn turbulence_has_its_rms_and_corner() {
+        let s = turbulent();
+        let rate_hz = 20.0;
+        let x: Vec<f64> = (0..(2000.0 * rate_hz) as usize)
+            .map(|k| s.disturbance(k as f64 / rate_hz)[0])
+            .collect();
+        let rms = (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt();
+        assert!((rms - 0.3).abs() < 0.3 * 0.05, "RMS {rms}");
+        let mean = x.iter().sum::<f64>() / x.len() as f64;
+        assert!(mean.abs() < 0.03, "mean {mean}");
+        // A first-order spectrum: flat well below the corner, half power at it, a hundredth
+        // a decade above it.
+        // Theory: 1/(1 + 0.01) at 0.05 Hz, 1/2 at 0.5 Hz, 1/101 at 5 Hz.
+        let low = power_at(&x, rate_hz, 0.05);
+        let at_corner = power_at(&x, rate_hz, 0.5) / low;
+        let decade_above = power_at(&x, rate_hz, 5.0) / low;
+        assert!((0.4..0.62).contains(&at_corner), "at corner {at_corner}");
+        assert!((0.005..0.015).contains(&decade_above), "a decade above {decade_above}");
+        // Pitch and yaw are untouched.
+        assert_eq!(s.disturbance(100.0)[1], 0.0);
+    }
+
+    #[test]
+    fn turbulence_is_its_seed_and_not_the_sample_rate() {
+        let a = turbulent();
+        let b = turbulent();
+        let other = Scenario::from_toml(&GUSTY_TURBULENCE.replace("seed = 42", "seed = 43")).unwrap();
+        // Same seed, same torque; another seed, another torque.
+        let t = 123.4567;
+        assert_eq!(a.disturbance(t), b.disturbance(t));
+        assert_ne!(a.disturbance(t), other.disturbance(t));
+        // Sampled at 1 kHz or 37 Hz, the coarse samples are the fine ones at the same times,
+        // and the RMS over a stretch is the same.
+        let rms = |rate_hz: f64| {
+            let n = (200.0 * rate_hz) as usize;
+            let sum: f64 = (0..n)
+                .map(|k| a.disturbance(100.0 + k as f64 / rate_hz)[0].powi(2))
+                .sum();
+            (sum / n as f64).sqrt()
+        };
+        let (fine, coarse) = (rms(1000.0), rms(37.0));
+        assert!((fine - coarse).abs() < 0.05 * fine, "{fine} vs {coarse}");
+        // Continuous: no jump between neighbouring milliseconds bigger than the process allows.
+        let jump = (0..10_000)
+            .map(|k| {
+                let t = 50.0 + k as f64 * 1e-3;
+                (a.disturbance(t + 1e-3)[0] - a.disturbance(t)[0]).abs()
+            })
+            .fold(0.0, f64::max);
+        assert!(jump < 0.1, "jump {jump}");
+        // Off outside its window.
+        let windowed = Scenario::from_toml(&GUSTY_TURBULENCE.replace("start_s = 0.0", "start_s = 10.0"))
+            .unwrap();
+        assert_eq!(windowed.disturbance(9.99)[0], 0.0);
+        assert_ne!(windowed.disturbance(10.5)[0], 0.0);
+    }
+
+    #[test]
+    fn scenarios_round_trip_through_toml() {
+        for s in [
+            Scenario::builtin("sim1").unwrap(),
+            Scenario::builtin("sim2").unwrap(),
+            Scenario::from_toml(EXAMPLE).unwrap(),
+            turbulent(),
+        ] {
+            let text = s.to_toml();
+            assert_eq!(Scenario::from_toml(&text).unwrap(), s, "{text}");
+        }
+        assert!(turbulent().to_toml().contains("kind = \"turbulence\""));
+    }
+
+    #[test]
+    fn turbulence_fields_are_checked() {
+        let base = "name = \"a\"\nduration_s = 10.0\nload_kg = 0.0\n[[disturbance]]\naxis = \"pitch\"\nstart_s = 0.0\nend_s = 10.0\n";
+        let with = |extra: &str| format!("{base}{extra}");
+        assert_eq!(
+            field_of(&with("kind = \"turbulence\"\ncorner_hz = 1.0\nseed = 1\n")),
+            "disturbance[0].rms_nm"
+        );
+        assert_eq!(
+            field_of(&with("kind = \"turbulence\"\nrms_nm = 0.2\ncorner_hz = 0.0\nseed = 1\n")),
+            "disturbance[0].corner_hz"
+        );
+        assert_eq!(
+            field_of(&with("kind = \"turbulence\"\nrms_nm = 0.2\ncorner_hz = 1.0\n")),
+            "disturbance[0].seed"
+        );
+        assert_eq!(
+            field_of(&with(
+                "kind = \"turbulence\"\namplitude_nm = 0.2\nrms_nm = 0.2\ncorner_hz = 1.0\nseed = 1\n"
+            )),
+            "disturbance[0].amplitude_nm"
+        );
+        assert_eq!(
+            field_of(&with("kind = \"step\"\namplitude_nm = 0.2\nseed = 1\n")),
+            "disturbance[0].seed"
+        );
+        // A term that would need gigabytes says so instead of allocating them.
+        let huge = format!(
+            "name = \"a\"\nduration_s = 1e7\nload_kg = 0.0\n[[disturbance]]\naxis = \"pitch\"\nkind = \"turbulence\"\nrms_nm = 0.2\ncorner_hz = 5.0\nseed = 1\nstart_s = 0.0\nend_s = 1e7\n"
+        );
+        let err = Scenario::from_toml(&huge).unwrap_err().to_string();
+        assert!(err.contains("grid points"), "{err}");
     }
 }

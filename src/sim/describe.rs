@@ -35,6 +35,10 @@ pub fn describe(s: &Scenario) -> String {
                 d.amplitude_nm, d.start_s
             ),
             Profile::Step => format!("{} N·m", d.amplitude_nm),
+            Profile::Turbulence(t) => format!(
+                "turbulence of RMS {} N·m, corner {} Hz (seed {})",
+                d.amplitude_nm, t.corner_hz, t.seed
+            ),
         };
         let _ = writeln!(
             out,
