@@ -20,6 +20,11 @@ enum Command {
     /// Run a scenario on the built-in SITL faster than real time, with metrics, figures and a report.
     #[cfg(feature = "sim")]
     Sim(aadc::cli::sim::Args),
+    /// A Monte-Carlo campaign: many scenarios flown in compare mode on all cores, with the
+    /// distribution of the ratios, a report and the worst cases (`aadc sweep merge` for shards).
+    #[cfg(feature = "sim")]
+    #[command(long_about = aadc::cli::sweep::ABOUT)]
+    Sweep(aadc::cli::sweep::Args),
     /// Solve the swing NLP for JSON lines read from standard input.
     Solve(aadc::cli::solve::Args),
     /// Print the arm model's torque and centres of mass for one pose.
@@ -38,6 +43,8 @@ fn main() -> std::process::ExitCode {
         Command::Run(a) => aadc::cli::run::run(a),
         #[cfg(feature = "sim")]
         Command::Sim(a) => aadc::cli::sim::run(a),
+        #[cfg(feature = "sim")]
+        Command::Sweep(a) => aadc::cli::sweep::run(a),
         Command::Solve(a) => aadc::cli::solve::run(a),
         Command::Model(a) => aadc::cli::model::run(a),
         Command::Config(a) => aadc::cli::config::run(a),

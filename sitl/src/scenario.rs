@@ -704,7 +704,10 @@ end_s = 2000.0
         let at_corner = power_at(&x, rate_hz, 0.5) / low;
         let decade_above = power_at(&x, rate_hz, 5.0) / low;
         assert!((0.4..0.62).contains(&at_corner), "at corner {at_corner}");
-        assert!((0.005..0.015).contains(&decade_above), "a decade above {decade_above}");
+        assert!(
+            (0.005..0.015).contains(&decade_above),
+            "a decade above {decade_above}"
+        );
         // Pitch and yaw are untouched.
         assert_eq!(s.disturbance(100.0)[1], 0.0);
     }
@@ -713,7 +716,8 @@ end_s = 2000.0
     fn turbulence_is_its_seed_and_not_the_sample_rate() {
         let a = turbulent();
         let b = turbulent();
-        let other = Scenario::from_toml(&GUSTY_TURBULENCE.replace("seed = 42", "seed = 43")).unwrap();
+        let other =
+            Scenario::from_toml(&GUSTY_TURBULENCE.replace("seed = 42", "seed = 43")).unwrap();
         // Same seed, same torque; another seed, another torque.
         let t = 123.4567;
         assert_eq!(a.disturbance(t), b.disturbance(t));
@@ -738,8 +742,9 @@ end_s = 2000.0
             .fold(0.0, f64::max);
         assert!(jump < 0.1, "jump {jump}");
         // Off outside its window.
-        let windowed = Scenario::from_toml(&GUSTY_TURBULENCE.replace("start_s = 0.0", "start_s = 10.0"))
-            .unwrap();
+        let windowed =
+            Scenario::from_toml(&GUSTY_TURBULENCE.replace("start_s = 0.0", "start_s = 10.0"))
+                .unwrap();
         assert_eq!(windowed.disturbance(9.99)[0], 0.0);
         assert_ne!(windowed.disturbance(10.5)[0], 0.0);
     }
@@ -767,11 +772,15 @@ end_s = 2000.0
             "disturbance[0].rms_nm"
         );
         assert_eq!(
-            field_of(&with("kind = \"turbulence\"\nrms_nm = 0.2\ncorner_hz = 0.0\nseed = 1\n")),
+            field_of(&with(
+                "kind = \"turbulence\"\nrms_nm = 0.2\ncorner_hz = 0.0\nseed = 1\n"
+            )),
             "disturbance[0].corner_hz"
         );
         assert_eq!(
-            field_of(&with("kind = \"turbulence\"\nrms_nm = 0.2\ncorner_hz = 1.0\n")),
+            field_of(&with(
+                "kind = \"turbulence\"\nrms_nm = 0.2\ncorner_hz = 1.0\n"
+            )),
             "disturbance[0].seed"
         );
         assert_eq!(
@@ -785,10 +794,8 @@ end_s = 2000.0
             "disturbance[0].seed"
         );
         // A term that would need gigabytes says so instead of allocating them.
-        let huge = format!(
-            "name = \"a\"\nduration_s = 1e7\nload_kg = 0.0\n[[disturbance]]\naxis = \"pitch\"\nkind = \"turbulence\"\nrms_nm = 0.2\ncorner_hz = 5.0\nseed = 1\nstart_s = 0.0\nend_s = 1e7\n"
-        );
-        let err = Scenario::from_toml(&huge).unwrap_err().to_string();
+        let huge = "name = \"a\"\nduration_s = 1e7\nload_kg = 0.0\n[[disturbance]]\naxis = \"pitch\"\nkind = \"turbulence\"\nrms_nm = 0.2\ncorner_hz = 5.0\nseed = 1\nstart_s = 0.0\nend_s = 1e7\n";
+        let err = Scenario::from_toml(huge).unwrap_err().to_string();
         assert!(err.contains("grid points"), "{err}");
     }
 }

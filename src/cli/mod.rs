@@ -7,3 +7,5 @@ pub mod run;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod solve;
+#[cfg(feature = "sim")]
+pub mod sweep;

@@ -29,7 +29,7 @@ pub fn describe(s: &Scenario) -> String {
         let _ = writeln!(out, "\nDisturbance torques on the body:\n");
     }
     for d in &s.disturbances {
-        let shape = match d.profile {
+        let shape = match &d.profile {
             Profile::Sine { period_s } => format!(
                 "{} sin(2π (t − {}) / {period_s}) N·m",
                 d.amplitude_nm, d.start_s

@@ -291,10 +291,17 @@ fn y_range(panel: &Panel) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// A panel's horizontal axis and where its legend goes.
+struct Frame<'a> {
+    x_label: &'a str,
+    x_range: std::ops::Range<f64>,
+    legend: SeriesLabelPosition,
+}
+
 fn draw_panel(
     area: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
     panel: &Panel,
-    t_max: f64,
+    frame: &Frame<'_>,
 ) -> anyhow::Result<()> {
     let (lo, hi) = y_range(panel);
     let mut chart = ChartBuilder::on(area)
@@ -303,11 +310,11 @@ fn draw_panel(
         .margin_right(24)
         .x_label_area_size(40)
         .y_label_area_size(70)
-        .build_cartesian_2d(0.0..t_max, lo..hi)
+        .build_cartesian_2d(frame.x_range.clone(), lo..hi)
         .map_err(|e| anyhow::anyhow!("chart: {e}"))?;
     chart
         .configure_mesh()
-        .x_desc("time (s)")
+        .x_desc(frame.x_label)
         .y_desc(panel.y_label)
         .label_style((FAMILY, 14))
         .axis_desc_style((FAMILY, 15))
@@ -335,7 +342,7 @@ fn draw_panel(
             .label_font((FAMILY, 13))
             .background_style(WHITE.mix(0.85))
             .border_style(RGBColor(180, 180, 180))
-            .position(SeriesLabelPosition::UpperRight)
+            .position(frame.legend.clone())
             .draw()
             .map_err(|e| anyhow::anyhow!("legend: {e}"))?;
     }
@@ -352,8 +359,13 @@ fn draw_figure(
     let size = (700 * cols as u32, 330 * rows as u32);
     let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let frame = Frame {
+        x_label: "time (s)",
+        x_range: 0.0..t_max,
+        legend: SeriesLabelPosition::UpperRight,
+    };
     for (area, panel) in root.split_evenly((rows, cols)).iter().zip(panels) {
-        draw_panel(area, panel, t_max)?;
+        draw_panel(area, panel, &frame)?;
     }
     root.present()
         .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
@@ -397,6 +409,76 @@ pub fn write_all(
         written.push(figure);
     }
     Ok(written)
+}
+
+/// One curve of [`write_cdf`]: a label and its values.
+pub struct Sample<'a> {
+    pub label: &'a str,
+    pub values: &'a [f64],
+}
+
+/// The cumulative distributions of `samples` in one panel at `path`, with a dashed
+/// vertical marker at `x_marker` (e.g. 1: as good as the control group).
+pub fn write_cdf(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    samples: &[Sample<'_>],
+    x_marker: f64,
+) -> anyhow::Result<()> {
+    register_font()?;
+    const COLORS: [RGBColor; 4] = [
+        AADC_COLOR,
+        NO_SWING_COLOR,
+        RGBColor(40, 150, 70),
+        RGBColor(140, 70, 170),
+    ];
+    let mut lines: Vec<Line> = samples
+        .iter()
+        .zip(COLORS.iter().cycle())
+        .map(|(s, &color)| {
+            let mut sorted = s.values.to_vec();
+            sorted.sort_by(f64::total_cmp);
+            let n = sorted.len() as f64;
+            Line {
+                label: s.label.to_string(),
+                color,
+                dashed: false,
+                points: sorted
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(i, &v)| [(v, i as f64 / n), (v, (i + 1) as f64 / n)])
+                    .collect(),
+            }
+        })
+        .collect();
+    let x_max = lines
+        .iter()
+        .flat_map(|l| l.points.iter().map(|p| p.0))
+        .fold(x_marker, f64::max)
+        * 1.05;
+    lines.push(Line {
+        label: format!("ratio {x_marker}"),
+        color: TRUTH_COLOR,
+        dashed: true,
+        points: vec![(x_marker, 0.0), (x_marker, 1.0)],
+    });
+    let panel = Panel {
+        title: title.to_string(),
+        y_label: "fraction of cases",
+        lines,
+    };
+    let root = BitMapBackend::new(path, (900, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let frame = Frame {
+        x_label,
+        x_range: 0.0..x_max,
+        legend: SeriesLabelPosition::LowerRight,
+    };
+    draw_panel(&root, &panel, &frame)?;
+    root.present()
+        .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+    Ok(())
 }
 
 #[cfg(test)]

@@ -114,20 +114,35 @@ fn check_finite(rows: &[&TraceRow]) -> Result<(), MetricsError> {
     Ok(())
 }
 
+/// The median of ascending `sorted` (the mean of the middle two for an even count).
+pub fn median(sorted: &[f64]) -> f64 {
+    let n = sorted.len();
+    if n % 2 == 1 {
+        sorted[n / 2]
+    } else {
+        0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
+    }
+}
+
+/// The `p`-quantile (0 < p <= 1) of ascending `sorted` by nearest rank: the smallest value
+/// with at least a fraction `p` of the values at or below it.
+pub fn nearest_rank(sorted: &[f64], p: f64) -> f64 {
+    let n = sorted.len();
+    let rank = ((p * n as f64).ceil() as usize).clamp(1, n);
+    sorted[rank - 1]
+}
+
 /// Median, 99th percentile (nearest rank) and maximum of solve times, µs.
 fn solve_time_stats(mut times_us: Vec<f64>) -> Option<(f64, f64, f64)> {
     if times_us.is_empty() {
         return None;
     }
     times_us.sort_by(f64::total_cmp);
-    let n = times_us.len();
-    let median = if n % 2 == 1 {
-        times_us[n / 2]
-    } else {
-        0.5 * (times_us[n / 2 - 1] + times_us[n / 2])
-    };
-    let rank = ((0.99 * n as f64).ceil() as usize).clamp(1, n);
-    Some((median, times_us[rank - 1], times_us[n - 1]))
+    Some((
+        median(&times_us),
+        nearest_rank(&times_us, 0.99),
+        times_us[times_us.len() - 1],
+    ))
 }
 
 impl Metrics {
@@ -255,6 +270,29 @@ impl Serialize for Comparison {
             map.serialize_entry(name, r)?;
         }
         map.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for Comparison {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        struct Raw {
+            scenario: String,
+            #[serde(flatten)]
+            ratios: std::collections::HashMap<String, Option<f64>>,
+        }
+        let mut raw = Raw::deserialize(deserializer)?;
+        let mut ratios = [None; 8];
+        for ((name, _), r) in COMPARED.iter().zip(&mut ratios) {
+            *r = raw
+                .ratios
+                .remove(*name)
+                .ok_or_else(|| serde::de::Error::missing_field(name))?;
+        }
+        Ok(Self {
+            scenario: raw.scenario,
+            ratios,
+        })
     }
 }
 
@@ -402,5 +440,6 @@ mod tests {
         assert_eq!(json["scenario"], "t");
         close(json["max_horizontal_offset_m"].as_f64().unwrap(), 0.25);
         assert_eq!(json.as_object().unwrap().len(), 9);
+        assert_eq!(serde_json::from_value::<Comparison>(json).unwrap(), c);
     }
 }

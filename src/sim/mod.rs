@@ -16,6 +16,7 @@ pub mod recorder;
 pub mod report;
 pub mod runner;
 pub mod servo_bus;
+pub mod sweep;
 pub mod targets;
 pub mod trace;
 pub mod vehicle;

@@ -48,6 +48,39 @@ fn write_json(path: &Path, value: &impl serde::Serialize) -> anyhow::Result<()> 
     write_file(path, &text)
 }
 
+/// The metrics of each of `runs`, in order, and their comparison when both modes flew.
+pub fn score(
+    scenario: &ScenarioSummary,
+    runs: &[RunRecord],
+    rotors: RotorDrag,
+) -> anyhow::Result<Written> {
+    let metrics = runs
+        .iter()
+        .map(|run| {
+            Metrics::from_trace(
+                &scenario.name,
+                run.mode,
+                scenario.duration_s,
+                &run.rows,
+                &run.solve_times,
+                rotors,
+            )
+            .with_context(|| format!("scoring the {} run", run.mode.as_str()))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let comparison = match (
+        runs.iter().position(|r| r.mode == Mode::NoSwing),
+        runs.iter().position(|r| r.mode == Mode::Aadc),
+    ) {
+        (Some(ns), Some(a)) => Some(Comparison::new(&metrics[ns], &metrics[a])),
+        _ => None,
+    };
+    Ok(Written {
+        metrics,
+        comparison,
+    })
+}
+
 /// Scores `runs` (one, or no-swing and AADC) and writes everything into `out`.
 pub fn write(
     out: &Path,
@@ -60,34 +93,20 @@ pub fn write(
 ) -> anyhow::Result<Written> {
     let compare = runs.len() > 1;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let mut metrics = Vec::new();
-    for run in runs {
+    let Written {
+        metrics,
+        comparison,
+    } = score(scenario, runs, rotors)?;
+    for (run, m) in runs.iter().zip(&metrics) {
         let dir = if compare {
             out.join(run.mode.as_str())
         } else {
             out.to_path_buf()
         };
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        let m = Metrics::from_trace(
-            &scenario.name,
-            run.mode,
-            scenario.duration_s,
-            &run.rows,
-            &run.solve_times,
-            rotors,
-        )
-        .with_context(|| format!("scoring the {} run", run.mode.as_str()))?;
-        write_json(&dir.join("metrics.json"), &m)?;
+        write_json(&dir.join("metrics.json"), m)?;
         write_file(&dir.join("trace.csv"), &trace::to_csv(&run.rows))?;
-        metrics.push(m);
     }
-    let comparison = match (
-        runs.iter().position(|r| r.mode == Mode::NoSwing),
-        runs.iter().position(|r| r.mode == Mode::Aadc),
-    ) {
-        (Some(ns), Some(a)) if compare => Some(Comparison::new(&metrics[ns], &metrics[a])),
-        _ => None,
-    };
     if let Some(c) = &comparison {
         write_json(&out.join("comparison.json"), c)?;
     }

@@ -50,6 +50,23 @@ impl ProgressBoard {
         }
     }
 
+    /// A bar counting `total` cases of a campaign, with their rate.
+    pub fn cases(&self, total: usize) -> CaseProgress {
+        let bar = self.multi.add(ProgressBar::new(total as u64));
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{prefix:>9} [{bar:40}] {pos}/{len} cases, {per_sec}, {elapsed} wall, ETA {eta}",
+            )
+            .expect("the template is valid")
+            .progress_chars("=> "),
+        );
+        bar.set_prefix("sweep");
+        CaseProgress {
+            board: self.clone(),
+            bar,
+        }
+    }
+
     fn show_if_slow(&self) {
         if !self.shown.load(Ordering::Relaxed) && self.started.elapsed() >= SHOW_AFTER {
             self.shown.store(true, Ordering::Relaxed);
@@ -72,6 +89,24 @@ impl RunProgress {
         self.bar.set_position(millis(done_s));
         self.bar
             .set_message(format!("{done_s:.1}/{:.1} s", self.total_s));
+    }
+
+    pub fn finish(self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+/// A campaign's bar.
+pub struct CaseProgress {
+    board: ProgressBoard,
+    bar: ProgressBar,
+}
+
+impl CaseProgress {
+    /// One more case done.
+    pub fn done(&self) {
+        self.board.show_if_slow();
+        self.bar.inc(1);
     }
 
     pub fn finish(self) {

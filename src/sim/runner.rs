@@ -45,10 +45,15 @@ impl Setup {
     /// flight by [`super::daemon::flight_config`].
     pub fn new(scenario: &Scenario, config: Option<&Path>) -> anyhow::Result<Self> {
         let config = Config::load_or_default(config)?;
-        Ok(Self {
+        Ok(Self::with_config(scenario, &config))
+    }
+
+    /// The same with the configuration given.
+    pub fn with_config(scenario: &Scenario, config: &Config) -> Self {
+        Self {
             scenario: scenario.clone(),
-            config: super::daemon::flight_config(&config, scenario),
-        })
+            config: super::daemon::flight_config(config, scenario),
+        }
     }
 
     /// The true vehicle's rotor constants, for the rotor energy.

@@ -1,0 +1,289 @@
+//! `aadc sweep`: a Monte-Carlo campaign of compare runs, and `aadc sweep merge` for the
+//! shards of one.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context as _;
+
+use crate::config::Config;
+use crate::sim::progress::ProgressBoard;
+use crate::sim::sweep::family::{self, Family};
+use crate::sim::sweep::stats::{self, Summary};
+use crate::sim::sweep::{self, Campaign, Flight, Shard, Source, SweepFile, report, settings};
+
+/// The long help of `aadc sweep`.
+pub const ABOUT: &str = "\
+Flies many scenarios as `aadc sim --mode compare` does, on all cores, and writes the
+distribution of the ratios AADC / no-swing: sweep.json, report.md, cdf.png, the worst cases
+as scenario files (worst/*.toml, for `aadc sim --scenario`), family.toml and config.toml.
+
+Scenarios come from a family (`--family`, drawn with `--seed`) or a directory (`--scenarios`).
+Case i of a family is drawn from its own seed (from --seed and i alone), so a case is the same
+in any campaign size, shard or thread count. A family draws, all uniform and independent:
+`disturbances` terms (an integer range), each on an axis of `axes`, of a kind of `kinds`
+(repeat an entry to weight it): `sine` (peak in ±`amplitude_nm`, period in `period_s`),
+`step` (level in ±`amplitude_nm`), `turbulence` (RMS in `rms_nm`, corner in `corner_hz`);
+each active from a start in [0, duration_s - min_active_s] to an end in
+[start + min_active_s, duration_s]; a payload of `payload_kg` (a list), released with
+probability `drop_probability` at a time in `drop_at_s`. Cases whose no-swing peak offset is
+below `min_no_swing_offset_m` (nothing to win, e.g. yaw alone) are counted, left out.
+
+Built-in families: `random` (1-4 sines of period 4-30 s and steps on roll/pitch/yaw, up to
+0.8 N·m each; payload 0/0.2/0.4 kg, dropped in a third of the flights with one; 30 s after
+20 s settling) and `turbulence` (1-3 turbulence terms, RMS 0.05-0.3 N·m, corner 0.1-1 Hz, on
+for at least 10 s). `--family FILE` reads a TOML of the same keys (missing keys: `random`'s);
+`aadc sweep --print-family NAME` prints one to start from.
+
+Across machines: `--shard K/N` flies the cases i with i mod N = K (0 <= K < N) and writes
+that shard's sweep.json; `aadc sweep merge --out DIR A/sweep.json B/sweep.json ...` checks the
+shards are one campaign, complete, and writes the report an unsharded run would.
+
+The last line on standard output is `sweep-summary {JSON}`: the statistics, the targets and
+the throughput, for scripts.";
+
+/// Arguments of `aadc sweep`.
+#[derive(Debug, clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct Args {
+    #[command(subcommand)]
+    pub command: Option<SweepCommand>,
+    #[command(flatten)]
+    pub campaign: CampaignArgs,
+}
+
+#[derive(Debug, clap::Subcommand)]
+pub enum SweepCommand {
+    /// Combine the shards' sweep.json into the campaign's report, as an unsharded run writes it.
+    Merge(MergeArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct MergeArgs {
+    /// The shards' sweep.json files (all shards of one campaign).
+    #[arg(required = true, value_name = "SWEEP_JSON")]
+    pub files: Vec<PathBuf>,
+    /// Where to write the merged campaign.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// How many worst cases to write as scenario files.
+    #[arg(long, default_value_t = 5)]
+    pub worst: usize,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct CampaignArgs {
+    /// A built-in family (`random`, `turbulence`) or a family TOML file.
+    #[arg(
+        long,
+        value_name = "NAME|FILE",
+        default_value = "random",
+        conflicts_with = "scenarios"
+    )]
+    pub family: String,
+    /// Change one key of the family, e.g. `--family-set 'payload_kg=[0.4]'` (repeatable).
+    #[arg(long, value_name = "KEY=VALUE", conflicts_with = "scenarios")]
+    pub family_set: Vec<String>,
+    /// How many scenarios to draw.
+    #[arg(long, default_value_t = 100, conflicts_with = "scenarios")]
+    pub count: usize,
+    /// The campaign's seed.
+    #[arg(long, default_value_t = 1, conflicts_with = "scenarios")]
+    pub seed: u64,
+    /// Fly the scenario files (*.toml) of DIR instead of drawing from a family.
+    #[arg(long, value_name = "DIR")]
+    pub scenarios: Option<PathBuf>,
+    /// With --scenarios: leave out cases whose no-swing peak offset is below this, m.
+    #[arg(long, default_value_t = Family::default().min_no_swing_offset_m, requires = "scenarios")]
+    pub min_offset_m: f64,
+    /// The daemon's configuration (default: the built-in one).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Change one key of the daemon's configuration, e.g.
+    /// `--set servos.max_joint_accel_rad_s2=10` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Fly only shard K of N (0 <= K < N): the cases i with i mod N = K.
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<String>,
+    /// Worker threads (default: one per core).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// How many worst cases to write as scenario files.
+    #[arg(long, default_value_t = 5)]
+    pub worst: usize,
+    /// Also write each case's full `aadc sim` output (traces, figures) under OUT/cases/.
+    #[arg(long)]
+    pub case_figures: bool,
+    /// Exit with an error when a target of the report is missed.
+    #[arg(long)]
+    pub check: bool,
+    /// Print the family NAME (or FILE, checked) as TOML and exit.
+    #[arg(long, value_name = "NAME|FILE", exclusive = true)]
+    pub print_family: Option<String>,
+    /// Where to write the campaign (created if missing).
+    #[arg(long, value_name = "DIR", required_unless_present = "print_family")]
+    pub out: Option<PathBuf>,
+}
+
+/// A built-in family by name, else a family file.
+fn load_family(name_or_path: &str) -> anyhow::Result<Family> {
+    if let Some(f) = Family::preset(name_or_path) {
+        return Ok(f);
+    }
+    let path = Path::new(name_or_path);
+    anyhow::ensure!(
+        path.exists(),
+        "`{name_or_path}` is neither a built-in family ({}) nor a family file",
+        family::PRESETS.join(", ")
+    );
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    Family::from_toml(&text, &path.display().to_string())
+}
+
+/// The daemon's configuration: the file or the default, with the `--set` changes.
+fn daemon_config(args: &CampaignArgs) -> anyhow::Result<Config> {
+    let base = Config::load_or_default(args.config.as_deref())?;
+    settings::apply(&base, &args.set, "the daemon configuration", |t, o| {
+        Ok(Config::from_toml_str(t, o)?)
+    })
+}
+
+fn campaign(args: &CampaignArgs, config: &Config) -> anyhow::Result<Campaign> {
+    let (source, min_no_swing_offset_m) = match &args.scenarios {
+        Some(dir) => (Source::directory(dir)?, args.min_offset_m),
+        None => {
+            let base = load_family(&args.family)?;
+            let family = settings::apply(&base, &args.family_set, "the family", |t, o| {
+                Family::from_toml(t, o)
+            })?;
+            let floor = family.min_no_swing_offset_m;
+            anyhow::ensure!(args.count > 0, "--count must be at least 1");
+            (
+                Source::Family {
+                    family,
+                    seed: args.seed,
+                    count: args.count,
+                },
+                floor,
+            )
+        }
+    };
+    Ok(Campaign {
+        source,
+        config: toml::to_string(config)?,
+        min_no_swing_offset_m,
+    })
+}
+
+/// Runs `aadc sweep` (or `aadc sweep merge`).
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(SweepCommand::Merge(m)) = args.command {
+        return merge(m);
+    }
+    let args = args.campaign;
+    if let Some(name) = &args.print_family {
+        print!("{}", load_family(name)?.to_toml());
+        return Ok(());
+    }
+    let out = args.out.as_deref().expect("clap requires --out");
+    let started = Instant::now();
+    let config = daemon_config(&args)?;
+    let campaign = campaign(&args, &config)?;
+    let shard = args.shard.as_deref().map(Shard::parse).transpose()?;
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let case_dir = out.join("cases");
+    let flight = Flight {
+        campaign: &campaign,
+        config: &config,
+        shard,
+        jobs,
+        case_dir: args.case_figures.then_some(case_dir.as_path()),
+    };
+    let total = (0..campaign.source.len())
+        .filter(|&i| shard.is_none_or(|s| s.holds(i)))
+        .count();
+    let bar = ProgressBoard::new().cases(total);
+    let file = sweep::fly(&flight, &|| bar.done())?;
+    bar.finish();
+    let wall_s = started.elapsed().as_secs_f64();
+    report::write(out, &file, args.worst)?;
+    finish(&file, out, Some((wall_s, jobs)), args.check)
+}
+
+fn merge(args: MergeArgs) -> anyhow::Result<()> {
+    let files = args
+        .files
+        .iter()
+        .map(|p| Ok((p.display().to_string(), SweepFile::load(p)?)))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let merged = sweep::merge(files)?;
+    report::write(&args.out, &merged, args.worst)?;
+    finish(&merged, &args.out, None, false)
+}
+
+/// Prints the table and the machine-readable summary line.
+fn finish(
+    file: &SweepFile,
+    out: &Path,
+    timing: Option<(f64, usize)>,
+    check: bool,
+) -> anyhow::Result<()> {
+    let summary = Summary::of(&file.cases);
+    let judged = stats::judge(&summary);
+    println!(
+        "{} cases, {} left out, {} scored",
+        summary.cases, summary.excluded, summary.scored
+    );
+    for (field, name) in stats::FIGURES {
+        if let Some(d) = summary.distribution(field) {
+            println!(
+                "  {name:>14} ratio: median {:.3}, p90 {:.3}, worst {:.3}, {} worse than no swing",
+                d.median, d.p90, d.worst, d.worse_than_no_swing
+            );
+        }
+    }
+    for j in &judged {
+        println!(
+            "  {}: {} {}",
+            j.target.describe(),
+            j.value_text(),
+            if j.met { "met" } else { "MISSED" }
+        );
+    }
+    let mut line = serde_json::json!({
+        "summary": summary,
+        "targets_met": judged.iter().all(|j| j.met),
+        "out": out.display().to_string(),
+    });
+    if let Some((wall_s, jobs)) = timing {
+        let runs = summary.cases + summary.scored;
+        println!(
+            "wrote {} in {wall_s:.1} s: {} compare runs/s on {jobs} threads",
+            out.join("report.md").display(),
+            fmt_rate(file.cases.len(), wall_s)
+        );
+        line["wall_s"] = wall_s.into();
+        line["runs"] = runs.into();
+        line["compare_runs_per_s"] = (file.cases.len() as f64 / wall_s).into();
+    } else {
+        println!("wrote {}", out.join("report.md").display());
+    }
+    println!("sweep-summary {line}");
+    if check {
+        let missed: Vec<String> = judged
+            .iter()
+            .filter(|j| !j.met)
+            .map(|j| j.target.describe())
+            .collect();
+        anyhow::ensure!(missed.is_empty(), "targets missed: {}", missed.join("; "));
+    }
+    Ok(())
+}
+
+fn fmt_rate(cases: usize, wall_s: f64) -> String {
+    format!("{:.2}", cases as f64 / wall_s.max(1e-9))
+}

@@ -1,0 +1,355 @@
+//! The families of random scenarios `aadc sweep` draws from: what a campaign means by "random".
+//!
+//! A family is a set of ranges (TOML, every key optional, the built-in `random` family's value
+//! by default). Scenario `i` of a campaign with seed `S` is drawn from its own seed,
+//! [`case_seed`]`(S, i)`, alone, so a case is the same whatever the campaign's size, its shard
+//! or the number of threads, and its scenario file re-runs it exactly.
+//!
+//! A scenario of the family (all draws uniform and independent):
+//! - `duration_s` measured after `settle_s` of trimmed hover;
+//! - `disturbances` terms (an integer in the range), each on an axis of `axes` and of a kind
+//!   of `kinds` (a list: repeat an entry to weight it);
+//!   - `sine`: amplitude magnitude in `amplitude_nm`, random sign, period in `period_s`;
+//!   - `step`: level magnitude in `amplitude_nm`, random sign;
+//!   - `turbulence`: RMS in `rms_nm`, corner in `corner_hz`, its own seed;
+//!   - active from a start uniform in `[0, duration_s − min_active_s]` to an end uniform in
+//!     `[start + min_active_s, duration_s]`;
+//! - a payload of `payload_kg` (a list); with a payload, with probability `drop_probability`
+//!   the gripper opens at a time in `drop_at_s`.
+
+use rand::{Rng as _, SeedableRng as _};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use sitl::scenario::{Axis, Disturbance, Profile, Scenario};
+
+/// A disturbance kind a family may draw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Kind {
+    Sine,
+    Step,
+    Turbulence,
+}
+
+/// The ranges a family draws from; see the module docs for how each is used.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Family {
+    /// The family's name: the drawn scenarios are named `{name}-{seed}-{index}`.
+    pub name: String,
+    pub duration_s: f64,
+    pub settle_s: f64,
+    /// Fewest and most terms (inclusive).
+    pub disturbances: [u32; 2],
+    pub axes: Vec<Axis>,
+    pub kinds: Vec<Kind>,
+    /// Magnitude of a sine's peak or a step's level, N·m.
+    pub amplitude_nm: [f64; 2],
+    pub period_s: [f64; 2],
+    /// A turbulence term's RMS, N·m.
+    pub rms_nm: [f64; 2],
+    pub corner_hz: [f64; 2],
+    /// The shortest a term is active.
+    pub min_active_s: f64,
+    pub payload_kg: Vec<f64>,
+    /// Probability that a payload is released during the flight.
+    pub drop_probability: f64,
+    pub drop_at_s: [f64; 2],
+    /// Cases whose no-swing peak horizontal offset is below this (nothing for the swing to
+    /// win, e.g. yaw alone) are counted but left out of the statistics.
+    pub min_no_swing_offset_m: f64,
+}
+
+impl Default for Family {
+    /// `random`: 1-4 sines (periods 4-30 s) and steps on roll, pitch and yaw, up to 0.8 N·m
+    /// each; payload 0, 0.2 or 0.4 kg, dropped in a third of the flights that carry one.
+    fn default() -> Self {
+        Self {
+            name: "random".into(),
+            duration_s: 30.0,
+            settle_s: 20.0,
+            disturbances: [1, 4],
+            axes: vec![Axis::Roll, Axis::Pitch, Axis::Yaw],
+            kinds: vec![Kind::Sine, Kind::Step],
+            amplitude_nm: [0.1, 0.8],
+            period_s: [4.0, 30.0],
+            rms_nm: [0.05, 0.3],
+            corner_hz: [0.1, 1.0],
+            min_active_s: 3.0,
+            payload_kg: vec![0.0, 0.2, 0.4],
+            drop_probability: 1.0 / 3.0,
+            drop_at_s: [5.0, 25.0],
+            min_no_swing_offset_m: 0.005,
+        }
+    }
+}
+
+/// The built-in families' names, for `--family NAME`.
+pub const PRESETS: [&str; 2] = ["random", "turbulence"];
+
+impl Family {
+    /// A built-in family: `random` (the default) or `turbulence`: 1-3 turbulence terms on
+    /// roll, pitch and yaw (RMS 0.05-0.3 N·m, corner 0.1-1 Hz), each on for at least 10 s,
+    /// with the same payloads and drops.
+    pub fn preset(name: &str) -> Option<Family> {
+        match name {
+            "random" => Some(Family::default()),
+            "turbulence" => Some(Family {
+                name: "turbulence".into(),
+                disturbances: [1, 3],
+                kinds: vec![Kind::Turbulence],
+                min_active_s: 10.0,
+                ..Family::default()
+            }),
+            _ => None,
+        }
+    }
+
+    /// A family from TOML; keys left out keep the `random` family's values.
+    pub fn from_toml(text: &str, origin: &str) -> anyhow::Result<Family> {
+        let family: Family = toml::from_str(text)
+            .map_err(|e| anyhow::anyhow!("family {origin}: {}", e.to_string().trim_end()))?;
+        family
+            .check()
+            .map_err(|e| anyhow::anyhow!("family {origin}: {e}"))?;
+        Ok(family)
+    }
+
+    /// The family as TOML, every key written.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a family always has a TOML form")
+    }
+
+    /// Every range ordered and within what a scenario accepts.
+    pub fn check(&self) -> anyhow::Result<()> {
+        let range = |key: &str, [lo, hi]: [f64; 2], min: f64| -> anyhow::Result<()> {
+            anyhow::ensure!(
+                lo.is_finite() && hi.is_finite() && min <= lo && lo <= hi,
+                "`{key}` = [{lo}, {hi}]: expected [low, high] with {min} <= low <= high"
+            );
+            Ok(())
+        };
+        anyhow::ensure!(!self.name.trim().is_empty(), "`name` must not be empty");
+        anyhow::ensure!(
+            self.duration_s.is_finite() && self.duration_s > 0.0,
+            "`duration_s` = {}: expected > 0",
+            self.duration_s
+        );
+        anyhow::ensure!(
+            self.settle_s.is_finite() && self.settle_s >= 0.0,
+            "`settle_s` = {}: expected >= 0",
+            self.settle_s
+        );
+        let [lo, hi] = self.disturbances;
+        anyhow::ensure!(
+            lo <= hi,
+            "`disturbances` = [{lo}, {hi}]: expected [fewest, most]"
+        );
+        anyhow::ensure!(
+            hi == 0 || (!self.axes.is_empty() && !self.kinds.is_empty()),
+            "`axes` and `kinds` must not be empty when the family draws disturbances"
+        );
+        range("amplitude_nm", self.amplitude_nm, f64::MIN)?;
+        range("period_s", self.period_s, f64::MIN_POSITIVE)?;
+        range("rms_nm", self.rms_nm, 0.0)?;
+        range("corner_hz", self.corner_hz, f64::MIN_POSITIVE)?;
+        anyhow::ensure!(
+            self.min_active_s.is_finite()
+                && self.min_active_s >= 0.0
+                && self.min_active_s <= self.duration_s,
+            "`min_active_s` = {}: expected within [0, duration_s = {}]",
+            self.min_active_s,
+            self.duration_s
+        );
+        anyhow::ensure!(
+            !self.payload_kg.is_empty()
+                && self.payload_kg.iter().all(|m| m.is_finite() && *m >= 0.0),
+            "`payload_kg` = {:?}: expected a non-empty list of masses >= 0",
+            self.payload_kg
+        );
+        anyhow::ensure!(
+            (0.0..=1.0).contains(&self.drop_probability),
+            "`drop_probability` = {}: expected within [0, 1]",
+            self.drop_probability
+        );
+        range("drop_at_s", self.drop_at_s, 0.0)?;
+        anyhow::ensure!(
+            self.drop_probability == 0.0 || self.drop_at_s[1] <= self.duration_s,
+            "`drop_at_s` = {:?} ends after duration_s = {}",
+            self.drop_at_s,
+            self.duration_s
+        );
+        anyhow::ensure!(
+            self.min_no_swing_offset_m.is_finite() && self.min_no_swing_offset_m >= 0.0,
+            "`min_no_swing_offset_m` = {}: expected >= 0",
+            self.min_no_swing_offset_m
+        );
+        Ok(())
+    }
+
+    /// Scenario `index` of the campaign with seed `campaign_seed`.
+    pub fn draw(&self, campaign_seed: u64, index: usize) -> Scenario {
+        let seed = case_seed(campaign_seed, index);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let duration_s = self.duration_s;
+        let terms = rng.random_range(self.disturbances[0]..=self.disturbances[1]);
+        let disturbances = (0..terms)
+            .map(|_| self.draw_term(&mut rng))
+            .collect::<Vec<_>>();
+        let load_kg = self.payload_kg[rng.random_range(0..self.payload_kg.len())];
+        let drops = load_kg > 0.0 && rng.random_bool(self.drop_probability);
+        let drop_load_at_s = drops.then(|| uniform(&mut rng, self.drop_at_s));
+        Scenario {
+            name: format!("{}-{campaign_seed}-{index}", self.name),
+            duration_s,
+            settle_s: self.settle_s,
+            load_kg,
+            drop_load_at_s,
+            disturbances,
+        }
+    }
+
+    fn draw_term(&self, rng: &mut ChaCha8Rng) -> Disturbance {
+        let axis = self.axes[rng.random_range(0..self.axes.len())];
+        let kind = self.kinds[rng.random_range(0..self.kinds.len())];
+        let start_s = uniform(rng, [0.0, self.duration_s - self.min_active_s]);
+        let end_s = uniform(rng, [start_s + self.min_active_s, self.duration_s]);
+        let signed = |rng: &mut ChaCha8Rng, range| {
+            let magnitude = uniform(rng, range);
+            if rng.random_bool(0.5) {
+                magnitude
+            } else {
+                -magnitude
+            }
+        };
+        match kind {
+            Kind::Sine => {
+                let amplitude_nm = signed(rng, self.amplitude_nm);
+                Disturbance {
+                    axis,
+                    profile: Profile::Sine {
+                        period_s: uniform(rng, self.period_s),
+                    },
+                    amplitude_nm,
+                    start_s,
+                    end_s,
+                }
+            }
+            Kind::Step => Disturbance {
+                axis,
+                profile: Profile::Step,
+                amplitude_nm: signed(rng, self.amplitude_nm),
+                start_s,
+                end_s,
+            },
+            Kind::Turbulence => {
+                let rms_nm = uniform(rng, self.rms_nm);
+                let corner_hz = uniform(rng, self.corner_hz);
+                let seed = rng.random::<u64>() >> 1;
+                Disturbance::turbulence(
+                    axis,
+                    rms_nm,
+                    corner_hz,
+                    seed,
+                    (start_s, end_s),
+                    self.duration_s,
+                )
+                .unwrap_or_else(|e| panic!("a checked family draws valid turbulence: {e}"))
+            }
+        }
+    }
+}
+
+/// Uniform in `[lo, hi]` (`lo` when the range is empty).
+fn uniform(rng: &mut ChaCha8Rng, [lo, hi]: [f64; 2]) -> f64 {
+    if hi > lo {
+        rng.random_range(lo..=hi)
+    } else {
+        lo
+    }
+}
+
+/// The seed case `index` of a campaign is drawn from: SplitMix64 of the pair, below 2⁶³ so a
+/// TOML integer holds it.
+pub fn case_seed(campaign_seed: u64, index: usize) -> u64 {
+    let mut z = campaign_seed
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(index as u64)
+        .wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    (z ^ (z >> 31)) >> 1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn draws_stay_in_the_family() {
+        let f = Family::default();
+        let mut drops = 0;
+        let mut counts = [0usize; 5];
+        for i in 0..400 {
+            let s = f.draw(7, i);
+            assert_eq!(s.name, format!("random-7-{i}"));
+            assert_eq!((s.duration_s, s.settle_s), (30.0, 20.0));
+            assert!([0.0, 0.2, 0.4].contains(&s.load_kg));
+            counts[s.disturbances.len()] += 1;
+            if let Some(t) = s.drop_load_at_s {
+                assert!(s.load_kg > 0.0 && (5.0..=25.0).contains(&t));
+                drops += 1;
+            }
+            for d in &s.disturbances {
+                assert!((0.1..=0.8).contains(&d.amplitude_nm.abs()), "{d:?}");
+                assert!(d.start_s >= 0.0 && d.end_s <= 30.0);
+                assert!(d.end_s - d.start_s >= 3.0 - 1e-12);
+                match d.profile {
+                    Profile::Sine { period_s } => assert!((4.0..=30.0).contains(&period_s)),
+                    Profile::Step => {}
+                    Profile::Turbulence(_) => panic!("the random family draws no turbulence"),
+                }
+            }
+            // Every drawn scenario is one the file format takes back unchanged.
+            assert_eq!(Scenario::from_toml(&s.to_toml()).unwrap(), s);
+        }
+        assert_eq!(counts[0], 0);
+        assert!(counts[1..].iter().all(|&c| c > 60), "{counts:?}");
+        // A third of the two thirds with a payload.
+        assert!((50..130).contains(&drops), "{drops}");
+    }
+
+    #[test]
+    fn a_case_is_its_seed_and_index_alone() {
+        let f = Family::preset("turbulence").unwrap();
+        assert_eq!(f.draw(3, 11), f.draw(3, 11));
+        assert_ne!(f.draw(3, 11), f.draw(3, 12));
+        assert_ne!(f.draw(3, 11).disturbances, f.draw(4, 11).disturbances);
+        let s = f.draw(3, 11);
+        assert!(
+            s.disturbances
+                .iter()
+                .all(|d| matches!(d.profile, Profile::Turbulence(_)))
+        );
+        assert_eq!(Scenario::from_toml(&s.to_toml()).unwrap(), s);
+        assert!(case_seed(u64::MAX, usize::MAX) < 1 << 63);
+    }
+
+    #[test]
+    fn family_files_override_and_are_checked() {
+        let f = Family::from_toml(
+            "name = \"gusts\"\nkinds = [\"turbulence\", \"step\"]\nduration_s = 12.0\ndrop_at_s = [2.0, 10.0]\n",
+            "gusts.toml",
+        )
+        .unwrap();
+        assert_eq!(f.name, "gusts");
+        assert_eq!(f.period_s, [4.0, 30.0]);
+        assert_eq!(Family::from_toml(&f.to_toml(), "round trip").unwrap(), f);
+        let err = |text: &str| Family::from_toml(text, "bad.toml").unwrap_err().to_string();
+        assert!(err("period_s = [30.0, 4.0]\n").contains("`period_s`"));
+        assert!(err("wind = 3\n").contains("wind"));
+        assert!(err("duration_s = 10.0\n").contains("`drop_at_s`"));
+        assert!(err("payload_kg = []\n").contains("`payload_kg`"));
+        assert!(err("kinds = [\"gust\"]\n").contains("gust"));
+    }
+}

@@ -1,0 +1,500 @@
+//! `aadc sweep`: a Monte-Carlo campaign of `aadc sim` compare runs over many scenarios.
+//!
+//! A campaign is its scenarios (drawn from a [`family::Family`] with a seed, or a directory of
+//! scenario files) and the daemon's configuration. Each case is flown exactly as
+//! `aadc sim --mode compare` flies it ([`runner::run`] in both modes, scored by
+//! [`output::score`]), the cases spread over the cores. `sweep.json` holds everything the
+//! report is made from and nothing that depends on the machine (no wall-clock solve times), so
+//! a campaign cut into deterministic shards ([`Shard`]) on many machines and merged
+//! ([`merge`]) gives the same `sweep.json` and `report.md` as one run.
+
+pub mod family;
+pub mod report;
+pub mod settings;
+pub mod stats;
+
+use std::path::Path;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+use anyhow::Context as _;
+use serde::{Deserialize, Serialize};
+use sitl::scenario::Scenario;
+
+use super::Mode;
+use super::describe::describe;
+use super::metrics::{Comparison, Metrics};
+use super::output::{self, ScenarioSummary};
+use super::runner::{self, Setup};
+use crate::config::Config;
+use family::Family;
+
+/// The format tag of `sweep.json`.
+pub const FORMAT: &str = "aadc-sweep 1";
+
+/// Where a campaign's scenarios come from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Source {
+    /// Cases `0..count` of `family` with campaign seed `seed`.
+    Family {
+        family: Family,
+        seed: u64,
+        count: usize,
+    },
+    /// The scenario files of a directory, in file-name order.
+    Files {
+        directory: String,
+        files: Vec<String>,
+    },
+}
+
+impl Source {
+    /// How many cases the whole campaign has.
+    pub fn len(&self) -> usize {
+        match self {
+            Source::Family { count, .. } => *count,
+            Source::Files { files, .. } => files.len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The scenario of case `index`.
+    pub fn scenario(&self, index: usize) -> anyhow::Result<Scenario> {
+        match self {
+            Source::Family { family, seed, .. } => Ok(family.draw(*seed, index)),
+            Source::Files { directory, files } => {
+                let path = Path::new(directory).join(&files[index]);
+                Scenario::from_file(&path).with_context(|| format!("loading {}", path.display()))
+            }
+        }
+    }
+
+    /// The seed case `index` was drawn from, for a family.
+    pub fn case_seed(&self, index: usize) -> Option<u64> {
+        match self {
+            Source::Family { seed, .. } => Some(family::case_seed(*seed, index)),
+            Source::Files { .. } => None,
+        }
+    }
+
+    /// A directory's scenario files (`*.toml`), checked to load.
+    pub fn directory(dir: &Path) -> anyhow::Result<Source> {
+        let mut files = Vec::new();
+        for entry in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
+            let path = entry?.path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                Scenario::from_file(&path)
+                    .with_context(|| format!("loading {}", path.display()))?;
+                let name = path.file_name().expect("a file has a name");
+                files.push(name.to_string_lossy().into_owned());
+            }
+        }
+        files.sort();
+        anyhow::ensure!(
+            !files.is_empty(),
+            "{} holds no scenario files (*.toml)",
+            dir.display()
+        );
+        Ok(Source::Files {
+            directory: dir.display().to_string(),
+            files,
+        })
+    }
+}
+
+/// Slice `index` of `count` (0-based): the cases whose index is `index` modulo `count`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl Shard {
+    /// `K/N` with `0 <= K < N`.
+    pub fn parse(text: &str) -> anyhow::Result<Shard> {
+        let parsed = text
+            .split_once('/')
+            .and_then(|(k, n)| Some((k.trim().parse().ok()?, n.trim().parse().ok()?)));
+        match parsed {
+            Some((index, count)) if index < count => Ok(Shard { index, count }),
+            _ => anyhow::bail!(
+                "--shard `{text}`: expected K/N with 0 <= K < N, e.g. 0/4 (Slurm: $SLURM_ARRAY_TASK_ID/N)"
+            ),
+        }
+    }
+
+    pub fn holds(&self, case: usize) -> bool {
+        case % self.count == self.index
+    }
+}
+
+/// What the campaign shares: its scenarios and the daemon's configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Campaign {
+    pub source: Source,
+    /// The daemon's configuration as TOML (as `aadc config` would print it, without comments).
+    pub config: String,
+    /// Cases whose no-swing peak offset is below this are left out of the statistics.
+    pub min_no_swing_offset_m: f64,
+}
+
+/// One flown case.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Case {
+    pub index: usize,
+    pub name: String,
+    /// The seed a family case was drawn from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// The scenario, in the scenario file format.
+    pub scenario: String,
+    pub no_swing: Metrics,
+    /// `None` for an excluded case: nothing to compare with, so not flown.
+    pub aadc: Option<Metrics>,
+    pub comparison: Option<Comparison>,
+    /// Branch escapes and solver failures in the AADC run.
+    pub branch_escapes: u64,
+    pub solver_failures: u64,
+}
+
+impl Case {
+    /// The ratio AADC / no-swing of the figure named `field`.
+    pub fn ratio(&self, field: &str) -> Option<f64> {
+        self.comparison.as_ref().and_then(|c| c.ratio(field))
+    }
+}
+
+/// `sweep.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepFile {
+    pub format: String,
+    pub campaign: Campaign,
+    /// The slice this file holds; `None` for the whole campaign.
+    pub shard: Option<Shard>,
+    /// In case order.
+    pub cases: Vec<Case>,
+}
+
+impl SweepFile {
+    pub fn load(path: &Path) -> anyhow::Result<SweepFile> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let file: SweepFile = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not a sweep.json", path.display()))?;
+        anyhow::ensure!(
+            file.format == FORMAT,
+            "{}: format `{}`, expected `{FORMAT}`",
+            path.display(),
+            file.format
+        );
+        Ok(file)
+    }
+
+    /// The file as written: the record, then the statistics (ignored when read back).
+    pub fn to_json(&self) -> String {
+        #[derive(Serialize)]
+        struct Written<'a> {
+            #[serde(flatten)]
+            file: &'a SweepFile,
+            summary: stats::Summary,
+        }
+        let mut text = serde_json::to_string_pretty(&Written {
+            file: self,
+            summary: stats::Summary::of(&self.cases),
+        })
+        .expect("a sweep file serialises");
+        text.push('\n');
+        text
+    }
+}
+
+/// Combines shards' files into the whole campaign's: the same campaign in every one, each
+/// shard of one split exactly once, every case present.
+pub fn merge(files: Vec<(String, SweepFile)>) -> anyhow::Result<SweepFile> {
+    let Some((first_name, first)) = files.first() else {
+        anyhow::bail!("nothing to merge: give the shards' sweep.json files");
+    };
+    let campaign = first.campaign.clone();
+    let count = first.shard.map_or(1, |s| s.count);
+    let mut seen = vec![None::<&str>; count];
+    for (name, f) in &files {
+        anyhow::ensure!(
+            f.campaign == campaign,
+            "{name} is another campaign than {first_name} (scenarios, configuration or floor differ)"
+        );
+        let shard = f.shard.unwrap_or(Shard { index: 0, count: 1 });
+        anyhow::ensure!(
+            shard.count == count,
+            "{name} is shard {}/{}, {first_name} is of {count} shards",
+            shard.index,
+            shard.count
+        );
+        if let Some(other) = seen[shard.index].replace(name) {
+            anyhow::bail!("{name} and {other} are both shard {}/{count}", shard.index);
+        }
+    }
+    if let Some(k) = seen.iter().position(Option::is_none) {
+        anyhow::bail!("shard {k}/{count} is missing");
+    }
+    let mut cases: Vec<Case> = files.into_iter().flat_map(|(_, f)| f.cases).collect();
+    cases.sort_by_key(|c| c.index);
+    let expected = campaign.source.len();
+    let complete = cases.len() == expected && cases.iter().enumerate().all(|(i, c)| c.index == i);
+    anyhow::ensure!(
+        complete,
+        "the shards hold {} cases, the campaign has {expected} (0..{expected} once each)",
+        cases.len()
+    );
+    Ok(SweepFile {
+        format: FORMAT.into(),
+        campaign,
+        shard: None,
+        cases,
+    })
+}
+
+/// How a campaign is flown.
+pub struct Flight<'a> {
+    pub campaign: &'a Campaign,
+    pub config: &'a Config,
+    pub shard: Option<Shard>,
+    /// Worker threads.
+    pub jobs: usize,
+    /// Where to write each case's full `aadc sim` output (figures, traces), if asked.
+    pub case_dir: Option<&'a Path>,
+}
+
+/// Flies the campaign's cases (those of the shard), calling `done` after each; the cases come
+/// back in index order. The first failure stops the campaign and names its case.
+pub fn fly(flight: &Flight<'_>, done: &(dyn Fn() + Sync)) -> anyhow::Result<SweepFile> {
+    let source = &flight.campaign.source;
+    let indices: Vec<usize> = (0..source.len())
+        .filter(|&i| flight.shard.is_none_or(|s| s.holds(i)))
+        .collect();
+    let next = AtomicUsize::new(0);
+    let failed = AtomicBool::new(false);
+    let results = Mutex::new(Vec::with_capacity(indices.len()));
+    std::thread::scope(|scope| {
+        for _ in 0..flight.jobs.max(1) {
+            scope.spawn(|| {
+                while !failed.load(Ordering::Relaxed) {
+                    let Some(&index) = indices.get(next.fetch_add(1, Ordering::Relaxed)) else {
+                        break;
+                    };
+                    let result = fly_case(flight, index);
+                    failed.fetch_or(result.is_err(), Ordering::Relaxed);
+                    results
+                        .lock()
+                        .expect("no worker panics holding it")
+                        .push(result);
+                    done();
+                }
+            });
+        }
+    });
+    let mut cases = results
+        .into_inner()
+        .expect("no worker panicked")
+        .into_iter()
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    cases.sort_by_key(|c| c.index);
+    Ok(SweepFile {
+        format: FORMAT.into(),
+        campaign: flight.campaign.clone(),
+        shard: flight.shard,
+        cases,
+    })
+}
+
+/// Metrics without the solver's wall-clock timing, which depends on the machine.
+fn machine_free(mut m: Metrics) -> Metrics {
+    m.solver_median_us = None;
+    m.solver_p99_us = None;
+    m.solver_max_us = None;
+    m
+}
+
+/// One case: no swing first; AADC too unless the case is excluded.
+fn fly_case(flight: &Flight<'_>, index: usize) -> anyhow::Result<Case> {
+    let source = &flight.campaign.source;
+    let scenario = source.scenario(index)?;
+    let context = || format!("case {index} ({})", scenario.name);
+    let setup = Setup::with_config(&scenario, flight.config);
+    let summary = ScenarioSummary {
+        name: scenario.name.clone(),
+        duration_s: scenario.duration_s,
+        description: describe(&scenario),
+    };
+    let mut runs = vec![runner::run(&setup, Mode::NoSwing, &mut |_| {}).with_context(context)?];
+    let no_swing = output::score(&summary, &runs, setup.rotor_drag()).with_context(context)?;
+    let excluded =
+        no_swing.metrics[0].max_horizontal_offset_m < flight.campaign.min_no_swing_offset_m;
+    if !excluded {
+        runs.push(runner::run(&setup, Mode::Aadc, &mut |_| {}).with_context(context)?);
+    }
+    if let Some(dir) = flight.case_dir {
+        let limits = (setup.config.arm.q_min_rad, setup.config.arm.q_max_rad);
+        let command = format!("aadc sim --scenario {}.toml --mode compare", scenario.name);
+        output::write(
+            &dir.join(&scenario.name),
+            &summary,
+            &runs,
+            setup.rotor_drag(),
+            limits,
+            &command,
+            std::time::Instant::now(),
+        )
+        .with_context(context)?;
+    }
+    let scored = output::score(&summary, &runs, setup.rotor_drag()).with_context(context)?;
+    let mut metrics = scored.metrics.into_iter().map(machine_free);
+    let counters = &runs.last().expect("no-swing flew").counters;
+    let aadc_flew = !excluded;
+    Ok(Case {
+        index,
+        name: scenario.name.clone(),
+        seed: source.case_seed(index),
+        scenario: scenario.to_toml(),
+        no_swing: metrics.next().expect("no-swing scored"),
+        aadc: metrics.next(),
+        comparison: scored.comparison,
+        branch_escapes: if aadc_flew {
+            counters.branch_escapes
+        } else {
+            0
+        },
+        solver_failures: if aadc_flew {
+            counters.solver_failures
+        } else {
+            0
+        },
+    })
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::sim::metrics::COMPARED;
+
+    fn metrics(mode: &str, offset_m: f64) -> Metrics {
+        Metrics {
+            scenario: "s".into(),
+            mode: mode.into(),
+            duration_s: 30.0,
+            max_horizontal_offset_m: offset_m,
+            rms_horizontal_offset_m: offset_m / 2.0,
+            max_tilt_deg: 1.0,
+            rms_tilt_deg: 0.5,
+            mean_abs_control_torque_nm: 0.4,
+            mean_motor_speed_rad_s: 560.0,
+            max_motor_speed_rad_s: 600.0,
+            rotor_energy_j: 15000.0,
+            solver_median_us: None,
+            solver_p99_us: None,
+            solver_max_us: None,
+        }
+    }
+
+    /// A scored case whose max-offset ratio is `ratio`.
+    pub(crate) fn case_with(index: usize, ratio: f64) -> Case {
+        let no_swing = metrics("no-swing", 0.05);
+        let aadc = metrics("aadc", 0.05 * ratio);
+        Case {
+            index,
+            name: format!("c{index}"),
+            seed: Some(index as u64),
+            scenario: String::new(),
+            comparison: Some(Comparison::new(&no_swing, &aadc)),
+            no_swing,
+            aadc: Some(aadc),
+            branch_escapes: 1,
+            solver_failures: 0,
+        }
+    }
+
+    fn file(shard: Option<Shard>, cases: Vec<Case>) -> SweepFile {
+        SweepFile {
+            format: FORMAT.into(),
+            campaign: Campaign {
+                source: Source::Family {
+                    family: Family::default(),
+                    seed: 1,
+                    count: 5,
+                },
+                config: String::new(),
+                min_no_swing_offset_m: 0.005,
+            },
+            shard,
+            cases,
+        }
+    }
+
+    fn sharded(count: usize) -> Vec<(String, SweepFile)> {
+        (0..count)
+            .map(|k| {
+                let shard = Shard { index: k, count };
+                let cases = (0..5)
+                    .filter(|&i| shard.holds(i))
+                    .map(|i| case_with(i, 0.1 * i as f64))
+                    .collect();
+                (format!("shard{k}"), file(Some(shard), cases))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn shards_merge_into_the_whole() {
+        let whole = file(None, (0..5).map(|i| case_with(i, 0.1 * i as f64)).collect());
+        let mut shards = sharded(2);
+        shards.reverse();
+        assert_eq!(merge(shards).unwrap(), whole);
+        // Through the file format, as the merge command reads them.
+        let round: Vec<(String, SweepFile)> = sharded(3)
+            .into_iter()
+            .map(|(n, f)| (n, serde_json::from_str(&f.to_json()).unwrap()))
+            .collect();
+        assert_eq!(merge(round).unwrap().to_json(), whole.to_json());
+    }
+
+    #[test]
+    fn a_bad_merge_says_why() {
+        let err = |files| merge(files).unwrap_err().to_string();
+        let mut missing = sharded(3);
+        missing.remove(1);
+        assert!(err(missing).contains("shard 1/3 is missing"));
+        let mut twice = sharded(2);
+        twice.push(twice[0].clone());
+        assert!(err(twice).contains("both shard 0/2"));
+        let mut other = sharded(2);
+        other[1].1.campaign.min_no_swing_offset_m = 0.01;
+        assert!(err(other).contains("another campaign"));
+        let mut mixed = sharded(2);
+        mixed.push(sharded(3).remove(2));
+        assert!(err(mixed).contains("of 2 shards"));
+        let mut short = sharded(2);
+        short[0].1.cases.pop();
+        assert!(err(short).contains("hold 4 cases"));
+        assert!(err(vec![]).contains("nothing to merge"));
+    }
+
+    #[test]
+    fn shards_partition_the_cases() {
+        assert_eq!(Shard::parse("2/4").unwrap(), Shard { index: 2, count: 4 });
+        for bad in ["4/4", "1", "a/b", "-1/3", "0/0"] {
+            assert!(Shard::parse(bad).is_err(), "{bad}");
+        }
+        let shards: Vec<Shard> = (0..3).map(|index| Shard { index, count: 3 }).collect();
+        for case in 0..20 {
+            assert_eq!(shards.iter().filter(|s| s.holds(case)).count(), 1);
+        }
+        // Every compared field survives the file format.
+        let c = case_with(0, 0.5);
+        let back: Case = serde_json::from_str(&serde_json::to_string(&c).unwrap()).unwrap();
+        assert_eq!(back, c);
+        assert_eq!(c.comparison.unwrap().ratios.len(), COMPARED.len());
+    }
+}

@@ -1,0 +1,291 @@
+//! What a campaign writes, all from its [`SweepFile`] alone (so a merged campaign writes the
+//! same as an unsharded one): `sweep.json`, `report.md`, `cdf.png`, the campaign's own
+//! `family.toml` (or nothing for a directory) and `config.toml`, and the worst cases as
+//! scenario files under `worst/`, each ready for `aadc sim --scenario`.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Context as _;
+
+use super::stats::{self, FIGURES, Summary};
+use super::{Case, Source, SweepFile};
+use crate::config::Config;
+use crate::sim::figures::{self, Sample};
+
+fn write_file(path: &Path, contents: &str) -> anyhow::Result<()> {
+    std::fs::write(path, contents).with_context(|| format!("writing {}", path.display()))
+}
+
+/// The scored cases, worst max-offset ratio first (index order among equals).
+fn worst_first(cases: &[Case]) -> Vec<&Case> {
+    let mut scored: Vec<&Case> = cases.iter().filter(|c| c.comparison.is_some()).collect();
+    let key = |c: &Case| c.ratio("max_horizontal_offset_m").unwrap_or(f64::INFINITY);
+    scored.sort_by(|a, b| key(b).total_cmp(&key(a)).then(a.index.cmp(&b.index)));
+    scored
+}
+
+/// `worst/01-random-1-17.toml`.
+fn worst_file(rank: usize, case: &Case) -> String {
+    format!("worst/{:02}-{}.toml", rank + 1, case.name)
+}
+
+fn fmt_ratio(r: Option<f64>) -> String {
+    r.map_or_else(|| "–".into(), |r| format!("{r:.3}"))
+}
+
+/// The keys of `config` (TOML) that differ from the built-in default, as `key = value`.
+fn changed_keys(config: &str) -> Vec<String> {
+    fn flatten(prefix: &str, table: &toml::Table, out: &mut BTreeMap<String, String>) {
+        for (k, v) in table {
+            let key = if prefix.is_empty() {
+                k.clone()
+            } else {
+                format!("{prefix}.{k}")
+            };
+            match v {
+                toml::Value::Table(t) => flatten(&key, t, out),
+                other => {
+                    out.insert(key, other.to_string());
+                }
+            }
+        }
+    }
+    let parse = |text: &str| {
+        let mut out = BTreeMap::new();
+        if let Ok(t) = toml::from_str::<toml::Table>(text) {
+            flatten("", &t, &mut out);
+        }
+        out
+    };
+    let default = parse(&toml::to_string(&Config::default()).expect("the default serialises"));
+    parse(config)
+        .into_iter()
+        .filter(|(k, v)| default.get(k) != Some(v))
+        .map(|(k, v)| format!("{k} = {v}"))
+        .collect()
+}
+
+/// The command that flies the whole campaign again from the files written next to it.
+fn command(source: &Source) -> String {
+    match source {
+        Source::Family { seed, count, .. } => format!(
+            "aadc sweep --family family.toml --seed {seed} --count {count} --config config.toml --out OUT"
+        ),
+        Source::Files { directory, .. } => {
+            format!("aadc sweep --scenarios {directory} --config config.toml --out OUT")
+        }
+    }
+}
+
+/// `report.md`.
+pub fn render(file: &SweepFile, worst: usize) -> String {
+    let campaign = &file.campaign;
+    let summary = Summary::of(&file.cases);
+    let mut out = String::new();
+    let title = match &campaign.source {
+        Source::Family { family, seed, .. } => {
+            format!("family `{}`, seed {seed}", family.name)
+        }
+        Source::Files { directory, .. } => format!("the scenarios of `{directory}`"),
+    };
+    let _ = writeln!(out, "# aadc sweep: {title}\n");
+    if let Some(s) = file.shard {
+        let _ = writeln!(
+            out,
+            "**Shard {}/{} only**: merge the shards (`aadc sweep merge`) for the campaign's report.\n",
+            s.index, s.count
+        );
+    }
+    let _ = writeln!(
+        out,
+        "Flown again by `{}` in this directory (each case as `aadc sim --mode compare` flies it).\n",
+        command(&campaign.source)
+    );
+    match &campaign.source {
+        Source::Family { family, count, .. } => {
+            let _ = writeln!(
+                out,
+                "{count} scenarios drawn from the family (`family.toml`; `aadc sweep --help` says how each range is used):\n\n```toml\n{}```\n",
+                family.to_toml()
+            );
+        }
+        Source::Files { files, .. } => {
+            let _ = writeln!(out, "{} scenario files.\n", files.len());
+        }
+    }
+    let changed = changed_keys(&campaign.config);
+    if changed.is_empty() {
+        let _ = writeln!(out, "Daemon configuration: the built-in default.\n");
+    } else {
+        let _ = writeln!(
+            out,
+            "Daemon configuration (`config.toml`): the built-in default but\n"
+        );
+        for c in &changed {
+            let _ = writeln!(out, "- `{c}`");
+        }
+        out.push('\n');
+    }
+    let _ = writeln!(
+        out,
+        "{} cases flown; {} left out (no-swing peak offset below {} m: nothing for the swing to win, e.g. yaw alone); {} in the statistics. Branch escapes over the AADC runs: {}.\n",
+        summary.cases,
+        summary.excluded,
+        campaign.min_no_swing_offset_m,
+        summary.scored,
+        summary.branch_escapes
+    );
+    out.push_str("| ratio AADC / no-swing | median | p90 | worst | worse than no swing |\n");
+    out.push_str("|---|---|---|---|---|\n");
+    for (field, name) in FIGURES {
+        match summary.distribution(field) {
+            Some(d) => {
+                let _ = writeln!(
+                    out,
+                    "| {name} (`{field}`) | {:.3} | {:.3} | {:.3} | {} |",
+                    d.median, d.p90, d.worst, d.worse_than_no_swing
+                );
+            }
+            None => {
+                let _ = writeln!(out, "| {name} (`{field}`) | – | – | – | – |");
+            }
+        }
+    }
+    out.push_str("\nTargets:\n\n");
+    for j in stats::judge(&summary) {
+        let _ = writeln!(
+            out,
+            "- {}: {} — {}",
+            j.target.describe(),
+            j.value_text(),
+            if j.met { "✅ met" } else { "❌ missed" }
+        );
+    }
+    out.push_str("\n![Cumulative distribution of the ratios AADC / no-swing](cdf.png)\n\n");
+    let ranked = worst_first(&file.cases);
+    if file.shard.is_none() && !ranked.is_empty() {
+        let _ = writeln!(
+            out,
+            "## The {} worst cases by max offset ratio\n\nEach file re-runs its case: `aadc sim --scenario FILE --mode compare --config config.toml --out DIR`.\n",
+            worst.min(ranked.len())
+        );
+        out.push_str(
+            "| case | max offset | RMS offset | max tilt | control torque | no-swing max offset (m) | escapes | file |\n",
+        );
+        out.push_str("|---|---|---|---|---|---|---|---|\n");
+        for (rank, c) in ranked.iter().take(worst).enumerate() {
+            let _ = write!(out, "| {} |", c.name);
+            for (field, _) in FIGURES {
+                let _ = write!(out, " {} |", fmt_ratio(c.ratio(field)));
+            }
+            let _ = writeln!(
+                out,
+                " {:.4} | {} | [{f}]({f}) |",
+                c.no_swing.max_horizontal_offset_m,
+                c.branch_escapes,
+                f = worst_file(rank, c)
+            );
+        }
+    }
+    out
+}
+
+/// A worst case's scenario file: the scenario with where it came from and how it scored.
+fn worst_scenario(file: &SweepFile, case: &Case) -> String {
+    let origin = match (&file.campaign.source, case.seed) {
+        (Source::Family { family, seed, .. }, Some(case_seed)) => format!(
+            "case {} of family `{}` (campaign seed {seed}, case seed {case_seed})",
+            case.index, family.name
+        ),
+        _ => format!("case {} ({})", case.index, case.name),
+    };
+    let mut out = format!("# aadc sweep: {origin}.\n# Ratios AADC / no-swing:");
+    for (field, name) in FIGURES {
+        let _ = write!(out, " {name} {}", fmt_ratio(case.ratio(field)));
+        if field != FIGURES[FIGURES.len() - 1].0 {
+            out.push(',');
+        }
+    }
+    let _ = writeln!(
+        out,
+        ".\n# Re-run: aadc sim --scenario THIS_FILE --mode compare --config config.toml --out {}\n",
+        case.name
+    );
+    out.push_str(&case.scenario);
+    out
+}
+
+/// Writes everything of `file` into `out`; `worst` worst cases as scenario files.
+pub fn write(out: &Path, file: &SweepFile, worst: usize) -> anyhow::Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    write_file(&out.join("sweep.json"), &file.to_json())?;
+    write_file(&out.join("config.toml"), &file.campaign.config)?;
+    if let Source::Family { family, .. } = &file.campaign.source {
+        write_file(&out.join("family.toml"), &family.to_toml())?;
+    }
+    write_file(&out.join("report.md"), &render(file, worst))?;
+    let values: Vec<Vec<f64>> = FIGURES
+        .iter()
+        .map(|(field, _)| file.cases.iter().filter_map(|c| c.ratio(field)).collect())
+        .collect();
+    let samples: Vec<Sample<'_>> = FIGURES
+        .iter()
+        .zip(&values)
+        .map(|((_, name), v)| Sample {
+            label: name,
+            values: v,
+        })
+        .collect();
+    figures::write_cdf(
+        &out.join("cdf.png"),
+        "Ratios AADC / no-swing over the cases",
+        "ratio AADC / no-swing",
+        &samples,
+        1.0,
+    )?;
+    if file.shard.is_none() {
+        let dir = out.join("worst");
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).with_context(|| format!("clearing {}", dir.display()))?;
+        }
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        for (rank, case) in worst_first(&file.cases).iter().take(worst).enumerate() {
+            write_file(
+                &out.join(worst_file(rank, case)),
+                &worst_scenario(file, case),
+            )?;
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::case_with;
+    use super::*;
+
+    #[test]
+    fn changed_keys_are_listed() {
+        let mut c = Config::default();
+        assert!(changed_keys(&toml::to_string(&c).unwrap()).is_empty());
+        c.servos.max_joint_accel_rad_s2 = 10.0;
+        assert_eq!(
+            changed_keys(&toml::to_string(&c).unwrap()),
+            ["servos.max_joint_accel_rad_s2 = 10.0"]
+        );
+    }
+
+    #[test]
+    fn worst_cases_come_first() {
+        let cases: Vec<Case> = [0.3, 1.2, 0.5, 1.2]
+            .iter()
+            .enumerate()
+            .map(|(i, &r)| case_with(i, r))
+            .collect();
+        let order: Vec<usize> = worst_first(&cases).iter().map(|c| c.index).collect();
+        assert_eq!(order, [1, 3, 2, 0]);
+        assert_eq!(worst_file(0, &cases[1]), "worst/01-c1.toml");
+    }
+}

@@ -1,0 +1,243 @@
+//! `aadc sweep` as a user runs it: a campaign cut into shards and merged writes exactly what
+//! the unsharded campaign writes, a worst case re-runs to the same ratio under `aadc sim`, a
+//! directory of scenario files is a campaign too, and bad input says what is wrong. The
+//! scenarios are short (2 s settling, 4 s measured) so this runs in seconds even in debug.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn aadc(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_aadc"))
+        .args(args)
+        .output()
+        .expect("aadc runs")
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = aadc(args);
+    assert!(
+        out.status.success(),
+        "aadc {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn failure(args: &[&str]) -> String {
+    let out = aadc(args);
+    assert!(!out.status.success(), "aadc {args:?} should fail");
+    String::from_utf8(out.stderr).unwrap()
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("aadc-sweep-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+const SHORT: [&str; 8] = [
+    "--family-set",
+    "duration_s=4",
+    "--family-set",
+    "settle_s=2",
+    "--family-set",
+    "drop_at_s=[1.0, 3.0]",
+    "--family-set",
+    "min_active_s=1.5",
+];
+
+fn campaign(out: &Path, extra: &[&str]) -> String {
+    let mut args = vec!["sweep", "--count", "5", "--seed", "9", "--worst", "3"];
+    args.extend(SHORT);
+    args.extend(["--set", "servos.max_joint_accel_rad_s2=3"]);
+    args.extend(["--out", out.to_str().unwrap()]);
+    args.extend(extra);
+    ok(&args)
+}
+
+/// Every file under `dir`, relative, with its bytes.
+fn tree(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut files = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let rel = p.strip_prefix(dir).unwrap().display().to_string();
+                files.push((rel, std::fs::read(&p).unwrap()));
+            }
+        }
+    }
+    files.sort();
+    files
+}
+
+fn summary_line(stdout: &str) -> serde_json::Value {
+    let last = stdout.lines().last().unwrap();
+    let json = last.strip_prefix("sweep-summary ").expect("a summary line");
+    serde_json::from_str(json).unwrap()
+}
+
+#[test]
+fn sharded_and_merged_is_the_unsharded_campaign() {
+    let dir = scratch("shards");
+    let whole = dir.join("whole");
+    let stdout = campaign(&whole, &["--jobs", "2"]);
+    let summary = summary_line(&stdout);
+    assert_eq!(summary["summary"]["cases"], 5);
+    assert!(summary["compare_runs_per_s"].as_f64().unwrap() > 0.0);
+    // Shards on one thread each, merged in another order than they were flown.
+    let shards: Vec<PathBuf> = (0..3).map(|k| dir.join(format!("shard{k}"))).collect();
+    for (k, s) in shards.iter().enumerate() {
+        campaign(s, &["--shard", &format!("{k}/3"), "--jobs", "1"]);
+    }
+    let merged = dir.join("merged");
+    let jsons: Vec<String> = shards
+        .iter()
+        .rev()
+        .map(|s| s.join("sweep.json").display().to_string())
+        .collect();
+    let mut args = vec![
+        "sweep",
+        "merge",
+        "--worst",
+        "3",
+        "--out",
+        merged.to_str().unwrap(),
+    ];
+    args.extend(jsons.iter().map(String::as_str));
+    let merged_stdout = ok(&args);
+    let (a, b) = (tree(&whole), tree(&merged));
+    assert_eq!(
+        a.iter().map(|f| &f.0).collect::<Vec<_>>(),
+        b.iter().map(|f| &f.0).collect::<Vec<_>>()
+    );
+    for ((name, x), (_, y)) in a.iter().zip(&b) {
+        assert!(
+            x == y,
+            "{name} differs between the merged and the whole campaign"
+        );
+    }
+    assert_eq!(summary_line(&merged_stdout)["summary"], summary["summary"]);
+    let report = std::fs::read_to_string(whole.join("report.md")).unwrap();
+    assert!(
+        report.contains("servos.max_joint_accel_rad_s2 = 3.0"),
+        "{report}"
+    );
+
+    // The worst case re-runs under `aadc sim` to the ratio the campaign recorded.
+    let sweep: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(whole.join("sweep.json")).unwrap()).unwrap();
+    let worst = std::fs::read_dir(whole.join("worst"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .min()
+        .unwrap();
+    let text = std::fs::read_to_string(&worst).unwrap();
+    let name = text
+        .lines()
+        .find_map(|l| l.strip_prefix("name = "))
+        .unwrap()
+        .trim_matches('"');
+    let case = sweep["cases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["name"] == name)
+        .unwrap();
+    let rerun = dir.join("rerun");
+    ok(&[
+        "sim",
+        "--scenario",
+        worst.to_str().unwrap(),
+        "--config",
+        whole.join("config.toml").to_str().unwrap(),
+        "--out",
+        rerun.to_str().unwrap(),
+    ]);
+    let comparison: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(rerun.join("comparison.json")).unwrap()).unwrap();
+    assert_eq!(
+        comparison["max_horizontal_offset_m"],
+        case["comparison"]["max_horizontal_offset_m"]
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_directory_of_scenarios_is_a_campaign() {
+    let dir = scratch("dir");
+    let scenarios = dir.join("scenarios");
+    std::fs::create_dir_all(&scenarios).unwrap();
+    std::fs::write(
+        scenarios.join("b-gust.toml"),
+        "name = \"gust\"\nduration_s = 3.0\nsettle_s = 2.0\nload_kg = 0.4\n\
+         [[disturbance]]\naxis = \"pitch\"\nkind = \"turbulence\"\nrms_nm = 0.3\n\
+         corner_hz = 0.5\nseed = 5\nstart_s = 0.0\nend_s = 3.0\n",
+    )
+    .unwrap();
+    std::fs::write(
+        scenarios.join("a-yaw.toml"),
+        "name = \"yaw\"\nduration_s = 3.0\nsettle_s = 2.0\nload_kg = 0.0\n\
+         [[disturbance]]\naxis = \"yaw\"\nkind = \"step\"\namplitude_nm = 0.3\n\
+         start_s = 0.0\nend_s = 3.0\n",
+    )
+    .unwrap();
+    std::fs::write(scenarios.join("notes.txt"), "not a scenario").unwrap();
+    let out = dir.join("out");
+    let stdout = ok(&[
+        "sweep",
+        "--scenarios",
+        scenarios.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let sweep: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("sweep.json")).unwrap()).unwrap();
+    let cases = sweep["cases"].as_array().unwrap();
+    let names: Vec<&str> = cases.iter().map(|c| c["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["yaw", "gust"], "file-name order");
+    // Yaw alone barely moves the vehicle: counted, left out, and its AADC run not flown.
+    assert!(cases[0]["aadc"].is_null() && cases[0]["comparison"].is_null());
+    assert!(!cases[1]["comparison"].is_null());
+    assert_eq!(summary_line(&stdout)["summary"]["excluded"], 1);
+    assert!(!out.join("family.toml").exists());
+
+    // Bad input names what is wrong.
+    std::fs::write(scenarios.join("c-bad.toml"), "name = \"bad\"\n").unwrap();
+    let err = failure(&[
+        "sweep",
+        "--scenarios",
+        scenarios.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        err.contains("c-bad.toml") && err.contains("duration_s"),
+        "{err}"
+    );
+    let err = failure(&["sweep", "--shard", "3/3", "--out", out.to_str().unwrap()]);
+    assert!(err.contains("--shard `3/3`"), "{err}");
+    let err = failure(&[
+        "sweep",
+        "--set",
+        "servos.nope=1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(err.contains("no key `nope`"), "{err}");
+    let err = failure(&["sweep", "--family", "calm", "--out", out.to_str().unwrap()]);
+    assert!(err.contains("neither a built-in family"), "{err}");
+    let err = failure(&[
+        "sweep",
+        "merge",
+        "--out",
+        out.to_str().unwrap(),
+        dir.join("missing.json").to_str().unwrap(),
+    ]);
+    assert!(err.contains("missing.json"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
