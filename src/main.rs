@@ -32,9 +32,12 @@ enum Command {
     /// Print the configuration (the built-in default, or FILE checked) as commented TOML.
     Config(aadc::cli::config::Args),
     /// Tools for a DYNAMIXEL bus: scan, ping, read, write, reboot, setup.
-    Servo(aadc::servo_cli::Args),
+    Servo(aadc::cli::servo::Args),
     /// Check the autopilot link and the servo bus; exit 0 only when ready to fly.
     Doctor(aadc::cli::doctor::Args),
+    /// After a flight: figures and a summary of a flight log.
+    #[cfg(feature = "plot")]
+    Log(aadc::cli::log::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -48,8 +51,10 @@ fn main() -> std::process::ExitCode {
         Command::Solve(a) => aadc::cli::solve::run(a),
         Command::Model(a) => aadc::cli::model::run(a),
         Command::Config(a) => aadc::cli::config::run(a),
-        Command::Servo(a) => aadc::servo_cli::run(a),
+        Command::Servo(a) => aadc::cli::servo::run(a),
         Command::Doctor(a) => aadc::cli::doctor::run(a),
+        #[cfg(feature = "plot")]
+        Command::Log(a) => aadc::cli::log::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

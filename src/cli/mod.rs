@@ -2,8 +2,11 @@
 
 pub mod config;
 pub mod doctor;
+#[cfg(feature = "plot")]
+pub mod log;
 pub mod model;
 pub mod run;
+pub mod servo;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod solve;

@@ -114,37 +114,6 @@ fn check_finite(rows: &[&TraceRow]) -> Result<(), MetricsError> {
     Ok(())
 }
 
-/// The median of ascending `sorted` (the mean of the middle two for an even count).
-pub fn median(sorted: &[f64]) -> f64 {
-    let n = sorted.len();
-    if n % 2 == 1 {
-        sorted[n / 2]
-    } else {
-        0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
-    }
-}
-
-/// The `p`-quantile (0 < p <= 1) of ascending `sorted` by nearest rank: the smallest value
-/// with at least a fraction `p` of the values at or below it.
-pub fn nearest_rank(sorted: &[f64], p: f64) -> f64 {
-    let n = sorted.len();
-    let rank = ((p * n as f64).ceil() as usize).clamp(1, n);
-    sorted[rank - 1]
-}
-
-/// Median, 99th percentile (nearest rank) and maximum of solve times, µs.
-fn solve_time_stats(mut times_us: Vec<f64>) -> Option<(f64, f64, f64)> {
-    if times_us.is_empty() {
-        return None;
-    }
-    times_us.sort_by(f64::total_cmp);
-    Some((
-        median(&times_us),
-        nearest_rank(&times_us, 0.99),
-        times_us[times_us.len() - 1],
-    ))
-}
-
 impl Metrics {
     /// The figures of merit of a run of `scenario` in `mode` lasting `duration_s` measured
     /// seconds. `solve_times` are `(scenario time s, solve µs)` of every solve; only those in
@@ -167,7 +136,7 @@ impl Metrics {
         let mean_speed = |r: &TraceRow| r.motor_rad_s.iter().sum::<f64>() / 6.0;
         let drag_power = |r: &TraceRow| r.motor_rad_s.iter().map(|&w| rotors.power_w(w)).sum();
         let stats = match mode {
-            Mode::Aadc => solve_time_stats(
+            Mode::Aadc => crate::postflight::summary::solve_time_stats(
                 solve_times
                     .iter()
                     .filter(|(t, _)| *t >= 0.0 && *t <= duration_s)

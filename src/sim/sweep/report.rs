@@ -12,7 +12,7 @@ use anyhow::Context as _;
 use super::stats::{self, FIGURES, Summary};
 use super::{Case, Source, SweepFile};
 use crate::config::Config;
-use crate::sim::figures::{self, Sample};
+use crate::plot::{Line, Panel, RGBColor, draw_xy_figure};
 
 fn write_file(path: &Path, contents: &str) -> anyhow::Result<()> {
     std::fs::write(path, contents).with_context(|| format!("writing {}", path.display()))
@@ -217,6 +217,44 @@ fn worst_scenario(file: &SweepFile, case: &Case) -> String {
     out
 }
 
+/// `cdf.png`: the cumulative distribution of each ratio of [`FIGURES`] over the scored
+/// cases, a staircase per figure, and a dashed line at 1 (as good as no swing).
+fn write_cdf(path: &Path, cases: &[Case]) -> anyhow::Result<()> {
+    const COLORS: [RGBColor; 4] = [
+        RGBColor(30, 90, 200),
+        RGBColor(205, 70, 40),
+        RGBColor(40, 150, 70),
+        RGBColor(140, 70, 170),
+    ];
+    let mut x_max: f64 = 1.0;
+    let mut lines: Vec<Line> = FIGURES
+        .iter()
+        .zip(COLORS)
+        .map(|((field, name), color)| {
+            let mut sorted: Vec<f64> = cases.iter().filter_map(|c| c.ratio(field)).collect();
+            sorted.sort_by(f64::total_cmp);
+            let n = sorted.len() as f64;
+            let mut line = Line::new(format!("{name} ratio"), color, false);
+            line.points = sorted
+                .iter()
+                .enumerate()
+                .flat_map(|(i, &v)| [(v, i as f64 / n), (v, (i + 1) as f64 / n)])
+                .collect();
+            x_max = sorted.last().map_or(x_max, |&w| x_max.max(w));
+            line
+        })
+        .collect();
+    let mut no_swing = Line::new("as no swing (1)", RGBColor(40, 40, 40), true);
+    no_swing.points = vec![(1.0, 0.0), (1.0, 1.0)];
+    lines.push(no_swing);
+    let panel = Panel::new(
+        "Ratios AADC / no-swing: cumulative distribution over the cases",
+        "fraction of cases",
+        lines,
+    );
+    draw_xy_figure(path, &panel, "ratio AADC / no-swing", (0.0, 1.05 * x_max))
+}
+
 /// Writes everything of `file` into `out`; `worst` worst cases as scenario files.
 pub fn write(out: &Path, file: &SweepFile, worst: usize) -> anyhow::Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
@@ -226,25 +264,7 @@ pub fn write(out: &Path, file: &SweepFile, worst: usize) -> anyhow::Result<()> {
         write_file(&out.join("family.toml"), &family.to_toml())?;
     }
     write_file(&out.join("report.md"), &render(file, worst))?;
-    let values: Vec<Vec<f64>> = FIGURES
-        .iter()
-        .map(|(field, _)| file.cases.iter().filter_map(|c| c.ratio(field)).collect())
-        .collect();
-    let samples: Vec<Sample<'_>> = FIGURES
-        .iter()
-        .zip(&values)
-        .map(|((_, name), v)| Sample {
-            label: name,
-            values: v,
-        })
-        .collect();
-    figures::write_cdf(
-        &out.join("cdf.png"),
-        "Ratios AADC / no-swing over the cases",
-        "ratio AADC / no-swing",
-        &samples,
-        1.0,
-    )?;
+    write_cdf(&out.join("cdf.png"), &file.cases)?;
     if file.shard.is_none() {
         let dir = out.join("worst");
         if dir.exists() {

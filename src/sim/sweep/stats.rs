@@ -3,7 +3,7 @@
 use serde::Serialize;
 
 use super::Case;
-use crate::sim::metrics::{median, nearest_rank};
+use crate::postflight::summary::{median, percentile};
 
 /// The figures whose ratio a campaign summarises: `comparison.json` field and a short name.
 pub const FIGURES: [(&str, &str); 4] = [
@@ -41,7 +41,7 @@ impl Distribution {
         values.sort_by(f64::total_cmp);
         Some(Self {
             median: median(&values),
-            p90: nearest_rank(&values, 0.9),
+            p90: percentile(&values, 0.9),
             worst: values[values.len() - 1],
             worse_than_no_swing: values.iter().filter(|&&r| r > 1.0).count(),
             undefined,
