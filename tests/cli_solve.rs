@@ -23,15 +23,16 @@ fn solve_answers_each_line_in_order_and_survives_malformed_lines() {
         .unwrap();
     let mut stdin = child.stdin.take().unwrap();
     let mut stdout = BufReader::new(child.stdout.take().unwrap());
-    let mut ask = |line: &str| -> serde_json::Value {
-        writeln!(stdin, "{line}").unwrap();
+    let mut ask = |line: &[u8]| -> serde_json::Value {
+        stdin.write_all(line).unwrap();
+        stdin.write_all(b"\n").unwrap();
         stdin.flush().unwrap();
         // Each answer is flushed before the next request is sent: the tool streams.
         let mut answer = String::new();
         stdout.read_line(&mut answer).unwrap();
         serde_json::from_str(&answer).unwrap()
     };
-    let ok = ask(r#"{"tau_target": [0.2, -0.4, 0.0], "q_now": [0, 0, 0, 0], "load_kg": 0.4}"#);
+    let ok = ask(br#"{"tau_target": [0.2, -0.4, 0.0], "q_now": [0, 0, 0, 0], "load_kg": 0.4}"#);
     assert_eq!(ok["status"], "solved", "{ok}");
     let q: Vec<f64> = serde_json::from_value(ok["q"].clone()).unwrap();
     let tau: Vec<f64> = serde_json::from_value(ok["tau"].clone()).unwrap();
@@ -47,22 +48,22 @@ fn solve_answers_each_line_in_order_and_survives_malformed_lines() {
         assert!((model_tau[k] - tau[k]).abs() < 1e-12);
     }
 
-    let bad = ask("{this is not json");
+    let bad = ask(b"{this is not json");
     assert!(
         bad["error"].as_str().unwrap().contains("malformed"),
         "{bad}"
     );
-    let missing = ask(r#"{"tau_target": [0.2, -0.4, 0.0]}"#);
+    let missing = ask(br#"{"tau_target": [0.2, -0.4, 0.0]}"#);
     assert!(
         missing["error"].as_str().unwrap().contains("q_now"),
         "{missing}"
     );
-    let unknown = ask(r#"{"tau_target": [0, 0, 0], "q_now": [0, 0, 0, 0], "lod_kg": 1}"#);
+    let unknown = ask(br#"{"tau_target": [0, 0, 0], "q_now": [0, 0, 0, 0], "lod_kg": 1}"#);
     assert!(
         unknown["error"].as_str().unwrap().contains("lod_kg"),
         "{unknown}"
     );
-    let negative = ask(r#"{"tau_target": [0, 0, 0], "q_now": [0, 0, 0, 0], "load_kg": -1}"#);
+    let negative = ask(br#"{"tau_target": [0, 0, 0], "q_now": [0, 0, 0, 0], "load_kg": -1}"#);
     assert!(
         negative["error"].as_str().unwrap().contains("load_kg"),
         "{negative}"
@@ -70,7 +71,7 @@ fn solve_answers_each_line_in_order_and_survives_malformed_lines() {
 
     // Optional fields are honoured: a huge torque weight and tiny step weight reach the target.
     let custom = ask(
-        r#"{"tau_target": [0.05, -0.3, 0.0], "q_now": [0, 0, 0, 0], "gravity_body": [0, 0, 9.81], "w1": [1000, 1000, 1000], "w2": [0.01, 0.01, 0.01, 0.01]}"#,
+        br#"{"tau_target": [0.05, -0.3, 0.0], "q_now": [0, 0, 0, 0], "gravity_body": [0, 0, 9.81], "w1": [1000, 1000, 1000], "w2": [0.01, 0.01, 0.01, 0.01]}"#,
     );
     let tau: Vec<f64> = serde_json::from_value(custom["tau"].clone()).unwrap();
     assert!(
@@ -78,8 +79,18 @@ fn solve_answers_each_line_in_order_and_survives_malformed_lines() {
         "{custom}"
     );
 
+    // A line that is not UTF-8 is one more bad line, not the end of the stream.
+    let not_utf8 = ask(b"{\"tau_target\": [0, 0, 0], \xff\xfe}");
+    assert!(
+        not_utf8["error"]
+            .as_str()
+            .unwrap()
+            .contains("invalid UTF-8 at byte 26"),
+        "{not_utf8}"
+    );
+
     // And the stream goes on after errors.
-    let again = ask(r#"{"tau_target": [0.0, 0.0, 0.0], "q_now": [0.1, -0.2, 0.3, 0.1]}"#);
+    let again = ask(br#"{"tau_target": [0.0, 0.0, 0.0], "q_now": [0.1, -0.2, 0.3, 0.1]}"#);
     assert_eq!(again["status"], "solved", "{again}");
     drop(stdin);
     assert!(child.wait().unwrap().success());

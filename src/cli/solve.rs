@@ -63,22 +63,34 @@ fn answer(solver: &mut SwingSolver, config: &Config, line: &str) -> serde_json::
 }
 
 /// Answers every line of `input` on `output`, flushing each answer; blank lines are skipped.
+///
+/// Lines are read as bytes, so a line that is not UTF-8 is one bad line (answered with an
+/// error naming the byte) rather than the end of the stream.
 pub fn serve(
     solver: &mut SwingSolver,
     config: &Config,
-    input: impl BufRead,
+    mut input: impl BufRead,
     mut output: impl Write,
 ) -> anyhow::Result<()> {
-    for line in input.lines() {
-        let line = line?;
-        if line.trim().is_empty() {
-            continue;
+    let mut bytes = Vec::new();
+    loop {
+        bytes.clear();
+        if input.read_until(b'\n', &mut bytes)? == 0 {
+            return Ok(());
         }
-        let value = answer(solver, config, &line);
+        let value = match std::str::from_utf8(&bytes) {
+            Ok(line) if line.trim().is_empty() => continue,
+            Ok(line) => answer(solver, config, line),
+            Err(e) => serde_json::json!({
+                "error": format!(
+                    "malformed request: invalid UTF-8 at byte {} of the line",
+                    e.valid_up_to()
+                )
+            }),
+        };
         writeln!(output, "{value}")?;
         output.flush()?;
     }
-    Ok(())
 }
 
 /// Runs `aadc solve`.
