@@ -5,6 +5,7 @@
 //! with an error naming the file, the key and what was expected.
 
 mod comments;
+mod signing;
 mod validate;
 
 use serde::{Deserialize, Serialize};
@@ -26,6 +27,9 @@ pub enum ConfigError {
     /// line, column and key).
     #[error("configuration file {origin}: {message}")]
     Parse { origin: String, message: String },
+    /// The file `mavlink.signing_key_file` names cannot be read or is not a key.
+    #[error("key `mavlink.signing_key_file`: signing key file {path}: {reason}")]
+    SigningKey { path: PathBuf, reason: String },
     /// A value is out of range or inconsistent with another.
     #[error("configuration file {origin}: key `{key}`: expected {expected}, got {got}")]
     Invalid {
@@ -81,6 +85,15 @@ impl Config {
         match path {
             Some(p) => Config::load(p),
             None => Ok(Config::default()),
+        }
+    }
+
+    /// The MAVLink signing key `mavlink.signing_key_file` names, read and checked (`None`
+    /// without one). `aadc run` signs with it; `aadc config` checks it the same way.
+    pub fn signing_key(&self) -> Result<Option<[u8; 32]>, ConfigError> {
+        match self.mavlink.signing_key_file.as_str() {
+            "" => Ok(None),
+            path => signing::read(Path::new(path)).map(Some),
         }
     }
 

@@ -9,6 +9,7 @@ pub mod config;
 pub mod core;
 pub mod flightlog;
 pub mod model;
+pub mod numfmt;
 pub mod observer;
 pub mod servo_cli;
 pub mod shell;

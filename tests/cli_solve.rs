@@ -155,6 +155,33 @@ fn model_and_config_reject_bad_input_with_a_message() {
         "{err}"
     );
 
+    // `aadc config` refuses the signing key file `aadc run` would refuse.
+    let key = dir.join("short.key");
+    std::fs::write(&key, "0123abcd\n").unwrap();
+    let keyed = dir.join("keyed.toml");
+    std::fs::write(
+        &keyed,
+        format!(
+            "[mavlink]\nsigning_key_file = {:?}\n",
+            key.display().to_string()
+        ),
+    )
+    .unwrap();
+    let out = aadc()
+        .args(["config", "--config"])
+        .arg(&keyed)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("keyed.toml")
+            && err.contains("mavlink.signing_key_file")
+            && err.contains("short.key")
+            && err.contains("64 hexadecimal"),
+        "{err}"
+    );
+
     // The printed default is itself a valid configuration file.
     let printed = aadc().arg("config").output().unwrap();
     assert!(printed.status.success());

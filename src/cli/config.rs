@@ -1,5 +1,6 @@
 //! `aadc config`: print the configuration (the default, or FILE checked) as commented TOML.
 
+use anyhow::Context as _;
 use std::path::PathBuf;
 
 /// Arguments of `aadc config`.
@@ -10,9 +11,19 @@ pub struct Args {
     pub config: Option<PathBuf>,
 }
 
-/// Runs `aadc config`.
+/// Runs `aadc config`: the checks `aadc run` makes of the file before it opens anything
+/// (every value, the signing key file, the daemon's settings), then the print.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = crate::config::Config::load_or_default(args.config.as_deref())?;
+    let origin = args
+        .config
+        .as_deref()
+        .map_or("(built-in)".into(), |p| p.display().to_string());
+    config
+        .signing_key()
+        .with_context(|| format!("configuration file {origin}"))?;
+    crate::core::CoreSettings::from_config(&config)
+        .with_context(|| format!("configuration file {origin}"))?;
     print!("{}", crate::config::to_commented_toml(&config));
     Ok(())
 }

@@ -155,3 +155,99 @@ fn missing_file_names_the_path() {
         .to_string();
     assert!(e.contains("/nonexistent/aadc.toml"), "{e}");
 }
+
+#[test]
+fn physically_absurd_values_are_refused_with_the_range_and_why() {
+    let cases = [
+        (
+            "[arm]\npayload_kg = 1e30\n",
+            "arm.payload_kg",
+            "0..=2 kg",
+            "AADC_LOAD_KG",
+        ),
+        (
+            "[vehicle]\nrotor_thrust_coeff = 1e-300\n",
+            "vehicle.rotor_thrust_coeff",
+            "1e-10..=0.01 N/(rad/s)²",
+            "propellers",
+        ),
+        (
+            "[vehicle]\nmotor_speed_max_rad_s = 1e300\n",
+            "vehicle.motor_speed_max_rad_s",
+            "10..=10000 rad/s",
+            "motor",
+        ),
+        (
+            "[vehicle]\nmass_kg = 5e4\n",
+            "vehicle.mass_kg",
+            "0.1..=200 kg",
+            "multirotor",
+        ),
+        (
+            "[observer]\nbandwidth_rad_s = [8.0, 8.0, 1e6]\n",
+            "observer.bandwidth_rad_s[2]",
+            "0.5..=200 rad/s",
+            "AADC_ESO_W_Y",
+        ),
+        (
+            "[servos]\nmax_joint_speed_rad_s = 50.0\n",
+            "servos.max_joint_speed_rad_s",
+            "<= 4.8",
+            "XM430",
+        ),
+        ("[servos]\nbaud = 1234\n", "servos.baud", "1000000", "XM430"),
+        (
+            "[servos]\nprofile_acceleration_raw = 99999\n",
+            "servos.profile_acceleration_raw",
+            "0..=32767",
+            "Profile Acceleration",
+        ),
+        (
+            "[arm]\nmount_m = [0.0, 0.0, 300.0]\n",
+            "arm.mount_m[2]",
+            "-2..=2 m",
+            "arm",
+        ),
+    ];
+    for (text, key, range, why) in cases {
+        let e = Config::from_toml_str(text, "bad.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(&format!("key `{key}`")) && e.contains(range) && e.contains(why),
+            "{text}: {e}"
+        );
+    }
+    // The value itself reads compactly, not as 31 digits.
+    let e = Config::from_toml_str("[arm]\npayload_kg = 1e30\n", "bad.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.ends_with("got 1e30"), "{e}");
+}
+
+#[test]
+fn the_signing_key_file_is_read_and_checked_where_the_config_is() {
+    let dir = std::env::temp_dir().join(format!("aadc-key-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut c = Config::default();
+    assert_eq!(c.signing_key().unwrap(), None);
+    let good = dir.join("good.key");
+    std::fs::write(&good, format!("{}\n", "ab".repeat(32))).unwrap();
+    c.mavlink.signing_key_file = good.display().to_string();
+    assert_eq!(c.signing_key().unwrap(), Some([0xab; 32]));
+    let short = dir.join("short.key");
+    std::fs::write(&short, "abcd").unwrap();
+    c.mavlink.signing_key_file = short.display().to_string();
+    let e = c.signing_key().unwrap_err().to_string();
+    assert!(
+        e.contains("mavlink.signing_key_file") && e.contains("short.key") && e.contains("got 4"),
+        "{e}"
+    );
+    c.mavlink.signing_key_file = dir.join("missing.key").display().to_string();
+    let e = c.signing_key().unwrap_err().to_string();
+    assert!(
+        e.contains("missing.key") && e.contains("cannot read"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -94,8 +94,14 @@ const MAX_RATE_RAD_S: f64 = 35.0;
 /// A servo counts as no longer answering after this long without a reply (and
 /// `servo_miss_limit` missed reads in a row): one late reply on a busy bus is not a fault.
 const SERVO_SILENCE_S: f64 = 0.1;
-/// The time a PX4/ArduPilot sample clock may jump back before it counts as a reboot.
+/// The time a PX4/ArduPilot sample clock may jump back (or ahead) before it counts as a
+/// reboot (or a new clock).
 const CLOCK_RESTART_AFTER: u32 = 50;
+/// How much further a sample's timestamp may advance than the driver's clock since the last
+/// accepted sample. Samples queued in a stalled link arrive together, each a period ahead of
+/// the last; a timestamp seconds ahead is a corrupt sample, and taking it would make every
+/// honest sample after it look old.
+const MAX_SAMPLE_LEAD_S: f64 = 0.25;
 /// A cycle runs when the driver polls within this fraction of a period of its tick, before
 /// or after: a driver that polls on every event (the shell does) then runs the cycle right
 /// after a sample arrives, with the freshest data and without a timer wake-up of its own
@@ -119,7 +125,8 @@ pub struct Core {
     /// Latest attitude (for gravity) and rates.
     attitude: Option<UnitQuaternion<f64>>,
     rates: Vector3<f64>,
-    /// Last accepted sample time of the rate source, and how many samples in a row went back.
+    /// Last accepted sample time of the rate source, and how many samples in a row went back
+    /// or leapt ahead of it.
     last_sample_t: Option<f64>,
     backwards_in_row: u32,
     /// When the rate source last delivered an accepted sample (driver clock).
@@ -489,20 +496,25 @@ impl Core {
 
     /// One observer sample, at the autopilot's timestamp.
     fn take_rate_sample(&mut self, now_s: f64, sample: AttitudeSample) {
-        if let Some(t_prev) = self.last_sample_t
-            && sample.t_s <= t_prev
-        {
-            self.counters.rejected_time += 1;
-            self.backwards_in_row += 1;
-            if self.backwards_in_row < CLOCK_RESTART_AFTER {
-                return;
+        if let (Some(t_prev), Some(data_s)) = (self.last_sample_t, self.last_data_s) {
+            let back = sample.t_s <= t_prev;
+            let ahead = sample.t_s - t_prev > (now_s - data_s) + MAX_SAMPLE_LEAD_S;
+            if back || ahead {
+                self.counters.rejected_time += 1;
+                self.backwards_in_row += 1;
+                if self.backwards_in_row < CLOCK_RESTART_AFTER {
+                    return;
+                }
+                // The autopilot's clock restarted (a reboot) or moved for good: start the
+                // observer afresh on the new clock.
+                self.eso.reset();
+                let text = if back {
+                    "AADC: autopilot clock restarted"
+                } else {
+                    "AADC: autopilot clock jumped ahead"
+                };
+                self.status(MavSeverity::MAV_SEVERITY_WARNING, text);
             }
-            // The autopilot's clock restarted (a reboot): start the observer afresh.
-            self.eso.reset();
-            self.status(
-                MavSeverity::MAV_SEVERITY_WARNING,
-                "AADC: autopilot clock restarted",
-            );
         }
         self.backwards_in_row = 0;
         let tau_prop = self.tau_prop.map(|(t, _)| t).unwrap_or_default();
@@ -586,7 +598,8 @@ impl Core {
         } else {
             match self.params.set(&name, s.param_value) {
                 Ok(_) => self.apply_param(index),
-                Err(e) => self.status(MavSeverity::MAV_SEVERITY_WARNING, &format!("AADC: {e}")),
+                // The text names the parameter (AADC_...) and fits one STATUSTEXT.
+                Err(e) => self.status(MavSeverity::MAV_SEVERITY_WARNING, &e.to_string()),
             }
         }
         self.send_param(index);

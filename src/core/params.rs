@@ -1,5 +1,7 @@
 //! The daemon's MAVLink parameters (interfaces.md), all REAL32, with their ranges.
 
+use crate::numfmt::compact;
+
 /// One parameter's identity and allowed range.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ParamSpec {
@@ -67,17 +69,18 @@ pub fn index_of(name: &str) -> Option<usize> {
     PARAMS.iter().position(|p| p.name == name)
 }
 
-/// Why a PARAM_SET was refused (the text goes into a STATUSTEXT, ≤ 50 characters).
+/// Why a PARAM_SET was refused. The text goes into a STATUSTEXT as it is (it starts with the
+/// parameter's name) and always fits its 50 characters: values are written compactly.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ParamError {
-    #[error("{name} {value} out of range [{min}, {max}]")]
+    #[error("{name} {} out of range [{}, {}]", compact(*value), compact(*min), compact(*max))]
     OutOfRange {
         name: &'static str,
         value: f32,
         min: f32,
         max: f32,
     },
-    #[error("{name} must be 0 or 1, got {value}")]
+    #[error("{name} must be 0 or 1, got {}", compact(*value))]
     NotWhole { name: &'static str, value: f32 },
     #[error("unknown parameter {0}")]
     Unknown(String),
@@ -186,9 +189,23 @@ mod tests {
     }
 
     #[test]
-    fn refusal_texts_fit_a_statustext() {
+    fn refusal_texts_fit_a_statustext_with_the_reason() {
         let e = defaults().set("AADC_LOAD_KG", -123456.7).unwrap_err();
         assert!(e.to_string().len() <= 50, "{e}");
+        let e = defaults().set("AADC_W1", 3.4e12).unwrap_err().to_string();
+        assert_eq!(e, "AADC_W1 3.4e12 out of range [0.001, 1000]");
+        let worst = [f32::MAX, f32::MIN_POSITIVE, 1e-45, 0.000_123_456_79, 0.5];
+        for spec in PARAMS {
+            for value in worst.iter().flat_map(|v| [*v, -*v]).chain([f32::NAN]) {
+                if let Err(e) = defaults().set(spec.name, value) {
+                    let text = e.to_string();
+                    assert!(
+                        text.len() <= 50 && (text.contains("range") || text.contains("0 or 1")),
+                        "{text}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

@@ -603,6 +603,17 @@ fn parameters_list_read_set_and_refuse_out_of_range() {
     );
     assert_eq!(rig.core.eso.bandwidth(), [8.0, 20.0, 2.0]);
 
+    // A huge value's refusal still carries the reason and the range within one STATUSTEXT.
+    rig.set_param("AADC_W1", 3.4e12, false);
+    let texts = rig.status_texts();
+    assert!(
+        texts
+            .iter()
+            .any(|t| t == "AADC_W1 3.4e12 out of range [0.001, 1000]"),
+        "{texts:?}"
+    );
+    rig.take_sent();
+
     // Addressed to another component: not ours to answer.
     rig.send_from_gcs(
         MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
@@ -944,6 +955,67 @@ fn invalid_samples_are_rejected_and_counted() {
     rig2.run(1.0);
     rig2.core.handle_mavlink(rig2.t, &ap, &pwm_zero, false);
     assert_eq!(rig2.core.counters().rejected_motor_reports, 1);
+}
+
+#[test]
+fn one_sample_from_far_in_the_future_is_rejected_without_a_failsafe() {
+    for rate_source in [RateSource::AttitudeQuaternion, RateSource::HighresImu] {
+        let mut s = settings(TorqueSource::ActuatorOutputStatus);
+        s.rate_source = rate_source;
+        // Shorter than the 50 samples a clock restart takes, so waiting for one would show.
+        s.failsafe_timeout_s = 0.3;
+        let mut rig = Rig::new(s);
+        if rate_source == RateSource::HighresImu {
+            rig.highres_imu_with_bad_quaternion_rates = Some(0.0);
+        }
+        rig.tau_lum = Vector3::new(0.0, -0.6, 0.0);
+        rig.set_param("AADC_ENABLE", 1.0, false);
+        rig.run(3.0);
+        assert_eq!(rig.core.state(), SupervisorState::Active);
+        let ap = Rig::header(AP_SYS, AP_COMP);
+        let hour_ahead_ms = 3_600_000;
+        let outlier = match rate_source {
+            RateSource::AttitudeQuaternion => {
+                let MavMessage::ATTITUDE_QUATERNION(mut a) = rig.attitude() else {
+                    unreachable!()
+                };
+                a.time_boot_ms += hour_ahead_ms;
+                MavMessage::ATTITUDE_QUATERNION(a)
+            }
+            RateSource::HighresImu => MavMessage::HIGHRES_IMU(HIGHRES_IMU_DATA {
+                time_usec: u64::from(rig.sample_ms + hour_ahead_ms) * 1000,
+                zacc: -9.81,
+                fields_updated: HighresImuUpdatedFlags::all(),
+                ..Default::default()
+            }),
+        };
+        rig.core.handle_mavlink(rig.t, &ap, &outlier, false);
+        rig.logs.clear();
+        rig.run(1.0);
+        assert!(
+            rig.logs.iter().all(|r| r.state == SupervisorState::Active),
+            "{rate_source:?}: the arm left the swing for one bad timestamp"
+        );
+        assert_eq!(rig.core.counters().rejected_time, 1, "{rate_source:?}");
+    }
+}
+
+#[test]
+fn an_autopilot_clock_that_jumps_ahead_for_good_is_followed() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    rig.run(1.0);
+    // Every sample from now on is an hour ahead: after the same count as a restart, the
+    // core takes the new clock rather than going to failsafe for ever.
+    rig.sample_ms += 3_600_000;
+    rig.run(1.0);
+    assert_eq!(rig.core.state(), SupervisorState::Idle);
+    assert!(
+        rig.status_texts()
+            .iter()
+            .any(|t| t.contains("autopilot clock jumped")),
+        "{:?}",
+        rig.status_texts()
+    );
 }
 
 #[test]

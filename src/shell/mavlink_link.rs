@@ -2,7 +2,6 @@
 //! `serial:` URLs), optional MAVLink 2 signing, and a reader task that hands decoded messages,
 //! with whether their frame was signed, to the main loop.
 
-use std::path::Path;
 use std::sync::Arc;
 
 use anyhow::Context as _;
@@ -19,32 +18,6 @@ pub struct Received {
     pub message: MavMessage,
     /// The frame carried a signature the connection verified.
     pub signed: bool,
-}
-
-/// Reads a signing key file: 64 hexadecimal characters (the 32-byte key, as
-/// `sha256(passphrase).hexdigest()` gives it for pymavlink's `setup_signing`).
-pub fn read_signing_key(path: &Path) -> anyhow::Result<[u8; 32]> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read signing key file {}", path.display()))?;
-    parse_hex_key(text.trim()).with_context(|| {
-        format!(
-            "signing key file {}: expected 64 hexadecimal characters",
-            path.display()
-        )
-    })
-}
-
-fn parse_hex_key(text: &str) -> anyhow::Result<[u8; 32]> {
-    anyhow::ensure!(
-        text.len() == 64 && text.is_ascii(),
-        "got {} characters",
-        text.len()
-    );
-    let mut key = [0u8; 32];
-    for (i, byte) in key.iter_mut().enumerate() {
-        *byte = u8::from_str_radix(&text[2 * i..2 * i + 2], 16)?;
-    }
-    Ok(key)
 }
 
 /// Opens the link. With a key, outgoing frames are signed and incoming signed frames are
@@ -107,19 +80,4 @@ fn decode(raw: &MAVLinkMessageRaw) -> Option<Received> {
         message,
         signed,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn hex_keys_parse_and_anything_else_is_refused() {
-        let hex = "00112233445566778899aabbccddeeff00112233445566778899AABBCCDDEEFF";
-        let key = parse_hex_key(hex).unwrap();
-        assert_eq!(key[1], 0x11);
-        assert_eq!(key[31], 0xff);
-        assert!(parse_hex_key("abc").is_err());
-        assert!(parse_hex_key(&"zz".repeat(32)).is_err());
-    }
 }

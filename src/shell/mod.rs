@@ -51,10 +51,7 @@ pub async fn run_until(
 ) -> anyhow::Result<()> {
     let config = &options.config;
     let settings = CoreSettings::from_config(config)?;
-    let key = match config.mavlink.signing_key_file.as_str() {
-        "" => None,
-        path => Some(mavlink_link::read_signing_key(path.as_ref())?),
-    };
+    let key = config.signing_key()?;
     let mut client = servo::open(&options.servo_path, config.servos.baud)?;
     let setup = servo::BusSetup {
         joint_ids: config.servos.joint_ids,
