@@ -1,13 +1,18 @@
-//! `dxl-mockbus --link PATH [--ids 11,12,13,14,15] [--baud 1000000] [--record FILE]`:
-//! simulated XM430-W350 servos on a pseudo-terminal linked at PATH, until killed.
+//! `dxl-mockbus --link PATH [--ids 11,12,13,14,15] [--baud 1000000] [--record FILE]
+//! [--faults FILE]`: simulated XM430-W350 servos on a pseudo-terminal linked at PATH, until
+//! killed, optionally misbehaving on cue as a timed fault script says
+//! ([`dynamixel::mock::script`]; times count from the `ready` line).
 
+use anyhow::Context as _;
 use clap::Parser;
 use dynamixel::mock::MockBus;
-use dynamixel::mock::pty::{WallClock, serve_pty_recorded};
+use dynamixel::mock::pty::{BusClock, WallClock, serve_pty_recorded};
+use dynamixel::mock::script::FaultScript;
 use dynamixel::record::Recorder;
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 #[derive(Parser)]
 #[command(
@@ -28,6 +33,16 @@ struct Args {
     /// Record the session (both directions, timed) to FILE in the `dxl-bus-recording v1` format.
     #[arg(long)]
     record: Option<PathBuf>,
+    /// Play the timed fault script FILE (TOML `[[fault]]` tables: at_s, optional until_s
+    /// and ids, kind = silent | drop | corrupt | delay | no_fast_read | model | overload |
+    /// overheating | electrical_shock | encoder | input_voltage | reboot); times count from
+    /// the `ready` line. Each fault is announced on stderr as it happens.
+    #[arg(long, value_name = "FILE")]
+    faults: Option<PathBuf>,
+    /// Also read faults from standard input, one a line as a TOML inline table, their times
+    /// counting from when the line is read: `{ at_s = 0, until_s = 1, ids = [13], kind = "silent" }`.
+    #[arg(long)]
+    faults_stdin: bool,
 }
 
 fn main() -> std::process::ExitCode {
@@ -55,6 +70,23 @@ fn run(args: Args) -> anyhow::Result<()> {
             args.baud
         );
     }
+    let script = match &args.faults {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("--faults: cannot read {}", path.display()))?;
+            let script = FaultScript::parse(&text)
+                .with_context(|| format!("--faults {}", path.display()))?;
+            if let Some(id) = script.unknown_id(&args.ids) {
+                anyhow::bail!(
+                    "--faults {}: servo {id} is not on the bus (--ids {:?})",
+                    path.display(),
+                    args.ids
+                );
+            }
+            script
+        }
+        None => FaultScript::default(),
+    };
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
@@ -67,7 +99,8 @@ fn run(args: Args) -> anyhow::Result<()> {
             )?))),
             None => None,
         };
-        let mut server = serve_pty_recorded(&args.link, bus, Arc::new(WallClock::new()), recorder)?;
+        let clock = Arc::new(WallClock::new());
+        let mut server = serve_pty_recorded(&args.link, bus.clone(), clock.clone(), recorder)?;
         println!("ready");
         std::io::stdout().flush()?;
         eprintln!(
@@ -78,12 +111,69 @@ fn run(args: Args) -> anyhow::Result<()> {
             server.device().display()
         );
         let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+        let lines = args.faults_stdin.then(stdin_lines);
+        let faults = play(script, lines, &bus, clock.as_ref(), &args.ids);
         tokio::select! {
             r = server.join() => r?,
+            () = faults => {}
             _ = tokio::signal::ctrl_c() => {}
             _ = term.recv() => {}
         }
         drop(server); // removes the link
         Ok(())
     })
+}
+
+/// Standard input's lines, read on a thread of their own (the channel closes at its end).
+fn stdin_lines() -> tokio::sync::mpsc::UnboundedReceiver<String> {
+    let (tx, rx) = tokio::sync::mpsc::unbounded_channel();
+    std::thread::spawn(move || {
+        for line in std::io::stdin().lines() {
+            let Ok(line) = line else { break };
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    rx
+}
+
+/// Plays `script` on `bus`, adding the faults `lines` bring as they come; never returns.
+async fn play(
+    mut script: FaultScript,
+    mut lines: Option<tokio::sync::mpsc::UnboundedReceiver<String>>,
+    bus: &Mutex<MockBus>,
+    clock: &dyn BusClock,
+    ids: &[u8],
+) {
+    loop {
+        let (applied, next) = script.apply_due(&mut bus.lock().unwrap(), clock.now_s());
+        for change in applied {
+            eprintln!("dxl-mockbus: t = {:.3} s: {change}", change.t_s);
+        }
+        let wait = match next {
+            Some(t_s) => Duration::from_secs_f64(clock.real_delay_s(t_s)),
+            None => Duration::from_secs(3600),
+        };
+        let line = async {
+            match lines.as_mut() {
+                Some(rx) => rx.recv().await,
+                None => std::future::pending().await,
+            }
+        };
+        tokio::select! {
+            () = tokio::time::sleep(wait) => {}
+            line = line => match line {
+                None => lines = None,
+                Some(line) if line.trim().is_empty() || line.trim_start().starts_with('#') => {}
+                Some(line) => match FaultScript::parse_line(&line) {
+                    Ok(more) => match more.unknown_id(ids) {
+                        Some(id) => eprintln!("dxl-mockbus: stdin: servo {id} is not on the bus: {line}"),
+                        None => script.extend(more, clock.now_s()),
+                    },
+                    Err(e) => eprintln!("dxl-mockbus: stdin: {e}: {line}"),
+                },
+            },
+        }
+    }
 }

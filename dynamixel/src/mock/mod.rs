@@ -9,6 +9,7 @@
 
 pub mod profile;
 pub mod pty;
+pub mod script;
 pub mod servo;
 
 pub use profile::{Kinematics, Motion, ProfileKind, ProfileSpec};
@@ -137,8 +138,10 @@ impl MockBus {
                 let mut ids = self.listening_ids();
                 ids.sort_unstable();
                 for id in ids {
-                    let alert = self.servo(id).is_some_and(MockServo::alert);
-                    self.reply_one(id, Self::ping_answer(alert), out);
+                    if let Some(s) = self.servo(id) {
+                        let answer = Self::ping_answer(s);
+                        self.reply_one(id, answer, out);
+                    }
                 }
             }
             Instruction::SyncRead {
@@ -215,7 +218,7 @@ impl MockBus {
             let acknowledges = !broadcast && s.status_return_level() >= 2;
             let result = match &instruction {
                 Instruction::Ping { .. } => {
-                    let answer = Self::ping_answer(s.alert());
+                    let answer = Self::ping_answer(s);
                     self.reply_at(index, target, answer, out);
                     continue;
                 }
@@ -262,10 +265,10 @@ impl MockBus {
         }
     }
 
-    fn ping_answer(alert: bool) -> Answer {
-        let mut p = xm430::MODEL_NUMBER.to_le_bytes().to_vec();
+    fn ping_answer(s: &MockServo) -> Answer {
+        let mut p = (s.get(&xm430::MODEL) as u16).to_le_bytes().to_vec();
         p.push(xm430::MOCK_FIRMWARE);
-        Answer::Status(StatusByte::new(alert, None), p)
+        Answer::Status(StatusByte::new(s.alert(), None), p)
     }
 
     fn read_answer(&mut self, id: u8, address: u16, length: u16, t: f64) -> Answer {
@@ -347,7 +350,10 @@ impl MockBus {
         let mut delay = 0.0;
         for (k, item) in items.iter().enumerate() {
             let answer = self.read_answer(item.id, item.address, item.length, t);
-            let Some(s) = self.listening_mut(item.id) else {
+            let Some(s) = self
+                .listening_mut(item.id)
+                .filter(|s| !s.faults.no_fast_read)
+            else {
                 cut = Some(k);
                 break;
             };

@@ -22,6 +22,8 @@ pub struct Faults {
     pub extra_delay_s: f64,
     /// Unplugged: hears nothing, says nothing.
     pub disconnected: bool,
+    /// Firmware without Fast Sync/Bulk Read (before v45): takes no part in them.
+    pub no_fast_read: bool,
 }
 
 /// A simulated servo.
@@ -123,6 +125,12 @@ impl MockServo {
         self.motion = Motion::hold(self.now_s, raw);
         self.set(&xm430::GOAL_POSITION, raw.round() as i64);
         self.refresh(self.now_s);
+    }
+
+    /// Answers as another model from now on (Model Number and ping), as a servo of the wrong
+    /// type on the bus would.
+    pub fn set_model_number(&mut self, model: u16) {
+        self.set(&xm430::MODEL, i64::from(model));
     }
 
     /// A hardware fault (bits of Hardware Error Status). If Shutdown selects it, torque
