@@ -306,7 +306,17 @@ fn mavlink(c: &Config) -> Check {
         60.0,
         "s",
         "a link loss noticed within a minute",
-    )
+    )?;
+    for (i, entry) in m.allow_from.iter().enumerate() {
+        if let Err(e) = crate::routing::AllowRule::parse(entry) {
+            return fail(
+                format!("mavlink.allow_from[{i}]"),
+                "IP:PORT, IP or IP/PREFIX",
+                e,
+            );
+        }
+    }
+    Ok(())
 }
 
 fn servos(c: &Config) -> Check {

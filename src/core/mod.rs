@@ -233,6 +233,11 @@ impl Core {
         }
     }
 
+    /// The (system, component) of the autopilot being followed, once its heartbeat came.
+    pub fn autopilot_id(&self) -> Option<(u8, u8)> {
+        self.autopilot.map(|ap| (ap.system_id, ap.component_id))
+    }
+
     pub fn state(&self) -> SupervisorState {
         self.state
     }
@@ -544,7 +549,7 @@ impl Core {
     }
 
     fn gravity_body(&self, attitude: &UnitQuaternion<f64>) -> Vector3<f64> {
-        attitude.inverse_transform_vector(&Vector3::new(0.0, 0.0, self.settings.gravity_m_s2))
+        gravity_in_body(attitude, self.settings.gravity_m_s2)
     }
 
     // ---- parameters and commands ----
@@ -672,6 +677,11 @@ impl Core {
     }
 
     // ---- outputs ----
+
+    /// Queues a STATUSTEXT from the driver (a log outage, say), formatted as the core's own.
+    pub fn notify(&mut self, severity: MavSeverity, text: &str) {
+        self.status(severity, text);
+    }
 
     fn status(&mut self, severity: MavSeverity, text: &str) {
         self.outbox
@@ -952,6 +962,12 @@ impl Stream {
             reported_stopped: false,
         }
     }
+}
+
+/// Gravity (`g_m_s2` along NED down) in the body frame of `attitude` (body to NED): what the
+/// arm model's torque is computed with.
+pub fn gravity_in_body(attitude: &UnitQuaternion<f64>, g_m_s2: f64) -> Vector3<f64> {
+    attitude.inverse_transform_vector(&Vector3::new(0.0, 0.0, g_m_s2))
 }
 
 /// The next tick of a periodic timer, skipping ticks missed while the driver was late.
