@@ -6,6 +6,7 @@ pub mod doctor;
 pub mod log;
 pub mod model;
 pub mod run;
+pub mod servo;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod solve;

@@ -5,7 +5,6 @@
 mod bus_port;
 pub mod mavlink_link;
 pub mod servo;
-pub mod servo_pipeline;
 
 use std::path::PathBuf;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
@@ -18,13 +17,13 @@ use tokio::sync::mpsc;
 use tokio::time::Instant;
 
 use crate::config::Config;
-use crate::core::{Core, CoreSettings, Outbox, SolverPlanner};
+use crate::core::{Core, CoreSettings, SolverPlanner};
+use crate::daemon::{Daemon, Event};
 use crate::flightlog::FlightLog;
 use crate::logfile::{AppendFile, Outage, RecordFile};
 use crate::model::ArmModel;
 use crate::routing::{AllowList, FrameKind, Router, Verdict};
 use bus_port::BusPort;
-use servo_pipeline::{BusEvent, ServoPipeline};
 
 /// What `aadc run` was asked to do.
 #[derive(Debug, Clone)]
@@ -75,19 +74,19 @@ impl TlogFile {
 }
 
 /// Tells the operator (log and STATUSTEXT) that a log file stopped or resumed being written.
-fn report_outage(core: &mut Core, what: &str, outage: Option<Outage>) {
+fn report_outage(daemon: &mut Daemon, what: &str, outage: Option<Outage>) {
     match outage {
         None => {}
         Some(Outage::Started(e)) => {
             tracing::warn!("{what}: {e}; records are dropped until a write succeeds");
-            core.notify(
+            daemon.notify(
                 MavSeverity::MAV_SEVERITY_WARNING,
                 &format!("AADC: {what} not written: {}", e.kind()),
             );
         }
         Some(Outage::Ended { lost_records }) => {
             tracing::warn!("{what}: writing again, {lost_records} records lost");
-            core.notify(
+            daemon.notify(
                 MavSeverity::MAV_SEVERITY_NOTICE,
                 &format!("AADC: {what} resumed, {lost_records} lost"),
             );
@@ -145,9 +144,7 @@ pub async fn run_until(
     let mut router = link.router(allow.clone(), config.mavlink.heartbeat_timeout_s);
     tracing::info!("MAVLink on {}", options.mavlink_url);
 
-    let mut bus = ServoPipeline::new(opened.timing, mode);
     let mut port = BusPort::Open(opened.port);
-    let mut superseded_before = 0;
     let (mav_tx, mut mav_rx) = mpsc::channel(256);
     let reader = link.spawn_reader(mav_tx, allow);
     let mut destinations = Vec::new();
@@ -156,7 +153,8 @@ pub async fn run_until(
     let now = || epoch.elapsed().as_secs_f64();
     let arm = Box::new(ArmModel::new(config));
     let planner = Box::new(SolverPlanner::new(config).context("swing solver")?);
-    let mut core = Core::new(settings, arm, planner, now())?;
+    let core = Core::new(settings, arm, planner, now())?;
+    let mut daemon = Daemon::new(core, opened.timing, mode);
     let unix_s = SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
@@ -185,25 +183,24 @@ pub async fn run_until(
     let mut to_servos = Vec::with_capacity(128);
     tokio::pin!(stop);
     loop {
-        let deadline = epoch + Duration::from_secs_f64(core.next_deadline().max(0.0));
+        let deadline = epoch + Duration::from_secs_f64(daemon.poll_timeout().max(0.0));
         tokio::select! {
             biased;
             _ = &mut stop => break,
-            Some(m) = mav_rx.recv() => take_message(&mut core, router.as_mut(), tlog.as_mut(), now(), &m),
+            Some(m) = mav_rx.recv() => take_message(&mut daemon, router.as_mut(), tlog.as_mut(), now(), &m),
             _ = tokio::time::sleep_until(deadline) => {}
             else => break,
         }
-        // On every wake-up: every message that has come, the servos' replies so far, then
-        // whatever is due (a cycle within its window runs now, see `Core::poll`), then the
-        // bus's next instructions.
+        // Every wake-up follows the daemon's calling contract: every message that has come,
+        // the servos' replies so far, the time, then what it has to send.
         while let Ok(m) = mav_rx.try_recv() {
-            take_message(&mut core, router.as_mut(), tlog.as_mut(), now(), &m);
+            take_message(&mut daemon, router.as_mut(), tlog.as_mut(), now(), &m);
         }
         // The core faults on the silence while the port is gone.
         while let Some(p) = port.port() {
             match p.read_now(&mut servo_bytes) {
                 Ok(0) => break,
-                Ok(n) => bus.on_bytes(&servo_bytes[..n]),
+                Ok(n) => daemon.handle_servo_bytes(&servo_bytes[..n]),
                 Err(e) => port.lose(now(), &options.servo_path, &e),
             }
         }
@@ -211,55 +208,46 @@ pub async fn run_until(
             .poll_reopen(now(), &options.servo_path, config.servos.baud, &setup)
             .await
         {
-            superseded_before += bus.superseded_goals();
-            bus = ServoPipeline::new(timing, mode);
+            daemon.reset_servo_bus(timing, mode);
             tracing::info!(
                 "servo bus {} reopened ({mode:?} Sync Read)",
                 options.servo_path
             );
-            core.notify(MavSeverity::MAV_SEVERITY_NOTICE, "AADC: servo bus reopened");
+            daemon.notify(MavSeverity::MAV_SEVERITY_NOTICE, "AADC: servo bus reopened");
         }
+        daemon.handle_timeout(now());
         to_servos.clear();
-        let ended = bus.poll(now(), &mut to_servos);
-        take_bus_event(&mut core, ended, now());
-        core.poll(now());
-        let Outbox {
-            mavlink,
-            servo,
-            log: records,
-        } = core.drain();
-        for r in servo {
-            bus.submit(r);
-        }
-        let ended = bus.poll(now(), &mut to_servos);
-        take_bus_event(&mut core, ended, now());
+        while daemon.poll_servo_transmit(&mut to_servos) {}
         if !to_servos.is_empty()
             && let Some(p) = port.port()
             && let Err(e) = p.write_now(&to_servos)
         {
             port.lose(now(), &options.servo_path, &e);
         }
-        let header = core.mav_header();
-        if let Some(router) = &router {
-            router.destinations(now(), core.autopilot_id(), &mut destinations);
+        while let Some(Event::GripperFailed { id, error }) = daemon.poll_event() {
+            tracing::error!("gripper servo {id}: {error}");
         }
-        for m in &mavlink {
-            if let mavlink::dialects::ardupilotmega::MavMessage::STATUSTEXT(t) = m {
+        let header = daemon.mav_header();
+        if let Some(router) = &router {
+            router.destinations(now(), daemon.core().autopilot_id(), &mut destinations);
+        }
+        while let Some(m) = daemon.poll_mavlink() {
+            if let mavlink::dialects::ardupilotmega::MavMessage::STATUSTEXT(t) = &m {
                 tracing::info!("{}", t.text.to_str().unwrap_or(""));
             }
-            let frame = link.encode(&header, m);
+            let frame = link.encode(&header, &m);
             if let Err(e) = link.send(&frame, &destinations).await {
                 tracing::warn!("MAVLink send: {e}");
             }
             if let Some(tlog) = &mut tlog {
                 let outage = tlog.record(now(), frame.raw_bytes());
-                report_outage(&mut core, "tlog", outage);
+                report_outage(&mut daemon, "tlog", outage);
             }
         }
         let t = now();
-        for r in &records {
-            let outage = log.append(r, t);
-            report_outage(&mut core, "flight log", outage);
+        while let Some(r) = daemon.poll_log() {
+            let outage = log.append(&r, t);
+            report_outage(&mut daemon, "flight log", outage);
         }
     }
     // Hold: no further goals go out; the servos keep the last one with torque on.
@@ -270,8 +258,8 @@ pub async fn run_until(
     }
     tracing::info!(
         "stopped: {:?}, {} goal sets superseded while the bus was busy",
-        core.counters(),
-        superseded_before + bus.superseded_goals()
+        daemon.core().counters(),
+        daemon.superseded_goals()
     );
     Ok(())
 }
@@ -279,7 +267,7 @@ pub async fn run_until(
 /// One received message: through the routing table on a datagram link (which drops refused
 /// and spoofed senders), then to the core.
 fn take_message(
-    core: &mut Core,
+    daemon: &mut Daemon,
     router: Option<&mut Router>,
     tlog: Option<&mut TlogFile>,
     now_s: f64,
@@ -304,17 +292,7 @@ fn take_message(
     }
     if let Some(tlog) = tlog {
         let outage = tlog.record(now_s, &m.frame);
-        report_outage(core, "tlog", outage);
+        report_outage(daemon, "tlog", outage);
     }
-    core.handle_mavlink(now_s, &m.header, &m.message, m.signed);
-}
-
-fn take_bus_event(core: &mut Core, event: Option<BusEvent>, now_s: f64) {
-    match event {
-        Some(BusEvent::Readings(r)) => core.handle_servo_readings(now_s, &r),
-        Some(BusEvent::GripperFailed { id, error }) => {
-            tracing::error!("gripper servo {id}: {error}")
-        }
-        None => {}
-    }
+    daemon.handle_mavlink(now_s, &m.header, &m.message, m.signed);
 }
