@@ -150,6 +150,7 @@ pub struct Router {
     timeout_s: f64,
     routes: Vec<Route>,
     peers: Vec<Peer>,
+    spoofed_frames: u64,
 }
 
 impl Router {
@@ -161,6 +162,7 @@ impl Router {
             timeout_s,
             routes: Vec::new(),
             peers: Vec::new(),
+            spoofed_frames: 0,
         }
     }
 
@@ -189,6 +191,7 @@ impl Router {
             .find(|r| r.system_id == system_id && r.component_id == component_id)
         {
             Some(r) if r.addr != from && alive(r.last_heard_s) => {
+                self.spoofed_frames += 1;
                 return Verdict::Spoofed { bound_to: r.addr };
             }
             Some(r) => {
@@ -222,6 +225,11 @@ impl Router {
             }
         }
         Verdict::Accept
+    }
+
+    /// Frames dropped as [`Verdict::Spoofed`] so far.
+    pub fn spoofed_frames(&self) -> u64 {
+        self.spoofed_frames
     }
 
     /// The address `(system, component)` was last heard from, however long ago.

@@ -82,6 +82,7 @@ fn the_autopilots_ids_from_another_address_are_spoofs_until_it_falls_silent() {
     );
     assert_eq!(r.address_of(42, 1), Some(addr(OTHER)));
     assert_eq!(dests(&r, 6.0, Some((42, 1))), vec![addr(OTHER)]);
+    assert_eq!(r.spoofed_frames(), 2);
 }
 
 #[test]

@@ -271,6 +271,12 @@ pub async fn run_until(
     if let Some(tlog) = tlog {
         report_close("tlog", tlog.file.close());
     }
+    if let Some(router) = router.as_ref().filter(|r| r.spoofed_frames() > 0) {
+        tracing::warn!(
+            "{} MAVLink frames dropped: their ids belong to another address",
+            router.spoofed_frames()
+        );
+    }
     tracing::info!(
         "stopped: {:?}, {} goal sets superseded while the bus was busy",
         core.counters(),
@@ -297,10 +303,15 @@ fn take_message(
             Verdict::Accept => {}
             Verdict::NotAllowed => return,
             Verdict::Spoofed { bound_to } => {
-                tracing::debug!(
+                let text = format!(
                     "MAVLink from {from} dropped: system {system_id} component {} is at {bound_to}",
                     m.header.component_id
                 );
+                if router.spoofed_frames() == 1 {
+                    tracing::warn!("{text} (further such frames are counted, not logged)");
+                } else {
+                    tracing::debug!("{text}");
+                }
                 return;
             }
         }

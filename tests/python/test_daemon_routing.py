@@ -85,7 +85,9 @@ def run_flood(ap, port, bind_ip="127.0.0.1"):
     flood.start()
     ap.pump(FLOOD_S)
     flood.join()
-    assert flood.sent >= FLOOD_HZ * FLOOD_S * 0.9, f"the flood was too slow to test anything: {flood.sent}"
+    # On a loaded machine the Python sender may fall behind; half the rate still takes today's
+    # udpin connection's output away (it followed every datagram's sender).
+    assert flood.sent >= FLOOD_HZ * FLOOD_S / 2, f"the flood was too slow to test anything: {flood.sent}"
     states = states_from_daemon(ap, since)
     heartbeats = [m for t, m in ap.received if t >= since and ap.from_daemon(m, "HEARTBEAT")]
     return states, heartbeats, flood
