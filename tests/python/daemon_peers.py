@@ -39,10 +39,11 @@ def free_udp_port():
 class Autopilot:
     """The ArduPilot-like peer: streams heartbeat, attitude and PWM outputs, collects replies."""
 
-    def __init__(self, port):
+    def __init__(self, port, url=None):
+        """Sends to the daemon's `udpin:` port, or uses the pymavlink connection `url`."""
         self.port = port
         self.mav = mavutil.mavlink_connection(
-            f"udpout:127.0.0.1:{port}", source_system=AP_SYSID, source_component=1, dialect="ardupilotmega"
+            url or f"udpout:127.0.0.1:{port}", source_system=AP_SYSID, source_component=1, dialect="ardupilotmega"
         )
         self.streaming = True
         self.armed = True
@@ -100,12 +101,12 @@ def start_mockbus(link):
 
 
 @contextlib.contextmanager
-def start_daemon(tmp_path, mavlink_lines="", buses=None):
+def start_daemon(tmp_path, mavlink_lines="", buses=None, mavlink_url=None):
     """dxl-mockbus and `aadc run` with BASE_CONFIG plus `mavlink_lines` (keys of its [mavlink]
     table); yields
     (UDP port the daemon listens on, log dir, daemon process). The mock bus process is
     appended to `buses` (a list) when given, and whatever the caller appends there is
-    stopped at the end too."""
+    stopped at the end too. `mavlink_url` replaces the daemon's `udpin:` link."""
     link = tmp_path / "ttyDXL"
     buses = [] if buses is None else buses
     procs = []
@@ -119,7 +120,7 @@ def start_daemon(tmp_path, mavlink_lines="", buses=None):
         run = subprocess.Popen(
             [
                 str(BIN_DIR / "aadc"), "run", "--config", str(config), "--log-dir", str(logs),
-                "--mavlink", f"udpin:127.0.0.1:{port}", "--servo", str(link),
+                "--mavlink", mavlink_url or f"udpin:127.0.0.1:{port}", "--servo", str(link),
             ],
             stderr=stderr.open("w"),
         )

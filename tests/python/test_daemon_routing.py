@@ -4,7 +4,7 @@ The daemon must keep its periodic output (heartbeat, AADC_STATE telemetry) going
 autopilot's address however fast another address sends, with signing off and on; a peer that
 shows a heartbeat gets copies, a request is answered where it came from, frames claiming the
 autopilot's ids from another address are dropped, and `mavlink.allow_from` shuts everything
-else out.
+else out. `udpout:` and `tcpout:` links, with one peer, reach it.
 """
 
 import hashlib
@@ -13,7 +13,7 @@ import threading
 import time
 
 import pytest
-from daemon_peers import AP_SYSID, DAEMON_COMP, Autopilot, mavutil, start_daemon
+from daemon_peers import AP_SYSID, DAEMON_COMP, Autopilot, free_udp_port, mavutil, start_daemon
 
 KEY = hashlib.sha256(b"aadc routing test").digest()
 FLOOD_HZ = 2000
@@ -127,4 +127,25 @@ def test_allow_from_shuts_other_addresses_out(tmp_path):
         # The autopilot's own request is still answered.
         ap.mav.mav.param_request_read_send(AP_SYSID, DAEMON_COMP, b"AADC_ENABLE", -1)
         assert ap.pump(2, lambda m: m.get_type() == "PARAM_VALUE") is not None
+        assert run.poll() is None
+
+
+def free_tcp_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("scheme", ["udpout", "tcpout"])
+def test_udpout_and_tcp_links_reach_their_one_peer(tmp_path, scheme):
+    # The peer listens first; the daemon connects (or sends) to it.
+    port = free_tcp_port() if scheme == "tcpout" else free_udp_port()
+    peer_url = f"{'tcpin' if scheme == 'tcpout' else 'udpin'}:127.0.0.1:{port}"
+    ap = Autopilot(port, url=peer_url)
+    with start_daemon(tmp_path, mavlink_url=f"{scheme}:127.0.0.1:{port}") as (_, _, run):
+        hb = ap.pump(10, lambda m: ap.from_daemon(m, "HEARTBEAT") and m.get_srcSystem() == AP_SYSID)
+        assert hb is not None, "no heartbeat from the daemon"
+        ap.mav.mav.param_request_read_send(AP_SYSID, DAEMON_COMP, b"AADC_ENABLE", -1)
+        assert ap.pump(3, lambda m: m.get_type() == "PARAM_VALUE") is not None
+        assert states_from_daemon(ap, 0), "no telemetry"
         assert run.poll() is None
