@@ -345,7 +345,8 @@ impl Core {
         } else {
             match self.params.set(&name, s.param_value) {
                 Ok(_) => self.apply_param(index),
-                Err(e) => self.status(MavSeverity::MAV_SEVERITY_WARNING, &format!("AADC: {e}")),
+                // The text names the parameter (AADC_...) and fits one STATUSTEXT.
+                Err(e) => self.status(MavSeverity::MAV_SEVERITY_WARNING, &e.to_string()),
             }
         }
         self.send_param(index);

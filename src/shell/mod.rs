@@ -125,22 +125,19 @@ pub async fn run_until(
 ) -> anyhow::Result<()> {
     let config = &options.config;
     let settings = CoreSettings::from_config(config)?;
-    let key = match config.mavlink.signing_key_file.as_str() {
-        "" => None,
-        path => Some(mavlink_link::read_signing_key(path.as_ref())?),
-    };
+    let key = config.signing_key()?;
     let setup = servo::BusSetup {
-        joint_ids: config.servos.joint_ids,
-        gripper_id: config.servos.gripper_id,
-        profile_velocity_raw: config.servos.profile_velocity_raw,
-        profile_acceleration_raw: config.servos.profile_acceleration_raw,
+        servos: config.servos.clone(),
         reply_margin_s: config.servos.read_timeout_ms as f64 * 1e-3,
     };
     // The control loop polls the bus itself (see `servo_pipeline`): `open_bus` reopens it
     // for that after the start-up checks.
     let opened = bus_port::open_bus(&options.servo_path, config.servos.baud, &setup).await?;
     let mode = opened.mode;
-    tracing::info!("servos {:?} ready ({mode:?} Sync Read)", setup.joint_ids);
+    tracing::info!(
+        "servos {:?} ready ({mode:?} Sync Read)",
+        setup.servos.joint_ids
+    );
     let allow = AllowList::parse(&config.mavlink.allow_from)
         .map_err(|e| anyhow::anyhow!("mavlink.allow_from: {e}"))?;
     let mut link = mavlink_link::connect(&options.mavlink_url, key).await?;
@@ -259,6 +256,12 @@ pub async fn run_until(
     if let Some(tlog) = tlog {
         report_close("tlog", tlog.file.close());
     }
+    if let Some(router) = router.as_ref().filter(|r| r.spoofed_frames() > 0) {
+        tracing::warn!(
+            "{} MAVLink frames dropped: their ids belong to another address",
+            router.spoofed_frames()
+        );
+    }
     tracing::info!(
         "stopped: {:?}, {} goal sets superseded while the bus was busy",
         daemon.core().counters(),
@@ -285,10 +288,15 @@ fn take_message(
             Verdict::Accept => {}
             Verdict::NotAllowed => return,
             Verdict::Spoofed { bound_to } => {
-                tracing::debug!(
+                let text = format!(
                     "MAVLink from {from} dropped: system {system_id} component {} is at {bound_to}",
                     m.header.component_id
                 );
+                if router.spoofed_frames() == 1 {
+                    tracing::warn!("{text} (further such frames are counted, not logged)");
+                } else {
+                    tracing::debug!("{text}");
+                }
                 return;
             }
         }
