@@ -12,6 +12,7 @@ pub mod daemon;
 pub mod flightlog;
 pub mod logfile;
 pub mod model;
+pub mod numfmt;
 pub mod observer;
 #[cfg(feature = "plot")]
 pub mod plot;

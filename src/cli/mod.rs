@@ -12,3 +12,5 @@ pub mod servo;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod solve;
+#[cfg(feature = "sim")]
+pub mod sweep;

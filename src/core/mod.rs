@@ -345,7 +345,8 @@ impl Core {
             );
         } else {
             if let Err(e) = self.set_param(&name, s.param_value) {
-                self.status(MavSeverity::MAV_SEVERITY_WARNING, &format!("AADC: {e}"));
+                // The text names the parameter (AADC_...) and fits one STATUSTEXT.
+                self.status(MavSeverity::MAV_SEVERITY_WARNING, &e.to_string());
             }
         }
         self.send_param(index);

@@ -125,10 +125,7 @@ pub async fn run_until(
 ) -> anyhow::Result<()> {
     let config = &options.config;
     let settings = CoreSettings::from_config(config)?;
-    let key = match config.mavlink.signing_key_file.as_str() {
-        "" => None,
-        path => Some(mavlink_link::read_signing_key(path.as_ref())?),
-    };
+    let key = config.signing_key()?;
     let setup = servo::BusSetup {
         servos: config.servos.clone(),
         reply_margin_s: config.servos.read_timeout_ms as f64 * 1e-3,
@@ -259,6 +256,12 @@ pub async fn run_until(
     if let Some(tlog) = tlog {
         report_close("tlog", tlog.file.close());
     }
+    if let Some(router) = router.as_ref().filter(|r| r.spoofed_frames() > 0) {
+        tracing::warn!(
+            "{} MAVLink frames dropped: their ids belong to another address",
+            router.spoofed_frames()
+        );
+    }
     tracing::info!(
         "stopped: {:?}, {} goal sets superseded while the bus was busy",
         daemon.core().counters(),
@@ -285,10 +288,15 @@ fn take_message(
             Verdict::Accept => {}
             Verdict::NotAllowed => return,
             Verdict::Spoofed { bound_to } => {
-                tracing::debug!(
+                let text = format!(
                     "MAVLink from {from} dropped: system {system_id} component {} is at {bound_to}",
                     m.header.component_id
                 );
+                if router.spoofed_frames() == 1 {
+                    tracing::warn!("{text} (further such frames are counted, not logged)");
+                } else {
+                    tracing::debug!("{text}");
+                }
                 return;
             }
         }
