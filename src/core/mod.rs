@@ -184,6 +184,11 @@ impl Core {
         std::mem::take(&mut self.outbox)
     }
 
+    /// Takes only the MAVLink messages the core wants sent (the rest stays queued).
+    pub fn poll_outbox_mavlink(&mut self) -> Vec<MavMessage> {
+        std::mem::take(&mut self.outbox.mavlink)
+    }
+
     /// A decoded MAVLink message. `signed` says whether its frame carried a valid signature.
     pub fn handle_mavlink(
         &mut self,

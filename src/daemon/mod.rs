@@ -76,7 +76,10 @@ impl Daemon {
         }
     }
 
-    /// A decoded MAVLink message; `signed`: its frame carried a valid signature.
+    /// A decoded MAVLink message; `signed`: its frame carried a valid signature. Its answers
+    /// (parameter values, acks, refusals) are queued for [`Daemon::poll_mavlink`] at once, so
+    /// a driver that polls right after this call gets exactly them and can send them where
+    /// the message came from.
     pub fn handle_mavlink(
         &mut self,
         now_s: f64,
@@ -85,6 +88,7 @@ impl Daemon {
         signed: bool,
     ) {
         self.core.handle_mavlink(now_s, header, msg, signed);
+        self.mavlink.extend(self.core.poll_outbox_mavlink());
     }
 
     /// Bytes read from the servo port.

@@ -190,14 +190,20 @@ pub async fn run_until(
         tokio::select! {
             biased;
             _ = &mut stop => break,
-            Some(m) = mav_rx.recv() => take_message(&mut daemon, router.as_mut(), tlog.as_mut(), now(), &m),
+            Some(m) = mav_rx.recv() => {
+                if let Some(to) = take_message(&mut daemon, router.as_mut(), tlog.as_mut(), now(), &m) {
+                    send_queued(&mut daemon, &mut link, tlog.as_mut(), &[to], now()).await;
+                }
+            }
             _ = tokio::time::sleep_until(deadline) => {}
             else => break,
         }
         // Every wake-up follows the daemon's calling contract: every message that has come,
         // the servos' replies so far, the time, then what it has to send.
         while let Ok(m) = mav_rx.try_recv() {
-            take_message(&mut daemon, router.as_mut(), tlog.as_mut(), now(), &m);
+            if let Some(to) = take_message(&mut daemon, router.as_mut(), tlog.as_mut(), now(), &m) {
+                send_queued(&mut daemon, &mut link, tlog.as_mut(), &[to], now()).await;
+            }
         }
         // The core faults on the silence while the port is gone.
         while let Some(p) = port.port() {
@@ -230,23 +236,10 @@ pub async fn run_until(
         while let Some(Event::GripperFailed { id, error }) = daemon.poll_event() {
             tracing::error!("gripper servo {id}: {error}");
         }
-        let header = daemon.mav_header();
         if let Some(router) = &router {
             router.destinations(now(), daemon.core().autopilot_id(), &mut destinations);
         }
-        while let Some(m) = daemon.poll_mavlink() {
-            if let mavlink::dialects::ardupilotmega::MavMessage::STATUSTEXT(t) = &m {
-                tracing::info!("{}", t.text.to_str().unwrap_or(""));
-            }
-            let frame = link.encode(&header, &m);
-            if let Err(e) = link.send(&frame, &destinations).await {
-                tracing::warn!("MAVLink send: {e}");
-            }
-            if let Some(tlog) = &mut tlog {
-                let outage = tlog.record(now(), frame.raw_bytes());
-                report_outage(&mut daemon, "tlog", outage);
-            }
-        }
+        send_queued(&mut daemon, &mut link, tlog.as_mut(), &destinations, now()).await;
         let t = now();
         while let Some(r) = daemon.poll_log() {
             let outage = log.append(&r, t);
@@ -273,23 +266,53 @@ pub async fn run_until(
     Ok(())
 }
 
+/// Sends everything the daemon has queued to `destinations` (ignored on a stream link) and
+/// records it in the tlog.
+async fn send_queued(
+    daemon: &mut Daemon,
+    link: &mut mavlink_link::Link,
+    mut tlog: Option<&mut TlogFile>,
+    destinations: &[std::net::SocketAddr],
+    now_s: f64,
+) {
+    let header = daemon.mav_header();
+    while let Some(m) = daemon.poll_mavlink() {
+        if let mavlink::dialects::ardupilotmega::MavMessage::STATUSTEXT(t) = &m {
+            tracing::info!("{}", t.text.to_str().unwrap_or(""));
+        }
+        let frame = link.encode(&header, &m);
+        if let Err(e) = link.send(&frame, destinations).await {
+            tracing::warn!("MAVLink send: {e}");
+        }
+        if let Some(tlog) = tlog.as_deref_mut() {
+            let outage = tlog.record(now_s, frame.raw_bytes());
+            report_outage(daemon, "tlog", outage);
+        }
+    }
+}
+
 /// One received message: through the routing table on a datagram link (which drops refused
-/// and spoofed senders), then to the core.
+/// and spoofed senders), then to the core. Returns the sender's address when the message
+/// was a request on a datagram link: the caller sends what the daemon queued in answer
+/// there, and only there (the loop drains the queue every turn and the daemon queues a
+/// message's answers at once, so at this point the queue holds only them), so that nobody's
+/// requests load the autopilot's link.
 fn take_message(
     daemon: &mut Daemon,
     router: Option<&mut Router>,
     tlog: Option<&mut TlogFile>,
     now_s: f64,
     m: &mavlink_link::Received,
-) {
+) -> Option<std::net::SocketAddr> {
+    let mut reply_to = None;
     if let (Some(router), Some(from)) = (router, m.from) {
         let Ok(system_id) = u8::try_from(m.header.system_id) else {
-            return;
+            return None;
         };
         let kind = FrameKind::of_message_id(m.message.message_id());
         match router.on_frame(now_s, from, system_id, m.header.component_id, kind) {
-            Verdict::Accept => {}
-            Verdict::NotAllowed => return,
+            Verdict::Accept => reply_to = (kind == FrameKind::Request).then_some(from),
+            Verdict::NotAllowed => return None,
             Verdict::Spoofed { bound_to } => {
                 let text = format!(
                     "MAVLink from {from} dropped: system {system_id} component {} is at {bound_to}",
@@ -300,7 +323,7 @@ fn take_message(
                 } else {
                     tracing::debug!("{text}");
                 }
-                return;
+                return None;
             }
         }
     }
@@ -309,4 +332,5 @@ fn take_message(
         report_outage(daemon, "tlog", outage);
     }
     daemon.handle_mavlink(now_s, &m.header, &m.message, m.signed);
+    reply_to
 }

@@ -2,7 +2,7 @@
 
 The daemon must keep its periodic output (heartbeat, AADC_STATE telemetry) going to the
 autopilot's address however fast another address sends, with signing off and on; a peer that
-shows a heartbeat gets copies, a request is answered where it came from, frames claiming the
+shows a heartbeat gets copies, a request is answered where it came from and only there, frames claiming the
 autopilot's ids from another address are dropped, and `mavlink.allow_from` shuts everything
 else out. `udpout:` and `tcpout:` links, with one peer, reach it.
 """
@@ -114,6 +114,8 @@ def test_a_flooding_peer_does_not_take_the_autopilots_stream(tmp_path, signing):
         # The flooder showed a heartbeat and asked for a parameter: it gets copies and answers.
         kinds = {m.get_type() for m in flood.received}
         assert "HEARTBEAT" in kinds and "PARAM_VALUE" in kinds, kinds
+        # Its answers went to it alone: the autopilot asked nothing and got no PARAM_VALUE.
+        assert not [m for _, m in ap.received if m.get_type() == "PARAM_VALUE"]
         assert run.poll() is None
 
 
