@@ -10,3 +10,5 @@ pub mod servo;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod solve;
+#[cfg(feature = "sim")]
+pub mod sweep;

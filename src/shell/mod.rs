@@ -125,10 +125,7 @@ pub async fn run_until(
 ) -> anyhow::Result<()> {
     let config = &options.config;
     let settings = CoreSettings::from_config(config)?;
-    let key = match config.mavlink.signing_key_file.as_str() {
-        "" => None,
-        path => Some(mavlink_link::read_signing_key(path.as_ref())?),
-    };
+    let key = config.signing_key()?;
     let setup = servo::BusSetup {
         servos: config.servos.clone(),
         reply_margin_s: config.servos.read_timeout_ms as f64 * 1e-3,

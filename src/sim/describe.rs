@@ -29,12 +29,16 @@ pub fn describe(s: &Scenario) -> String {
         let _ = writeln!(out, "\nDisturbance torques on the body:\n");
     }
     for d in &s.disturbances {
-        let shape = match d.profile {
+        let shape = match &d.profile {
             Profile::Sine { period_s } => format!(
                 "{} sin(2π (t − {}) / {period_s}) N·m",
                 d.amplitude_nm, d.start_s
             ),
             Profile::Step => format!("{} N·m", d.amplitude_nm),
+            Profile::Turbulence(t) => format!(
+                "turbulence of RMS {} N·m, corner {} Hz (seed {})",
+                d.amplitude_nm, t.corner_hz, t.seed
+            ),
         };
         let _ = writeln!(
             out,

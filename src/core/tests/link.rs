@@ -128,6 +128,17 @@ fn parameters_list_read_set_and_refuse_out_of_range() {
     );
     assert_eq!(rig.core.control.eso.bandwidth(), [8.0, 20.0, 2.0]);
 
+    // A huge value's refusal still carries the reason and the range within one STATUSTEXT.
+    rig.set_param("AADC_W1", 3.4e12, false);
+    let texts = rig.status_texts();
+    assert!(
+        texts
+            .iter()
+            .any(|t| t == "AADC_W1 3.4e12 out of range [0.001, 1000]"),
+        "{texts:?}"
+    );
+    rig.take_sent();
+
     // Addressed to another component: not ours to answer.
     rig.send_from_gcs(
         MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
