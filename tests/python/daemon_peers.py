@@ -93,25 +93,30 @@ class Autopilot:
 
 
 
-def start_mockbus(link):
-    """`dxl-mockbus` on the pty link `link`, once it is ready."""
-    bus = subprocess.Popen([str(BIN_DIR / "dxl-mockbus"), "--link", str(link)], stdout=subprocess.PIPE, text=True)
+def start_mockbus(link, args=()):
+    """`dxl-mockbus` on the pty link `link` with extra `args`, once it is ready; its stdin is a
+    pipe (for `--faults-stdin`)."""
+    bus = subprocess.Popen(
+        [str(BIN_DIR / "dxl-mockbus"), "--link", str(link), *args],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+    )
     assert bus.stdout.readline().strip() == "ready"
     return bus
 
 
 @contextlib.contextmanager
-def start_daemon(tmp_path, mavlink_lines="", buses=None, mavlink_url=None):
+def start_daemon(tmp_path, mavlink_lines="", buses=None, mavlink_url=None, bus_args=()):
     """dxl-mockbus and `aadc run` with BASE_CONFIG plus `mavlink_lines` (keys of its [mavlink]
     table); yields
     (UDP port the daemon listens on, log dir, daemon process). The mock bus process is
     appended to `buses` (a list) when given, and whatever the caller appends there is
-    stopped at the end too. `mavlink_url` replaces the daemon's `udpin:` link."""
+    stopped at the end too. `mavlink_url` replaces the daemon's `udpin:` link; `bus_args`
+    go to dxl-mockbus."""
     link = tmp_path / "ttyDXL"
     buses = [] if buses is None else buses
     procs = []
     try:
-        buses.append(start_mockbus(link))
+        buses.append(start_mockbus(link, bus_args))
         config = tmp_path / "aadc.toml"
         config.write_text(BASE_CONFIG + mavlink_lines)
         port = free_udp_port()

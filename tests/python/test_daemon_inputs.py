@@ -1,0 +1,32 @@
+"""`aadc run` against a pymavlink autopilot that sends the odd bad value: one sample stamped
+far in the future, a parameter set to a huge value. Neither may cost the swing, and a refusal
+must say why within one STATUSTEXT."""
+
+import time
+
+from daemon_peers import AP_SYSID, DAEMON_COMP, Autopilot, mavutil, start_daemon
+
+
+def test_one_sample_from_the_future_is_dropped_without_a_failsafe(tmp_path):
+    with start_daemon(tmp_path) as (port, _, _):
+        ap = Autopilot(port)
+        assert ap.pump(5, lambda m: ap.from_daemon(m, "HEARTBEAT") and m.get_srcSystem() == AP_SYSID)
+        ap.mav.mav.param_set_send(AP_SYSID, DAEMON_COMP, b"AADC_ENABLE", 1.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        assert ap.pump(8, lambda m: m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "AADC_STATE" and m.value == 1.0)
+        ap.pump(0.5)
+        t = time.monotonic()
+        hour_ms = 3_600_000
+        ap.mav.mav.attitude_quaternion_send(ap.ms() + hour_ms, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, repr_offset_q=[0] * 4)
+        ap.pump(2.0)
+        states = [m.value for when, m in ap.received
+                  if when >= t and m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "AADC_STATE"]
+        assert len(states) > 20 and set(states) == {1.0}, f"states after the outlier: {sorted(set(states))}"
+
+
+def test_a_huge_parameter_value_is_refused_with_its_reason_in_one_statustext(tmp_path):
+    with start_daemon(tmp_path) as (port, _, _):
+        ap = Autopilot(port)
+        assert ap.pump(5, lambda m: ap.from_daemon(m, "HEARTBEAT") and m.get_srcSystem() == AP_SYSID)
+        ap.mav.mav.param_set_send(AP_SYSID, DAEMON_COMP, b"AADC_W1", 3.4e12, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        text = ap.pump(3, lambda m: m.get_type() == "STATUSTEXT" and "AADC_W1" in m.text)
+        assert text is not None and text.text == "AADC_W1 3.4e12 out of range [0.001, 1000]", text
