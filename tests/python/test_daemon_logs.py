@@ -3,6 +3,7 @@
 tmpfs), where only whole records may reach the files, the operator hears once per outage,
 writing resumes when space comes back and SIGTERM still exits 0."""
 
+import hashlib
 import os
 import signal
 import struct
@@ -13,6 +14,7 @@ import pytest
 from daemon_peers import AP_SYSID, DAEMON_COMP, Autopilot, mavutil, start_daemon
 
 FLIGHT_LOG_FIELDS = 25
+KEY = hashlib.sha256(b"aadc tlog test").digest()
 
 
 def walk_tlog(data):
@@ -47,9 +49,17 @@ def csv_lines(logs):
     return lines
 
 
-def test_the_tlog_holds_every_frame_both_ways_and_pymavlink_reads_it(tmp_path):
-    with start_daemon(tmp_path) as (port, logs, run):
+@pytest.mark.parametrize("signing", [False, True], ids=["unsigned", "signed"])
+def test_the_tlog_holds_every_frame_both_ways_and_pymavlink_reads_it(tmp_path, signing):
+    lines = ""
+    if signing:
+        key_file = tmp_path / "signing.key"
+        key_file.write_text(KEY.hex() + "\n")
+        lines = f'signing_key_file = "{key_file}"\n'
+    with start_daemon(tmp_path, lines) as (port, logs, run):
         ap = Autopilot(port)
+        if signing:
+            ap.mav.setup_signing(KEY, sign_outgoing=True)
         t_start = time.time()
         assert ap.pump(5, lambda m: ap.from_daemon(m, "HEARTBEAT")) is not None
         ap.mav.mav.param_request_read_send(AP_SYSID, DAEMON_COMP, b"AADC_ENABLE", -1)
@@ -76,6 +86,9 @@ def test_the_tlog_holds_every_frame_both_ways_and_pymavlink_reads_it(tmp_path):
     # ... and sent by the daemon.
     assert {(DAEMON_COMP, "HEARTBEAT"), (DAEMON_COMP, "PARAM_VALUE"), (DAEMON_COMP, "COMMAND_LONG")} <= kinds
     assert any(m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "AADC_STATE" for m in messages)
+    # Signed frames are recorded with their signatures (13 bytes after the checksum).
+    signed_frames = [f for _, f in records if f[2] & 1]
+    assert len(signed_frames) == (len(records) if signing else 0)
     # pymavlink's timestamps are the records' own.
     assert messages[-1]._timestamp == pytest.approx(stamps[-1], abs=1e-3)
 
