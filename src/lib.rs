@@ -12,11 +12,14 @@ pub mod daemon;
 pub mod flightlog;
 pub mod logfile;
 pub mod model;
+pub mod numfmt;
 pub mod observer;
 #[cfg(feature = "plot")]
 pub mod plot;
 #[cfg(feature = "plot")]
 pub mod postflight;
+#[cfg(feature = "sim")]
+pub mod replay;
 pub mod routing;
 pub mod shell;
 #[cfg(feature = "sim")]

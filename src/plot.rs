@@ -119,10 +119,12 @@ fn segments(points: &[(f64, f64)]) -> impl Iterator<Item = &[(f64, f64)]> {
         .filter(|s| !s.is_empty())
 }
 
+/// `x_label`: what the horizontal axis is, spanning `(t_min, t_max)`.
 fn draw_panel(
     area: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
     panel: &Panel,
     (t_min, t_max): (f64, f64),
+    x_label: &str,
 ) -> anyhow::Result<()> {
     let (lo, hi) = y_range(panel);
     let mut chart = ChartBuilder::on(area)
@@ -134,7 +136,7 @@ fn draw_panel(
         .build_cartesian_2d(t_min..t_max, lo..hi)
         .map_err(|e| anyhow::anyhow!("chart: {e}"))?;
     let mut mesh = chart.configure_mesh();
-    mesh.x_desc("time (s)")
+    mesh.x_desc(x_label)
         .y_desc(panel.y_label)
         .label_style((FAMILY, 14))
         .axis_desc_style((FAMILY, 15))
@@ -217,8 +219,25 @@ pub fn draw_figure(
     let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
     for (area, panel) in root.split_evenly((rows, cols)).iter().zip(panels) {
-        draw_panel(area, panel, t_range)?;
+        draw_panel(area, panel, t_range, "time (s)")?;
     }
+    root.present()
+        .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+    Ok(())
+}
+
+/// Draws one panel whose horizontal axis is `x_label` over `x_range` (not time), e.g. a
+/// distribution, into the PNG at `path`.
+pub fn draw_xy_figure(
+    path: &Path,
+    panel: &Panel,
+    x_label: &str,
+    x_range: (f64, f64),
+) -> anyhow::Result<()> {
+    register_font()?;
+    let root = BitMapBackend::new(path, (900, 520)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+    draw_panel(&root, panel, x_range, x_label)?;
     root.present()
         .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
     Ok(())

@@ -36,6 +36,7 @@ pub use arm::{ArmPhysics, SwingPlan, SwingPlanner, SwingRequest};
 pub use interface::{
     Counters, CycleRecord, ServoFailure, ServoReading, ServoReadings, ServoRequest, SupervisorState,
 };
+pub use messages::name_of;
 pub use settings::{CoreSettings, RateSource, SettingsError, TorqueSource};
 
 use crate::observer::Eso;
@@ -185,6 +186,11 @@ impl Core {
     /// Takes everything the core wants sent.
     pub fn poll_outbox(&mut self) -> Outbox {
         std::mem::take(&mut self.outbox)
+    }
+
+    /// Takes only the MAVLink messages the core wants sent (the rest stays queued).
+    pub fn poll_outbox_mavlink(&mut self) -> Vec<MavMessage> {
+        std::mem::take(&mut self.outbox.mavlink)
     }
 
     /// A decoded MAVLink message. `signed` says whether its frame carried a valid signature.
@@ -352,12 +358,20 @@ impl Core {
                 &format!("AADC: unsigned set of {name} refused"),
             );
         } else {
-            match self.params.set(&name, s.param_value) {
-                Ok(_) => self.apply_param(index),
-                Err(e) => self.status(MavSeverity::MAV_SEVERITY_WARNING, &format!("AADC: {e}")),
+            if let Err(e) = self.set_param(&name, s.param_value) {
+                // The text names the parameter (AADC_...) and fits one STATUSTEXT.
+                self.status(MavSeverity::MAV_SEVERITY_WARNING, &e.to_string());
             }
         }
         self.send_param(index);
+    }
+
+    /// Sets a parameter by the rules of PARAM_SET (the same range check; on refusal nothing
+    /// changes), without a reply: what a PARAM_SET does once accepted.
+    pub fn set_param(&mut self, name: &str, value: f32) -> Result<(), params::ParamError> {
+        let index = self.params.set(name, value)?;
+        self.apply_param(index);
+        Ok(())
     }
 
     /// Carries a changed parameter into the parts that use it.

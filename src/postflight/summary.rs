@@ -14,6 +14,16 @@ pub fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[rank - 1]
 }
 
+/// The median of sorted, non-empty `sorted` (the mean of the middle two for an even count).
+pub fn median(sorted: &[f64]) -> f64 {
+    let n = sorted.len();
+    if n % 2 == 1 {
+        sorted[n / 2]
+    } else {
+        0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
+    }
+}
+
 /// Median, 99th percentile (nearest rank) and maximum of solve times, µs.
 pub fn solve_time_stats(mut times_us: Vec<f64>) -> Option<(f64, f64, f64)> {
     if times_us.is_empty() {
@@ -21,12 +31,11 @@ pub fn solve_time_stats(mut times_us: Vec<f64>) -> Option<(f64, f64, f64)> {
     }
     times_us.sort_by(f64::total_cmp);
     let n = times_us.len();
-    let median = if n % 2 == 1 {
-        times_us[n / 2]
-    } else {
-        0.5 * (times_us[n / 2 - 1] + times_us[n / 2])
-    };
-    Some((median, percentile(&times_us, 0.99), times_us[n - 1]))
+    Some((
+        median(&times_us),
+        percentile(&times_us, 0.99),
+        times_us[n - 1],
+    ))
 }
 
 /// A stretch of consecutive cycles in one state.

@@ -242,6 +242,29 @@ impl Serialize for Comparison {
     }
 }
 
+impl<'de> Deserialize<'de> for Comparison {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        struct Raw {
+            scenario: String,
+            #[serde(flatten)]
+            ratios: std::collections::HashMap<String, Option<f64>>,
+        }
+        let mut raw = Raw::deserialize(deserializer)?;
+        let mut ratios = [None; 8];
+        for ((name, _), r) in COMPARED.iter().zip(&mut ratios) {
+            *r = raw
+                .ratios
+                .remove(*name)
+                .ok_or_else(|| serde::de::Error::missing_field(name))?;
+        }
+        Ok(Self {
+            scenario: raw.scenario,
+            ratios,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::trace::tests::still_row;
@@ -386,5 +409,6 @@ mod tests {
         assert_eq!(json["scenario"], "t");
         close(json["max_horizontal_offset_m"].as_f64().unwrap(), 0.25);
         assert_eq!(json.as_object().unwrap().len(), 9);
+        assert_eq!(serde_json::from_value::<Comparison>(json).unwrap(), c);
     }
 }
