@@ -1,10 +1,10 @@
 //! The control loop's servo bus, without I/O: the core's [`ServoRequest`]s in, bytes to write
 //! and each read's outcome out, one instruction with replies on the bus at a time.
 //!
-//! The shell feeds it what arrived on the port and polls it on every wake-up, so a reply is
-//! taken at the next wake-up (the next sample, a cycle later at most) rather than waking the
-//! daemon by itself: at 200 Hz those wake-ups were a third of the daemon's CPU time. The
-//! positions reach the core before the cycle that uses them, as before. Requests that
+//! The [`super::Daemon`] feeds it what arrived on the port and polls it on every wake-up,
+//! so a reply is taken at the next wake-up (the next sample, a cycle later at most) rather
+//! than waking the daemon by itself: at 200 Hz such wake-ups would be a third of the daemon's CPU time. The
+//! positions still reach the core before the cycle that uses them. Requests that
 //! queue while the bus is busy coalesce: the newest goals go out, one read answers every
 //! read, and gripper writes keep their order.
 
