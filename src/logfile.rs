@@ -3,13 +3,18 @@
 //! flush interval; when a write fails (ENOSPC, EIO), whatever part of it reached the file is
 //! cut off again, so the file ends at the last whole record, and the buffered records are
 //! dropped and counted. The control loop keeps flying: the writer says once when the outage
-//! starts and once when a later write succeeds (with how many records were lost), and the
-//! caller tells the operator. A shutdown during an outage is no error. The sink is a trait so
+//! starts and once when writes have succeeded for [`RESUME_CONFIRM_S`] (with how many records
+//! were lost), and the caller tells the operator. A disk that is nearly full lets some writes
+//! through (another file freed a little space) and refuses the next: waiting for a run of
+//! good writes keeps that one outage, not a warning every second. A shutdown during an outage is no error. The sink is a trait so
 //! tests can inject a disk that fills up.
 
 use std::fs::{File, OpenOptions};
 use std::io::{self, Write as _};
 use std::path::Path;
+
+/// How long writes must succeed before an outage counts as over.
+pub const RESUME_CONFIRM_S: f64 = 5.0;
 
 /// Where the bytes go.
 pub trait Sink {
@@ -49,8 +54,16 @@ impl Sink for AppendFile {
 pub enum Outage {
     /// A write failed; records are being dropped until one succeeds.
     Started(io::Error),
-    /// A write succeeded again after `lost_records` were dropped.
+    /// Writes have succeeded for [`RESUME_CONFIRM_S`] after `lost_records` were dropped.
     Ended { lost_records: u64 },
+}
+
+#[derive(Debug, Clone, Copy)]
+struct OutageState {
+    /// Records dropped since it started.
+    lost: u64,
+    /// Since when writes have succeeded, if the last one did.
+    good_since_s: Option<f64>,
 }
 
 /// Whole records to a [`Sink`], buffered for up to `flush_interval_s`.
@@ -62,8 +75,8 @@ pub struct RecordFile<S: Sink> {
     buffered_records: u64,
     flush_interval_s: f64,
     last_flush_s: f64,
-    /// Records dropped in the current outage (`None`: writing fine).
-    lost_in_outage: Option<u64>,
+    /// The current outage (`None`: writing fine).
+    outage: Option<OutageState>,
     lost_total: u64,
 }
 
@@ -77,7 +90,7 @@ impl<S: Sink> RecordFile<S> {
             buffered_records: 0,
             flush_interval_s,
             last_flush_s: now_s,
-            lost_in_outage: None,
+            outage: None,
             lost_total: 0,
         }
     }
@@ -107,9 +120,14 @@ impl<S: Sink> RecordFile<S> {
         match result {
             Ok(()) => {
                 self.good_len += len;
-                self.lost_in_outage
-                    .take()
-                    .map(|lost_records| Outage::Ended { lost_records })
+                let outage = self.outage.as_mut()?;
+                let good_since_s = *outage.good_since_s.get_or_insert(now_s);
+                if now_s - good_since_s < RESUME_CONFIRM_S {
+                    return None;
+                }
+                let lost_records = outage.lost;
+                self.outage = None;
+                Some(Outage::Ended { lost_records })
             }
             Err(e) => {
                 // Cut the torn tail: the file ends at the last whole record. Space freed by
@@ -118,13 +136,17 @@ impl<S: Sink> RecordFile<S> {
                     tracing::error!("cannot cut a torn record off the log: {t}");
                 }
                 self.lost_total += records;
-                match &mut self.lost_in_outage {
-                    Some(lost) => {
-                        *lost += records;
+                match &mut self.outage {
+                    Some(outage) => {
+                        outage.lost += records;
+                        outage.good_since_s = None;
                         None
                     }
                     None => {
-                        self.lost_in_outage = Some(records);
+                        self.outage = Some(OutageState {
+                            lost: records,
+                            good_since_s: None,
+                        });
                         Some(Outage::Started(e))
                     }
                 }

@@ -46,15 +46,32 @@ fn a_full_disk_leaves_whole_lines_warns_once_and_writing_resumes() {
     };
     let mut log = RecordFile::new(disk, 0, 1.0, 0.0);
     let mut events = Vec::new();
-    for k in 0..400 {
-        if k == 300 {
-            log.sink.capacity = 100_000; // space comes back
+    let n = 1300;
+    let mut ended_at_s = None;
+    for k in 0..n {
+        let t = f64::from(k) * 0.01;
+        match k {
+            // Another file frees some space and takes it again: the flush at 4 s gets
+            // through, those at 5 and 6 s do not; from 7 s on they all do.
+            300 => log.sink.capacity = log.sink.data.len() + 10_000,
+            420 => log.sink.capacity = log.sink.data.len(),
+            620 => log.sink.capacity = 100_000,
+            _ => {}
         }
-        events.extend(log.append(f64::from(k) * 0.01, |b| line(b, k)));
+        let event = log.append(t, |b| line(b, k));
+        if let Some(Outage::Ended { .. }) = event {
+            ended_at_s = Some(t);
+        }
+        events.extend(event);
         whole_lines(&log.sink.data);
     }
-    events.extend(log.flush(4.0));
+    events.extend(log.flush(f64::from(n) * 0.01));
     assert_eq!(events.len(), 2, "one warning per outage: {events:?}");
+    assert_eq!(
+        ended_at_s,
+        Some(7.0 + RESUME_CONFIRM_S),
+        "resumed after 5 s of good writes"
+    );
     assert!(matches!(&events[0], Outage::Started(e) if e.raw_os_error() == Some(28)));
     let Outage::Ended { lost_records } = events[1] else {
         panic!("{events:?}")
@@ -63,9 +80,9 @@ fn a_full_disk_leaves_whole_lines_warns_once_and_writing_resumes() {
     // came back; the lost ones are exactly the ones counted.
     let kept = whole_lines(&log.sink.data);
     assert!(kept.windows(2).all(|w| w[0] < w[1]));
-    assert_eq!(kept.len() as u64 + lost_records, 400);
+    assert_eq!(kept.len() as u64 + lost_records, u64::from(n));
     assert_eq!(log.lost_records(), lost_records);
-    assert_eq!(*kept.last().unwrap(), 399);
+    assert_eq!(*kept.last().unwrap(), n - 1);
     let (last, lost) = log.close();
     assert!(last.is_none());
     assert_eq!(lost, lost_records);

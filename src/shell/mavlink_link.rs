@@ -137,18 +137,22 @@ impl Link {
     }
 
     /// Sends one frame: to each of `destinations` on a datagram link (the router's), to the
-    /// peer on a stream link.
+    /// peer on a stream link. Returns whether it went anywhere (a datagram link with no
+    /// destination yet, or a `tcpin:` link with no client, sends nothing).
     pub async fn send(
         &self,
         frame: &MAVLinkV2MessageRaw,
         destinations: &[SocketAddr],
-    ) -> std::io::Result<()> {
+    ) -> std::io::Result<bool> {
         match &self.transport {
             Transport::Datagram { socket, .. } => {
-                let mut result = Ok(());
+                let mut result = Ok(false);
                 for to in destinations {
-                    if let Err(e) = socket.send_to(frame.raw_bytes(), to).await {
-                        result = Err(e);
+                    match socket.send_to(frame.raw_bytes(), to).await {
+                        Ok(_) => {
+                            result = result.map(|_| true);
+                        }
+                        Err(e) => result = Err(e),
                     }
                 }
                 result
@@ -156,7 +160,7 @@ impl Link {
             Transport::Stream(conn) => conn
                 .send_raw(&MAVLinkMessageRaw::V2(*frame))
                 .await
-                .map(|_| ())
+                .map(|n| n > 0)
                 .map_err(std::io::Error::other),
         }
     }
@@ -192,8 +196,10 @@ async fn read_datagrams(
         let (n, from) = match socket.recv_from(&mut buffer).await {
             Ok(got) => got,
             Err(e) => {
-                // ICMP port unreachable from a peer that went away, and the like.
+                // ICMP port unreachable from a peer that went away, and the like; a pause so
+                // that an error that persists cannot spin.
                 tracing::debug!("MAVLink link: {e}");
+                tokio::time::sleep(std::time::Duration::from_millis(1)).await;
                 continue;
             }
         };

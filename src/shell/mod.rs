@@ -278,10 +278,14 @@ async fn send_queued(
             tracing::info!("{}", t.text.to_str().unwrap_or(""));
         }
         let frame = link.encode(&header, &m);
-        if let Err(e) = link.send(&frame, destinations).await {
-            tracing::warn!("MAVLink send: {e}");
-        }
-        if let Some(tlog) = tlog.as_deref_mut() {
+        let sent = match link.send(&frame, destinations).await {
+            Ok(sent) => sent,
+            Err(e) => {
+                tracing::warn!("MAVLink send: {e}");
+                true // to some destination, perhaps
+            }
+        };
+        if sent && let Some(tlog) = tlog.as_deref_mut() {
             let outage = tlog.record(now_s, frame.raw_bytes());
             report_outage(daemon, "tlog", outage);
         }

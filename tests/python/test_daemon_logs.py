@@ -121,12 +121,16 @@ def test_a_full_disk_tears_nothing_warns_once_resumes_and_sigterm_exits_0(tmp_pa
         assert statustexts(ap, "not written"), "no STATUSTEXT when the disk filled"
         ap.pump(2.5)  # flushes keep failing: still one notice per log
         full = statustexts(ap, "not written")
-        assert len(full) <= 2 and len(set(full)) == len(full), full
+        assert len(full) <= 2 and len(set(full)) == len(full), full  # at most one per log
         stderr = (tmp_path / "aadc-run.stderr").read_text()
         assert stderr.count("flight log: ") - stderr.count("flight log: writing again") == 1, stderr
 
+        # Space comes back: the filler goes and the file system grows (5 s of good writes
+        # end the outage, more than the 64 kB would hold).
         os.remove(filler)
-        assert ap.pump(5, lambda m: m.get_type() == "STATUSTEXT" and "flight log resumed" in m.text) is not None, \
+        subprocess.run(["mount", "-o", "remount,size=8m", str(tiny_disk)], check=True)
+        # Resumed once writes have succeeded for 5 s (RESUME_CONFIRM_S).
+        assert ap.pump(12, lambda m: m.get_type() == "STATUSTEXT" and "flight log resumed" in m.text) is not None, \
             "logging did not resume when space came back"
         csv_before_stop = len(csv_lines(logs))
         run.send_signal(signal.SIGTERM)
