@@ -13,6 +13,11 @@
 //!   for bytes the host sent to the servos or `<` for bytes the servos sent to the host,
 //!   then the bytes as they crossed the wire (two hex digits each, space separated), in
 //!   the chunks they arrived in. Times never decrease.
+//! - A server that cannot keep the bus's time notes it in comments a reader may skip:
+//!   `# late T D` (the mock's pty server: a reply due at bus time `T` went out `D` seconds
+//!   late, written when `D` exceeds [`LATE_NOTE_S`]) and `# stall T D` (`aadc-sitl`: its
+//!   simulation loop did not run for `D` seconds before bus time `T`). A test that sees a
+//!   client time out can tell from them whether the bus was slow.
 //!
 //! A [`Recorder`] writes this (the `dxl-mockbus --record` option and the [`Recorded`]
 //! transport wrapper use it); [`Recording::parse`] reads it; [`decode_session`] runs a
@@ -31,6 +36,9 @@ use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
 
 /// The first line of every recording.
 pub const MAGIC: &str = "# dxl-bus-recording v1";
+
+/// Replies later than this are noted as `# late` by the mock's pty server, s.
+pub const LATE_NOTE_S: f64 = 0.002;
 
 /// Which way bytes went.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -177,6 +185,13 @@ impl Recorder {
         }
         self.out
             .write_all(event_line(t_s, direction, bytes).as_bytes())?;
+        self.out.flush()
+    }
+
+    /// Appends a timing note, `# KIND T D` (module doc): `kind` happened at bus time `t_s`,
+    /// `d_s` seconds off the bus's time.
+    pub fn note(&mut self, kind: &str, t_s: f64, d_s: f64) -> io::Result<()> {
+        writeln!(self.out, "# {kind} {t_s:.6} {d_s:.6}")?;
         self.out.flush()
     }
 }

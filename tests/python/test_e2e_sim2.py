@@ -4,7 +4,9 @@ parameters and sets AADC_ENABLE through the autopilot's forwarding, as an operat
 sim2 runs in real time twice: swing off and swing on. The vehicle's peak horizontal offset over
 the measured part (from the SITL's truth file) must at least halve with the swing on.
 
-Both flights run once for the module (about 100 s of wall clock); the tests judge them.
+Both flights run once for the module (about 100 s of wall clock); the tests judge them. A fault
+while flying fails them, except where the SITL's own servo record proves that the SITL itself
+stalled (its loop or a reply late by more than the daemon's read timeout) just before it.
 """
 
 import csv
@@ -36,9 +38,10 @@ PARAMS = {
 }
 # The servo pty is served by another process on a shared two-core test machine: give its
 # replies more time than a real bus needs (silence still faults the daemon).
-CONFIG = """
+READ_TIMEOUT_S = 0.1
+CONFIG = f"""
 [servos]
-read_timeout_ms = 100
+read_timeout_ms = {round(READ_TIMEOUT_S * 1000)}
 """
 
 
@@ -89,6 +92,7 @@ def fly_sim2(tmp, enable):
     onboard, gcs_port = free_udp_port(), free_udp_port()
     link = tmp / "arm"
     truth = tmp / "truth.csv"
+    servo_record = tmp / "servos.rec"
     config = tmp / "aadc.toml"
     config.write_text(CONFIG)
     sitl = subprocess.Popen(
@@ -100,6 +104,7 @@ def fly_sim2(tmp, enable):
             "--gcs", f"udpin:127.0.0.1:{gcs_port}",
             "--servo-link", str(link),
             "--truth-out", str(truth),
+            "--servo-record", str(servo_record),
         ],
         stdout=subprocess.PIPE,
         stderr=open(tmp / "sitl.err", "w"),
@@ -108,6 +113,8 @@ def fly_sim2(tmp, enable):
     daemon = None
     try:
         wait_for_line(sitl, "ready", 30)
+        sitl_ready_s = time.monotonic()  # the SITL's bus clock starts just before "ready"
+        daemon_start_s = time.monotonic()
         daemon = subprocess.Popen(
             [
                 str(BIN_DIR / "aadc"), "run",
@@ -165,9 +172,37 @@ def fly_sim2(tmp, enable):
     logs = list((tmp / "log").glob("*.csv"))
     assert len(logs) == 1, f"flight logs: {logs}"
     log = list(csv.DictReader(open(logs[0])))
-    stopped = [line for line in open(tmp / "daemon.err") if "stopped answering" in line]
-    faulted_in_flight = any(r["state"] == "fault" for r in while_flying(log))
-    return rows, log, stopped if faulted_in_flight else []
+    faults = [r for r in while_flying(log) if r["state"] == "fault"]
+    excuse = None
+    if faults:
+        # The daemon's log counts from its start, the SITL's bus clock from "ready".
+        fault_bus_s = float(faults[0]["t_s"]) + (daemon_start_s - sitl_ready_s)
+        # The first change to fault in the daemon's stderr says why ("AADC: active -> fault: ...").
+        causes = [line for line in open(tmp / "daemon.err") if "-> fault:" in line]
+        stopped = causes[:1] if causes and "stopped answering" in causes[0] else []
+        stalls = [
+            (t, d)
+            for kind, t, d in rig_timing_notes(servo_record)
+            if d >= READ_TIMEOUT_S and fault_bus_s - 1.0 <= t <= fault_bus_s + 0.5
+        ]
+        if stopped and stalls:
+            t, d = max(stalls, key=lambda s: s[1])
+            excuse = (
+                f"aadc-sitl stalled {d * 1e3:.0f} ms at bus time {t:.2f} s, the daemon faulted "
+                f"at {fault_bus_s:.2f} s: {stopped[0].strip()[-60:]}"
+            )
+    return rows, log, excuse
+
+
+def rig_timing_notes(path):
+    """The SITL's `# late T D` and `# stall T D` notes (dynamixel's record format): when the
+    SITL's replies went out late or its loop did not run."""
+    notes = []
+    for line in open(path):
+        parts = line.split()
+        if len(parts) == 4 and parts[0] == "#" and parts[1] in ("late", "stall"):
+            notes.append((parts[1], float(parts[2]), float(parts[3])))
+    return notes
 
 
 def while_flying(log):
@@ -184,23 +219,23 @@ def peak_offset(rows):
 @pytest.fixture(scope="module")
 def flights(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("sim2")
-    off_rows, off_log, off_stalls = fly_sim2(tmp / "no-swing", enable=False)
-    on_rows, on_log, on_stalls = fly_sim2(tmp / "aadc", enable=True)
+    off_rows, off_log, off_excuse = fly_sim2(tmp / "no-swing", enable=False)
+    on_rows, on_log, on_excuse = fly_sim2(tmp / "aadc", enable=True)
     off, on = peak_offset(off_rows), peak_offset(on_rows)
     print(f"sim2 end to end: peak horizontal offset {off:.4f} m without swing, {on:.4f} m with, ratio {on / off:.3f}")
-    return off_log, on_log, off, on, off_stalls + on_stalls
+    return off_log, on_log, off, on, off_excuse or on_excuse
 
 
-def known_bus_stall(stalls):
-    """A known defect, not this test's subject: on a loaded machine the SITL's servo pty
-    sometimes stops answering for over 0.3 s, and the daemon rightly faults (README)."""
-    if stalls:
-        pytest.xfail(f"aadc-sitl's servo pty stalled and faulted the daemon: {stalls[0].strip()[-80:]}")
+def rig_stalled(excuse):
+    """Not the daemon's fault: the SITL's own record shows that the SITL stalled for longer
+    than the daemon waits for a reply, just before the daemon faulted (README, SITL)."""
+    if excuse:
+        pytest.xfail(excuse)
 
 
 def test_swing_stays_active_and_stable_in_sim2(flights):
-    off_log, on_log, off, on, stalls = flights
-    known_bus_stall(stalls)
+    off_log, on_log, off, on, excuse = flights
+    rig_stalled(excuse)
     # The disabled daemon never swung; the enabled one stayed active (no fault, no failsafe)
     # while the vehicle flew. Its last second is left out: the SITL has exited and taken the
     # servo bus with it, which faults the daemon, as it should.
@@ -213,5 +248,6 @@ def test_swing_stays_active_and_stable_in_sim2(flights):
 
 
 def test_swing_halves_the_peak_offset_of_sim2(flights):
-    _, _, off, on, _ = flights
+    _, _, off, on, excuse = flights
+    rig_stalled(excuse)
     assert on <= 0.5 * off, f"peak offset {on:.4f} m with the swing vs {off:.4f} m without"

@@ -3,7 +3,7 @@
 //! replies are held back until the bus clock reaches the time the [`MockBus`] computed.
 
 use super::MockBus;
-use crate::record::{Direction, Recorder};
+use crate::record::{Direction, LATE_NOTE_S, Recorder};
 use std::collections::VecDeque;
 use std::fs::File;
 use std::io::{self, Read, Write};
@@ -209,6 +209,11 @@ async fn serve(
                 while due.front().is_some_and(|(t, _)| *t <= now) {
                     let Some((t, bytes)) = due.pop_front() else { break };
                     record(Direction::ToHost, t, &bytes);
+                    if now - t > LATE_NOTE_S {
+                        if let Some(r) = &recorder {
+                            let _ = lock(r).note("late", t, now - t);
+                        }
+                    }
                     write_all(&master, &bytes).await?;
                 }
             }

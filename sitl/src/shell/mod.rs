@@ -64,7 +64,7 @@ pub async fn run(opts: Options) -> anyhow::Result<()> {
         ))),
         None => None,
     };
-    let _pty = serve_pty_recorded(&link_path, bus, Arc::new(clock), recorder)
+    let _pty = serve_pty_recorded(&link_path, bus, Arc::new(clock), recorder.clone())
         .map_err(|e| anyhow::anyhow!("servo link {}: {e}", link_path.display()))?;
     eprintln!(
         "aadc-sitl: scenario {} ({} s after a {} s pre-roll), onboard {}, gcs {}, servos on {}",
@@ -88,10 +88,13 @@ pub async fn run(opts: Options) -> anyhow::Result<()> {
     let end_s = opts.scenario.settle_s + opts.scenario.duration_s;
     let mut buf_onboard = vec![0u8; 65536];
     let mut buf_gcs = vec![0u8; 65536];
+    let mut last_step_s = clock.now_s();
     loop {
         tokio::select! {
             _ = tick.tick() => {
                 let now = clock.now_s().min(end_s);
+                note_stall(recorder.as_deref(), now, now - last_step_s);
+                last_step_s = now;
                 vehicle.step_to(now);
             }
             r = onboard.recv(&mut buf_onboard) => {
@@ -126,6 +129,30 @@ pub async fn run(opts: Options) -> anyhow::Result<()> {
         write_truth(path, &vehicle)?;
     }
     Ok(())
+}
+
+/// Gaps of the 1 ms simulation loop longer than this are noted in the servo record, s.
+const STALL_NOTE_S: f64 = 0.01;
+/// ... and said on stderr, s: a daemon with a short reply margin may time out behind them.
+const STALL_WARN_S: f64 = 0.05;
+
+/// Notes that the simulation loop last ran `gap_s` before bus time `now_s`, if that is long:
+/// the machine did not run the SITL in time, so its replies and telemetry were late too.
+fn note_stall(recorder: Option<&Mutex<Recorder>>, now_s: f64, gap_s: f64) {
+    if gap_s > STALL_WARN_S {
+        eprintln!(
+            "aadc-sitl: the simulation loop stalled {:.0} ms before bus time {now_s:.3} s (an overloaded machine?)",
+            gap_s * 1e3
+        );
+    }
+    if gap_s > STALL_NOTE_S {
+        if let Some(r) = recorder {
+            let _ = r
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .note("stall", now_s, gap_s);
+        }
+    }
 }
 
 fn write_truth<B: crate::vehicle::ServoBus>(
