@@ -45,7 +45,11 @@ say() { printf 'install.sh: %s\n' "$*"; }
 install -d "$root/usr/local/bin" "$root/etc/aadc" "$root/etc/systemd/system" "$root/etc/udev/rules.d"
 install -m 0755 "$bin" "$root/usr/local/bin/aadc"
 say "binary -> /usr/local/bin/aadc"
-install -m 0644 "$here/aadc.service" "$root/etc/systemd/system/aadc.service"
+# The unit names the Debian package's /usr/bin/aadc; this script installs to /usr/local/bin.
+sed 's#^ExecStart=/usr/bin/aadc #ExecStart=/usr/local/bin/aadc #' "$here/aadc.service" >"$root/etc/systemd/system/aadc.service"
+chmod 0644 "$root/etc/systemd/system/aadc.service"
+grep -q '^ExecStart=/usr/local/bin/aadc ' "$root/etc/systemd/system/aadc.service" ||
+  { echo "install.sh: could not point aadc.service at /usr/local/bin/aadc" >&2; exit 1; }
 install -m 0644 "$here/99-aadc-u2d2.rules" "$root/etc/udev/rules.d/99-aadc-u2d2.rules"
 if [ -e "$root/etc/aadc/aadc.toml" ]; then
   say "kept the existing /etc/aadc/aadc.toml"
