@@ -258,6 +258,32 @@ mod tests {
         f.plant().body().position.xy().norm()
     }
 
+    /// The closed loop's figures without swing (seed 1), pinned near their measured values so
+    /// that a change of the plant or the autopilot that moves them shows: `(figure, measured,
+    /// relative tolerance)`. Measured on x86_64 with `cargo test -p sitl --lib flight --
+    /// --nocapture` (each test prints its figures); the 2 % covers floating-point differences
+    /// between machines. A deliberate change re-pins them from that output.
+    const BASELINES: [(&str, f64, f64); 6] = [
+        ("sim2 max offset m", 0.0632, 0.02),
+        ("sim2 rms offset m", 0.0355, 0.02),
+        ("sim2 max tilt deg", 0.246, 0.02),
+        ("sim1 max offset m", 0.069, 0.02),
+        ("sim1 max climb m", 0.05, 0.02),
+        ("sim1 max pitch deg", 0.8, 0.02),
+    ];
+
+    fn assert_baseline(figure: &str, got: f64) {
+        let (_, measured, tol) = BASELINES
+            .iter()
+            .find(|b| b.0 == figure)
+            .unwrap_or_else(|| panic!("no baseline named {figure}"));
+        assert!(
+            (got - measured).abs() <= tol * measured,
+            "{figure} = {got:.5}, pinned {measured} ± {:.0} % (re-pin if deliberate)",
+            100.0 * tol
+        );
+    }
+
     #[test]
     fn trimmed_hover_stays_within_a_millimetre() {
         let scenario = Scenario {
@@ -305,9 +331,10 @@ mod tests {
             horizontal(&flight)
         );
         assert!(worst_pre < 1e-3);
-        // Up to 1.2 N·m against a vehicle whose only defence is its
-        // position loop: decimetres, not millimetres, and not a crash.
-        assert!(max_off > 0.05 && max_off < 1.0, "{max_off}");
+        // Up to 1.2 N·m against a vehicle whose only defence is its position loop.
+        assert_baseline("sim2 max offset m", max_off);
+        assert_baseline("sim2 rms offset m", rms);
+        assert_baseline("sim2 max tilt deg", max_tilt.to_degrees());
         assert!(horizontal(&flight) < 0.5 * max_off);
     }
 
@@ -341,8 +368,9 @@ mod tests {
         );
         assert!(before < 1e-3);
         // The ball leaves: 3.9 N of surplus thrust and +0.87 N·m of pitch torque.
-        assert!(max_climb > 0.01, "{max_climb}");
-        assert!(max_off > 0.01, "{max_off}");
+        assert_baseline("sim1 max offset m", max_off);
+        assert_baseline("sim1 max climb m", max_climb);
+        assert_baseline("sim1 max pitch deg", max_pitch.to_degrees());
         assert!(late < 0.5 * max_off);
     }
 }

@@ -7,7 +7,7 @@
 //!   times are still measured and reported (`solver_max_us` shows whether the budget would
 //!   have cut a solve short);
 //! - the payload the daemon is told it carries (`arm.payload_kg`) is the scenario's, as the
-//!   operator would configure it for that flight.
+//!   operator would configure it for that flight (`runner::OperatorView` tells it another).
 
 use sitl::scenario::Scenario;
 

@@ -212,6 +212,14 @@ impl Metrics {
             self.rotor_energy_j,
         ]
     }
+
+    /// The compared figure named `field` (a [`COMPARED`] name).
+    pub fn figure(&self, field: &str) -> Option<f64> {
+        COMPARED
+            .iter()
+            .position(|(name, _)| *name == field)
+            .map(|i| self.compared()[i])
+    }
 }
 
 /// `comparison.json`: each figure of [`COMPARED`] as the ratio aadc / no-swing, under the

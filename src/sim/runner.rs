@@ -34,10 +34,25 @@ const GCS: MavHeader = MavHeader {
     sequence: 0,
 };
 
-/// What every run of one command shares: the scenario and the daemon's configuration.
+/// What every run of one command shares: the scenario, the daemon's configuration and what
+/// the operator tells the daemon.
 pub struct Setup {
     pub scenario: Scenario,
     pub config: Config,
+    pub operator: OperatorView,
+}
+
+/// What the operator tells the daemon against what the plant does. A real operator neither
+/// knows the payload's mass exactly nor presses the release at the instant the payload leaves
+/// (the gripper takes time to open, the payload may slip). The default is the exact operator:
+/// the scenario's mass, the command at the plant's release instant.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct OperatorView {
+    /// The gripper release command's time minus the plant's release time, s: positive
+    /// after the payload has left, negative while the gripper still holds it.
+    pub release_command_delay_s: f64,
+    /// The payload mass configured in the daemon (`arm.payload_kg`); `None`: the true mass.
+    pub payload_kg: Option<f64>,
 }
 
 impl Setup {
@@ -48,7 +63,23 @@ impl Setup {
         Ok(Self {
             scenario: scenario.clone(),
             config: super::daemon::flight_config(&config, scenario),
+            operator: OperatorView::default(),
         })
+    }
+
+    /// The same flight with `operator` telling the daemon the payload and the release.
+    pub fn with_operator(mut self, operator: OperatorView) -> Self {
+        self.config.arm.payload_kg = operator.payload_kg.unwrap_or(self.scenario.load_kg);
+        self.operator = operator;
+        self
+    }
+
+    /// Scenario time at which the operator commands the gripper release, if the scenario
+    /// releases the payload.
+    fn release_command_at_s(&self) -> Option<f64> {
+        self.scenario
+            .drop_load_at_s
+            .map(|t| t + self.operator.release_command_delay_s)
     }
 
     /// The true vehicle's rotor constants, for the rotor energy.
@@ -159,7 +190,11 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
                 .encode(GCS, &param_set(target, "AADC_ENABLE", on), &mut gcs_frames);
             enable_sent = true;
         }
-        if !drop_sent && scenario.drop_load_at_s.is_some_and(|t| t_scenario >= t) {
+        if !drop_sent
+            && setup
+                .release_command_at_s()
+                .is_some_and(|t| t_scenario >= t)
+        {
             links
                 .gcs
                 .encode(GCS, &gripper_release(target, 191), &mut gcs_frames);
