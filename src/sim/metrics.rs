@@ -114,22 +114,6 @@ fn check_finite(rows: &[&TraceRow]) -> Result<(), MetricsError> {
     Ok(())
 }
 
-/// Median, 99th percentile (nearest rank) and maximum of solve times, µs.
-fn solve_time_stats(mut times_us: Vec<f64>) -> Option<(f64, f64, f64)> {
-    if times_us.is_empty() {
-        return None;
-    }
-    times_us.sort_by(f64::total_cmp);
-    let n = times_us.len();
-    let median = if n % 2 == 1 {
-        times_us[n / 2]
-    } else {
-        0.5 * (times_us[n / 2 - 1] + times_us[n / 2])
-    };
-    let rank = ((0.99 * n as f64).ceil() as usize).clamp(1, n);
-    Some((median, times_us[rank - 1], times_us[n - 1]))
-}
-
 impl Metrics {
     /// The figures of merit of a run of `scenario` in `mode` lasting `duration_s` measured
     /// seconds. `solve_times` are `(scenario time s, solve µs)` of every solve; only those in
@@ -152,7 +136,7 @@ impl Metrics {
         let mean_speed = |r: &TraceRow| r.motor_rad_s.iter().sum::<f64>() / 6.0;
         let drag_power = |r: &TraceRow| r.motor_rad_s.iter().map(|&w| rotors.power_w(w)).sum();
         let stats = match mode {
-            Mode::Aadc => solve_time_stats(
+            Mode::Aadc => crate::postflight::summary::solve_time_stats(
                 solve_times
                     .iter()
                     .filter(|(t, _)| *t >= 0.0 && *t <= duration_s)
@@ -263,6 +247,29 @@ impl Serialize for Comparison {
             map.serialize_entry(name, r)?;
         }
         map.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for Comparison {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        struct Raw {
+            scenario: String,
+            #[serde(flatten)]
+            ratios: std::collections::HashMap<String, Option<f64>>,
+        }
+        let mut raw = Raw::deserialize(deserializer)?;
+        let mut ratios = [None; 8];
+        for ((name, _), r) in COMPARED.iter().zip(&mut ratios) {
+            *r = raw
+                .ratios
+                .remove(*name)
+                .ok_or_else(|| serde::de::Error::missing_field(name))?;
+        }
+        Ok(Self {
+            scenario: raw.scenario,
+            ratios,
+        })
     }
 }
 
@@ -410,5 +417,6 @@ mod tests {
         assert_eq!(json["scenario"], "t");
         close(json["max_horizontal_offset_m"].as_f64().unwrap(), 0.25);
         assert_eq!(json.as_object().unwrap().len(), 9);
+        assert_eq!(serde_json::from_value::<Comparison>(json).unwrap(), c);
     }
 }

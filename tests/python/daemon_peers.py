@@ -39,10 +39,11 @@ def free_udp_port():
 class Autopilot:
     """The ArduPilot-like peer: streams heartbeat, attitude and PWM outputs, collects replies."""
 
-    def __init__(self, port):
+    def __init__(self, port, url=None):
+        """Sends to the daemon's `udpin:` port, or uses the pymavlink connection `url`."""
         self.port = port
         self.mav = mavutil.mavlink_connection(
-            f"udpout:127.0.0.1:{port}", source_system=AP_SYSID, source_component=1, dialect="ardupilotmega"
+            url or f"udpout:127.0.0.1:{port}", source_system=AP_SYSID, source_component=1, dialect="ardupilotmega"
         )
         self.streaming = True
         self.armed = True
@@ -92,16 +93,25 @@ class Autopilot:
 
 
 
+def start_mockbus(link):
+    """`dxl-mockbus` on the pty link `link`, once it is ready."""
+    bus = subprocess.Popen([str(BIN_DIR / "dxl-mockbus"), "--link", str(link)], stdout=subprocess.PIPE, text=True)
+    assert bus.stdout.readline().strip() == "ready"
+    return bus
+
+
 @contextlib.contextmanager
-def start_daemon(tmp_path, mavlink_lines=""):
+def start_daemon(tmp_path, mavlink_lines="", buses=None, mavlink_url=None):
     """dxl-mockbus and `aadc run` with BASE_CONFIG plus `mavlink_lines` (keys of its [mavlink]
     table); yields
-    (UDP port the daemon listens on, log dir, daemon process)."""
+    (UDP port the daemon listens on, log dir, daemon process). The mock bus process is
+    appended to `buses` (a list) when given, and whatever the caller appends there is
+    stopped at the end too. `mavlink_url` replaces the daemon's `udpin:` link."""
     link = tmp_path / "ttyDXL"
-    bus = subprocess.Popen([str(BIN_DIR / "dxl-mockbus"), "--link", str(link)], stdout=subprocess.PIPE, text=True)
-    procs = [bus]
+    buses = [] if buses is None else buses
+    procs = []
     try:
-        assert bus.stdout.readline().strip() == "ready"
+        buses.append(start_mockbus(link))
         config = tmp_path / "aadc.toml"
         config.write_text(BASE_CONFIG + mavlink_lines)
         port = free_udp_port()
@@ -110,7 +120,7 @@ def start_daemon(tmp_path, mavlink_lines=""):
         run = subprocess.Popen(
             [
                 str(BIN_DIR / "aadc"), "run", "--config", str(config), "--log-dir", str(logs),
-                "--mavlink", f"udpin:127.0.0.1:{port}", "--servo", str(link),
+                "--mavlink", mavlink_url or f"udpin:127.0.0.1:{port}", "--servo", str(link),
             ],
             stderr=stderr.open("w"),
         )
@@ -122,7 +132,7 @@ def start_daemon(tmp_path, mavlink_lines=""):
             time.sleep(0.05)
         yield port, logs, run
     finally:
-        for p in reversed(procs):
+        for p in reversed(procs + buses):
             if p.poll() is None:
                 p.terminate()
                 p.wait(timeout=10)
