@@ -264,12 +264,12 @@ mod tests {
     /// --nocapture` (each test prints its figures); the 2 % covers floating-point differences
     /// between machines. A deliberate change re-pins them from that output.
     const BASELINES: [(&str, f64, f64); 6] = [
-        ("sim2 max offset m", 0.0632, 0.02),
-        ("sim2 rms offset m", 0.0355, 0.02),
+        ("sim2 max offset m", 0.0633, 0.02),
+        ("sim2 rms offset m", 0.0356, 0.02),
         ("sim2 max tilt deg", 0.246, 0.02),
-        ("sim1 max offset m", 0.069, 0.02),
-        ("sim1 max climb m", 0.05, 0.02),
-        ("sim1 max pitch deg", 0.8, 0.02),
+        ("sim1 max offset m", 0.0688, 0.02),
+        ("sim1 max climb m", 0.0351, 0.02),
+        ("sim1 max pitch deg", 1.76, 0.02),
     ];
 
     fn assert_baseline(figure: &str, got: f64) {

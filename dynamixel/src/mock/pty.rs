@@ -209,10 +209,10 @@ async fn serve(
                 while due.front().is_some_and(|(t, _)| *t <= now) {
                     let Some((t, bytes)) = due.pop_front() else { break };
                     record(Direction::ToHost, t, &bytes);
-                    if now - t > LATE_NOTE_S {
-                        if let Some(r) = &recorder {
-                            let _ = lock(r).note("late", t, now - t);
-                        }
+                    if now - t > LATE_NOTE_S
+                        && let Some(r) = &recorder
+                    {
+                        let _ = lock(r).note("late", t, now - t);
                     }
                     write_all(&master, &bytes).await?;
                 }

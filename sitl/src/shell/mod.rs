@@ -145,13 +145,13 @@ fn note_stall(recorder: Option<&Mutex<Recorder>>, now_s: f64, gap_s: f64) {
             gap_s * 1e3
         );
     }
-    if gap_s > STALL_NOTE_S {
-        if let Some(r) = recorder {
-            let _ = r
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .note("stall", now_s, gap_s);
-        }
+    if gap_s > STALL_NOTE_S
+        && let Some(r) = recorder
+    {
+        let _ = r
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .note("stall", now_s, gap_s);
     }
 }
 
