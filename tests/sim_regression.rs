@@ -181,7 +181,9 @@ fn assert_pinned(case: &str, runs: &Runs) {
                 continue;
             };
             let band = p.measured.abs() * p.tol_rel;
-            if !((got - p.measured).abs() <= band) {
+            // NaN fails too.
+            let within = (got - p.measured).abs() <= band;
+            if !within {
                 problems.push(format!(
                     "{case} {} {field} = {got:.6e}, pinned {:.6e} ± {:.1} %",
                     metrics.mode,
