@@ -4,16 +4,24 @@ parameters and sets AADC_ENABLE through the autopilot's forwarding, as an operat
 sim2 runs in real time twice: swing off and swing on. The vehicle's peak horizontal offset over
 the measured part (from the SITL's truth file) must at least halve with the swing on.
 
-Both flights run once for the module (about 100 s of wall clock); the tests judge them.
+A random scenario with steps (`scenarios/random-steps.toml`, drawn by `aadc sweep`'s family,
+a 30 s flight) is flown the same way, twice, and its ratio of peak offsets with and without
+the swing must be the one `aadc sim --mode compare` gives for it, within 0.1: the in-process
+simulation stands for the real-time system.
+
+Each pair of flights runs once for the module (about 100 s and 70 s of wall clock); the tests
+judge them.
 """
 
 import csv
+import json
 import math
 import os
 import signal
 import socket
 import subprocess
 import time
+import tomllib
 from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: rust-mavlink drops MAVLink 1
@@ -83,8 +91,12 @@ class GroundStation:
         return None
 
 
-def fly_sim2(tmp, enable):
-    """Flies sim2 once with the daemon in the loop; returns the truth rows and the daemon's log."""
+RANDOM_STEPS = Path(__file__).resolve().parent / "scenarios" / "random-steps.toml"
+
+
+def fly_sim2(tmp, enable, scenario="sim2", flight_s=50):
+    """Flies `scenario` (sim2, or a file) once in real time with the daemon in the loop, its
+    pre-roll and measured part lasting `flight_s`; returns the truth rows and the daemon's log."""
     tmp.mkdir()
     onboard, gcs_port = free_udp_port(), free_udp_port()
     link = tmp / "arm"
@@ -94,7 +106,7 @@ def fly_sim2(tmp, enable):
     sitl = subprocess.Popen(
         [
             str(BIN_DIR / "aadc-sitl"),
-            "--scenario", "sim2",
+            "--scenario", str(scenario),
             "--speed", "1",
             "--autopilot", f"udpout:127.0.0.1:{onboard}",
             "--gcs", f"udpin:127.0.0.1:{gcs_port}",
@@ -149,8 +161,8 @@ def fly_sim2(tmp, enable):
             text = gs.recv("STATUSTEXT", 5, lambda m: "active" in m.text)
             assert text is not None, "no STATUSTEXT for the change to active"
 
-        # The scenario (20 s pre-roll + 30 s) runs in real time; keep the ground station alive.
-        end = time.monotonic() + 90
+        # The scenario (pre-roll + measured part) runs in real time; keep the ground station alive.
+        end = time.monotonic() + flight_s + 40
         while sitl.poll() is None and time.monotonic() < end:
             gs.recv("STATUSTEXT", 0.5)
         assert sitl.wait(timeout=10) == 0, "aadc-sitl failed"
@@ -175,9 +187,9 @@ def while_flying(log):
     return [r for r in log if float(r["t_s"]) < end]
 
 
-def peak_offset(rows):
+def peak_offset(rows, duration_s=30.0):
     measured = [r for r in rows if float(r["t_s"]) >= 0.0]
-    assert measured and float(measured[-1]["t_s"]) >= 29.9
+    assert measured and float(measured[-1]["t_s"]) >= duration_s - 0.1
     return max(math.hypot(float(r["x_m"]), float(r["y_m"])) for r in measured)
 
 
@@ -215,3 +227,46 @@ def test_swing_stays_active_and_stable_in_sim2(flights):
 def test_swing_halves_the_peak_offset_of_sim2(flights):
     _, _, off, on, _ = flights
     assert on <= 0.5 * off, f"peak offset {on:.4f} m with the swing vs {off:.4f} m without"
+
+
+@pytest.fixture(scope="module")
+def random_steps(tmp_path_factory):
+    """The random scenario with steps: flown in real time both ways, and by `aadc sim`."""
+    tmp = tmp_path_factory.mktemp("random-steps")
+    config = tmp / "aadc.toml"
+    config.write_text(CONFIG)
+    sim = subprocess.run(
+        [
+            str(BIN_DIR / "aadc"), "sim",
+            "--scenario", str(RANDOM_STEPS),
+            "--mode", "compare",
+            "--config", str(config),
+            "--out", str(tmp / "sim"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert sim.returncode == 0, sim.stderr
+    sim_ratio = json.loads((tmp / "sim" / "comparison.json").read_text())["max_horizontal_offset_m"]
+    scenario = tomllib.loads(RANDOM_STEPS.read_text())
+    flight_s = scenario["settle_s"] + scenario["duration_s"]
+    assert flight_s <= 30, "keep the real-time flights short"
+    off_rows, _, off_stalls = fly_sim2(tmp / "no-swing", False, RANDOM_STEPS, flight_s)
+    on_rows, _, on_stalls = fly_sim2(tmp / "aadc", True, RANDOM_STEPS, flight_s)
+    duration_s = scenario["duration_s"]
+    off, on = peak_offset(off_rows, duration_s), peak_offset(on_rows, duration_s)
+    print(
+        f"random steps end to end: peak offset {off:.4f} m without swing, {on:.4f} m with, "
+        f"ratio {on / off:.3f}; aadc sim ratio {sim_ratio:.3f}"
+    )
+    return off, on, sim_ratio, off_stalls + on_stalls
+
+
+def test_random_steps_in_real_time_match_aadc_sim(random_steps):
+    off, on, sim_ratio, stalls = random_steps
+    known_bus_stall(stalls)
+    assert off > 0.02, "the steps should move the vehicle without the swing"
+    assert abs(on / off - sim_ratio) <= 0.1, (
+        f"real time: ratio {on / off:.3f} ({on:.4f} m / {off:.4f} m); aadc sim: {sim_ratio:.3f}"
+    )

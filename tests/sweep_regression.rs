@@ -1,0 +1,76 @@
+//! The swing's targets on random disturbances, as a regression check: a fixed-seed campaign of
+//! the built-in `random` family at the default configuration must keep median max-offset
+//! ratio ≤ 0.45, p90 ≤ 0.65, no case worse than no swing and median max-tilt ratio ≤ 1
+//! (`sweep::stats::TARGETS`, the same the report judges). Seconds in a release build, minutes
+//! in a debug one: `cargo test --release --test sweep_regression`.
+
+use aadc::config::Config;
+use aadc::sim::sweep::family::Family;
+use aadc::sim::sweep::stats::{self, Summary};
+use aadc::sim::sweep::{Campaign, Flight, Source, fly};
+
+/// The controller does not meet the targets yet (`aadc sweep --count 100 --seed 1` gives a
+/// median max-offset ratio of 0.65, README): this check is marked expected-to-fail and fails
+/// both ways, so the day the targets are met it fails until the mark is taken off.
+const EXPECTED_TO_MISS: bool = true;
+
+/// A few dozen cases: the campaign's seed is arbitrary and fixed.
+const CASES: usize = 36;
+const SEED: u64 = 2026;
+
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "minutes in a debug build: cargo test --release --test sweep_regression"
+)]
+fn random_family_keeps_the_sweep_targets() {
+    let config = Config::default();
+    let family = Family::default();
+    let campaign = Campaign {
+        source: Source::Family {
+            family: family.clone(),
+            seed: SEED,
+            count: CASES,
+        },
+        config: toml::to_string(&config).unwrap(),
+        min_no_swing_offset_m: family.min_no_swing_offset_m,
+    };
+    let jobs = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let flight = Flight {
+        campaign: &campaign,
+        config: &config,
+        shard: None,
+        jobs,
+        case_dir: None,
+    };
+    let file = fly(&flight, &|| {}).unwrap();
+    let summary = Summary::of(&file.cases);
+    assert!(
+        summary.scored >= CASES * 3 / 4,
+        "only {} of {CASES} cases scored",
+        summary.scored
+    );
+    let judged = stats::judge(&summary);
+    let table: Vec<String> = judged
+        .iter()
+        .map(|j| {
+            format!(
+                "{}: {} {}",
+                j.target.describe(),
+                j.value_text(),
+                if j.met { "met" } else { "MISSED" }
+            )
+        })
+        .collect();
+    println!("aadc sweep --count {CASES} --seed {SEED}: {}", table.join("; "));
+    let all_met = judged.iter().all(|j| j.met);
+    if EXPECTED_TO_MISS {
+        assert!(
+            !all_met,
+            "the sweep targets are met now: set EXPECTED_TO_MISS = false in tests/sweep_regression.rs ({})",
+            table.join("; ")
+        );
+    } else {
+        assert!(all_met, "sweep targets missed: {}", table.join("; "));
+    }
+}
