@@ -62,7 +62,10 @@ fn random_family_keeps_the_sweep_targets() {
             )
         })
         .collect();
-    println!("aadc sweep --count {CASES} --seed {SEED}: {}", table.join("; "));
+    println!(
+        "aadc sweep --count {CASES} --seed {SEED}: {}",
+        table.join("; ")
+    );
     let all_met = judged.iter().all(|j| j.met);
     if EXPECTED_TO_MISS {
         assert!(

@@ -149,7 +149,7 @@ impl Family {
             hi == 0 || (!self.axes.is_empty() && !self.kinds.is_empty()),
             "`axes` and `kinds` must not be empty when the family draws disturbances"
         );
-        range("amplitude_nm", self.amplitude_nm, f64::MIN)?;
+        range("amplitude_nm", self.amplitude_nm, 0.0)?;
         range("period_s", self.period_s, f64::MIN_POSITIVE)?;
         range("rms_nm", self.rms_nm, 0.0)?;
         range("corner_hz", self.corner_hz, f64::MIN_POSITIVE)?;
@@ -350,6 +350,7 @@ mod tests {
         assert!(err("wind = 3\n").contains("wind"));
         assert!(err("duration_s = 10.0\n").contains("`drop_at_s`"));
         assert!(err("payload_kg = []\n").contains("`payload_kg`"));
+        assert!(err("amplitude_nm = [-0.5, 0.5]\n").contains("`amplitude_nm`"));
         assert!(err("kinds = [\"gust\"]\n").contains("gust"));
     }
 }

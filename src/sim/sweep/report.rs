@@ -217,6 +217,9 @@ fn worst_scenario(file: &SweepFile, case: &Case) -> String {
     out
 }
 
+/// Where `cdf.png`'s ratio axis ends at the latest.
+const CDF_X_CUT: f64 = 3.0;
+
 /// `cdf.png`: the cumulative distribution of each ratio of [`FIGURES`] over the scored
 /// cases, a staircase per figure, and a dashed line at 1 (as good as no swing).
 fn write_cdf(path: &Path, cases: &[Case]) -> anyhow::Result<()> {
@@ -247,12 +250,19 @@ fn write_cdf(path: &Path, cases: &[Case]) -> anyhow::Result<()> {
     let mut no_swing = Line::new("as no swing (1)", RGBColor(40, 40, 40), true);
     no_swing.points = vec![(1.0, 0.0), (1.0, 1.0)];
     lines.push(no_swing);
-    let panel = Panel::new(
-        "Ratios AADC / no-swing: cumulative distribution over the cases",
-        "fraction of cases",
-        lines,
-    );
-    draw_xy_figure(path, &panel, "ratio AADC / no-swing", (0.0, 1.05 * x_max))
+    // A few cases whose no-swing figure is tiny reach ratios of ten and more: cut the axis
+    // so the bulk stays readable, and say so.
+    let cut = x_max > CDF_X_CUT;
+    let title = if cut {
+        format!(
+            "Ratios AADC / no-swing: cumulative distribution over the cases (axis cut at {CDF_X_CUT})"
+        )
+    } else {
+        "Ratios AADC / no-swing: cumulative distribution over the cases".to_string()
+    };
+    let panel = Panel::new(title, "fraction of cases", lines);
+    let x_end = if cut { CDF_X_CUT } else { 1.05 * x_max };
+    draw_xy_figure(path, &panel, "ratio AADC / no-swing", (0.0, x_end))
 }
 
 /// Writes everything of `file` into `out`; `worst` worst cases as scenario files.
