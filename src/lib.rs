@@ -18,6 +18,8 @@ pub mod observer;
 pub mod plot;
 #[cfg(feature = "plot")]
 pub mod postflight;
+#[cfg(feature = "sim")]
+pub mod replay;
 pub mod routing;
 pub mod shell;
 #[cfg(feature = "sim")]
