@@ -192,9 +192,15 @@ fn a_directory_of_scenarios_is_a_campaign() {
         "sweep",
         "--scenarios",
         scenarios.to_str().unwrap(),
+        "--case-figures",
         "--out",
         out.to_str().unwrap(),
     ]);
+    // Asked for, each case's full `aadc sim` output: both runs of the scored case, the
+    // no-swing run alone of the excluded one.
+    assert!(out.join("cases/gust/comparison.json").exists());
+    assert!(out.join("cases/gust/aadc/trace.csv").exists());
+    assert!(out.join("cases/yaw/metrics.json").exists());
     let sweep: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("sweep.json")).unwrap()).unwrap();
     let cases = sweep["cases"].as_array().unwrap();
