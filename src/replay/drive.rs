@@ -10,6 +10,11 @@
 //! every goal the replayed daemon commanded, as its shaped trajectory says. Either way the
 //! commanded trajectory goes on from the core's last command, and the recorded vehicle did not
 //! answer the replayed swing: its attitude, rates and motor outputs are the flight's.
+//!
+//! The replay drives the [`Core`] itself, not the `daemon::Daemon` layer around it: what that
+//! layer adds is the servo bus schedule (instructions, replies and their timing on the wire),
+//! and a recording has no bus to schedule; the core's own calling contract (`handle_*`,
+//! `handle_timeout`, `poll_outbox`, `poll_timeout`) is the same one the layer drives.
 
 use mavlink::dialects::ardupilotmega::{MavMessage, MavType};
 
