@@ -121,7 +121,7 @@ fn panels_for(file: &str, data: &FlightLogData, pose: &PoseTorque) -> Vec<Panel>
     let rows = &data.rows;
     // A replay's trace has no measured joints: its "measured" pose is what the replay assumed.
     let measured = if data.extra("solver_iterations").is_some() {
-        "arm as the replay assumed"
+        "assumed"
     } else {
         "measured"
     };
