@@ -141,8 +141,8 @@ pub fn decode(bytes: &[u8], file: &str) -> anyhow::Result<Decoded> {
     }
     if d.frames.is_empty() && d.unknown.is_empty() {
         anyhow::bail!(
-            "{file}: not a tlog: no MAVLink record in it ({}; a tlog is MAVLink 1 or 2 frames, each after its 8-byte big-endian UNIX time in µs)",
-            warnings.first().map_or("no records", |w| w.as_str())
+            "{file}: not a tlog: none of its {} bytes is a MAVLink record (a tlog is MAVLink 1 or 2 frames, each after its 8-byte big-endian UNIX time in µs)",
+            bytes.len()
         );
     }
     if warnings.len() > LISTED_WARNINGS {
