@@ -4,16 +4,26 @@ parameters and sets AADC_ENABLE through the autopilot's forwarding, as an operat
 sim2 runs in real time twice: swing off and swing on. The vehicle's peak horizontal offset over
 the measured part (from the SITL's truth file) must at least halve with the swing on.
 
-Both flights run once for the module (about 100 s of wall clock); the tests judge them.
+A random scenario with steps (`scenarios/random-steps.toml`, drawn by `aadc sweep`'s family,
+a 30 s flight) is flown the same way, twice, and its ratio of peak offsets with and without
+the swing must be the one `aadc sim --mode compare` gives for it, within 0.1: the in-process
+simulation stands for the real-time system.
+
+Each pair of flights runs once for the module (about 100 s and 70 s of wall clock); the tests
+judge them. A fault while flying fails them, except where the SITL's own servo record proves
+that the SITL itself stalled (its loop or a reply late by more than the daemon's read timeout)
+just before it.
 """
 
 import csv
+import json
 import math
 import os
 import signal
 import socket
 import subprocess
 import time
+import tomllib
 from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: rust-mavlink drops MAVLink 1
@@ -36,9 +46,10 @@ PARAMS = {
 }
 # The servo pty is served by another process on a shared two-core test machine: give its
 # replies more time than a real bus needs (silence still faults the daemon).
-CONFIG = """
+READ_TIMEOUT_S = 0.1
+CONFIG = f"""
 [servos]
-read_timeout_ms = 100
+read_timeout_ms = {round(READ_TIMEOUT_S * 1000)}
 """
 
 
@@ -83,23 +94,29 @@ class GroundStation:
         return None
 
 
-def fly_sim2(tmp, enable):
-    """Flies sim2 once with the daemon in the loop; returns the truth rows and the daemon's log."""
+RANDOM_STEPS = Path(__file__).resolve().parent / "scenarios" / "random-steps.toml"
+
+
+def fly_sim2(tmp, enable, scenario="sim2", flight_s=50):
+    """Flies `scenario` (sim2, or a file) once in real time with the daemon in the loop, its
+    pre-roll and measured part lasting `flight_s`; returns the truth rows and the daemon's log."""
     tmp.mkdir()
     onboard, gcs_port = free_udp_port(), free_udp_port()
     link = tmp / "arm"
     truth = tmp / "truth.csv"
+    servo_record = tmp / "servos.rec"
     config = tmp / "aadc.toml"
     config.write_text(CONFIG)
     sitl = subprocess.Popen(
         [
             str(BIN_DIR / "aadc-sitl"),
-            "--scenario", "sim2",
+            "--scenario", str(scenario),
             "--speed", "1",
             "--autopilot", f"udpout:127.0.0.1:{onboard}",
             "--gcs", f"udpin:127.0.0.1:{gcs_port}",
             "--servo-link", str(link),
             "--truth-out", str(truth),
+            "--servo-record", str(servo_record),
         ],
         stdout=subprocess.PIPE,
         stderr=open(tmp / "sitl.err", "w"),
@@ -108,6 +125,8 @@ def fly_sim2(tmp, enable):
     daemon = None
     try:
         wait_for_line(sitl, "ready", 30)
+        sitl_ready_s = time.monotonic()  # the SITL's bus clock starts just before "ready"
+        daemon_start_s = time.monotonic()
         daemon = subprocess.Popen(
             [
                 str(BIN_DIR / "aadc"), "run",
@@ -149,8 +168,8 @@ def fly_sim2(tmp, enable):
             text = gs.recv("STATUSTEXT", 5, lambda m: "active" in m.text)
             assert text is not None, "no STATUSTEXT for the change to active"
 
-        # The scenario (20 s pre-roll + 30 s) runs in real time; keep the ground station alive.
-        end = time.monotonic() + 90
+        # The scenario (pre-roll + measured part) runs in real time; keep the ground station alive.
+        end = time.monotonic() + flight_s + 40
         while sitl.poll() is None and time.monotonic() < end:
             gs.recv("STATUSTEXT", 0.5)
         assert sitl.wait(timeout=10) == 0, "aadc-sitl failed"
@@ -165,9 +184,37 @@ def fly_sim2(tmp, enable):
     logs = list((tmp / "log").glob("*.csv"))
     assert len(logs) == 1, f"flight logs: {logs}"
     log = list(csv.DictReader(open(logs[0])))
-    stopped = [line for line in open(tmp / "daemon.err") if "stopped answering" in line]
-    faulted_in_flight = any(r["state"] == "fault" for r in while_flying(log))
-    return rows, log, stopped if faulted_in_flight else []
+    faults = [r for r in while_flying(log) if r["state"] == "fault"]
+    excuse = None
+    if faults:
+        # The daemon's log counts from its start, the SITL's bus clock from "ready".
+        fault_bus_s = float(faults[0]["t_s"]) + (daemon_start_s - sitl_ready_s)
+        # The first change to fault in the daemon's stderr says why ("AADC: active -> fault: ...").
+        causes = [line for line in open(tmp / "daemon.err") if "-> fault:" in line]
+        stopped = causes[:1] if causes and "stopped answering" in causes[0] else []
+        stalls = [
+            (t, d)
+            for kind, t, d in rig_timing_notes(servo_record)
+            if d >= READ_TIMEOUT_S and fault_bus_s - 1.0 <= t <= fault_bus_s + 0.5
+        ]
+        if stopped and stalls:
+            t, d = max(stalls, key=lambda s: s[1])
+            excuse = (
+                f"aadc-sitl stalled {d * 1e3:.0f} ms at bus time {t:.2f} s, the daemon faulted "
+                f"at {fault_bus_s:.2f} s: {stopped[0].strip()[-60:]}"
+            )
+    return rows, log, excuse
+
+
+def rig_timing_notes(path):
+    """The SITL's `# late T D` and `# stall T D` notes (dynamixel's record format): when the
+    SITL's replies went out late or its loop did not run."""
+    notes = []
+    for line in open(path):
+        parts = line.split()
+        if len(parts) == 4 and parts[0] == "#" and parts[1] in ("late", "stall"):
+            notes.append((parts[1], float(parts[2]), float(parts[3])))
+    return notes
 
 
 def while_flying(log):
@@ -175,32 +222,32 @@ def while_flying(log):
     return [r for r in log if float(r["t_s"]) < end]
 
 
-def peak_offset(rows):
+def peak_offset(rows, duration_s=30.0):
     measured = [r for r in rows if float(r["t_s"]) >= 0.0]
-    assert measured and float(measured[-1]["t_s"]) >= 29.9
+    assert measured and float(measured[-1]["t_s"]) >= duration_s - 0.1
     return max(math.hypot(float(r["x_m"]), float(r["y_m"])) for r in measured)
 
 
 @pytest.fixture(scope="module")
 def flights(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("sim2")
-    off_rows, off_log, off_stalls = fly_sim2(tmp / "no-swing", enable=False)
-    on_rows, on_log, on_stalls = fly_sim2(tmp / "aadc", enable=True)
+    off_rows, off_log, off_excuse = fly_sim2(tmp / "no-swing", enable=False)
+    on_rows, on_log, on_excuse = fly_sim2(tmp / "aadc", enable=True)
     off, on = peak_offset(off_rows), peak_offset(on_rows)
     print(f"sim2 end to end: peak horizontal offset {off:.4f} m without swing, {on:.4f} m with, ratio {on / off:.3f}")
-    return off_log, on_log, off, on, off_stalls + on_stalls
+    return off_log, on_log, off, on, off_excuse or on_excuse
 
 
-def known_bus_stall(stalls):
-    """A known defect, not this test's subject: on a loaded machine the SITL's servo pty
-    sometimes stops answering for over 0.3 s, and the daemon rightly faults (README)."""
-    if stalls:
-        pytest.xfail(f"aadc-sitl's servo pty stalled and faulted the daemon: {stalls[0].strip()[-80:]}")
+def rig_stalled(excuse):
+    """Not the daemon's fault: the SITL's own record shows that the SITL stalled for longer
+    than the daemon waits for a reply, just before the daemon faulted (README, SITL)."""
+    if excuse:
+        pytest.xfail(excuse)
 
 
 def test_swing_stays_active_and_stable_in_sim2(flights):
-    off_log, on_log, off, on, stalls = flights
-    known_bus_stall(stalls)
+    off_log, on_log, off, on, excuse = flights
+    rig_stalled(excuse)
     # The disabled daemon never swung; the enabled one stayed active (no fault, no failsafe)
     # while the vehicle flew. Its last second is left out: the SITL has exited and taken the
     # servo bus with it, which faults the daemon, as it should.
@@ -213,5 +260,49 @@ def test_swing_stays_active_and_stable_in_sim2(flights):
 
 
 def test_swing_halves_the_peak_offset_of_sim2(flights):
-    _, _, off, on, _ = flights
+    _, _, off, on, excuse = flights
+    rig_stalled(excuse)
     assert on <= 0.5 * off, f"peak offset {on:.4f} m with the swing vs {off:.4f} m without"
+
+
+@pytest.fixture(scope="module")
+def random_steps(tmp_path_factory):
+    """The random scenario with steps: flown in real time both ways, and by `aadc sim`."""
+    tmp = tmp_path_factory.mktemp("random-steps")
+    config = tmp / "aadc.toml"
+    config.write_text(CONFIG)
+    sim = subprocess.run(
+        [
+            str(BIN_DIR / "aadc"), "sim",
+            "--scenario", str(RANDOM_STEPS),
+            "--mode", "compare",
+            "--config", str(config),
+            "--out", str(tmp / "sim"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert sim.returncode == 0, sim.stderr
+    sim_ratio = json.loads((tmp / "sim" / "comparison.json").read_text())["max_horizontal_offset_m"]
+    scenario = tomllib.loads(RANDOM_STEPS.read_text())
+    flight_s = scenario["settle_s"] + scenario["duration_s"]
+    assert flight_s <= 30, "keep the real-time flights short"
+    off_rows, _, off_excuse = fly_sim2(tmp / "no-swing", False, RANDOM_STEPS, flight_s)
+    on_rows, _, on_excuse = fly_sim2(tmp / "aadc", True, RANDOM_STEPS, flight_s)
+    duration_s = scenario["duration_s"]
+    off, on = peak_offset(off_rows, duration_s), peak_offset(on_rows, duration_s)
+    print(
+        f"random steps end to end: peak offset {off:.4f} m without swing, {on:.4f} m with, "
+        f"ratio {on / off:.3f}; aadc sim ratio {sim_ratio:.3f}"
+    )
+    return off, on, sim_ratio, off_excuse or on_excuse
+
+
+def test_random_steps_in_real_time_match_aadc_sim(random_steps):
+    off, on, sim_ratio, excuse = random_steps
+    rig_stalled(excuse)
+    assert off > 0.02, "the steps should move the vehicle without the swing"
+    assert abs(on / off - sim_ratio) <= 0.1, (
+        f"real time: ratio {on / off:.3f} ({on:.4f} m / {off:.4f} m); aadc sim: {sim_ratio:.3f}"
+    )
