@@ -7,7 +7,10 @@ enables the swing (AADC_ENABLE = 1) through the SITL's GCS link. Every `--sample
 daemon's resident memory and CPU time come from /proc; at the end its flight log gives the gaps
 between control cycles. It passes when, after the first minute's warm-up, RSS stays flat (grows
 by less than `--rss-growth-mb`), the daemon never leaves `active` (no fault, no failsafe) and no
-cycle gap exceeds 50 ms; it prints the figures either way and exits 1 on a failure.
+cycle gap exceeds 50 ms; it prints the figures either way and exits 1 on a failure. The daemon
+runs with a 100 ms servo reply margin (as the end-to-end test does: the pty is another process
+on a shared machine) unless `--config` names another configuration; the share of time its
+threads waited for a CPU (schedstat) tells a busy machine from a slow daemon.
 
     MAVLINK20=1 nice python3 benches/daemon_soak.py --minutes 10 [--bin-dir target/release]
 """
@@ -32,6 +35,13 @@ from pymavlink import mavutil  # noqa: E402
 
 MAX_CYCLE_GAP_S = 0.05
 SETTLE_S = 20.0
+# The SITL's servo pty is served by another process on a shared machine: give its replies the
+# margin the end-to-end test gives (tests/python/test_e2e_sim2.py), not a real bus's 10 ms; a
+# silent servo still faults the daemon.
+CONFIG = """
+[servos]
+read_timeout_ms = 100
+"""
 
 
 def scenario_toml(minutes):
@@ -56,6 +66,17 @@ def scenario_toml(minutes):
 def proc_cpu_s(pid):
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def proc_run_delay_s(pid):
+    """Time the daemon's threads have spent runnable but waiting for a CPU (schedstat)."""
+    total = 0
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            total += int((task / "schedstat").read_text().split()[1])
+        except (OSError, IndexError, ValueError):
+            pass
+    return total * 1e-9
 
 
 def proc_rss_mb(pid):
@@ -93,11 +114,16 @@ def main():
     ap.add_argument("--sample-s", type=float, default=10.0, help="RSS/CPU sampling period")
     ap.add_argument("--rss-growth-mb", type=float, default=1.0,
                     help="largest RSS growth after the first minute that counts as flat")
+    ap.add_argument("--config", help="the daemon's configuration (default: the built-in one with a "
+                    "100 ms servo reply margin)")
     ap.add_argument("--json", help="write the figures and samples here too")
     args = ap.parse_args()
     bins = Path(args.bin_dir)
     tmp = Path(tempfile.mkdtemp(prefix="aadc-soak-"))
     (tmp / "soak.toml").write_text(scenario_toml(args.minutes))
+    config = Path(args.config) if args.config else tmp / "aadc.toml"
+    if not args.config:
+        config.write_text(CONFIG)
     onboard, gcs_port = free_udp_port(), free_udp_port()
     link = tmp / "arm"
     sitl = subprocess.Popen(
@@ -112,7 +138,7 @@ def main():
         assert sitl.stdout.readline().strip() == "ready", (tmp / "sitl.err").read_text()
         stderr = tmp / "daemon.err"
         run = subprocess.Popen(
-            [str(bins / "aadc"), "run", "--log-dir", str(tmp / "logs"),
+            [str(bins / "aadc"), "run", "--config", str(config), "--log-dir", str(tmp / "logs"),
              "--mavlink", f"udpin:127.0.0.1:{onboard}", "--servo", str(link)],
             stderr=stderr.open("w"),
         )
@@ -137,7 +163,7 @@ def main():
                     gcs.mav.param_set_send(1, 191, b"AADC_ENABLE", 1.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
             if now >= next_sample:
                 next_sample += args.sample_s
-                samples.append((now - t_start, proc_rss_mb(run.pid), proc_cpu_s(run.pid)))
+                samples.append((now - t_start, proc_rss_mb(run.pid), proc_cpu_s(run.pid), proc_run_delay_s(run.pid)))
             if now >= next_progress:
                 next_progress += 60.0
                 print(f"soak: {now - t_start:.0f} s of about {total_s:.0f} s, RSS {samples[-1][1]:.2f} MB",
@@ -148,7 +174,7 @@ def main():
         if run.poll() is not None:
             failures.append(f"the daemon exited (rc {run.returncode}) before the SITL's flight ended")
         else:
-            samples.append((time.monotonic() - t_start, proc_rss_mb(run.pid), proc_cpu_s(run.pid)))
+            samples.append((time.monotonic() - t_start, proc_rss_mb(run.pid), proc_cpu_s(run.pid), proc_run_delay_s(run.pid)))
             run.send_signal(signal.SIGTERM)
             if run.wait(timeout=10) != 0:
                 failures.append(f"aadc run exited {run.returncode} on SIGTERM")
@@ -185,6 +211,8 @@ def main():
         "rss_mb_max": round(max(s[1] for s in samples), 2),
         "rss_growth_mb": round(rss_growth, 3),
         "cpu_percent_one_core": round(cpu_pct, 2),
+        # Of the measured wall time, the share the daemon's threads waited for a CPU.
+        "run_queue_wait_percent": round(100 * (samples[-1][3] - warm[0][3]) / max(samples[-1][0] - warm[0][0], 1e-9), 2),
         "cycle_gap_ms_median": round(1e3 * pct(gaps, 50), 2),
         "cycle_gap_ms_p99": round(1e3 * pct(gaps, 99), 2),
         "cycle_gap_ms_p999": round(1e3 * pct(gaps, 99.9), 2),
