@@ -275,8 +275,7 @@ impl Core {
             );
         }
         self.last_poll_s = now_s;
-        if self.timers.fire_cycle(now_s, self.cycle_trigger(now_s)) {
-            let dt = self.timers.period_s(Timer::Cycle);
+        if let Some(dt) = self.timers.fire_cycle(now_s, self.cycle_trigger(now_s)) {
             let t_s = now_s - self.start_s;
             let (control, mut env) = control_env!(self);
             control.cycle(now_s, t_s, dt, self.link.autopilot(), &mut env);

@@ -100,7 +100,14 @@ impl Daemon {
     /// ends (its outcome goes to the core), the core runs its timers (the control cycle,
     /// heartbeat, telemetry, stream requests), and its servo requests go to the bus.
     pub fn handle_timeout(&mut self, now_s: f64) {
-        self.servo_turn(now_s);
+        // The positions first, for the cycle; its goals then go out first, before any read.
+        match self.servo.poll_outcome(now_s) {
+            Some(BusEvent::Readings(r)) => self.core.handle_servo_readings(now_s, &r),
+            Some(BusEvent::GripperFailed { id, error }) => {
+                self.events.push_back(Event::GripperFailed { id, error })
+            }
+            None => {}
+        }
         self.core.handle_timeout(now_s);
         let Outbox {
             mavlink,
@@ -112,7 +119,11 @@ impl Daemon {
         for request in servo {
             self.servo.submit(request);
         }
-        self.servo_turn(now_s);
+        let before = self.servo_tx.len();
+        self.servo.transmit(now_s, &mut self.servo_tx);
+        if self.servo_tx.len() > before {
+            self.servo_tx_ends.push_back(self.servo_tx.len());
+        }
     }
 
     /// Appends to `out` the next chunk of bytes for the servo port; false when there is none.
@@ -144,9 +155,11 @@ impl Daemon {
         self.events.pop_front()
     }
 
-    /// When [`Daemon::handle_timeout`] next has something to do if no input comes first.
+    /// When [`Daemon::handle_timeout`] next has something to do if no input comes first: the
+    /// core's timers, and goals waiting for the servo bus to be quiet.
     pub fn poll_timeout(&self) -> f64 {
-        self.core.poll_timeout()
+        let servo_s = self.servo.poll_timeout().unwrap_or(f64::INFINITY);
+        self.core.poll_timeout().min(servo_s)
     }
 
     /// The header to send [`Daemon::poll_mavlink`]'s messages with.
@@ -178,22 +191,6 @@ impl Daemon {
     /// Goal sets replaced by newer ones while the bus was busy.
     pub fn superseded_goals(&self) -> u64 {
         self.superseded_before + self.servo.superseded_goals()
-    }
-
-    /// One turn of the bus schedule: an ended instruction's outcome to the core, the next
-    /// bytes into the transmit queue.
-    fn servo_turn(&mut self, now_s: f64) {
-        let before = self.servo_tx.len();
-        match self.servo.poll(now_s, &mut self.servo_tx) {
-            Some(BusEvent::Readings(r)) => self.core.handle_servo_readings(now_s, &r),
-            Some(BusEvent::GripperFailed { id, error }) => {
-                self.events.push_back(Event::GripperFailed { id, error })
-            }
-            None => {}
-        }
-        if self.servo_tx.len() > before {
-            self.servo_tx_ends.push_back(self.servo_tx.len());
-        }
     }
 }
 

@@ -4,9 +4,12 @@
 //! The [`super::Daemon`] feeds it what arrived on the port and polls it on every wake-up,
 //! so a reply is taken at the next wake-up (the next sample, a cycle later at most) rather
 //! than waking the daemon by itself: at 200 Hz such wake-ups would be a third of the daemon's CPU time. The
-//! positions still reach the core before the cycle that uses them. Requests that
-//! queue while the bus is busy coalesce: the newest goals go out, one read answers every
-//! read, and gripper writes keep their order.
+//! positions still reach the core before the cycle that uses them. A cycle's goals go out at
+//! once, before its read, and never wait for a read in flight once that read's replies are
+//! off the bus by its timing (the host may see them later: a loaded machine, USB latency);
+//! only the next instruction with replies waits for them. Requests that queue while the bus
+//! is busy coalesce: the newest goals go out, one read answers every read, and gripper writes
+//! keep their order.
 
 use std::collections::VecDeque;
 
@@ -62,9 +65,18 @@ enum Expecting {
 
 struct InFlight {
     tx: Transaction,
+    /// When the wait for its replies ends.
     deadline_s: f64,
+    /// When its replies are off the bus if the servos answer as timed (the margin for a late
+    /// host is the deadline's, not the bus's): writes without replies may go out from then.
+    quiet_s: f64,
     expecting: Expecting,
 }
+
+/// Added to the replies' wire time before a write goes out behind them: the request may
+/// reach the bus up to a USB frame (1 ms) after it was written, and the write after it
+/// must not overtake the replies on a half-duplex bus.
+pub const BUS_QUIET_GUARD_S: f64 = 0.001;
 
 /// The bus schedule of the control loop.
 pub struct ServoPipeline {
@@ -113,29 +125,36 @@ impl ServoPipeline {
         flight.tx.on_bytes(bytes);
     }
 
-    /// At `now_s`: ends the instruction in flight when it is answered or past its deadline,
-    /// then, with the bus free, appends to `out` the newest goals (Sync Write, no replies)
-    /// and the next instruction that has replies. Returns what ended.
+    /// At `now_s`: [`ServoPipeline::poll_outcome`], then [`ServoPipeline::transmit`].
     pub fn poll(&mut self, now_s: f64, out: &mut Vec<u8>) -> Option<BusEvent> {
-        let ended = match &self.in_flight {
+        let ended = self.poll_outcome(now_s);
+        self.transmit(now_s, out);
+        ended
+    }
+
+    /// Ends the instruction in flight when it is answered or past its deadline, and returns
+    /// what came of it.
+    pub fn poll_outcome(&mut self, now_s: f64) -> Option<BusEvent> {
+        match &self.in_flight {
             Some(f) if f.tx.is_complete() || now_s >= f.deadline_s => self.finish(),
-            Some(_) => return None,
-            None => None,
-        };
-        if let Some(goals) = self.goals.take() {
-            let reg = &xm430::GOAL_POSITION;
-            let write = Instruction::SyncWrite {
-                address: reg.address,
-                length: u16::from(reg.size),
-                data: goals
-                    .iter()
-                    .map(|(id, raw)| (*id, raw.to_le_bytes().to_vec()))
-                    .collect(),
-            };
-            if let Err(e) = write.encode_into(out) {
-                tracing::error!("goal Sync Write: {e}");
-            }
+            _ => None,
         }
+    }
+
+    /// Appends to `out` the newest goals (Sync Write, no replies) once the bus is quiet, so
+    /// that they never queue behind a read whose replies the host has yet to see; then, with
+    /// no instruction in flight, the next one that has replies. A driver that runs the cycle
+    /// between [`ServoPipeline::poll_outcome`] and this call sends its goals first and one read
+    /// after them (a read still queued from before coalesces with the cycle's).
+    pub fn transmit(&mut self, now_s: f64, out: &mut Vec<u8>) {
+        if let Some(f) = &self.in_flight {
+            let quiet = now_s >= f.quiet_s;
+            if quiet {
+                self.write_goals(out);
+            }
+            return;
+        }
+        self.write_goals(out);
         let next = if let Some((id, raw)) = self.gripper.pop_front() {
             let reg = &xm430::GOAL_POSITION;
             let write = Instruction::Write {
@@ -156,16 +175,46 @@ impl ServoPipeline {
                     // The wait counts from when the goals before it have gone out too.
                     let deadline_s = now_s + tx.timeout_s() + self.wire_s(out.len())
                         - self.wire_s(tx.request().len());
+                    let quiet_s = deadline_s - self.timing.margin_s + BUS_QUIET_GUARD_S;
                     self.in_flight = Some(InFlight {
                         tx,
                         deadline_s,
+                        quiet_s,
                         expecting,
                     });
                 }
                 Err(e) => tracing::error!("servo instruction: {e}"),
             }
         }
-        ended
+    }
+
+    /// When [`ServoPipeline::poll`] next has bytes to send if nothing arrives: goals waiting
+    /// for the bus to be quiet. Replies and deadlines wake nothing: the next cycle's poll
+    /// takes them.
+    pub fn poll_timeout(&self) -> Option<f64> {
+        match &self.in_flight {
+            Some(f) if self.goals.is_some() => Some(f.quiet_s),
+            _ => None,
+        }
+    }
+
+    /// Appends the newest goals' Sync Write to `out`, if any wait.
+    fn write_goals(&mut self, out: &mut Vec<u8>) {
+        let Some(goals) = self.goals.take() else {
+            return;
+        };
+        let reg = &xm430::GOAL_POSITION;
+        let write = Instruction::SyncWrite {
+            address: reg.address,
+            length: u16::from(reg.size),
+            data: goals
+                .iter()
+                .map(|(id, raw)| (*id, raw.to_le_bytes().to_vec()))
+                .collect(),
+        };
+        if let Err(e) = write.encode_into(out) {
+            tracing::error!("goal Sync Write: {e}");
+        }
     }
 
     /// Goal sets replaced by newer ones while the bus was busy.

@@ -14,6 +14,8 @@ struct Loop {
     bus: MockBus,
     /// Replies on their way: (arrival time, bytes).
     wire: Vec<(f64, Vec<u8>)>,
+    /// What each wake-up wrote.
+    sent: Vec<Vec<u8>>,
     t: f64,
 }
 
@@ -31,24 +33,40 @@ impl Loop {
             pipeline: ServoPipeline::new(Timing::new(BAUD), mode),
             bus,
             wire: Vec::new(),
+            sent: Vec::new(),
             t: 0.0,
         }
     }
 
-    /// One wake-up at `t`: what arrived goes in, the pipeline is polled, its bytes go out.
-    fn wake(&mut self, t: f64) -> Option<BusEvent> {
+    /// The replies that have arrived by `t` go in.
+    fn deliver(&mut self, t: f64) {
         self.t = t;
         let (arrived, later): (Vec<_>, Vec<_>) = self.wire.drain(..).partition(|(at, _)| *at <= t);
         self.wire = later;
         for (_, bytes) in arrived {
             self.pipeline.on_bytes(&bytes);
         }
+    }
+
+    /// One wake-up at `t`: what arrived goes in, the pipeline is polled, its bytes go out.
+    fn wake(&mut self, t: f64) -> Option<BusEvent> {
+        self.deliver(t);
         let mut out = Vec::new();
         let event = self.pipeline.poll(t, &mut out);
         if !out.is_empty() {
             self.wire.extend(self.bus.receive(&out, t));
         }
+        self.sent.push(out);
         event
+    }
+
+    /// A first cycle (goals 2048) sent at 0, whose read servo 14 answers 6 ms late.
+    fn with_a_late_read() -> Self {
+        let mut l = Loop::new(ReadMode::Fast);
+        l.bus.servo_mut(14).unwrap().faults.extra_delay_s = 0.006;
+        l.cycle(2048);
+        l.wake(0.0);
+        l
     }
 
     fn cycle(&mut self, goals_raw: i32) {
@@ -89,8 +107,8 @@ fn goals_and_reads_go_out_together_and_positions_come_at_the_next_wake_up() {
     }
 }
 
-/// Servos that say nothing get a timeout once the deadline has passed; the next cycle's
-/// requests wait until then.
+/// Servos that say nothing get a timeout once the deadline has passed; the next cycle's read
+/// waits until then, its goals do not.
 #[test]
 fn silence_ends_in_no_reply_after_the_deadline() {
     let mut l = Loop::new(ReadMode::Fast);
@@ -99,10 +117,25 @@ fn silence_ends_in_no_reply_after_the_deadline() {
     }
     l.cycle(2048);
     l.wake(0.0);
-    // Within the 10 ms margin: still waiting, and nothing else goes out.
+    // Within the 10 ms margin: still waiting for the read, but its replies' time on the
+    // bus is over, so the goals go out (and only they).
     l.cycle(2050);
     assert_eq!(l.wake(0.005), None);
-    assert!(l.wire.is_empty());
+    let mut goals = Vec::new();
+    let reg = &xm430::GOAL_POSITION;
+    let data = IDS.iter().map(|id| (*id, 2050i32.to_le_bytes().to_vec()));
+    Instruction::SyncWrite {
+        address: reg.address,
+        length: u16::from(reg.size),
+        data: data.collect(),
+    }
+    .encode_into(&mut goals)
+    .unwrap();
+    assert_eq!(
+        l.sent.last(),
+        Some(&goals),
+        "the goals, without waiting for the read, and no second read while the first waits"
+    );
     let event = l.wake(0.015);
     let outcomes = positions(event);
     assert!(
@@ -114,21 +147,36 @@ fn silence_ends_in_no_reply_after_the_deadline() {
     assert_eq!(l.pipeline.superseded_goals(), 0);
 }
 
-/// Requests queued while the bus is busy coalesce: only the newest goals go out.
+/// Requests queued while the bus is busy coalesce: only the newest goals go out, once the
+/// read's replies are off the bus by its timing (and no earlier: the driver is told when).
 #[test]
 fn goals_queued_while_busy_coalesce_to_the_newest() {
-    let mut l = Loop::new(ReadMode::Fast);
-    l.bus.servo_mut(14).unwrap().faults.extra_delay_s = 0.006;
-    l.cycle(2048);
-    l.wake(0.0);
+    let mut l = Loop::with_a_late_read();
     l.cycle(2200);
     l.cycle(2300);
-    assert_eq!(l.wake(0.002), None, "the read is still on its way");
     assert_eq!(l.pipeline.superseded_goals(), 1);
     let goal = |l: &Loop| l.bus.servo(11).unwrap().get(&xm430::GOAL_POSITION);
-    assert_eq!(goal(&l), 2048, "nothing goes out while the bus is busy");
+    let quiet_s = l
+        .pipeline
+        .poll_timeout()
+        .expect("goals wait for a quiet bus");
+    // Four factory-default 500 µs Return Delay Times, the wire and the guard: before the
+    // next cycle.
+    assert!(quiet_s > 0.003 && quiet_s < 0.005, "{quiet_s}");
+    assert_eq!(l.wake(quiet_s - 1e-4), None, "the read is still on its way");
+    assert_eq!(
+        goal(&l),
+        2048,
+        "nothing goes out while the replies may be on the bus"
+    );
+    assert_eq!(l.wake(quiet_s), None, "the read is still on its way");
+    assert_eq!(
+        goal(&l),
+        2300,
+        "the newest goals went out once the bus was quiet"
+    );
+    assert_eq!(l.pipeline.poll_timeout(), None);
     positions(l.wake(0.011));
-    assert_eq!(goal(&l), 2300, "the newest goals went out when it freed");
     for k in 3..300 {
         l.cycle(2300);
         l.wake(k as f64 * 0.005);
@@ -186,4 +234,37 @@ fn a_missing_servo_is_no_reply_not_anothers_position() {
     assert_eq!(outcomes[0].1.as_ref().unwrap().position_raw, 2048);
     assert_eq!(outcomes[1].0, 42);
     assert!(outcomes[1].1.is_err(), "{outcomes:?}");
+}
+
+/// A read still queued when a cycle runs (the one before it came back late) goes out after
+/// the cycle's goals, once, with the cycle's: the Sync Write never waits behind a read sent
+/// just before it.
+#[test]
+fn a_queued_read_goes_after_the_next_cycles_goals() {
+    let mut l = Loop::with_a_late_read();
+    // The next cycle: its goals go out (the bus is quiet), its read waits for the late reply.
+    l.cycle(2100);
+    assert_eq!(l.wake(0.005), None);
+    l.bus.servo_mut(14).unwrap().faults.extra_delay_s = 0.0;
+    // The late reply is in by the next cycle's wake-up: the driver takes the outcome, runs the
+    // cycle, then transmits.
+    let t = 0.010;
+    l.deliver(t);
+    positions(l.pipeline.poll_outcome(t));
+    l.cycle(2200);
+    let mut out = Vec::new();
+    l.pipeline.transmit(t, &mut out);
+    let mut decoder = dynamixel::protocol::Decoder::new();
+    decoder.push(&out);
+    let mut instructions = Vec::new();
+    while let Some(packet) = decoder.next_packet() {
+        instructions.push(packet.unwrap().instruction);
+    }
+    let sync_write = 0x83;
+    let fast_sync_read = 0x8A;
+    assert_eq!(
+        instructions,
+        vec![sync_write, fast_sync_read],
+        "goals first, one read"
+    );
 }
