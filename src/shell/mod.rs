@@ -1,8 +1,9 @@
 //! The tokio shell of `aadc run`: owns the MAVLink link, the servo bus, the timers, the
-//! signals and the flight log, and moves bytes and time between them and the core. Nothing
-//! here decides anything; the core does.
+//! signals and the log files (written on their own thread, `log_writer`), and moves bytes and
+//! time between them and the core. Nothing here decides anything; the core does.
 
 mod bus_port;
+pub mod log_writer;
 pub mod mavlink_link;
 pub mod servo;
 
@@ -17,13 +18,14 @@ use tokio::sync::mpsc;
 use tokio::time::Instant;
 
 use crate::config::Config;
-use crate::core::{Core, CoreSettings, SolverPlanner};
+use crate::core::{Core, CoreSettings, CycleRecord, SolverPlanner};
 use crate::daemon::{Daemon, Event};
 use crate::flightlog::FlightLog;
 use crate::logfile::{AppendFile, Outage, RecordFile};
 use crate::model::ArmModel;
 use crate::routing::{AllowList, FrameKind, Router, Verdict};
 use bus_port::BusPort;
+use log_writer::{LogKind, LogWriter, Record};
 
 /// What `aadc run` was asked to do.
 #[derive(Debug, Clone)]
@@ -44,32 +46,81 @@ pub enum TlogTarget {
     File(PathBuf),
 }
 
-/// The .tlog recording: every frame received (and accepted) and sent, whole, under the same
-/// full-disk rules as the flight log.
-struct TlogFile {
-    file: RecordFile<AppendFile>,
+/// Creates the .tlog recording: every frame received (and accepted) and sent, whole, under
+/// the same full-disk rules as the flight log.
+fn create_tlog(path: &std::path::Path, now_s: f64) -> anyhow::Result<RecordFile<AppendFile>> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let sink = AppendFile::create(path)
+        .with_context(|| format!("cannot create the tlog {}", path.display()))?;
+    Ok(RecordFile::new(sink, 0, 1.0, now_s))
 }
 
-impl TlogFile {
-    fn create(path: &std::path::Path, now_s: f64) -> anyhow::Result<Self> {
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("cannot create {}", dir.display()))?;
-        }
-        let sink = AppendFile::create(path)
-            .with_context(|| format!("cannot create the tlog {}", path.display()))?;
-        Ok(Self {
-            file: RecordFile::new(sink, 0, 1.0, now_s),
-        })
+/// The time for a tlog record, Unix microseconds.
+fn unix_us() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_micros() as u64)
+}
+
+/// The loop's side of the log files.
+struct Logs {
+    writer: LogWriter,
+    /// Frames are recorded (a tlog is open).
+    tlog: bool,
+}
+
+impl Logs {
+    /// Queues a control cycle's record.
+    fn cycle(&mut self, daemon: &mut Daemon, now_s: f64, record: CycleRecord) {
+        self.push(daemon, LogKind::FlightLog, Record::Cycle { now_s, record });
     }
 
-    fn record(&mut self, now_s: f64, frame: &[u8]) -> Option<Outage> {
-        let unix_us = SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map_or(0, |d| d.as_micros() as u64);
-        self.file.append(now_s, |buffer| {
-            crate::tlog::encode_record(buffer, unix_us, frame)
-        })
+    /// Queues a frame received or sent, if a tlog is open.
+    fn frame(&mut self, daemon: &mut Daemon, now_s: f64, frame: &[u8]) {
+        if self.tlog {
+            let frame = frame.to_vec();
+            let unix_us = unix_us();
+            let record = Record::Frame {
+                now_s,
+                unix_us,
+                frame,
+            };
+            self.push(daemon, LogKind::Tlog, record);
+        }
+    }
+
+    /// The first record of a stall that finds the queue full is told to the operator (the
+    /// rest are counted); outages the writer found are told too.
+    fn push(&mut self, daemon: &mut Daemon, kind: LogKind, record: Record) {
+        if self.writer.push(record) {
+            let what = kind.name();
+            tracing::warn!(
+                "{what}: the writer is behind (a stalled disk?); records are dropped and counted"
+            );
+            daemon.notify(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                &format!("AADC: {what} writer behind, records dropped"),
+            );
+        }
+        while let Some((kind, outage)) = self.writer.poll_report() {
+            report_outage(daemon, kind.name(), Some(outage));
+        }
+    }
+
+    /// Writes everything queued and closes the files.
+    fn close(self) {
+        let dropped = [LogKind::FlightLog, LogKind::Tlog].map(|k| self.writer.dropped(k));
+        let log_writer::Shutdown { reports, closed } = self.writer.close();
+        for (kind, outage) in reports {
+            if let Outage::Started(e) = outage {
+                tracing::warn!("{}: {e}", kind.name());
+            }
+        }
+        for (kind, ended) in closed {
+            report_close(kind.name(), ended, dropped[kind as usize]);
+        }
     }
 }
 
@@ -95,12 +146,15 @@ fn report_outage(daemon: &mut Daemon, what: &str, outage: Option<Outage>) {
 }
 
 /// The outcome of closing a log at shutdown: a warning, never an error.
-fn report_close(what: &str, (outage, lost): (Option<Outage>, u64)) {
+fn report_close(what: &str, (outage, lost): log_writer::Closed, dropped: u64) {
     if let Some(Outage::Started(e)) = outage {
         tracing::warn!("{what}: the last records could not be written: {e}");
     }
     if lost > 0 {
         tracing::warn!("{what}: {lost} records lost to write failures");
+    }
+    if dropped > 0 {
+        tracing::warn!("{what}: {dropped} records dropped while its writer was behind");
     }
 }
 
@@ -158,24 +212,31 @@ pub async fn run_until(
     let unix_s = SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
-    let mut log = FlightLog::create(&options.log_dir, unix_s, now()).with_context(|| {
+    let flight_log = FlightLog::create(&options.log_dir, unix_s, now()).with_context(|| {
         format!(
             "cannot create the flight log in {}",
             options.log_dir.display()
         )
     })?;
-    tracing::info!("flight log {}", log.path().display());
+    tracing::info!("flight log {}", flight_log.path().display());
     let tlog_path = match &options.tlog {
         TlogTarget::Off => None,
-        TlogTarget::BesideFlightLog => Some(log.path().with_extension("tlog")),
+        TlogTarget::BesideFlightLog => Some(flight_log.path().with_extension("tlog")),
         TlogTarget::File(path) => Some(path.clone()),
     };
-    let mut tlog = match &tlog_path {
+    let tlog = match &tlog_path {
         Some(path) => {
             tracing::info!("tlog {}", path.display());
-            Some(TlogFile::create(path, now())?)
+            Some(create_tlog(path, now())?)
         }
         None => None,
+    };
+    let tlog_on = tlog.is_some();
+    let files = log_writer::Files { flight_log, tlog };
+    let mut logs = Logs {
+        writer: LogWriter::spawn(files, log_writer::QUEUE_RECORDS)
+            .context("cannot start the log writer thread")?,
+        tlog: tlog_on,
     };
     eprintln!("aadc run: ready");
 
@@ -188,8 +249,8 @@ pub async fn run_until(
             biased;
             _ = &mut stop => break,
             Some(m) = mav_rx.recv() => {
-                if let Some(to) = take_message(&mut daemon, router.as_mut(), tlog.as_mut(), now(), &m) {
-                    send_queued(&mut daemon, &mut link, tlog.as_mut(), &[to], now()).await;
+                if let Some(to) = take_message(&mut daemon, router.as_mut(), &mut logs, now(), &m) {
+                    send_queued(&mut daemon, &mut link, &mut logs, &[to], now()).await;
                 }
             }
             _ = tokio::time::sleep_until(deadline) => {}
@@ -198,8 +259,8 @@ pub async fn run_until(
         // Every wake-up follows the daemon's calling contract: every message that has come,
         // the servos' replies so far, the time, then what it has to send.
         while let Ok(m) = mav_rx.try_recv() {
-            if let Some(to) = take_message(&mut daemon, router.as_mut(), tlog.as_mut(), now(), &m) {
-                send_queued(&mut daemon, &mut link, tlog.as_mut(), &[to], now()).await;
+            if let Some(to) = take_message(&mut daemon, router.as_mut(), &mut logs, now(), &m) {
+                send_queued(&mut daemon, &mut link, &mut logs, &[to], now()).await;
             }
         }
         // The core faults on the silence while the port is gone.
@@ -236,19 +297,15 @@ pub async fn run_until(
         if let Some(router) = &router {
             router.destinations(now(), daemon.core().autopilot_id(), &mut destinations);
         }
-        send_queued(&mut daemon, &mut link, tlog.as_mut(), &destinations, now()).await;
+        send_queued(&mut daemon, &mut link, &mut logs, &destinations, now()).await;
         let t = now();
         while let Some(r) = daemon.poll_log() {
-            let outage = log.append(&r, t);
-            report_outage(&mut daemon, "flight log", outage);
+            logs.cycle(&mut daemon, t, r);
         }
     }
     // Hold: no further goals go out; the servos keep the last one with torque on.
     reader.abort();
-    report_close("flight log", log.close());
-    if let Some(tlog) = tlog {
-        report_close("tlog", tlog.file.close());
-    }
+    logs.close();
     if let Some(router) = router.as_ref().filter(|r| r.spoofed_frames() > 0) {
         tracing::warn!(
             "{} MAVLink frames dropped: their ids belong to another address",
@@ -268,7 +325,7 @@ pub async fn run_until(
 async fn send_queued(
     daemon: &mut Daemon,
     link: &mut mavlink_link::Link,
-    mut tlog: Option<&mut TlogFile>,
+    logs: &mut Logs,
     destinations: &[std::net::SocketAddr],
     now_s: f64,
 ) {
@@ -285,9 +342,8 @@ async fn send_queued(
                 true // to some destination, perhaps
             }
         };
-        if sent && let Some(tlog) = tlog.as_deref_mut() {
-            let outage = tlog.record(now_s, frame.raw_bytes());
-            report_outage(daemon, "tlog", outage);
+        if sent {
+            logs.frame(daemon, now_s, frame.raw_bytes());
         }
     }
 }
@@ -301,7 +357,7 @@ async fn send_queued(
 fn take_message(
     daemon: &mut Daemon,
     router: Option<&mut Router>,
-    tlog: Option<&mut TlogFile>,
+    logs: &mut Logs,
     now_s: f64,
     m: &mavlink_link::Received,
 ) -> Option<std::net::SocketAddr> {
@@ -328,10 +384,7 @@ fn take_message(
             }
         }
     }
-    if let Some(tlog) = tlog {
-        let outage = tlog.record(now_s, &m.frame);
-        report_outage(daemon, "tlog", outage);
-    }
+    logs.frame(daemon, now_s, &m.frame);
     daemon.handle_mavlink(now_s, &m.header, &m.message, m.signed);
     reply_to
 }
