@@ -18,8 +18,10 @@ from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "python"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from daemon_peers import free_udp_port  # noqa: E402
+from proc_sample import cpu_s, status_kb  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 CONFIG = """
@@ -30,19 +32,6 @@ attitude_hz = 200.0
 actuator_hz = 200.0
 """
 ROTOR_DEG = [90.0, -90.0, -30.0, 150.0, 30.0, -150.0]
-
-
-def proc_cpu_s(pid):
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    ticks = os.sysconf("SC_CLK_TCK")
-    return (int(fields[11]) + int(fields[12])) / ticks
-
-
-def proc_status_kb(pid, key):
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith(key + ":"):
-            return int(line.split()[1])
-    return 0
 
 
 def main():
@@ -91,17 +80,17 @@ def main():
                 act = [0.77 + 0.03 * math.cos(math.radians(d) - 0.3 * t) for d in ROTOR_DEG] + [0.0] * 26
                 mav.mav.actuator_output_status_send(ms * 1000, 6, act)
             if cpu0 is None and now - t0 >= 3.0:
-                cpu0, wall0 = proc_cpu_s(run.pid), now
+                cpu0, wall0 = cpu_s(run.pid), now
             msg = mav.recv_match(blocking=False)
             while msg is not None:
                 if msg.get_type() == "NAMED_VALUE_FLOAT" and msg.name == "AADC_STATE":
                     states.append(msg.value)
                 msg = mav.recv_match(blocking=False)
             time.sleep(0.0005)
-        cpu = proc_cpu_s(run.pid) - cpu0
+        cpu = cpu_s(run.pid) - cpu0
         wall = time.monotonic() - wall0
-        rss_peak = proc_status_kb(run.pid, "VmHWM") / 1024
-        rss_now = proc_status_kb(run.pid, "VmRSS") / 1024
+        rss_peak = status_kb(run.pid, "VmHWM") / 1024
+        rss_now = status_kb(run.pid, "VmRSS") / 1024
         active = sum(1 for s in states if s == 1.0) / max(len(states), 1)
         print(f"aadc run at 200 Hz over {wall:.1f} s: CPU {100 * cpu / wall:.2f} % of one core, "
               f"RSS {rss_now:.1f} MB (peak {rss_peak:.1f} MB), active {100 * active:.0f} % of telemetry samples")

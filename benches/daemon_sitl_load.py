@@ -23,8 +23,10 @@ from pathlib import Path
 os.environ["MAVLINK20"] = "1"
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "python"))
+sys.path.insert(0, str(ROOT / "benches"))
 
 from daemon_peers import free_udp_port  # noqa: E402
+from proc_sample import cpu_s, status_kb, switches, wait_for  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 CONFIG = """
@@ -34,37 +36,6 @@ cycle_hz = 200.0
 attitude_hz = 200.0
 actuator_hz = 200.0
 """
-
-
-def proc_cpu_s(pid):
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def proc_status_kb(pid, key):
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith(key + ":"):
-            return int(line.split()[1])
-    return 0
-
-
-def proc_switches(pid):
-    voluntary = involuntary = 0
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("voluntary_ctxt_switches:"):
-            voluntary = int(line.split()[1])
-        elif line.startswith("nonvoluntary_ctxt_switches:"):
-            involuntary = int(line.split()[1])
-    return voluntary + involuntary
-
-
-def wait_for(pred, timeout, what):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return
-        time.sleep(0.05)
-    raise SystemExit(f"timed out waiting for {what}")
 
 
 def main():
@@ -113,19 +84,19 @@ def main():
                 gcs.mav.param_set_send(1, 191, b"AADC_ENABLE", 1.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
                 enabled = True
             if cpu0 is None and now - t0 >= 5.0:
-                cpu0, switches0, wall0 = proc_cpu_s(run.pid), proc_switches(run.pid), now
+                cpu0, switches0, wall0 = cpu_s(run.pid), switches(run.pid), now
             m = gcs.recv_match(type="NAMED_VALUE_FLOAT", blocking=True, timeout=0.1)
             if m is not None and m.name == "AADC_STATE":
                 states.append(m.value)
         assert run.poll() is None, stderr.read_text()
-        cpu = proc_cpu_s(run.pid) - cpu0
-        switches = proc_switches(run.pid) - switches0
+        cpu = cpu_s(run.pid) - cpu0
+        n_switches = switches(run.pid) - switches0
         wall = time.monotonic() - wall0
-        rss_peak = proc_status_kb(run.pid, "VmHWM") / 1024
-        rss_now = proc_status_kb(run.pid, "VmRSS") / 1024
+        rss_peak = status_kb(run.pid, "VmHWM") / 1024
+        rss_now = status_kb(run.pid, "VmRSS") / 1024
         active = sum(1 for s in states if s == 1.0) / max(len(states), 1)
         print(f"aadc run at 200 Hz against aadc-sitl over {wall:.1f} s: CPU {100 * cpu / wall:.2f} % of one "
-              f"core, RSS {rss_now:.1f} MB (peak {rss_peak:.1f} MB), {switches / wall:.0f} context "
+              f"core, RSS {rss_now:.1f} MB (peak {rss_peak:.1f} MB), {n_switches / wall:.0f} context "
               f"switches/s, active in {100 * active:.0f} % of AADC_STATE samples")
     finally:
         for p in (run, sitl):

@@ -29,8 +29,11 @@ from pathlib import Path
 os.environ["MAVLINK20"] = "1"
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "python"))
+sys.path.insert(0, str(ROOT / "benches"))
 
+import proc_sample  # noqa: E402
 from daemon_peers import free_udp_port  # noqa: E402
+from proc_sample import wait_for  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 MAX_CYCLE_GAP_S = 0.05
@@ -63,42 +66,26 @@ def scenario_toml(minutes):
     return "\n".join(lines) + "\n"
 
 
-def proc_cpu_s(pid):
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def proc_run_delay_s(pid):
-    """Time the daemon's threads have spent runnable but waiting for a CPU (schedstat)."""
-    total = 0
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        try:
-            total += int((task / "schedstat").read_text().split()[1])
-        except (OSError, IndexError, ValueError):
-            pass
-    return total * 1e-9
-
-
-def proc_rss_mb(pid):
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
-    return float("nan")
-
-
-def wait_for(pred, timeout, what):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return
-        time.sleep(0.05)
-    raise SystemExit(f"timed out waiting for {what}")
-
-
 def flight_log(path):
     """(t_s, state) of every line of the daemon's flight log: one line per control cycle."""
     with open(path) as f:
         return [(float(r["t_s"]), r["state"]) for r in csv.DictReader(f)]
+
+
+def sample(t_s, pid):
+    """(seconds since the daemon started, RSS MB, CPU s, run-queue wait s)."""
+    return (t_s, proc_sample.rss_mb(pid), proc_sample.cpu_s(pid), proc_sample.run_delay_s(pid))
+
+
+def rss_slope_mb_h(samples):
+    """Least-squares slope of RSS over time, MB per hour."""
+    if len(samples) < 2:
+        return 0.0
+    ts, ys = [x[0] for x in samples], [x[1] for x in samples]
+    t_mean, y_mean = sum(ts) / len(ts), sum(ys) / len(ys)
+    var = sum((t - t_mean) ** 2 for t in ts)
+    cov = sum((t - t_mean) * (y - y_mean) for t, y in zip(ts, ys))
+    return 3600.0 * cov / var if var > 0 else 0.0
 
 
 def pct(sorted_values, p):
@@ -163,7 +150,7 @@ def main():
                     gcs.mav.param_set_send(1, 191, b"AADC_ENABLE", 1.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
             if now >= next_sample:
                 next_sample += args.sample_s
-                samples.append((now - t_start, proc_rss_mb(run.pid), proc_cpu_s(run.pid), proc_run_delay_s(run.pid)))
+                samples.append(sample(now - t_start, run.pid))
             if now >= next_progress:
                 next_progress += 60.0
                 print(f"soak: {now - t_start:.0f} s of about {total_s:.0f} s, RSS {samples[-1][1]:.2f} MB",
@@ -174,7 +161,7 @@ def main():
         if run.poll() is not None:
             failures.append(f"the daemon exited (rc {run.returncode}) before the SITL's flight ended")
         else:
-            samples.append((time.monotonic() - t_start, proc_rss_mb(run.pid), proc_cpu_s(run.pid), proc_run_delay_s(run.pid)))
+            samples.append(sample(time.monotonic() - t_start, run.pid))
             run.send_signal(signal.SIGTERM)
             if run.wait(timeout=10) != 0:
                 failures.append(f"aadc run exited {run.returncode} on SIGTERM")
@@ -200,6 +187,7 @@ def main():
         flying_states[state] = flying_states.get(state, 0) + 1
     warm = [s for s in samples if s[0] >= 60.0] or samples
     rss_growth = max(s[1] for s in warm) - warm[0][1]
+    slope = rss_slope_mb_h(warm)
     cpu_pct = 100 * (samples[-1][2] - warm[0][2]) / max(samples[-1][0] - warm[0][0], 1e-9)
     flew_s = (in_flight[-1] - in_flight[0]) if len(in_flight) > 1 else 0.0
     figures = {
@@ -210,6 +198,7 @@ def main():
         "rss_mb_end": round(samples[-1][1], 2),
         "rss_mb_max": round(max(s[1] for s in samples), 2),
         "rss_growth_mb": round(rss_growth, 3),
+        "rss_slope_mb_per_h": round(slope, 3),
         "cpu_percent_one_core": round(cpu_pct, 2),
         # Of the measured wall time, the share the daemon's threads waited for a CPU.
         "run_queue_wait_percent": round(100 * (samples[-1][3] - warm[0][3]) / max(samples[-1][0] - warm[0][0], 1e-9), 2),
@@ -231,14 +220,27 @@ def main():
         failures.append(f"RSS grew {rss_growth:.2f} MB after the first minute")
     if figures["cycle_gaps_over_50ms"]:
         failures.append(f"{figures['cycle_gaps_over_50ms']} cycle gaps over 50 ms (max {figures['cycle_gap_ms_max']} ms)")
-    stalled = [line.strip() for line in open(tmp / "daemon.err") if "stopped answering" in line]
-    if stalled:
-        failures.append(f"servo faults: {stalled[0][-80:]}")
+    daemon_err = (tmp / "daemon.err").read_text(errors="replace").splitlines()
+    faults = [line.strip() for line in daemon_err
+              if "stopped answering" in line or "-> fault" in line or "-> failsafe" in line]
+    if faults:
+        failures.append(f"faults: {faults[0][-100:]}")
+    behind = [line.strip() for line in daemon_err if "writer is behind" in line or "dropped while" in line]
+    figures["log_writer_behind"] = behind
+    if behind:
+        failures.append(f"log records dropped: {behind[-1][-100:]}")
+    figures["faults"] = faults
     figures["failures"] = failures
     print(json.dumps(figures, indent=2))
     if args.json:
         Path(args.json).write_text(json.dumps({**figures, "samples": samples}, indent=2))
-    print(("soak FAILED: " + "; ".join(failures)) if failures else "soak OK", file=sys.stderr)
+    print(f"soak verdict: {'FAIL' if failures else 'PASS'}: {figures['flown_active_s']:.0f} s active, "
+          f"RSS {figures['rss_mb_after_1_min']:.2f} -> {figures['rss_mb_end']:.2f} MB "
+          f"(slope {slope:+.3f} MB/h), CPU {figures['cpu_percent_one_core']:.2f} % of a core, "
+          f"cycle gaps over 50 ms: {figures['cycle_gaps_over_50ms']} "
+          f"(max {figures['cycle_gap_ms_max']} ms, p99.9 {figures['cycle_gap_ms_p999']} ms), "
+          f"faults: {len(faults)}, run-queue wait {figures['run_queue_wait_percent']:.1f} %"
+          + ("".join(f"\n  - {f}" for f in failures)))
     sys.exit(1 if failures else 0)
 
 

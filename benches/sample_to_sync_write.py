@@ -12,8 +12,16 @@ Two autopilots:
 - `sitl`: `aadc-sitl` flying sim2 in real time, its servo bus on a pty;
 - `pymavlink`: a pymavlink peer streaming a level hover, the servos on `dxl-mockbus` (pty).
 
+Before strace attaches, the daemon's CPU time over `--cpu-seconds` comes from /proc (strace
+would inflate it). Each latency over 1 ms is put down to one of two causes by the daemon's
+epoll_wait calls (also traced): `waited` if the daemon went back to sleep between the sample
+and the Sync Write (the design held the sample), `off-CPU` if it did not (it was preempted or
+runnable behind other work: the machine's doing). `--sched fifo` runs the daemon under
+`chrt -f 50` (SCHED_FIFO, as `deploy/aadc.service` does), `--sched nice` under `nice -n -10`,
+to tell preemption from design on a shared machine (both need root).
+
     MAVLINK20=1 python3 benches/sample_to_sync_write.py [--autopilot sitl|pymavlink|both]
-        [--bin-dir target/release] [--seconds 20]
+        [--bin-dir target/release] [--seconds 20] [--sched normal|nice|fifo]
 """
 
 import argparse
@@ -29,7 +37,10 @@ os.environ["MAVLINK20"] = "1"
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "python"))
 
+sys.path.insert(0, str(ROOT / "benches"))
+
 from daemon_peers import free_udp_port  # noqa: E402
+from proc_sample import cpu_s  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 CONFIG = """
@@ -43,6 +54,9 @@ actuator_hz = 200.0
 """
 
 LINE = re.compile(r'^(?:\[pid\s+)?(\d+)\]?\s+(\d+\.\d+) (\w+)\((\d+), "((?:[^"\\]|\\.)*)"')
+WAIT = re.compile(r"^(?:\[pid\s+)?(\d+)\]?\s+(\d+\.\d+) epoll_wait\(")
+SCHED = {"normal": [], "nice": ["nice", "-n", "-10"], "fifo": ["chrt", "-f", "50"]}
+SLOW_S = 1e-3
 HEX = re.compile(r"\\x([0-9a-f]{2})")
 
 
@@ -62,17 +76,22 @@ def is_sync_write(data):
 
 
 def latencies(trace_path):
-    """Per sample, seconds from its arrival to the next Sync Write."""
+    """Per sample, (seconds from its arrival to the next Sync Write, whether the daemon went
+    back to sleep in between)."""
     pending, out = [], []
     for line in Path(trace_path).read_text(errors="replace").splitlines():
+        if WAIT.match(line):
+            for p in pending:
+                p[1] = True
+            continue
         m = LINE.match(line)
         if not m:
             continue
         t, call, data = float(m.group(2)), m.group(3), unescape(m.group(5))
         if call in ("recvfrom", "recvmsg", "recv") and is_attitude(data):
-            pending.append(t)
+            pending.append([t, False])
         elif call == "write" and is_sync_write(data):
-            out.extend(t - a for a in pending)
+            out.extend((t - a, slept) for a, slept in pending)
             pending = []
     return out
 
@@ -82,12 +101,13 @@ def percentile(values, p):
     return v[min(len(v) - 1, int(round(p * (len(v) - 1))))]
 
 
-def start_daemon(bins, tmp, port, link, extra=""):
+def start_daemon(opts, tmp, port, link, extra=""):
     (tmp / "aadc.toml").write_text(CONFIG.format(extra=extra))
     stderr = tmp / "daemon.err"
     run = subprocess.Popen(
-        [str(bins / "aadc"), "run", "--config", str(tmp / "aadc.toml"), "--log-dir",
-         str(tmp / "logs"), "--mavlink", f"udpin:127.0.0.1:{port}", "--servo", str(link)],
+        SCHED[opts.sched] + [
+            str(opts.bins / "aadc"), "run", "--config", str(tmp / "aadc.toml"), "--log-dir",
+            str(tmp / "logs"), "--mavlink", f"udpin:127.0.0.1:{port}", "--servo", str(link)],
         stderr=stderr.open("w"),
     )
     end = time.monotonic() + 30
@@ -98,58 +118,86 @@ def start_daemon(bins, tmp, port, link, extra=""):
     return run
 
 
-def trace(pid, seconds, path):
-    """strace the daemon's receives and writes for `seconds`."""
-    st = subprocess.Popen(
-        ["strace", "-f", "-ttt", "-x", "-s", "16", "-e", "trace=recvfrom,recvmsg,recv,write",
-         "-o", str(path), "-p", str(pid)],
+def trace(pid, path):
+    """strace the daemon's receives, writes and waits until terminated."""
+    return subprocess.Popen(
+        ["strace", "-f", "-ttt", "-x", "-s", "16", "-e",
+         "trace=recvfrom,recvmsg,recv,write,epoll_wait,epoll_pwait", "-o", str(path), "-p",
+         str(pid)],
         stderr=subprocess.DEVNULL,
     )
-    return st
 
 
-def against_sitl(bins, seconds, tmp):
+class Phases:
+    """Warm-up (3 s), CPU measured from /proc (`cpu_seconds`), then strace (`seconds`)."""
+
+    def __init__(self, opts, pid, tmp):
+        self.opts, self.pid, self.tmp = opts, pid, tmp
+        self.t0 = time.monotonic()
+        self.cpu_from = self.t0 + 3.0
+        self.trace_from = self.cpu_from + opts.cpu_seconds
+        self.end = self.trace_from + opts.seconds
+        self.cpu0 = self.cpu = self.strace = None
+
+    def step(self, now):
+        """Moves on to the phase `now` is in; false once over."""
+        if self.cpu0 is None and now >= self.cpu_from:
+            self.cpu0 = (cpu_s(self.pid), now)
+        if self.strace is None and now >= self.trace_from:
+            c0, w0 = self.cpu0
+            self.cpu = 100 * (cpu_s(self.pid) - c0) / (now - w0)
+            self.strace = trace(self.pid, self.tmp / "strace.txt")
+        return now < self.end
+
+    def stop(self):
+        if self.strace is not None and self.strace.poll() is None:
+            self.strace.terminate()
+            self.strace.wait(timeout=10)
+
+
+def against_sitl(opts, tmp):
     onboard, gcs_port = free_udp_port(), free_udp_port()
     link = tmp / "arm"
     sitl = subprocess.Popen(
-        [str(bins / "aadc-sitl"), "--scenario", "sim2", "--speed", "1",
+        [str(opts.bins / "aadc-sitl"), "--scenario", "sim2", "--speed", "1",
          "--autopilot", f"udpout:127.0.0.1:{onboard}", "--gcs", f"udpin:127.0.0.1:{gcs_port}",
          "--servo-link", str(link)],
         stdout=subprocess.PIPE, stderr=(tmp / "sitl.err").open("w"), text=True,
     )
-    run = st = None
+    run = phases = None
     try:
         assert sitl.stdout.readline().strip() == "ready", (tmp / "sitl.err").read_text()
-        run = start_daemon(bins, tmp, onboard, link)
-        time.sleep(3.0)  # streams requested, swinging
-        st = trace(run.pid, seconds, tmp / "strace.txt")
-        time.sleep(seconds)
+        run = start_daemon(opts, tmp, onboard, link)
+        phases = Phases(opts, run.pid, tmp)  # streams requested, swinging after the warm-up
+        while phases.step(time.monotonic()):
+            assert sitl.poll() is None, "the SITL's flight ended: use fewer --seconds"
+            time.sleep(0.05)
     finally:
-        for p in (st, run, sitl):
+        if phases is not None:
+            phases.stop()
+        for p in (run, sitl):
             if p is not None and p.poll() is None:
                 p.terminate()
                 p.wait(timeout=10)
-    return latencies(tmp / "strace.txt")
+    return latencies(tmp / "strace.txt"), phases.cpu
 
 
-def against_pymavlink(bins, seconds, tmp):
+def against_pymavlink(opts, tmp):
     link = tmp / "ttyDXL"
-    bus = subprocess.Popen([str(bins / "dxl-mockbus"), "--link", str(link)], stdout=subprocess.PIPE,
-                           text=True)
-    run = st = None
+    bus = subprocess.Popen([str(opts.bins / "dxl-mockbus"), "--link", str(link)],
+                           stdout=subprocess.PIPE, text=True)
+    run = phases = None
     try:
         assert bus.stdout.readline().strip() == "ready"
         port = free_udp_port()
-        run = start_daemon(bins, tmp, port, link, 'torque_source = "servo_output_raw"')
+        run = start_daemon(opts, tmp, port, link, 'torque_source = "servo_output_raw"')
         mav = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=42,
                                          source_component=1, dialect="ardupilotmega")
-        t0 = time.monotonic()
+        phases = Phases(opts, run.pid, tmp)
+        t0 = phases.t0
         next_hb = next_data = t0
-        traced_at = t0 + 3.0
-        while time.monotonic() < traced_at + seconds:
+        while phases.step(time.monotonic()):
             now = time.monotonic()
-            if st is None and now >= traced_at:
-                st = trace(run.pid, seconds, tmp / "strace.txt")
             if now >= next_hb:
                 next_hb += 1.0
                 mav.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_HEXAROTOR,
@@ -166,31 +214,40 @@ def against_pymavlink(bins, seconds, tmp):
                 pass
             time.sleep(max(0.0, min(next_data, next_hb) - time.monotonic()))
     finally:
-        for p in (st, run, bus):
+        if phases is not None:
+            phases.stop()
+        for p in (run, bus):
             if p is not None and p.poll() is None:
                 p.terminate()
                 p.wait(timeout=10)
-    return latencies(tmp / "strace.txt")
+    return latencies(tmp / "strace.txt"), phases.cpu
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--autopilot", choices=["sitl", "pymavlink", "both"], default="both")
     ap.add_argument("--bin-dir", default=str(ROOT / "target" / "release"))
-    ap.add_argument("--seconds", type=float, default=20.0)
-    args = ap.parse_args()
-    bins = Path(args.bin_dir)
-    kinds = ["sitl", "pymavlink"] if args.autopilot == "both" else [args.autopilot]
+    ap.add_argument("--seconds", type=float, default=20.0, help="traced time")
+    ap.add_argument("--cpu-seconds", type=float, default=10.0, help="CPU measured before")
+    ap.add_argument("--sched", choices=sorted(SCHED), default="normal",
+                    help="run the daemon under chrt -f 50 (fifo) or nice -n -10 (nice)")
+    opts = ap.parse_args()
+    opts.bins = Path(opts.bin_dir)
+    kinds = ["sitl", "pymavlink"] if opts.autopilot == "both" else [opts.autopilot]
     for kind in kinds:
         tmp = Path(tempfile.mkdtemp(prefix=f"aadc-latency-{kind}-"))
         run = against_sitl if kind == "sitl" else against_pymavlink
-        lat = run(bins, args.seconds, tmp)
+        lat, cpu = run(opts, tmp)
         if len(lat) < 10:
             raise SystemExit(f"{kind}: only {len(lat)} samples followed by a Sync Write ({tmp})")
-        ms = [1e3 * x for x in lat]
-        print(f"{kind}: {len(ms)} samples, sample to Sync Write median {percentile(ms, 0.5):.2f} ms, "
-              f"p90 {percentile(ms, 0.9):.2f} ms, p99 {percentile(ms, 0.99):.2f} ms, "
-              f"max {max(ms):.2f} ms")
+        ms = [1e3 * x for x, _ in lat]
+        slow = [slept for x, slept in lat if x > SLOW_S]
+        waited = sum(1 for slept in slow if slept)
+        print(f"{kind} ({opts.sched}): {len(ms)} samples, sample to Sync Write median "
+              f"{percentile(ms, 0.5):.2f} ms, p90 {percentile(ms, 0.9):.2f} ms, p99 "
+              f"{percentile(ms, 0.99):.2f} ms, max {max(ms):.2f} ms; {len(slow)} over 1 ms "
+              f"({waited} waited, {len(slow) - waited} off-CPU); CPU {cpu:.2f} % of a core "
+              f"before tracing; trace in {tmp}")
 
 
 if __name__ == "__main__":
