@@ -22,10 +22,15 @@ pub struct FlightConfig {
 }
 
 impl FlightConfig {
-    /// Paper vehicle; the autopilot's mass is the vehicle's at the start,
-    /// payload included (after a drop its position integral re-trims).
+    /// The paper vehicle (the plant's defaults) flying `scenario`.
     pub fn for_scenario(scenario: &Scenario) -> FlightConfig {
-        let plant = PlantParams::default();
+        FlightConfig::new(PlantParams::default(), scenario)
+    }
+
+    /// `plant` flying `scenario`. The autopilot knows its own vehicle: its mass is the
+    /// plant's at the start, payload included (after a drop its position integral re-trims),
+    /// its inertia and rotors the plant's.
+    pub fn new(plant: PlantParams, scenario: &Scenario) -> FlightConfig {
         let autopilot = AutopilotParams {
             mass: plant.body_mass + plant.arm.mass() + scenario.load_kg,
             inertia: plant.body_inertia,

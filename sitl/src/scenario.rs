@@ -195,6 +195,12 @@ pub struct Scenario {
     /// Scenario time at which the gripper opens and the payload falls away.
     pub drop_load_at_s: Option<f64>,
     pub disturbances: Vec<Disturbance>,
+    /// The simulated vehicle where it differs from the configuration's: the keys of a
+    /// `[vehicle]` table, read by `aadc` as the configuration's `[vehicle]` keys (the daemon
+    /// keeps the configuration's values: a model error).
+    pub vehicle: Option<toml::Table>,
+    /// The same for the arm's `[arm]` keys.
+    pub arm: Option<toml::Table>,
 }
 
 /// The file format of interfaces.md, plus the `turbulence` kind.
@@ -210,6 +216,10 @@ struct ScenarioFile {
     drop_load_at_s: Option<f64>,
     #[serde(default)]
     disturbance: Vec<DisturbanceFile>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    vehicle: Option<toml::Table>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    arm: Option<toml::Table>,
 }
 
 /// One `[[disturbance]]`: `amplitude_nm` for a sine (with `period_s`) or a step, `rms_nm`,
@@ -308,6 +318,8 @@ impl Scenario {
                 load_kg: 0.4,
                 drop_load_at_s: Some(10.0),
                 disturbances: vec![],
+                vehicle: None,
+                arm: None,
             }),
             // Simulation II: τ_roll = -0.6 sin(π(t-10)/5) on [10, 25],
             // τ_pitch = 1.2 sin(π(t-5)/15) on [5, 20].
@@ -333,6 +345,8 @@ impl Scenario {
                         end_s: 20.0,
                     },
                 ],
+                vehicle: None,
+                arm: None,
             }),
             _ => None,
         }
@@ -388,6 +402,8 @@ impl Scenario {
             load_kg,
             drop_load_at_s,
             disturbances,
+            vehicle: file.vehicle,
+            arm: file.arm,
         })
     }
 
@@ -413,6 +429,8 @@ impl Scenario {
             load_kg: self.load_kg,
             drop_load_at_s: self.drop_load_at_s,
             disturbance: self.disturbances.iter().map(DisturbanceFile::of).collect(),
+            vehicle: self.vehicle.clone(),
+            arm: self.arm.clone(),
         };
         toml::to_string(&file).expect("a scenario always has a TOML form")
     }

@@ -53,9 +53,15 @@ pub struct VehicleConfig {
 }
 
 impl VehicleConfig {
+    /// The paper vehicle (the plant's defaults) flying `scenario`.
     pub fn for_scenario(scenario: &Scenario) -> VehicleConfig {
+        VehicleConfig::new(crate::plant::PlantParams::default(), scenario)
+    }
+
+    /// `plant` flying `scenario`.
+    pub fn new(plant: crate::plant::PlantParams, scenario: &Scenario) -> VehicleConfig {
         VehicleConfig {
-            flight: FlightConfig::for_scenario(scenario),
+            flight: FlightConfig::new(plant, scenario),
             truth_rate_hz: 200.0,
             system_id: 1,
         }

@@ -28,6 +28,11 @@ each active from a start in [0, duration_s - min_active_s] to an end in
 [start + min_active_s, duration_s]; a payload of `payload_kg` (a list), released with
 probability `drop_probability` at a time in `drop_at_s`. Cases whose no-swing peak offset is
 below `min_no_swing_offset_m` (nothing to win, e.g. yaw alone) are counted, left out.
+Model errors (the simulated vehicle differs from --config's; off at 0): every link's mass
+scaled by 1 + e with e in ±`link_mass_error` (0.2: ±20 %), the rotor thrust constant by
+1 + e with e in ±`rotor_constant_error`, every centre-of-mass coordinate of every link moved
+by up to ±`com_error_m`; e.g. `--family-set link_mass_error=0.2`. A case's scenario file
+carries them as its [vehicle] and [arm] tables.
 
 Built-in families: `random` (1-4 sines of period 4-30 s and steps on roll/pitch/yaw, up to
 0.8 N·m each; payload 0/0.2/0.4 kg, dropped in a third of the flights with one; 30 s after

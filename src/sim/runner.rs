@@ -39,6 +39,9 @@ const GCS: MavHeader = MavHeader {
 pub struct Setup {
     pub scenario: Scenario,
     pub config: Config,
+    /// The simulated vehicle's configuration ([`vehicle::truth_config`]): the daemon's
+    /// unless the scenario carries its own `[vehicle]` or `[arm]` keys.
+    pub truth: Config,
     pub operator: OperatorView,
 }
 
@@ -60,16 +63,17 @@ impl Setup {
     /// flight by [`super::daemon::flight_config`].
     pub fn new(scenario: &Scenario, config: Option<&Path>) -> anyhow::Result<Self> {
         let config = Config::load_or_default(config)?;
-        Ok(Self::with_config(scenario, &config))
+        Self::with_config(scenario, &config)
     }
 
     /// The same with the configuration given.
-    pub fn with_config(scenario: &Scenario, config: &Config) -> Self {
-        Self {
+    pub fn with_config(scenario: &Scenario, config: &Config) -> anyhow::Result<Self> {
+        Ok(Self {
             scenario: scenario.clone(),
             config: super::daemon::flight_config(config, scenario),
+            truth: vehicle::truth_config(config, scenario)?,
             operator: OperatorView::default(),
-        }
+        })
     }
 
     /// The same flight with `operator` telling the daemon the payload and the release.
@@ -89,7 +93,7 @@ impl Setup {
 
     /// The true vehicle's rotor constants, for the rotor energy.
     pub fn rotor_drag(&self) -> RotorDrag {
-        vehicle::rotor_drag()
+        vehicle::rotor_drag(&self.truth)
     }
 }
 

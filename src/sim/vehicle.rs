@@ -1,10 +1,20 @@
 //! The SITL vehicle as the runner drives it: `sitl::vehicle::Vehicle` with the arm's five
 //! XM430-W350 servos on `dynamixel`'s mock bus (`sitl::servos`), stepped one plant step at a
 //! time.
+//!
+//! The simulated vehicle is built from a configuration's `[vehicle]` and `[arm]` tables
+//! ([`plant_params`]), the same tables the daemon's model reads, so a configuration describes
+//! one vehicle to both. A scenario's own `[vehicle]` and `[arm]` keys replace the
+//! configuration's for the simulated vehicle only ([`truth_config`]): the daemon keeps the
+//! configuration's values, which is how a model error is flown.
 
+use anyhow::Context as _;
 use dynamixel::mock::MockBus;
 use dynamixel::transaction::Timing;
+use sitl::arm::{ArmTruth, DhRow, LinkInertia, M3, V3};
 use sitl::mav::Link;
+use sitl::plant::PlantParams;
+use sitl::rotors::RotorParams;
 use sitl::scenario::Scenario;
 use sitl::servos::{ARM_IDS, arm_bus};
 use sitl::vehicle::{Vehicle, VehicleConfig};
@@ -41,7 +51,8 @@ impl SimVehicle {
                 s.place_at_rad(q);
             }
         }
-        let inner = Vehicle::new(VehicleConfig::for_scenario(scenario), scenario.clone(), bus)?;
+        let plant = plant_params(&truth_config(config, scenario)?);
+        let inner = Vehicle::new(VehicleConfig::new(plant, scenario), scenario.clone(), bus)?;
         let dt = inner.flight().dt();
         Ok(Self { inner, dt })
     }
@@ -96,12 +107,69 @@ impl SimVehicle {
     }
 }
 
-/// The true vehicle's rotor constants (the plant's, not the daemon's belief).
-pub fn rotor_drag() -> RotorDrag {
-    let rotors = sitl::plant::PlantParams::default().rotors;
+/// The true vehicle's rotor constants (`truth` from [`truth_config`], not the daemon's belief).
+pub fn rotor_drag(truth: &Config) -> RotorDrag {
     RotorDrag {
-        thrust_coeff: rotors.k_f,
-        torque_per_thrust_m: rotors.k_m,
+        thrust_coeff: truth.vehicle.rotor_thrust_coeff,
+        torque_per_thrust_m: truth.vehicle.rotor_drag_coeff_m,
+    }
+}
+
+/// The simulated vehicle's configuration: `config` with the keys of the scenario's
+/// `[vehicle]` and `[arm]` tables put in their place, checked as a configuration file is
+/// (an unknown key or a value out of range names the key).
+pub fn truth_config(config: &Config, scenario: &Scenario) -> anyhow::Result<Config> {
+    if scenario.vehicle.is_none() && scenario.arm.is_none() {
+        return Ok(config.clone());
+    }
+    let mut doc = toml::Table::try_from(config).context("the configuration as TOML")?;
+    for (name, keys) in [("vehicle", &scenario.vehicle), ("arm", &scenario.arm)] {
+        let Some(keys) = keys else { continue };
+        let table = doc
+            .get_mut(name)
+            .and_then(toml::Value::as_table_mut)
+            .with_context(|| format!("the configuration has no [{name}] table"))?;
+        table.extend(keys.iter().map(|(k, v)| (k.clone(), v.clone())));
+    }
+    let text = toml::to_string(&doc).context("the simulated vehicle as TOML")?;
+    let origin = format!(
+        "scenario `{}` ([vehicle] and [arm] over the configuration's)",
+        scenario.name
+    );
+    Ok(Config::from_toml_str(&text, &origin)?)
+}
+
+/// The simulated vehicle a configuration describes: body, rotors and arm.
+pub fn plant_params(config: &Config) -> PlantParams {
+    let v = &config.vehicle;
+    let a = &config.arm;
+    let v3 = |p: [f64; 3]| V3::new(p[0], p[1], p[2]);
+    PlantParams {
+        body_mass: v.mass_kg,
+        body_inertia: M3::from_diagonal(&v3(v.inertia_kg_m2)),
+        arm: ArmTruth {
+            mount: v3(a.mount_m),
+            dh: a.dh.map(|r| DhRow {
+                alpha: r.alpha_rad,
+                a: r.a_m,
+                d: r.d_m,
+                theta_offset: r.theta_offset_rad,
+            }),
+            links: a.links.map(|l| LinkInertia {
+                mass: l.mass_kg,
+                com: v3(l.com_m),
+                inertia: M3::from_fn(|r, c| l.inertia_kg_m2[r][c]),
+            }),
+            payload_point: v3(a.payload_point_m),
+        },
+        rotors: RotorParams {
+            k_f: v.rotor_thrust_coeff,
+            k_m: v.rotor_drag_coeff_m,
+            tau_s: v.motor_lag_s,
+            max_speed: v.motor_speed_max_rad_s,
+            ..RotorParams::hex_x(v.rotor_arm_m)
+        },
+        gravity: v.gravity_m_s2,
     }
 }
 
@@ -110,5 +178,89 @@ pub fn servo_timing(config: &Config) -> Timing {
     Timing {
         margin_s: config.servos.read_timeout_ms as f64 * 1e-3,
         ..Timing::new(config.servos.baud)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_configuration_is_the_default_plant() {
+        assert_eq!(plant_params(&Config::default()), PlantParams::default());
+    }
+
+    fn with_tables(vehicle: &str, arm: &str) -> Scenario {
+        let text = format!(
+            "name = \"err\"\nduration_s = 1.0\nload_kg = 0.0\n[vehicle]\n{vehicle}\n[arm]\n{arm}\n"
+        );
+        Scenario::from_toml(&text).unwrap()
+    }
+
+    #[test]
+    fn a_scenario_s_tables_replace_the_configuration_s_keys() {
+        let config = Config::default();
+        let s = with_tables(
+            "rotor_thrust_coeff = 9.0e-6\nmass_kg = 2.9",
+            "mount_m = [0.01, 0.0, 0.05]",
+        );
+        let truth = truth_config(&config, &s).unwrap();
+        assert_eq!(truth.vehicle.rotor_thrust_coeff, 9.0e-6);
+        assert_eq!(truth.vehicle.mass_kg, 2.9);
+        assert_eq!(truth.arm.mount_m, [0.01, 0.0, 0.05]);
+        // Everything else is the configuration's.
+        assert_eq!(truth.vehicle.inertia_kg_m2, config.vehicle.inertia_kg_m2);
+        assert_eq!(truth.arm.links, config.arm.links);
+        let plant = plant_params(&truth);
+        assert_eq!(plant.rotors.k_f, 9.0e-6);
+        assert_eq!(plant.body_mass, 2.9);
+        assert_eq!(rotor_drag(&truth).thrust_coeff, 9.0e-6);
+        // Without tables the truth is the configuration.
+        let plain = Scenario::builtin("sim2").unwrap();
+        assert_eq!(truth_config(&config, &plain).unwrap(), config);
+    }
+
+    #[test]
+    fn the_simulated_vehicle_is_the_scenario_s_and_the_daemon_keeps_its_own() {
+        let config = Config::default();
+        let hover = |s: &Scenario| {
+            let v = SimVehicle::new(s, &config).unwrap();
+            v.inner.rotor_speeds().iter().sum::<f64>() / 6.0
+        };
+        let exact = Scenario {
+            duration_s: 1.0,
+            ..Scenario::builtin("sim2").unwrap()
+        };
+        let k: f64 = 1.1;
+        let stronger = Scenario {
+            vehicle: with_tables(&format!("rotor_thrust_coeff = {}", 8.54858e-6 * k), "").vehicle,
+            ..exact.clone()
+        };
+        // The same weight on stronger rotors: hover speed down by √1.1.
+        let ratio = hover(&stronger) / hover(&exact);
+        assert!((ratio - k.powf(-0.5)).abs() < 1e-3, "{ratio}");
+        let setup = super::super::runner::Setup::with_config(&stronger, &config).unwrap();
+        assert_eq!(setup.config.vehicle, config.vehicle);
+        assert_eq!(setup.truth.vehicle.rotor_thrust_coeff, 8.54858e-6 * k);
+    }
+
+    #[test]
+    fn bad_tables_name_the_key() {
+        let config = Config::default();
+        let err = |v: &str, a: &str| {
+            format!(
+                "{:#}",
+                truth_config(&config, &with_tables(v, a)).unwrap_err()
+            )
+        };
+        let e = err("rotor_thrust_cof = 1.0", "");
+        assert!(
+            e.contains("rotor_thrust_cof") && e.contains("scenario `err`"),
+            "{e}"
+        );
+        let e = err("mass_kg = -1.0", "");
+        assert!(e.contains("vehicle.mass_kg"), "{e}");
+        let e = err("", "payload_kg = \"heavy\"");
+        assert!(e.contains("payload_kg"), "{e}");
     }
 }

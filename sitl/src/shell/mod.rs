@@ -14,6 +14,7 @@ use tokio::signal::unix::{SignalKind, signal};
 use tokio::time::MissedTickBehavior;
 
 use crate::mav::Link;
+use crate::plant::PlantParams;
 use crate::scenario::Scenario;
 use crate::servos::{SharedBus, arm_bus};
 use crate::truth;
@@ -24,6 +25,8 @@ use udp::UdpLink;
 #[derive(Debug, Clone)]
 pub struct Options {
     pub scenario: Scenario,
+    /// The simulated vehicle.
+    pub plant: PlantParams,
     pub autopilot_url: String,
     pub gcs_url: String,
     pub servo_link: Option<PathBuf>,
@@ -42,7 +45,7 @@ pub async fn run(opts: Options) -> anyhow::Result<()> {
         "--speed must be a positive number, got {}",
         opts.speed
     );
-    let mut config = VehicleConfig::for_scenario(&opts.scenario);
+    let mut config = VehicleConfig::new(opts.plant.clone(), &opts.scenario);
     config.flight.gyro_noise = opts.gyro_noise;
     config.flight.seed = opts.seed;
 

@@ -15,12 +15,21 @@
 //!   - active from a start uniform in `[0, duration_s − min_active_s]` to an end uniform in
 //!     `[start + min_active_s, duration_s]`;
 //! - a payload of `payload_kg` (a list); with a payload, with probability `drop_probability`
-//!   the gripper opens at a time in `drop_at_s`.
+//!   the gripper opens at a time in `drop_at_s`;
+//! - model errors, the simulated vehicle differing from the daemon's configuration (the
+//!   scenario's `[vehicle]` and `[arm]` tables, see `sim::vehicle::truth_config`), each off at
+//!   0: every link's mass scaled by `1 + e` with `e` in `±link_mass_error`, the rotor
+//!   thrust constant by `1 + e` with `e` in `±rotor_constant_error`, every coordinate of every
+//!   link's centre of mass moved by up to `±com_error_m`. They are drawn from the case seed's
+//!   second ChaCha stream, so a family without them draws the same scenarios as before they
+//!   existed, and turning them on leaves the disturbances and payloads of each case as they are.
 
 use rand::{Rng as _, SeedableRng as _};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use sitl::scenario::{Axis, Disturbance, Profile, Scenario};
+
+use crate::config::Config;
 
 /// A disturbance kind a family may draw.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -58,6 +67,12 @@ pub struct Family {
     /// Cases whose no-swing peak horizontal offset is below this (nothing for the swing to
     /// win, e.g. yaw alone) are counted but left out of the statistics.
     pub min_no_swing_offset_m: f64,
+    /// Largest relative error of each link's mass (0.2: ±20 %).
+    pub link_mass_error: f64,
+    /// Largest relative error of the rotor thrust constant (0.1: ±10 %).
+    pub rotor_constant_error: f64,
+    /// Largest error of each coordinate of each link's centre of mass, m.
+    pub com_error_m: f64,
 }
 
 impl Default for Family {
@@ -80,6 +95,9 @@ impl Default for Family {
             drop_probability: 1.0 / 3.0,
             drop_at_s: [5.0, 25.0],
             min_no_swing_offset_m: 0.005,
+            link_mass_error: 0.0,
+            rotor_constant_error: 0.0,
+            com_error_m: 0.0,
         }
     }
 }
@@ -184,7 +202,51 @@ impl Family {
             "`min_no_swing_offset_m` = {}: expected >= 0",
             self.min_no_swing_offset_m
         );
+        for (key, value, most) in [
+            ("link_mass_error", self.link_mass_error, 0.9),
+            ("rotor_constant_error", self.rotor_constant_error, 0.9),
+            ("com_error_m", self.com_error_m, 0.1),
+        ] {
+            anyhow::ensure!(
+                value.is_finite() && (0.0..=most).contains(&value),
+                "`{key}` = {value}: expected within [0, {most}]"
+            );
+        }
         Ok(())
+    }
+
+    /// Whether the family draws model errors.
+    pub fn draws_model_errors(&self) -> bool {
+        self.link_mass_error > 0.0 || self.rotor_constant_error > 0.0 || self.com_error_m > 0.0
+    }
+
+    /// Scenario `index` of the campaign with its model errors drawn around `config` (the
+    /// daemon's), as the scenario's `[vehicle]` and `[arm]` tables.
+    pub fn draw_with_model(&self, campaign_seed: u64, index: usize, config: &Config) -> Scenario {
+        let mut scenario = self.draw(campaign_seed, index);
+        if !self.draws_model_errors() {
+            return scenario;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(case_seed(campaign_seed, index));
+        rng.set_stream(1);
+        let mut spread = |e: f64| uniform(&mut rng, [-e, e]);
+        let mut links = config.arm.links;
+        for link in &mut links {
+            link.mass_kg *= 1.0 + spread(self.link_mass_error);
+            for c in &mut link.com_m {
+                *c += spread(self.com_error_m);
+            }
+        }
+        let k_f = config.vehicle.rotor_thrust_coeff * (1.0 + spread(self.rotor_constant_error));
+        let table = |pairs: Vec<(&str, toml::Value)>| -> toml::Table {
+            pairs.into_iter().map(|(k, v)| (k.to_string(), v)).collect()
+        };
+        scenario.vehicle = Some(table(vec![("rotor_thrust_coeff", toml::Value::Float(k_f))]));
+        scenario.arm = Some(table(vec![(
+            "links",
+            toml::Value::try_from(links).expect("links have a TOML form"),
+        )]));
+        scenario
     }
 
     /// Scenario `index` of the campaign with seed `campaign_seed`.
@@ -206,6 +268,8 @@ impl Family {
             load_kg,
             drop_load_at_s,
             disturbances,
+            vehicle: None,
+            arm: None,
         }
     }
 
@@ -333,6 +397,52 @@ mod tests {
         );
         assert_eq!(Scenario::from_toml(&s.to_toml()).unwrap(), s);
         assert!(case_seed(u64::MAX, usize::MAX) < 1 << 63);
+    }
+
+    #[test]
+    fn model_errors_stay_in_their_ranges_and_leave_the_rest_alone() {
+        let config = Config::default();
+        let plain = Family::default();
+        assert_eq!(plain.draw_with_model(5, 3, &config), plain.draw(5, 3));
+        let f = Family {
+            link_mass_error: 0.2,
+            rotor_constant_error: 0.1,
+            com_error_m: 0.01,
+            ..Family::default()
+        };
+        let mut k_f_seen = Vec::new();
+        for i in 0..50 {
+            let s = f.draw_with_model(5, i, &config);
+            let bare = plain.draw(5, i);
+            assert_eq!(s.disturbances, bare.disturbances);
+            assert_eq!(
+                (s.load_kg, s.drop_load_at_s),
+                (bare.load_kg, bare.drop_load_at_s)
+            );
+            // The tables are what the simulated vehicle is built from, and survive the file.
+            let truth = crate::sim::vehicle::truth_config(&config, &s).unwrap();
+            assert_eq!(Scenario::from_toml(&s.to_toml()).unwrap(), s);
+            let k = truth.vehicle.rotor_thrust_coeff / config.vehicle.rotor_thrust_coeff;
+            assert!((0.9..=1.1).contains(&k), "{k}");
+            k_f_seen.push(k);
+            for (t, c) in truth.arm.links.iter().zip(&config.arm.links) {
+                let m = t.mass_kg / c.mass_kg;
+                assert!((0.8..=1.2).contains(&m), "{m}");
+                for (a, b) in t.com_m.iter().zip(&c.com_m) {
+                    assert!((a - b).abs() <= 0.01 + 1e-15, "{a} {b}");
+                }
+                assert_eq!(t.inertia_kg_m2, c.inertia_kg_m2);
+            }
+            assert_eq!(truth.vehicle.mass_kg, config.vehicle.mass_kg);
+        }
+        // Spread over the range, not one value.
+        let (lo, hi) = k_f_seen
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(l, h), &k| (l.min(k), h.max(k)));
+        assert!(lo < 0.94 && hi > 1.06, "{lo} {hi}");
+        let err = |text: &str| Family::from_toml(text, "bad.toml").unwrap_err().to_string();
+        assert!(err("link_mass_error = -0.1\n").contains("`link_mass_error`"));
+        assert!(err("com_error_m = 0.5\n").contains("`com_error_m`"));
     }
 
     #[test]

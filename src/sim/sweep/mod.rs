@@ -32,7 +32,9 @@ use family::Family;
 /// The format tag of `sweep.json`.
 pub const FORMAT: &str = "aadc-sweep 1";
 
-/// Where a campaign's scenarios come from.
+/// Where a campaign's scenarios come from. One per campaign, so the family's size does not
+/// matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Source {
@@ -62,10 +64,10 @@ impl Source {
         self.len() == 0
     }
 
-    /// The scenario of case `index`.
-    pub fn scenario(&self, index: usize) -> anyhow::Result<Scenario> {
+    /// The scenario of case `index`; a family's model errors are drawn around `config`.
+    pub fn scenario(&self, index: usize, config: &Config) -> anyhow::Result<Scenario> {
         match self {
-            Source::Family { family, seed, .. } => Ok(family.draw(*seed, index)),
+            Source::Family { family, seed, .. } => Ok(family.draw_with_model(*seed, index, config)),
             Source::Files { directory, files } => {
                 let path = Path::new(directory).join(&files[index]);
                 Scenario::from_file(&path).with_context(|| format!("loading {}", path.display()))
@@ -321,9 +323,9 @@ fn machine_free(mut m: Metrics) -> Metrics {
 /// One case: no swing first; AADC too unless the case is excluded.
 fn fly_case(flight: &Flight<'_>, index: usize) -> anyhow::Result<Case> {
     let source = &flight.campaign.source;
-    let scenario = source.scenario(index)?;
+    let scenario = source.scenario(index, flight.config)?;
     let context = || format!("case {index} ({})", scenario.name);
-    let setup = Setup::with_config(&scenario, flight.config);
+    let setup = Setup::with_config(&scenario, flight.config).with_context(context)?;
     let summary = ScenarioSummary {
         name: scenario.name.clone(),
         duration_s: scenario.duration_s,

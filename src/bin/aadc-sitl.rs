@@ -1,19 +1,27 @@
-//! `aadc-sitl`: the software-in-the-loop aerial manipulator (interfaces.md).
+//! `aadc-sitl`: the software-in-the-loop aerial manipulator (interfaces.md). The simulated
+//! vehicle is the one `--config` describes (`aadc::sim::vehicle::plant_params`), with the
+//! scenario's own `[vehicle]` and `[arm]` keys over it.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use aadc::config::Config;
+use aadc::sim::vehicle::{plant_params, truth_config};
 use clap::Parser;
 use sitl::scenario::Scenario;
 use sitl::shell::{Options, run};
 
-/// The simulated hexarotor with its arm: plant, autopilot, MAVLink and the servo bus.
+/// The simulated multirotor with its arm: plant, autopilot, MAVLink and the servo bus.
 #[derive(Debug, Parser)]
 #[command(name = "aadc-sitl", version)]
 struct Args {
     /// Built-in scenario (sim1, sim2) or a scenario TOML file.
     #[arg(long)]
     scenario: String,
+    /// The configuration whose `[vehicle]` and `[arm]` describe the simulated vehicle
+    /// (default: the built-in paper hexarotor).
+    #[arg(long)]
+    config: Option<PathBuf>,
     /// The onboard link, as PX4 SITL offers it to a companion computer.
     #[arg(long, default_value = "udpout:127.0.0.1:14540")]
     autopilot: String,
@@ -51,8 +59,19 @@ async fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    let truth = Config::load_or_default(args.config.as_deref())
+        .map_err(anyhow::Error::from)
+        .and_then(|config| truth_config(&config, &scenario));
+    let plant = match truth {
+        Ok(truth) => plant_params(&truth),
+        Err(e) => {
+            eprintln!("aadc-sitl: {e:#}");
+            return ExitCode::from(2);
+        }
+    };
     let opts = Options {
         scenario,
+        plant,
         autopilot_url: args.autopilot,
         gcs_url: args.gcs,
         servo_link: args.servo_link,
