@@ -9,7 +9,7 @@ use aadc::config::Config;
 use aadc::sim::vehicle::{plant_params, truth_config};
 use clap::Parser;
 use sitl::scenario::Scenario;
-use sitl::shell::{Options, run};
+use sitl::shell::{Options, run_blocking};
 
 /// The simulated multirotor with its arm: plant, autopilot, MAVLink and the servo bus.
 #[derive(Debug, Parser)]
@@ -49,8 +49,7 @@ struct Args {
     seed: u64,
 }
 
-#[tokio::main(worker_threads = 2)]
-async fn main() -> ExitCode {
+fn main() -> ExitCode {
     let args = Args::parse();
     let scenario = match Scenario::load(&args.scenario) {
         Ok(s) => s,
@@ -81,7 +80,7 @@ async fn main() -> ExitCode {
         gyro_noise: !args.no_gyro_noise,
         seed: args.seed,
     };
-    match run(opts).await {
+    match run_blocking(opts) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("aadc-sitl: {e:#}");

@@ -37,6 +37,17 @@ pub struct Options {
     pub seed: u64,
 }
 
+/// [`run`] on a runtime of its own with two workers. Built here, not in the binary, so the
+/// runtime's code for the SITL's futures is compiled with this crate's optimisation even in
+/// a debug build (unoptimised, the servo replies go out milliseconds late).
+pub fn run_blocking(opts: Options) -> anyhow::Result<()> {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?
+        .block_on(run(opts))
+}
+
 /// Runs the vehicle until the scenario ends or a signal arrives; writes the
 /// truth file last.
 pub async fn run(opts: Options) -> anyhow::Result<()> {
