@@ -80,11 +80,11 @@ const COMMENTS: &[(&str, &str)] = &[
     ),
     (
         "solver.w1",
-        "Diagonal of W1, the weight on the torque error, 1/(N·m)².",
+        "Diagonal of W1, the weight on the torque error, 1/(N·m)²: one value for every axis (the parameter AADC_W1 sets them all).",
     ),
     (
         "solver.w2",
-        "Diagonal of W2, the weight on the step from the present pose, 1/rad².",
+        "Diagonal of W2, the weight on the step from the present pose, 1/rad²: one value for every joint (AADC_W2).",
     ),
     (
         "solver.d_s_m",

@@ -106,6 +106,8 @@ fn invalid_values_name_the_key() {
             "arm.q_max_rad[2]",
         ),
         ("[solver]\nw2 = [1.0, 0.0, 1.0, 1.0]\n", "solver.w2[1]"),
+        ("[solver]\nw1 = [3.0, 3.0, 1.0]\n", "solver.w1[2]"),
+        ("[solver]\nw2 = [1.0, 1.0, 2.0, 1.0]\n", "solver.w2[2]"),
         (
             "[[arm.links]]\nmass_kg = -1.0\ncom_m = [0,0,0]\ninertia_kg_m2 = [[1,0,0],[0,1,0],[0,0,1]]\n",
             "",

@@ -112,6 +112,21 @@ fn each(key: &str, values: &[f64], check: impl Fn(&str, f64) -> Check) -> Check 
         .try_for_each(|(i, &v)| check(&format!("{key}[{i}]"), v))
 }
 
+/// Every entry equal to the first: the daemon uses one weight for the whole diagonal.
+fn one_value(key: &str, values: &[f64]) -> Check {
+    match values.iter().position(|v| *v != values[0]) {
+        None => Ok(()),
+        Some(i) => fail(
+            format!("{key}[{i}]"),
+            format!(
+                "{} like {key}[0] (the daemon uses one weight for the whole diagonal)",
+                compact(values[0])
+            ),
+            compact(values[i]),
+        ),
+    }
+}
+
 /// Runs every check, returning the first violation.
 pub(super) fn check(c: &Config) -> Check {
     vehicle(c)?;
@@ -256,6 +271,9 @@ fn solver(c: &Config) -> Check {
         positive(k, v, "weight")?;
         within_param(k, v, "AADC_W2", "(weight)")
     })?;
+    // The daemon takes each weight as one MAVLink parameter (AADC_W1, AADC_W2).
+    one_value("solver.w1", &s.w1)?;
+    one_value("solver.w2", &s.w2)?;
     within_param("solver.d_s_m", s.d_s_m, "AADC_D_S", "m")?;
     if s.max_iterations == 0 {
         return fail("solver.max_iterations", "at least 1", 0);

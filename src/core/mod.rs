@@ -37,7 +37,7 @@ pub use interface::{
     Counters, CycleRecord, ServoFailure, ServoReading, ServoReadings, ServoRequest, SupervisorState,
 };
 pub use messages::name_of;
-pub use settings::{CoreSettings, RateSource, SettingsError, TorqueSource};
+pub use settings::{CoreSettings, RateSource, TorqueSource};
 
 use crate::observer::Eso;
 use control::{Control, Env};
@@ -48,8 +48,6 @@ use timers::{Timer, Timers};
 /// Why the core could not start.
 #[derive(Debug, thiserror::Error)]
 pub enum CoreError {
-    #[error(transparent)]
-    Settings(#[from] SettingsError),
     #[error("observer: {0}")]
     Observer(#[from] crate::observer::ObserverError),
     #[error("initial parameters: {0}")]
@@ -109,7 +107,6 @@ impl Core {
         planner: Box<dyn SwingPlanner>,
         now_s: f64,
     ) -> Result<Self, CoreError> {
-        settings.validate()?;
         let eso = Eso::new(
             settings.inertia,
             settings.eso_bandwidth,

@@ -1,8 +1,10 @@
-//! The part of the configuration the core works from, checked once at start.
+//! The part of the configuration the core works from. It is made only from a configuration
+//! that passed [`Config::validate`], so it carries no checks of its own.
 
 use nalgebra::Matrix3;
 
 use crate::airframe::Airframe;
+use crate::config::{Config, ConfigError};
 
 pub use crate::config::{RateSource, TorqueSource};
 
@@ -52,56 +54,15 @@ pub struct CoreSettings {
     pub servo_miss_limit: u32,
 }
 
-/// A setting that makes no sense.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("daemon setting `{field}`: {problem}")]
-pub struct SettingsError {
-    pub field: &'static str,
-    pub problem: String,
-}
-
 impl CoreSettings {
-    pub fn validate(&self) -> Result<(), SettingsError> {
-        let positive = [
-            ("attitude_hz", self.attitude_hz),
-            ("actuator_hz", self.actuator_hz),
-            ("telemetry_hz", self.telemetry_hz),
-            ("heartbeat_timeout_s", self.heartbeat_timeout_s),
-            ("cycle_hz", self.cycle_hz),
-            ("failsafe_timeout_s", self.failsafe_timeout_s),
-            ("gravity_m_s2", self.gravity_m_s2),
-            ("max_joint_speed_rad_s", self.max_joint_speed_rad_s),
-            ("max_joint_accel_rad_s2", self.max_joint_accel_rad_s2),
-            ("return_speed_rad_s", self.return_speed_rad_s),
-        ];
-        for (field, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(SettingsError {
-                    field,
-                    problem: format!("must be positive, got {v}"),
-                });
-            }
-        }
-        if self.signs.iter().any(|s| *s != 1.0 && *s != -1.0) {
-            return Err(SettingsError {
-                field: "signs",
-                problem: "each must be 1 or -1".into(),
-            });
-        }
-        if self.servo_miss_limit == 0 {
-            return Err(SettingsError {
-                field: "servo_miss_limit",
-                problem: "must be at least 1".into(),
-            });
-        }
-        Ok(())
-    }
-}
-
-impl CoreSettings {
-    /// The core's settings from the configuration. `require_signed` follows whether a signing
+    /// The core's settings from the configuration, after the configuration's checks
+    /// ([`Config::validate`], the one place every value is checked): every driver builds the
+    /// core's settings here, so a value `aadc config` accepts is one `aadc run`, `aadc sim`
+    /// and `aadc doctor` accept too, even after a driver has adjusted the configuration (the
+    /// simulation's payload, the sweep's draws). `require_signed` follows whether a signing
     /// key is configured.
-    pub fn from_config(config: &crate::config::Config) -> Result<Self, SettingsError> {
+    pub fn from_config(config: &Config) -> Result<Self, ConfigError> {
+        config.validate("in use")?;
         let v = &config.vehicle;
         let m = &config.mavlink;
         let s = &config.servos;
@@ -112,24 +73,13 @@ impl CoreSettings {
             v.rotor_drag_coeff_m,
             v.motor_speed_max_rad_s,
         )
-        .map_err(|e| SettingsError {
-            field: "vehicle",
-            problem: e.to_string(),
+        .map_err(|e| ConfigError::Invalid {
+            origin: "in use".into(),
+            key: "vehicle".into(),
+            expected: "a hexarotor the airframe model accepts".into(),
+            got: e.to_string(),
         })?;
-        let scalar = |field: &'static str, values: &[f64]| {
-            let first = values[0];
-            if values.iter().all(|v| *v == first) {
-                Ok(first)
-            } else {
-                Err(SettingsError {
-                    field,
-                    problem: format!(
-                        "the daemon uses one weight for the whole diagonal, got {values:?}"
-                    ),
-                })
-            }
-        };
-        let settings = CoreSettings {
+        Ok(CoreSettings {
             system_id: m.system_id,
             component_id: m.component_id,
             attitude_hz: m.attitude_hz,
@@ -146,8 +96,8 @@ impl CoreSettings {
             gravity_m_s2: v.gravity_m_s2,
             airframe,
             eso_bandwidth: config.observer.bandwidth_rad_s,
-            w1: scalar("solver.w1", &config.solver.w1)?,
-            w2: scalar("solver.w2", &config.solver.w2)?,
+            w1: config.solver.w1[0],
+            w2: config.solver.w2[0],
             d_s: config.solver.d_s_m,
             load_kg: config.arm.payload_kg,
             load_held_at_start: config.arm.payload_kg > 0.0,
@@ -162,9 +112,7 @@ impl CoreSettings {
             gripper_open_rad: s.gripper_open_rad,
             gripper_closed_rad: s.gripper_closed_rad,
             servo_miss_limit: 3,
-        };
-        settings.validate()?;
-        Ok(settings)
+        })
     }
 }
 
@@ -188,9 +136,10 @@ mod tests {
     fn unequal_weights_are_refused_with_the_key() {
         let mut c = crate::config::Config::default();
         c.solver.w1 = [3.0, 3.0, 1.0];
-        assert_eq!(
-            CoreSettings::from_config(&c).unwrap_err().field,
-            "solver.w1"
+        let e = CoreSettings::from_config(&c).unwrap_err();
+        assert!(
+            matches!(&e, ConfigError::Invalid { key, .. } if key == "solver.w1[2]"),
+            "{e}"
         );
     }
 }

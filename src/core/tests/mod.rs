@@ -14,9 +14,7 @@ use mavlink::dialects::ardupilotmega::{
     HIGHRES_IMU_DATA, HighresImuUpdatedFlags, MavAutopilot, MavModeFlag, MavParamType, MavState,
     MavType, PARAM_REQUEST_LIST_DATA, SERVO_OUTPUT_RAW_DATA,
 };
-use nalgebra::{DMatrix, DVector, Matrix3};
-
-use crate::airframe::Airframe;
+use nalgebra::{DMatrix, DVector};
 
 const PI: f64 = std::f64::consts::PI;
 const AP_SYS: u8 = 1;
@@ -107,41 +105,17 @@ impl SwingPlanner for GradientPlanner {
     }
 }
 
+/// The default configuration's settings with a joint sign, a zero offset, a home pose and an
+/// acceleration limit the tests can tell from the defaults, and no payload.
 fn settings(torque_source: TorqueSource) -> CoreSettings {
-    CoreSettings {
-        system_id: 0,
-        component_id: 191,
-        attitude_hz: 100.0,
-        actuator_hz: 100.0,
-        torque_source,
-        rate_source: RateSource::AttitudeQuaternion,
-        telemetry_hz: 20.0,
-        heartbeat_timeout_s: 3.0,
-        require_signed: false,
-        cycle_hz: 100.0,
-        failsafe_timeout_s: 0.5,
-        enable_at_start: false,
-        inertia: Matrix3::from_diagonal(&Vector3::new(0.067, 0.067, 0.127)),
-        gravity_m_s2: 9.81,
-        airframe: Airframe::paper_hexarotor(),
-        eso_bandwidth: [8.0, 8.0, 2.0],
-        w1: 3.0,
-        w2: 1.0,
-        d_s: 0.0,
-        load_kg: 0.0,
-        load_held_at_start: false,
-        joint_ids: [11, 12, 13, 14],
-        gripper_id: 15,
-        signs: [1.0, -1.0, 1.0, 1.0],
-        zero_offsets_rad: [0.0, 0.1, 0.0, 0.0],
-        home_pose: [0.0, 0.0, 0.0, 0.0],
-        max_joint_speed_rad_s: 2.0,
-        max_joint_accel_rad_s2: 4.0,
-        return_speed_rad_s: 0.5,
-        gripper_open_rad: 0.8,
-        gripper_closed_rad: 0.0,
-        servo_miss_limit: 3,
-    }
+    let mut c = crate::config::Config::default();
+    c.mavlink.torque_source = torque_source;
+    c.arm.payload_kg = 0.0;
+    c.servos.signs = [1.0, -1.0, 1.0, 1.0];
+    c.servos.zero_offsets_rad = [0.0, 0.1, 0.0, 0.0];
+    c.servos.home_pose_rad = [0.0; 4];
+    c.servos.max_joint_accel_rad_s2 = 4.0;
+    CoreSettings::from_config(&c).expect("a valid test configuration")
 }
 
 /// What the simulated servos do.
