@@ -124,17 +124,13 @@ pub enum Msg {
     },
 }
 
-const PARAM_NAMES: [&str; 9] = [
-    "AADC_ENABLE",
-    "AADC_ESO_W_R",
-    "AADC_ESO_W_P",
-    "AADC_ESO_W_Y",
-    "AADC_W1",
-    "AADC_W2",
-    "AADC_D_S",
-    "AADC_LOAD_KG",
-    "AADC_BOGUS",
-];
+/// The `k`th name of the daemon's parameter table, and past its end a name it does not know.
+fn param_name(k: u8) -> &'static str {
+    let params = &aadc::core::params::PARAMS;
+    params
+        .get(usize::from(k) % (params.len() + 1))
+        .map_or("AADC_BOGUS", |p| p.name)
+}
 const COMMANDS: [MavCmd; 4] = [
     MavCmd::MAV_CMD_DO_GRIPPER,
     MavCmd::MAV_CMD_REQUEST_MESSAGE,
@@ -230,7 +226,7 @@ impl Msg {
                 param_value: value.0,
                 target_system: target.0 % 3,
                 target_component: if target.1 % 2 == 0 { 191 } else { target.1 },
-                param_id: PARAM_NAMES[usize::from(*name) % PARAM_NAMES.len()].into(),
+                param_id: param_name(*name).into(),
                 param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
             }),
             Msg::ParamRequestRead { name, index } => {
@@ -238,7 +234,7 @@ impl Msg {
                     param_index: *index,
                     target_system: 1,
                     target_component: 191,
-                    param_id: PARAM_NAMES[usize::from(*name) % PARAM_NAMES.len()].into(),
+                    param_id: param_name(*name).into(),
                 })
             }
             Msg::ParamRequestList => MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {

@@ -30,6 +30,19 @@ actuator_hz = 50.0
 """
 
 
+def daemon_params():
+    """The daemon's MAVLink parameters as `aadc config --params` prints its table, in list
+    order: name -> (min, max)."""
+    out = subprocess.run(
+        [str(BIN_DIR / "aadc"), "config", "--params"], check=True, capture_output=True, text=True
+    ).stdout
+    table = {}
+    for line in out.splitlines():
+        name, lo, hi = line.split()[:3]
+        table[name] = (float(lo), float(hi))
+    return table
+
+
 def free_udp_port():
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))

@@ -9,7 +9,7 @@ import random
 import time
 
 import pytest
-from daemon_peers import AP_SYSID, DAEMON_COMP, Autopilot, mavutil, start_daemon
+from daemon_peers import AP_SYSID, DAEMON_COMP, Autopilot, daemon_params, mavutil, start_daemon
 
 
 @pytest.fixture
@@ -45,11 +45,14 @@ def test_heartbeat_streams_parameters_and_gripper(daemon):
     ap.mav.mav.param_request_list_send(AP_SYSID, DAEMON_COMP)
     ap.pump(2)
     params = {m.param_id: m for _, m in ap.received if m.get_type() == "PARAM_VALUE"}
-    assert set(params) == {
-        "AADC_ENABLE", "AADC_ESO_W_R", "AADC_ESO_W_P", "AADC_ESO_W_Y",
-        "AADC_W1", "AADC_W2", "AADC_D_S", "AADC_LOAD_KG",
-    }
-    assert all(p.param_count == 8 and p.param_type == mavutil.mavlink.MAV_PARAM_TYPE_REAL32 for p in params.values())
+    table = list(daemon_params())
+    assert set(params) == set(table) and "AADC_ENABLE" in table
+    assert all(
+        p.param_count == len(table)
+        and p.param_index == table.index(name)
+        and p.param_type == mavutil.mavlink.MAV_PARAM_TYPE_REAL32
+        for name, p in params.items()
+    )
     assert params["AADC_ENABLE"].param_value == 0.0
     assert params["AADC_ESO_W_P"].param_value == 8.0
 

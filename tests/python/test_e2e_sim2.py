@@ -30,20 +30,11 @@ os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: rust-mavlink drop
 
 import pytest
 from pymavlink import mavutil
+from daemon_peers import daemon_params
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN_DIR = Path(os.environ.get("AADC_BIN_DIR", ROOT / "target" / "debug"))
 DAEMON_COMP = 191
-PARAMS = {
-    "AADC_ENABLE",
-    "AADC_ESO_W_R",
-    "AADC_ESO_W_P",
-    "AADC_ESO_W_Y",
-    "AADC_W1",
-    "AADC_W2",
-    "AADC_D_S",
-    "AADC_LOAD_KG",
-}
 # The servo pty is served by another process on a shared two-core test machine: give its
 # replies more time than a real bus needs (silence still faults the daemon).
 READ_TIMEOUT_S = 0.1
@@ -144,15 +135,17 @@ def fly_sim2(tmp, enable, scenario="sim2", flight_s=50):
         assert hb is not None, "no daemon heartbeat forwarded to the ground station"
         assert hb.type == mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER
 
-        # List the parameters, as a ground station does on connecting.
+        # List the parameters, as a ground station does on connecting: all of the table
+        # `aadc config --params` prints.
+        params = set(daemon_params())
         seen = {}
         gs.mav.mav.param_request_list_send(1, DAEMON_COMP)
         end = time.monotonic() + 5
-        while set(seen) != PARAMS and time.monotonic() < end:
+        while set(seen) != params and time.monotonic() < end:
             m = gs.recv("PARAM_VALUE", 1)
             if m is not None:
                 seen[m.param_id] = m.param_value
-        assert set(seen) == PARAMS, f"parameters listed: {sorted(seen)}"
+        assert set(seen) == params, f"parameters listed: {sorted(seen)}"
         assert seen["AADC_ENABLE"] == 0.0, "the swing must start disabled"
 
         if enable:
