@@ -5,30 +5,16 @@
 
 use aadc::config::Config;
 use aadc::sim::sweep::family::Family;
-use aadc::sim::sweep::{Campaign, Flight, Source, fly};
+use aadc::sim::sweep::{Campaign, Flight, fly};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 
 const CASES: usize = 8;
 
 fn sweep(c: &mut Criterion) {
     let config = Config::default();
-    let campaign = Campaign {
-        source: Source::Family {
-            family: Family::default(),
-            seed: 1,
-            count: CASES,
-        },
-        config: toml::to_string(&config).unwrap(),
-        min_no_swing_offset_m: Family::default().min_no_swing_offset_m,
-    };
-    let jobs = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let flight = Flight {
-        campaign: &campaign,
-        config: &config,
-        shard: None,
-        jobs,
-        case_dir: None,
-    };
+    let campaign = Campaign::of_family(Family::default(), 1, CASES, &config).unwrap();
+    let flight = Flight::on_all_cores(&campaign, &config);
+    let jobs = flight.jobs;
     let mut group = c.benchmark_group("sweep");
     group.sample_size(10);
     group.measurement_time(std::time::Duration::from_secs(20));

@@ -7,7 +7,7 @@
 use aadc::config::Config;
 use aadc::sim::sweep::family::Family;
 use aadc::sim::sweep::stats::{self, Summary};
-use aadc::sim::sweep::{Campaign, Flight, Source, fly};
+use aadc::sim::sweep::{Campaign, Flight, fly};
 
 /// The controller does not meet the targets yet (`aadc sweep --count 100 --seed 1` gives a
 /// median max-offset ratio of 0.65, README): this check is marked expected-to-fail and fails
@@ -25,24 +25,8 @@ const SEED: u64 = 2026;
 )]
 fn random_family_keeps_the_sweep_targets() {
     let config = Config::default();
-    let family = Family::default();
-    let campaign = Campaign {
-        source: Source::Family {
-            family: family.clone(),
-            seed: SEED,
-            count: CASES,
-        },
-        config: toml::to_string(&config).unwrap(),
-        min_no_swing_offset_m: family.min_no_swing_offset_m,
-    };
-    let jobs = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let flight = Flight {
-        campaign: &campaign,
-        config: &config,
-        shard: None,
-        jobs,
-        case_dir: None,
-    };
+    let campaign = Campaign::of_family(Family::default(), SEED, CASES, &config).unwrap();
+    let flight = Flight::on_all_cores(&campaign, &config);
     let file = fly(&flight, &|| {}).unwrap();
     let summary = Summary::of(&file.cases);
     assert!(

@@ -151,30 +151,17 @@ fn daemon_config(args: &CampaignArgs) -> anyhow::Result<Config> {
 }
 
 fn campaign(args: &CampaignArgs, config: &Config) -> anyhow::Result<Campaign> {
-    let (source, min_no_swing_offset_m) = match &args.scenarios {
-        Some(dir) => (Source::directory(dir)?, args.min_offset_m),
+    match &args.scenarios {
+        Some(dir) => Campaign::new(Source::directory(dir)?, config, args.min_offset_m),
         None => {
             let base = load_family(&args.family)?;
             let family = settings::apply(&base, &args.family_set, "the family", |t, o| {
                 Family::from_toml(t, o)
             })?;
-            let floor = family.min_no_swing_offset_m;
             anyhow::ensure!(args.count > 0, "--count must be at least 1");
-            (
-                Source::Family {
-                    family,
-                    seed: args.seed,
-                    count: args.count,
-                },
-                floor,
-            )
+            Campaign::of_family(family, args.seed, args.count, config)
         }
-    };
-    Ok(Campaign {
-        source,
-        config: toml::to_string(config)?,
-        min_no_swing_offset_m,
-    })
+    }
 }
 
 /// Runs `aadc sweep` (or `aadc sweep merge`).

@@ -142,6 +142,41 @@ pub struct Campaign {
     pub min_no_swing_offset_m: f64,
 }
 
+impl Campaign {
+    /// The campaign of `source` under the daemon's `config`.
+    pub fn new(
+        source: Source,
+        config: &Config,
+        min_no_swing_offset_m: f64,
+    ) -> anyhow::Result<Self> {
+        Ok(Self {
+            source,
+            config: toml::to_string(config)?,
+            min_no_swing_offset_m,
+        })
+    }
+
+    /// `count` cases drawn from `family` with the campaign seed `seed`, scored above the
+    /// family's own no-swing floor.
+    pub fn of_family(
+        family: Family,
+        seed: u64,
+        count: usize,
+        config: &Config,
+    ) -> anyhow::Result<Self> {
+        let floor = family.min_no_swing_offset_m;
+        Self::new(
+            Source::Family {
+                family,
+                seed,
+                count,
+            },
+            config,
+            floor,
+        )
+    }
+}
+
 /// One flown case.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Case {
@@ -266,6 +301,19 @@ pub struct Flight<'a> {
     pub jobs: usize,
     /// Where to write each case's full `aadc sim` output (figures, traces), if asked.
     pub case_dir: Option<&'a Path>,
+}
+
+impl<'a> Flight<'a> {
+    /// Every case of `campaign`, one worker per core, nothing written.
+    pub fn on_all_cores(campaign: &'a Campaign, config: &'a Config) -> Self {
+        Self {
+            campaign,
+            config,
+            shard: None,
+            jobs: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            case_dir: None,
+        }
+    }
 }
 
 /// Flies the campaign's cases (those of the shard), calling `done` after each; the cases come
