@@ -8,6 +8,8 @@
 
 pub mod servo_pipeline;
 pub mod servo_setup;
+#[cfg(test)]
+mod test_bus;
 
 use std::collections::VecDeque;
 
@@ -203,11 +205,10 @@ mod tests {
     use crate::config::Config;
     use crate::core::{CoreSettings, SolverPlanner};
     use crate::model::ArmModel;
-    use dynamixel::mock::MockBus;
-    use dynamixel::xm430;
     use mavlink::dialects::ardupilotmega::{
         COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavType,
     };
+    use test_bus::TestBus;
 
     const BAUD: u32 = 1_000_000;
 
@@ -215,8 +216,7 @@ mod tests {
     /// contract says.
     struct Rig {
         daemon: Daemon,
-        bus: MockBus,
-        wire: Vec<(f64, Vec<u8>)>,
+        bus: TestBus,
         t: f64,
     }
 
@@ -230,22 +230,13 @@ mod tests {
                 0.0,
             )
             .unwrap();
-            let mut bus = MockBus::new(&[11, 12, 13, 14, 15], BAUD);
-            for id in [11, 12, 13, 14, 15] {
-                let torque = &xm430::TORQUE_ENABLE;
-                bus.servo_mut(id)
-                    .unwrap()
-                    .write(torque.address, &[1], 0.0)
-                    .unwrap();
-            }
             let timing = Timing {
                 return_delay_s: 0.0,
                 ..Timing::new(BAUD)
             };
             Self {
                 daemon: Daemon::new(core, timing, ReadMode::Fast),
-                bus,
-                wire: Vec::new(),
+                bus: TestBus::new(BAUD),
                 t: 0.0,
             }
         }
@@ -254,18 +245,13 @@ mod tests {
             for (h, m) in inputs {
                 self.daemon.handle_mavlink(self.t, h, m, false);
             }
-            let (arrived, later): (Vec<_>, Vec<_>) =
-                self.wire.drain(..).partition(|(at, _)| *at <= self.t);
-            self.wire = later;
-            for (_, bytes) in arrived {
+            for bytes in self.bus.arrived(self.t) {
                 self.daemon.handle_servo_bytes(&bytes);
             }
             self.daemon.handle_timeout(self.t);
             let mut out = Vec::new();
             while self.daemon.poll_servo_transmit(&mut out) {}
-            if !out.is_empty() {
-                self.wire.extend(self.bus.receive(&out, self.t));
-            }
+            self.bus.send(&out, self.t);
             let sent = std::iter::from_fn(|| self.daemon.poll_mavlink()).collect();
             self.t += 0.001;
             sent
@@ -319,7 +305,7 @@ mod tests {
     fn an_unacknowledged_gripper_write_is_an_event() {
         let mut rig = Rig::new();
         rig.wake(&[autopilot()]);
-        rig.bus.servo_mut(15).unwrap().faults.disconnected = true;
+        rig.bus.bus.servo_mut(15).unwrap().faults.disconnected = true;
         let release = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
             command: MavCmd::MAV_CMD_DO_GRIPPER,
             param1: 1.0,

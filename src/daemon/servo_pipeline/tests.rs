@@ -3,7 +3,7 @@
 
 use super::*;
 use crate::core::{ServoFailure, ServoReading};
-use dynamixel::mock::MockBus;
+use crate::daemon::test_bus::TestBus;
 
 const IDS: [u8; 4] = [11, 12, 13, 14];
 const BAUD: u32 = 1_000_000;
@@ -11,43 +11,25 @@ const BAUD: u32 = 1_000_000;
 /// The pipeline and a bus, polled every `period_s` as the shell does on its wake-ups.
 struct Loop {
     pipeline: ServoPipeline,
-    bus: MockBus,
-    /// Replies on their way: (arrival time, bytes).
-    wire: Vec<(f64, Vec<u8>)>,
-    t: f64,
+    bus: TestBus,
 }
 
 impl Loop {
     fn new(mode: ReadMode) -> Self {
-        let mut bus = MockBus::new(&[11, 12, 13, 14, 15], BAUD);
-        for id in [11, 12, 13, 14, 15] {
-            let torque = &xm430::TORQUE_ENABLE;
-            bus.servo_mut(id)
-                .unwrap()
-                .write(torque.address, &[1], 0.0)
-                .unwrap();
-        }
         Self {
             pipeline: ServoPipeline::new(Timing::new(BAUD), mode),
-            bus,
-            wire: Vec::new(),
-            t: 0.0,
+            bus: TestBus::new(BAUD),
         }
     }
 
     /// One wake-up at `t`: what arrived goes in, the pipeline is polled, its bytes go out.
     fn wake(&mut self, t: f64) -> Option<BusEvent> {
-        self.t = t;
-        let (arrived, later): (Vec<_>, Vec<_>) = self.wire.drain(..).partition(|(at, _)| *at <= t);
-        self.wire = later;
-        for (_, bytes) in arrived {
+        for bytes in self.bus.arrived(t) {
             self.pipeline.on_bytes(&bytes);
         }
         let mut out = Vec::new();
         let event = self.pipeline.poll(t, &mut out);
-        if !out.is_empty() {
-            self.wire.extend(self.bus.receive(&out, t));
-        }
+        self.bus.send(&out, t);
         event
     }
 
@@ -74,7 +56,7 @@ fn goals_and_reads_go_out_together_and_positions_come_at_the_next_wake_up() {
         let mut l = Loop::new(mode);
         l.cycle(2100);
         assert_eq!(l.wake(0.0), None, "nothing has been read yet");
-        assert!(!l.wire.is_empty(), "the read was sent");
+        assert!(l.bus.replies_pending(), "the read was sent");
         let mut last = Vec::new();
         for k in 1..200 {
             l.cycle(2100);
@@ -95,14 +77,14 @@ fn goals_and_reads_go_out_together_and_positions_come_at_the_next_wake_up() {
 fn silence_ends_in_no_reply_after_the_deadline() {
     let mut l = Loop::new(ReadMode::Fast);
     for id in IDS {
-        l.bus.servo_mut(id).unwrap().faults.disconnected = true;
+        l.bus.bus.servo_mut(id).unwrap().faults.disconnected = true;
     }
     l.cycle(2048);
     l.wake(0.0);
     // Within the 10 ms margin: still waiting, and nothing else goes out.
     l.cycle(2050);
     assert_eq!(l.wake(0.005), None);
-    assert!(l.wire.is_empty());
+    assert!(!l.bus.replies_pending());
     let event = l.wake(0.015);
     let outcomes = positions(event);
     assert!(
@@ -118,14 +100,14 @@ fn silence_ends_in_no_reply_after_the_deadline() {
 #[test]
 fn goals_queued_while_busy_coalesce_to_the_newest() {
     let mut l = Loop::new(ReadMode::Fast);
-    l.bus.servo_mut(14).unwrap().faults.extra_delay_s = 0.006;
+    l.bus.bus.servo_mut(14).unwrap().faults.extra_delay_s = 0.006;
     l.cycle(2048);
     l.wake(0.0);
     l.cycle(2200);
     l.cycle(2300);
     assert_eq!(l.wake(0.002), None, "the read is still on its way");
     assert_eq!(l.pipeline.superseded_goals(), 1);
-    let goal = |l: &Loop| l.bus.servo(11).unwrap().get(&xm430::GOAL_POSITION);
+    let goal = |l: &Loop| l.bus.bus.servo(11).unwrap().get(&xm430::GOAL_POSITION);
     assert_eq!(goal(&l), 2048, "nothing goes out while the bus is busy");
     positions(l.wake(0.011));
     assert_eq!(goal(&l), 2300, "the newest goals went out when it freed");
@@ -140,13 +122,13 @@ fn goals_queued_while_busy_coalesce_to_the_newest() {
 #[test]
 fn a_late_reply_is_dropped_not_taken_for_the_next_one() {
     let mut l = Loop::new(ReadMode::Fast);
-    l.bus.servo_mut(11).unwrap().faults.extra_delay_s = 0.020;
+    l.bus.bus.servo_mut(11).unwrap().faults.extra_delay_s = 0.020;
     l.cycle(2048);
     l.wake(0.0);
     let first = positions(l.wake(0.015));
     assert!(first.iter().all(|(_, r)| r.is_err()), "{first:?}");
     // The late reply arrives at about 0.021, while nothing waits for it.
-    l.bus.servo_mut(11).unwrap().faults.extra_delay_s = 0.0;
+    l.bus.bus.servo_mut(11).unwrap().faults.extra_delay_s = 0.0;
     assert_eq!(l.wake(0.0215), None);
     l.cycle(2048);
     l.wake(0.022);
@@ -162,8 +144,11 @@ fn gripper_writes_are_acknowledged_and_failures_reported() {
         .submit(ServoRequest::WriteGripper { id: 15, raw: 2500 });
     l.wake(0.0);
     assert_eq!(l.wake(0.005), None, "acknowledged");
-    assert_eq!(l.bus.servo(15).unwrap().get(&xm430::GOAL_POSITION), 2500);
-    l.bus.servo_mut(15).unwrap().faults.disconnected = true;
+    assert_eq!(
+        l.bus.bus.servo(15).unwrap().get(&xm430::GOAL_POSITION),
+        2500
+    );
+    l.bus.bus.servo_mut(15).unwrap().faults.disconnected = true;
     l.pipeline
         .submit(ServoRequest::WriteGripper { id: 15, raw: 2000 });
     l.wake(0.010);
