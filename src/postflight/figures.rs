@@ -81,6 +81,43 @@ fn series(
     l
 }
 
+/// One panel of an axis value's roll and pitch components.
+fn roll_and_pitch(
+    title: &str,
+    unit: &'static str,
+    rows: &[LogRow],
+    f: impl Fn(&LogRow, usize) -> f64,
+) -> Panel {
+    let lines = [("roll", ESTIMATE), ("pitch", COMMANDED)]
+        .into_iter()
+        .enumerate()
+        .map(|(a, (name, color))| series(name, color, false, rows, |r| f(r, a)))
+        .collect();
+    Panel::new(title, unit, lines)
+}
+
+/// One panel per axis (`titles`), each with one series (`labels`).
+fn per_axis(
+    titles: [&str; 3],
+    labels: [String; 3],
+    unit: &'static str,
+    rows: &[LogRow],
+    f: impl Fn(&LogRow, usize) -> f64,
+) -> Vec<Panel> {
+    titles
+        .into_iter()
+        .zip(labels)
+        .enumerate()
+        .map(|(a, (title, label))| {
+            Panel::new(
+                title,
+                unit,
+                vec![series(label, ESTIMATE, false, rows, |r| f(r, a))],
+            )
+        })
+        .collect()
+}
+
 /// Shaded spells of the states in `which`.
 fn bands(rows: &[LogRow], which: &[SupervisorState]) -> Vec<Band> {
     spells(rows)
@@ -128,51 +165,30 @@ fn panels_for(file: &str, data: &FlightLogData, pose: &PoseTorque) -> Vec<Panel>
     match file {
         "overview.png" => vec![
             timeline(rows),
-            Panel::new(
-                "Roll and pitch",
-                "angle (deg)",
-                vec![
-                    series("roll", ESTIMATE, false, rows, |r| {
-                        r.euler_rad()[0].to_degrees()
-                    }),
-                    series("pitch", COMMANDED, false, rows, |r| {
-                        r.euler_rad()[1].to_degrees()
-                    }),
-                ],
-            ),
-            Panel::new(
-                "Estimated lumped torque",
-                "torque (N·m)",
-                vec![
-                    series("roll", ESTIMATE, false, rows, |r| r.tau_lum_nm[0]),
-                    series("pitch", COMMANDED, false, rows, |r| r.tau_lum_nm[1]),
-                ],
-            ),
+            roll_and_pitch("Roll and pitch", "angle (deg)", rows, |r, a| {
+                r.euler_rad()[a].to_degrees()
+            }),
+            roll_and_pitch("Estimated lumped torque", "torque (N·m)", rows, |r, a| {
+                r.tau_lum_nm[a]
+            }),
         ],
-        "attitude.png" => (0..3)
-            .map(|a| {
-                Panel::new(
-                    AXES[a],
-                    "angle (deg)",
-                    vec![series(AXES[a].to_lowercase(), ESTIMATE, false, rows, |r| {
-                        r.euler_rad()[a].to_degrees()
-                    })],
-                )
-            })
-            .collect(),
-        "rates.png" => ["p (roll rate)", "q (pitch rate)", "r (yaw rate)"]
-            .iter()
-            .enumerate()
-            .map(|(a, name)| {
-                Panel::new(
-                    *name,
-                    "rate (deg/s)",
-                    vec![series(*name, ESTIMATE, false, rows, |r| {
-                        r.rates_rad_s[a].to_degrees()
-                    })],
-                )
-            })
-            .collect(),
+        "attitude.png" => per_axis(
+            AXES,
+            AXES.map(str::to_lowercase),
+            "angle (deg)",
+            rows,
+            |r, a| r.euler_rad()[a].to_degrees(),
+        ),
+        "rates.png" => {
+            let names = ["p (roll rate)", "q (pitch rate)", "r (yaw rate)"];
+            per_axis(
+                names,
+                names.map(String::from),
+                "rate (deg/s)",
+                rows,
+                |r, a| r.rates_rad_s[a].to_degrees(),
+            )
+        }
         "torques.png" => (0..2)
             .map(|a| {
                 let lines = vec![
