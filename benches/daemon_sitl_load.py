@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""CPU and memory of `aadc run` at 200 Hz against the SITL (issue 5's target: at most 5 % of
+"""CPU and memory of `aadc run` at 200 Hz against the SITL (target: at most 5 % of
 one core and 30 MB resident). `aadc-sitl` flies sim2 in real time with its servo bus on a pty;
 the daemon runs its cycle at 200 Hz with ATTITUDE_QUATERNION and ACTUATOR_OUTPUT_STATUS
 requested at 200 Hz, and swings (AADC_ENABLE = 1, set by a pymavlink ground station through

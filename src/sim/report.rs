@@ -261,14 +261,26 @@ pub fn render(input: &ReportInput<'_>) -> String {
     if let Some(c) = input.comparison {
         let judged = targets::judge(c);
         if !judged.is_empty() {
-            let missed: Vec<&str> = judged.iter().filter(|j| !j.2).map(|j| j.0.field).collect();
+            let each: Vec<String> = judged
+                .iter()
+                .map(|(target, ratio, met)| {
+                    format!(
+                        "{} {} ({}, {})",
+                        target.field,
+                        target.describe(),
+                        ratio.map_or("undefined".to_string(), |r| format!("{r:.3}")),
+                        if *met { "met" } else { "missed" }
+                    )
+                })
+                .collect();
             let _ = writeln!(
                 out,
-                "\nTargets (issue 6): {}.",
-                if missed.is_empty() {
-                    "all met".to_string()
+                "\nTargets, as ratios AADC / no swing: {}; {}.",
+                each.join(", "),
+                if judged.iter().all(|j| j.2) {
+                    "all met"
                 } else {
-                    format!("missed: {}", missed.join(", "))
+                    "not all met"
                 }
             );
         }

@@ -1,4 +1,6 @@
-//! What the swing must achieve on the built-in scenarios (issue 6): ratios AADC / no-swing.
+//! What the swing must achieve on the built-in scenarios, as ratios AADC / no swing: on
+//! sim1 and sim2 at most half the no-swing peak horizontal offset, and on sim2 also at most
+//! half its RMS offset, under a third of its control torque and less rotor energy.
 
 use super::metrics::Comparison;
 
