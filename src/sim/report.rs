@@ -365,7 +365,10 @@ mod tests {
         // Equal rotor speeds: energy ratio 1, which misses "< 1".
         assert!(text.contains("| `rotor_energy_j` | J |"));
         assert!(text.contains("< 1 ❌ missed"), "{text}");
-        assert!(text.contains("missed: rotor_energy_j"));
+        assert!(
+            text.contains("rotor_energy_j < 1 (1.000, missed); not all met"),
+            "{text}"
+        );
         // The swing cancels 0.75 of a 1 N·m disturbance.
         assert!(text.contains("cancelled 75 %"), "{text}");
         assert!(text.contains("| 0-5 s | 1.000 | 0.2500 |"), "{text}");

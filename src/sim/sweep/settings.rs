@@ -71,11 +71,11 @@ mod tests {
     fn sets_keys_and_rejects_typos() {
         let c = config(&[
             "servos.max_joint_accel_rad_s2 = 10",
-            "solver.w1=[1.0, 2.0, 3.0]",
+            "solver.w1=[2.0, 2.0, 2.0]",
         ])
         .unwrap();
         assert_eq!(c.servos.max_joint_accel_rad_s2, 10.0);
-        assert_eq!(c.solver.w1, [1.0, 2.0, 3.0]);
+        assert_eq!(c.solver.w1, [2.0; 3]);
         assert_eq!(config(&[]).unwrap(), Config::default());
         let err = |sets: &[&str]| config(sets).unwrap_err().to_string();
         assert!(err(&["servos.max_joint_accel = 10"]).contains("no key `max_joint_accel`"));
