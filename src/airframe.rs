@@ -11,6 +11,8 @@
 //! above (its reaction turns the body clockwise seen from above: positive yaw in FRD).
 //! So `τ_x = -Σ y_i F_i`, `τ_y = Σ x_i F_i`, `τ_z = k_m Σ s_i F_i`.
 
+pub mod geometry;
+
 use nalgebra::Vector3;
 
 /// Spin direction of a rotor seen from above.
@@ -21,6 +23,17 @@ pub enum Spin {
     Cw,
     /// Counter-clockwise seen from above.
     Ccw,
+}
+
+impl Spin {
+    /// +1 for counter-clockwise (its drag turns the body clockwise seen from above: positive
+    /// yaw in FRD), -1 for clockwise.
+    pub fn sign(self) -> f64 {
+        match self {
+            Spin::Ccw => 1.0,
+            Spin::Cw => -1.0,
+        }
+    }
 }
 
 /// One rotor: position in the body frame (m, FRD; z ignored) and spin.
@@ -38,6 +51,8 @@ pub enum AirframeError {
     BadParameter { field: &'static str, value: f64 },
     #[error("airframe needs at least one rotor")]
     NoRotors,
+    #[error("{0}")]
+    Geometry(geometry::GeometryError),
     #[error("motor report has {got} outputs, the airframe has {want} rotors")]
     WrongCount { got: usize, want: usize },
     #[error("motor {index} ({source_kind}) is not a usable value: {value}")]
@@ -68,17 +83,6 @@ pub struct PropellerWrench {
     /// Total thrust (along -z), N.
     pub thrust: f64,
 }
-
-/// PX4's (and ArduPilot's) hex-X order: angle from forward towards the right (deg) and spin:
-/// 1 right CW, 2 left CCW, 3 front-left CW, 4 rear-right CCW, 5 front-right CCW, 6 rear-left CW.
-const HEX_X: [(f64, Spin); 6] = [
-    (90.0, Spin::Cw),
-    (-90.0, Spin::Ccw),
-    (-30.0, Spin::Cw),
-    (150.0, Spin::Ccw),
-    (30.0, Spin::Ccw),
-    (-150.0, Spin::Cw),
-];
 
 impl Airframe {
     /// An airframe from explicit rotors.
@@ -121,24 +125,36 @@ impl Airframe {
         k_m: f64,
         omega_max: f64,
     ) -> Result<Self, AirframeError> {
-        if !(arm_length_m.is_finite() && arm_length_m > 0.0) {
-            return Err(AirframeError::BadParameter {
-                field: "arm_length_m",
-                value: arm_length_m,
-            });
-        }
-        let rotors = HEX_X
-            .iter()
-            .map(|&(deg, spin)| {
-                let a = deg.to_radians();
-                Rotor {
-                    x_m: arm_length_m * a.cos(),
-                    y_m: arm_length_m * a.sin(),
-                    spin,
-                }
-            })
-            .collect();
+        let rotors = geometry::rotors(
+            geometry::Layout::HexX,
+            geometry::MotorNumbering::Px4,
+            arm_length_m,
+            &[],
+            k_m,
+        )
+        .map_err(|_| AirframeError::BadParameter {
+            field: "arm_length_m",
+            value: arm_length_m,
+        })?;
         Self::new(rotors, k_f, k_m, omega_max)
+    }
+
+    /// The vehicle `[vehicle]` describes: its layout ([`geometry::rotors`]) and rotor model.
+    pub fn from_config(v: &crate::config::VehicleConfig) -> Result<Self, AirframeError> {
+        let rotors = geometry::rotors(
+            v.airframe,
+            v.motor_numbering,
+            v.rotor_arm_m,
+            &v.rotors,
+            v.rotor_drag_coeff_m,
+        )
+        .map_err(AirframeError::Geometry)?;
+        Self::new(
+            rotors,
+            v.rotor_thrust_coeff,
+            v.rotor_drag_coeff_m,
+            v.motor_speed_max_rad_s,
+        )
     }
 
     /// The paper's hexarotor: 0.55 m wheelbase, `k_f = 8.54858e-6`, `k_m = 0.016`, 1100 rad/s.
@@ -172,11 +188,7 @@ impl Airframe {
                 });
             }
             let f = self.k_f * w * w;
-            let s = match r.spin {
-                Spin::Ccw => 1.0,
-                Spin::Cw => -1.0,
-            };
-            torque += Vector3::new(-r.y_m * f, r.x_m * f, self.k_m * s * f);
+            torque += Vector3::new(-r.y_m * f, r.x_m * f, self.k_m * r.spin.sign() * f);
             thrust += f;
         }
         Ok(PropellerWrench { torque, thrust })

@@ -13,6 +13,8 @@ use std::path::{Path, PathBuf};
 
 pub use comments::to_commented_toml;
 
+use crate::airframe::geometry::{Layout, MotorNumbering, RotorConfig};
+
 /// Why a configuration could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -137,6 +139,13 @@ pub struct VehicleConfig {
     pub rotor_drag_coeff_m: f64,
     pub motor_lag_s: f64,
     pub motor_speed_max_rad_s: f64,
+    /// The rotor layout (`airframe::geometry`): a named one on arms of `rotor_arm_m`, or
+    /// `custom` with `rotors`.
+    pub airframe: Layout,
+    /// Whose motor order a named layout follows.
+    pub motor_numbering: MotorNumbering,
+    /// A custom layout's rotors, motor 1 first.
+    pub rotors: Vec<RotorConfig>,
 }
 
 impl Default for VehicleConfig {
@@ -150,6 +159,9 @@ impl Default for VehicleConfig {
             rotor_drag_coeff_m: 0.016,
             motor_lag_s: 0.02,
             motor_speed_max_rad_s: 1100.0,
+            airframe: Layout::HexX,
+            motor_numbering: MotorNumbering::Px4,
+            rotors: Vec::new(),
         }
     }
 }

@@ -60,9 +60,10 @@ fn main() -> ExitCode {
     };
     let truth = Config::load_or_default(args.config.as_deref())
         .map_err(anyhow::Error::from)
-        .and_then(|config| truth_config(&config, &scenario));
+        .and_then(|config| truth_config(&config, &scenario))
+        .and_then(|truth| plant_params(&truth));
     let plant = match truth {
-        Ok(truth) => plant_params(&truth),
+        Ok(plant) => plant,
         Err(e) => {
             eprintln!("aadc-sitl: {e:#}");
             return ExitCode::from(2);

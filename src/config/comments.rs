@@ -20,7 +20,19 @@ const COMMENTS: &[(&str, &str)] = &[
     ("vehicle.gravity_m_s2", "Gravitational acceleration, m/s²."),
     (
         "vehicle.rotor_arm_m",
-        "Distance of each rotor from the centre (hex-X, PX4 numbering), m.",
+        "Distance of each rotor from the centre (named layouts), m.",
+    ),
+    (
+        "vehicle.airframe",
+        "Rotor layout: quad_x quad_plus hex_x hex_plus octo_x octo_plus y6, or custom (vehicle.rotors).",
+    ),
+    (
+        "vehicle.motor_numbering",
+        "Motor order of the named layouts: px4 or ardupilot (they differ for y6 only).",
+    ),
+    (
+        "vehicle.rotors",
+        "custom only: [[vehicle.rotors]] x_m, y_m (m, forward and right of the centre), spin = cw|ccw seen from above; motor 1 first.",
     ),
     (
         "vehicle.rotor_thrust_coeff",

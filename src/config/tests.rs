@@ -253,3 +253,80 @@ fn the_signing_key_file_is_read_and_checked_where_the_config_is() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn airframe_layouts_are_read_and_bad_ones_refused_with_the_key() {
+    use crate::airframe::Airframe;
+    let quad = Config::from_toml_str(
+        "[vehicle]\nairframe = \"quad_x\"\nmotor_numbering = \"ardupilot\"\nrotor_arm_m = 0.25\n",
+        "quad.toml",
+    )
+    .unwrap();
+    let af = Airframe::from_config(&quad.vehicle).unwrap();
+    assert_eq!(af.rotor_count(), 4);
+    assert!((af.rotors()[0].x_m - 0.25 * std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-12);
+    let custom = "[vehicle]\nairframe = \"custom\"\n";
+    let rotor = |x: f64, y: f64, spin: &str| {
+        format!("[[vehicle.rotors]]\nx_m = {x}\ny_m = {y}\nspin = \"{spin}\"\n")
+    };
+    let good = format!(
+        "{custom}{}{}{}{}",
+        rotor(0.2, 0.3, "ccw"),
+        rotor(-0.2, -0.3, "ccw"),
+        rotor(0.2, -0.3, "cw"),
+        rotor(-0.2, 0.3, "cw")
+    );
+    let c = Config::from_toml_str(&good, "custom.toml").unwrap();
+    assert_eq!(Airframe::from_config(&c.vehicle).unwrap().rotor_count(), 4);
+    // The printed configuration reads back to the same vehicle.
+    assert_eq!(
+        Config::from_toml_str(&to_commented_toml(&c), "again").unwrap(),
+        c
+    );
+    let err = |text: &str| {
+        Config::from_toml_str(text, "bad.toml")
+            .unwrap_err()
+            .to_string()
+    };
+    let in_line = format!(
+        "{custom}{}{}{}{}",
+        rotor(0.3, 0.0, "ccw"),
+        rotor(-0.3, 0.0, "ccw"),
+        rotor(0.1, 0.0, "cw"),
+        rotor(-0.1, 0.0, "cw")
+    );
+    let e = err(&in_line);
+    assert!(
+        e.contains("`vehicle.rotors`") && e.contains("rank 3") && e.contains("roll"),
+        "{e}"
+    );
+    let e = err(&format!("{custom}{}", rotor(0.3, 0.0, "ccw")));
+    assert!(
+        e.contains("`vehicle.rotors`") && e.contains("at least four"),
+        "{e}"
+    );
+    let e = err(&format!(
+        "[vehicle]\nairframe = \"quad_x\"\n{}",
+        rotor(0.3, 0.0, "ccw")
+    ));
+    assert!(
+        e.contains("`vehicle.rotors`") && e.contains("custom"),
+        "{e}"
+    );
+    let e = err("[vehicle]\nairframe = \"tricopter\"\n");
+    assert!(
+        e.contains("vehicle.airframe") && e.contains("tricopter"),
+        "{e}"
+    );
+    let e = err("[vehicle]\nmotor_numbering = \"betaflight\"\n");
+    assert!(e.contains("vehicle.motor_numbering"), "{e}");
+    let e = err(&format!(
+        "{custom}[[vehicle.rotors]]\nx_m = 0.1\ny_m = 0.1\nspin = \"left\"\n"
+    ));
+    assert!(e.contains("left"), "{e}");
+    let e = err("[vehicle]\nrotor_drag_coeff_m = 0.0\n");
+    assert!(
+        e.contains("`vehicle.rotor_drag_coeff_m`") && e.contains("yaw"),
+        "{e}"
+    );
+}

@@ -192,7 +192,43 @@ fn vehicle(c: &Config) -> Check {
         (10.0, 10_000.0),
         "rad/s",
         "a propeller motor's full speed",
-    )
+    )?;
+    layout(v)
+}
+
+/// The rotors the layout keys make, checked where the daemon and the simulation build them.
+fn layout(v: &super::VehicleConfig) -> Check {
+    use crate::airframe::geometry::{self, GeometryError};
+    let Err(e) = geometry::rotors(
+        v.airframe,
+        v.motor_numbering,
+        v.rotor_arm_m,
+        &v.rotors,
+        v.rotor_drag_coeff_m,
+    ) else {
+        return Ok(());
+    };
+    let (key, expected) = match &e {
+        GeometryError::BadArm(_) => ("vehicle.rotor_arm_m", "a positive arm length"),
+        GeometryError::RotorsWithNamedLayout => (
+            "vehicle.rotors",
+            "no [[vehicle.rotors]] unless airframe = \"custom\"",
+        ),
+        GeometryError::TooFewRotors(_)
+        | GeometryError::TooManyRotors(_)
+        | GeometryError::BadPosition { .. } => {
+            ("vehicle.rotors", "4 to 8 rotors at finite positions")
+        }
+        GeometryError::Rank { .. } => (
+            if v.rotors.is_empty() {
+                "vehicle.rotor_drag_coeff_m"
+            } else {
+                "vehicle.rotors"
+            },
+            "rotors that can make thrust, roll, pitch and yaw torque independently",
+        ),
+    };
+    fail(key, expected, e)
 }
 
 fn arm(c: &Config) -> Check {

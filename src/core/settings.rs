@@ -67,16 +67,10 @@ impl CoreSettings {
         let m = &config.mavlink;
         let s = &config.servos;
         let d = &config.daemon;
-        let airframe = Airframe::hex_x(
-            v.rotor_arm_m,
-            v.rotor_thrust_coeff,
-            v.rotor_drag_coeff_m,
-            v.motor_speed_max_rad_s,
-        )
-        .map_err(|e| ConfigError::Invalid {
+        let airframe = Airframe::from_config(v).map_err(|e| ConfigError::Invalid {
             origin: "in use".into(),
             key: "vehicle".into(),
-            expected: "a hexarotor the airframe model accepts".into(),
+            expected: "a vehicle the airframe model accepts".into(),
             got: e.to_string(),
         })?;
         Ok(CoreSettings {

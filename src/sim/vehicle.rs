@@ -14,7 +14,7 @@ use dynamixel::transaction::Timing;
 use sitl::arm::{ArmTruth, DhRow, LinkInertia, M3, V3};
 use sitl::mav::Link;
 use sitl::plant::PlantParams;
-use sitl::rotors::RotorParams;
+use sitl::rotors::{ROTORS, RotorParams};
 use sitl::scenario::Scenario;
 use sitl::servos::{ARM_IDS, arm_bus};
 use sitl::vehicle::{Vehicle, VehicleConfig};
@@ -22,6 +22,8 @@ use sitl::vehicle::{Vehicle, VehicleConfig};
 use super::metrics::RotorDrag;
 use super::recorder::Truth;
 use super::servo_bus::TimedBus;
+use crate::airframe::Rotor;
+use crate::airframe::geometry;
 use crate::config::Config;
 
 /// The vehicle and its bus.
@@ -51,7 +53,7 @@ impl SimVehicle {
                 s.place_at_rad(q);
             }
         }
-        let plant = plant_params(&truth_config(config, scenario)?);
+        let plant = plant_params(&truth_config(config, scenario)?)?;
         let inner = Vehicle::new(VehicleConfig::new(plant, scenario), scenario.clone(), bus)?;
         let dt = inner.flight().dt();
         Ok(Self { inner, dt })
@@ -139,12 +141,30 @@ pub fn truth_config(config: &Config, scenario: &Scenario) -> anyhow::Result<Conf
     Ok(Config::from_toml_str(&text, &origin)?)
 }
 
-/// The simulated vehicle a configuration describes: body, rotors and arm.
-pub fn plant_params(config: &Config) -> PlantParams {
+/// The simulated vehicle a configuration describes: body, rotors (where
+/// [`geometry::rotors`] puts them, as for the daemon's model) and arm. The SITL's plant,
+/// autopilot and MAVLink endpoint carry six rotors, so a layout of another count is refused
+/// here, naming the key.
+pub fn plant_params(config: &Config) -> anyhow::Result<PlantParams> {
     let v = &config.vehicle;
     let a = &config.arm;
     let v3 = |p: [f64; 3]| V3::new(p[0], p[1], p[2]);
-    PlantParams {
+    let layout = geometry::rotors(
+        v.airframe,
+        v.motor_numbering,
+        v.rotor_arm_m,
+        &v.rotors,
+        v.rotor_drag_coeff_m,
+    )
+    .map_err(|e| anyhow::anyhow!("key `vehicle.airframe`: {e}"))?;
+    let layout: [Rotor; ROTORS] = layout.try_into().map_err(|l: Vec<Rotor>| {
+        anyhow::anyhow!(
+            "key `vehicle.airframe`: the SITL flies {ROTORS} rotors (hex_x, hex_plus, y6 or a \
+             custom layout of {ROTORS}), this vehicle has {}",
+            l.len()
+        )
+    })?;
+    Ok(PlantParams {
         body_mass: v.mass_kg,
         body_inertia: M3::from_diagonal(&v3(v.inertia_kg_m2)),
         arm: ArmTruth {
@@ -163,14 +183,15 @@ pub fn plant_params(config: &Config) -> PlantParams {
             payload_point: v3(a.payload_point_m),
         },
         rotors: RotorParams {
+            positions: layout.map(|r| V3::new(r.x_m, r.y_m, 0.0)),
+            spin: layout.map(|r| r.spin.sign()),
             k_f: v.rotor_thrust_coeff,
             k_m: v.rotor_drag_coeff_m,
             tau_s: v.motor_lag_s,
             max_speed: v.motor_speed_max_rad_s,
-            ..RotorParams::hex_x(v.rotor_arm_m)
         },
         gravity: v.gravity_m_s2,
-    }
+    })
 }
 
 /// How the daemon's side waits for the servos: the configured baud and read timeout.
@@ -187,7 +208,21 @@ mod tests {
 
     #[test]
     fn the_default_configuration_is_the_default_plant() {
-        assert_eq!(plant_params(&Config::default()), PlantParams::default());
+        let plant = plant_params(&Config::default()).unwrap();
+        let paper = PlantParams::default();
+        // The same vehicle, the rotor positions to rounding (angles against √3/2).
+        for (a, b) in plant.rotors.positions.iter().zip(&paper.rotors.positions) {
+            assert!((a - b).norm() < 1e-15, "{a} {b}");
+        }
+        assert_eq!(plant.rotors.spin, paper.rotors.spin);
+        let exact = PlantParams {
+            rotors: RotorParams {
+                positions: paper.rotors.positions,
+                ..plant.rotors.clone()
+            },
+            ..plant
+        };
+        assert_eq!(exact, paper);
     }
 
     fn with_tables(vehicle: &str, arm: &str) -> Scenario {
@@ -211,7 +246,7 @@ mod tests {
         // Everything else is the configuration's.
         assert_eq!(truth.vehicle.inertia_kg_m2, config.vehicle.inertia_kg_m2);
         assert_eq!(truth.arm.links, config.arm.links);
-        let plant = plant_params(&truth);
+        let plant = plant_params(&truth).unwrap();
         assert_eq!(plant.rotors.k_f, 9.0e-6);
         assert_eq!(plant.body_mass, 2.9);
         assert_eq!(rotor_drag(&truth).thrust_coeff, 9.0e-6);
@@ -242,6 +277,43 @@ mod tests {
         let setup = super::super::runner::Setup::with_config(&stronger, &config).unwrap();
         assert_eq!(setup.config.vehicle, config.vehicle);
         assert_eq!(setup.truth.vehicle.rotor_thrust_coeff, 8.54858e-6 * k);
+    }
+
+    #[test]
+    fn the_simulated_rotors_are_the_configured_layout() {
+        let mut config = Config::default();
+        for layout in [geometry::Layout::HexPlus, geometry::Layout::Y6] {
+            config.vehicle.airframe = layout;
+            let plant = plant_params(&config).unwrap();
+            let rotors = geometry::rotors(
+                layout,
+                config.vehicle.motor_numbering,
+                config.vehicle.rotor_arm_m,
+                &[],
+                config.vehicle.rotor_drag_coeff_m,
+            )
+            .unwrap();
+            for (p, r) in plant.rotors.positions.iter().zip(&rotors) {
+                assert_eq!((p.x, p.y), (r.x_m, r.y_m));
+            }
+            // It trims in hover with every rotor inside its speed range.
+            let s = Scenario {
+                duration_s: 1.0,
+                ..Scenario::builtin("sim1").unwrap()
+            };
+            let v = SimVehicle::new(&s, &config).unwrap();
+            let speeds = v.inner.rotor_speeds();
+            assert!(
+                speeds.iter().all(|w| *w > 300.0 && *w < 1100.0),
+                "{layout:?} {speeds:?}"
+            );
+        }
+        config.vehicle.airframe = geometry::Layout::QuadX;
+        let e = plant_params(&config).unwrap_err().to_string();
+        assert!(
+            e.contains("vehicle.airframe") && e.contains("this vehicle has 4"),
+            "{e}"
+        );
     }
 
     #[test]
