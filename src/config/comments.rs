@@ -20,7 +20,19 @@ const COMMENTS: &[(&str, &str)] = &[
     ("vehicle.gravity_m_s2", "Gravitational acceleration, m/s²."),
     (
         "vehicle.rotor_arm_m",
-        "Distance of each rotor from the centre (hex-X, PX4 numbering), m.",
+        "Distance of each rotor from the centre (named layouts), m.",
+    ),
+    (
+        "vehicle.airframe",
+        "Rotor layout: quad_x quad_plus hex_x hex_plus octo_x octo_plus y6, or custom (vehicle.rotors).",
+    ),
+    (
+        "vehicle.motor_numbering",
+        "Motor order of the named layouts: px4 or ardupilot (they differ for y6 only).",
+    ),
+    (
+        "vehicle.rotors",
+        "custom only: [[vehicle.rotors]] x_m, y_m (m, forward and right of the centre), spin = cw|ccw seen from above; motor 1 first.",
     ),
     (
         "vehicle.rotor_thrust_coeff",
@@ -80,11 +92,11 @@ const COMMENTS: &[(&str, &str)] = &[
     ),
     (
         "solver.w1",
-        "Diagonal of W1, the weight on the torque error, 1/(N·m)².",
+        "Diagonal of W1, the weight on the torque error, 1/(N·m)²: one value for every axis (the parameter AADC_W1 sets them all).",
     ),
     (
         "solver.w2",
-        "Diagonal of W2, the weight on the step from the present pose, 1/rad².",
+        "Diagonal of W2, the weight on the step from the present pose, 1/rad²: one value for every joint (AADC_W2).",
     ),
     (
         "solver.d_s_m",

@@ -3,7 +3,7 @@
 
 use super::*;
 use crate::core::{ServoFailure, ServoReading};
-use dynamixel::mock::MockBus;
+use crate::daemon::test_bus::TestBus;
 
 const IDS: [u8; 4] = [11, 12, 13, 14];
 const BAUD: u32 = 1_000_000;
@@ -11,39 +11,32 @@ const BAUD: u32 = 1_000_000;
 /// The pipeline and a bus, polled every `period_s` as the shell does on its wake-ups.
 struct Loop {
     pipeline: ServoPipeline,
-    bus: MockBus,
-    /// Replies on their way: (arrival time, bytes).
-    wire: Vec<(f64, Vec<u8>)>,
+    bus: TestBus,
     /// What each wake-up wrote.
     sent: Vec<Vec<u8>>,
-    t: f64,
 }
 
 impl Loop {
     fn new(mode: ReadMode) -> Self {
-        let mut bus = MockBus::new(&[11, 12, 13, 14, 15], BAUD);
-        for id in [11, 12, 13, 14, 15] {
-            let torque = &xm430::TORQUE_ENABLE;
-            bus.servo_mut(id)
-                .unwrap()
-                .write(torque.address, &[1], 0.0)
-                .unwrap();
-        }
         Self {
             pipeline: ServoPipeline::new(Timing::new(BAUD), mode),
-            bus,
-            wire: Vec::new(),
+            bus: TestBus::new(BAUD),
             sent: Vec::new(),
-            t: 0.0,
         }
+    }
+
+    /// A first cycle (goals 2048) sent at 0, whose read servo 14 answers 6 ms late.
+    fn with_a_late_read() -> Self {
+        let mut l = Loop::new(ReadMode::Fast);
+        l.bus.bus.servo_mut(14).unwrap().faults.extra_delay_s = 0.006;
+        l.cycle(2048);
+        l.wake(0.0);
+        l
     }
 
     /// The replies that have arrived by `t` go in.
     fn deliver(&mut self, t: f64) {
-        self.t = t;
-        let (arrived, later): (Vec<_>, Vec<_>) = self.wire.drain(..).partition(|(at, _)| *at <= t);
-        self.wire = later;
-        for (_, bytes) in arrived {
+        for bytes in self.bus.arrived(t) {
             self.pipeline.on_bytes(&bytes);
         }
     }
@@ -53,20 +46,9 @@ impl Loop {
         self.deliver(t);
         let mut out = Vec::new();
         let event = self.pipeline.poll(t, &mut out);
-        if !out.is_empty() {
-            self.wire.extend(self.bus.receive(&out, t));
-        }
+        self.bus.send(&out, t);
         self.sent.push(out);
         event
-    }
-
-    /// A first cycle (goals 2048) sent at 0, whose read servo 14 answers 6 ms late.
-    fn with_a_late_read() -> Self {
-        let mut l = Loop::new(ReadMode::Fast);
-        l.bus.servo_mut(14).unwrap().faults.extra_delay_s = 0.006;
-        l.cycle(2048);
-        l.wake(0.0);
-        l
     }
 
     fn cycle(&mut self, goals_raw: i32) {
@@ -92,7 +74,7 @@ fn goals_and_reads_go_out_together_and_positions_come_at_the_next_wake_up() {
         let mut l = Loop::new(mode);
         l.cycle(2100);
         assert_eq!(l.wake(0.0), None, "nothing has been read yet");
-        assert!(!l.wire.is_empty(), "the read was sent");
+        assert!(l.bus.replies_pending(), "the read was sent");
         let mut last = Vec::new();
         for k in 1..200 {
             l.cycle(2100);
@@ -113,7 +95,7 @@ fn goals_and_reads_go_out_together_and_positions_come_at_the_next_wake_up() {
 fn silence_ends_in_no_reply_after_the_deadline() {
     let mut l = Loop::new(ReadMode::Fast);
     for id in IDS {
-        l.bus.servo_mut(id).unwrap().faults.disconnected = true;
+        l.bus.bus.servo_mut(id).unwrap().faults.disconnected = true;
     }
     l.cycle(2048);
     l.wake(0.0);
@@ -155,7 +137,7 @@ fn goals_queued_while_busy_coalesce_to_the_newest() {
     l.cycle(2200);
     l.cycle(2300);
     assert_eq!(l.pipeline.superseded_goals(), 1);
-    let goal = |l: &Loop| l.bus.servo(11).unwrap().get(&xm430::GOAL_POSITION);
+    let goal = |l: &Loop| l.bus.bus.servo(11).unwrap().get(&xm430::GOAL_POSITION);
     let quiet_s = l
         .pipeline
         .poll_timeout()
@@ -188,13 +170,13 @@ fn goals_queued_while_busy_coalesce_to_the_newest() {
 #[test]
 fn a_late_reply_is_dropped_not_taken_for_the_next_one() {
     let mut l = Loop::new(ReadMode::Fast);
-    l.bus.servo_mut(11).unwrap().faults.extra_delay_s = 0.020;
+    l.bus.bus.servo_mut(11).unwrap().faults.extra_delay_s = 0.020;
     l.cycle(2048);
     l.wake(0.0);
     let first = positions(l.wake(0.015));
     assert!(first.iter().all(|(_, r)| r.is_err()), "{first:?}");
     // The late reply arrives at about 0.021, while nothing waits for it.
-    l.bus.servo_mut(11).unwrap().faults.extra_delay_s = 0.0;
+    l.bus.bus.servo_mut(11).unwrap().faults.extra_delay_s = 0.0;
     assert_eq!(l.wake(0.0215), None);
     l.cycle(2048);
     l.wake(0.022);
@@ -210,8 +192,11 @@ fn gripper_writes_are_acknowledged_and_failures_reported() {
         .submit(ServoRequest::WriteGripper { id: 15, raw: 2500 });
     l.wake(0.0);
     assert_eq!(l.wake(0.005), None, "acknowledged");
-    assert_eq!(l.bus.servo(15).unwrap().get(&xm430::GOAL_POSITION), 2500);
-    l.bus.servo_mut(15).unwrap().faults.disconnected = true;
+    assert_eq!(
+        l.bus.bus.servo(15).unwrap().get(&xm430::GOAL_POSITION),
+        2500
+    );
+    l.bus.bus.servo_mut(15).unwrap().faults.disconnected = true;
     l.pipeline
         .submit(ServoRequest::WriteGripper { id: 15, raw: 2000 });
     l.wake(0.010);
@@ -245,7 +230,7 @@ fn a_queued_read_goes_after_the_next_cycles_goals() {
     // The next cycle: its goals go out (the bus is quiet), its read waits for the late reply.
     l.cycle(2100);
     assert_eq!(l.wake(0.005), None);
-    l.bus.servo_mut(14).unwrap().faults.extra_delay_s = 0.0;
+    l.bus.bus.servo_mut(14).unwrap().faults.extra_delay_s = 0.0;
     // The late reply is in by the next cycle's wake-up: the driver takes the outcome, runs the
     // cycle, then transmits.
     let t = 0.010;
