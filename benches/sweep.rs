@@ -20,6 +20,7 @@ fn sweep(c: &mut Criterion) {
         },
         config: toml::to_string(&config).unwrap(),
         min_no_swing_offset_m: Family::default().min_no_swing_offset_m,
+        controller: None,
     };
     let jobs = std::thread::available_parallelism().map_or(1, |n| n.get());
     let flight = Flight {

@@ -34,6 +34,7 @@ fn random_family_keeps_the_sweep_targets() {
         },
         config: toml::to_string(&config).unwrap(),
         min_no_swing_offset_m: family.min_no_swing_offset_m,
+        controller: None,
     };
     let jobs = std::thread::available_parallelism().map_or(1, |n| n.get());
     let flight = Flight {

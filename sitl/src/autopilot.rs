@@ -1,47 +1,103 @@
-//! The autopilot: the paper's nominal controller (eqs 18-27) holding a hover
-//! setpoint, and the allocation of thrust and torque to six rotor speeds.
-//! It knows the body's mass and inertia, not the arm: the arm is a
-//! disturbance to it, as on a real vehicle.
+//! The autopilot: one of three cascades holding a hover setpoint, and the allocation of
+//! thrust and torque to six rotor speeds. It knows the body's mass and inertia, not the arm:
+//! the arm is a disturbance to it, as on a real vehicle.
+//!
+//! The cascades (the SITL's "controller personalities", interfaces.md):
+//! - [`paper`]: the paper's nominal controller (eqs 18-27), the default, the one the paper's
+//!   figures were made with;
+//! - [`px4`]: PX4's multicopter position, attitude and rate controllers with their default
+//!   parameters;
+//! - [`ardupilot`]: ArduPilot Copter's AC_PosControl, AC_AttitudeControl (input shaping) and
+//!   AC_PID rate loops with their default parameters.
+//!
+//! All three answer the same calls ([`Autopilot`]): an update at the control rate, and the
+//! steady output and the trim for the hover equilibrium the flight starts in. Each names its
+//! own four trim unknowns (the integrators that hold the vehicle still, and for the paper the
+//! yaw at which its attitude law is at rest).
+
+pub mod ardupilot;
+pub mod filter;
+pub mod gain_scale;
+pub mod paper;
+pub mod px4;
+#[cfg(test)]
+mod step_tests;
 
 use nalgebra::{Matrix4, Rotation3, SMatrix, UnitQuaternion, Vector4};
+use serde::{Deserialize, Serialize};
 
 use crate::arm::{M3, V3};
 use crate::rotors::{ROTORS, RotorParams};
 
-/// Diagonal gains of eqs 20-27.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Gains {
-    pub k_p: V3,
-    pub k_v: V3,
-    pub k_r: V3,
-    pub k_w: V3,
-    pub k_beta: f64,
+pub use paper::Gains;
+
+/// Which cascade flies the vehicle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Controller {
+    /// The paper's nominal controller (eqs 18-27).
+    #[default]
+    Paper,
+    /// PX4's mc_pos_control, mc_att_control and mc_rate_control.
+    Px4,
+    /// ArduPilot Copter's AC_PosControl, AC_AttitudeControl and AC_PID.
+    #[serde(rename = "ardupilot")]
+    ArduPilot,
 }
 
-impl Default for Gains {
-    /// The paper's gains (§4.1).
-    fn default() -> Self {
-        Gains {
-            k_p: V3::new(1.0, 1.0, 2.0),
-            k_v: V3::new(3.0, 3.0, 5.0),
-            k_r: V3::new(4.0, 4.0, 2.0),
-            k_w: V3::new(3.0, 3.0, 0.5),
-            k_beta: 6.0,
+impl Controller {
+    pub const ALL: [Controller; 3] = [Controller::Paper, Controller::Px4, Controller::ArduPilot];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Controller::Paper => "paper",
+            Controller::Px4 => "px4",
+            Controller::ArduPilot => "ardupilot",
         }
+    }
+
+    /// The rate the cascade's innermost loop runs at, Hz: the paper's 250 Hz; PX4's rate loop
+    /// at the gyro rate (`IMU_GYRO_RATEMAX` = 400 Hz by default); ArduPilot's main loop
+    /// (`SCHED_LOOP_RATE` = 400 Hz), which runs all of Copter's controllers.
+    pub fn rate_hz(self) -> f64 {
+        match self {
+            Controller::Paper => 250.0,
+            Controller::Px4 => px4::RATE_LOOP_HZ,
+            Controller::ArduPilot => ardupilot::LOOP_HZ,
+        }
+    }
+}
+
+impl std::fmt::Display for Controller {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for Controller {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Controller::ALL
+            .into_iter()
+            .find(|c| c.as_str() == s)
+            .ok_or_else(|| format!("unknown controller `{s}` (paper, px4 or ardupilot)"))
     }
 }
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct AutopilotParams {
+    /// Which cascade flies.
+    pub controller: Controller,
+    /// The paper controller's gains (the other cascades carry their projects' defaults).
     pub gains: Gains,
     /// Vehicle mass the controller assumes (`m_s`), kg.
     pub mass: f64,
     /// Body inertia the controller assumes (`I_b`), kg·m².
     pub inertia: M3,
     pub gravity: f64,
-    /// Control rate, Hz.
+    /// Control rate, Hz: the rate of the cascade's innermost loop.
     pub rate_hz: f64,
-    /// Time constant of the filters on the differentiated ω_d and ω_r, s.
+    /// Time constant of the paper controller's filters on the differentiated ω_d and ω_r, s.
     pub filter_tau_s: f64,
     pub rotors: RotorParams,
 }
@@ -49,14 +105,49 @@ pub struct AutopilotParams {
 impl Default for AutopilotParams {
     fn default() -> Self {
         AutopilotParams {
+            controller: Controller::Paper,
             gains: Gains::default(),
             mass: 2.65 + 0.702 + 0.4,
             inertia: M3::from_diagonal(&V3::new(0.067, 0.067, 0.127)),
             gravity: 9.81,
-            rate_hz: 250.0,
+            rate_hz: Controller::Paper.rate_hz(),
             filter_tau_s: 0.01,
             rotors: RotorParams::default(),
         }
+    }
+}
+
+impl AutopilotParams {
+    /// The same vehicle flown by `controller`, at that cascade's rate.
+    pub fn with_controller(self, controller: Controller) -> AutopilotParams {
+        AutopilotParams {
+            controller,
+            rate_hz: controller.rate_hz(),
+            ..self
+        }
+    }
+
+    /// The frame as the mixers see it, with the inertia the autopilot assumes.
+    pub fn frame(&self) -> gain_scale::Frame {
+        gain_scale::Frame {
+            positions: self.rotors.positions.to_vec(),
+            spin: self.rotors.spin.to_vec(),
+            rotor_max_n: self.rotors.thrust(self.rotors.max_speed),
+            k_m: self.rotors.k_m,
+            inertia: self.inertia.diagonal(),
+        }
+    }
+
+    /// The collective thrust of all rotors at full speed, N.
+    fn max_collective_n(&self) -> f64 {
+        ROTORS as f64 * self.rotors.thrust(self.rotors.max_speed)
+    }
+
+    /// The hover thrust as a fraction of the maximum (PX4's `MPC_THR_HOVER`, ArduPilot's
+    /// `MOT_THST_HOVER`), for the mass the autopilot assumes: what both projects' hover
+    /// estimators converge to when that mass is right.
+    fn hover_thrust(&self) -> f64 {
+        self.mass * self.gravity / self.max_collective_n()
     }
 }
 
@@ -67,6 +158,21 @@ pub struct Measurement {
     pub velocity: V3,
     pub attitude: UnitQuaternion<f64>,
     pub gyro: V3,
+    /// Inertial acceleration of the body (NED), m/s²: the estimator's, from the accelerometer.
+    pub accel: V3,
+}
+
+impl Measurement {
+    /// Still at `position` with `attitude`.
+    pub fn still(position: V3, attitude: UnitQuaternion<f64>) -> Measurement {
+        Measurement {
+            position,
+            velocity: V3::zeros(),
+            attitude,
+            gyro: V3::zeros(),
+            accel: V3::zeros(),
+        }
+    }
 }
 
 /// Hover setpoint: position (NED) and yaw.
@@ -89,174 +195,105 @@ pub struct Output {
     pub saturated: bool,
 }
 
-/// Controller memory: position integral and the differentiating filters.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Memory {
-    integral: V3,
-    last_t: Option<f64>,
-    last_rd: M3,
-    omega_d: V3,
-    last_omega_r: V3,
-    omega_r_dot: V3,
-}
-
+/// The cascade that flies, behind one set of calls. The paper's stays unboxed: it is the
+/// default and the one the sweeps fly most.
 #[derive(Debug, Clone)]
-pub struct Autopilot {
-    params: AutopilotParams,
-    setpoint: Setpoint,
-    mem: Memory,
-    mixer: Mixer,
-    output: Output,
-}
-
-/// The signals of eqs 20-25 at one instant.
-struct Law {
-    thrust: f64,
-    rd: M3,
-    /// Error quaternion vector part β̃_v (β̃0 ≥ 0).
-    beta_v: V3,
-    /// R̃ᵀ = Rᵀ R_d, maps desired-frame vectors to the body.
-    r_err_t: M3,
+#[allow(clippy::large_enum_variant)]
+pub enum Autopilot {
+    Paper(paper::Paper),
+    Px4(Box<px4::Px4>),
+    ArduPilot(Box<ardupilot::ArduPilot>),
 }
 
 impl Autopilot {
+    /// The cascade `params.controller` names.
     pub fn new(params: AutopilotParams, setpoint: Setpoint) -> Autopilot {
-        let mixer = Mixer::new(&params.rotors);
-        Autopilot {
-            params,
-            setpoint,
-            mem: Memory {
-                integral: V3::zeros(),
-                last_t: None,
-                last_rd: M3::identity(),
-                omega_d: V3::zeros(),
-                last_omega_r: V3::zeros(),
-                omega_r_dot: V3::zeros(),
-            },
-            mixer,
-            output: Output::default(),
+        match params.controller {
+            Controller::Paper => Autopilot::Paper(paper::Paper::new(params, setpoint)),
+            Controller::Px4 => Autopilot::Px4(Box::new(px4::Px4::new(params, setpoint))),
+            Controller::ArduPilot => {
+                Autopilot::ArduPilot(Box::new(ardupilot::ArduPilot::new(params, setpoint)))
+            }
         }
+    }
+
+    pub fn controller(&self) -> Controller {
+        self.params().controller
     }
 
     pub fn params(&self) -> &AutopilotParams {
-        &self.params
+        match self {
+            Autopilot::Paper(a) => a.params(),
+            Autopilot::Px4(a) => a.params(),
+            Autopilot::ArduPilot(a) => a.params(),
+        }
     }
+
     pub fn setpoint(&self) -> &Setpoint {
-        &self.setpoint
+        match self {
+            Autopilot::Paper(a) => a.setpoint(),
+            Autopilot::Px4(a) => a.setpoint(),
+            Autopilot::ArduPilot(a) => a.setpoint(),
+        }
     }
+
     pub fn output(&self) -> &Output {
-        &self.output
+        match self {
+            Autopilot::Paper(a) => a.output(),
+            Autopilot::Px4(a) => a.output(),
+            Autopilot::ArduPilot(a) => a.output(),
+        }
     }
+
+    /// The integrator that holds a static torque on the body: the paper's position integral
+    /// (it tilts R_d), PX4's and ArduPilot's rate-loop integrators (normalised torque).
     pub fn integral(&self) -> V3 {
-        self.mem.integral
-    }
-
-    /// The position law (eqs 20-22) and the desired attitude built from it.
-    fn law(&self, m: &Measurement, integral: &V3) -> Law {
-        let g = &self.params.gains;
-        let p_err = m.position - self.setpoint.position;
-        let kp2 = g.k_p.component_mul(&g.k_p);
-        let v_d = -2.0 * g.k_p.component_mul(&p_err) - kp2.component_mul(integral);
-        let v_err = m.velocity - v_d;
-        // d/dt v_d with a still setpoint, from the state (no differentiation).
-        let v_d_dot = -2.0 * g.k_p.component_mul(&m.velocity) - kp2.component_mul(&p_err);
-        let f = self.params.mass
-            * (V3::new(0.0, 0.0, self.params.gravity) + g.k_v.component_mul(&v_err) - v_d_dot);
-        let rot = m.attitude.to_rotation_matrix().into_inner();
-        let thrust = f.dot(&rot.column(2));
-        let rd = desired_attitude(&f, self.setpoint.yaw);
-        let r_err = rd.transpose() * rot;
-        let mut q_err = *quaternion_of(&r_err).quaternion();
-        if q_err.w < 0.0 {
-            q_err = -q_err;
-        }
-        Law {
-            thrust,
-            rd,
-            beta_v: q_err.imag(),
-            r_err_t: r_err.transpose(),
+        match self {
+            Autopilot::Paper(a) => a.integral(),
+            Autopilot::Px4(a) => a.rate_integral(),
+            Autopilot::ArduPilot(a) => a.rate_integral(),
         }
     }
 
-    /// The attitude law (eqs 25-27).
-    fn torque(&self, law: &Law, gyro: &V3, omega_d: &V3, omega_r_dot: &V3) -> (V3, V3) {
-        let g = &self.params.gains;
-        let j = &self.params.inertia;
-        let omega_r = law.r_err_t * omega_d - 2.0 * g.k_r.component_mul(&law.beta_v);
-        let tau = j * omega_r_dot + gyro.cross(&(j * gyro))
-            - g.k_w.component_mul(&(gyro - omega_r))
-            - g.k_beta * law.beta_v;
-        (tau, omega_r)
-    }
-
-    /// One control update at time `t` (s). The first call has no history:
-    /// its derivative terms are zero.
+    /// One control update at time `t` (s).
     pub fn update(&mut self, t: f64, m: &Measurement) -> &Output {
-        let h = self.mem.last_t.map_or(0.0, |last| t - last);
-        let p_err = m.position - self.setpoint.position;
-        let mut mem = self.mem;
-        if h > 0.0 {
-            mem.integral += p_err * h;
+        match self {
+            Autopilot::Paper(a) => a.update(t, m),
+            Autopilot::Px4(a) => a.update(t, m),
+            Autopilot::ArduPilot(a) => a.update(t, m),
         }
-        let law = self.law(m, &mem.integral);
-        if h > 0.0 {
-            let alpha = h / (self.params.filter_tau_s + h);
-            let step = vee_log(&(mem.last_rd.transpose() * law.rd)) / h;
-            mem.omega_d += (step - mem.omega_d) * alpha;
-        }
-        let (_, omega_r) = self.torque(&law, &m.gyro, &mem.omega_d, &mem.omega_r_dot);
-        if h > 0.0 {
-            let alpha = h / (self.params.filter_tau_s + h);
-            mem.omega_r_dot += ((omega_r - mem.last_omega_r) / h - mem.omega_r_dot) * alpha;
-        } else {
-            mem.omega_r_dot = V3::zeros();
-        }
-        let (tau, omega_r) = self.torque(&law, &m.gyro, &mem.omega_d, &mem.omega_r_dot);
-        mem.last_t = Some(t);
-        mem.last_rd = law.rd;
-        mem.last_omega_r = omega_r;
-        self.mem = mem;
-        self.output = self.mixer.allocate(law.thrust, &tau);
-        &self.output
     }
 
-    /// The output in steady state (no rate of change anywhere) for a given
-    /// integral: what trimming solves with.
-    pub fn steady_output(&self, m: &Measurement, integral: &V3) -> Output {
-        let law = self.law(m, integral);
-        let (tau, _) = self.torque(&law, &m.gyro, &V3::zeros(), &V3::zeros());
-        self.mixer.allocate(law.thrust, &tau)
+    /// The yaw offset from the setpoint's at which the vehicle hovers for trim unknowns `x`:
+    /// the paper's fourth unknown; the others hold the setpoint's yaw with their yaw-rate
+    /// integrator.
+    pub fn trim_yaw(&self, x: &Vector4<f64>) -> f64 {
+        match self {
+            Autopilot::Paper(_) => x[3],
+            _ => 0.0,
+        }
     }
 
-    /// Starts in trim: the integral as given, the filters at rest for `m`,
-    /// and the next update's history at `t`.
-    pub fn set_trim(&mut self, t: f64, m: &Measurement, integral: V3) {
-        let law = self.law(m, &integral);
-        let (_, omega_r) = self.torque(&law, &m.gyro, &V3::zeros(), &V3::zeros());
-        self.mem = Memory {
-            integral,
-            last_t: Some(t),
-            last_rd: law.rd,
-            omega_d: V3::zeros(),
-            last_omega_r: omega_r,
-            omega_r_dot: V3::zeros(),
-        };
-        self.output = self.steady_output(m, &integral);
+    /// The output in steady state (no rate of change anywhere) for trim unknowns `x`: the
+    /// paper's position integral and yaw offset; PX4's vertical velocity integral and rate
+    /// integrals; ArduPilot's vertical acceleration integral and rate integrals.
+    pub fn steady_output(&self, m: &Measurement, x: &Vector4<f64>) -> Output {
+        match self {
+            Autopilot::Paper(a) => a.steady_output(m, &x.xyz()),
+            Autopilot::Px4(a) => a.steady_output(m, x),
+            Autopilot::ArduPilot(a) => a.steady_output(m, x),
+        }
     }
-}
 
-/// R_d from the thrust direction (body z along f) and the desired yaw.
-fn desired_attitude(f: &V3, yaw: f64) -> M3 {
-    let z = f
-        .try_normalize(1e-9)
-        .unwrap_or_else(|| V3::new(0.0, 0.0, 1.0));
-    let x_c = V3::new(yaw.cos(), yaw.sin(), 0.0);
-    let y = z
-        .cross(&x_c)
-        .try_normalize(1e-9)
-        .unwrap_or_else(|| V3::new(0.0, 1.0, 0.0));
-    let x = y.cross(&z);
-    M3::from_columns(&[x, y, z])
+    /// Starts in trim: the integrators from `x`, every filter at rest for `m`, the next
+    /// update's history at `t`.
+    pub fn set_trim(&mut self, t: f64, m: &Measurement, x: &Vector4<f64>) {
+        match self {
+            Autopilot::Paper(a) => a.set_trim(t, m, x.xyz()),
+            Autopilot::Px4(a) => a.set_trim(t, m, x),
+            Autopilot::ArduPilot(a) => a.set_trim(t, m, x),
+        }
+    }
 }
 
 /// The quaternion of an orthonormal matrix (closed form, no iteration).
@@ -264,9 +301,34 @@ fn quaternion_of(r: &M3) -> UnitQuaternion<f64> {
     UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r))
 }
 
-/// The rotation vector of a rotation matrix (log map).
-fn vee_log(r: &M3) -> V3 {
-    quaternion_of(r).scaled_axis()
+/// Which way allocation fell short of the torque demanded on each axis: what PX4's
+/// `saturation_status` and ArduPilot's `limit.roll/pitch/yaw` flags tell the rate loops.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Shortfall {
+    /// The axis could not get as much positive torque as asked.
+    positive: [bool; 3],
+    /// The axis could not get as much negative torque as asked.
+    negative: [bool; 3],
+}
+
+impl Shortfall {
+    fn of(rotors: &RotorParams, out: &Output) -> Shortfall {
+        let mut s = Shortfall::default();
+        if !out.saturated {
+            return s;
+        }
+        let (_, achieved) = rotors.wrench(&out.rotor_cmd);
+        for i in 0..3 {
+            let tol = 1e-6 * (1.0 + out.torque[i].abs());
+            s.positive[i] = achieved[i] < out.torque[i] - tol;
+            s.negative[i] = achieved[i] > out.torque[i] + tol;
+        }
+        s
+    }
+
+    fn any(&self, i: usize) -> bool {
+        self.positive[i] || self.negative[i]
+    }
 }
 
 /// Thrust-and-torque to rotor-speed allocation for a rotor set.
@@ -403,29 +465,5 @@ mod tests {
         // Garbage in: motors off rather than NaN commands.
         let out = mixer.allocate(f64::NAN, &V3::new(f64::NAN, 0.0, 0.0));
         assert!(out.rotor_cmd.iter().all(|w| *w == 0.0));
-    }
-
-    #[test]
-    fn level_hover_at_the_setpoint_needs_weight_and_no_torque() {
-        let p = AutopilotParams::default();
-        let weight = p.mass * p.gravity;
-        let ap = Autopilot::new(p, Setpoint::default());
-        let m = Measurement {
-            position: V3::zeros(),
-            velocity: V3::zeros(),
-            attitude: UnitQuaternion::identity(),
-            gyro: V3::zeros(),
-        };
-        let out = ap.steady_output(&m, &V3::zeros());
-        assert!((out.thrust - weight).abs() < 1e-9);
-        assert!(out.torque.norm() < 1e-12);
-        // Displaced 10 cm north: to fly back south the thrust must lean
-        // aft, so the desired attitude is nose-up (positive pitch torque).
-        let north = Measurement {
-            position: V3::new(0.1, 0.0, 0.0),
-            ..m
-        };
-        let out = ap.steady_output(&north, &V3::zeros());
-        assert!(out.torque.y > 0.0, "{}", out.torque);
     }
 }

@@ -4,7 +4,7 @@
 use nalgebra::{Matrix4, UnitQuaternion, Vector4};
 
 use crate::arm::{JointState, V3};
-use crate::autopilot::{Autopilot, AutopilotParams, Measurement, Output, Setpoint};
+use crate::autopilot::{Autopilot, AutopilotParams, Controller, Measurement, Output, Setpoint};
 use crate::plant::{BodyState, Plant, PlantParams};
 use crate::scenario::Scenario;
 use crate::sensors::Gyro;
@@ -22,8 +22,8 @@ pub struct FlightConfig {
 }
 
 impl FlightConfig {
-    /// Paper vehicle; the autopilot's mass is the vehicle's at the start,
-    /// payload included (after a drop its position integral re-trims).
+    /// Paper vehicle flown by the scenario's controller; the autopilot's mass is the
+    /// vehicle's at the start, payload included (after a drop its integrators re-trim).
     pub fn for_scenario(scenario: &Scenario) -> FlightConfig {
         let plant = PlantParams::default();
         let autopilot = AutopilotParams {
@@ -32,7 +32,8 @@ impl FlightConfig {
             gravity: plant.gravity,
             rotors: plant.rotors.clone(),
             ..AutopilotParams::default()
-        };
+        }
+        .with_controller(scenario.controller);
         FlightConfig {
             plant,
             autopilot,
@@ -105,28 +106,25 @@ impl Flight {
         Ok(flight)
     }
 
-    /// Finds the hover equilibrium: yaw and position integral for which the
-    /// controller's rotor commands hold the still vehicle exactly (Newton).
+    /// Finds the hover equilibrium: the controller's four trim unknowns (its integrators,
+    /// and for the paper the yaw) for which its rotor commands hold the still vehicle
+    /// exactly (Newton).
     fn trim(&mut self) -> Result<(), FlightError> {
         let sp = *self.autopilot.setpoint();
+        let autopilot = &self.autopilot;
         let hold = |x: &Vector4<f64>| -> (BodyState, Measurement) {
-            let attitude = UnitQuaternion::from_euler_angles(0.0, 0.0, sp.yaw + x[3]);
+            let yaw = sp.yaw + autopilot.trim_yaw(x);
+            let attitude = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
             let body = BodyState {
                 position: sp.position,
                 attitude: attitude.into_inner(),
                 ..BodyState::default()
             };
-            let m = Measurement {
-                position: sp.position,
-                velocity: V3::zeros(),
-                attitude,
-                gyro: V3::zeros(),
-            };
-            (body, m)
+            (body, Measurement::still(sp.position, attitude))
         };
         let residual = |plant: &mut Plant, x: &Vector4<f64>| -> Vector4<f64> {
             let (body, m) = hold(x);
-            let out = self.autopilot.steady_output(&m, &x.xyz());
+            let out = autopilot.steady_output(&m, x);
             plant.set_body(body);
             plant.set_rotor_speeds(out.rotor_cmd);
             let (lin, ang) = plant.current_accelerations();
@@ -150,14 +148,14 @@ impl Flight {
             r = residual(&mut plant, &x);
         }
         let (body, m) = hold(&x);
-        let out = self.autopilot.steady_output(&m, &x.xyz());
+        let out = self.autopilot.steady_output(&m, &x);
         let converged = r.norm() < 1e-9;
         if !converged || out.saturated {
             return Err(FlightError::NoTrim { residual: r.norm() });
         }
         self.plant.set_body(body);
         self.plant.set_rotor_speeds(out.rotor_cmd);
-        self.autopilot.set_trim(-self.control_period, &m, x.xyz());
+        self.autopilot.set_trim(-self.control_period, &m, &x);
         Ok(())
     }
 
@@ -188,11 +186,19 @@ impl Flight {
     fn control(&mut self, t: f64) {
         let body = self.plant.body();
         self.last_gyro = self.gyro.sample(&body.rate);
+        let attitude = UnitQuaternion::new_normalize(body.attitude);
+        // The paper's controller does not read the acceleration: skip the extra evaluation.
+        let accel = if self.autopilot.controller() == Controller::Paper {
+            V3::zeros()
+        } else {
+            attitude * self.plant.current_accelerations().0
+        };
         let m = Measurement {
             position: body.position,
             velocity: body.velocity,
-            attitude: UnitQuaternion::new_normalize(body.attitude),
+            attitude,
             gyro: self.last_gyro,
+            accel,
         };
         self.autopilot.update(t, &m);
     }
@@ -284,25 +290,98 @@ mod tests {
         );
     }
 
-    #[test]
-    fn trimmed_hover_stays_within_a_millimetre() {
+    /// Hovers `controller` for 30 s without disturbance; the farthest it got, m.
+    fn hover_wander(controller: Controller, gyro_noise: bool) -> f64 {
         let scenario = Scenario {
             disturbances: vec![],
+            controller,
             ..Scenario::builtin("sim2").unwrap()
         };
-        let config = FlightConfig::for_scenario(&scenario);
+        let mut config = FlightConfig::for_scenario(&scenario);
+        assert_eq!(config.autopilot.rate_hz, controller.rate_hz());
+        config.gyro_noise = gyro_noise;
         let mut flight = Flight::new(config, scenario, JointState::default()).unwrap();
-        // The arm's static torque (1.54 N·m with the ball) is trimmed by tilting R_d.
-        assert!(flight.autopilot().integral().norm() > 1e-3);
+        // The arm's static torque (1.54 N·m with the ball) is trimmed: by tilting R_d
+        // (paper), by the rate integrators (PX4, ArduPilot).
+        assert!(flight.autopilot().integral().norm() > 1e-3, "{controller}");
         let mut worst = 0.0f64;
         fly(&mut flight, 30.0, |f| {
             worst = worst.max(f.plant().body().position.norm())
         });
-        assert!(worst < 1e-3, "hover wandered {worst} m");
-        assert!(
-            flight.gyro() != flight.plant().body().rate,
-            "gyro noise is on by default"
-        );
+        if gyro_noise {
+            assert!(flight.gyro() != flight.plant().body().rate);
+        }
+        worst
+    }
+
+    #[test]
+    fn trimmed_hover_stays_within_a_millimetre() {
+        // The trim is exact for every cascade: without noise nothing moves.
+        for controller in Controller::ALL {
+            let still = hover_wander(controller, false);
+            assert!(
+                still < 1e-6,
+                "{controller}: noiseless hover wandered {still} m"
+            );
+        }
+        // With the gyro's noise (on by default) the paper's stiff position loop holds within
+        // 1 mm (0.23 mm measured), ArduPilot's within 1 mm (0.69 mm); PX4's default position
+        // gains are softer and its rate loop sees the noise at 400 Hz: 1.25 mm measured.
+        for (controller, bound_m) in [
+            (Controller::Paper, 1e-3),
+            (Controller::ArduPilot, 1e-3),
+            (Controller::Px4, 2e-3),
+        ] {
+            let worst = hover_wander(controller, true);
+            eprintln!("{controller}: hover wandered {worst} m with gyro noise");
+            assert!(worst < bound_m, "{controller}: hover wandered {worst} m");
+        }
+    }
+
+    /// The personalities' sim2 and sim1 figures without swing, for the README (`--nocapture`).
+    #[test]
+    fn personalities_recover_from_sim1_and_sim2() {
+        for controller in [Controller::Px4, Controller::ArduPilot] {
+            let scenario = Scenario {
+                controller,
+                ..Scenario::builtin("sim2").unwrap()
+            };
+            let config = FlightConfig::for_scenario(&scenario);
+            let mut flight = Flight::new(config, scenario, JointState::default()).unwrap();
+            let (mut max_off, mut max_tilt) = (0.0f64, 0.0f64);
+            fly(&mut flight, 50.0, |f| {
+                if f.scenario_time() >= 0.0 {
+                    let (r, p, _) = f.plant().euler();
+                    max_off = max_off.max(horizontal(f));
+                    max_tilt = max_tilt.max((r.cos() * p.cos()).acos());
+                }
+            });
+            eprintln!(
+                "{controller} sim2 no swing: max offset {max_off:.4} m, max tilt {:.2} deg, final {:.4} m",
+                max_tilt.to_degrees(),
+                horizontal(&flight)
+            );
+            assert!(max_off > 1e-3 && max_off < 0.5, "{controller}: {max_off}");
+            assert!(horizontal(&flight) < 0.5 * max_off);
+            let scenario = Scenario {
+                controller,
+                ..Scenario::builtin("sim1").unwrap()
+            };
+            let config = FlightConfig::for_scenario(&scenario);
+            let mut flight = Flight::new(config, scenario, JointState::default()).unwrap();
+            let mut max_off = 0.0f64;
+            fly(&mut flight, 40.0, |f| {
+                if f.scenario_time() >= 10.0 {
+                    max_off = max_off.max(horizontal(f));
+                }
+            });
+            eprintln!(
+                "{controller} sim1 no swing: max offset {max_off:.4} m, final {:.4} m",
+                horizontal(&flight)
+            );
+            assert!(max_off < 0.5, "{controller}: {max_off}");
+            assert!(horizontal(&flight) < 0.5 * max_off.max(1e-3));
+        }
     }
 
     #[test]

@@ -14,6 +14,8 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution as _, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+use crate::autopilot::Controller;
+
 /// Default settling pre-roll (method.md): trimmed hover, not measured.
 pub const DEFAULT_SETTLE_S: f64 = 20.0;
 
@@ -195,6 +197,8 @@ pub struct Scenario {
     /// Scenario time at which the gripper opens and the payload falls away.
     pub drop_load_at_s: Option<f64>,
     pub disturbances: Vec<Disturbance>,
+    /// The autopilot cascade that flies the vehicle.
+    pub controller: Controller,
 }
 
 /// The file format of interfaces.md, plus the `turbulence` kind.
@@ -208,6 +212,8 @@ struct ScenarioFile {
     load_kg: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     drop_load_at_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    controller: Option<Controller>,
     #[serde(default)]
     disturbance: Vec<DisturbanceFile>,
 }
@@ -308,6 +314,7 @@ impl Scenario {
                 load_kg: 0.4,
                 drop_load_at_s: Some(10.0),
                 disturbances: vec![],
+                controller: Controller::Paper,
             }),
             // Simulation II: τ_roll = -0.6 sin(π(t-10)/5) on [10, 25],
             // τ_pitch = 1.2 sin(π(t-5)/15) on [5, 20].
@@ -333,6 +340,7 @@ impl Scenario {
                         end_s: 20.0,
                     },
                 ],
+                controller: Controller::Paper,
             }),
             _ => None,
         }
@@ -388,6 +396,7 @@ impl Scenario {
             load_kg,
             drop_load_at_s,
             disturbances,
+            controller: file.controller.unwrap_or_default(),
         })
     }
 
@@ -412,6 +421,7 @@ impl Scenario {
             settle_s: Some(self.settle_s),
             load_kg: self.load_kg,
             drop_load_at_s: self.drop_load_at_s,
+            controller: (self.controller != Controller::Paper).then_some(self.controller),
             disturbance: self.disturbances.iter().map(DisturbanceFile::of).collect(),
         };
         toml::to_string(&file).expect("a scenario always has a TOML form")
@@ -761,6 +771,29 @@ end_s = 2000.0
             assert_eq!(Scenario::from_toml(&text).unwrap(), s, "{text}");
         }
         assert!(turbulent().to_toml().contains("kind = \"turbulence\""));
+    }
+
+    #[test]
+    fn the_controller_key_picks_the_cascade() {
+        let base = "name = \"a\"\nduration_s = 10.0\nload_kg = 0.0\n";
+        assert_eq!(
+            Scenario::from_toml(base).unwrap().controller,
+            Controller::Paper
+        );
+        for c in Controller::ALL {
+            let s = Scenario::from_toml(&format!("{base}controller = \"{c}\"\n")).unwrap();
+            assert_eq!(s.controller, c);
+            let mut with_terms = turbulent();
+            with_terms.controller = c;
+            assert_eq!(
+                Scenario::from_toml(&with_terms.to_toml()).unwrap(),
+                with_terms
+            );
+        }
+        let err = Scenario::from_toml(&format!("{base}controller = \"betaflight\"\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("controller") && err.contains("px4"), "{err}");
     }
 
     #[test]

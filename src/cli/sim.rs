@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context as _;
+use sitl::autopilot::Controller;
 use sitl::scenario::Scenario;
 
 use crate::sim::Mode;
@@ -50,13 +51,20 @@ pub struct Args {
     /// The daemon's configuration (default: the built-in one, as `aadc config` prints it).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// The SITL autopilot cascade: `paper`, `px4` or `ardupilot` (default: the scenario's
+    /// `controller`, else `paper`).
+    #[arg(long, value_name = "NAME")]
+    pub controller: Option<Controller>,
 }
 
 /// Runs `aadc sim`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let started = Instant::now();
-    let scenario = Scenario::load(&args.scenario)
+    let mut scenario = Scenario::load(&args.scenario)
         .with_context(|| format!("loading scenario `{}`", args.scenario))?;
+    if let Some(c) = args.controller {
+        scenario.controller = c;
+    }
     let setup = runner::Setup::new(&scenario, args.config.as_deref())?;
     let board = ProgressBoard::new();
     let modes = args.mode.modes();
@@ -67,12 +75,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         description: describe(&scenario),
     };
     let command = format!(
-        "aadc sim --scenario {} --mode {} --out {}",
+        "aadc sim --scenario {} --mode {}{} --out {}",
         args.scenario,
         match args.mode {
             ModeArg::Compare => "compare",
             _ => modes[0].as_str(),
         },
+        args.controller
+            .map_or(String::new(), |c| format!(" --controller {c}")),
         args.out.display()
     );
     let written = output::write(

@@ -103,6 +103,10 @@ pub struct CampaignArgs {
     /// `--set servos.max_joint_accel_rad_s2=10` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// The SITL autopilot cascade for every case: `paper`, `px4` or `ardupilot` (default: each
+    /// scenario's `controller`, else `paper`).
+    #[arg(long, value_name = "NAME")]
+    pub controller: Option<sitl::autopilot::Controller>,
     /// Fly only shard K of N (0 <= K < N): the cases i with i mod N = K.
     #[arg(long, value_name = "K/N")]
     pub shard: Option<String>,
@@ -174,6 +178,7 @@ fn campaign(args: &CampaignArgs, config: &Config) -> anyhow::Result<Campaign> {
         source,
         config: toml::to_string(config)?,
         min_no_swing_offset_m,
+        controller: args.controller,
     })
 }
 

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
+use sitl::autopilot::Controller;
 use sitl::scenario::Scenario;
 use sitl::shell::{Options, run};
 
@@ -39,18 +40,25 @@ struct Args {
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// The autopilot cascade: paper, px4 or ardupilot (default: the scenario's `controller`,
+    /// else paper).
+    #[arg(long, value_name = "NAME")]
+    controller: Option<Controller>,
 }
 
 #[tokio::main(worker_threads = 2)]
 async fn main() -> ExitCode {
     let args = Args::parse();
-    let scenario = match Scenario::load(&args.scenario) {
+    let mut scenario = match Scenario::load(&args.scenario) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("aadc-sitl: {e}");
             return ExitCode::from(2);
         }
     };
+    if let Some(c) = args.controller {
+        scenario.controller = c;
+    }
     let opts = Options {
         scenario,
         autopilot_url: args.autopilot,

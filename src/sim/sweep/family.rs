@@ -20,6 +20,7 @@
 use rand::{Rng as _, SeedableRng as _};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+use sitl::autopilot::Controller;
 use sitl::scenario::{Axis, Disturbance, Profile, Scenario};
 
 /// A disturbance kind a family may draw.
@@ -206,6 +207,7 @@ impl Family {
             load_kg,
             drop_load_at_s,
             disturbances,
+            controller: Controller::default(),
         }
     }
 

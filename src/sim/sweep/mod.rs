@@ -19,6 +19,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use anyhow::Context as _;
 use serde::{Deserialize, Serialize};
+use sitl::autopilot::Controller;
 use sitl::scenario::Scenario;
 
 use super::Mode;
@@ -140,6 +141,9 @@ pub struct Campaign {
     pub config: String,
     /// Cases whose no-swing peak offset is below this are left out of the statistics.
     pub min_no_swing_offset_m: f64,
+    /// The SITL autopilot cascade every case is flown with, over the scenarios' own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller: Option<Controller>,
 }
 
 /// One flown case.
@@ -321,7 +325,10 @@ fn machine_free(mut m: Metrics) -> Metrics {
 /// One case: no swing first; AADC too unless the case is excluded.
 fn fly_case(flight: &Flight<'_>, index: usize) -> anyhow::Result<Case> {
     let source = &flight.campaign.source;
-    let scenario = source.scenario(index)?;
+    let mut scenario = source.scenario(index)?;
+    if let Some(c) = flight.campaign.controller {
+        scenario.controller = c;
+    }
     let context = || format!("case {index} ({})", scenario.name);
     let setup = Setup::with_config(&scenario, flight.config);
     let summary = ScenarioSummary {
@@ -427,6 +434,7 @@ pub(crate) mod tests {
                 },
                 config: String::new(),
                 min_no_swing_offset_m: 0.005,
+                controller: None,
             },
             shard,
             cases,
