@@ -199,6 +199,12 @@ pub struct Scenario {
     pub disturbances: Vec<Disturbance>,
     /// The autopilot cascade that flies the vehicle.
     pub controller: Controller,
+    /// The simulated vehicle where it differs from the configuration's: the keys of a
+    /// `[vehicle]` table, read by `aadc` as the configuration's `[vehicle]` keys (the daemon
+    /// keeps the configuration's values: a model error).
+    pub vehicle: Option<toml::Table>,
+    /// The same for the arm's `[arm]` keys.
+    pub arm: Option<toml::Table>,
 }
 
 /// The file format of interfaces.md, plus the `turbulence` kind.
@@ -216,6 +222,10 @@ struct ScenarioFile {
     controller: Option<Controller>,
     #[serde(default)]
     disturbance: Vec<DisturbanceFile>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    vehicle: Option<toml::Table>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    arm: Option<toml::Table>,
 }
 
 /// One `[[disturbance]]`: `amplitude_nm` for a sine (with `period_s`) or a step, `rms_nm`,
@@ -315,6 +325,8 @@ impl Scenario {
                 drop_load_at_s: Some(10.0),
                 disturbances: vec![],
                 controller: Controller::Paper,
+                vehicle: None,
+                arm: None,
             }),
             // Simulation II: τ_roll = -0.6 sin(π(t-10)/5) on [10, 25],
             // τ_pitch = 1.2 sin(π(t-5)/15) on [5, 20].
@@ -341,6 +353,8 @@ impl Scenario {
                     },
                 ],
                 controller: Controller::Paper,
+                vehicle: None,
+                arm: None,
             }),
             _ => None,
         }
@@ -397,6 +411,8 @@ impl Scenario {
             drop_load_at_s,
             disturbances,
             controller: file.controller.unwrap_or_default(),
+            vehicle: file.vehicle,
+            arm: file.arm,
         })
     }
 
@@ -423,6 +439,8 @@ impl Scenario {
             drop_load_at_s: self.drop_load_at_s,
             controller: (self.controller != Controller::Paper).then_some(self.controller),
             disturbance: self.disturbances.iter().map(DisturbanceFile::of).collect(),
+            vehicle: self.vehicle.clone(),
+            arm: self.arm.clone(),
         };
         toml::to_string(&file).expect("a scenario always has a TOML form")
     }
