@@ -354,15 +354,18 @@ mod tests {
             let config = FlightConfig::for_scenario(&scenario);
             let mut flight = Flight::new(config, scenario, JointState::default()).unwrap();
             let (mut max_off, mut max_tilt) = (0.0f64, 0.0f64);
+            let start_integral = flight.autopilot().integral();
+            let mut max_integral = V3::zeros();
             fly(&mut flight, 50.0, |f| {
                 if f.scenario_time() >= 0.0 {
                     let (r, p, _) = f.plant().euler();
                     max_off = max_off.max(horizontal(f));
                     max_tilt = max_tilt.max((r.cos() * p.cos()).acos());
+                    max_integral = max_integral.sup(&f.autopilot().integral().abs());
                 }
             });
             eprintln!(
-                "{controller} sim2 no swing: max offset {max_off:.4} m, max tilt {:.2} deg, final {:.4} m",
+                "{controller} sim2 no swing: max offset {max_off:.4} m, max tilt {:.2} deg, final {:.4} m, rate integral at trim {start_integral:?}, largest {max_integral:?}",
                 max_tilt.to_degrees(),
                 horizontal(&flight)
             );

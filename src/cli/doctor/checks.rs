@@ -5,6 +5,7 @@ mod bus;
 mod home;
 mod link;
 mod thrust;
+mod tuning;
 
 use super::findings::Finding;
 use super::observations::Observations;
@@ -42,6 +43,7 @@ pub fn diagnose(expect: &Expectations, seen: &Observations) -> Vec<Finding> {
     findings.extend(thrust::check(expect, &seen.link));
     findings.extend(bus::check(expect, &seen.bus));
     findings.extend(home::check(&seen.home));
+    findings.extend(tuning::check(&seen.link));
     findings
 }
 
@@ -171,7 +173,7 @@ mod tests {
             .collect();
         assert!(problems.is_empty(), "{problems:#?}");
         assert!(ready(&findings));
-        // link, 2 streams, 2 timings, torque source, adapter, 5 servos, home pose
-        assert_eq!(findings.len(), 13, "{findings:#?}");
+        // link, 2 streams, 2 timings, torque source, adapter, 5 servos, home pose, tuning
+        assert_eq!(findings.len(), 14, "{findings:#?}");
     }
 }

@@ -22,6 +22,8 @@ pub enum Topic {
     Adapter,
     Servo(u8),
     HomePose,
+    /// What the autopilot's tuning means for the swing.
+    Tuning,
 }
 
 /// One conclusion in plain words, with what to do about it.
@@ -78,6 +80,7 @@ fn topic_label(topic: &Topic) -> String {
         Topic::Adapter => "USB adapter".into(),
         Topic::Servo(id) => format!("servo {id}"),
         Topic::HomePose => "home pose".into(),
+        Topic::Tuning => "autopilot tuning".into(),
     }
 }
 
