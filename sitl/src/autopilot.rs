@@ -276,6 +276,8 @@ struct Mixer {
     pinv: SMatrix<f64, ROTORS, 4>,
     max_thrust: f64,
     k_f: f64,
+    /// Rotors in use (the others are never commanded).
+    count: usize,
 }
 
 impl Mixer {
@@ -294,6 +296,7 @@ impl Mixer {
             pinv: a.transpose() * inv,
             max_thrust: rotors.thrust(rotors.max_speed),
             k_f: rotors.k_f,
+            count: rotors.count.min(ROTORS),
         }
     }
 
@@ -317,8 +320,9 @@ impl Mixer {
         let fmax = self.max_thrust;
         let mut saturated = false;
 
+        let count = self.count;
         let spread = |v: &[f64; ROTORS]| {
-            let (lo, hi) = v
+            let (lo, hi) = v[..count]
                 .iter()
                 .fold((f64::MAX, f64::MIN), |(lo, hi), &x| (lo.min(x), hi.max(x)));
             (lo, hi)
@@ -357,6 +361,9 @@ impl Mixer {
             saturated = true;
         }
         let rotor_cmd = std::array::from_fn(|i| {
+            if i >= count {
+                return 0.0;
+            }
             let f = (base[i] + k_yaw * yaw[i]).clamp(0.0, fmax);
             (f / self.k_f).sqrt()
         });

@@ -1,9 +1,14 @@
-//! The six rotors in PX4's hex-X layout (reference/vehicle.md) and their
-//! motor model: thrust `k_f Ω²` along -z_B, drag torque `k_m · thrust`
+//! Up to six rotors (by default PX4's hex-X layout, reference/vehicle.md) and
+//! their motor model: thrust `k_f Ω²` along -z_B, drag torque `k_m · thrust`
 //! against the spin, first-order speed lag and a speed limit.
+//!
+//! A vehicle of fewer rotors (a quadrotor) uses the first `count` slots; the
+//! others sit at the centre with no spin and are never commanded, so they make
+//! neither force nor torque, and their outputs read as a motor at rest.
 
 use crate::arm::V3;
 
+/// Rotor slots: a hexarotor's six.
 pub const ROTORS: usize = 6;
 
 /// Rotor geometry and motor model (method.md defaults).
@@ -21,6 +26,8 @@ pub struct RotorParams {
     pub tau_s: f64,
     /// Speed limit, rad/s.
     pub max_speed: f64,
+    /// Rotors in use: slots `count..` are empty (zero position and spin).
+    pub count: usize,
 }
 
 impl RotorParams {
@@ -43,6 +50,7 @@ impl RotorParams {
             k_m: 0.016,
             tau_s: 0.02,
             max_speed: 1100.0,
+            count: ROTORS,
         }
     }
 

@@ -22,7 +22,6 @@ use sitl::vehicle::{Vehicle, VehicleConfig};
 use super::metrics::RotorDrag;
 use super::recorder::Truth;
 use super::servo_bus::TimedBus;
-use crate::airframe::Rotor;
 use crate::airframe::geometry;
 use crate::config::Config;
 
@@ -142,9 +141,8 @@ pub fn truth_config(config: &Config, scenario: &Scenario) -> anyhow::Result<Conf
 }
 
 /// The simulated vehicle a configuration describes: body, rotors (where
-/// [`geometry::rotors`] puts them, as for the daemon's model) and arm. The SITL's plant,
-/// autopilot and MAVLink endpoint carry six rotors, so a layout of another count is refused
-/// here, naming the key.
+/// [`geometry::rotors`] puts them, as for the daemon's model) and arm. The SITL has six rotor
+/// slots (`sitl::rotors`), so a layout of more rotors is refused here, naming the key.
 pub fn plant_params(config: &Config) -> anyhow::Result<PlantParams> {
     let v = &config.vehicle;
     let a = &config.arm;
@@ -157,13 +155,15 @@ pub fn plant_params(config: &Config) -> anyhow::Result<PlantParams> {
         v.rotor_drag_coeff_m,
     )
     .map_err(|e| anyhow::anyhow!("key `vehicle.airframe`: {e}"))?;
-    let layout: [Rotor; ROTORS] = layout.try_into().map_err(|l: Vec<Rotor>| {
-        anyhow::anyhow!(
-            "key `vehicle.airframe`: the SITL flies {ROTORS} rotors (hex_x, hex_plus, y6 or a \
-             custom layout of {ROTORS}), this vehicle has {}",
-            l.len()
-        )
-    })?;
+    anyhow::ensure!(
+        layout.len() <= ROTORS,
+        "key `vehicle.airframe`: the SITL flies up to {ROTORS} rotors, this vehicle has {}",
+        layout.len()
+    );
+    let slot = |i: usize| layout.get(i);
+    let positions =
+        std::array::from_fn(|i| slot(i).map_or(V3::zeros(), |r| V3::new(r.x_m, r.y_m, 0.0)));
+    let spin = std::array::from_fn(|i| slot(i).map_or(0.0, |r| r.spin.sign()));
     Ok(PlantParams {
         body_mass: v.mass_kg,
         body_inertia: M3::from_diagonal(&v3(v.inertia_kg_m2)),
@@ -183,8 +183,9 @@ pub fn plant_params(config: &Config) -> anyhow::Result<PlantParams> {
             payload_point: v3(a.payload_point_m),
         },
         rotors: RotorParams {
-            positions: layout.map(|r| V3::new(r.x_m, r.y_m, 0.0)),
-            spin: layout.map(|r| r.spin.sign()),
+            positions,
+            spin,
+            count: layout.len(),
             k_f: v.rotor_thrust_coeff,
             k_m: v.rotor_drag_coeff_m,
             tau_s: v.motor_lag_s,
@@ -279,11 +280,24 @@ mod tests {
         assert_eq!(setup.truth.vehicle.rotor_thrust_coeff, 8.54858e-6 * k);
     }
 
+    fn rotors_of(layout: geometry::Layout) -> usize {
+        geometry::rotors(layout, geometry::MotorNumbering::Px4, 0.25, &[], 0.016)
+            .unwrap()
+            .len()
+    }
+
     #[test]
     fn the_simulated_rotors_are_the_configured_layout() {
         let mut config = Config::default();
-        for layout in [geometry::Layout::HexPlus, geometry::Layout::Y6] {
+        for layout in [
+            geometry::Layout::QuadX,
+            geometry::Layout::QuadPlus,
+            geometry::Layout::HexPlus,
+            geometry::Layout::Y6,
+        ] {
             config.vehicle.airframe = layout;
+            // Four rotors need propellers stronger than the hexarotor's six.
+            config.vehicle.rotor_thrust_coeff = 8.54858e-6 * 6.0 / rotors_of(layout) as f64;
             let plant = plant_params(&config).unwrap();
             let rotors = geometry::rotors(
                 layout,
@@ -296,6 +310,7 @@ mod tests {
             for (p, r) in plant.rotors.positions.iter().zip(&rotors) {
                 assert_eq!((p.x, p.y), (r.x_m, r.y_m));
             }
+            assert_eq!(plant.rotors.count, rotors.len());
             // It trims in hover with every rotor inside its speed range.
             let s = Scenario {
                 duration_s: 1.0,
@@ -303,15 +318,17 @@ mod tests {
             };
             let v = SimVehicle::new(&s, &config).unwrap();
             let speeds = v.inner.rotor_speeds();
+            let (used, empty) = speeds.split_at(rotors.len());
             assert!(
-                speeds.iter().all(|w| *w > 300.0 && *w < 1100.0),
+                used.iter().all(|w| *w > 300.0 && *w < 1100.0),
                 "{layout:?} {speeds:?}"
             );
+            assert!(empty.iter().all(|w| *w == 0.0), "{layout:?} {speeds:?}");
         }
-        config.vehicle.airframe = geometry::Layout::QuadX;
+        config.vehicle.airframe = geometry::Layout::OctoX;
         let e = plant_params(&config).unwrap_err().to_string();
         assert!(
-            e.contains("vehicle.airframe") && e.contains("this vehicle has 4"),
+            e.contains("vehicle.airframe") && e.contains("this vehicle has 8"),
             "{e}"
         );
     }
