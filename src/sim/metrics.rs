@@ -13,6 +13,8 @@ pub struct RotorDrag {
     pub thrust_coeff: f64,
     /// Drag torque per unit thrust `k_m`, m.
     pub torque_per_thrust_m: f64,
+    /// Rotors in use: the trace's first `count` motor speeds (the others are empty slots).
+    pub count: usize,
 }
 
 impl Default for RotorDrag {
@@ -21,6 +23,7 @@ impl Default for RotorDrag {
         Self {
             thrust_coeff: 8.54858e-6,
             torque_per_thrust_m: 0.016,
+            count: 6,
         }
     }
 }
@@ -44,7 +47,7 @@ pub struct Metrics {
     pub rms_tilt_deg: f64,
     /// Time mean of the norm of the propellers' roll/pitch torque.
     pub mean_abs_control_torque_nm: f64,
-    /// Time mean of the mean of the six rotor speeds.
+    /// Time mean of the mean of the rotor speeds.
     pub mean_motor_speed_rad_s: f64,
     pub max_motor_speed_rad_s: f64,
     /// ∫ Σ rotor drag torque × speed dt.
@@ -133,7 +136,8 @@ impl Metrics {
         check_finite(&m)?;
         let offset_sq = |r: &TraceRow| r.horizontal_offset_m().powi(2);
         let tilt_sq = |r: &TraceRow| r.tilt_rad().powi(2);
-        let mean_speed = |r: &TraceRow| r.motor_rad_s.iter().sum::<f64>() / 6.0;
+        let used = rotors.count.clamp(1, 6);
+        let mean_speed = |r: &TraceRow| r.motor_rad_s[..used].iter().sum::<f64>() / used as f64;
         let drag_power = |r: &TraceRow| r.motor_rad_s.iter().map(|&w| rotors.power_w(w)).sum();
         let stats = match mode {
             Mode::Aadc => crate::postflight::summary::solve_time_stats(
@@ -328,6 +332,7 @@ mod tests {
         let rotors = RotorDrag {
             thrust_coeff: 1e-5,
             torque_per_thrust_m: 0.02,
+            count: 6,
         };
         let m = Metrics::from_trace("t", Mode::NoSwing, 2.0, &rows, &[], rotors).unwrap();
         close(m.max_tilt_deg, 0.2f64.to_degrees());

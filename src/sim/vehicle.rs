@@ -110,9 +110,11 @@ impl SimVehicle {
 
 /// The true vehicle's rotor constants (`truth` from [`truth_config`], not the daemon's belief).
 pub fn rotor_drag(truth: &Config) -> RotorDrag {
+    let v = &truth.vehicle;
     RotorDrag {
-        thrust_coeff: truth.vehicle.rotor_thrust_coeff,
-        torque_per_thrust_m: truth.vehicle.rotor_drag_coeff_m,
+        thrust_coeff: v.rotor_thrust_coeff,
+        torque_per_thrust_m: v.rotor_drag_coeff_m,
+        count: crate::airframe::Airframe::from_config(v).map_or(ROTORS, |a| a.rotor_count()),
     }
 }
 
