@@ -8,6 +8,7 @@ use std::process::ExitCode;
 use aadc::config::Config;
 use aadc::sim::vehicle::{plant_params, truth_config};
 use clap::Parser;
+use sitl::autopilot::Controller;
 use sitl::scenario::Scenario;
 use sitl::shell::{Options, run_blocking};
 
@@ -47,17 +48,24 @@ struct Args {
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// The autopilot cascade: paper, px4 or ardupilot (default: the scenario's `controller`,
+    /// else paper).
+    #[arg(long, value_name = "NAME")]
+    controller: Option<Controller>,
 }
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    let scenario = match Scenario::load(&args.scenario) {
+    let mut scenario = match Scenario::load(&args.scenario) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("aadc-sitl: {e}");
             return ExitCode::from(2);
         }
     };
+    if let Some(c) = args.controller {
+        scenario.controller = c;
+    }
     let truth = Config::load_or_default(args.config.as_deref())
         .map_err(anyhow::Error::from)
         .and_then(|config| truth_config(&config, &scenario))
