@@ -130,8 +130,8 @@ impl AutopilotParams {
     /// The frame as the mixers see it, with the inertia the autopilot assumes.
     pub fn frame(&self) -> gain_scale::Frame {
         gain_scale::Frame {
-            positions: self.rotors.positions.to_vec(),
-            spin: self.rotors.spin.to_vec(),
+            positions: self.rotors.positions[..self.rotors.count.min(ROTORS)].to_vec(),
+            spin: self.rotors.spin[..self.rotors.count.min(ROTORS)].to_vec(),
             rotor_max_n: self.rotors.thrust(self.rotors.max_speed),
             k_m: self.rotors.k_m,
             inertia: self.inertia.diagonal(),
@@ -140,7 +140,7 @@ impl AutopilotParams {
 
     /// The collective thrust of all rotors at full speed, N.
     fn max_collective_n(&self) -> f64 {
-        ROTORS as f64 * self.rotors.thrust(self.rotors.max_speed)
+        self.rotors.count.min(ROTORS) as f64 * self.rotors.thrust(self.rotors.max_speed)
     }
 
     /// The hover thrust as a fraction of the maximum (PX4's `MPC_THR_HOVER`, ArduPilot's
