@@ -456,8 +456,12 @@ impl ArduPilot {
         let ang_vel_target = euler_rate_to_ang_vel(tr, tp, &euler_rate);
         // attitude_controller_run_quat
         let q = m.attitude;
-        let target = self.state.attitude_target;
-        let error = (q.inverse() * target).scaled_axis();
+        let (error, target) = thrust_heading_rotation_angles(
+            &self.state.attitude_target,
+            &q,
+            120f64.to_radians() / ap.atc_ang_p.z,
+        );
+        self.state.attitude_target = target;
         let rp_min = 40f64.to_radians();
         let rp_max = 720f64.to_radians();
         let accel_limit = V3::new(
@@ -559,6 +563,41 @@ impl ArduPilot {
             0.0,
         );
     }
+}
+
+/// `thrust_heading_rotation_angles`: the error as the rotation that brings the body's thrust
+/// vector onto the target's (x, y) and the heading rotation left after it (z). A heading error
+/// beyond `yaw_error_max` (`AC_ATTITUDE_ACCEL_Y_CONTROLLER_MAX_RADSS / ATC_ANG_YAW_P`) is
+/// limited and the target moved to the body's heading plus that limit, so a yaw the rotors
+/// cannot hold drags the target along instead of tilting the thrust.
+fn thrust_heading_rotation_angles(
+    target: &UnitQuaternion<f64>,
+    body: &UnitQuaternion<f64>,
+    yaw_error_max: f64,
+) -> (V3, UnitQuaternion<f64>) {
+    let up = V3::new(0.0, 0.0, -1.0);
+    let target_thrust = target * up;
+    let body_thrust = body * up;
+    let cross = body_thrust.cross(&target_thrust);
+    let angle = body_thrust.dot(&target_thrust).clamp(-1.0, 1.0).acos();
+    let axis_ned = if cross.norm() == 0.0 || angle == 0.0 {
+        up
+    } else {
+        cross.normalize()
+    };
+    let axis_body = body.inverse() * axis_ned;
+    let thrust_correction =
+        UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis_body), angle);
+    let rotation = thrust_correction.scaled_axis();
+    let heading = thrust_correction.inverse() * body.inverse() * target;
+    let mut error = V3::new(rotation.x, rotation.y, heading.scaled_axis().z);
+    let mut target = *target;
+    if error.z.abs() > yaw_error_max {
+        error.z = wrap_pi(error.z).clamp(-yaw_error_max, yaw_error_max);
+        let yaw = UnitQuaternion::from_axis_angle(&V3::z_axis(), error.z);
+        target = body * thrust_correction * yaw;
+    }
+    (error, target)
 }
 
 /// `euler_rate_to_ang_vel`: body angular velocity for Euler-angle rates at (roll, pitch).

@@ -10,7 +10,7 @@ use std::path::Path;
 use anyhow::Context as _;
 
 use super::stats::{self, FIGURES, Summary};
-use super::{Case, Source, SweepFile};
+use super::{Campaign, Case, Source, SweepFile};
 use crate::config::Config;
 use crate::plot::{Line, Panel, RGBColor, draw_xy_figure};
 
@@ -68,13 +68,16 @@ fn changed_keys(config: &str) -> Vec<String> {
 }
 
 /// The command that flies the whole campaign again from the files written next to it.
-fn command(source: &Source) -> String {
-    match source {
+fn command(campaign: &Campaign) -> String {
+    let controller = campaign
+        .controller
+        .map_or(String::new(), |c| format!(" --controller {c}"));
+    match &campaign.source {
         Source::Family { seed, count, .. } => format!(
-            "aadc sweep --family family.toml --seed {seed} --count {count} --config config.toml --out OUT"
+            "aadc sweep --family family.toml --seed {seed} --count {count}{controller} --config config.toml --out OUT"
         ),
         Source::Files { directory, .. } => {
-            format!("aadc sweep --scenarios {directory} --config config.toml --out OUT")
+            format!("aadc sweep --scenarios {directory}{controller} --config config.toml --out OUT")
         }
     }
 }
@@ -90,7 +93,10 @@ pub fn render(file: &SweepFile, worst: usize) -> String {
         }
         Source::Files { directory, .. } => format!("the scenarios of `{directory}`"),
     };
-    let _ = writeln!(out, "# aadc sweep: {title}\n");
+    let flown_by = campaign.controller.map_or(String::new(), |c| {
+        format!(", flown by the `{c}` controller")
+    });
+    let _ = writeln!(out, "# aadc sweep: {title}{flown_by}\n");
     if let Some(s) = file.shard {
         let _ = writeln!(
             out,
@@ -101,7 +107,7 @@ pub fn render(file: &SweepFile, worst: usize) -> String {
     let _ = writeln!(
         out,
         "Flown again by `{}` in this directory (each case as `aadc sim --mode compare` flies it).\n",
-        command(&campaign.source)
+        command(campaign)
     );
     match &campaign.source {
         Source::Family { family, count, .. } => {
@@ -317,5 +323,22 @@ mod tests {
         let order: Vec<usize> = worst_first(&cases).iter().map(|c| c.index).collect();
         assert_eq!(order, [1, 3, 2, 0]);
         assert_eq!(worst_file(0, &cases[1]), "worst/01-c1.toml");
+    }
+
+    #[test]
+    fn the_repeat_command_keeps_the_controller() {
+        let mut campaign = Campaign::of_family(
+            super::super::family::Family::default(),
+            3,
+            7,
+            &Config::default(),
+        )
+        .unwrap();
+        assert!(!command(&campaign).contains("--controller"));
+        campaign.controller = Some(sitl::autopilot::Controller::ArduPilot);
+        assert_eq!(
+            command(&campaign),
+            "aadc sweep --family family.toml --seed 3 --count 7 --controller ardupilot --config config.toml --out OUT"
+        );
     }
 }
