@@ -14,7 +14,7 @@
 //!   shaping — a target attitude that moves toward the demanded angles at the rate of a
 //!   square-root controller with gain 1 / `ATC_INPUT_TC` and acceleration `ATC_ACCEL_{R,P,Y}_MAX`,
 //!   its rate fed forward — and `attitude_controller_run_quat`: the error to that target
-//!   through `sqrt_controller` (`ATC_ANG_{RLL,PIT,YAW}_P`, half the acceleration limit) plus
+//!   (`thrust_heading_rotation_angles`) through `sqrt_controller` (`ATC_ANG_{RLL,PIT,YAW}_P`, half the acceleration limit) plus
 //!   the target's rate;
 //! - `AC_PID` rate loops (`ATC_RAT_{RLL,PIT,YAW}_P`, `_I`, `_D`, `_IMAX`, `_FF`, target, error
 //!   and derivative filters `_FLTT`, `_FLTE`, `_FLTD`; D on the filtered error; the integrator
