@@ -130,8 +130,8 @@ impl AutopilotParams {
     /// The frame as the mixers see it, with the inertia the autopilot assumes.
     pub fn frame(&self) -> gain_scale::Frame {
         gain_scale::Frame {
-            positions: self.rotors.positions.to_vec(),
-            spin: self.rotors.spin.to_vec(),
+            positions: self.rotors.positions[..self.rotors.count.min(ROTORS)].to_vec(),
+            spin: self.rotors.spin[..self.rotors.count.min(ROTORS)].to_vec(),
             rotor_max_n: self.rotors.thrust(self.rotors.max_speed),
             k_m: self.rotors.k_m,
             inertia: self.inertia.diagonal(),
@@ -140,7 +140,7 @@ impl AutopilotParams {
 
     /// The collective thrust of all rotors at full speed, N.
     fn max_collective_n(&self) -> f64 {
-        ROTORS as f64 * self.rotors.thrust(self.rotors.max_speed)
+        self.rotors.count.min(ROTORS) as f64 * self.rotors.thrust(self.rotors.max_speed)
     }
 
     /// The hover thrust as a fraction of the maximum (PX4's `MPC_THR_HOVER`, ArduPilot's
@@ -338,6 +338,8 @@ struct Mixer {
     pinv: SMatrix<f64, ROTORS, 4>,
     max_thrust: f64,
     k_f: f64,
+    /// Rotors in use (the others are never commanded).
+    count: usize,
 }
 
 impl Mixer {
@@ -356,6 +358,7 @@ impl Mixer {
             pinv: a.transpose() * inv,
             max_thrust: rotors.thrust(rotors.max_speed),
             k_f: rotors.k_f,
+            count: rotors.count.min(ROTORS),
         }
     }
 
@@ -379,8 +382,9 @@ impl Mixer {
         let fmax = self.max_thrust;
         let mut saturated = false;
 
+        let count = self.count;
         let spread = |v: &[f64; ROTORS]| {
-            let (lo, hi) = v
+            let (lo, hi) = v[..count]
                 .iter()
                 .fold((f64::MAX, f64::MIN), |(lo, hi), &x| (lo.min(x), hi.max(x)));
             (lo, hi)
@@ -419,6 +423,9 @@ impl Mixer {
             saturated = true;
         }
         let rotor_cmd = std::array::from_fn(|i| {
+            if i >= count {
+                return 0.0;
+            }
             let f = (base[i] + k_yaw * yaw[i]).clamp(0.0, fmax);
             (f / self.k_f).sqrt()
         });
