@@ -287,6 +287,7 @@ fn sim1_release_commanded_late_with_a_heavy_payload_guess() {
     let operator = OperatorView {
         release_command_delay_s: 0.1,
         payload_kg: Some(0.44),
+        ..OperatorView::default()
     };
     let runs = fly("sim1_release_late_heavy", "sim1", None, operator);
     assert_targets(&runs);
@@ -304,6 +305,7 @@ fn sim1_release_commanded_early_with_a_light_payload_guess() {
     let operator = OperatorView {
         release_command_delay_s: -0.2,
         payload_kg: Some(0.35),
+        ..OperatorView::default()
     };
     let runs = fly("sim1_release_early_light", "sim1", None, operator);
     assert_targets(&runs);

@@ -50,6 +50,11 @@ pub struct Args {
     /// The daemon's configuration (default: the built-in one, as `aadc config` prints it).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// Calibrate in the pre-roll: hover with the swing off until the daemon offers its hover
+    /// calibration, apply it (AADC_KF_SCALE, AADC_TAU_OFS_R/_P) as an operator would, then
+    /// set AADC_ENABLE.
+    #[arg(long)]
+    pub hover_calibration: bool,
 }
 
 /// Runs `aadc sim`.
@@ -57,7 +62,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let started = Instant::now();
     let scenario = Scenario::load(&args.scenario)
         .with_context(|| format!("loading scenario `{}`", args.scenario))?;
-    let setup = runner::Setup::new(&scenario, args.config.as_deref())?;
+    let setup = runner::Setup::new(&scenario, args.config.as_deref())?.with_operator(
+        runner::OperatorView {
+            hover_calibration: args.hover_calibration,
+            ..Default::default()
+        },
+    );
     let board = ProgressBoard::new();
     let modes = args.mode.modes();
     let records = runner::run_all(&setup, args.mode.modes(), &board)?;
@@ -67,13 +77,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         description: describe(&scenario),
     };
     let command = format!(
-        "aadc sim --scenario {} --mode {} --out {}",
+        "aadc sim --scenario {} --mode {} --out {}{}{}",
         args.scenario,
         match args.mode {
             ModeArg::Compare => "compare",
             _ => modes[0].as_str(),
         },
-        args.out.display()
+        args.out.display(),
+        args.config
+            .as_ref()
+            .map_or(String::new(), |c| format!(" --config {}", c.display())),
+        if args.hover_calibration {
+            " --hover-calibration"
+        } else {
+            ""
+        }
     );
     let written = output::write(
         &args.out,
@@ -84,6 +102,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &command,
         started,
     )?;
+    for r in &records {
+        if let Some((t, e)) = r.hover_calibration {
+            println!(
+                "{:>8}: hover calibration at {t:.2} s: AADC_KF_SCALE {:.4}, AADC_TAU_OFS_R {:.4} N·m, AADC_TAU_OFS_P {:.4} N·m",
+                r.mode.as_str(),
+                e.kf_scale,
+                e.tau_offset_nm[0],
+                e.tau_offset_nm[1]
+            );
+        }
+    }
     print_summary(&written, &args.out, started);
     Ok(())
 }

@@ -11,6 +11,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use super::arm::{ArmPhysics, SwingPlan, SwingPlanner, SwingRequest};
 use super::branch::BranchEscape;
+use super::calibration::{HoverCalibration, HoverEstimate, HoverSample};
 use super::inputs::{self, AttitudeSample, MotorAssembler};
 use super::interface::{
     self, Counters, CycleRecord, ServoFailure, ServoReading, ServoReadings, ServoRequest,
@@ -76,8 +77,11 @@ pub struct Control {
     pub(super) eso: Eso,
     state: SupervisorState,
     motors: MotorAssembler,
-    /// Latest propeller torque and when it arrived.
+    /// Latest propeller torque (at the thrust-constant scale in force) and when it arrived.
     pub(super) tau_prop: Option<(Vector3<f64>, f64)>,
+    /// The total thrust of the same report, N.
+    thrust_n: f64,
+    hover: HoverCalibration,
     /// Latest attitude (for gravity) and rates.
     attitude: Option<UnitQuaternion<f64>>,
     rates: Vector3<f64>,
@@ -119,6 +123,8 @@ impl Control {
             state: SupervisorState::Idle,
             motors: MotorAssembler::new(settings.airframe.rotor_count()),
             tau_prop: None,
+            thrust_n: 0.0,
+            hover: HoverCalibration::default(),
             attitude: None,
             rates: Vector3::zeros(),
             last_sample_t: None,
@@ -153,6 +159,9 @@ impl Control {
     }
     pub fn last_plan(&self) -> Option<&SwingPlan> {
         self.last_plan.as_ref()
+    }
+    pub fn hover_estimate(&self) -> Option<HoverEstimate> {
+        self.hover.latest()
     }
 
     /// The payload the model counts: the configured one while the gripper holds it.
@@ -245,7 +254,11 @@ impl Control {
             _ => {
                 let source = env.settings.torque_source;
                 match self.motors.take(source, msg, &env.settings.airframe)? {
-                    Ok(wrench) => self.tau_prop = Some((wrench.torque, now_s)),
+                    Ok(wrench) => {
+                        let scale = env.params.kf_scale();
+                        self.tau_prop = Some((wrench.torque * scale, now_s));
+                        self.thrust_n = wrench.thrust * scale;
+                    }
                     Err(_) => env.counters.rejected_motor_reports += 1,
                 }
                 Some(inputs::torque_source_message(source).0)
@@ -277,12 +290,14 @@ impl Control {
         }
         self.backwards_in_row = 0;
         let tau_prop = self.tau_prop.map(|(t, _)| t).unwrap_or_default();
+        let g_body = gravity_body(env.settings, &sample.attitude);
+        // The arm's model torque and the static offset the hover calibration found.
+        let [ofs_r, ofs_p] = env.params.tau_offset_nm();
         let tau_arm = match self.q_meas {
-            Some(q) => self.arm.torque(
-                &q,
-                self.load_kg(env.params),
-                &gravity_body(env.settings, &sample.attitude),
-            ),
+            Some(q) => {
+                self.arm.torque(&q, self.load_kg(env.params), &g_body)
+                    + Vector3::new(ofs_r, ofs_p, 0.0)
+            }
             None => Vector3::zeros(),
         };
         let input = ObserverInput {
@@ -297,9 +312,49 @@ impl Control {
                 self.rates = sample.rates;
                 self.last_data_s = Some(now_s);
                 self.sample_since_cycle = true;
+                self.calibrate(sample.t_s, tau_prop, &g_body, env);
             }
             Err(ObserverError::TimeNotIncreasing { .. }) => env.counters.rejected_time += 1,
             Err(_) => env.counters.rejected_non_finite += 1,
+        }
+    }
+
+    /// The hover calibration's sample after an observer update; says so when an estimate is
+    /// ready.
+    fn calibrate(
+        &mut self,
+        t_s: f64,
+        tau_prop: Vector3<f64>,
+        g_body: &Vector3<f64>,
+        env: &mut Env,
+    ) {
+        let g = env.settings.gravity_m_s2;
+        let sample = HoverSample {
+            t_s,
+            rates_rad_s: self.rates,
+            residual_rad_s: self.rates - self.eso.omega_hat(),
+            tau_lum_nm: self.eso.tau_lum(),
+            tau_prop_nm: tau_prop,
+            thrust_n: if self.tau_prop.is_some() {
+                self.thrust_n
+            } else {
+                0.0
+            },
+            cos_tilt: g_body.z / g,
+            weight_n: (env.settings.mass_kg + self.load_kg(env.params)) * g,
+            swinging: self.state == SupervisorState::Active || self.q_meas.is_none(),
+        };
+        let p = env.params;
+        if self.hover.update(&sample, p.kf_scale(), p.tau_offset_nm())
+            && let Some(e) = self.hover.latest()
+        {
+            env.status(
+                MavSeverity::MAV_SEVERITY_INFO,
+                &format!(
+                    "AADC: hover cal KF_SCALE {:.3} OFS {:.3} {:.3}",
+                    e.kf_scale, e.tau_offset_nm[0], e.tau_offset_nm[1]
+                ),
+            );
         }
     }
 
@@ -378,6 +433,19 @@ impl Control {
             ms,
             f32::from(self.state.code()),
         ));
+        if let Some(e) = self.hover.latest() {
+            out.push(messages::named_value_float(
+                "AADC_KF",
+                ms,
+                e.kf_scale as f32,
+            ));
+            let [r, p] = e.tau_offset_nm;
+            out.push(messages::debug_vect(
+                "TAU_OFS",
+                usec,
+                &Vector3::new(r, p, 0.0),
+            ));
+        }
     }
 
     fn conditions(&self, now_s: f64, autopilot: Option<&Autopilot>, env: &Env) -> Conditions {

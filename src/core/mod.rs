@@ -13,6 +13,7 @@
 pub mod adapters;
 pub mod arm;
 mod branch;
+pub mod calibration;
 mod control;
 pub mod inputs;
 pub mod interface;
@@ -122,6 +123,9 @@ impl Core {
             settings.w2 as f32,
             settings.d_s as f32,
             settings.load_kg as f32,
+            1.0,
+            0.0,
+            0.0,
         ])?;
         Ok(Self {
             params,
@@ -160,6 +164,10 @@ impl Core {
     }
     pub fn tau_lum(&self) -> Vector3<f64> {
         self.control.tau_lum()
+    }
+    /// The latest hover calibration, if a settled hover has given one ([`calibration`]).
+    pub fn hover_estimate(&self) -> Option<calibration::HoverEstimate> {
+        self.control.hover_estimate()
     }
     pub fn commanded_pose(&self) -> Option<[f64; 4]> {
         self.control.commanded_pose()

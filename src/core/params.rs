@@ -13,7 +13,7 @@ pub struct ParamSpec {
 }
 
 /// Every parameter in list order; the index is the MAVLink `param_index`.
-pub const PARAMS: [ParamSpec; 8] = [
+pub const PARAMS: [ParamSpec; 11] = [
     ParamSpec {
         name: "AADC_ENABLE",
         min: 0.0,
@@ -62,6 +62,27 @@ pub const PARAMS: [ParamSpec; 8] = [
         max: 2.0,
         integer: false,
     },
+    // The hover calibration's corrections (`core::calibration`): the thrust-constant scale
+    // the propeller wrench is multiplied by, and the static roll/pitch torque added to the
+    // arm's model torque.
+    ParamSpec {
+        name: "AADC_KF_SCALE",
+        min: 0.5,
+        max: 2.0,
+        integer: false,
+    },
+    ParamSpec {
+        name: "AADC_TAU_OFS_R",
+        min: -2.0,
+        max: 2.0,
+        integer: false,
+    },
+    ParamSpec {
+        name: "AADC_TAU_OFS_P",
+        min: -2.0,
+        max: 2.0,
+        integer: false,
+    },
 ];
 
 /// Index of a parameter by name.
@@ -89,12 +110,12 @@ pub enum ParamError {
 /// The current values, in [`PARAMS`] order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ParamValues {
-    values: [f32; 8],
+    values: [f32; PARAMS.len()],
 }
 
 impl ParamValues {
     /// Values as given; each is checked like a PARAM_SET.
-    pub fn new(values: [f32; 8]) -> Result<Self, ParamError> {
+    pub fn new(values: [f32; PARAMS.len()]) -> Result<Self, ParamError> {
         for (spec, &v) in PARAMS.iter().zip(&values) {
             check(spec, v)?;
         }
@@ -135,6 +156,14 @@ impl ParamValues {
     pub fn load_kg(&self) -> f64 {
         f64::from(self.values[7])
     }
+    /// The thrust-constant scale in force (1: the configured rotor model).
+    pub fn kf_scale(&self) -> f64 {
+        f64::from(self.values[8])
+    }
+    /// The static roll/pitch torque offset in force, N·m.
+    pub fn tau_offset_nm(&self) -> [f64; 2] {
+        [9, 10].map(|i| f64::from(self.values[i]))
+    }
 }
 
 fn check(spec: &ParamSpec, value: f32) -> Result<(), ParamError> {
@@ -160,7 +189,7 @@ mod tests {
     use super::*;
 
     fn defaults() -> ParamValues {
-        ParamValues::new([0.0, 8.0, 8.0, 2.0, 3.0, 1.0, 0.0, 0.4]).unwrap()
+        ParamValues::new([0.0, 8.0, 8.0, 2.0, 3.0, 1.0, 0.0, 0.4, 1.0, 0.0, 0.0]).unwrap()
     }
 
     #[test]

@@ -27,6 +27,9 @@ pub struct CoreSettings {
     pub failsafe_timeout_s: f64,
     pub enable_at_start: bool,
     pub inertia: Matrix3<f64>,
+    /// The vehicle with its arm, without the payload, kg: with the payload the model
+    /// counts, the weight a hover holds.
+    pub mass_kg: f64,
     pub gravity_m_s2: f64,
     pub airframe: Airframe,
     pub eso_bandwidth: [f64; 3],
@@ -93,6 +96,7 @@ impl CoreSettings {
             failsafe_timeout_s: d.failsafe_timeout_s,
             enable_at_start: d.enable_at_start,
             inertia: Matrix3::from_diagonal(&v.inertia_kg_m2.into()),
+            mass_kg: v.mass_kg + config.arm.links.iter().map(|l| l.mass_kg).sum::<f64>(),
             gravity_m_s2: v.gravity_m_s2,
             airframe,
             eso_bandwidth: config.observer.bandwidth_rad_s,

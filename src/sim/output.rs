@@ -24,6 +24,8 @@ pub struct RunRecord {
     pub counters: crate::core::Counters,
     /// Gripper writes the servo did not acknowledge, when and why.
     pub gripper_failures: Vec<String>,
+    /// The hover calibration the operator applied in the pre-roll (scenario time, estimate).
+    pub hover_calibration: Option<(f64, crate::core::calibration::HoverEstimate)>,
 }
 
 /// What the scenario is, for the metrics and the report.

@@ -53,6 +53,10 @@ pub struct OperatorView {
     pub release_command_delay_s: f64,
     /// The payload mass configured in the daemon (`arm.payload_kg`); `None`: the true mass.
     pub payload_kg: Option<f64>,
+    /// The operator calibrates in the pre-roll: the swing stays off until the daemon offers
+    /// a hover calibration (`core::calibration`), which the operator applies by setting
+    /// AADC_KF_SCALE and AADC_TAU_OFS_R/_P before setting AADC_ENABLE.
+    pub hover_calibration: bool,
 }
 
 impl Setup {
@@ -182,7 +186,20 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
         // which the daemon takes as its own), the drop when the scenario says.
         let target = vehicle_system.unwrap_or(1);
         let mut gcs_frames = Vec::new();
-        if !enable_sent && vehicle_system.is_some() {
+        let calibration = daemon.core().hover_estimate();
+        let calibrated = !setup.operator.hover_calibration || calibration.is_some();
+        if !enable_sent && vehicle_system.is_some() && calibrated {
+            if let Some(e) = calibration.filter(|_| setup.operator.hover_calibration) {
+                for (name, value) in [
+                    ("AADC_KF_SCALE", e.kf_scale),
+                    ("AADC_TAU_OFS_R", e.tau_offset_nm[0]),
+                    ("AADC_TAU_OFS_P", e.tau_offset_nm[1]),
+                ] {
+                    let set = param_set(target, name, value as f32);
+                    links.gcs.encode(GCS, &set, &mut gcs_frames);
+                }
+                operator.calibrated = Some((t_scenario, e));
+            }
             let on = if mode == Mode::Aadc { 1.0 } else { 0.0 };
             links
                 .gcs
@@ -249,6 +266,16 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
         }
     }
     operator.check(mode, drop_sent)?;
+    if setup.operator.hover_calibration {
+        match operator.calibrated {
+            Some((t, _)) if t < 0.0 => {}
+            _ => anyhow::bail!(
+                "the {} run found no settled hover to calibrate in the {} s pre-roll",
+                mode.as_str(),
+                scenario.settle_s
+            ),
+        }
+    }
     let (rows, solve_times) = recorder.finish();
     Ok(RunRecord {
         mode,
@@ -256,6 +283,7 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
         solve_times,
         counters: daemon.core().counters().clone(),
         gripper_failures,
+        hover_calibration: operator.calibrated,
     })
 }
 
@@ -266,6 +294,8 @@ struct Operator {
     enable_confirmed: bool,
     /// COMMAND_ACK (accepted) of the gripper release.
     release_accepted: bool,
+    /// The hover calibration applied, and when (scenario time).
+    calibrated: Option<(f64, crate::core::calibration::HoverEstimate)>,
 }
 
 impl Operator {

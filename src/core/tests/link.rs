@@ -74,23 +74,11 @@ fn parameters_list_read_set_and_refuse_out_of_range() {
     );
     let list = param_values(&rig.take_sent());
     let names: Vec<&str> = list.iter().map(|p| p.0.as_str()).collect();
-    assert_eq!(
-        names,
-        [
-            "AADC_ENABLE",
-            "AADC_ESO_W_R",
-            "AADC_ESO_W_P",
-            "AADC_ESO_W_Y",
-            "AADC_W1",
-            "AADC_W2",
-            "AADC_D_S",
-            "AADC_LOAD_KG"
-        ]
-    );
+    assert_eq!(names, PARAMS.map(|p| p.name), "the table, in its order");
     assert!(
         list.iter()
             .enumerate()
-            .all(|(i, p)| p.2 as usize == i && p.3 == 8)
+            .all(|(i, p)| p.2 as usize == i && p.3 as usize == PARAMS.len())
     );
     assert_eq!(list[0].1, 0.0, "AADC_ENABLE starts at the configured 0");
     assert_eq!(list[2].1, 8.0);
@@ -106,7 +94,7 @@ fn parameters_list_read_set_and_refuse_out_of_range() {
     );
     assert_eq!(
         param_values(&rig.take_sent()),
-        vec![("AADC_W1".to_string(), 3.0, 4, 8)]
+        vec![("AADC_W1".to_string(), 3.0, 4, PARAMS.len() as u16)]
     );
 
     rig.set_param("AADC_ESO_W_P", 20.0, false);
