@@ -14,6 +14,7 @@ use tokio::signal::unix::{SignalKind, signal};
 use tokio::time::MissedTickBehavior;
 
 use crate::mav::Link;
+use crate::plant::PlantParams;
 use crate::scenario::Scenario;
 use crate::servos::{SharedBus, arm_bus};
 use crate::truth;
@@ -24,6 +25,8 @@ use udp::UdpLink;
 #[derive(Debug, Clone)]
 pub struct Options {
     pub scenario: Scenario,
+    /// The simulated vehicle.
+    pub plant: PlantParams,
     pub autopilot_url: String,
     pub gcs_url: String,
     pub servo_link: Option<PathBuf>,
@@ -34,6 +37,17 @@ pub struct Options {
     pub seed: u64,
 }
 
+/// [`run`] on a runtime of its own with two workers. Built here, not in the binary, so the
+/// runtime's code for the SITL's futures is compiled with this crate's optimisation even in
+/// a debug build (unoptimised, the servo replies go out milliseconds late).
+pub fn run_blocking(opts: Options) -> anyhow::Result<()> {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?
+        .block_on(run(opts))
+}
+
 /// Runs the vehicle until the scenario ends or a signal arrives; writes the
 /// truth file last.
 pub async fn run(opts: Options) -> anyhow::Result<()> {
@@ -42,7 +56,7 @@ pub async fn run(opts: Options) -> anyhow::Result<()> {
         "--speed must be a positive number, got {}",
         opts.speed
     );
-    let mut config = VehicleConfig::for_scenario(&opts.scenario);
+    let mut config = VehicleConfig::new(opts.plant.clone(), &opts.scenario);
     config.flight.gyro_noise = opts.gyro_noise;
     config.flight.seed = opts.seed;
 
