@@ -15,13 +15,20 @@ use aadc::sim::progress::ProgressBoard;
 use aadc::sim::runner::{OperatorView, Setup, run_all};
 use sitl::scenario::Scenario;
 
-/// sim2's max-offset ratio AADC / no swing, and the calibration the AADC run applied.
+/// sim2 flown by the paper's vehicle (the scenario's `[vehicle]`/`[arm]`, the simulated
+/// truth) with the daemon configured by `config`: the max-offset ratio AADC / no swing, and
+/// the calibration the AADC run applied.
 fn fly(config: &Config, hover_calibration: bool) -> (f64, Option<HoverEstimate>) {
-    let scenario = Scenario::builtin("sim2").unwrap();
-    let setup = Setup::with_config(&scenario, config).with_operator(OperatorView {
-        hover_calibration,
-        ..OperatorView::default()
-    });
+    let mut scenario = Scenario::builtin("sim2").unwrap();
+    let truth = Config::default();
+    scenario.vehicle = Some(toml::Table::try_from(&truth.vehicle).unwrap());
+    scenario.arm = Some(toml::Table::try_from(&truth.arm).unwrap());
+    let setup = Setup::with_config(&scenario, config)
+        .unwrap()
+        .with_operator(OperatorView {
+            hover_calibration,
+            ..OperatorView::default()
+        });
     let runs = run_all(&setup, &[Mode::NoSwing, Mode::Aadc], &ProgressBoard::new()).unwrap();
     let offset = |i: usize| {
         Metrics::from_trace(
