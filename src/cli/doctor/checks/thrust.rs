@@ -64,7 +64,23 @@ pub fn check(expect: &Expectations, link: &LinkObservation) -> Vec<Finding> {
         expect.weight_n
     );
     if (ratio - 1.0).abs() <= THRUST_TOLERANCE {
-        return vec![Finding::ok(topic, what)];
+        // The daemon's own hover calibration (core::calibration) makes the same comparison
+        // over a settled hover, tilt-corrected, and also finds the static torque offset.
+        let calibration = crate::core::calibration::thrust_scale(
+            expect.weight_n,
+            thrust_n,
+            1.0,
+            1.0,
+        )
+        .map_or(String::new(), |scale| {
+            format!(
+                "; if this is a steady hover, the hover calibration's thrust-constant scale is \
+                     about AADC_KF_SCALE = {scale:.3} (the daemon offers it, with the torque \
+                     offset, in a STATUSTEXT and the AADC_KF telemetry once it has hovered \
+                     settled with the swing off)"
+            )
+        });
+        return vec![Finding::ok(topic, format!("{what}{calibration}"))];
     }
     vec![Finding::problem(
         topic,
@@ -107,6 +123,14 @@ mod tests {
         let w = fixtures::expectations().weight_n;
         let f = with_samples(vec![fixtures::hover_outputs(w * 1.1)], true);
         assert_eq!(f[0].severity, Severity::Ok, "{f:#?}");
+    }
+
+    #[test]
+    fn a_hover_shows_the_thrust_constant_scale_it_implies() {
+        // Outputs making 10 % more thrust than the weight: the rotor model is 10 % strong.
+        let w = fixtures::expectations().weight_n;
+        let f = with_samples(vec![fixtures::hover_outputs(w * 1.1)], true);
+        assert!(f[0].what.contains("AADC_KF_SCALE = 0.909"), "{}", f[0].what);
     }
 
     #[test]
