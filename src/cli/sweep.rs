@@ -108,6 +108,10 @@ pub struct CampaignArgs {
     /// `--set servos.max_joint_accel_rad_s2=10` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// The SITL autopilot cascade for every case: `paper`, `px4` or `ardupilot` (default: each
+    /// scenario's `controller`, else `paper`).
+    #[arg(long, value_name = "NAME")]
+    pub controller: Option<sitl::autopilot::Controller>,
     /// Fly only shard K of N (0 <= K < N): the cases i with i mod N = K.
     #[arg(long, value_name = "K/N")]
     pub shard: Option<String>,
@@ -156,7 +160,7 @@ fn daemon_config(args: &CampaignArgs) -> anyhow::Result<Config> {
 }
 
 fn campaign(args: &CampaignArgs, config: &Config) -> anyhow::Result<Campaign> {
-    match &args.scenarios {
+    let campaign = match &args.scenarios {
         Some(dir) => Campaign::new(Source::directory(dir)?, config, args.min_offset_m),
         None => {
             let base = load_family(&args.family)?;
@@ -166,7 +170,11 @@ fn campaign(args: &CampaignArgs, config: &Config) -> anyhow::Result<Campaign> {
             anyhow::ensure!(args.count > 0, "--count must be at least 1");
             Campaign::of_family(family, args.seed, args.count, config)
         }
-    }
+    }?;
+    Ok(Campaign {
+        controller: args.controller,
+        ..campaign
+    })
 }
 
 /// Runs `aadc sweep` (or `aadc sweep merge`).
