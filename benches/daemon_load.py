@@ -88,7 +88,8 @@ def main():
                 t = now - t0
                 ms = int(t * 1000) + 1000
                 mav.mav.attitude_quaternion_send(ms, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, repr_offset_q=[0, 0, 0, 0])
-                act = [0.77 + 0.03 * math.cos(math.radians(d) - 0.3 * t) for d in ROTOR_DEG] + [0.0] * 26
+                # Pulses in µs, as PX4 sends them (the paper vehicle: linear in rotor speed).
+                act = [1000.0 + 1000.0 * (0.77 + 0.03 * math.cos(math.radians(d) - 0.3 * t)) for d in ROTOR_DEG] + [0.0] * 26
                 mav.mav.actuator_output_status_send(ms * 1000, 6, act)
             if cpu0 is None and now - t0 >= 3.0:
                 cpu0, wall0 = proc_cpu_s(run.pid), now

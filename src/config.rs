@@ -137,6 +137,30 @@ pub struct VehicleConfig {
     pub rotor_drag_coeff_m: f64,
     pub motor_lag_s: f64,
     pub motor_speed_max_rad_s: f64,
+    // What the autopilot's motor outputs mean (`crate::thrust_model`): motor i is on output
+    // channel `output_channels[i-1]`; the thrust curve and its parameters (the autopilot's own:
+    // PX4 PWM_MAIN_MINn/MAXn and THR_MDL_FAC, ArduPilot MOT_PWM_MIN/MAX, MOT_SPIN_MIN/MAX,
+    // MOT_THST_EXPO).
+    pub output_channels: Vec<u8>,
+    pub thrust_model: ThrustModelKind,
+    pub pwm_min_us: f64,
+    pub pwm_max_us: f64,
+    pub thr_mdl_fac: f64,
+    pub spin_min: f64,
+    pub spin_max: f64,
+    pub thrust_expo: f64,
+}
+
+/// The autopilot's thrust curve, from a motor output to its thrust (`crate::thrust_model`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ThrustModelKind {
+    /// Rotor speed linear in the pulse (the built-in paper vehicle).
+    SpeedLinear,
+    /// PX4: THR_MDL_FAC over PWM_MAIN_MINn..MAXn.
+    Px4,
+    /// ArduPilot: MOT_THST_EXPO between MOT_SPIN_MIN and MOT_SPIN_MAX of MOT_PWM_MIN..MAX.
+    Ardupilot,
 }
 
 impl Default for VehicleConfig {
@@ -150,6 +174,16 @@ impl Default for VehicleConfig {
             rotor_drag_coeff_m: 0.016,
             motor_lag_s: 0.02,
             motor_speed_max_rad_s: 1100.0,
+            output_channels: vec![1, 2, 3, 4, 5, 6],
+            thrust_model: ThrustModelKind::SpeedLinear,
+            pwm_min_us: 1000.0,
+            pwm_max_us: 2000.0,
+            // The autopilots' own defaults (PX4 THR_MDL_FAC; ArduPilot MOT_SPIN_MIN/MAX,
+            // MOT_THST_EXPO), used when `thrust_model` names that autopilot.
+            thr_mdl_fac: 0.0,
+            spin_min: 0.15,
+            spin_max: 0.95,
+            thrust_expo: 0.65,
         }
     }
 }
@@ -315,6 +349,8 @@ pub enum TorqueSource {
     ActuatorOutputStatus,
     ServoOutputRaw,
     EscStatus,
+    /// ArduPilot's ESC_TELEMETRY_1_TO_4 (and 5_TO_8, ...): rpm by output channel.
+    EscTelemetry,
 }
 
 /// The autopilot link.

@@ -25,4 +25,5 @@ pub mod shell;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod solver;
+pub mod thrust_model;
 pub mod tlog;

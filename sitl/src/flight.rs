@@ -52,6 +52,8 @@ pub enum FlightError {
         "no trimmed hover for this pose and payload (residual {residual:e}): the rotors cannot hold it"
     )]
     NoTrim { residual: f64 },
+    #[error("autopilot parameters: {0}")]
+    Personality(String),
 }
 
 #[derive(Debug, Clone)]

@@ -9,7 +9,7 @@ use nalgebra::UnitQuaternion;
 
 use crate::arm::{JOINTS, JointState};
 use crate::flight::{Flight, FlightConfig, FlightError};
-use crate::mav::{Endpoint, Link, Snapshot};
+use crate::mav::{AutopilotKind, Endpoint, Link, Personality, Snapshot};
 use crate::rotors::ROTORS;
 use crate::scenario::Scenario;
 use crate::truth::TruthRow;
@@ -50,6 +50,8 @@ pub struct VehicleConfig {
     pub truth_rate_hz: f64,
     /// MAVLink system id of the autopilot.
     pub system_id: u8,
+    /// The autopilot it plays (what its MAVLink side sends, and its parameters).
+    pub personality: Personality,
 }
 
 impl VehicleConfig {
@@ -58,6 +60,7 @@ impl VehicleConfig {
             flight: FlightConfig::for_scenario(scenario),
             truth_rate_hz: 200.0,
             system_id: 1,
+            personality: Personality::new(AutopilotKind::Px4, ROTORS),
         }
     }
 }
@@ -89,11 +92,13 @@ impl<B: ServoBus> Vehicle<B> {
         bus.advance(0.0);
         let rows =
             ((scenario.settle_s + scenario.duration_s) * config.truth_rate_hz).ceil() as usize + 2;
+        let mav = Endpoint::with_personality(config.system_id, config.personality)
+            .map_err(FlightError::Personality)?;
         let flight = Flight::new(config.flight, scenario, bus.joints())?;
         let mut v = Vehicle {
             flight,
             bus,
-            mav: Endpoint::new(config.system_id),
+            mav,
             outbox: Vec::new(),
             truth: Vec::with_capacity(rows.min(1 << 24)),
             truth_period_s: 1.0 / config.truth_rate_hz,

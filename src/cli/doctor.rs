@@ -103,6 +103,7 @@ fn expectations(config: &Config) -> anyhow::Result<Expectations> {
         torque_stream_id: torque_id,
         weight_n: (config.vehicle.mass_kg + arm_kg + config.arm.payload_kg)
             * config.vehicle.gravity_m_s2,
+        motor_map: settings.motor_map(),
         airframe: settings.airframe,
         failsafe_timeout_s: settings.failsafe_timeout_s,
         servo_ids: settings
@@ -132,13 +133,24 @@ fn home_pose(config: &Config) -> HomePose {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use mavlink::MessageData;
+    use mavlink::dialects::ardupilotmega::{
+        ACTUATOR_OUTPUT_STATUS_DATA, ATTITUDE_QUATERNION_DATA, HIGHRES_IMU_DATA,
+        SERVO_OUTPUT_RAW_DATA,
+    };
 
     #[test]
     fn the_default_configuration_expects_the_daemons_streams_and_a_valid_home() {
         let config = Config::default();
         let e = expectations(&config).unwrap();
         let ids: Vec<u32> = e.streams.iter().map(|s| s.message_id).collect();
-        assert_eq!(ids, vec![31, 375]);
+        assert_eq!(
+            ids,
+            vec![
+                ATTITUDE_QUATERNION_DATA::ID,
+                ACTUATOR_OUTPUT_STATUS_DATA::ID
+            ]
+        );
         assert_eq!(e.servo_ids, vec![11, 12, 13, 14, 15]);
         // method.md: 2.65 kg vehicle, 0.702 kg arm, 0.4 kg payload.
         assert!(
@@ -163,12 +175,12 @@ mod tests {
         assert_eq!(
             streams,
             vec![
-                (31, "ATTITUDE_QUATERNION"),
-                (105, "HIGHRES_IMU"),
-                (36, "SERVO_OUTPUT_RAW")
+                (ATTITUDE_QUATERNION_DATA::ID, "ATTITUDE_QUATERNION"),
+                (HIGHRES_IMU_DATA::ID, "HIGHRES_IMU"),
+                (SERVO_OUTPUT_RAW_DATA::ID, "SERVO_OUTPUT_RAW")
             ]
         );
-        assert_eq!(e.torque_stream_id, 36);
+        assert_eq!(e.torque_stream_id, SERVO_OUTPUT_RAW_DATA::ID);
         assert_eq!(e.streams[1].rate_key, "mavlink.attitude_hz");
     }
 }

@@ -50,6 +50,15 @@ pub struct Args {
     /// The daemon's configuration (default: the built-in one, as `aadc config` prints it).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// The autopilot the simulated vehicle plays, as `aadc-sitl --autopilot-kind`: px4 (the
+    /// default: the paper vehicle, ACTUATOR_OUTPUT_STATUS in µs with PWM linear in rotor
+    /// speed, which the default `vehicle.thrust_model = "speed_linear"` reads) or ardupilot
+    /// (SERVO_OUTPUT_RAW and ESC_TELEMETRY_1_TO_4, ArduPilot's MOT_* defaults).
+    #[arg(long, default_value = "px4", value_parser = ["px4", "ardupilot"])]
+    pub autopilot_kind: String,
+    /// One of the simulated autopilot's parameters, NAME=VALUE (repeatable), as `aadc-sitl --param`.
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    pub params: Vec<String>,
 }
 
 /// Runs `aadc sim`.
@@ -57,7 +66,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let started = Instant::now();
     let scenario = Scenario::load(&args.scenario)
         .with_context(|| format!("loading scenario `{}`", args.scenario))?;
-    let setup = runner::Setup::new(&scenario, args.config.as_deref())?;
+    let autopilot = args
+        .autopilot_kind
+        .parse::<sitl::mav::AutopilotKind>()
+        .and_then(|kind| {
+            sitl::mav::Personality::with_settings(kind, sitl::rotors::ROTORS, &args.params)
+        })
+        .map_err(|e| anyhow::anyhow!("the simulated autopilot: {e}"))?;
+    let setup = runner::Setup::new(&scenario, args.config.as_deref())?.with_autopilot(autopilot);
     let board = ProgressBoard::new();
     let modes = args.mode.modes();
     let records = runner::run_all(&setup, args.mode.modes(), &board)?;

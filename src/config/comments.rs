@@ -33,7 +33,39 @@ const COMMENTS: &[(&str, &str)] = &[
     ("vehicle.motor_lag_s", "First-order motor time constant, s."),
     (
         "vehicle.motor_speed_max_rad_s",
-        "Motor speed at full output (normalised output 1), rad/s.",
+        "Motor speed at full thrust (the end of the thrust curve), rad/s.",
+    ),
+    (
+        "vehicle.output_channels",
+        "Motor i is on the autopilot's output channel output_channels[i-1] (1-16; PX4 PWM_MAIN_FUNCn, ArduPilot SERVOn_FUNCTION).",
+    ),
+    (
+        "vehicle.thrust_model",
+        "How a motor output's pulse becomes thrust: speed_linear (rotor speed linear in the pulse, the paper vehicle) | px4 (THR_MDL_FAC) | ardupilot (MOT_SPIN_MIN/MAX, MOT_THST_EXPO).",
+    ),
+    (
+        "vehicle.pwm_min_us",
+        "Pulse of zero output, µs (PX4 PWM_MAIN_MINn, ArduPilot MOT_PWM_MIN).",
+    ),
+    (
+        "vehicle.pwm_max_us",
+        "Pulse of full output, µs (PX4 PWM_MAIN_MAXn, ArduPilot MOT_PWM_MAX).",
+    ),
+    (
+        "vehicle.thr_mdl_fac",
+        "thrust_model = px4: PX4's THR_MDL_FAC, thrust = f·s² + (1 − f)·s (0..1).",
+    ),
+    (
+        "vehicle.spin_min",
+        "thrust_model = ardupilot: MOT_SPIN_MIN, where thrust starts (0..0.3 of the pulse range).",
+    ),
+    (
+        "vehicle.spin_max",
+        "thrust_model = ardupilot: MOT_SPIN_MAX, where thrust saturates (0.9..1).",
+    ),
+    (
+        "vehicle.thrust_expo",
+        "thrust_model = ardupilot: MOT_THST_EXPO, the curve's shape (-1..1; 0 linear).",
     ),
     (
         "arm",
@@ -137,7 +169,7 @@ const COMMENTS: &[(&str, &str)] = &[
     ),
     (
         "mavlink.torque_source",
-        "Propeller torque from: actuator_output_status | servo_output_raw | esc_status.",
+        "Propeller torque from: actuator_output_status (PX4, µs) | servo_output_raw (µs) | esc_status (PX4, rpm) | esc_telemetry (ArduPilot ESC_TELEMETRY_1_TO_4..., rpm).",
     ),
     (
         "mavlink.rate_source",

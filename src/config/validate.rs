@@ -177,7 +177,21 @@ fn vehicle(c: &Config) -> Check {
         (10.0, 10_000.0),
         "rad/s",
         "a propeller motor's full speed",
-    )
+    )?;
+    outputs(c)
+}
+
+/// The channel map and the thrust curve, as `crate::thrust_model` checks them.
+fn outputs(c: &Config) -> Check {
+    let v = &c.vehicle;
+    let motors = crate::airframe::Airframe::paper_hexarotor().rotor_count();
+    crate::thrust_model::check_output_channels(&v.output_channels, motors)
+        .and_then(|()| crate::thrust_model::check_thrust_model(v))
+        .map_err(|e| Violation {
+            key: e.key,
+            expected: e.expected,
+            got: e.got,
+        })
 }
 
 fn arm(c: &Config) -> Check {

@@ -11,7 +11,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use super::arm::{ArmPhysics, SwingPlan, SwingPlanner, SwingRequest};
 use super::branch::BranchEscape;
-use super::inputs::{self, AttitudeSample, MotorAssembler};
+use super::inputs::{self, AttitudeSample, MotorReader};
 use super::interface::{
     self, Counters, CycleRecord, ServoFailure, ServoReading, ServoReadings, ServoRequest,
     SupervisorState,
@@ -75,7 +75,7 @@ pub struct Control {
     pub(super) planner: Box<dyn SwingPlanner>,
     pub(super) eso: Eso,
     state: SupervisorState,
-    motors: MotorAssembler,
+    motors: MotorReader,
     /// Latest propeller torque and when it arrived.
     pub(super) tau_prop: Option<(Vector3<f64>, f64)>,
     /// Latest attitude (for gravity) and rates.
@@ -117,7 +117,7 @@ impl Control {
             planner,
             eso,
             state: SupervisorState::Idle,
-            motors: MotorAssembler::new(settings.airframe.rotor_count()),
+            motors: MotorReader::new(settings.motor_map()),
             tau_prop: None,
             attitude: None,
             rates: Vector3::zeros(),
@@ -243,12 +243,12 @@ impl Control {
                 Some(HIGHRES_IMU_DATA::ID)
             }
             _ => {
-                let source = env.settings.torque_source;
-                match self.motors.take(source, msg, &env.settings.airframe)? {
-                    Ok(wrench) => self.tau_prop = Some((wrench.torque, now_s)),
-                    Err(_) => env.counters.rejected_motor_reports += 1,
+                let speeds = self.motors.take(msg)?;
+                match speeds.map(|w| env.settings.airframe.wrench_from_speeds(&w)) {
+                    Ok(Ok(wrench)) => self.tau_prop = Some((wrench.torque, now_s)),
+                    _ => env.counters.rejected_motor_reports += 1,
                 }
-                Some(inputs::torque_source_message(source).0)
+                Some(inputs::torque_source_message(env.settings.torque_source).0)
             }
         }
     }

@@ -3,6 +3,8 @@
 use nalgebra::Matrix3;
 
 use crate::airframe::Airframe;
+use crate::core::inputs::MotorMap;
+use crate::thrust_model::{self, ThrustModel};
 
 pub use crate::config::{RateSource, TorqueSource};
 
@@ -27,6 +29,10 @@ pub struct CoreSettings {
     pub inertia: Matrix3<f64>,
     pub gravity_m_s2: f64,
     pub airframe: Airframe,
+    /// Motor i's output channel, 1-based (`vehicle.output_channels`).
+    pub output_channels: Vec<u8>,
+    /// What a motor output's value means (`vehicle.thrust_model` and its parameters).
+    pub thrust_model: ThrustModel,
     pub eso_bandwidth: [f64; 3],
     pub w1: f64,
     pub w2: f64,
@@ -88,6 +94,11 @@ impl CoreSettings {
                 problem: "each must be 1 or -1".into(),
             });
         }
+        thrust_model::check_output_channels(&self.output_channels, self.airframe.rotor_count())
+            .map_err(|e| SettingsError {
+                field: "output_channels",
+                problem: e.to_string(),
+            })?;
         if self.servo_miss_limit == 0 {
             return Err(SettingsError {
                 field: "servo_miss_limit",
@@ -99,6 +110,16 @@ impl CoreSettings {
 }
 
 impl CoreSettings {
+    /// How the motors are read: the torque source through the channel map and thrust curve.
+    pub fn motor_map(&self) -> MotorMap {
+        MotorMap {
+            source: self.torque_source,
+            output_channels: self.output_channels.clone(),
+            thrust_model: self.thrust_model,
+            omega_max_rad_s: self.airframe.omega_max(),
+        }
+    }
+
     /// The core's settings from the configuration. `require_signed` follows whether a signing
     /// key is configured.
     pub fn from_config(config: &crate::config::Config) -> Result<Self, SettingsError> {
@@ -145,6 +166,8 @@ impl CoreSettings {
             inertia: Matrix3::from_diagonal(&v.inertia_kg_m2.into()),
             gravity_m_s2: v.gravity_m_s2,
             airframe,
+            output_channels: v.output_channels.clone(),
+            thrust_model: ThrustModel::from_config(v),
             eso_bandwidth: config.observer.bandwidth_rad_s,
             w1: scalar("solver.w1", &config.solver.w1)?,
             w2: scalar("solver.w2", &config.solver.w2)?,

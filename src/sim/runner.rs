@@ -5,6 +5,7 @@
 //! timing, which is reported but never steers the run, so a run is a pure function of its
 //! inputs.
 
+use sitl::mav::{AutopilotKind, Personality};
 use std::path::Path;
 
 use mavlink::MavHeader;
@@ -40,6 +41,8 @@ pub struct Setup {
     pub scenario: Scenario,
     pub config: Config,
     pub operator: OperatorView,
+    /// The autopilot the simulated vehicle plays (default: the paper vehicle's PX4).
+    pub autopilot: Personality,
 }
 
 /// What the operator tells the daemon against what the plant does. A real operator neither
@@ -69,7 +72,14 @@ impl Setup {
             scenario: scenario.clone(),
             config: super::daemon::flight_config(config, scenario),
             operator: OperatorView::default(),
+            autopilot: Personality::new(AutopilotKind::Px4, sitl::rotors::ROTORS),
         }
+    }
+
+    /// The same flight with the vehicle playing `autopilot`.
+    pub fn with_autopilot(mut self, autopilot: Personality) -> Self {
+        self.autopilot = autopilot;
+        self
     }
 
     /// The same flight with `operator` telling the daemon the payload and the release.
@@ -134,7 +144,7 @@ struct Links {
 /// Flies one run of the scenario in `mode`, reporting simulated seconds done to `progress`.
 pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::Result<RunRecord> {
     let scenario = &setup.scenario;
-    let mut vehicle = SimVehicle::new(scenario, &setup.config)?;
+    let mut vehicle = SimVehicle::new(scenario, &setup.config, setup.autopilot.clone())?;
     let dt: f64 = vehicle.dt();
     let steps = ((scenario.settle_s + scenario.duration_s) / dt).round() as u64;
     let steps_per_sample = (1.0 / (TRACE_HZ * dt)).round().max(1.0) as u64;

@@ -4,7 +4,7 @@
 
 use dynamixel::mock::MockBus;
 use dynamixel::transaction::Timing;
-use sitl::mav::Link;
+use sitl::mav::{Link, Personality};
 use sitl::scenario::Scenario;
 use sitl::servos::{ARM_IDS, arm_bus};
 use sitl::vehicle::{Vehicle, VehicleConfig};
@@ -34,14 +34,20 @@ impl TimedBus for BusPort<'_> {
 impl SimVehicle {
     /// Boots the vehicle in trimmed hover with the arm at the daemon's home pose (where the
     /// daemon holds it while idle, so the start is still).
-    pub fn new(scenario: &Scenario, config: &Config) -> anyhow::Result<Self> {
+    pub fn new(
+        scenario: &Scenario,
+        config: &Config,
+        autopilot: Personality,
+    ) -> anyhow::Result<Self> {
         let mut bus = arm_bus();
         for (id, q) in ARM_IDS.iter().zip(config.servos.home_pose_rad) {
             if let Some(s) = bus.servo_mut(*id) {
                 s.place_at_rad(q);
             }
         }
-        let inner = Vehicle::new(VehicleConfig::for_scenario(scenario), scenario.clone(), bus)?;
+        let mut vehicle_config = VehicleConfig::for_scenario(scenario);
+        vehicle_config.personality = autopilot;
+        let inner = Vehicle::new(vehicle_config, scenario.clone(), bus)?;
         let dt = inner.flight().dt();
         Ok(Self { inner, dt })
     }

@@ -78,7 +78,8 @@ class FakeAutopilot(threading.Thread):
         if msg_id == 31:
             self.mav.mav.attitude_quaternion_send(boot_ms, 1, 0, 0, 0, 0.0, 0.0, 0.0, (0, 0, 0, 0))
         elif msg_id == 375:
-            out = [self.u if self.armed else 0.0] * 6 + [0.0] * 26
+            # PX4 sends each output's pulse in µs (the paper vehicle: linear in rotor speed).
+            out = [1000.0 + 1000.0 * (self.u if self.armed else 0.0)] * 6 + [0.0] * 26
             self.mav.mav.actuator_output_status_send(int(t * 1e6), 6, out)
         elif msg_id == 36:
             pwm = [round(1000 + 1000 * (self.u if self.armed else 0.0))] * 6 + [0, 0]

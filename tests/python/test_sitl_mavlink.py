@@ -36,7 +36,7 @@ def free_port():
 
 
 class Sitl:
-    def __init__(self, tmp, servo_record=None):
+    def __init__(self, tmp, servo_record=None, extra=()):
         self.onboard_port, self.gcs_port = free_port(), free_port()
         scenario = tmp / "hover.toml"
         scenario.write_text(SCENARIO)
@@ -55,7 +55,7 @@ class Sitl:
                 "--servo-link", str(self.link),
                 "--speed", "1",
                 "--truth-out", str(self.truth),
-            ] + (["--servo-record", str(servo_record)] if servo_record else []),
+            ] + (["--servo-record", str(servo_record)] if servo_record else []) + list(extra),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
@@ -188,9 +188,11 @@ def test_every_stream_at_its_rate_with_real_fields(sitl):
     pos = last["LOCAL_POSITION_NED"]
     assert abs(pos.x) < 0.01 and abs(pos.y) < 0.01 and abs(pos.z) < 0.01
     out = last["ACTUATOR_OUTPUT_STATUS"]
-    u = out.actuator[:6]
-    assert out.active == 0x3F
-    assert all(0.5 < x < 1.0 for x in u), u
+    # PX4: each output's pulse in µs and `active` the number of outputs; the paper vehicle's
+    # pulse is linear in rotor speed over 1000-2000 µs (PX4's THR_MDL_FAC = 1).
+    assert out.active == 6
+    assert all(1500 < x < 2000 for x in out.actuator[:6]), out.actuator[:6]
+    u = [(x - 1000) / 1000 for x in out.actuator[:6]]
     # Hover thrust k_f (1100 u)² summed over the rotors carries the vehicle (3.753 kg).
     thrust = sum(8.54858e-6 * (1100 * x) ** 2 for x in u)
     assert thrust == pytest.approx(3.753 * 9.81, rel=0.02)
@@ -341,3 +343,120 @@ def test_the_servo_session_can_be_recorded(tmp_path):
     assert any(b.startswith("FF FF FD 00 0B 03 00 01") for b in sent), sent
     assert any(b.startswith("FF FF FD 00 0B 07 00 55 00 FC 03") for b in got), got
     assert any(b.startswith("FF FF FD 00 0F 07 00 55 00 FC 03") for b in got), got
+
+
+# The personalities, read by pymavlink and turned into thrust with the autopilots' published
+# formulas written here again (../shared/reference/airframes.md §3-4), independently of the
+# Rust code: the hover's thrust must carry the vehicle (2.65 kg + 0.702 kg arm + 0.4 kg ball).
+K_F, OMEGA_MAX, WEIGHT_N = 8.54858e-6, 1100.0, 3.752 * 9.81
+
+
+def px4_thrust_n(pwm, lo=1000.0, hi=2000.0, f=0.0):
+    s = (pwm - lo) / (hi - lo)
+    return K_F * OMEGA_MAX**2 * (f * s * s + (1 - f) * s)
+
+
+def ardupilot_thrust_n(pwm, lo=1000.0, hi=2000.0, spin_min=0.15, spin_max=0.95, e=0.65):
+    a = (pwm - lo) / (hi - lo)
+    r = (a - spin_min) / (spin_max - spin_min)
+    return K_F * OMEGA_MAX**2 * (e * r * r + (1 - e) * r)
+
+
+def params(conn, names=None):
+    """PARAM_VALUE by name (PARAM_REQUEST_READ) or all of them (PARAM_REQUEST_LIST)."""
+    drain(conn)
+    if names is None:
+        conn.mav.param_request_list_send(1, 1)
+    else:
+        for n in names:
+            conn.mav.param_request_read_send(1, 1, n.encode(), -1)
+    got, end = {}, time.monotonic() + 3
+    while time.monotonic() < end and (names is None or len(got) < len(names)):
+        m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.3)
+        if m is not None:
+            got[m.param_id] = m
+            if names is None and len(got) == m.param_count:
+                break
+    return got
+
+
+@pytest.fixture(scope="module")
+def px4_sitl(tmp_path_factory):
+    s = Sitl(
+        tmp_path_factory.mktemp("px4"),
+        extra=["--autopilot-kind", "px4", "--param", "THR_MDL_FAC=0.4",
+               "--param", "PWM_MAIN_FUNC1=102", "--param", "PWM_MAIN_FUNC2=101"],
+    )
+    yield s
+    s.proc.kill()
+    s.proc.wait()
+
+
+def test_px4_sends_pulses_in_us_through_thr_mdl_fac_and_its_output_functions(px4_sitl):
+    got = params(px4_sitl.companion, ["PWM_MAIN_FUNC1", "PWM_MAIN_FUNC2", "PWM_MAIN_MIN1", "THR_MDL_FAC"])
+    # PX4 encodes integer parameters bytewise in the float.
+    as_int = lambda m: struct.unpack("<i", struct.pack("<f", m.param_value))[0]
+    assert got["PWM_MAIN_FUNC1"].param_type == apm.MAV_PARAM_TYPE_INT32
+    assert (as_int(got["PWM_MAIN_FUNC1"]), as_int(got["PWM_MAIN_FUNC2"])) == (102, 101)
+    assert as_int(got["PWM_MAIN_MIN1"]) == 1000
+    assert got["THR_MDL_FAC"].param_value == pytest.approx(0.4)
+    msgs = collect(px4_sitl.companion, 1.5)
+    out = [m for m in msgs if m.get_type() == "ACTUATOR_OUTPUT_STATUS"][-1]
+    assert out.active == 6
+    thrust = sum(px4_thrust_n(x, f=0.4) for x in out.actuator[:6])
+    assert thrust == pytest.approx(WEIGHT_N, rel=0.02)
+    # Motors 1 and 2 swapped outputs: output 1 now carries motor 2 (and the ESC order is the
+    # motors'). The ESC's actual speed is what the pulse asked for, in hover.
+    esc = [esc_status(m) for m in msgs if m.get_type() in ("ESC_STATUS", "UNKNOWN_291")]
+    rpm = [e for e in esc if e["index"] == 0][-1]["rpm"]
+    omega_of = lambda x: OMEGA_MAX * (px4_thrust_n(x, f=0.4) / (K_F * OMEGA_MAX**2)) ** 0.5
+    assert omega_of(out.actuator[1]) * 60 / (2 * 3.141592653589793) == pytest.approx(rpm[0], rel=0.03)
+    assert omega_of(out.actuator[0]) * 60 / (2 * 3.141592653589793) == pytest.approx(rpm[1], rel=0.03)
+
+
+@pytest.fixture(scope="module")
+def ardupilot_sitl(tmp_path_factory):
+    # Motors 1-6 on outputs 3-8 and 11 (motor 6), a flatter curve than the default.
+    functions = {1: 0, 2: 0, 3: 33, 4: 34, 5: 35, 6: 36, 7: 37, 8: 0, 11: 38}
+    extra = ["--autopilot-kind", "ardupilot", "--param", "MOT_THST_EXPO=0.3"]
+    for n, f in functions.items():
+        extra += ["--param", f"SERVO{n}_FUNCTION={f}"]
+    s = Sitl(tmp_path_factory.mktemp("ardupilot"), extra=extra)
+    yield s
+    s.proc.kill()
+    s.proc.wait()
+
+
+def test_ardupilot_sends_servo_output_raw_and_esc_telemetry_by_output_channel(ardupilot_sitl):
+    conn = ardupilot_sitl.companion
+    hb = recv_from_vehicle(conn, "HEARTBEAT")
+    assert hb.autopilot == apm.MAV_AUTOPILOT_ARDUPILOTMEGA
+    every = params(conn)
+    assert len(every) == next(iter(every.values())).param_count
+    assert every["SERVO11_FUNCTION"].param_value == 38.0, "ArduPilot casts integers to float"
+    assert every["MOT_SPIN_MIN"].param_value == pytest.approx(0.15)
+    msgs = collect(conn, 2.0)
+    kinds = {m.get_type() for m in msgs}
+    assert "ACTUATOR_OUTPUT_STATUS" not in kinds
+    assert not kinds & {"ESC_STATUS", "UNKNOWN_291"}
+    raw = [m for m in msgs if m.get_type() == "SERVO_OUTPUT_RAW"][-1]
+    assert raw.port == 0
+    pulses = [getattr(raw, f"servo{n}_raw") for n in range(1, 17)]
+    driven = [3, 4, 5, 6, 7, 11]
+    assert all(pulses[n - 1] == 0 for n in range(1, 17) if n not in driven), pulses
+    # Output 11 is a MAVLink 2 extension field: pymavlink decodes it.
+    thrust = sum(ardupilot_thrust_n(pulses[n - 1], e=0.3) for n in driven)
+    assert thrust == pytest.approx(WEIGHT_N, rel=0.03)
+    tlm = {m.get_type(): m for m in msgs if m.get_type().startswith("ESC_TELEMETRY")}
+    assert set(tlm) == {"ESC_TELEMETRY_1_TO_4", "ESC_TELEMETRY_5_TO_8", "ESC_TELEMETRY_9_TO_12"}
+    rpm_by_output = tlm["ESC_TELEMETRY_1_TO_4"].rpm + tlm["ESC_TELEMETRY_5_TO_8"].rpm + tlm["ESC_TELEMETRY_9_TO_12"].rpm
+    for n in range(1, 13):
+        if n in driven:
+            omega = OMEGA_MAX * (ardupilot_thrust_n(pulses[n - 1], e=0.3) / (K_F * OMEGA_MAX**2)) ** 0.5
+            assert rpm_by_output[n - 1] == pytest.approx(omega * 60 / (2 * 3.141592653589793), rel=0.03), n
+        else:
+            assert rpm_by_output[n - 1] == 0, n
+    assert tlm["ESC_TELEMETRY_1_TO_4"].voltage[2] == 2220, "voltage in cV"
+    command(conn, 1, apm.MAV_CMD_SET_MESSAGE_INTERVAL, apm.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, 10_000)
+    ack = recv_from_vehicle(conn, "COMMAND_ACK")
+    assert ack.result == apm.MAV_RESULT_DENIED, "ArduPilot has no ACTUATOR_OUTPUT_STATUS stream"

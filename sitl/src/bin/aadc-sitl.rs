@@ -4,6 +4,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
+use sitl::mav::{AutopilotKind, Personality};
+use sitl::rotors::ROTORS;
 use sitl::scenario::Scenario;
 use sitl::shell::{Options, run};
 
@@ -39,6 +41,15 @@ struct Args {
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// The autopilot the vehicle plays: px4 (ACTUATOR_OUTPUT_STATUS in µs, ESC_STATUS; the
+    /// paper vehicle's PWM linear in rotor speed, THR_MDL_FAC = 1) or ardupilot
+    /// (SERVO_OUTPUT_RAW, ESC_TELEMETRY_1_TO_4; ArduPilot's MOT_* defaults).
+    #[arg(long, default_value = "px4", value_parser = ["px4", "ardupilot"])]
+    autopilot_kind: String,
+    /// Set one of the autopilot's parameters, NAME=VALUE (repeatable), e.g.
+    /// `--param THR_MDL_FAC=0.4 --param PWM_MAIN_FUNC1=102 --param PWM_MAIN_FUNC2=101`.
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    params: Vec<String>,
 }
 
 #[tokio::main(worker_threads = 2)]
@@ -46,6 +57,17 @@ async fn main() -> ExitCode {
     let args = Args::parse();
     let scenario = match Scenario::load(&args.scenario) {
         Ok(s) => s,
+        Err(e) => {
+            eprintln!("aadc-sitl: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let personality = match args
+        .autopilot_kind
+        .parse::<AutopilotKind>()
+        .and_then(|kind| Personality::with_settings(kind, ROTORS, &args.params))
+    {
+        Ok(p) => p,
         Err(e) => {
             eprintln!("aadc-sitl: {e}");
             return ExitCode::from(2);
@@ -61,6 +83,7 @@ async fn main() -> ExitCode {
         truth_out: args.truth_out,
         gyro_noise: !args.no_gyro_noise,
         seed: args.seed,
+        personality,
     };
     match run(opts).await {
         Ok(()) => ExitCode::SUCCESS,

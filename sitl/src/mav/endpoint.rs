@@ -1,7 +1,9 @@
-//! A PX4-like autopilot's MAVLink side as a state machine: streams at their
+//! An autopilot's MAVLink side as a state machine: streams at their
 //! intervals per link, MAV_CMD_SET_MESSAGE_INTERVAL / REQUEST_MESSAGE with
-//! COMMAND_ACK, and forwarding between the onboard and the ground-station
+//! COMMAND_ACK, PARAM_REQUEST_READ / PARAM_REQUEST_LIST answered with
+//! PARAM_VALUE, and forwarding between the onboard and the ground-station
 //! link of whatever is not addressed to the autopilot alone (MAV_X_FORWARD).
+//! What it sends, in which units, is its `Personality` (PX4 or ArduPilot).
 //! Bytes in, bytes out, time as an argument.
 
 use mavlink::dialects::ardupilotmega::{self as apm, MavMessage};
@@ -9,6 +11,7 @@ use mavlink::{MavHeader, Message};
 use nalgebra::UnitQuaternion;
 
 use super::frame::{self, LinkStats};
+use super::personality::{AutopilotKind, CHANNELS, Personality};
 use crate::arm::V3;
 use crate::rotors::ROTORS;
 
@@ -67,9 +70,10 @@ enum Stream {
     ActuatorOutputStatus,
     ServoOutputRaw,
     EscStatus,
+    EscTelemetry,
 }
 
-const STREAMS: [Stream; 8] = [
+const STREAMS: [Stream; 9] = [
     Stream::Heartbeat,
     Stream::Attitude,
     Stream::AttitudeQuaternion,
@@ -78,19 +82,32 @@ const STREAMS: [Stream; 8] = [
     Stream::ActuatorOutputStatus,
     Stream::ServoOutputRaw,
     Stream::EscStatus,
+    Stream::EscTelemetry,
 ];
 
 impl Stream {
     fn message_id(self) -> u32 {
+        use mavlink::MessageData;
         match self {
-            Stream::Heartbeat => 0,
-            Stream::Attitude => 30,
-            Stream::AttitudeQuaternion => 31,
-            Stream::HighresImu => 105,
-            Stream::LocalPositionNed => 32,
-            Stream::ActuatorOutputStatus => 375,
-            Stream::ServoOutputRaw => 36,
-            Stream::EscStatus => 291,
+            Stream::Heartbeat => apm::HEARTBEAT_DATA::ID,
+            Stream::Attitude => apm::ATTITUDE_DATA::ID,
+            Stream::AttitudeQuaternion => apm::ATTITUDE_QUATERNION_DATA::ID,
+            Stream::HighresImu => apm::HIGHRES_IMU_DATA::ID,
+            Stream::LocalPositionNed => apm::LOCAL_POSITION_NED_DATA::ID,
+            Stream::ActuatorOutputStatus => apm::ACTUATOR_OUTPUT_STATUS_DATA::ID,
+            Stream::ServoOutputRaw => apm::SERVO_OUTPUT_RAW_DATA::ID,
+            Stream::EscStatus => apm::ESC_STATUS_DATA::ID,
+            // ArduPilot's MSG_ESC_TELEMETRY: one request sends every group of four.
+            Stream::EscTelemetry => apm::ESC_TELEMETRY_1_TO_4_DATA::ID,
+        }
+    }
+    /// Whether this autopilot has the stream at all (ArduPilot sends no
+    /// ACTUATOR_OUTPUT_STATUS and no ESC_STATUS; PX4 no ESC_TELEMETRY_*).
+    fn offered_by(self, kind: AutopilotKind) -> bool {
+        match self {
+            Stream::ActuatorOutputStatus | Stream::EscStatus => kind == AutopilotKind::Px4,
+            Stream::EscTelemetry => kind == AutopilotKind::ArduPilot,
+            _ => true,
         }
     }
     fn default_rate_hz(self) -> f64 {
@@ -103,10 +120,13 @@ impl Stream {
             Stream::ActuatorOutputStatus => 50.0,
             Stream::ServoOutputRaw => 10.0,
             Stream::EscStatus => 10.0,
+            Stream::EscTelemetry => 10.0,
         }
     }
-    fn from_message_id(id: u32) -> Option<Stream> {
-        STREAMS.into_iter().find(|s| s.message_id() == id)
+    fn from_message_id(id: u32, kind: AutopilotKind) -> Option<Stream> {
+        STREAMS
+            .into_iter()
+            .find(|s| s.message_id() == id && s.offered_by(kind))
     }
 }
 
@@ -128,12 +148,12 @@ struct LinkState {
 }
 
 impl LinkState {
-    fn new() -> LinkState {
+    fn new(kind: AutopilotKind) -> LinkState {
         LinkState {
             sequence: 0,
             stats: LinkStats::default(),
             schedule: STREAMS.map(|s| Schedule {
-                interval_s: Some(1.0 / s.default_rate_hz()),
+                interval_s: s.offered_by(kind).then(|| 1.0 / s.default_rate_hz()),
                 next_s: 0.0,
                 requested: false,
             }),
@@ -146,17 +166,41 @@ impl LinkState {
 pub struct Endpoint {
     system_id: u8,
     component_id: u8,
+    personality: Personality,
+    /// Each motor's output channel (0-based), from the personality's output functions.
+    motor_channels: Vec<usize>,
     links: [LinkState; 2],
 }
 
 impl Endpoint {
-    /// An autopilot with MAVLink system id `system_id`, component 1.
+    /// An autopilot with MAVLink system id `system_id`, component 1, the paper vehicle's PX4.
     pub fn new(system_id: u8) -> Endpoint {
-        Endpoint {
+        Self::with_personality(system_id, Personality::new(AutopilotKind::Px4, ROTORS))
+            .expect("the default personality maps every motor")
+    }
+
+    /// An autopilot that is `personality`; an error if its output functions do not drive
+    /// every motor exactly once.
+    pub fn with_personality(system_id: u8, personality: Personality) -> Result<Endpoint, String> {
+        let motor_channels = personality.motor_channels()?;
+        if motor_channels.len() != ROTORS {
+            return Err(format!(
+                "the personality has {} motors, the vehicle {ROTORS}",
+                motor_channels.len()
+            ));
+        }
+        let kind = personality.kind();
+        Ok(Endpoint {
             system_id,
             component_id: 1,
-            links: [LinkState::new(), LinkState::new()],
-        }
+            personality,
+            motor_channels,
+            links: [LinkState::new(kind), LinkState::new(kind)],
+        })
+    }
+
+    pub fn personality(&self) -> &Personality {
+        &self.personality
     }
 
     pub fn system_id(&self) -> u8 {
@@ -172,7 +216,7 @@ impl Endpoint {
         interval_s: Option<f64>,
         now_s: f64,
     ) -> bool {
-        let Some(s) = Stream::from_message_id(message_id) else {
+        let Some(s) = Stream::from_message_id(message_id, self.personality.kind()) else {
             return false;
         };
         let sched = self.schedule(link, s);
@@ -215,6 +259,31 @@ impl Endpoint {
     }
 
     fn handle(&mut self, link: Link, from: &MavHeader, msg: &MavMessage, now_s: f64) {
+        match msg {
+            MavMessage::PARAM_REQUEST_READ(r) => {
+                let index = if r.param_index >= 0 {
+                    Some(r.param_index as usize)
+                } else {
+                    let name = r.param_id.to_str().unwrap_or("");
+                    self.personality
+                        .params()
+                        .iter()
+                        .position(|p| p.name == name)
+                };
+                // An unknown name gets no answer, as both autopilots do it.
+                if let Some(i) = index.filter(|i| *i < self.personality.params().len()) {
+                    self.queue_param(link, i);
+                }
+                return;
+            }
+            MavMessage::PARAM_REQUEST_LIST(_) => {
+                for i in 0..self.personality.params().len() {
+                    self.queue_param(link, i);
+                }
+                return;
+            }
+            _ => {}
+        }
         let MavMessage::COMMAND_LONG(cmd) = msg else {
             return;
         };
@@ -222,7 +291,7 @@ impl Endpoint {
         use apm::MavResult::*;
         let result = match cmd.command {
             MAV_CMD_SET_MESSAGE_INTERVAL => self.set_interval(link, cmd.param1, cmd.param2, now_s),
-            MAV_CMD_REQUEST_MESSAGE => match stream_of(cmd.param1) {
+            MAV_CMD_REQUEST_MESSAGE => match stream_of(cmd.param1, self.personality.kind()) {
                 Some(s) => {
                     self.schedule(link, s).requested = true;
                     MAV_RESULT_ACCEPTED
@@ -252,7 +321,7 @@ impl Endpoint {
         now_s: f64,
     ) -> apm::MavResult {
         use apm::MavResult::*;
-        let Some(s) = stream_of(id) else {
+        let Some(s) = stream_of(id, self.personality.kind()) else {
             return MAV_RESULT_DENIED;
         };
         let interval = if interval_us == -1.0 {
@@ -269,6 +338,27 @@ impl Endpoint {
         sched.interval_s = interval;
         sched.next_s = now_s;
         MAV_RESULT_ACCEPTED
+    }
+
+    /// PARAM_VALUE of parameter `index`, encoded as the autopilot does it: PX4 puts an
+    /// integer's bytes into the float (PARAM_ENCODE_BYTEWISE), ArduPilot casts it.
+    fn queue_param(&mut self, link: Link, index: usize) {
+        let params = self.personality.params();
+        let p = &params[index];
+        let integer = p.kind != apm::MavParamType::MAV_PARAM_TYPE_REAL32;
+        let param_value = match (self.personality.kind(), integer) {
+            (AutopilotKind::Px4, true) => f32::from_bits(p.value as i32 as u32),
+            _ => p.value as f32,
+        };
+        let msg = MavMessage::PARAM_VALUE(apm::PARAM_VALUE_DATA {
+            param_value,
+            param_count: params.len() as u16,
+            param_index: index as u16,
+            param_id: p.name.as_str().into(),
+            param_type: p.kind,
+        });
+        let bytes = self.encode(link, &msg);
+        self.links[link.index()].queued.push(bytes);
     }
 
     fn schedule(&mut self, link: Link, s: Stream) -> &mut Schedule {
@@ -310,7 +400,11 @@ impl Endpoint {
                 sched.requested = false;
                 let (sys, comp) = (self.system_id, self.component_id);
                 let sequence = &mut self.links[link.index()].sequence;
-                Self::messages(*stream, snap, &mut |msg| {
+                let outputs = Outputs {
+                    personality: &self.personality,
+                    motor_channels: &self.motor_channels,
+                };
+                Self::messages(*stream, snap, &outputs, &mut |msg| {
                     out.push((link, encode_as(sys, comp, sequence, &msg)));
                 });
             }
@@ -323,17 +417,29 @@ impl Endpoint {
     }
 
     /// The messages of one stream, handed to `emit` (ESC_STATUS makes two).
-    fn messages(stream: Stream, s: &Snapshot, emit: &mut impl FnMut(MavMessage)) {
+    fn messages(
+        stream: Stream,
+        s: &Snapshot,
+        outputs: &Outputs,
+        emit: &mut impl FnMut(MavMessage),
+    ) {
         let time_boot_ms = (s.time_s * 1e3).max(0.0) as u32;
         let time_usec = (s.time_s * 1e6).max(0.0) as u64;
         let (roll, pitch, yaw) = s.attitude.euler_angles();
-        let u: [f64; ROTORS] = s.rotor_cmd.map(|w| (w / s.max_rotor_speed).clamp(0.0, 1.0));
+        let kind = outputs.personality.kind();
         match stream {
             Stream::Heartbeat => emit(MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
-                // PX4 custom mode: main mode POSCTL (3) in bits 16-23.
-                custom_mode: 3 << 16,
+                custom_mode: match kind {
+                    // PX4 custom mode: main mode POSCTL (3) in bits 16-23.
+                    AutopilotKind::Px4 => 3 << 16,
+                    // ArduCopter's flight mode number: LOITER.
+                    AutopilotKind::ArduPilot => 5,
+                },
                 mavtype: apm::MavType::MAV_TYPE_HEXAROTOR,
-                autopilot: apm::MavAutopilot::MAV_AUTOPILOT_PX4,
+                autopilot: match kind {
+                    AutopilotKind::Px4 => apm::MavAutopilot::MAV_AUTOPILOT_PX4,
+                    AutopilotKind::ArduPilot => apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+                },
                 base_mode: apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
                     | apm::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
                     | apm::MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
@@ -404,33 +510,45 @@ impl Endpoint {
                 },
             )),
             Stream::ActuatorOutputStatus => {
+                let pulses = outputs.pulses_us(s);
                 let mut actuator = [0.0f32; 32];
-                for (a, ui) in actuator.iter_mut().zip(&u) {
-                    *a = *ui as f32;
+                for (a, p) in actuator.iter_mut().zip(&pulses) {
+                    *a = *p as f32;
                 }
                 emit(MavMessage::ACTUATOR_OUTPUT_STATUS(
                     apm::ACTUATOR_OUTPUT_STATUS_DATA {
                         time_usec,
-                        active: (1 << ROTORS) - 1,
+                        // PX4 copies actuator_outputs.noutputs: a count of outputs.
+                        active: outputs.output_count() as u32,
                         actuator,
                     },
                 ))
             }
             Stream::ServoOutputRaw => {
-                let pwm = u.map(|ui| (1000.0 + 1000.0 * ui).round() as u16);
+                let pwm = outputs.pulses_us(s).map(|p| p.round() as u16);
                 emit(MavMessage::SERVO_OUTPUT_RAW(apm::SERVO_OUTPUT_RAW_DATA {
                     time_usec: time_usec as u32,
+                    port: 0,
                     servo1_raw: pwm[0],
                     servo2_raw: pwm[1],
                     servo3_raw: pwm[2],
                     servo4_raw: pwm[3],
                     servo5_raw: pwm[4],
                     servo6_raw: pwm[5],
-                    ..Default::default()
+                    servo7_raw: pwm[6],
+                    servo8_raw: pwm[7],
+                    servo9_raw: pwm[8],
+                    servo10_raw: pwm[9],
+                    servo11_raw: pwm[10],
+                    servo12_raw: pwm[11],
+                    servo13_raw: pwm[12],
+                    servo14_raw: pwm[13],
+                    servo15_raw: pwm[14],
+                    servo16_raw: pwm[15],
                 }))
             }
             Stream::EscStatus => {
-                // Four ESCs per message: index 0 carries 1-4, index 4 carries 5-6.
+                // PX4: four ESCs per message in motor order; index 0 carries 1-4, 4 carries 5-8.
                 const VOLTS: f64 = 22.2;
                 for block in 0..ROTORS.div_ceil(4) {
                     let mut d = apm::ESC_STATUS_DATA {
@@ -440,7 +558,7 @@ impl Endpoint {
                     };
                     for k in 0..4 {
                         if let Some(w) = s.rotor_speed.get(block * 4 + k) {
-                            d.rpm[k] = (w * 60.0 / std::f64::consts::TAU).round() as i32;
+                            d.rpm[k] = rpm(*w).round() as i32;
                             d.voltage[k] = VOLTS as f32;
                             d.current[k] = (s.rotor_power_w[block * 4 + k] / VOLTS) as f32;
                         }
@@ -448,7 +566,80 @@ impl Endpoint {
                     emit(MavMessage::ESC_STATUS(d));
                 }
             }
+            Stream::EscTelemetry => {
+                // ArduPilot: slot k of group g is output channel 4g + k + 1; groups with no
+                // motor's ESC are not sent. rpm is unsigned, voltage cV, current cA.
+                const VOLTS: f64 = 22.2;
+                let mut groups = [[None::<usize>; 4]; CHANNELS / 4];
+                for (motor, &ch) in outputs.motor_channels.iter().enumerate() {
+                    groups[ch / 4][ch % 4] = Some(motor);
+                }
+                for (g, slots) in groups.iter().enumerate() {
+                    if slots.iter().all(Option::is_none) {
+                        continue;
+                    }
+                    let (mut rpms, mut volts, mut amps, mut count) =
+                        ([0u16; 4], [0u16; 4], [0u16; 4], [0u16; 4]);
+                    for (k, slot) in slots.iter().enumerate() {
+                        if let Some(m) = *slot {
+                            rpms[k] = rpm(s.rotor_speed[m]).round().clamp(0.0, 65535.0) as u16;
+                            volts[k] = (VOLTS * 100.0) as u16;
+                            amps[k] = (s.rotor_power_w[m] / VOLTS * 100.0).round() as u16;
+                            count[k] = (s.time_s * 10.0) as u16;
+                        }
+                    }
+                    let temperature = [40u8; 4];
+                    let totalcurrent = [0u16; 4];
+                    macro_rules! group {
+                        ($variant:ident, $data:ident) => {
+                            emit(MavMessage::$variant(apm::$data {
+                                temperature,
+                                voltage: volts,
+                                current: amps,
+                                totalcurrent,
+                                rpm: rpms,
+                                count,
+                            }))
+                        };
+                    }
+                    match g {
+                        0 => group!(ESC_TELEMETRY_1_TO_4, ESC_TELEMETRY_1_TO_4_DATA),
+                        1 => group!(ESC_TELEMETRY_5_TO_8, ESC_TELEMETRY_5_TO_8_DATA),
+                        2 => group!(ESC_TELEMETRY_9_TO_12, ESC_TELEMETRY_9_TO_12_DATA),
+                        _ => group!(ESC_TELEMETRY_13_TO_16, ESC_TELEMETRY_13_TO_16_DATA),
+                    }
+                }
+            }
         }
+    }
+}
+
+/// rad/s to rpm.
+fn rpm(omega_rad_s: f64) -> f64 {
+    omega_rad_s * 60.0 / std::f64::consts::TAU
+}
+
+/// The output stage: the personality and where each motor is.
+struct Outputs<'a> {
+    personality: &'a Personality,
+    motor_channels: &'a [usize],
+}
+
+impl Outputs<'_> {
+    /// Every output channel's pulse, µs (0 on a channel no motor drives): each motor's speed
+    /// command as a thrust demand `(Ω_cmd/Ω_max)²` through the personality's curve.
+    fn pulses_us(&self, s: &Snapshot) -> [f64; CHANNELS] {
+        let mut pulses = [0.0; CHANNELS];
+        for (motor, &ch) in self.motor_channels.iter().enumerate() {
+            let speed = (s.rotor_cmd[motor] / s.max_rotor_speed).clamp(0.0, 1.0);
+            pulses[ch] = self.personality.pulse_us(ch, speed * speed);
+        }
+        pulses
+    }
+
+    /// Outputs up to the highest one a motor drives.
+    fn output_count(&self) -> usize {
+        self.motor_channels.iter().max().map_or(0, |c| c + 1)
     }
 }
 
@@ -463,9 +654,9 @@ fn encode_as(system_id: u8, component_id: u8, sequence: &mut u8, msg: &MavMessag
     frame::encode(header, msg)
 }
 
-fn stream_of(id: f32) -> Option<Stream> {
+fn stream_of(id: f32, kind: AutopilotKind) -> Option<Stream> {
     if id.is_finite() && id >= 0.0 && id.fract() == 0.0 {
-        Stream::from_message_id(id as u32)
+        Stream::from_message_id(id as u32, kind)
     } else {
         None
     }

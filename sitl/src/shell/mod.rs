@@ -32,6 +32,8 @@ pub struct Options {
     pub truth_out: Option<PathBuf>,
     pub gyro_noise: bool,
     pub seed: u64,
+    /// The autopilot the vehicle plays.
+    pub personality: crate::mav::Personality,
 }
 
 /// Runs the vehicle until the scenario ends or a signal arrives; writes the
@@ -45,6 +47,7 @@ pub async fn run(opts: Options) -> anyhow::Result<()> {
     let mut config = VehicleConfig::for_scenario(&opts.scenario);
     config.flight.gyro_noise = opts.gyro_noise;
     config.flight.seed = opts.seed;
+    config.personality = opts.personality.clone();
 
     let bus = Arc::new(Mutex::new(arm_bus()));
     let mut vehicle = Vehicle::new(config, opts.scenario.clone(), SharedBus(bus.clone()))?;

@@ -4,11 +4,13 @@
 mod bus;
 mod home;
 mod link;
+pub mod outputs;
 mod thrust;
 
 use super::findings::Finding;
 use super::observations::Observations;
 use crate::airframe::Airframe;
+use crate::core::inputs::MotorMap;
 
 /// An input stream the daemon requests, at its configured rate.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,6 +29,8 @@ pub struct Expectations {
     /// The stream whose messages carry the motor outputs.
     pub torque_stream_id: u32,
     pub airframe: Airframe,
+    /// How the daemon reads the motors: source, output channels, thrust curve.
+    pub motor_map: MotorMap,
     /// Vehicle, arm and payload, N.
     pub weight_n: f64,
     pub failsafe_timeout_s: f64,
@@ -40,6 +44,7 @@ pub struct Expectations {
 pub fn diagnose(expect: &Expectations, seen: &Observations) -> Vec<Finding> {
     let mut findings = link::check(expect, &seen.link);
     findings.extend(thrust::check(expect, &seen.link));
+    findings.extend(outputs::check(expect, &seen.link));
     findings.extend(bus::check(expect, &seen.bus));
     findings.extend(home::check(&seen.home));
     findings
@@ -56,25 +61,30 @@ pub(crate) mod fixtures {
     //! A healthy vehicle as observed, for tests to break one thing at a time.
     use super::*;
     use crate::cli::doctor::observations::*;
+    use mavlink::MessageData;
+    use mavlink::dialects::ardupilotmega::{ACTUATOR_OUTPUT_STATUS_DATA, ATTITUDE_QUATERNION_DATA};
 
     pub fn expectations() -> Expectations {
         Expectations {
             streams: vec![
                 ExpectedStream {
-                    message_id: 31,
+                    message_id: ATTITUDE_QUATERNION_DATA::ID,
                     name: "ATTITUDE_QUATERNION",
                     rate_hz: 100.0,
                     rate_key: "mavlink.attitude_hz",
                 },
                 ExpectedStream {
-                    message_id: 375,
+                    message_id: ACTUATOR_OUTPUT_STATUS_DATA::ID,
                     name: "ACTUATOR_OUTPUT_STATUS",
                     rate_hz: 100.0,
                     rate_key: "mavlink.actuator_hz",
                 },
             ],
-            torque_stream_id: 375,
+            torque_stream_id: ACTUATOR_OUTPUT_STATUS_DATA::ID,
             airframe: Airframe::paper_hexarotor(),
+            motor_map: crate::core::CoreSettings::from_config(&crate::config::Config::default())
+                .unwrap()
+                .motor_map(),
             weight_n: 3.752 * 9.81,
             failsafe_timeout_s: 0.5,
             servo_ids: vec![11, 12, 13, 14, 15],
@@ -96,10 +106,29 @@ pub(crate) mod fixtures {
             .collect()
     }
 
-    /// Normalised outputs that make exactly `thrust_n` over six equal rotors.
-    pub fn hover_outputs(thrust_n: f64) -> MotorOutputs {
+    /// Rotor speeds that make exactly `thrust_n` over six equal rotors.
+    pub fn hover_outputs(thrust_n: f64) -> MotorSample {
         let omega = (thrust_n / 6.0 / 8.54858e-6).sqrt();
-        MotorOutputs::Normalised(vec![(omega / 1100.0) as f32; 6])
+        Ok(vec![omega; 6])
+    }
+
+    /// A PX4 with motor k on output k, 1000-2000 µs and THR_MDL_FAC = 1: what the default
+    /// configuration (speed_linear) expects.
+    pub fn px4_params() -> Vec<(String, f64)> {
+        let mut p: Vec<(String, f64)> = (1..=8)
+            .flat_map(|n| {
+                [
+                    (
+                        format!("PWM_MAIN_FUNC{n}"),
+                        if n <= 6 { 100.0 + n as f64 } else { 0.0 },
+                    ),
+                    (format!("PWM_MAIN_MIN{n}"), 1000.0),
+                    (format!("PWM_MAIN_MAX{n}"), 2000.0),
+                ]
+            })
+            .collect();
+        p.push(("THR_MDL_FAC".into(), 1.0));
+        p
     }
 
     pub fn healthy() -> Observations {
@@ -134,6 +163,7 @@ pub(crate) mod fixtures {
                 window_s: 2.0,
                 streams,
                 motor_samples: vec![hover_outputs(e.weight_n); 20],
+                autopilot_params: px4_params(),
             },
             bus: BusObservation::Probed {
                 path: "/dev/u2d2".into(),
@@ -171,7 +201,7 @@ mod tests {
             .collect();
         assert!(problems.is_empty(), "{problems:#?}");
         assert!(ready(&findings));
-        // link, 2 streams, 2 timings, torque source, adapter, 5 servos, home pose
-        assert_eq!(findings.len(), 13, "{findings:#?}");
+        // link, 2 streams, 2 timings, torque source, motor outputs, adapter, 5 servos, home pose
+        assert_eq!(findings.len(), 14, "{findings:#?}");
     }
 }

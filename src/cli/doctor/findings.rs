@@ -18,6 +18,8 @@ pub enum Topic {
     Stream(&'static str),
     Timing(&'static str),
     TorqueSource,
+    /// The output mapping and thrust curve against the autopilot's parameters.
+    MotorOutputs,
     Bus,
     Adapter,
     Servo(u8),
@@ -74,6 +76,7 @@ fn topic_label(topic: &Topic) -> String {
         Topic::Stream(name) => format!("stream {name}"),
         Topic::Timing(name) => format!("timing {name}"),
         Topic::TorqueSource => "torque source".into(),
+        Topic::MotorOutputs => "motor outputs".into(),
         Topic::Bus => "servo bus".into(),
         Topic::Adapter => "USB adapter".into(),
         Topic::Servo(id) => format!("servo {id}"),

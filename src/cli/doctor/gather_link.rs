@@ -5,12 +5,12 @@ use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::{
     COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavState,
-    MavType,
+    MavType, PARAM_REQUEST_READ_DATA,
 };
 use mavlink::{AsyncMavConnection, MavHeader, Message};
 use tokio::time::{Instant, timeout_at};
 
-use super::checks::{Expectations, ExpectedStream};
+use super::checks::{Expectations, ExpectedStream, outputs};
 use super::link_recorder::LinkRecorder;
 use super::observations::{AutopilotHeartbeat, LinkObservation};
 
@@ -27,13 +27,7 @@ type Connection = mavlink::AsyncConnection<MavMessage>;
 
 pub async fn gather(url: &str, component_id: u8, expect: &Expectations) -> LinkObservation {
     let ids: Vec<u32> = expect.streams.iter().map(|s| s.message_id).collect();
-    let mut recorder = LinkRecorder::new(
-        url,
-        component_id,
-        &ids,
-        expect.torque_stream_id,
-        expect.airframe.rotor_count(),
-    );
+    let mut recorder = LinkRecorder::new(url, component_id, &ids, expect.motor_map.clone());
     let mut conn: Connection = match mavlink::connect_async::<MavMessage>(url).await {
         Ok(c) => c,
         Err(e) => {
@@ -67,6 +61,8 @@ pub async fn gather(url: &str, component_id: u8, expect: &Expectations) -> LinkO
     own.system_id = u32::from(autopilot.system_id);
     send_heartbeat(&conn, &own).await;
     request_streams(&conn, &own, &autopilot, expect.streams.iter()).await;
+    let params = outputs::params_to_read(autopilot.kind);
+    request_params(&conn, &own, &autopilot, &params).await;
     let resend_at = Instant::now() + Duration::from_secs_f64(RESEND_AFTER_S);
     let window_at = Instant::now() + Duration::from_secs_f64(SETTLE_S);
     while receive_until(&conn, &mut recorder, resend_at, since).await {}
@@ -76,6 +72,12 @@ pub async fn gather(url: &str, component_id: u8, expect: &Expectations) -> LinkO
         .iter()
         .filter(|s| unanswered.contains(&s.message_id));
     request_streams(&conn, &own, &autopilot, again).await;
+    let missing: Vec<String> = params
+        .iter()
+        .filter(|name| !recorder.has_param(name))
+        .cloned()
+        .collect();
+    request_params(&conn, &own, &autopilot, &missing).await;
     while receive_until(&conn, &mut recorder, window_at, since).await {}
     recorder.open_window(since(Instant::now()));
     let window_end = Instant::now() + Duration::from_secs_f64(WINDOW_S);
@@ -149,6 +151,26 @@ async fn request_streams(
             s.rate_hz,
         )
         .await;
+    }
+}
+
+/// PARAM_REQUEST_READ by name for each parameter (an autopilot without one does not answer).
+async fn request_params(
+    conn: &Connection,
+    own: &MavHeader,
+    autopilot: &AutopilotHeartbeat,
+    names: &[String],
+) {
+    for name in names {
+        let read = MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+            param_index: -1,
+            target_system: autopilot.system_id,
+            target_component: autopilot.component_id,
+            param_id: name.as_str().into(),
+        });
+        if let Err(e) = conn.send(own, &read).await {
+            tracing::debug!("doctor: cannot send PARAM_REQUEST_READ: {e}");
+        }
     }
 }
 

@@ -2,15 +2,15 @@
 //! gatherer feeds it decoded messages with the time they arrived.
 
 use mavlink::MavlinkVersion;
-use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage, MavModeFlag, MavResult, MavType};
-
-use super::observations::{
-    Arrival, AutopilotHeartbeat, AutopilotKind, IntervalAnswer, LinkObservation, MotorOutputs,
-    StreamObservation,
+use mavlink::dialects::ardupilotmega::{
+    MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavParamType, MavResult,
 };
 
-/// The stream requests the doctor makes, as MAV_CMD_SET_MESSAGE_INTERVAL acknowledges them.
-const SET_MESSAGE_INTERVAL: u32 = 511;
+use super::observations::{
+    Arrival, AutopilotHeartbeat, AutopilotKind, IntervalAnswer, LinkObservation, MotorSample,
+    StreamObservation,
+};
+use crate::core::inputs::{self, MotorMap, MotorReader};
 
 /// What the recorder is building.
 #[derive(Debug)]
@@ -19,31 +19,26 @@ pub struct LinkRecorder {
     /// Our component id: acknowledgements for other components' requests are not ours.
     own_component: u8,
     torque_stream_id: u32,
-    motor_count: usize,
+    /// The daemon's own reading of the motor reports.
+    motors: MotorReader,
     heartbeat: Option<AutopilotHeartbeat>,
     other_heartbeats: usize,
     mavlink1_frames: usize,
     /// Start of the measurement window, s; `None` until it opens.
     window_start_s: Option<f64>,
     streams: Vec<StreamObservation>,
-    motor_samples: Vec<MotorOutputs>,
-    /// ESC_STATUS carries four motors per message: rpm gathered until a full set is in.
-    esc_rpm: Vec<Option<i32>>,
+    motor_samples: Vec<MotorSample>,
+    /// The autopilot's parameters that answered PARAM_REQUEST_READ, decoded.
+    params: Vec<(String, f64)>,
 }
 
 impl LinkRecorder {
-    pub fn new(
-        url: &str,
-        own_component: u8,
-        stream_ids: &[u32],
-        torque_stream_id: u32,
-        motor_count: usize,
-    ) -> Self {
+    pub fn new(url: &str, own_component: u8, stream_ids: &[u32], motor_map: MotorMap) -> Self {
         Self {
             url: url.to_string(),
             own_component,
-            torque_stream_id,
-            motor_count,
+            torque_stream_id: inputs::torque_source_message(motor_map.source).0,
+            motors: MotorReader::new(motor_map),
             heartbeat: None,
             other_heartbeats: 0,
             mavlink1_frames: 0,
@@ -57,7 +52,7 @@ impl LinkRecorder {
                 })
                 .collect(),
             motor_samples: vec![],
-            esc_rpm: vec![None; motor_count],
+            params: vec![],
         }
     }
 
@@ -72,6 +67,11 @@ impl LinkRecorder {
             .filter(|s| s.answer == IntervalAnswer::NotAnswered)
             .map(|s| s.message_id)
             .collect()
+    }
+
+    /// Whether the autopilot has answered for parameter `name`.
+    pub fn has_param(&self, name: &str) -> bool {
+        self.params.iter().any(|(n, _)| n == name)
     }
 
     /// Arrivals count from `now_s` on.
@@ -92,12 +92,7 @@ impl LinkRecorder {
             return;
         }
         if let MavMessage::HEARTBEAT(hb) = msg {
-            let is_autopilot = hb.autopilot != MavAutopilot::MAV_AUTOPILOT_INVALID
-                && !matches!(
-                    hb.mavtype,
-                    MavType::MAV_TYPE_GCS | MavType::MAV_TYPE_ONBOARD_CONTROLLER
-                );
-            if !is_autopilot
+            if !inputs::is_autopilot(hb)
                 || self
                     .heartbeat
                     .is_some_and(|h| h.system_id != system_id || h.component_id != component_id)
@@ -125,9 +120,20 @@ impl LinkRecorder {
         if system_id != autopilot.system_id {
             return;
         }
+        if let MavMessage::PARAM_VALUE(p) = msg {
+            if component_id == autopilot.component_id {
+                let name = p.param_id.to_str().unwrap_or("").to_string();
+                let value = param_value(autopilot.kind, p.param_type, p.param_value);
+                match self.params.iter_mut().find(|(n, _)| *n == name) {
+                    Some(slot) => slot.1 = value,
+                    None => self.params.push((name, value)),
+                }
+            }
+            return;
+        }
         if let MavMessage::COMMAND_ACK(ack) = msg {
             let for_us = ack.target_component == 0 || ack.target_component == self.own_component;
-            if for_us && ack.command as u32 == SET_MESSAGE_INTERVAL {
+            if for_us && ack.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL {
                 // The ack does not say which stream it answers: it answers the oldest open request.
                 if let Some(s) = self
                     .streams
@@ -146,16 +152,23 @@ impl LinkRecorder {
             return;
         };
         let id = msg.message_id();
+        if self.motors.is_source(id) {
+            // Every message of the torque source counts for its stream (the ESC groups after
+            // the first included); a report that carries no motor (another port) does not.
+            let is_port_1 = matches!(msg, MavMessage::SERVO_OUTPUT_RAW(s) if s.port != 0);
+            if is_port_1 {
+                return;
+            }
+            if let Some(sample) = self.motors.take(msg) {
+                self.motor_samples.push(sample);
+            }
+            if id != self.torque_stream_id {
+                return;
+            }
+        }
         let Some(stream) = self.streams.iter_mut().find(|s| s.message_id == id) else {
             return;
         };
-        if id == self.torque_stream_id {
-            match motor_outputs(msg, self.motor_count, &mut self.esc_rpm) {
-                Some(m) => self.motor_samples.push(m),
-                None if matches!(msg, MavMessage::ESC_STATUS(_)) => {}
-                None => return,
-            }
-        }
         stream.arrivals.push(Arrival {
             at_s: now_s - start_s,
             sender_time_s: sender_time_s(msg),
@@ -178,7 +191,24 @@ impl LinkRecorder {
             },
             streams: self.streams,
             motor_samples: self.motor_samples,
+            autopilot_params: self.params,
         }
+    }
+}
+
+/// A PARAM_VALUE's value: PX4 sends an integer parameter's bytes in the float
+/// (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), ArduPilot casts it to float (C_CAST).
+fn param_value(kind: AutopilotKind, param_type: MavParamType, value: f32) -> f64 {
+    use MavParamType::*;
+    let bytes = value.to_bits();
+    match (kind, param_type) {
+        (AutopilotKind::Px4, MAV_PARAM_TYPE_INT32) => f64::from(bytes as i32),
+        (AutopilotKind::Px4, MAV_PARAM_TYPE_UINT32) => f64::from(bytes),
+        (AutopilotKind::Px4, MAV_PARAM_TYPE_INT16) => f64::from(bytes as u16 as i16),
+        (AutopilotKind::Px4, MAV_PARAM_TYPE_UINT16) => f64::from(bytes as u16),
+        (AutopilotKind::Px4, MAV_PARAM_TYPE_INT8) => f64::from(bytes as u8 as i8),
+        (AutopilotKind::Px4, MAV_PARAM_TYPE_UINT8) => f64::from(bytes as u8),
+        _ => f64::from(value),
     }
 }
 
@@ -195,49 +225,11 @@ fn sender_time_s(msg: &MavMessage) -> Option<f64> {
     }
 }
 
-/// The motor outputs in a torque-source message; `None` for a message that carries none of
-/// the motors (another SERVO_OUTPUT_RAW port) or an ESC_STATUS set still incomplete.
-fn motor_outputs(
-    msg: &MavMessage,
-    motor_count: usize,
-    esc_rpm: &mut [Option<i32>],
-) -> Option<MotorOutputs> {
-    match msg {
-        MavMessage::ACTUATOR_OUTPUT_STATUS(m) => {
-            let active = (m.active as usize).min(m.actuator.len());
-            Some(MotorOutputs::Normalised(m.actuator[..active].to_vec()))
-        }
-        MavMessage::SERVO_OUTPUT_RAW(m) if m.port == 0 => Some(MotorOutputs::Pwm(vec![
-            m.servo1_raw,
-            m.servo2_raw,
-            m.servo3_raw,
-            m.servo4_raw,
-            m.servo5_raw,
-            m.servo6_raw,
-            m.servo7_raw,
-            m.servo8_raw,
-        ])),
-        MavMessage::ESC_STATUS(m) => {
-            for (k, &rpm) in m.rpm.iter().enumerate() {
-                if let Some(slot) = esc_rpm.get_mut(usize::from(m.index) + k) {
-                    *slot = Some(rpm);
-                }
-            }
-            if esc_rpm.iter().all(Option::is_some) {
-                let rpm: Vec<i32> = esc_rpm.iter_mut().map(|r| r.take().unwrap_or(0)).collect();
-                return Some(MotorOutputs::Rpm(
-                    rpm[..motor_count.min(rpm.len())].to_vec(),
-                ));
-            }
-            None
-        }
-        _ => None,
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::TorqueSource;
+    use mavlink::MessageData;
     use mavlink::dialects::ardupilotmega::*;
 
     fn heartbeat(autopilot: MavAutopilot, mavtype: MavType, armed: bool) -> MavMessage {
@@ -281,9 +273,26 @@ mod tests {
 
     const V2: MavlinkVersion = MavlinkVersion::V2;
 
+    /// The default configuration's motor reading, from `source`.
+    fn map(source: TorqueSource) -> MotorMap {
+        let mut c = crate::config::Config::default();
+        c.mavlink.torque_source = source;
+        crate::core::CoreSettings::from_config(&c)
+            .unwrap()
+            .motor_map()
+    }
+
     #[test]
     fn records_the_autopilot_acks_and_arrivals_inside_the_window_only() {
-        let mut r = LinkRecorder::new("udpin:x", 191, &[31, 375], 375, 6);
+        let mut r = LinkRecorder::new(
+            "udpin:x",
+            191,
+            &[
+                ATTITUDE_QUATERNION_DATA::ID,
+                ACTUATOR_OUTPUT_STATUS_DATA::ID,
+            ],
+            map(TorqueSource::ActuatorOutputStatus),
+        );
         r.record(
             V2,
             255,
@@ -312,7 +321,8 @@ mod tests {
         let status = MavMessage::ACTUATOR_OUTPUT_STATUS(ACTUATOR_OUTPUT_STATUS_DATA {
             time_usec: 500_000,
             active: 6,
-            actuator: [0.5; 32],
+            // µs: half the speed range on the paper vehicle's 1000-2000 µs, 550 rad/s.
+            actuator: [1500.0; 32],
         });
         r.record(V2, 1, 1, &status, 0.53);
         r.record(MavlinkVersion::V1, 1, 1, &attitude(520), 0.54);
@@ -338,12 +348,17 @@ mod tests {
         assert_eq!(streams[0].arrivals.len(), 1);
         assert!((streams[0].arrivals[0].at_s - 0.01).abs() < 1e-12);
         assert_eq!(streams[0].arrivals[0].sender_time_s, Some(0.5));
-        assert_eq!(motor_samples, vec![MotorOutputs::Normalised(vec![0.5; 6])]);
+        assert_eq!(motor_samples, vec![Ok(vec![550.0; 6])]);
     }
 
     #[test]
     fn esc_status_is_assembled_across_messages() {
-        let mut r = LinkRecorder::new("udpin:x", 191, &[31, 291], 291, 6);
+        let mut r = LinkRecorder::new(
+            "udpin:x",
+            191,
+            &[ATTITUDE_QUATERNION_DATA::ID, ESC_STATUS_DATA::ID],
+            map(TorqueSource::EscStatus),
+        );
         r.record(V2, 1, 1, &px4(true), 0.0);
         r.open_window(0.0);
         let esc = |index, rpm| {
@@ -364,16 +379,25 @@ mod tests {
         else {
             panic!()
         };
+        let rad_s = |rpm: f64| rpm * std::f64::consts::TAU / 60.0;
         assert_eq!(
             motor_samples,
-            vec![MotorOutputs::Rpm(vec![1, 2, 3, 4, 5, 6])]
+            vec![
+                Ok([1.0, 2.0, 3.0, 4.0, 5.0, 6.0].map(rad_s).to_vec()),
+                // The second index-0 block makes no set on its own: motors 5-6 come at index 4.
+            ]
         );
         assert_eq!(streams[1].arrivals.len(), 3);
     }
 
     #[test]
     fn servo_output_raw_of_another_port_is_not_the_motors() {
-        let mut r = LinkRecorder::new("udpin:x", 191, &[36], 36, 6);
+        let mut r = LinkRecorder::new(
+            "udpin:x",
+            191,
+            &[SERVO_OUTPUT_RAW_DATA::ID],
+            map(TorqueSource::ServoOutputRaw),
+        );
         r.record(
             V2,
             1,

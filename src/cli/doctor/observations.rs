@@ -45,16 +45,9 @@ pub struct AutopilotHeartbeat {
     pub armed: bool,
 }
 
-/// One report of the motor outputs, as the configured torque source carries it.
-#[derive(Debug, Clone, PartialEq)]
-pub enum MotorOutputs {
-    /// ACTUATOR_OUTPUT_STATUS: the active outputs, normalised.
-    Normalised(Vec<f32>),
-    /// SERVO_OUTPUT_RAW: channels 1-16, µs (0 = not driven).
-    Pwm(Vec<u16>),
-    /// ESC_STATUS, assembled across messages: rpm per motor.
-    Rpm(Vec<i32>),
-}
+/// One report of the motors, read as the daemon reads it (`core::inputs::MotorReader`): the
+/// rotor speeds in motor order, rad/s, or why the report gives none.
+pub type MotorSample = Result<Vec<f64>, crate::core::inputs::MotorError>;
 
 /// Everything seen on the autopilot link.
 #[derive(Debug, Clone, PartialEq)]
@@ -74,7 +67,9 @@ pub enum LinkObservation {
         window_s: f64,
         streams: Vec<StreamObservation>,
         /// The torque source's reports within the window.
-        motor_samples: Vec<MotorOutputs>,
+        motor_samples: Vec<MotorSample>,
+        /// The autopilot's output-mapping and thrust-curve parameters that answered, decoded.
+        autopilot_params: Vec<(String, f64)>,
     },
 }
 

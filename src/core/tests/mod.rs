@@ -124,6 +124,10 @@ fn settings(torque_source: TorqueSource) -> CoreSettings {
         inertia: Matrix3::from_diagonal(&Vector3::new(0.067, 0.067, 0.127)),
         gravity_m_s2: 9.81,
         airframe: Airframe::paper_hexarotor(),
+        output_channels: vec![1, 2, 3, 4, 5, 6],
+        thrust_model: crate::thrust_model::ThrustModel::from_config(
+            &crate::config::Config::default().vehicle,
+        ),
         eso_bandwidth: [8.0, 8.0, 2.0],
         w1: 3.0,
         w2: 1.0,
@@ -279,7 +283,8 @@ impl Rig {
     fn actuator_status(&self) -> MavMessage {
         let mut actuator = [0.0f32; 32];
         for (i, w) in self.motor_outputs().iter().enumerate() {
-            actuator[i] = (w / 1100.0) as f32;
+            // The paper vehicle's pulse, linear in rotor speed over 1000-2000 µs.
+            actuator[i] = (1000.0 + 1000.0 * w / 1100.0) as f32;
         }
         MavMessage::ACTUATOR_OUTPUT_STATUS(ACTUATOR_OUTPUT_STATUS_DATA {
             time_usec: u64::from(self.sample_ms) * 1000,

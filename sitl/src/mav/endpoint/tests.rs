@@ -1,4 +1,5 @@
 use super::*;
+use crate::mav::personality::{AutopilotKind, Personality};
 use std::collections::HashMap;
 
 fn snapshot(t: f64) -> Snapshot {
@@ -105,8 +106,10 @@ fn fields_carry_the_motor_outputs_and_armed_hexarotor() {
                 );
             }
             MavMessage::ACTUATOR_OUTPUT_STATUS(a) => {
-                assert_eq!(a.active, 0x3F);
-                assert!((a.actuator[0] - 0.5).abs() < 1e-6 && (a.actuator[5] - 1.0).abs() < 1e-6);
+                // PX4: the channels' pulses in µs, `active` the number of outputs.
+                assert_eq!(a.active, 6);
+                assert!((a.actuator[0] - 1500.0).abs() < 1e-3, "{}", a.actuator[0]);
+                assert!((a.actuator[5] - 2000.0).abs() < 1e-3 && a.actuator[6] == 0.0);
             }
             MavMessage::SERVO_OUTPUT_RAW(s) => {
                 assert_eq!(
@@ -266,4 +269,171 @@ fn a_silenced_link_sends_nothing_and_streams_can_be_set_directly() {
     let c = counts(&run(&mut ep, 0.0, 1.0));
     assert!(!c.keys().any(|(l, _)| *l == Link::Gcs));
     assert!(c[&(Link::Onboard, 30)].abs_diff(200) <= 1);
+}
+
+fn ardupilot_remapped() -> Endpoint {
+    // Motors 1-6 on outputs 3-8, as a wiring that needed outputs 1-2 for something else.
+    let mut p = Personality::new(AutopilotKind::ArduPilot, ROTORS);
+    for n in 1..=8 {
+        let f = if n >= 3 { 30.0 + n as f64 } else { 0.0 };
+        p.set(&format!("SERVO{n}_FUNCTION"), f).unwrap();
+    }
+    Endpoint::with_personality(1, p).unwrap()
+}
+
+#[test]
+fn ardupilot_sends_servo_output_raw_and_esc_telemetry_by_output_channel_only() {
+    let mut ep = ardupilot_remapped();
+    let msgs = run(&mut ep, 0.0, 1.0);
+    let c = counts(&msgs);
+    use mavlink::MessageData;
+    for absent in [
+        apm::ACTUATOR_OUTPUT_STATUS_DATA::ID,
+        apm::ESC_STATUS_DATA::ID,
+    ] {
+        assert!(!c.contains_key(&(Link::Onboard, absent)), "{absent}");
+    }
+    let (mut raw, mut tlm14, mut tlm58) = (0, 0, 0);
+    let p = ep.personality().clone();
+    for (_, _, m) in &msgs {
+        match m {
+            MavMessage::HEARTBEAT(hb) => {
+                assert_eq!(hb.autopilot, apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA)
+            }
+            MavMessage::SERVO_OUTPUT_RAW(s) => {
+                raw += 1;
+                assert_eq!(
+                    (s.port, s.servo1_raw, s.servo2_raw, s.servo9_raw),
+                    (0, 0, 0, 0)
+                );
+                // Motor 1 (550 of 1100 rad/s: a quarter of full thrust) on output 3.
+                let want = p.pulse_us(2, 0.25).round() as u16;
+                assert_eq!(s.servo3_raw, want);
+                assert_eq!(s.servo8_raw, p.pulse_us(7, 1.0).round() as u16);
+                assert_eq!(s.servo8_raw, 1950, "full thrust is MOT_SPIN_MAX");
+            }
+            MavMessage::ESC_TELEMETRY_1_TO_4(e) => {
+                tlm14 += 1;
+                // Outputs 3 and 4 carry motors 1 and 2 (500, 600 rad/s actual).
+                assert_eq!(e.rpm[..2], [0, 0]);
+                assert_eq!(
+                    e.rpm[2],
+                    (500.0 * 60.0 / std::f64::consts::TAU).round() as u16
+                );
+                assert_eq!(
+                    e.rpm[3],
+                    (600.0 * 60.0 / std::f64::consts::TAU).round() as u16
+                );
+            }
+            MavMessage::ESC_TELEMETRY_5_TO_8(e) => {
+                tlm58 += 1;
+                assert_eq!(
+                    e.rpm[3],
+                    (1000.0 * 60.0 / std::f64::consts::TAU).round() as u16
+                );
+            }
+            MavMessage::ESC_TELEMETRY_9_TO_12(_) => panic!("no motor on outputs 9-12"),
+            _ => {}
+        }
+    }
+    assert!(
+        raw >= 9 && tlm14 >= 9 && tlm58 == tlm14,
+        "{raw} {tlm14} {tlm58}"
+    );
+}
+
+#[test]
+fn ardupilot_refuses_streams_it_does_not_have() {
+    let mut ep = ardupilot_remapped();
+    ep.receive(
+        Link::Onboard,
+        &command(
+            1,
+            apm::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            375.0,
+            10_000.0,
+        ),
+        0.0,
+    );
+    let acks: Vec<_> = run(&mut ep, 0.0, 0.002)
+        .into_iter()
+        .filter_map(|(_, _, m)| match m {
+            MavMessage::COMMAND_ACK(a) => Some(a.result),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(acks, vec![apm::MavResult::MAV_RESULT_DENIED]);
+}
+
+fn param_request(index: i16, name: &str) -> Vec<u8> {
+    frame::encode(
+        MavHeader {
+            system_id: 1,
+            component_id: 191,
+            sequence: 0,
+        },
+        &MavMessage::PARAM_REQUEST_READ(apm::PARAM_REQUEST_READ_DATA {
+            param_index: index,
+            target_system: 1,
+            target_component: 1,
+            param_id: name.into(),
+        }),
+    )
+}
+
+fn param_values(ep: &mut Endpoint) -> Vec<apm::PARAM_VALUE_DATA> {
+    run(ep, 0.0, 0.002)
+        .into_iter()
+        .filter_map(|(l, _, m)| match m {
+            MavMessage::PARAM_VALUE(p) if l == Link::Onboard => Some(p),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn parameters_are_read_by_name_index_and_list_in_each_autopilots_encoding() {
+    let mut p = Personality::new(AutopilotKind::Px4, ROTORS);
+    p.set("THR_MDL_FAC", 0.4).unwrap();
+    let mut ep = Endpoint::with_personality(1, p).unwrap();
+    ep.receive(Link::Onboard, &param_request(-1, "PWM_MAIN_FUNC3"), 0.0);
+    ep.receive(Link::Onboard, &param_request(-1, "THR_MDL_FAC"), 0.0);
+    ep.receive(Link::Onboard, &param_request(-1, "NO_SUCH_PARAM"), 0.0);
+    let got = param_values(&mut ep);
+    assert_eq!(got.len(), 2);
+    assert_eq!(got[0].param_id.to_str().unwrap(), "PWM_MAIN_FUNC3");
+    assert_eq!(got[0].param_type, apm::MavParamType::MAV_PARAM_TYPE_INT32);
+    // PX4 sends an integer's bytes in the float.
+    assert_eq!(got[0].param_value.to_bits(), 103);
+    assert!((got[1].param_value - 0.4).abs() < 1e-7);
+    let index = got[1].param_index;
+    ep.receive(Link::Onboard, &param_request(index as i16, ""), 0.0);
+    assert_eq!(
+        param_values(&mut ep)[0].param_id.to_str().unwrap(),
+        "THR_MDL_FAC"
+    );
+
+    let mut ep = ardupilot_remapped();
+    ep.receive(
+        Link::Onboard,
+        &frame::encode(
+            MavHeader::default(),
+            &MavMessage::PARAM_REQUEST_LIST(apm::PARAM_REQUEST_LIST_DATA {
+                target_system: 1,
+                target_component: 1,
+            }),
+        ),
+        0.0,
+    );
+    let all = param_values(&mut ep);
+    assert_eq!(all.len(), usize::from(all[0].param_count));
+    let servo3 = all
+        .iter()
+        .find(|p| p.param_id.to_str().unwrap() == "SERVO3_FUNCTION")
+        .unwrap();
+    // ArduPilot casts: Motor1 = 33.
+    assert_eq!(
+        (servo3.param_value, servo3.param_type),
+        (33.0, apm::MavParamType::MAV_PARAM_TYPE_INT16)
+    );
 }

@@ -232,15 +232,19 @@ fn check_timing(expect: &Expectations, want: &ExpectedStream, t: &StreamTiming) 
 }
 
 fn refused_fix(kind: AutopilotKind, want: &ExpectedStream) -> String {
-    let not_on_ardupilot = matches!(want.message_id, 375 | 291);
+    use mavlink::MessageData;
+    use mavlink::dialects::ardupilotmega::{ACTUATOR_OUTPUT_STATUS_DATA, ESC_STATUS_DATA};
+    let not_on_ardupilot =
+        [ACTUATOR_OUTPUT_STATUS_DATA::ID, ESC_STATUS_DATA::ID].contains(&want.message_id);
     match kind {
         AutopilotKind::ArduPilot if not_on_ardupilot => format!(
-            "ArduPilot cannot send {}: set mavlink.torque_source = \"servo_output_raw\"",
+            "ArduPilot cannot send {}: set mavlink.torque_source = \"servo_output_raw\" (with \
+             vehicle.thrust_model = \"ardupilot\") or \"esc_telemetry\"",
             want.name
         ),
         _ => format!(
             "this firmware may not have the {} stream; choose another mavlink.torque_source \
-             (actuator_output_status, servo_output_raw or esc_status)",
+             (actuator_output_status, servo_output_raw, esc_status or esc_telemetry)",
             want.name
         ),
     }
@@ -324,6 +328,7 @@ mod tests {
                 window_s: 0.0,
                 streams: vec![],
                 motor_samples: vec![],
+                autopilot_params: vec![],
             }
         });
         assert_eq!(f.len(), 1);

@@ -4,7 +4,7 @@
 
 use super::Expectations;
 use crate::cli::doctor::findings::{Finding, Topic};
-use crate::cli::doctor::observations::{LinkObservation, MotorOutputs};
+use crate::cli::doctor::observations::LinkObservation;
 
 /// Thrust within this fraction of the weight passes (a hover's vertical accelerations and the
 /// tilt's cosine stay well inside it; a wrong PWM range or speed limit does not).
@@ -36,22 +36,23 @@ pub fn check(expect: &Expectations, link: &LinkObservation) -> Vec<Finding> {
     let mut thrust_sum = 0.0;
     for sample in motor_samples {
         let wrench = match sample {
-            MotorOutputs::Normalised(u) => expect.airframe.wrench_from_normalised(first(u, expect)),
-            MotorOutputs::Pwm(p) => expect.airframe.wrench_from_pwm(first(p, expect)),
-            MotorOutputs::Rpm(r) => expect.airframe.wrench_from_rpm(first(r, expect)),
+            Ok(speeds) => expect
+                .airframe
+                .wrench_from_speeds(speeds)
+                .map_err(|e| e.to_string()),
+            Err(e) => Err(e.to_string()),
         };
         match wrench {
             Ok(w) => thrust_sum += w.thrust,
             Err(e) => {
                 return vec![Finding::problem(
                     topic,
-                    format!("the motor outputs do not fit the airframe: {e}"),
+                    format!("the motor outputs do not fit the configuration: {e}"),
                     format!(
-                        "the airframe's {} motors must be the autopilot's first {} outputs \
-                         (PX4: Actuators setup, Motor 1..n on outputs 1..n; ArduPilot: \
-                         SERVO1..n_FUNCTION = Motor1..n) and the ESCs driven 1000-2000 µs",
-                        expect.airframe.rotor_count(),
-                        expect.airframe.rotor_count()
+                        "vehicle.output_channels {:?} must name each motor's output (PX4: \
+                         PWM_MAIN_FUNCn, ArduPilot: SERVOn_FUNCTION) and the ESCs must be driven \
+                         with pulses within vehicle.pwm_min_us..pwm_max_us",
+                        expect.motor_map.output_channels
                     ),
                 )];
             }
@@ -70,16 +71,11 @@ pub fn check(expect: &Expectations, link: &LinkObservation) -> Vec<Finding> {
         topic,
         format!("{what}; if the vehicle is hovering this is wrong"),
         "check vehicle.rotor_thrust_coeff and vehicle.motor_speed_max_rad_s against the motors, \
-         vehicle.mass_kg and arm.payload_kg against the scale, that SERVO_OUTPUT_RAW's PWM range is \
-         1000-2000 µs (PX4 PWM_MAIN_MINn/MAXn, ArduPilot MOT_PWM_MIN/MAX), and that \
-         mavlink.torque_source names the message that carries the motors",
+         vehicle.mass_kg and arm.payload_kg against the scale, vehicle.thrust_model and its \
+         pulse range against the autopilot's (PX4 PWM_MAIN_MINn/MAXn and THR_MDL_FAC, ArduPilot \
+         MOT_PWM_MIN/MAX, MOT_SPIN_MIN/MAX, MOT_THST_EXPO), and that mavlink.torque_source \
+         names the message that carries the motors",
     )]
-}
-
-/// The outputs that drive the airframe's rotors: the first `rotor_count` (all, if fewer, so the
-/// airframe reports the wrong count).
-fn first<'a, T>(outputs: &'a [T], expect: &Expectations) -> &'a [T] {
-    &outputs[..outputs.len().min(expect.airframe.rotor_count())]
 }
 
 #[cfg(test)]
@@ -87,8 +83,10 @@ mod tests {
     use super::super::fixtures;
     use super::*;
     use crate::cli::doctor::findings::Severity;
+    use crate::cli::doctor::observations::MotorSample;
+    use crate::core::inputs::MotorError;
 
-    fn with_samples(samples: Vec<MotorOutputs>, armed: bool) -> Vec<Finding> {
+    fn with_samples(samples: Vec<MotorSample>, armed: bool) -> Vec<Finding> {
         let mut seen = fixtures::healthy();
         if let LinkObservation::Listened {
             motor_samples,
@@ -119,41 +117,26 @@ mod tests {
     }
 
     #[test]
-    fn pwm_hover_is_converted_through_the_pwm_map() {
-        let w = fixtures::expectations().weight_n;
-        let Some(MotorOutputs::Normalised(u)) = Some(fixtures::hover_outputs(w)) else {
-            unreachable!()
-        };
-        let pwm: Vec<u16> = u
-            .iter()
-            .map(|&u| (1000.0 + 1000.0 * u).round() as u16)
-            .chain([0, 0])
-            .collect();
-        let f = with_samples(vec![MotorOutputs::Pwm(pwm)], true);
-        assert_eq!(f[0].severity, Severity::Ok, "{f:#?}");
-    }
-
-    #[test]
-    fn an_undriven_motor_channel_is_a_problem() {
-        let f = with_samples(
-            vec![MotorOutputs::Pwm(vec![
-                1500, 1500, 1500, 1500, 1500, 0, 0, 0,
-            ])],
-            true,
-        );
+    fn an_unusable_report_is_a_problem_naming_the_channel_map() {
+        let bad = Err(MotorError::BadPulse {
+            motor: 6,
+            channel: 6,
+            value: 0.0,
+        });
+        let f = with_samples(vec![bad], true);
         assert_eq!(f[0].severity, Severity::Problem);
-        assert!(f[0].what.contains("PWM"), "{}", f[0].what);
+        assert!(f[0].fix.contains("output_channels"), "{}", f[0].fix);
     }
 
     #[test]
-    fn too_few_outputs_is_a_problem() {
-        let f = with_samples(vec![MotorOutputs::Rpm(vec![7000; 4])], true);
+    fn too_few_rotor_speeds_is_a_problem() {
+        let f = with_samples(vec![Ok(vec![700.0; 4])], true);
         assert_eq!(f[0].severity, Severity::Problem);
     }
 
     #[test]
     fn disarmed_is_not_checked_rather_than_a_problem() {
-        let f = with_samples(vec![MotorOutputs::Normalised(vec![0.0; 6])], false);
+        let f = with_samples(vec![Ok(vec![0.0; 6])], false);
         assert_eq!(f[0].severity, Severity::NotChecked);
     }
 }

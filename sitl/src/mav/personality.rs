@@ -1,0 +1,287 @@
+//! Which autopilot the vehicle claims to be, and so what its MAVLink side sends: the
+//! heartbeat's autopilot type, which motor messages in which units, and the parameters that
+//! say how motors map to output channels and how a thrust demand becomes a pulse
+//! (../shared/reference/airframes.md §2-5):
+//! - PX4: ACTUATOR_OUTPUT_STATUS and SERVO_OUTPUT_RAW carry each output channel's pulse in µs,
+//!   ESC_STATUS the rotor speeds in rpm in motor order; PWM_MAIN_FUNCn (Motor1-12 = 101-112)
+//!   maps channels to motors, PWM_MAIN_MINn/MAXn and THR_MDL_FAC shape the pulse.
+//! - ArduPilot: SERVO_OUTPUT_RAW (port 0, outputs 1-16) and ESC_TELEMETRY_1_TO_4, 5_TO_8, ...
+//!   (rpm by output channel), no ACTUATOR_OUTPUT_STATUS, no ESC_STATUS; SERVOn_FUNCTION
+//!   (Motor1-8 = 33-40, Motor9-12 = 82-85) maps outputs to motors, MOT_PWM_MIN/MAX,
+//!   MOT_SPIN_MIN/MAX and MOT_THST_EXPO shape the pulse.
+//!
+//! The autopilot's side of each thrust curve (thrust demand to pulse) is here; the daemon's
+//! inverse is `aadc::thrust_model`, from the same published formulas, and the tests
+//! round-trip the two. The built-in paper vehicle's convention (pulse linear in rotor speed,
+//! 1000-2000 µs) is PX4's curve with THR_MDL_FAC = 1, which is this SITL's PX4 default.
+
+use mavlink::dialects::ardupilotmega::MavParamType;
+
+/// The autopilot the SITL plays.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AutopilotKind {
+    #[default]
+    Px4,
+    ArduPilot,
+}
+
+impl std::str::FromStr for AutopilotKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "px4" => Ok(AutopilotKind::Px4),
+            "ardupilot" => Ok(AutopilotKind::ArduPilot),
+            other => Err(format!(
+                "unknown autopilot kind {other:?}: px4 or ardupilot"
+            )),
+        }
+    }
+}
+
+/// One parameter as the autopilot stores it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Param {
+    pub name: String,
+    pub value: f64,
+    pub kind: MavParamType,
+}
+
+/// What the vehicle claims to be, with its parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Personality {
+    kind: AutopilotKind,
+    motors: usize,
+    params: Vec<Param>,
+}
+
+/// PX4's output function of motor k (1-based).
+pub fn px4_motor_function(k: usize) -> f64 {
+    100.0 + k as f64
+}
+
+/// ArduPilot's SERVOn_FUNCTION of motor k (1-based): Motor1-8 = 33-40, Motor9-12 = 82-85.
+pub fn ardupilot_motor_function(k: usize) -> f64 {
+    if k <= 8 {
+        32.0 + k as f64
+    } else {
+        73.0 + k as f64
+    }
+}
+
+/// The output channels the SITL has (PWM_MAIN 1-16, SERVO1-16).
+pub const CHANNELS: usize = 16;
+
+impl Personality {
+    /// The autopilot's parameters for a vehicle of `motors` rotors, motor k on channel k, with
+    /// the defaults of the paper vehicle (PX4) or of ArduPilot.
+    pub fn new(kind: AutopilotKind, motors: usize) -> Personality {
+        let mut params = Vec::new();
+        let mut add =
+            |name: String, value: f64, kind: MavParamType| params.push(Param { name, value, kind });
+        use MavParamType::*;
+        match kind {
+            AutopilotKind::Px4 => {
+                for n in 1..=CHANNELS.min(8) {
+                    let function = if n <= motors {
+                        px4_motor_function(n)
+                    } else {
+                        0.0
+                    };
+                    add(format!("PWM_MAIN_FUNC{n}"), function, MAV_PARAM_TYPE_INT32);
+                }
+                for n in 1..=CHANNELS.min(8) {
+                    add(format!("PWM_MAIN_MIN{n}"), 1000.0, MAV_PARAM_TYPE_INT32);
+                    add(format!("PWM_MAIN_MAX{n}"), 2000.0, MAV_PARAM_TYPE_INT32);
+                }
+                add("THR_MDL_FAC".into(), 1.0, MAV_PARAM_TYPE_REAL32);
+            }
+            AutopilotKind::ArduPilot => {
+                for n in 1..=CHANNELS {
+                    let function = if n <= motors {
+                        ardupilot_motor_function(n)
+                    } else {
+                        0.0
+                    };
+                    add(format!("SERVO{n}_FUNCTION"), function, MAV_PARAM_TYPE_INT16);
+                }
+                add("MOT_PWM_MIN".into(), 1000.0, MAV_PARAM_TYPE_INT16);
+                add("MOT_PWM_MAX".into(), 2000.0, MAV_PARAM_TYPE_INT16);
+                add("MOT_SPIN_MIN".into(), 0.15, MAV_PARAM_TYPE_REAL32);
+                add("MOT_SPIN_MAX".into(), 0.95, MAV_PARAM_TYPE_REAL32);
+                add("MOT_THST_EXPO".into(), 0.65, MAV_PARAM_TYPE_REAL32);
+            }
+        }
+        Personality {
+            kind,
+            motors,
+            params,
+        }
+    }
+
+    /// The personality with `NAME=VALUE` settings applied in order (`aadc-sitl --param`).
+    pub fn with_settings(
+        kind: AutopilotKind,
+        motors: usize,
+        settings: &[String],
+    ) -> Result<Personality, String> {
+        let mut p = Personality::new(kind, motors);
+        for setting in settings {
+            let (name, value) = setting
+                .split_once('=')
+                .ok_or_else(|| format!("parameter setting {setting:?}: expected NAME=VALUE"))?;
+            let value: f64 = value
+                .trim()
+                .parse()
+                .map_err(|_| format!("parameter setting {setting:?}: {value:?} is not a number"))?;
+            p.set(name.trim(), value)?;
+        }
+        p.motor_channels()?;
+        Ok(p)
+    }
+
+    pub fn kind(&self) -> AutopilotKind {
+        self.kind
+    }
+
+    pub fn params(&self) -> &[Param] {
+        &self.params
+    }
+
+    pub fn param(&self, name: &str) -> Option<f64> {
+        self.params.iter().find(|p| p.name == name).map(|p| p.value)
+    }
+
+    /// Sets an existing parameter (a `--param NAME=VALUE` of `aadc-sitl`). The output map is
+    /// checked as a whole (`motor_channels`) once every setting is in.
+    pub fn set(&mut self, name: &str, value: f64) -> Result<(), String> {
+        let Some(p) = self.params.iter_mut().find(|p| p.name == name) else {
+            return Err(format!("{name} is not a parameter of this autopilot"));
+        };
+        if !value.is_finite() {
+            return Err(format!("{name} = {value} is not a number"));
+        }
+        p.value = value;
+        Ok(())
+    }
+
+    /// The output channel (0-based) of each motor, from the output functions.
+    pub fn motor_channels(&self) -> Result<Vec<usize>, String> {
+        (1..=self.motors)
+            .map(|k| {
+                let (prefix, suffix, function) = match self.kind {
+                    AutopilotKind::Px4 => ("PWM_MAIN_FUNC", "", px4_motor_function(k)),
+                    AutopilotKind::ArduPilot => ("SERVO", "_FUNCTION", ardupilot_motor_function(k)),
+                };
+                let found: Vec<usize> = (1..=CHANNELS)
+                    .filter(|n| self.param(&format!("{prefix}{n}{suffix}")) == Some(function))
+                    .collect();
+                match found.as_slice() {
+                    [n] => Ok(n - 1),
+                    [] => Err(format!("no output has motor {k}'s function {function}")),
+                    _ => Err(format!(
+                        "motor {k}'s function {function} is on outputs {found:?}"
+                    )),
+                }
+            })
+            .collect()
+    }
+
+    /// The pulse (µs) on a motor's channel for a thrust demand of `fraction` (0..=1 of full
+    /// thrust), as the autopilot's mixer output stage makes it.
+    pub fn pulse_us(&self, channel: usize, fraction: f64) -> f64 {
+        let t = if fraction.is_finite() {
+            fraction.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let n = channel + 1;
+        let get = |name: String, default: f64| self.param(&name).unwrap_or(default);
+        match self.kind {
+            AutopilotKind::Px4 => {
+                let (min, max) = (
+                    get(format!("PWM_MAIN_MIN{n}"), 1000.0),
+                    get(format!("PWM_MAIN_MAX{n}"), 2000.0),
+                );
+                let s = quadratic_inverse(get("THR_MDL_FAC".into(), 0.0), t);
+                min + (max - min) * s
+            }
+            AutopilotKind::ArduPilot => {
+                let (min, max) = (
+                    get("MOT_PWM_MIN".into(), 1000.0),
+                    get("MOT_PWM_MAX".into(), 2000.0),
+                );
+                let (spin_min, spin_max) = (
+                    get("MOT_SPIN_MIN".into(), 0.15),
+                    get("MOT_SPIN_MAX".into(), 0.95),
+                );
+                let r = quadratic_inverse(get("MOT_THST_EXPO".into(), 0.65), t);
+                let a = spin_min + (spin_max - spin_min) * r;
+                min + (max - min) * a
+            }
+        }
+    }
+}
+
+/// The `x` in 0..=1 with `e·x² + (1 − e)·x = t`: PX4's FunctionMotors inversion of
+/// THR_MDL_FAC and ArduPilot's `thrust_to_actuator` with battery compensation off (b = L = 1).
+pub fn quadratic_inverse(e: f64, t: f64) -> f64 {
+    let x = if e.abs() < 1e-9 {
+        t
+    } else {
+        ((e - 1.0) + ((1.0 - e) * (1.0 - e) + 4.0 * e * t).max(0.0).sqrt()) / (2.0 * e)
+    };
+    x.clamp(0.0, 1.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_maps_put_motor_k_on_output_k() {
+        for kind in [AutopilotKind::Px4, AutopilotKind::ArduPilot] {
+            let p = Personality::new(kind, 6);
+            assert_eq!(p.motor_channels().unwrap(), vec![0, 1, 2, 3, 4, 5]);
+        }
+        let p = Personality::new(AutopilotKind::ArduPilot, 6);
+        assert_eq!(p.param("SERVO3_FUNCTION"), Some(35.0));
+        assert_eq!(ardupilot_motor_function(9), 82.0);
+    }
+
+    #[test]
+    fn a_motor_on_two_outputs_or_none_is_refused() {
+        let twice = |kind, setting: &str| {
+            Personality::with_settings(kind, 6, &[setting.to_string()]).unwrap_err()
+        };
+        assert!(twice(AutopilotKind::Px4, "PWM_MAIN_FUNC2=101").contains("outputs [1, 2]"));
+        assert!(twice(AutopilotKind::ArduPilot, "SERVO6_FUNCTION=0").contains("no output"));
+        assert!(twice(AutopilotKind::Px4, "NOT_A_PARAM=1").contains("not a parameter"));
+        assert!(twice(AutopilotKind::Px4, "THR_MDL_FAC").contains("NAME=VALUE"));
+        // A swap is two settings that are only consistent together.
+        let swapped = Personality::with_settings(
+            AutopilotKind::Px4,
+            6,
+            &["PWM_MAIN_FUNC1=102".into(), "PWM_MAIN_FUNC2=101".into()],
+        )
+        .unwrap();
+        assert_eq!(swapped.motor_channels().unwrap()[..2], [1, 0]);
+    }
+
+    #[test]
+    fn the_curves_are_the_published_formulas() {
+        // PX4 THR_MDL_FAC = 0.3 at a 50 % thrust demand: s solves 0.3 s² + 0.7 s = 0.5.
+        let mut p = Personality::new(AutopilotKind::Px4, 6);
+        p.set("THR_MDL_FAC", 0.3).unwrap();
+        let s = (p.pulse_us(0, 0.5) - 1000.0) / 1000.0;
+        assert!((0.3 * s * s + 0.7 * s - 0.5).abs() < 1e-12);
+        // ArduPilot defaults: zero thrust is MOT_SPIN_MIN, full thrust MOT_SPIN_MAX.
+        let a = Personality::new(AutopilotKind::ArduPilot, 6);
+        assert!((a.pulse_us(0, 0.0) - 1150.0).abs() < 1e-9);
+        assert!((a.pulse_us(0, 1.0) - 1950.0).abs() < 1e-9);
+        let r = quadratic_inverse(0.65, 0.4);
+        assert!((0.65 * r * r + 0.35 * r - 0.4).abs() < 1e-12);
+        // The paper vehicle: pulse linear in speed, thrust fraction (Ω/Ω_max)².
+        let paper = Personality::new(AutopilotKind::Px4, 6);
+        assert!((paper.pulse_us(0, 0.25) - 1500.0).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,254 @@
+//! What an autopilot's motor output values mean: which output channel drives which motor, and
+//! the thrust curve that turned the motor's thrust demand into the channel's value.
+//!
+//! The autopilots do not report rotor speeds or thrusts: they report what they wrote to the
+//! output channels, in the driver's units (µs for PWM), in channel order (method.md, "Vehicle";
+//! ../shared/reference/airframes.md §2-4). To rebuild the propellers' torque the daemon undoes
+//! the autopilot's own linearisation:
+//! - `speed_linear` (the built-in paper vehicle): `s = (PWM − min)/(max − min)` is the rotor
+//!   speed over its maximum, so the thrust fraction is `s²` (PX4's curve with THR_MDL_FAC = 1);
+//! - `px4`: thrust fraction `f·s² + (1 − f)·s`, `f` = THR_MDL_FAC, `s` as above with
+//!   PWM_MAIN_MINn/MAXn;
+//! - `ardupilot`: `a = (PWM − MOT_PWM_MIN)/(MOT_PWM_MAX − MOT_PWM_MIN)`,
+//!   `r = (a − MOT_SPIN_MIN)/(MOT_SPIN_MAX − MOT_SPIN_MIN)`, thrust fraction `e·r² + (1 − e)·r`,
+//!   `e` = MOT_THST_EXPO (battery compensation off, ArduPilot's default).
+//!
+//! A thrust fraction is of the rotor's full thrust `k_f Ω_max²`, so the rotor speed is
+//! `Ω_max √fraction`. The autopilot's side of each curve (thrust demand to µs) lives in the
+//! SITL (`sitl::mav::personality`), written from the same formulas; the tests round-trip them.
+
+use crate::config::{ThrustModelKind, VehicleConfig};
+
+/// The lowest and highest pulse any autopilot drives an ESC with (PX4's PWM_MAIN_MINn and
+/// PWM_MAIN_MAXn ranges: 800..1400 and 1600..2200 µs). A value outside is no motor command.
+pub const PWM_LIMITS_US: (f64, f64) = (800.0, 2200.0);
+
+/// The most output channels one message can name: SERVO_OUTPUT_RAW port 0 carries outputs
+/// 1-16 (ArduPilot: port 1 is 17-32), PX4 has at most 16 PWM_MAIN outputs.
+pub const MAX_OUTPUT_CHANNEL: u8 = 16;
+
+/// The curve from a channel's value to its motor's thrust.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ThrustCurve {
+    /// Rotor speed linear in the pulse.
+    SpeedLinear,
+    /// PX4's THR_MDL_FAC.
+    Px4 { thr_mdl_fac: f64 },
+    /// ArduPilot's MOT_SPIN_MIN/MAX and MOT_THST_EXPO.
+    ArduPilot {
+        spin_min: f64,
+        spin_max: f64,
+        thrust_expo: f64,
+    },
+}
+
+/// A channel value's meaning: the pulse range and the curve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ThrustModel {
+    pub pwm_min_us: f64,
+    pub pwm_max_us: f64,
+    pub curve: ThrustCurve,
+}
+
+impl ThrustModel {
+    /// The model `vehicle.thrust_model` and its parameters name.
+    pub fn from_config(v: &VehicleConfig) -> ThrustModel {
+        let curve = match v.thrust_model {
+            ThrustModelKind::SpeedLinear => ThrustCurve::SpeedLinear,
+            ThrustModelKind::Px4 => ThrustCurve::Px4 {
+                thr_mdl_fac: v.thr_mdl_fac,
+            },
+            ThrustModelKind::Ardupilot => ThrustCurve::ArduPilot {
+                spin_min: v.spin_min,
+                spin_max: v.spin_max,
+                thrust_expo: v.thrust_expo,
+            },
+        };
+        ThrustModel {
+            pwm_min_us: v.pwm_min_us,
+            pwm_max_us: v.pwm_max_us,
+            curve,
+        }
+    }
+
+    /// The fraction of full thrust (0..=1) a pulse of `pwm_us` makes. Pulses below the curve's
+    /// start make none and above its end full thrust, as the autopilot's own inverse clamps.
+    pub fn thrust_fraction(&self, pwm_us: f64) -> f64 {
+        let s = (pwm_us - self.pwm_min_us) / (self.pwm_max_us - self.pwm_min_us);
+        let fraction = match self.curve {
+            ThrustCurve::SpeedLinear => {
+                let s = s.clamp(0.0, 1.0);
+                s * s
+            }
+            ThrustCurve::Px4 { thr_mdl_fac: f } => {
+                let s = s.clamp(0.0, 1.0);
+                f * s * s + (1.0 - f) * s
+            }
+            ThrustCurve::ArduPilot {
+                spin_min,
+                spin_max,
+                thrust_expo: e,
+            } => {
+                let r = ((s - spin_min) / (spin_max - spin_min)).clamp(0.0, 1.0);
+                e * r * r + (1.0 - e) * r
+            }
+        };
+        fraction.clamp(0.0, 1.0)
+    }
+
+    /// The rotor speed over its maximum (0..=1) for a pulse of `pwm_us`.
+    pub fn speed_fraction(&self, pwm_us: f64) -> f64 {
+        self.thrust_fraction(pwm_us).sqrt()
+    }
+}
+
+/// Why a channel map or thrust curve is refused: the key, what it must be, what it is.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("key `{key}`: expected {expected}, got {got}")]
+pub struct OutputConfigError {
+    pub key: String,
+    pub expected: String,
+    pub got: String,
+}
+
+fn refuse(key: &str, expected: String, got: String) -> Result<(), OutputConfigError> {
+    Err(OutputConfigError {
+        key: key.to_string(),
+        expected,
+        got,
+    })
+}
+
+/// `vehicle.output_channels` for an airframe of `motors` rotors: one channel per motor, each
+/// named once, within 1..=16.
+pub fn check_output_channels(channels: &[u8], motors: usize) -> Result<(), OutputConfigError> {
+    const KEY: &str = "vehicle.output_channels";
+    if channels.len() != motors {
+        return refuse(
+            KEY,
+            format!(
+                "one output channel for each of the airframe's {motors} motors \
+                 (motor i on output_channels[i-1])"
+            ),
+            format!("{} channels {channels:?}", channels.len()),
+        );
+    }
+    for (i, &c) in channels.iter().enumerate() {
+        if !(1..=MAX_OUTPUT_CHANNEL).contains(&c) {
+            return refuse(
+                KEY,
+                format!(
+                    "channels 1..={MAX_OUTPUT_CHANNEL} (SERVO_OUTPUT_RAW port 0 carries outputs 1-16)"
+                ),
+                format!("channel {c} for motor {}", i + 1),
+            );
+        }
+        if let Some(j) = channels[..i].iter().position(|&d| d == c) {
+            return refuse(
+                KEY,
+                "each channel once (one output drives one motor)".to_string(),
+                format!("channel {c} for motors {} and {}", j + 1, i + 1),
+            );
+        }
+    }
+    Ok(())
+}
+
+/// The thrust curve's parameters against the ranges the autopilot itself accepts (ArduPilot:
+/// MOT_SPIN_MIN 0..0.3, MOT_SPIN_MAX 0.9..1, MOT_THST_EXPO −1..1 in `AP_Motors`' parameter
+/// tables; PX4: THR_MDL_FAC 0..1, PWM_MAIN_MINn 800..1400, PWM_MAIN_MAXn 1600..2200).
+pub fn check_thrust_model(v: &VehicleConfig) -> Result<(), OutputConfigError> {
+    let range = |key: &str, x: f64, (lo, hi): (f64, f64), whose: &str| {
+        if x.is_finite() && lo <= x && x <= hi {
+            Ok(())
+        } else {
+            refuse(
+                &format!("vehicle.{key}"),
+                format!("{lo}..={hi} ({whose})"),
+                x.to_string(),
+            )
+        }
+    };
+    match v.thrust_model {
+        ThrustModelKind::SpeedLinear => {
+            range(
+                "pwm_min_us",
+                v.pwm_min_us,
+                PWM_LIMITS_US,
+                "an ESC pulse, µs",
+            )?;
+            range(
+                "pwm_max_us",
+                v.pwm_max_us,
+                PWM_LIMITS_US,
+                "an ESC pulse, µs",
+            )?;
+        }
+        ThrustModelKind::Px4 => {
+            range(
+                "pwm_min_us",
+                v.pwm_min_us,
+                (800.0, 1400.0),
+                "PX4's PWM_MAIN_MINn, µs",
+            )?;
+            range(
+                "pwm_max_us",
+                v.pwm_max_us,
+                (1600.0, 2200.0),
+                "PX4's PWM_MAIN_MAXn, µs",
+            )?;
+            range(
+                "thr_mdl_fac",
+                v.thr_mdl_fac,
+                (0.0, 1.0),
+                "PX4's THR_MDL_FAC",
+            )?;
+        }
+        ThrustModelKind::Ardupilot => {
+            range(
+                "pwm_min_us",
+                v.pwm_min_us,
+                PWM_LIMITS_US,
+                "ArduPilot's MOT_PWM_MIN as a pulse, µs; for 0 (= RC3_MIN) give RC3_MIN itself",
+            )?;
+            range(
+                "pwm_max_us",
+                v.pwm_max_us,
+                PWM_LIMITS_US,
+                "ArduPilot's MOT_PWM_MAX as a pulse, µs; for 0 (= RC3_MAX) give RC3_MAX itself",
+            )?;
+            range(
+                "spin_min",
+                v.spin_min,
+                (0.0, 0.3),
+                "ArduPilot's MOT_SPIN_MIN",
+            )?;
+            range(
+                "spin_max",
+                v.spin_max,
+                (0.9, 1.0),
+                "ArduPilot's MOT_SPIN_MAX",
+            )?;
+            range(
+                "thrust_expo",
+                v.thrust_expo,
+                (-1.0, 1.0),
+                "ArduPilot's MOT_THST_EXPO",
+            )?;
+        }
+    }
+    if v.pwm_max_us < v.pwm_min_us + 100.0 {
+        return refuse(
+            "vehicle.pwm_max_us",
+            format!(
+                "at least 100 µs above vehicle.pwm_min_us = {}",
+                v.pwm_min_us
+            ),
+            v.pwm_max_us.to_string(),
+        );
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests;
