@@ -51,7 +51,8 @@ fn inputs(k: u32) -> (Vec<u8>, Vec<u8>) {
     let phase = 0.2 * t;
     for (i, u) in actuator.iter_mut().take(6).enumerate() {
         let angle = [90.0f64, -90.0, -30.0, 150.0, 30.0, -150.0][i].to_radians();
-        *u = (0.77 + 0.04 * (angle - phase).cos()) as f32;
+        // PX4's pulse in µs (the paper vehicle: linear in rotor speed).
+        *u = (1000.0 + 1000.0 * (0.77 + 0.04 * (angle - phase).cos())) as f32;
     }
     let act = MavMessage::ACTUATOR_OUTPUT_STATUS(ACTUATOR_OUTPUT_STATUS_DATA {
         time_usec: u64::from(1000 + 10 * k) * 1000,

@@ -478,17 +478,20 @@ impl Rig {
                         ..Default::default()
                     });
                     self.mavlink(&From::Autopilot, &imu, false);
-                    let mut actuator = [0.0f32; 32];
-                    for (a, v) in actuator.iter_mut().zip(u) {
+                    // Each output's pulse in µs, as PX4 sends it (the paper vehicle's pulse is
+                    // linear in rotor speed: 1000 + 1000·u).
+                    let mut speed = [0.0f32; 32];
+                    for (a, v) in speed.iter_mut().zip(u) {
                         *a = 0.6 + 0.05 * v.0.clamp(-1.0, 1.0);
                     }
+                    let actuator = speed.map(|u| 1000.0 + 1000.0 * u);
                     let out = MavMessage::ACTUATOR_OUTPUT_STATUS(ACTUATOR_OUTPUT_STATUS_DATA {
                         time_usec: u64::from(self.sample_ms) * 1000,
                         active: 6,
                         actuator,
                     });
                     self.mavlink(&From::Autopilot, &out, false);
-                    let pwm = |i: usize| (1000.0 + 1000.0 * actuator[i]) as u16;
+                    let pwm = |i: usize| actuator[i] as u16;
                     let raw = MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
                         servo1_raw: pwm(0),
                         servo2_raw: pwm(1),

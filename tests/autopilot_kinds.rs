@@ -46,7 +46,9 @@ end_s = 5.0
 /// disturbed part, and the disturbance's own RMS.
 fn tracking(autopilot: Personality, config: Config) -> (f64, f64) {
     let scenario = scenario();
-    let setup = Setup::with_config(&scenario, &config).with_autopilot(autopilot);
+    let setup = Setup::with_config(&scenario, &config)
+        .unwrap()
+        .with_autopilot(autopilot);
     let runs = run_all(&setup, &[Mode::NoSwing], &ProgressBoard::new()).unwrap();
     let (mut err, mut dist, mut n) = (0.0, 0.0, 0);
     // After the observer's settling on each change (8 rad/s bandwidth: ~0.5 s).

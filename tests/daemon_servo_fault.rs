@@ -94,7 +94,9 @@ async fn an_overload_while_swinging_is_a_fault_that_stops_all_goal_writes() {
                     .iter_mut()
                     .zip([90.0f64, -90.0, -30.0, 150.0, 30.0, -150.0])
                 {
-                    *u = (0.77 + 0.03 * (deg.to_radians() - phase).cos()) as f32;
+                    // PX4's pulse in µs (the paper vehicle: linear in rotor speed).
+                    *u =
+                        (1000.0 + 1000.0 * (0.77 + 0.03 * (deg.to_radians() - phase).cos())) as f32;
                 }
                 let act = MavMessage::ACTUATOR_OUTPUT_STATUS(ACTUATOR_OUTPUT_STATUS_DATA {
                     time_usec: u64::from(ms) * 1000,

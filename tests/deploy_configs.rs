@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use aadc::config::{Config, TorqueSource};
+use aadc::config::{Config, ThrustModelKind, TorqueSource};
 use aadc::core::CoreSettings;
 
 fn deploy_tomls() -> Vec<PathBuf> {
@@ -50,5 +50,18 @@ fn each_autopilot_gets_the_torque_source_it_can_send() {
     assert_eq!(
         ardupilot.mavlink.torque_source,
         TorqueSource::ServoOutputRaw
+    );
+    // Each reads the pulses through its autopilot's own thrust curve at that autopilot's
+    // defaults (PX4 THR_MDL_FAC 0; ArduPilot MOT_SPIN_MIN/MAX 0.15/0.95, MOT_THST_EXPO 0.65).
+    assert_eq!(px4.vehicle.thrust_model, ThrustModelKind::Px4);
+    assert_eq!(px4.vehicle.thr_mdl_fac, 0.0);
+    assert_eq!(ardupilot.vehicle.thrust_model, ThrustModelKind::Ardupilot);
+    assert_eq!(
+        (
+            ardupilot.vehicle.spin_min,
+            ardupilot.vehicle.spin_max,
+            ardupilot.vehicle.thrust_expo
+        ),
+        (0.15, 0.95, 0.65)
     );
 }

@@ -230,7 +230,12 @@ mod tests {
     fn the_simulated_vehicle_is_the_scenario_s_and_the_daemon_keeps_its_own() {
         let config = Config::default();
         let hover = |s: &Scenario| {
-            let v = SimVehicle::new(s, &config, Personality::new(sitl::mav::AutopilotKind::Px4, sitl::rotors::ROTORS)).unwrap();
+            let v = SimVehicle::new(
+                s,
+                &config,
+                Personality::new(sitl::mav::AutopilotKind::Px4, sitl::rotors::ROTORS),
+            )
+            .unwrap();
             v.inner.rotor_speeds().iter().sum::<f64>() / 6.0
         };
         let exact = Scenario {

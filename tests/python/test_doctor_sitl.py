@@ -84,8 +84,7 @@ class Relay(threading.Thread):
                     self.from_sitl.sendto(data, self.sitl)
 
 
-@pytest.fixture
-def sitl(tmp_path):
+def start_sitl(tmp_path, extra=()):
     scenario = tmp_path / "hover.toml"
     scenario.write_text(SCENARIO)
     onboard, gcs = free_udp_port(), free_udp_port()
@@ -93,7 +92,7 @@ def sitl(tmp_path):
     proc = subprocess.Popen(
         [
             BIN / "aadc-sitl", "--scenario", scenario, "--autopilot", f"udpout:127.0.0.1:{onboard}",
-            "--gcs", f"udpin:127.0.0.1:{gcs}", "--servo-link", link, "--speed", "1",
+            "--gcs", f"udpin:127.0.0.1:{gcs}", "--servo-link", link, "--speed", "1", *extra,
         ],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
@@ -104,12 +103,32 @@ def sitl(tmp_path):
     for servo in [11, 12, 13, 14, 15]:
         assert write_with_retries(PacketHandler(2.0), port, servo, 9, 0) == (0, 0), servo
     port.closePort()
+    return proc, onboard, link
+
+
+@pytest.fixture
+def sitl(tmp_path):
+    proc, onboard, link = start_sitl(tmp_path)
     yield onboard, link
     proc.terminate()
     proc.wait(timeout=10)
 
 
-def run_doctor(sitl, drop=()):
+# An ArduPilot with its motors on outputs 3-8 and a flatter thrust curve than the default.
+ARDUPILOT = ["--autopilot-kind", "ardupilot", "--param", "MOT_THST_EXPO=0.3"] + [
+    a for n in range(1, 9) for a in ("--param", f"SERVO{n}_FUNCTION={30 + n if n >= 3 else 0}")
+]
+
+
+@pytest.fixture
+def ardupilot_sitl(tmp_path):
+    proc, onboard, link = start_sitl(tmp_path, ARDUPILOT)
+    yield onboard, link
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+def run_doctor(sitl, drop=(), config=None):
     onboard, link = sitl
     doctor_port = free_udp_port()
     relay = Relay(onboard, doctor_port, drop)
@@ -117,7 +136,8 @@ def run_doctor(sitl, drop=()):
     try:
         start = time.monotonic()
         done = subprocess.run(
-            [BIN / "aadc", "doctor", "--mavlink", f"udpin:127.0.0.1:{doctor_port}", "--servo", link],
+            [BIN / "aadc", "doctor", "--mavlink", f"udpin:127.0.0.1:{doctor_port}", "--servo", link]
+            + (["--config", config] if config else []),
             capture_output=True, text=True, timeout=30,
         )
         return done, time.monotonic() - start, relay
@@ -147,4 +167,41 @@ def test_a_stream_lost_on_the_way_is_named(sitl):
     assert len(p) == 1, done.stdout
     assert "ACTUATOR_OUTPUT_STATUS does not arrive" in p[0], done.stdout
     assert "skipped torque source" in done.stdout
+    assert took < 5.0, took
+
+
+def test_an_ardupilot_read_as_the_paper_vehicle_is_told_key_values_and_fix(ardupilot_sitl):
+    """The doctor reads the autopilot's SERVOn_FUNCTION and MOT_* parameters: the default
+    configuration (ACTUATOR_OUTPUT_STATUS, outputs 1-6, speed_linear) disagrees with all three."""
+    done, _, _ = run_doctor(ardupilot_sitl)
+    assert done.returncode != 0
+    p = [line for line in problems(done.stdout) if "motor outputs" in line]
+    assert any("does not send ACTUATOR_OUTPUT_STATUS" in line for line in p), done.stdout
+    assert any(
+        "vehicle.output_channels = [1, 2, 3, 4, 5, 6], the autopilot has the motors on outputs [3, 4, 5, 6, 7, 8]"
+        in line for line in p
+    ), done.stdout
+    assert "set vehicle.output_channels = [3, 4, 5, 6, 7, 8]" in done.stdout
+    assert "MOT_THST_EXPO = 0.3" in done.stdout, done.stdout
+    assert 'set vehicle.thrust_model = "ardupilot"' in done.stdout, done.stdout
+
+
+def test_an_ardupilot_configured_as_it_is_is_ready(ardupilot_sitl, tmp_path):
+    config = tmp_path / "ardupilot.toml"
+    config.write_text(
+        """
+[mavlink]
+torque_source = "servo_output_raw"
+[vehicle]
+output_channels = [3, 4, 5, 6, 7, 8]
+thrust_model = "ardupilot"
+thrust_expo = 0.3
+"""
+    )
+    done, took, _ = run_doctor(ardupilot_sitl, config=config)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "(ArduPilot), armed" in done.stdout
+    assert "ok      motor outputs" in done.stdout, done.stdout
+    # Through ArduPilot's curve the hover pulses carry the vehicle's weight.
+    assert "ok      torque source" in done.stdout, done.stdout
     assert took < 5.0, took
