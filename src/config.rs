@@ -13,6 +13,8 @@ use std::path::{Path, PathBuf};
 
 pub use comments::to_commented_toml;
 
+use crate::airframe::geometry::{Layout, MotorNumbering, RotorConfig};
+
 /// Why a configuration could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -137,8 +139,15 @@ pub struct VehicleConfig {
     pub rotor_drag_coeff_m: f64,
     pub motor_lag_s: f64,
     pub motor_speed_max_rad_s: f64,
+    /// The rotor layout (`airframe::geometry`): a named one on arms of `rotor_arm_m`, or
+    /// `custom` with `rotors`.
+    pub airframe: Layout,
+    /// Whose motor order a named layout follows.
+    pub motor_numbering: MotorNumbering,
+    /// A custom layout's rotors, motor 1 first.
+    pub rotors: Vec<RotorConfig>,
     // What the autopilot's motor outputs mean (`crate::thrust_model`): motor i is on output
-    // channel `output_channels[i-1]`; the thrust curve and its parameters (the autopilot's own:
+    // channel `output_channels[i-1]` (empty: on output i); the thrust curve and its parameters (the autopilot's own:
     // PX4 PWM_MAIN_MINn/MAXn and THR_MDL_FAC, ArduPilot MOT_PWM_MIN/MAX, MOT_SPIN_MIN/MAX,
     // MOT_THST_EXPO).
     pub output_channels: Vec<u8>,
@@ -174,7 +183,11 @@ impl Default for VehicleConfig {
             rotor_drag_coeff_m: 0.016,
             motor_lag_s: 0.02,
             motor_speed_max_rad_s: 1100.0,
-            output_channels: vec![1, 2, 3, 4, 5, 6],
+            airframe: Layout::HexX,
+            motor_numbering: MotorNumbering::Px4,
+            rotors: Vec::new(),
+            // Motor i on output i.
+            output_channels: Vec::new(),
             thrust_model: ThrustModelKind::SpeedLinear,
             pwm_min_us: 1000.0,
             pwm_max_us: 2000.0,

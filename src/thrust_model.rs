@@ -119,10 +119,24 @@ fn refuse(key: &str, expected: String, got: String) -> Result<(), OutputConfigEr
     })
 }
 
-/// `vehicle.output_channels` for an airframe of `motors` rotors: one channel per motor, each
-/// named once, within 1..=16.
+/// Each motor's output channel (1-based): `vehicle.output_channels`, or motor i on output i
+/// when it is empty (both autopilots' default: ArduPilot's `set_aux_channel_default`, PX4's
+/// airframes).
+pub fn output_channels(configured: &[u8], motors: usize) -> Vec<u8> {
+    if configured.is_empty() {
+        (1..=motors.min(usize::from(MAX_OUTPUT_CHANNEL)) as u8).collect()
+    } else {
+        configured.to_vec()
+    }
+}
+
+/// `vehicle.output_channels` for an airframe of `motors` rotors: empty, or one channel per
+/// motor, each named once, within 1..=16.
 pub fn check_output_channels(channels: &[u8], motors: usize) -> Result<(), OutputConfigError> {
     const KEY: &str = "vehicle.output_channels";
+    if channels.is_empty() {
+        return Ok(());
+    }
     if channels.len() != motors {
         return refuse(
             KEY,

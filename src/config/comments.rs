@@ -20,7 +20,19 @@ const COMMENTS: &[(&str, &str)] = &[
     ("vehicle.gravity_m_s2", "Gravitational acceleration, m/s²."),
     (
         "vehicle.rotor_arm_m",
-        "Distance of each rotor from the centre (hex-X, PX4 numbering), m.",
+        "Distance of each rotor from the centre (named layouts), m.",
+    ),
+    (
+        "vehicle.airframe",
+        "Rotor layout: quad_x quad_plus hex_x hex_plus octo_x octo_plus y6, or custom (vehicle.rotors).",
+    ),
+    (
+        "vehicle.motor_numbering",
+        "Motor order of the named layouts: px4 or ardupilot (they differ for y6 only).",
+    ),
+    (
+        "vehicle.rotors",
+        "custom only: [[vehicle.rotors]] x_m, y_m (m, forward and right of the centre), spin = cw|ccw seen from above; motor 1 first.",
     ),
     (
         "vehicle.rotor_thrust_coeff",
@@ -37,7 +49,7 @@ const COMMENTS: &[(&str, &str)] = &[
     ),
     (
         "vehicle.output_channels",
-        "Motor i is on the autopilot's output channel output_channels[i-1] (1-16; PX4 PWM_MAIN_FUNCn, ArduPilot SERVOn_FUNCTION).",
+        "Motor i is on the autopilot's output channel output_channels[i-1] (1-16; PX4 PWM_MAIN_FUNCn, ArduPilot SERVOn_FUNCTION); empty: motor i on output i.",
     ),
     (
         "vehicle.thrust_model",

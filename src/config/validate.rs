@@ -193,13 +193,57 @@ fn vehicle(c: &Config) -> Check {
         "rad/s",
         "a propeller motor's full speed",
     )?;
+    layout(v)?;
     outputs(c)
+}
+
+/// The rotors the layout keys make, checked where the daemon and the simulation build them.
+fn layout(v: &super::VehicleConfig) -> Check {
+    use crate::airframe::geometry::{self, GeometryError};
+    let Err(e) = geometry::rotors(
+        v.airframe,
+        v.motor_numbering,
+        v.rotor_arm_m,
+        &v.rotors,
+        v.rotor_drag_coeff_m,
+    ) else {
+        return Ok(());
+    };
+    let (key, expected) = match &e {
+        GeometryError::BadArm(_) => ("vehicle.rotor_arm_m", "a positive arm length"),
+        GeometryError::RotorsWithNamedLayout => (
+            "vehicle.rotors",
+            "no [[vehicle.rotors]] unless airframe = \"custom\"",
+        ),
+        GeometryError::TooFewRotors(_)
+        | GeometryError::TooManyRotors(_)
+        | GeometryError::BadPosition { .. } => {
+            ("vehicle.rotors", "4 to 8 rotors at finite positions")
+        }
+        GeometryError::Rank { .. } => (
+            if v.rotors.is_empty() {
+                "vehicle.rotor_drag_coeff_m"
+            } else {
+                "vehicle.rotors"
+            },
+            "rotors that can make thrust, roll, pitch and yaw torque independently",
+        ),
+    };
+    fail(key, expected, e)
 }
 
 /// The channel map and the thrust curve, as `crate::thrust_model` checks them.
 fn outputs(c: &Config) -> Check {
     let v = &c.vehicle;
-    let motors = crate::airframe::Airframe::paper_hexarotor().rotor_count();
+    // The layout passed its own check above.
+    let motors = crate::airframe::geometry::rotors(
+        v.airframe,
+        v.motor_numbering,
+        v.rotor_arm_m,
+        &v.rotors,
+        v.rotor_drag_coeff_m,
+    )
+    .map_or(0, |r| r.len());
     crate::thrust_model::check_output_channels(&v.output_channels, motors)
         .and_then(|()| crate::thrust_model::check_thrust_model(v))
         .map_err(|e| Violation {

@@ -83,16 +83,10 @@ impl CoreSettings {
         let m = &config.mavlink;
         let s = &config.servos;
         let d = &config.daemon;
-        let airframe = Airframe::hex_x(
-            v.rotor_arm_m,
-            v.rotor_thrust_coeff,
-            v.rotor_drag_coeff_m,
-            v.motor_speed_max_rad_s,
-        )
-        .map_err(|e| ConfigError::Invalid {
+        let airframe = Airframe::from_config(v).map_err(|e| ConfigError::Invalid {
             origin: "in use".into(),
             key: "vehicle".into(),
-            expected: "a hexarotor the airframe model accepts".into(),
+            expected: "a vehicle the airframe model accepts".into(),
             got: e.to_string(),
         })?;
         Ok(CoreSettings {
@@ -110,8 +104,11 @@ impl CoreSettings {
             enable_at_start: d.enable_at_start,
             inertia: Matrix3::from_diagonal(&v.inertia_kg_m2.into()),
             gravity_m_s2: v.gravity_m_s2,
+            output_channels: crate::thrust_model::output_channels(
+                &v.output_channels,
+                airframe.rotor_count(),
+            ),
             airframe,
-            output_channels: v.output_channels.clone(),
             thrust_model: ThrustModel::from_config(v),
             eso_bandwidth: config.observer.bandwidth_rad_s,
             w1: config.solver.w1[0],
