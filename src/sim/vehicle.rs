@@ -312,7 +312,12 @@ mod tests {
                 duration_s: 1.0,
                 ..Scenario::builtin("sim1").unwrap()
             };
-            let v = SimVehicle::new(&s, &config).unwrap();
+            let v = SimVehicle::new(
+                &s,
+                &config,
+                Personality::new(sitl::mav::AutopilotKind::Px4, sitl::rotors::ROTORS),
+            )
+            .unwrap();
             let speeds = v.inner.rotor_speeds();
             assert!(
                 speeds.iter().all(|w| *w > 300.0 && *w < 1100.0),
