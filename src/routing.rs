@@ -106,11 +106,24 @@ pub enum FrameKind {
 impl FrameKind {
     /// By MAVLink message id.
     pub fn of_message_id(id: u32) -> FrameKind {
-        match id {
-            0 => FrameKind::Heartbeat,
-            // PARAM_REQUEST_READ, PARAM_REQUEST_LIST, PARAM_SET, COMMAND_INT, COMMAND_LONG
-            20 | 21 | 23 | 75 | 76 => FrameKind::Request,
-            _ => FrameKind::Other,
+        use mavlink::MessageData;
+        use mavlink::dialects::ardupilotmega::{
+            COMMAND_INT_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, PARAM_REQUEST_LIST_DATA,
+            PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
+        };
+        const REQUESTS: [u32; 5] = [
+            PARAM_REQUEST_READ_DATA::ID,
+            PARAM_REQUEST_LIST_DATA::ID,
+            PARAM_SET_DATA::ID,
+            COMMAND_INT_DATA::ID,
+            COMMAND_LONG_DATA::ID,
+        ];
+        if id == HEARTBEAT_DATA::ID {
+            FrameKind::Heartbeat
+        } else if REQUESTS.contains(&id) {
+            FrameKind::Request
+        } else {
+            FrameKind::Other
         }
     }
 }

@@ -334,7 +334,8 @@ def test_the_servo_session_can_be_recorded(tmp_path):
     assert code == 0, err
     lines = record.read_text().splitlines()
     assert lines[:2] == ["# dxl-bus-recording v1", "# baud 1000000"], lines[:2]
-    events = [line.split(" ", 2) for line in lines[2:]]
+    # Timing notes (`# late`, `# stall`: the SITL slowed by a loaded machine) are comments.
+    events = [line.split(" ", 2) for line in lines[2:] if not line.startswith("#")]
     times = [float(t) for t, _, _ in events]
     assert times == sorted(times)
     sent = [b for _, d, b in events if d == ">"]

@@ -72,20 +72,21 @@ fn default_streams_at_px4_onboard_rates_on_both_links() {
     let mut ep = Endpoint::new(1);
     let c = counts(&run(&mut ep, 0.0, 2.0));
     for link in Link::ALL {
+        use mavlink::MessageData;
         for (id, per_2s) in [
-            (0, 2),
-            (30, 200),
-            (31, 100),
-            (105, 100),
-            (32, 60),
-            (375, 100),
-            (36, 20),
+            (apm::HEARTBEAT_DATA::ID, 2),
+            (apm::ATTITUDE_DATA::ID, 200),
+            (apm::ATTITUDE_QUATERNION_DATA::ID, 100),
+            (apm::HIGHRES_IMU_DATA::ID, 100),
+            (apm::LOCAL_POSITION_NED_DATA::ID, 60),
+            (apm::ACTUATOR_OUTPUT_STATUS_DATA::ID, 100),
+            (apm::SERVO_OUTPUT_RAW_DATA::ID, 20),
         ] {
             let n = c.get(&(link, id)).copied().unwrap_or(0);
             assert!(n.abs_diff(per_2s) <= 1, "{link:?} msg {id}: {n}");
         }
         // Six ESCs: two ESC_STATUS messages per period.
-        assert_eq!(c[&(link, 291)], 40);
+        assert_eq!(c[&(link, apm::ESC_STATUS_DATA::ID)], 40);
     }
 }
 
