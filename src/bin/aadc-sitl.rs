@@ -10,6 +10,7 @@ use aadc::sim::vehicle::{plant_params, truth_config};
 use clap::Parser;
 use sitl::mav::{AutopilotKind, Personality};
 use sitl::rotors::ROTORS;
+use sitl::autopilot::Controller;
 use sitl::scenario::Scenario;
 use sitl::shell::{Options, run_blocking};
 
@@ -58,11 +59,15 @@ struct Args {
     /// `--param THR_MDL_FAC=0.4 --param PWM_MAIN_FUNC1=102 --param PWM_MAIN_FUNC2=101`.
     #[arg(long = "param", value_name = "NAME=VALUE")]
     params: Vec<String>,
+    /// The autopilot cascade: paper, px4 or ardupilot (default: the scenario's `controller`,
+    /// else paper).
+    #[arg(long, value_name = "NAME")]
+    controller: Option<Controller>,
 }
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    let scenario = match Scenario::load(&args.scenario) {
+    let mut scenario = match Scenario::load(&args.scenario) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("aadc-sitl: {e}");
@@ -80,6 +85,9 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    if let Some(c) = args.controller {
+        scenario.controller = c;
+    }
     let truth = Config::load_or_default(args.config.as_deref())
         .map_err(anyhow::Error::from)
         .and_then(|config| truth_config(&config, &scenario))

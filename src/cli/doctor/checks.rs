@@ -6,6 +6,7 @@ mod home;
 mod link;
 pub mod outputs;
 mod thrust;
+mod tuning;
 
 use super::findings::Finding;
 use super::observations::Observations;
@@ -47,6 +48,7 @@ pub fn diagnose(expect: &Expectations, seen: &Observations) -> Vec<Finding> {
     findings.extend(outputs::check(expect, &seen.link));
     findings.extend(bus::check(expect, &seen.bus));
     findings.extend(home::check(&seen.home));
+    findings.extend(tuning::check(&seen.link));
     findings
 }
 
@@ -201,7 +203,8 @@ mod tests {
             .collect();
         assert!(problems.is_empty(), "{problems:#?}");
         assert!(ready(&findings));
-        // link, 2 streams, 2 timings, torque source, motor outputs, adapter, 5 servos, home pose
-        assert_eq!(findings.len(), 14, "{findings:#?}");
+        // link, 2 streams, 2 timings, torque source, motor outputs, adapter, 5 servos, home
+        // pose, tuning
+        assert_eq!(findings.len(), 15, "{findings:#?}");
     }
 }

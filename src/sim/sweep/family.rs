@@ -27,6 +27,7 @@
 use rand::{Rng as _, SeedableRng as _};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+use sitl::autopilot::Controller;
 use sitl::scenario::{Axis, Disturbance, Profile, Scenario};
 
 use crate::config::Config;
@@ -268,6 +269,7 @@ impl Family {
             load_kg,
             drop_load_at_s,
             disturbances,
+            controller: Controller::default(),
             vehicle: None,
             arm: None,
         }
