@@ -8,9 +8,9 @@ use std::process::ExitCode;
 use aadc::config::Config;
 use aadc::sim::vehicle::{plant_params, truth_config};
 use clap::Parser;
+use sitl::autopilot::Controller;
 use sitl::mav::{AutopilotKind, Personality};
 use sitl::rotors::ROTORS;
-use sitl::autopilot::Controller;
 use sitl::scenario::Scenario;
 use sitl::shell::{Options, run_blocking};
 

@@ -60,6 +60,11 @@ pub struct Args {
     /// One of the simulated autopilot's parameters, NAME=VALUE (repeatable), as `aadc-sitl --param`.
     #[arg(long = "param", value_name = "NAME=VALUE")]
     pub params: Vec<String>,
+    /// Calibrate in the pre-roll: hover with the swing off until the daemon offers its hover
+    /// calibration, apply it (AADC_KF_SCALE, AADC_TAU_OFS_R/_P) as an operator would, then
+    /// set AADC_ENABLE.
+    #[arg(long)]
+    pub hover_calibration: bool,
     /// The SITL autopilot cascade: `paper`, `px4` or `ardupilot` (default: the scenario's
     /// `controller`, else `paper`).
     #[arg(long, value_name = "NAME")]
@@ -81,7 +86,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             sitl::mav::Personality::with_settings(kind, sitl::rotors::ROTORS, &args.params)
         })
         .map_err(|e| anyhow::anyhow!("the simulated autopilot: {e}"))?;
-    let setup = runner::Setup::new(&scenario, args.config.as_deref())?.with_autopilot(autopilot);
+    let setup = runner::Setup::new(&scenario, args.config.as_deref())?
+        .with_operator(runner::OperatorView {
+            hover_calibration: args.hover_calibration,
+            ..Default::default()
+        })
+        .with_autopilot(autopilot);
     let board = ProgressBoard::new();
     let modes = args.mode.modes();
     let records = runner::run_all(&setup, args.mode.modes(), &board)?;
@@ -91,7 +101,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         description: describe(&scenario),
     };
     let command = format!(
-        "aadc sim --scenario {} --mode {}{} --out {}",
+        "aadc sim --scenario {} --mode {}{} --out {}{}{}",
         args.scenario,
         match args.mode {
             ModeArg::Compare => "compare",
@@ -99,7 +109,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         },
         args.controller
             .map_or(String::new(), |c| format!(" --controller {c}")),
-        args.out.display()
+        args.out.display(),
+        args.config
+            .as_ref()
+            .map_or(String::new(), |c| format!(" --config {}", c.display())),
+        if args.hover_calibration {
+            " --hover-calibration"
+        } else {
+            ""
+        }
     );
     let written = output::write(
         &args.out,
@@ -110,6 +128,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &command,
         started,
     )?;
+    for r in &records {
+        if let Some((t, e)) = r.hover_calibration {
+            println!(
+                "{:>8}: hover calibration at {t:.2} s: AADC_KF_SCALE {:.4}, AADC_TAU_OFS_R {:.4} N·m, AADC_TAU_OFS_P {:.4} N·m",
+                r.mode.as_str(),
+                e.kf_scale,
+                e.tau_offset_nm[0],
+                e.tau_offset_nm[1]
+            );
+        }
+    }
     print_summary(&written, &args.out, started);
     Ok(())
 }
