@@ -127,6 +127,7 @@ impl Rig {
                     id,
                     Ok(ServoReading {
                         position_raw: raw,
+                        velocity_raw: Some(0),
                         hardware_alert: false,
                     }),
                 )

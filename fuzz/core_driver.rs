@@ -427,10 +427,12 @@ impl Rig {
                     let r = match a {
                         Answer::Position { offset, alert } => Ok(ServoReading {
                             position_raw: 2048 + i32::from(*offset) / 8,
+                            velocity_raw: Some(i32::from(*offset)),
                             hardware_alert: *alert,
                         }),
                         Answer::AnyPosition(raw) => Ok(ServoReading {
                             position_raw: *raw,
+                            velocity_raw: Some(*raw),
                             hardware_alert: false,
                         }),
                         Answer::NoReply => Err(ServoFailure::NoReply),
@@ -445,6 +447,7 @@ impl Rig {
                         *id,
                         Ok(ServoReading {
                             position_raw: *raw,
+                            velocity_raw: None,
                             hardware_alert: false,
                         }),
                     ));

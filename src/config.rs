@@ -289,12 +289,14 @@ impl Default for SolverConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct ObserverConfig {
     pub bandwidth_rad_s: [f64; 3],
+    pub arm_motion: bool,
 }
 
 impl Default for ObserverConfig {
     fn default() -> Self {
         ObserverConfig {
             bandwidth_rad_s: [8.0, 8.0, 2.0],
+            arm_motion: false,
         }
     }
 }
@@ -381,14 +383,14 @@ impl Default for ServoConfig {
             gripper_id: 15,
             signs: [1.0; 4],
             zero_offsets_rad: [0.0; 4],
-            // The XM430-W350's no-load speed (46 rpm) and about 40 rad/s²: a step profile
+            // The XM430-W350's no-load speed (46 rpm) and about 5 rad/s²: a step profile
             // (0) would kick the vehicle with the arm's reaction torque at every goal, and
             // in the SITL that destabilises the swing loop.
             profile_velocity_raw: 200,
-            profile_acceleration_raw: 10,
+            profile_acceleration_raw: 13,
             home_pose_rad: [0.0, -1.0, 1.0, 0.0],
             max_joint_speed_rad_s: 2.0,
-            max_joint_accel_rad_s2: 1.5,
+            max_joint_accel_rad_s2: 5.0,
             gripper_open_rad: 0.8,
             gripper_closed_rad: 0.0,
             read_timeout_ms: 10,
@@ -403,6 +405,7 @@ pub struct DaemonConfig {
     pub enable_at_start: bool,
     pub cycle_hz: f64,
     pub failsafe_timeout_s: f64,
+    pub max_swing_yaw_rate_rad_s: f64,
     pub log_dir: String,
     pub tlog: bool,
 }
@@ -413,6 +416,9 @@ impl Default for DaemonConfig {
             enable_at_start: false,
             cycle_hz: 100.0,
             failsafe_timeout_s: 0.5,
+            // The arm's hover torque model leaves out the centrifugal and gyroscopic loads of
+            // a turning arm: at 2 rad/s a link 0.2 m off the yaw axis feels 0.8 m/s², 8 % of g.
+            max_swing_yaw_rate_rad_s: 2.0,
             log_dir: "aadc-logs".to_string(),
             tlog: true,
         }

@@ -217,6 +217,20 @@ impl ArmModel {
         (own - moment.cross(&moment_rate) / total).into()
     }
 
+    /// The arm's share of the whole vehicle's inertia about the whole vehicle's CoM with the
+    /// joints locked, kg·m²: `Σ m_k (|p_k|² 1 − p_k p_kᵀ) − (|S|² 1 − S Sᵀ) / M` (the body's own
+    /// inertia about its CoM completes it; link rotational inertias are left out, as in
+    /// [`ArmModel::momentum`]).
+    pub fn locked_inertia(&self, q: &[f64; JOINTS], load_kg: f64) -> Matrix3<f64> {
+        let pose = self.pose(q);
+        let m = self.point_masses(load_kg);
+        let about =
+            |p: &Vector3<f64>| Matrix3::from_diagonal_element(p.norm_squared()) - p * p.transpose();
+        let own: Matrix3<f64> = (0..POINTS).map(|k| m[k] * about(&pose.points[k])).sum();
+        let total = self.vehicle_mass + m.iter().sum::<f64>();
+        own - about(&self.mass_moment(&pose, load_kg)) / total
+    }
+
     /// Whole-vehicle centre of mass offset from the body origin (the UAV's own CoM), m.
     pub fn vehicle_com(&self, q: &[f64; JOINTS], load_kg: f64) -> [f64; 3] {
         let pose = self.pose(q);

@@ -112,6 +112,10 @@ const COMMENTS: &[(&str, &str)] = &[
         "ESO bandwidth per axis roll, pitch, yaw, rad/s.",
     ),
     (
+        "observer.arm_motion",
+        "true: the observer works on the whole vehicle's angular momentum, the body's inertia plus the arm's with its joints locked, plus the arm's own momentum from the servos' Present Velocity, so the arm's reaction torque is known, not a lumped disturbance; false: method.md's model (the body's inertia, the arm's motion left out).",
+    ),
+    (
         "mavlink",
         "The autopilot link (MAVLink 2, common + ardupilotmega).",
     ),
@@ -181,7 +185,7 @@ const COMMENTS: &[(&str, &str)] = &[
     ),
     (
         "servos.profile_acceleration_raw",
-        "Profile Acceleration written at setup, 214.577 rev/min² per unit (10 ≈ 3.7 rad/s², above the swing's own limit). A servo re-plans to stop at every streamed goal: at high values (107 ≈ 40 rad/s²) it stops and starts each cycle, kicking the vehicle; 0 = a step, worse still.",
+        "Profile Acceleration written at setup, 214.577 rev/min² per unit (13 ≈ 4.9 rad/s², the swing's own limit). A servo re-plans to stop at every streamed goal: at high values (107 ≈ 40 rad/s²) it stops and starts each cycle, kicking the vehicle; 0 = a step, worse still.",
     ),
     (
         "servos.home_pose_rad",
@@ -219,6 +223,10 @@ const COMMENTS: &[(&str, &str)] = &[
     (
         "daemon.failsafe_timeout_s",
         "Inputs older than this put the daemon in failsafe (arm holds), s.",
+    ),
+    (
+        "daemon.max_swing_yaw_rate_rad_s",
+        "Above this yaw rate the swing stands down (the arm goes home as when idle) until the turn slows below half of it, rad/s (the hover torque model leaves out a turning arm's centrifugal and gyroscopic loads).",
     ),
     ("daemon.log_dir", "Directory for flight logs."),
     (

@@ -424,6 +424,13 @@ fn daemon(c: &Config) -> Check {
         "s",
         "the arm goes home within seconds of losing the autopilot",
     )?;
+    positive_up_to(
+        "daemon.max_swing_yaw_rate_rad_s",
+        d.max_swing_yaw_rate_rad_s,
+        35.0,
+        "rad/s",
+        "the fastest rate the daemon takes from the autopilot",
+    )?;
     if d.log_dir.is_empty() {
         return fail("daemon.log_dir", "a directory path", "\"\"");
     }

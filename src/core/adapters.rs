@@ -1,6 +1,6 @@
 //! The real arm model and swing solver behind the core's traits.
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
 use super::arm::{ArmPhysics, SwingPlan, SwingPlanner, SwingRequest};
 use crate::config::Config;
@@ -10,6 +10,12 @@ use crate::solver::{SolveError, SwingProblem, SwingSolver};
 impl ArmPhysics for ArmModel {
     fn torque(&self, q: &[f64; 4], load_kg: f64, g_body: &Vector3<f64>) -> Vector3<f64> {
         Vector3::from(ArmModel::torque(self, q, load_kg, &(*g_body).into()))
+    }
+    fn momentum(&self, q: &[f64; 4], qd: &[f64; 4], load_kg: f64) -> Vector3<f64> {
+        Vector3::from(ArmModel::momentum(self, q, qd, load_kg))
+    }
+    fn locked_inertia(&self, q: &[f64; 4], load_kg: f64) -> Matrix3<f64> {
+        ArmModel::locked_inertia(self, q, load_kg)
     }
     fn link_coms(&self, q: &[f64; 4]) -> [Vector3<f64>; 4] {
         ArmModel::link_coms(self, q).map(Vector3::from)

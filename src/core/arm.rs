@@ -1,7 +1,7 @@
 //! The two things the core needs from the arm's model and the swing solver, as narrow traits,
 //! so that the core is tested on its own and the shell and the simulation plug in the real ones.
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
 use crate::solver::{SolveError, SolveStatus};
 
@@ -9,6 +9,10 @@ use crate::solver::{SolveError, SolveStatus};
 pub trait ArmPhysics: Send {
     /// The hover coupling torque `τ_cd(q, m_l)` (method.md eq 11/13), N·m.
     fn torque(&self, q: &[f64; 4], load_kg: f64, g_body: &Vector3<f64>) -> Vector3<f64>;
+    /// The arm's angular momentum from its joint motion `qd` (rad/s), N·m·s, body frame.
+    fn momentum(&self, q: &[f64; 4], qd: &[f64; 4], load_kg: f64) -> Vector3<f64>;
+    /// The arm's share of the whole vehicle's inertia with the joints locked, kg·m².
+    fn locked_inertia(&self, q: &[f64; 4], load_kg: f64) -> Matrix3<f64>;
     /// The four links' centres of mass in the body frame, m.
     fn link_coms(&self, q: &[f64; 4]) -> [Vector3<f64>; 4];
     /// Joint limits `(q_lo, q_hi)`, rad.

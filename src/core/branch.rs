@@ -1,6 +1,7 @@
 //! Branch escape (method.md, "Known limitation"). Each solve only looks near the present pose,
 //! so a joint at its bound can leave a torque unreachable from this branch though another
-//! branch reaches it. When the residual stays large, try a few starts spread over the base
+//! branch reaches it. When the residual stays large with the arm where the solver asked (a
+//! residual while the arm still lags behind a moving goal is the lag, and passes), try a few starts spread over the base
 //! joint's range; if one cancels clearly more and the straight joint-space path there stays
 //! inside the constraints all the way, move there at a limited speed.
 
@@ -51,6 +52,7 @@ impl BranchEscape {
     pub fn update(
         &mut self,
         now_s: f64,
+        caught_up: bool,
         request: &SwingRequest,
         plan: &SwingPlan,
         planner: &mut dyn SwingPlanner,
@@ -72,7 +74,7 @@ impl BranchEscape {
         }
         let residual = (plan.tau - request.tau_target).norm();
         let large = residual > RESIDUAL_MIN_NM.max(RESIDUAL_FRACTION * request.tau_target.norm());
-        if !large {
+        if !(large && caught_up) {
             self.large_since = None;
             return Decision {
                 started: false,

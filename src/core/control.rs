@@ -3,11 +3,12 @@
 //! solve, branch escape, trajectory limits, independent pose check, Sync Write request).
 //! It sends nothing itself: what it wants said or done goes into the [`Env`] it is given.
 
+use dynamixel::xm430;
 use mavlink::MessageData;
 use mavlink::dialects::ardupilotmega::{
     ATTITUDE_QUATERNION_DATA, HIGHRES_IMU_DATA, MavMessage, MavSeverity,
 };
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use super::arm::{ArmPhysics, SwingPlan, SwingPlanner, SwingRequest};
 use super::branch::BranchEscape;
@@ -28,6 +29,8 @@ use crate::observer::{Eso, ObserverError, ObserverInput};
 pub const OBSERVER_MAX_GAP_S: f64 = 0.25;
 /// Reject rates beyond this (rad/s): no multirotor turns that fast; it is a bad sample.
 const MAX_RATE_RAD_S: f64 = 35.0;
+/// Joint velocities beyond this (rad/s) are no reading: twice the XM430-W350's no-load speed.
+const MAX_JOINT_RATE_RAD_S: f64 = 10.0;
 /// A servo counts as no longer answering after this long without a reply (and
 /// `servo_miss_limit` missed reads in a row): one late reply on a busy bus is not a fault.
 const SERVO_SILENCE_S: f64 = 0.1;
@@ -39,6 +42,13 @@ const CLOCK_RESTART_AFTER: u32 = 50;
 /// the last; a timestamp seconds ahead is a corrupt sample, and taking it would make every
 /// honest sample after it look old.
 const MAX_SAMPLE_LEAD_S: f64 = 0.25;
+
+/// The arm has caught up with the solver's goal when the command is this close to it and the
+/// servos this close to the command, on every joint (rad): then a large residual is the
+/// solver's, not the arm's lag.
+const CAUGHT_UP_RAD: f64 = 0.05;
+/// A spin guard that engaged releases below this fraction of its yaw-rate limit.
+const SPIN_RELEASE_FRACTION: f64 = 0.5;
 
 /// When the control cycle may run within its window ([`super::timers`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -91,6 +101,8 @@ pub struct Control {
     sample_since_cycle: bool,
     load_held: bool,
     q_meas: Option<[f64; 4]>,
+    /// Joint velocities of the last reading, rad/s, when every joint reported a plausible one.
+    qd_meas: Option<[f64; 4]>,
     q_cmd: Option<[f64; 4]>,
     /// The swing's speed- and acceleration-limited trajectory (only while active).
     shaper: Option<JointShaper>,
@@ -103,6 +115,8 @@ pub struct Control {
     /// The last reading had every joint servo answering without a hardware alert.
     servos_clean: bool,
     branch: BranchEscape,
+    /// The vehicle spins faster than the swing's hover model holds: the arm goes home.
+    spinning: bool,
 }
 
 impl Control {
@@ -127,6 +141,7 @@ impl Control {
             sample_since_cycle: false,
             load_held: settings.load_held_at_start,
             q_meas: None,
+            qd_meas: None,
             q_cmd: None,
             shaper: None,
             last_plan: None,
@@ -136,6 +151,7 @@ impl Control {
             servo_fault: None,
             servos_clean: false,
             branch: BranchEscape::default(),
+            spinning: false,
         }
     }
 
@@ -277,20 +293,25 @@ impl Control {
         }
         self.backwards_in_row = 0;
         let tau_prop = self.tau_prop.map(|(t, _)| t).unwrap_or_default();
-        let tau_arm = match self.q_meas {
-            Some(q) => self.arm.torque(
-                &q,
-                self.load_kg(env.params),
-                &gravity_body(env.settings, &sample.attitude),
-            ),
-            None => Vector3::zeros(),
-        };
-        let input = ObserverInput {
+        let load_kg = self.load_kg(env.params);
+        let mut input = ObserverInput {
             t_s: sample.t_s,
             omega: sample.rates,
             tau_prop,
-            tau_arm,
+            tau_arm: Vector3::zeros(),
+            arm_momentum: Vector3::zeros(),
+            arm_inertia: Matrix3::zeros(),
         };
+        if let Some(q) = self.q_meas {
+            let g_body = gravity_body(env.settings, &sample.attitude);
+            input.tau_arm = self.arm.torque(&q, load_kg, &g_body);
+            if env.settings.observer_arm_motion {
+                input.arm_inertia = self.arm.locked_inertia(&q, load_kg);
+                if let Some(qd) = self.qd_meas {
+                    input.arm_momentum = self.arm.momentum(&q, &qd, load_kg);
+                }
+            }
+        }
         match self.eso.update(&input) {
             Ok(()) => {
                 self.last_sample_t = Some(sample.t_s);
@@ -312,6 +333,7 @@ impl Control {
         counters: &mut Counters,
     ) {
         let mut q = self.q_meas.unwrap_or([f64::NAN; 4]);
+        let mut qd = [f64::NAN; 4];
         let mut complete = true;
         for (joint, id) in s.joint_ids.iter().enumerate() {
             match readings
@@ -337,6 +359,12 @@ impl Control {
                         s.signs[joint],
                         s.zero_offsets_rad[joint],
                     );
+                    if let Some(v) = r.velocity_raw {
+                        let v_rad_s = s.signs[joint] * xm430::velocity_raw_to_rad_s(v);
+                        if v_rad_s.abs() <= MAX_JOINT_RATE_RAD_S {
+                            qd[joint] = v_rad_s;
+                        }
+                    }
                 }
                 Some(Err(_)) | None => {
                     counters.servo_misses += 1;
@@ -354,6 +382,9 @@ impl Control {
         if complete || self.q_meas.is_some() && q.iter().all(|v| v.is_finite()) {
             self.q_meas = Some(q);
         }
+        // The arm's momentum needs every joint's velocity of this reading: otherwise it is
+        // unknown, and the observer goes without it.
+        self.qd_meas = qd.iter().all(|v| v.is_finite()).then_some(qd);
     }
 
     /// DEBUG_VECT and NAMED_VALUE_FLOAT telemetry, `t_s` after start.
@@ -474,6 +505,18 @@ impl Control {
         let g_body = gravity_body(env.settings, &self.attitude.unwrap_or_default());
         self.tau_target = -self.eso.tau_lum();
         let from = self.q_cmd.unwrap_or(q_meas);
+        let s = env.settings;
+        self.spinning = spin_guard(self.spinning, self.rates.z, s.swing_max_yaw_rate_rad_s);
+        if self.spinning {
+            // Spinning, the arm's hover torque model no longer holds: a turning arm's
+            // centrifugal and gyroscopic loads are not in it, and whatever the observer makes
+            // of the turn is no disturbance the arm can cancel. The arm goes home as when idle,
+            // where those loads are what they are without a swing.
+            self.branch.cancel();
+            self.shaper = None;
+            let goal = safety::limit_step(&from, &s.home_pose, s.return_speed_rad_s, dt);
+            return (Some(goal), None);
+        }
         let request = SwingRequest {
             tau_target: self.tau_target,
             q_now: from,
@@ -499,8 +542,13 @@ impl Control {
             }
         };
         self.last_plan = Some(plan);
+        // A large residual means a real bound only once the arm is where the solver last
+        // asked: while the command or the servos still lag, it is the lag.
+        let caught_up = max_joint_gap(&from, &plan.q) <= CAUGHT_UP_RAD
+            && max_joint_gap(&q_meas, &from) <= CAUGHT_UP_RAD;
         let escape = self.branch.update(
             now_s,
+            caught_up,
             &request,
             &plan,
             self.planner.as_mut(),
@@ -510,7 +558,6 @@ impl Control {
             env.counters.branch_escapes += 1;
             env.status(MavSeverity::MAV_SEVERITY_INFO, "AADC: changing arm branch");
         }
-        let s = env.settings;
         let goal = match escape.target {
             // A branch change follows the straight path the escape checked.
             Some(q) => {
@@ -604,6 +651,22 @@ fn count_rejection(counters: &mut Counters, e: inputs::InputError) {
         inputs::InputError::NotUnitQuaternion => counters.rejected_quaternion += 1,
         inputs::InputError::RateTooHigh => counters.rejected_rates += 1,
     }
+}
+
+/// The largest per-joint difference between two poses, rad.
+fn max_joint_gap(a: &[f64; 4], b: &[f64; 4]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Whether the swing stands down for the vehicle's yaw rate `r_rad_s`: from above
+/// `limit_rad_s` until the turn has slowed below half of it (a margin, so that a rate near the
+/// limit does not start and stop the arm every cycle).
+fn spin_guard(spinning: bool, r_rad_s: f64, limit_rad_s: f64) -> bool {
+    let release_rad_s = SPIN_RELEASE_FRACTION * limit_rad_s;
+    r_rad_s.abs() > if spinning { release_rad_s } else { limit_rad_s }
 }
 
 fn gravity_body(settings: &CoreSettings, attitude: &UnitQuaternion<f64>) -> Vector3<f64> {

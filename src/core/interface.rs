@@ -27,7 +27,7 @@ pub fn raw_to_joint(raw: i32, sign: f64, offset_rad: f64) -> f64 {
 pub enum ServoRequest {
     /// Sync Write of Goal Position (raw units) to these servos; no replies expected.
     WriteGoals { goals: Vec<(u8, i32)> },
-    /// Read Present Position of these servos (Fast Sync Read, or Sync Read where the servos do
+    /// Read Present Velocity and Position of these servos (Fast Sync Read, or Sync Read where the servos do
     /// not support it); the outcome goes to [`crate::core::Core::handle_servo_readings`].
     ReadPositions { ids: Vec<u8> },
     /// Write Goal Position of the gripper servo (raw units).
@@ -52,6 +52,8 @@ pub enum ServoFailure {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ServoReading {
     pub position_raw: i32,
+    /// Present Velocity (0.229 rpm per unit), when the read included it.
+    pub velocity_raw: Option<i32>,
     /// The status packet's Alert bit: the servo has a hardware error (overload, overheating,
     /// voltage...) and has turned its torque off or will.
     pub hardware_alert: bool,

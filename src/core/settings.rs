@@ -28,6 +28,8 @@ pub struct CoreSettings {
     pub gravity_m_s2: f64,
     pub airframe: Airframe,
     pub eso_bandwidth: [f64; 3],
+    /// The observer counts the arm's locked inertia and measured momentum (`observer.arm_motion`).
+    pub observer_arm_motion: bool,
     pub w1: f64,
     pub w2: f64,
     pub d_s: f64,
@@ -48,6 +50,8 @@ pub struct CoreSettings {
     pub return_speed_rad_s: f64,
     pub gripper_open_rad: f64,
     pub gripper_closed_rad: f64,
+    /// Above this yaw rate the swing stands down and the arm goes home (see `daemon.max_swing_yaw_rate_rad_s`).
+    pub swing_max_yaw_rate_rad_s: f64,
     /// This many consecutive failed reads of one servo make a fault.
     pub servo_miss_limit: u32,
 }
@@ -73,6 +77,7 @@ impl CoreSettings {
             ("max_joint_speed_rad_s", self.max_joint_speed_rad_s),
             ("max_joint_accel_rad_s2", self.max_joint_accel_rad_s2),
             ("return_speed_rad_s", self.return_speed_rad_s),
+            ("swing_max_yaw_rate_rad_s", self.swing_max_yaw_rate_rad_s),
         ];
         for (field, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -146,6 +151,7 @@ impl CoreSettings {
             gravity_m_s2: v.gravity_m_s2,
             airframe,
             eso_bandwidth: config.observer.bandwidth_rad_s,
+            observer_arm_motion: config.observer.arm_motion,
             w1: scalar("solver.w1", &config.solver.w1)?,
             w2: scalar("solver.w2", &config.solver.w2)?,
             d_s: config.solver.d_s_m,
@@ -161,6 +167,7 @@ impl CoreSettings {
             return_speed_rad_s: (0.25 * s.max_joint_speed_rad_s).min(0.5),
             gripper_open_rad: s.gripper_open_rad,
             gripper_closed_rad: s.gripper_closed_rad,
+            swing_max_yaw_rate_rad_s: d.max_swing_yaw_rate_rad_s,
             servo_miss_limit: 3,
         };
         settings.validate()?;

@@ -17,6 +17,25 @@ use dynamixel::xm430;
 
 use crate::core::{ServoFailure, ServoReading, ServoReadings, ServoRequest};
 
+/// What one read takes from each servo: Present Velocity (128, 4 B) and Present Position
+/// (132, 4 B), adjacent in the XM430's table, so one 8-byte block. The core uses the velocity
+/// for the arm's angular momentum (its reaction torque on the body).
+const READ_BLOCK: (u16, u16) = {
+    let (v, p) = (&xm430::PRESENT_VELOCITY, &xm430::PRESENT_POSITION);
+    assert!(v.address + v.size as u16 == p.address);
+    (v.address, (v.size + p.size) as u16)
+};
+
+/// Velocity and position from one servo's [`READ_BLOCK`] reply.
+fn decode_block(data: &[u8]) -> Option<(i32, i32)> {
+    let (v, p) = (&xm430::PRESENT_VELOCITY, &xm430::PRESENT_POSITION);
+    if data.len() != usize::from(READ_BLOCK.1) {
+        return None;
+    }
+    let (vel, pos) = data.split_at(usize::from(v.size));
+    Some((v.decode(vel)? as i32, p.decode(pos)? as i32))
+}
+
 /// How present positions are read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ReadMode {
@@ -27,10 +46,9 @@ pub enum ReadMode {
 }
 
 impl ReadMode {
-    /// The instruction that reads Present Position of `ids` this way.
+    /// The instruction that reads Present Velocity and Position of `ids` this way.
     pub fn instruction(self, ids: &[u8]) -> Instruction {
-        let reg = &xm430::PRESENT_POSITION;
-        let (address, length, ids) = (reg.address, u16::from(reg.size), ids.to_vec());
+        let ((address, length), ids) = (READ_BLOCK, ids.to_vec());
         match self {
             ReadMode::Fast => Instruction::FastSyncRead {
                 address,
@@ -199,7 +217,6 @@ pub fn to_readings(
     ids: &[u8],
     result: Result<Outcomes, ClientError>,
 ) -> Vec<(u8, Result<ServoReading, ServoFailure>)> {
-    let reg = &xm430::PRESENT_POSITION;
     match result {
         Err(e) => ids
             .iter()
@@ -209,9 +226,10 @@ pub fn to_readings(
             .into_iter()
             .map(|(id, r)| {
                 let reading = match r {
-                    Ok(reply) => match reg.decode(&reply.data) {
-                        Some(raw) => Ok(ServoReading {
-                            position_raw: raw as i32,
+                    Ok(reply) => match decode_block(&reply.data) {
+                        Some((velocity_raw, position_raw)) => Ok(ServoReading {
+                            position_raw,
+                            velocity_raw: Some(velocity_raw),
                             hardware_alert: reply.alert,
                         }),
                         None => Err(ServoFailure::Corrupt),

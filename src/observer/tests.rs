@@ -12,6 +12,8 @@ fn input(t_s: f64, omega: Vector3<f64>, tau_prop: Vector3<f64>) -> ObserverInput
         omega,
         tau_prop,
         tau_arm: Vector3::zeros(),
+        arm_momentum: Vector3::zeros(),
+        arm_inertia: Matrix3::zeros(),
     }
 }
 
@@ -22,12 +24,12 @@ fn probed_error_map(h: f64, w: f64) -> (f64, f64) {
     let column = |e0: [f64; 2]| {
         // Truth: omega = 0 at this sample, disturbance d_true; estimate offset by -e0.
         let mut s = AxisState {
-            omega_hat: -e0[0],
+            y_hat: -e0[0],
             d_hat: d_true - e0[1],
         };
         let omega_next = h * d_true;
         s.step(h, w, 0.0, omega_next);
-        [omega_next - s.omega_hat, d_true - s.d_hat]
+        [omega_next - s.y_hat, d_true - s.d_hat]
     };
     let c0 = column([1.0, 0.0]);
     let c1 = column([0.0, 1.0]);
@@ -72,7 +74,7 @@ fn error_sequence_follows_the_double_pole_recursion() {
         // Advance truth exactly: omega' = J^-1 tau + d (omega small enough to neglect gyro? no:
         // use the same gyroscopic term the observer models, evaluated at the sample).
         let jw = paper_inertia() * omega;
-        let b = eso.inertia_inv * (tau - omega.cross(&jw));
+        let b = paper_inertia().try_inverse().unwrap() * (tau - omega.cross(&jw));
         omega += h * (b + Vector3::repeat(d));
     }
     assert!(
@@ -174,6 +176,7 @@ fn swing_loop(arm_as_observer_input: bool) -> (f64, f64) {
             omega: Vector3::new(0.0, omega, 0.0),
             tau_prop: Vector3::new(0.0, tau_prop, 0.0),
             tau_arm: Vector3::new(0.0, known_arm, 0.0),
+            ..input(t, Vector3::zeros(), Vector3::zeros())
         })
         .unwrap();
         let lum_estimate = if arm_as_observer_input {
@@ -273,4 +276,37 @@ fn refuses_bad_bandwidths_and_singular_inertia() {
     let mut eso = Eso::new(paper_inertia(), [8.0, 8.0, 2.0], 1.0).unwrap();
     assert!(eso.set_bandwidth(2, f64::NAN).is_err());
     assert_eq!(eso.bandwidth(), [8.0, 8.0, 2.0]);
+}
+
+/// An arm swinging inside a vehicle with no outside torque: the total momentum `J ω + h` stays
+/// zero, so the body turns against the arm. Told the arm's momentum and locked inertia, the
+/// observer sees no disturbance; told neither, it reports the arm's reaction torque `−h'` (the
+/// fast lumped torque the swing would chase).
+#[test]
+fn the_arms_measured_momentum_keeps_its_reaction_out_of_the_lumped_torque() {
+    let arm_inertia = Matrix3::from_diagonal(&Vector3::new(0.02, 0.03, 0.01));
+    let j = paper_inertia() + arm_inertia;
+    let (h_amp, w_arm) = (0.02, 6.0);
+    let run = |told: bool| {
+        let mut eso = Eso::new(paper_inertia(), [8.0, 8.0, 2.0], 0.25).unwrap();
+        let mut peak: f64 = 0.0;
+        for k in 0..500 {
+            let t = k as f64 * 0.01;
+            let h = Vector3::new(h_amp * (w_arm * t).sin(), 0.0, 0.0);
+            let omega = -j.try_inverse().unwrap() * h;
+            let mut sample = input(t, omega, Vector3::zeros());
+            if told {
+                sample.arm_momentum = h;
+                sample.arm_inertia = arm_inertia;
+            }
+            eso.update(&sample).unwrap();
+            if t > 1.0 {
+                peak = peak.max(eso.tau_lum().norm());
+            }
+        }
+        peak
+    };
+    let reaction_peak = h_amp * w_arm;
+    assert!(run(true) < 0.02 * reaction_peak, "told: {}", run(true));
+    assert!(run(false) > 0.3 * reaction_peak, "not told: {}", run(false));
 }

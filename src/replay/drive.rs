@@ -145,6 +145,8 @@ impl Servos {
                     *id,
                     Ok(ServoReading {
                         position_raw: raw,
+                        // The flight log holds poses, not velocities.
+                        velocity_raw: None,
                         hardware_alert: false,
                     }),
                 )

@@ -45,6 +45,18 @@ impl ArmPhysics for PointArm {
     fn torque(&self, q: &[f64; 4], load_kg: f64, g: &Vector3<f64>) -> Vector3<f64> {
         (ARM_MASS + load_kg) * Self::com(q, 1.0).cross(g)
     }
+    fn momentum(&self, q: &[f64; 4], qd: &[f64; 4], load_kg: f64) -> Vector3<f64> {
+        // The point's velocity by a central difference along the joint motion.
+        let h = 1e-6;
+        let at = |s: f64| Self::com(&std::array::from_fn(|i| q[i] + s * qd[i]), 1.0);
+        let v = (at(h) - at(-h)) / (2.0 * h);
+        (ARM_MASS + load_kg) * Self::com(q, 1.0).cross(&v)
+    }
+    fn locked_inertia(&self, q: &[f64; 4], load_kg: f64) -> nalgebra::Matrix3<f64> {
+        let p = Self::com(q, 1.0);
+        (ARM_MASS + load_kg)
+            * (nalgebra::Matrix3::from_diagonal_element(p.norm_squared()) - p * p.transpose())
+    }
     fn link_coms(&self, q: &[f64; 4]) -> [Vector3<f64>; 4] {
         [0.25, 0.5, 0.75, 1.0].map(|f| Self::com(q, f))
     }
@@ -125,6 +137,7 @@ fn settings(torque_source: TorqueSource) -> CoreSettings {
         gravity_m_s2: 9.81,
         airframe: Airframe::paper_hexarotor(),
         eso_bandwidth: [8.0, 8.0, 2.0],
+        observer_arm_motion: true,
         w1: 3.0,
         w2: 1.0,
         d_s: 0.0,
@@ -140,6 +153,7 @@ fn settings(torque_source: TorqueSource) -> CoreSettings {
         return_speed_rad_s: 0.5,
         gripper_open_rad: 0.8,
         gripper_closed_rad: 0.0,
+        swing_max_yaw_rate_rad_s: 1.0,
         servo_miss_limit: 3,
     }
 }
@@ -346,10 +360,12 @@ impl Rig {
                             let r = match self.servo_mode {
                                 ServoMode::Follow => Ok(ServoReading {
                                     position_raw: raw,
+                                    velocity_raw: Some(0),
                                     hardware_alert: false,
                                 }),
                                 ServoMode::Alert => Ok(ServoReading {
                                     position_raw: raw,
+                                    velocity_raw: Some(0),
                                     hardware_alert: *id == 12,
                                 }),
                                 ServoMode::Silent => Err(ServoFailure::NoReply),
