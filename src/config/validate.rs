@@ -112,6 +112,21 @@ fn each(key: &str, values: &[f64], check: impl Fn(&str, f64) -> Check) -> Check 
         .try_for_each(|(i, &v)| check(&format!("{key}[{i}]"), v))
 }
 
+/// Every entry equal to the first: the daemon uses one weight for the whole diagonal.
+fn one_value(key: &str, values: &[f64]) -> Check {
+    match values.iter().position(|v| *v != values[0]) {
+        None => Ok(()),
+        Some(i) => fail(
+            format!("{key}[{i}]"),
+            format!(
+                "{} like {key}[0] (the daemon uses one weight for the whole diagonal)",
+                compact(values[0])
+            ),
+            compact(values[i]),
+        ),
+    }
+}
+
 /// Runs every check, returning the first violation.
 pub(super) fn check(c: &Config) -> Check {
     vehicle(c)?;
@@ -177,7 +192,43 @@ fn vehicle(c: &Config) -> Check {
         (10.0, 10_000.0),
         "rad/s",
         "a propeller motor's full speed",
-    )
+    )?;
+    layout(v)
+}
+
+/// The rotors the layout keys make, checked where the daemon and the simulation build them.
+fn layout(v: &super::VehicleConfig) -> Check {
+    use crate::airframe::geometry::{self, GeometryError};
+    let Err(e) = geometry::rotors(
+        v.airframe,
+        v.motor_numbering,
+        v.rotor_arm_m,
+        &v.rotors,
+        v.rotor_drag_coeff_m,
+    ) else {
+        return Ok(());
+    };
+    let (key, expected) = match &e {
+        GeometryError::BadArm(_) => ("vehicle.rotor_arm_m", "a positive arm length"),
+        GeometryError::RotorsWithNamedLayout => (
+            "vehicle.rotors",
+            "no [[vehicle.rotors]] unless airframe = \"custom\"",
+        ),
+        GeometryError::TooFewRotors(_)
+        | GeometryError::TooManyRotors(_)
+        | GeometryError::BadPosition { .. } => {
+            ("vehicle.rotors", "4 to 8 rotors at finite positions")
+        }
+        GeometryError::Rank { .. } => (
+            if v.rotors.is_empty() {
+                "vehicle.rotor_drag_coeff_m"
+            } else {
+                "vehicle.rotors"
+            },
+            "rotors that can make thrust, roll, pitch and yaw torque independently",
+        ),
+    };
+    fail(key, expected, e)
 }
 
 fn arm(c: &Config) -> Check {
@@ -256,6 +307,9 @@ fn solver(c: &Config) -> Check {
         positive(k, v, "weight")?;
         within_param(k, v, "AADC_W2", "(weight)")
     })?;
+    // The daemon takes each weight as one MAVLink parameter (AADC_W1, AADC_W2).
+    one_value("solver.w1", &s.w1)?;
+    one_value("solver.w2", &s.w2)?;
     within_param("solver.d_s_m", s.d_s_m, "AADC_D_S", "m")?;
     if s.max_iterations == 0 {
         return fail("solver.max_iterations", "at least 1", 0);

@@ -19,6 +19,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use anyhow::Context as _;
 use serde::{Deserialize, Serialize};
+use sitl::autopilot::Controller;
 use sitl::scenario::Scenario;
 
 use super::Mode;
@@ -32,7 +33,9 @@ use family::Family;
 /// The format tag of `sweep.json`.
 pub const FORMAT: &str = "aadc-sweep 1";
 
-/// Where a campaign's scenarios come from.
+/// Where a campaign's scenarios come from. One per campaign, so the family's size does not
+/// matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Source {
@@ -62,10 +65,10 @@ impl Source {
         self.len() == 0
     }
 
-    /// The scenario of case `index`.
-    pub fn scenario(&self, index: usize) -> anyhow::Result<Scenario> {
+    /// The scenario of case `index`; a family's model errors are drawn around `config`.
+    pub fn scenario(&self, index: usize, config: &Config) -> anyhow::Result<Scenario> {
         match self {
-            Source::Family { family, seed, .. } => Ok(family.draw(*seed, index)),
+            Source::Family { family, seed, .. } => Ok(family.draw_with_model(*seed, index, config)),
             Source::Files { directory, files } => {
                 let path = Path::new(directory).join(&files[index]);
                 Scenario::from_file(&path).with_context(|| format!("loading {}", path.display()))
@@ -140,6 +143,45 @@ pub struct Campaign {
     pub config: String,
     /// Cases whose no-swing peak offset is below this are left out of the statistics.
     pub min_no_swing_offset_m: f64,
+    /// The SITL autopilot cascade every case is flown with, over the scenarios' own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller: Option<Controller>,
+}
+
+impl Campaign {
+    /// The campaign of `source` under the daemon's `config`.
+    pub fn new(
+        source: Source,
+        config: &Config,
+        min_no_swing_offset_m: f64,
+    ) -> anyhow::Result<Self> {
+        Ok(Self {
+            source,
+            config: toml::to_string(config)?,
+            min_no_swing_offset_m,
+            controller: None,
+        })
+    }
+
+    /// `count` cases drawn from `family` with the campaign seed `seed`, scored above the
+    /// family's own no-swing floor.
+    pub fn of_family(
+        family: Family,
+        seed: u64,
+        count: usize,
+        config: &Config,
+    ) -> anyhow::Result<Self> {
+        let floor = family.min_no_swing_offset_m;
+        Self::new(
+            Source::Family {
+                family,
+                seed,
+                count,
+            },
+            config,
+            floor,
+        )
+    }
 }
 
 /// One flown case.
@@ -268,6 +310,19 @@ pub struct Flight<'a> {
     pub case_dir: Option<&'a Path>,
 }
 
+impl<'a> Flight<'a> {
+    /// Every case of `campaign`, one worker per core, nothing written.
+    pub fn on_all_cores(campaign: &'a Campaign, config: &'a Config) -> Self {
+        Self {
+            campaign,
+            config,
+            shard: None,
+            jobs: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            case_dir: None,
+        }
+    }
+}
+
 /// Flies the campaign's cases (those of the shard), calling `done` after each; the cases come
 /// back in index order. The first failure stops the campaign and names its case.
 pub fn fly(flight: &Flight<'_>, done: &(dyn Fn() + Sync)) -> anyhow::Result<SweepFile> {
@@ -321,9 +376,12 @@ fn machine_free(mut m: Metrics) -> Metrics {
 /// One case: no swing first; AADC too unless the case is excluded.
 fn fly_case(flight: &Flight<'_>, index: usize) -> anyhow::Result<Case> {
     let source = &flight.campaign.source;
-    let scenario = source.scenario(index)?;
+    let mut scenario = source.scenario(index, flight.config)?;
+    if let Some(c) = flight.campaign.controller {
+        scenario.controller = c;
+    }
     let context = || format!("case {index} ({})", scenario.name);
-    let setup = Setup::with_config(&scenario, flight.config);
+    let setup = Setup::with_config(&scenario, flight.config).with_context(context)?;
     let summary = ScenarioSummary {
         name: scenario.name.clone(),
         duration_s: scenario.duration_s,
@@ -427,6 +485,7 @@ pub(crate) mod tests {
                 },
                 config: String::new(),
                 min_no_swing_offset_m: 0.005,
+                controller: None,
             },
             shard,
             cases,
