@@ -49,10 +49,10 @@ fn a_cycle_runs_on_any_poll_within_half_a_period_of_its_tick() {
     assert!((rig.core.poll_timeout() - 0.035).abs() < 1e-12);
 }
 
-/// While the rate source streams, the cycle follows its sample: a message that is not the
-/// sample (motor outputs) arriving in the window does not run the cycle without it; the sample
-/// runs it at once; a sample that comes before the window makes the window's start the
-/// deadline; without its sample the cycle runs at the end of the window.
+/// While the rate source streams, the cycle follows its sample: the sample runs it at once and
+/// its next tick is a period later; a message that is not the sample (motor outputs) does not
+/// run it; a sample less than a fifth of a period after the cycle before waits that long;
+/// without its sample the cycle runs half a period after its tick.
 #[test]
 fn while_the_samples_stream_a_cycle_follows_the_sample_it_uses() {
     let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
@@ -70,54 +70,55 @@ fn while_the_samples_stream_a_cycle_follows_the_sample_it_uses() {
         cycles = rig.logs.len();
         ran
     };
-    // Cycle ticks every 10 ms; the samples come at 10 ms, 3 ms after their ticks.
+    // Cycle ticks every 10 ms.
     assert_eq!(cycles_at(&mut rig, 0.0, &[]), 1);
     rig.sample_ms += 10;
     let att = rig.attitude();
-    assert_eq!(cycles_at(&mut rig, 0.003, &[att]), 0, "before the window");
     assert_eq!(
-        cycles_at(&mut rig, 0.006, &[]),
+        cycles_at(&mut rig, 0.003, &[att]),
         1,
-        "runs with it once the window opens"
+        "at once on its sample"
     );
     let act = rig.actuator_status();
     assert_eq!(
-        cycles_at(&mut rig, 0.016, &[act]),
+        cycles_at(&mut rig, 0.008, &[act]),
         0,
         "motor outputs are not its sample"
     );
     assert!(
-        (rig.core.poll_timeout() - 0.025).abs() < 1e-12,
-        "waits for it"
+        (rig.core.poll_timeout() - 0.018).abs() < 1e-12,
+        "waits for it until half a period after its tick"
     );
     rig.sample_ms += 10;
     let att = rig.attitude();
     assert_eq!(
-        cycles_at(&mut rig, 0.023, &[att]),
+        cycles_at(&mut rig, 0.0135, &[att]),
         1,
-        "right after its sample"
+        "late: at once on its sample"
     );
     rig.sample_ms += 10;
     let att = rig.attitude();
     assert_eq!(
-        cycles_at(&mut rig, 0.0245, &[att]),
+        cycles_at(&mut rig, 0.0145, &[att]),
         0,
-        "the next tick's sample, early"
+        "1 ms after the cycle before"
     );
     assert!(
-        (rig.core.poll_timeout() - 0.025).abs() < 1e-12,
-        "due as the window opens"
+        (rig.core.poll_timeout() - 0.0155).abs() < 1e-12,
+        "due a fifth of a period after the cycle before"
     );
-    assert_eq!(cycles_at(&mut rig, 0.025, &[]), 1);
+    assert_eq!(cycles_at(&mut rig, 0.0155, &[]), 1);
     assert_eq!(
-        cycles_at(&mut rig, 0.044, &[]),
+        cycles_at(&mut rig, 0.0304, &[]),
         0,
-        "waiting for the sample of 0.04"
+        "waiting for its sample"
     );
+    assert!((rig.core.poll_timeout() - 0.0305).abs() < 1e-12);
+    let t = rig.core.poll_timeout();
     assert_eq!(
-        cycles_at(&mut rig, 0.045, &[]),
+        cycles_at(&mut rig, t, &[]),
         1,
-        "the end of the window without it"
+        "half a period after its tick without it"
     );
 }
 
