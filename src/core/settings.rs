@@ -39,6 +39,8 @@ pub struct CoreSettings {
     /// What a motor output's value means (`vehicle.thrust_model` and its parameters).
     pub thrust_model: ThrustModel,
     pub eso_bandwidth: [f64; 3],
+    /// The observer counts the arm's locked inertia and measured momentum (`observer.arm_motion`).
+    pub observer_arm_motion: bool,
     pub w1: f64,
     pub w2: f64,
     pub d_s: f64,
@@ -59,6 +61,9 @@ pub struct CoreSettings {
     pub return_speed_rad_s: f64,
     pub gripper_open_rad: f64,
     pub gripper_closed_rad: f64,
+    /// Above this yaw rate the swing stands down and the arm goes home (see
+    /// `daemon.max_swing_yaw_rate_rad_s`).
+    pub swing_max_yaw_rate_rad_s: f64,
     /// This many consecutive failed reads of one servo make a fault.
     pub servo_miss_limit: u32,
 }
@@ -115,6 +120,7 @@ impl CoreSettings {
             airframe,
             thrust_model: ThrustModel::from_config(v),
             eso_bandwidth: config.observer.bandwidth_rad_s,
+            observer_arm_motion: config.observer.arm_motion,
             w1: config.solver.w1[0],
             w2: config.solver.w2[0],
             d_s: config.solver.d_s_m,
@@ -130,6 +136,7 @@ impl CoreSettings {
             return_speed_rad_s: (0.25 * s.max_joint_speed_rad_s).min(0.5),
             gripper_open_rad: s.gripper_open_rad,
             gripper_closed_rad: s.gripper_closed_rad,
+            swing_max_yaw_rate_rad_s: config.daemon.max_swing_yaw_rate_rad_s,
             servo_miss_limit: 3,
         })
     }

@@ -43,6 +43,18 @@ impl ArmPhysics for PointArm {
     fn torque(&self, q: &[f64; 4], load_kg: f64, g: &Vector3<f64>) -> Vector3<f64> {
         (ARM_MASS + load_kg) * Self::com(q, 1.0).cross(g)
     }
+    fn momentum(&self, q: &[f64; 4], qd: &[f64; 4], load_kg: f64) -> Vector3<f64> {
+        // The point's velocity by a central difference along the joint motion.
+        let h = 1e-6;
+        let at = |s: f64| Self::com(&std::array::from_fn(|i| q[i] + s * qd[i]), 1.0);
+        let v = (at(h) - at(-h)) / (2.0 * h);
+        (ARM_MASS + load_kg) * Self::com(q, 1.0).cross(&v)
+    }
+    fn locked_inertia(&self, q: &[f64; 4], load_kg: f64) -> nalgebra::Matrix3<f64> {
+        let p = Self::com(q, 1.0);
+        (ARM_MASS + load_kg)
+            * (nalgebra::Matrix3::from_diagonal_element(p.norm_squared()) - p * p.transpose())
+    }
     fn link_coms(&self, q: &[f64; 4]) -> [Vector3<f64>; 4] {
         [0.25, 0.5, 0.75, 1.0].map(|f| Self::com(q, f))
     }
@@ -321,10 +333,12 @@ impl Rig {
                             let r = match self.servo_mode {
                                 ServoMode::Follow => Ok(ServoReading {
                                     position_raw: raw,
+                                    velocity_raw: Some(0),
                                     hardware_alert: false,
                                 }),
                                 ServoMode::Alert => Ok(ServoReading {
                                     position_raw: raw,
+                                    velocity_raw: Some(0),
                                     hardware_alert: *id == 12,
                                 }),
                                 ServoMode::Silent => Err(ServoFailure::NoReply),
