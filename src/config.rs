@@ -146,6 +146,30 @@ pub struct VehicleConfig {
     pub motor_numbering: MotorNumbering,
     /// A custom layout's rotors, motor 1 first.
     pub rotors: Vec<RotorConfig>,
+    // What the autopilot's motor outputs mean (`crate::thrust_model`): motor i is on output
+    // channel `output_channels[i-1]` (empty: on output i); the thrust curve and its parameters (the autopilot's own:
+    // PX4 PWM_MAIN_MINn/MAXn and THR_MDL_FAC, ArduPilot MOT_PWM_MIN/MAX, MOT_SPIN_MIN/MAX,
+    // MOT_THST_EXPO).
+    pub output_channels: Vec<u8>,
+    pub thrust_model: ThrustModelKind,
+    pub pwm_min_us: f64,
+    pub pwm_max_us: f64,
+    pub thr_mdl_fac: f64,
+    pub spin_min: f64,
+    pub spin_max: f64,
+    pub thrust_expo: f64,
+}
+
+/// The autopilot's thrust curve, from a motor output to its thrust (`crate::thrust_model`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ThrustModelKind {
+    /// Rotor speed linear in the pulse (the built-in paper vehicle).
+    SpeedLinear,
+    /// PX4: THR_MDL_FAC over PWM_MAIN_MINn..MAXn.
+    Px4,
+    /// ArduPilot: MOT_THST_EXPO between MOT_SPIN_MIN and MOT_SPIN_MAX of MOT_PWM_MIN..MAX.
+    Ardupilot,
 }
 
 impl Default for VehicleConfig {
@@ -162,6 +186,17 @@ impl Default for VehicleConfig {
             airframe: Layout::HexX,
             motor_numbering: MotorNumbering::Px4,
             rotors: Vec::new(),
+            // Motor i on output i.
+            output_channels: Vec::new(),
+            thrust_model: ThrustModelKind::SpeedLinear,
+            pwm_min_us: 1000.0,
+            pwm_max_us: 2000.0,
+            // The autopilots' own defaults (PX4 THR_MDL_FAC; ArduPilot MOT_SPIN_MIN/MAX,
+            // MOT_THST_EXPO), used when `thrust_model` names that autopilot.
+            thr_mdl_fac: 0.0,
+            spin_min: 0.15,
+            spin_max: 0.95,
+            thrust_expo: 0.65,
         }
     }
 }
@@ -301,12 +336,14 @@ impl Default for SolverConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct ObserverConfig {
     pub bandwidth_rad_s: [f64; 3],
+    pub arm_motion: bool,
 }
 
 impl Default for ObserverConfig {
     fn default() -> Self {
         ObserverConfig {
             bandwidth_rad_s: [8.0, 8.0, 2.0],
+            arm_motion: false,
         }
     }
 }
@@ -327,6 +364,8 @@ pub enum TorqueSource {
     ActuatorOutputStatus,
     ServoOutputRaw,
     EscStatus,
+    /// ArduPilot's ESC_TELEMETRY_1_TO_4 (and 5_TO_8, ...): rpm by output channel.
+    EscTelemetry,
 }
 
 /// The autopilot link.
@@ -393,14 +432,14 @@ impl Default for ServoConfig {
             gripper_id: 15,
             signs: [1.0; 4],
             zero_offsets_rad: [0.0; 4],
-            // The XM430-W350's no-load speed (46 rpm) and about 40 rad/s²: a step profile
+            // The XM430-W350's no-load speed (46 rpm) and about 5 rad/s²: a step profile
             // (0) would kick the vehicle with the arm's reaction torque at every goal, and
             // in the SITL that destabilises the swing loop.
             profile_velocity_raw: 200,
-            profile_acceleration_raw: 10,
+            profile_acceleration_raw: 13,
             home_pose_rad: [0.0, -1.0, 1.0, 0.0],
             max_joint_speed_rad_s: 2.0,
-            max_joint_accel_rad_s2: 1.5,
+            max_joint_accel_rad_s2: 5.0,
             gripper_open_rad: 0.8,
             gripper_closed_rad: 0.0,
             read_timeout_ms: 10,
@@ -415,6 +454,7 @@ pub struct DaemonConfig {
     pub enable_at_start: bool,
     pub cycle_hz: f64,
     pub failsafe_timeout_s: f64,
+    pub max_swing_yaw_rate_rad_s: f64,
     pub log_dir: String,
     pub tlog: bool,
 }
@@ -425,6 +465,9 @@ impl Default for DaemonConfig {
             enable_at_start: false,
             cycle_hz: 100.0,
             failsafe_timeout_s: 0.5,
+            // The arm's hover torque model leaves out the centrifugal and gyroscopic loads of
+            // a turning arm: at 2 rad/s a link 0.2 m off the yaw axis feels 0.8 m/s², 8 % of g.
+            max_swing_yaw_rate_rad_s: 2.0,
             log_dir: "aadc-logs".to_string(),
             tlog: true,
         }

@@ -9,6 +9,8 @@ use aadc::config::Config;
 use aadc::sim::vehicle::{plant_params, truth_config};
 use clap::Parser;
 use sitl::autopilot::Controller;
+use sitl::mav::{AutopilotKind, Personality};
+use sitl::rotors::ROTORS;
 use sitl::scenario::Scenario;
 use sitl::shell::{Options, run_blocking};
 
@@ -48,6 +50,15 @@ struct Args {
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// The autopilot the vehicle plays: px4 (ACTUATOR_OUTPUT_STATUS in µs, ESC_STATUS; the
+    /// paper vehicle's PWM linear in rotor speed, THR_MDL_FAC = 1) or ardupilot
+    /// (SERVO_OUTPUT_RAW, ESC_TELEMETRY_1_TO_4; ArduPilot's MOT_* defaults).
+    #[arg(long, default_value = "px4", value_parser = ["px4", "ardupilot"])]
+    autopilot_kind: String,
+    /// Set one of the autopilot's parameters, NAME=VALUE (repeatable), e.g.
+    /// `--param THR_MDL_FAC=0.4 --param PWM_MAIN_FUNC1=102 --param PWM_MAIN_FUNC2=101`.
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    params: Vec<String>,
     /// The autopilot cascade: paper, px4 or ardupilot (default: the scenario's `controller`,
     /// else paper).
     #[arg(long, value_name = "NAME")]
@@ -58,6 +69,17 @@ fn main() -> ExitCode {
     let args = Args::parse();
     let mut scenario = match Scenario::load(&args.scenario) {
         Ok(s) => s,
+        Err(e) => {
+            eprintln!("aadc-sitl: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let personality = match args
+        .autopilot_kind
+        .parse::<AutopilotKind>()
+        .and_then(|kind| Personality::with_settings(kind, ROTORS, &args.params))
+    {
+        Ok(p) => p,
         Err(e) => {
             eprintln!("aadc-sitl: {e}");
             return ExitCode::from(2);
@@ -88,6 +110,7 @@ fn main() -> ExitCode {
         truth_out: args.truth_out,
         gyro_noise: !args.no_gyro_noise,
         seed: args.seed,
+        personality,
     };
     match run_blocking(opts) {
         Ok(()) => ExitCode::SUCCESS,

@@ -51,6 +51,15 @@ pub struct Args {
     /// The daemon's configuration (default: the built-in one, as `aadc config` prints it).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// The autopilot the simulated vehicle plays, as `aadc-sitl --autopilot-kind`: px4 (the
+    /// default: the paper vehicle, ACTUATOR_OUTPUT_STATUS in µs with PWM linear in rotor
+    /// speed, which the default `vehicle.thrust_model = "speed_linear"` reads) or ardupilot
+    /// (SERVO_OUTPUT_RAW and ESC_TELEMETRY_1_TO_4, ArduPilot's MOT_* defaults).
+    #[arg(long, default_value = "px4", value_parser = ["px4", "ardupilot"])]
+    pub autopilot_kind: String,
+    /// One of the simulated autopilot's parameters, NAME=VALUE (repeatable), as `aadc-sitl --param`.
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    pub params: Vec<String>,
     /// Calibrate in the pre-roll: hover with the swing off until the daemon offers its hover
     /// calibration, apply it (AADC_KF_SCALE, AADC_TAU_OFS_R/_P) as an operator would, then
     /// set AADC_ENABLE.
@@ -70,12 +79,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(c) = args.controller {
         scenario.controller = c;
     }
-    let setup = runner::Setup::new(&scenario, args.config.as_deref())?.with_operator(
-        runner::OperatorView {
+    let autopilot = args
+        .autopilot_kind
+        .parse::<sitl::mav::AutopilotKind>()
+        .and_then(|kind| {
+            sitl::mav::Personality::with_settings(kind, sitl::rotors::ROTORS, &args.params)
+        })
+        .map_err(|e| anyhow::anyhow!("the simulated autopilot: {e}"))?;
+    let setup = runner::Setup::new(&scenario, args.config.as_deref())?
+        .with_operator(runner::OperatorView {
             hover_calibration: args.hover_calibration,
             ..Default::default()
-        },
-    );
+        })
+        .with_autopilot(autopilot);
     let board = ProgressBoard::new();
     let modes = args.mode.modes();
     let records = runner::run_all(&setup, args.mode.modes(), &board)?;

@@ -45,7 +45,39 @@ const COMMENTS: &[(&str, &str)] = &[
     ("vehicle.motor_lag_s", "First-order motor time constant, s."),
     (
         "vehicle.motor_speed_max_rad_s",
-        "Motor speed at full output (normalised output 1), rad/s.",
+        "Motor speed at full thrust (the end of the thrust curve), rad/s.",
+    ),
+    (
+        "vehicle.output_channels",
+        "Motor i is on the autopilot's output channel output_channels[i-1] (1-16; PX4 PWM_MAIN_FUNCn, ArduPilot SERVOn_FUNCTION); empty: motor i on output i.",
+    ),
+    (
+        "vehicle.thrust_model",
+        "How a motor output's pulse becomes thrust: speed_linear (rotor speed linear in the pulse, the paper vehicle) | px4 (THR_MDL_FAC) | ardupilot (MOT_SPIN_MIN/MAX, MOT_THST_EXPO).",
+    ),
+    (
+        "vehicle.pwm_min_us",
+        "Pulse of zero output, µs (PX4 PWM_MAIN_MINn, ArduPilot MOT_PWM_MIN).",
+    ),
+    (
+        "vehicle.pwm_max_us",
+        "Pulse of full output, µs (PX4 PWM_MAIN_MAXn, ArduPilot MOT_PWM_MAX).",
+    ),
+    (
+        "vehicle.thr_mdl_fac",
+        "thrust_model = px4: PX4's THR_MDL_FAC, thrust = f·s² + (1 − f)·s (0..1).",
+    ),
+    (
+        "vehicle.spin_min",
+        "thrust_model = ardupilot: MOT_SPIN_MIN, where thrust starts (0..0.3 of the pulse range).",
+    ),
+    (
+        "vehicle.spin_max",
+        "thrust_model = ardupilot: MOT_SPIN_MAX, where thrust saturates (0.9..1).",
+    ),
+    (
+        "vehicle.thrust_expo",
+        "thrust_model = ardupilot: MOT_THST_EXPO, the curve's shape (-1..1; 0 linear).",
     ),
     (
         "arm",
@@ -124,6 +156,10 @@ const COMMENTS: &[(&str, &str)] = &[
         "ESO bandwidth per axis roll, pitch, yaw, rad/s.",
     ),
     (
+        "observer.arm_motion",
+        "true: the observer works on the whole vehicle's angular momentum, the body's inertia plus the arm's with its joints locked, plus the arm's own momentum from the servos' Present Velocity, so the arm's reaction torque is known, not a lumped disturbance; false: method.md's model (the body's inertia, the arm's motion left out).",
+    ),
+    (
         "mavlink",
         "The autopilot link (MAVLink 2, common + ardupilotmega).",
     ),
@@ -149,7 +185,7 @@ const COMMENTS: &[(&str, &str)] = &[
     ),
     (
         "mavlink.torque_source",
-        "Propeller torque from: actuator_output_status | servo_output_raw | esc_status.",
+        "Propeller torque from: actuator_output_status (PX4, µs) | servo_output_raw (µs) | esc_status (PX4, rpm) | esc_telemetry (ArduPilot ESC_TELEMETRY_1_TO_4..., rpm).",
     ),
     (
         "mavlink.rate_source",
@@ -193,7 +229,7 @@ const COMMENTS: &[(&str, &str)] = &[
     ),
     (
         "servos.profile_acceleration_raw",
-        "Profile Acceleration written at setup, 214.577 rev/min² per unit (10 ≈ 3.7 rad/s², above the swing's own limit). A servo re-plans to stop at every streamed goal: at high values (107 ≈ 40 rad/s²) it stops and starts each cycle, kicking the vehicle; 0 = a step, worse still.",
+        "Profile Acceleration written at setup, 214.577 rev/min² per unit (13 ≈ 4.9 rad/s², the swing's own limit). A servo re-plans to stop at every streamed goal: at high values (107 ≈ 40 rad/s²) it stops and starts each cycle, kicking the vehicle; 0 = a step, worse still.",
     ),
     (
         "servos.home_pose_rad",
@@ -231,6 +267,10 @@ const COMMENTS: &[(&str, &str)] = &[
     (
         "daemon.failsafe_timeout_s",
         "Inputs older than this put the daemon in failsafe (arm holds), s.",
+    ),
+    (
+        "daemon.max_swing_yaw_rate_rad_s",
+        "Above this yaw rate the swing stands down (the arm goes home as when idle) until the turn slows below half of it, rad/s (the hover torque model leaves out a turning arm's centrifugal and gyroscopic loads).",
     ),
     ("daemon.log_dir", "Directory for flight logs."),
     (

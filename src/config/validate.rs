@@ -193,7 +193,8 @@ fn vehicle(c: &Config) -> Check {
         "rad/s",
         "a propeller motor's full speed",
     )?;
-    layout(v)
+    layout(v)?;
+    outputs(c)
 }
 
 /// The rotors the layout keys make, checked where the daemon and the simulation build them.
@@ -229,6 +230,27 @@ fn layout(v: &super::VehicleConfig) -> Check {
         ),
     };
     fail(key, expected, e)
+}
+
+/// The channel map and the thrust curve, as `crate::thrust_model` checks them.
+fn outputs(c: &Config) -> Check {
+    let v = &c.vehicle;
+    // The layout passed its own check above.
+    let motors = crate::airframe::geometry::rotors(
+        v.airframe,
+        v.motor_numbering,
+        v.rotor_arm_m,
+        &v.rotors,
+        v.rotor_drag_coeff_m,
+    )
+    .map_or(0, |r| r.len());
+    crate::thrust_model::check_output_channels(&v.output_channels, motors)
+        .and_then(|()| crate::thrust_model::check_thrust_model(v))
+        .map_err(|e| Violation {
+            key: e.key,
+            expected: e.expected,
+            got: e.got,
+        })
 }
 
 fn arm(c: &Config) -> Check {
@@ -477,6 +499,13 @@ fn daemon(c: &Config) -> Check {
         10.0,
         "s",
         "the arm goes home within seconds of losing the autopilot",
+    )?;
+    positive_up_to(
+        "daemon.max_swing_yaw_rate_rad_s",
+        d.max_swing_yaw_rate_rad_s,
+        35.0,
+        "rad/s",
+        "the fastest rate the daemon takes from the autopilot",
     )?;
     if d.log_dir.is_empty() {
         return fail("daemon.log_dir", "a directory path", "\"\"");

@@ -5,6 +5,8 @@ use nalgebra::Matrix3;
 
 use crate::airframe::Airframe;
 use crate::config::{Config, ConfigError};
+use crate::core::inputs::MotorMap;
+use crate::thrust_model::ThrustModel;
 
 pub use crate::config::{RateSource, TorqueSource};
 
@@ -32,7 +34,13 @@ pub struct CoreSettings {
     pub mass_kg: f64,
     pub gravity_m_s2: f64,
     pub airframe: Airframe,
+    /// Motor i's output channel, 1-based (`vehicle.output_channels`).
+    pub output_channels: Vec<u8>,
+    /// What a motor output's value means (`vehicle.thrust_model` and its parameters).
+    pub thrust_model: ThrustModel,
     pub eso_bandwidth: [f64; 3],
+    /// The observer counts the arm's locked inertia and measured momentum (`observer.arm_motion`).
+    pub observer_arm_motion: bool,
     pub w1: f64,
     pub w2: f64,
     pub d_s: f64,
@@ -53,11 +61,24 @@ pub struct CoreSettings {
     pub return_speed_rad_s: f64,
     pub gripper_open_rad: f64,
     pub gripper_closed_rad: f64,
+    /// Above this yaw rate the swing stands down and the arm goes home (see
+    /// `daemon.max_swing_yaw_rate_rad_s`).
+    pub swing_max_yaw_rate_rad_s: f64,
     /// This many consecutive failed reads of one servo make a fault.
     pub servo_miss_limit: u32,
 }
 
 impl CoreSettings {
+    /// How the motors are read: the torque source through the channel map and thrust curve.
+    pub fn motor_map(&self) -> MotorMap {
+        MotorMap {
+            source: self.torque_source,
+            output_channels: self.output_channels.clone(),
+            thrust_model: self.thrust_model,
+            omega_max_rad_s: self.airframe.omega_max(),
+        }
+    }
+
     /// The core's settings from the configuration, after the configuration's checks
     /// ([`Config::validate`], the one place every value is checked): every driver builds the
     /// core's settings here, so a value `aadc config` accepts is one `aadc run`, `aadc sim`
@@ -92,8 +113,14 @@ impl CoreSettings {
             inertia: Matrix3::from_diagonal(&v.inertia_kg_m2.into()),
             mass_kg: v.mass_kg + config.arm.links.iter().map(|l| l.mass_kg).sum::<f64>(),
             gravity_m_s2: v.gravity_m_s2,
+            output_channels: crate::thrust_model::output_channels(
+                &v.output_channels,
+                airframe.rotor_count(),
+            ),
             airframe,
+            thrust_model: ThrustModel::from_config(v),
             eso_bandwidth: config.observer.bandwidth_rad_s,
+            observer_arm_motion: config.observer.arm_motion,
             w1: config.solver.w1[0],
             w2: config.solver.w2[0],
             d_s: config.solver.d_s_m,
@@ -109,6 +136,7 @@ impl CoreSettings {
             return_speed_rad_s: (0.25 * s.max_joint_speed_rad_s).min(0.5),
             gripper_open_rad: s.gripper_open_rad,
             gripper_closed_rad: s.gripper_closed_rad,
+            swing_max_yaw_rate_rad_s: config.daemon.max_swing_yaw_rate_rad_s,
             servo_miss_limit: 3,
         })
     }

@@ -12,7 +12,7 @@ use anyhow::Context as _;
 use dynamixel::mock::MockBus;
 use dynamixel::transaction::Timing;
 use sitl::arm::{ArmTruth, DhRow, LinkInertia, M3, V3};
-use sitl::mav::Link;
+use sitl::mav::{Link, Personality};
 use sitl::plant::PlantParams;
 use sitl::rotors::{ROTORS, RotorParams};
 use sitl::scenario::Scenario;
@@ -45,7 +45,11 @@ impl TimedBus for BusPort<'_> {
 impl SimVehicle {
     /// Boots the vehicle in trimmed hover with the arm at the daemon's home pose (where the
     /// daemon holds it while idle, so the start is still).
-    pub fn new(scenario: &Scenario, config: &Config) -> anyhow::Result<Self> {
+    pub fn new(
+        scenario: &Scenario,
+        config: &Config,
+        autopilot: Personality,
+    ) -> anyhow::Result<Self> {
         let mut bus = arm_bus();
         for (id, q) in ARM_IDS.iter().zip(config.servos.home_pose_rad) {
             if let Some(s) = bus.servo_mut(*id) {
@@ -53,7 +57,9 @@ impl SimVehicle {
             }
         }
         let plant = plant_params(&truth_config(config, scenario)?)?;
-        let inner = Vehicle::new(VehicleConfig::new(plant, scenario), scenario.clone(), bus)?;
+        let mut vehicle_config = VehicleConfig::new(plant, scenario);
+        vehicle_config.personality = autopilot;
+        let inner = Vehicle::new(vehicle_config, scenario.clone(), bus)?;
         let dt = inner.flight().dt();
         Ok(Self { inner, dt })
     }
@@ -262,7 +268,12 @@ mod tests {
     fn the_simulated_vehicle_is_the_scenario_s_and_the_daemon_keeps_its_own() {
         let config = Config::default();
         let hover = |s: &Scenario| {
-            let v = SimVehicle::new(s, &config).unwrap();
+            let v = SimVehicle::new(
+                s,
+                &config,
+                Personality::new(sitl::mav::AutopilotKind::Px4, sitl::rotors::ROTORS),
+            )
+            .unwrap();
             v.inner.rotor_speeds().iter().sum::<f64>() / 6.0
         };
         let exact = Scenario {
@@ -318,7 +329,12 @@ mod tests {
                 duration_s: 1.0,
                 ..Scenario::builtin("sim1").unwrap()
             };
-            let v = SimVehicle::new(&s, &config).unwrap();
+            let v = SimVehicle::new(
+                &s,
+                &config,
+                Personality::new(sitl::mav::AutopilotKind::Px4, sitl::rotors::ROTORS),
+            )
+            .unwrap();
             let speeds = v.inner.rotor_speeds();
             let (used, empty) = speeds.split_at(rotors.len());
             assert!(

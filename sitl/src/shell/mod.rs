@@ -35,6 +35,8 @@ pub struct Options {
     pub truth_out: Option<PathBuf>,
     pub gyro_noise: bool,
     pub seed: u64,
+    /// The autopilot the vehicle plays.
+    pub personality: crate::mav::Personality,
 }
 
 /// [`run`] on a runtime of its own with two workers. Built here, not in the binary, so the
@@ -59,6 +61,7 @@ pub async fn run(opts: Options) -> anyhow::Result<()> {
     let mut config = VehicleConfig::new(opts.plant.clone(), &opts.scenario);
     config.flight.gyro_noise = opts.gyro_noise;
     config.flight.seed = opts.seed;
+    config.personality = opts.personality.clone();
 
     let bus = Arc::new(Mutex::new(arm_bus()));
     let mut vehicle = Vehicle::new(config, opts.scenario.clone(), SharedBus(bus.clone()))?;
