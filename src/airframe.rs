@@ -1,10 +1,8 @@
-//! The airframe: rotor geometry and rotor model, and what the autopilot's motor reports mean.
+//! The airframe: rotor geometry and rotor model.
 //!
-//! Turns the motor outputs an autopilot reports (method.md, "Vehicle") into the torque and
-//! thrust the propellers make, for the observer's known input:
-//! - ACTUATOR_OUTPUT_STATUS: normalised `u_i = Ω_cmd,i / Ω_max`,
-//! - SERVO_OUTPUT_RAW: `1000 + 1000 u_i` µs,
-//! - ESC_STATUS: the actual speed in rpm.
+//! Turns rotor speeds into the torque and thrust the propellers make, for the observer's known
+//! input. What an autopilot's motor reports mean (pulses, rpm, which channel is which motor)
+//! and how they become rotor speeds is `core::inputs` with `thrust_model`.
 //!
 //! Rotor i at `(x_i, y_i)` (FRD) makes thrust `F_i = k_f Ω_i²` along -z and a drag reaction
 //! `s_i k_m F_i` about z, with `s_i = +1` for a rotor spinning counter-clockwise seen from
@@ -192,68 +190,6 @@ impl Airframe {
             thrust += f;
         }
         Ok(PropellerWrench { torque, thrust })
-    }
-
-    /// The wrench from normalised outputs (ACTUATOR_OUTPUT_STATUS), `Ω = u · Ω_max`.
-    /// Outputs are clamped to [0, 1] as the mixer does; NaN is an error.
-    pub fn wrench_from_normalised(&self, u: &[f32]) -> Result<PropellerWrench, AirframeError> {
-        self.check_count(u.len())?;
-        let omega =
-            self.map_outputs(u.iter().map(|&v| f64::from(v)), "normalised output", |v| {
-                v.clamp(0.0, 1.0) * self.omega_max
-            })?;
-        self.wrench_from_speeds(&omega)
-    }
-
-    /// The wrench from PWM (SERVO_OUTPUT_RAW), `u = (pwm - 1000) / 1000`. A pulse outside
-    /// 800..=2200 µs (0 = channel not driven) is an error, not a rotor at rest.
-    pub fn wrench_from_pwm(&self, pwm_us: &[u16]) -> Result<PropellerWrench, AirframeError> {
-        self.check_count(pwm_us.len())?;
-        let mut omega = Vec::with_capacity(pwm_us.len());
-        for (i, &p) in pwm_us.iter().enumerate() {
-            if !(800..=2200).contains(&p) {
-                return Err(AirframeError::BadOutput {
-                    index: i,
-                    source_kind: "PWM µs",
-                    value: f64::from(p),
-                });
-            }
-            let u = ((f64::from(p) - 1000.0) / 1000.0).clamp(0.0, 1.0);
-            omega.push(u * self.omega_max);
-        }
-        self.wrench_from_speeds(&omega)
-    }
-
-    /// The wrench from measured speeds in rpm (ESC_STATUS). Negative rpm (an ESC reporting
-    /// reversed rotation) is an error.
-    pub fn wrench_from_rpm(&self, rpm: &[i32]) -> Result<PropellerWrench, AirframeError> {
-        self.check_count(rpm.len())?;
-        let omega = self.map_outputs(rpm.iter().map(|&v| f64::from(v)), "rpm", |v| {
-            v * std::f64::consts::TAU / 60.0
-        })?;
-        self.wrench_from_speeds(&omega)
-    }
-
-    fn map_outputs(
-        &self,
-        values: impl Iterator<Item = f64>,
-        source_kind: &'static str,
-        to_speed: impl Fn(f64) -> f64,
-    ) -> Result<Vec<f64>, AirframeError> {
-        values
-            .enumerate()
-            .map(|(index, v)| {
-                if v.is_finite() && v >= 0.0 {
-                    Ok(to_speed(v))
-                } else {
-                    Err(AirframeError::BadOutput {
-                        index,
-                        source_kind,
-                        value: v,
-                    })
-                }
-            })
-            .collect()
     }
 
     fn check_count(&self, got: usize) -> Result<(), AirframeError> {

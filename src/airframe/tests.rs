@@ -61,9 +61,9 @@ fn each_rotor_alone_makes_its_hand_computed_allocation_column() {
 }
 
 /// An independent forward path: wanted (torque, thrust) → rotor thrusts by the pseudo-inverse
-/// of the hand-written allocation → speeds → each report format → the airframe's wrench.
+/// of the hand-written allocation → speeds → the airframe's wrench.
 #[test]
-fn round_trip_through_every_report_format() {
+fn round_trip_through_the_hand_allocation() {
     let af = Airframe::paper_hexarotor();
     let b = hand_allocation();
     let pinv = b.clone().pseudo_inverse(1e-12).unwrap();
@@ -90,19 +90,6 @@ fn round_trip_through_every_report_format() {
             );
         };
         check(af.wrench_from_speeds(&omega).unwrap(), 1e-9, "speeds");
-        let u: Vec<f32> = omega.iter().map(|w| (w / 1100.0) as f32).collect();
-        check(af.wrench_from_normalised(&u).unwrap(), 1e-4, "normalised");
-        // PWM has 1 µs resolution: 1.1 rad/s per step, ≈ 0.01 N·m of roll at most here.
-        let pwm: Vec<u16> = omega
-            .iter()
-            .map(|w| (1000.0 + 1000.0 * w / 1100.0).round() as u16)
-            .collect();
-        check(af.wrench_from_pwm(&pwm).unwrap(), 0.02, "pwm");
-        let rpm: Vec<i32> = omega
-            .iter()
-            .map(|w| (w * 60.0 / std::f64::consts::TAU).round() as i32)
-            .collect();
-        check(af.wrench_from_rpm(&rpm).unwrap(), 0.01, "rpm");
     }
 }
 
@@ -120,33 +107,19 @@ fn hover_thrust_matches_the_rotor_model() {
 fn bad_reports_are_typed_errors() {
     let af = Airframe::paper_hexarotor();
     assert_eq!(
-        af.wrench_from_normalised(&[0.5; 4]),
+        af.wrench_from_speeds(&[500.0; 4]),
         Err(AirframeError::WrongCount { got: 4, want: 6 })
     );
     assert!(matches!(
-        af.wrench_from_normalised(&[0.5, 0.5, f32::NAN, 0.5, 0.5, 0.5]),
+        af.wrench_from_speeds(&[500.0, 500.0, f64::NAN, 500.0, 500.0, 500.0]),
         Err(AirframeError::BadOutput { index: 2, .. })
     ));
     assert!(matches!(
-        af.wrench_from_pwm(&[1500, 1500, 1500, 0, 1500, 1500]),
-        Err(AirframeError::BadOutput { index: 3, .. })
-    ));
-    assert!(matches!(
-        af.wrench_from_rpm(&[7000, -10, 7000, 7000, 7000, 7000]),
+        af.wrench_from_speeds(&[500.0, -1.0, 500.0, 500.0, 500.0, 500.0]),
         Err(AirframeError::BadOutput { index: 1, .. })
     ));
     assert!(matches!(
         Airframe::hex_x(0.275, -1.0, 0.016, 1100.0),
         Err(AirframeError::BadParameter { field: "k_f", .. })
     ));
-}
-
-#[test]
-fn normalised_outputs_beyond_the_range_are_clamped_like_the_mixer() {
-    let af = Airframe::paper_hexarotor();
-    let over = af
-        .wrench_from_normalised(&[1.3, 1.0, 1.0, 1.0, 1.0, 1.0])
-        .unwrap();
-    let full = af.wrench_from_normalised(&[1.0; 6]).unwrap();
-    assert_eq!(over, full);
 }
