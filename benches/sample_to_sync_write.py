@@ -18,7 +18,10 @@ epoll_wait calls (also traced): `waited` if the daemon went back to sleep betwee
 and the Sync Write (the design held the sample), `off-CPU` if it did not (it was preempted or
 runnable behind other work: the machine's doing). `--sched fifo` runs the daemon under
 `chrt -f 50` (SCHED_FIFO, as `deploy/aadc.service` does), `--sched nice` under `nice -n -10`,
-to tell preemption from design on a shared machine (both need root).
+to tell preemption from design on a shared machine (both need root). The peer (aadc-sitl,
+dxl-mockbus and this script's pymavlink autopilot) and strace run under the same policy: a
+real autopilot and its servos are not starved by other builds, and a traced daemon waits for
+strace at every call.
 
     MAVLINK20=1 python3 benches/sample_to_sync_write.py [--autopilot sitl|pymavlink|both]
         [--bin-dir target/release] [--seconds 20] [--sched normal|nice|fifo]
@@ -118,10 +121,10 @@ def start_daemon(opts, tmp, port, link, extra=""):
     return run
 
 
-def trace(pid, path):
+def trace(pid, path, sched):
     """strace the daemon's receives, writes and waits until terminated."""
     return subprocess.Popen(
-        ["strace", "-f", "-ttt", "-x", "-s", "16", "-e",
+        SCHED[sched] + ["strace", "-f", "-ttt", "-x", "-s", "16", "-e",
          "trace=recvfrom,recvmsg,recv,write,epoll_wait,epoll_pwait", "-o", str(path), "-p",
          str(pid)],
         stderr=subprocess.DEVNULL,
@@ -146,7 +149,7 @@ class Phases:
         if self.strace is None and now >= self.trace_from:
             c0, w0 = self.cpu0
             self.cpu = 100 * (cpu_s(self.pid) - c0) / (now - w0)
-            self.strace = trace(self.pid, self.tmp / "strace.txt")
+            self.strace = trace(self.pid, self.tmp / "strace.txt", self.opts.sched)
         return now < self.end
 
     def stop(self):
@@ -159,7 +162,7 @@ def against_sitl(opts, tmp):
     onboard, gcs_port = free_udp_port(), free_udp_port()
     link = tmp / "arm"
     sitl = subprocess.Popen(
-        [str(opts.bins / "aadc-sitl"), "--scenario", "sim2", "--speed", "1",
+        SCHED[opts.sched] + [str(opts.bins / "aadc-sitl"), "--scenario", "sim2", "--speed", "1",
          "--autopilot", f"udpout:127.0.0.1:{onboard}", "--gcs", f"udpin:127.0.0.1:{gcs_port}",
          "--servo-link", str(link)],
         stdout=subprocess.PIPE, stderr=(tmp / "sitl.err").open("w"), text=True,
@@ -184,7 +187,8 @@ def against_sitl(opts, tmp):
 
 def against_pymavlink(opts, tmp):
     link = tmp / "ttyDXL"
-    bus = subprocess.Popen([str(opts.bins / "dxl-mockbus"), "--link", str(link)],
+    bus = subprocess.Popen(SCHED[opts.sched] + [str(opts.bins / "dxl-mockbus"), "--link",
+                                                str(link)],
                            stdout=subprocess.PIPE, text=True)
     run = phases = None
     try:
@@ -205,7 +209,11 @@ def against_pymavlink(opts, tmp):
                                        mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 0,
                                        mavutil.mavlink.MAV_STATE_ACTIVE)
             if now >= next_data:
-                next_data += 0.005
+                # A steady clock that drops the samples it was late for, as an autopilot's
+                # streams do, rather than sending them in a burst: PX4's rule, the next one
+                # an interval on, or an interval after this one if it is half an interval late.
+                late = now - next_data >= 0.0025
+                next_data = (now if late else next_data) + 0.005
                 ms = int((now - t0) * 1000) + 1000
                 mav.mav.attitude_quaternion_send(ms, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
                                                  repr_offset_q=[0, 0, 0, 0])
@@ -233,6 +241,10 @@ def main():
                     help="run the daemon under chrt -f 50 (fifo) or nice -n -10 (nice)")
     opts = ap.parse_args()
     opts.bins = Path(opts.bin_dir)
+    if opts.sched == "fifo":
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+    elif opts.sched == "nice":
+        os.nice(-10)
     kinds = ["sitl", "pymavlink"] if opts.autopilot == "both" else [opts.autopilot]
     for kind in kinds:
         tmp = Path(tempfile.mkdtemp(prefix=f"aadc-latency-{kind}-"))

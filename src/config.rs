@@ -152,12 +152,47 @@ pub struct VehicleConfig {
     // MOT_THST_EXPO).
     pub output_channels: Vec<u8>,
     pub thrust_model: ThrustModelKind,
-    pub pwm_min_us: f64,
-    pub pwm_max_us: f64,
+    pub pwm_min_us: PulseUs,
+    pub pwm_max_us: PulseUs,
     pub thr_mdl_fac: f64,
     pub spin_min: f64,
     pub spin_max: f64,
     pub thrust_expo: f64,
+}
+
+/// An end of the ESC pulse range, µs: one value for every motor, or one per motor (motor i's
+/// output channel's: PX4's PWM_MAIN_MINn/MAXn are set per output).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum PulseUs {
+    All(f64),
+    PerMotor(Vec<f64>),
+}
+
+impl PulseUs {
+    /// Motor `i`'s (0-based) pulse; NaN past the end of a per-motor list (which
+    /// `Config::validate` refuses).
+    pub fn motor(&self, i: usize) -> f64 {
+        match self {
+            PulseUs::All(us) => *us,
+            PulseUs::PerMotor(us) => us.get(i).copied().unwrap_or(f64::NAN),
+        }
+    }
+}
+
+impl From<f64> for PulseUs {
+    fn from(us: f64) -> Self {
+        PulseUs::All(us)
+    }
+}
+
+impl std::fmt::Display for PulseUs {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PulseUs::All(us) => write!(f, "{us}"),
+            PulseUs::PerMotor(us) => write!(f, "{us:?}"),
+        }
+    }
 }
 
 /// The autopilot's thrust curve, from a motor output to its thrust (`crate::thrust_model`).
@@ -189,8 +224,8 @@ impl Default for VehicleConfig {
             // Motor i on output i.
             output_channels: Vec::new(),
             thrust_model: ThrustModelKind::SpeedLinear,
-            pwm_min_us: 1000.0,
-            pwm_max_us: 2000.0,
+            pwm_min_us: PulseUs::All(1000.0),
+            pwm_max_us: PulseUs::All(2000.0),
             // The autopilots' own defaults (PX4 THR_MDL_FAC; ArduPilot MOT_SPIN_MIN/MAX,
             // MOT_THST_EXPO), used when `thrust_model` names that autopilot.
             thr_mdl_fac: 0.0,
@@ -418,6 +453,10 @@ pub struct ServoConfig {
     pub home_pose_rad: [f64; 4],
     pub max_joint_speed_rad_s: f64,
     pub max_joint_accel_rad_s2: f64,
+    pub base_joint_speed_rad_s: f64,
+    pub base_joint_accel_rad_s2: f64,
+    pub base_profile_acceleration_raw: u32,
+    pub max_reaction_torque_nm: f64,
     pub gripper_open_rad: f64,
     pub gripper_closed_rad: f64,
     pub read_timeout_ms: u64,
@@ -440,6 +479,10 @@ impl Default for ServoConfig {
             home_pose_rad: [0.0, -1.0, 1.0, 0.0],
             max_joint_speed_rad_s: 2.0,
             max_joint_accel_rad_s2: 5.0,
+            base_joint_speed_rad_s: 4.0,
+            base_joint_accel_rad_s2: 8.0,
+            base_profile_acceleration_raw: 21,
+            max_reaction_torque_nm: 0.1,
             gripper_open_rad: 0.8,
             gripper_closed_rad: 0.0,
             read_timeout_ms: 10,

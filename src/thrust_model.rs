@@ -8,7 +8,7 @@
 //! - `speed_linear` (the built-in paper vehicle): `s = (PWM − min)/(max − min)` is the rotor
 //!   speed over its maximum, so the thrust fraction is `s²` (PX4's curve with THR_MDL_FAC = 1);
 //! - `px4`: thrust fraction `f·s² + (1 − f)·s`, `f` = THR_MDL_FAC, `s` as above with
-//!   PWM_MAIN_MINn/MAXn;
+//!   PWM_MAIN_MINn/MAXn (per output: each motor has its own range);
 //! - `ardupilot`: `a = (PWM − MOT_PWM_MIN)/(MOT_PWM_MAX − MOT_PWM_MIN)`,
 //!   `r = (a − MOT_SPIN_MIN)/(MOT_SPIN_MAX − MOT_SPIN_MIN)`, thrust fraction `e·r² + (1 − e)·r`,
 //!   `e` = MOT_THST_EXPO (battery compensation off, ArduPilot's default).
@@ -17,7 +17,8 @@
 //! `Ω_max √fraction`. The autopilot's side of each curve (thrust demand to µs) lives in the
 //! SITL (`sitl::mav::personality`), written from the same formulas; the tests round-trip them.
 
-use crate::config::{ThrustModelKind, VehicleConfig};
+use crate::airframe::geometry::MAX_ROTORS;
+use crate::config::{PulseUs, ThrustModelKind, VehicleConfig};
 
 /// The lowest and highest pulse any autopilot drives an ESC with (PX4's PWM_MAIN_MINn and
 /// PWM_MAIN_MAXn ranges: 800..1400 and 1600..2200 µs). A value outside is no motor command.
@@ -42,11 +43,11 @@ pub enum ThrustCurve {
     },
 }
 
-/// A channel value's meaning: the pulse range and the curve.
+/// A channel value's meaning: each motor's pulse range and the curve.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ThrustModel {
-    pub pwm_min_us: f64,
-    pub pwm_max_us: f64,
+    /// Motor i's pulse of zero and of full output, µs (its output channel's range).
+    pub ranges_us: [(f64, f64); MAX_ROTORS],
     pub curve: ThrustCurve,
 }
 
@@ -65,16 +66,25 @@ impl ThrustModel {
             },
         };
         ThrustModel {
-            pwm_min_us: v.pwm_min_us,
-            pwm_max_us: v.pwm_max_us,
+            ranges_us: std::array::from_fn(|i| (v.pwm_min_us.motor(i), v.pwm_max_us.motor(i))),
             curve,
         }
     }
 
-    /// The fraction of full thrust (0..=1) a pulse of `pwm_us` makes. Pulses below the curve's
-    /// start make none and above its end full thrust, as the autopilot's own inverse clamps.
-    pub fn thrust_fraction(&self, pwm_us: f64) -> f64 {
-        let s = (pwm_us - self.pwm_min_us) / (self.pwm_max_us - self.pwm_min_us);
+    /// Motor `motor`'s (0-based) pulse range, µs.
+    pub fn range_us(&self, motor: usize) -> (f64, f64) {
+        self.ranges_us
+            .get(motor)
+            .copied()
+            .unwrap_or((f64::NAN, f64::NAN))
+    }
+
+    /// The fraction of full thrust (0..=1) a pulse of `pwm_us` makes on motor `motor`
+    /// (0-based). Pulses below the curve's start make none and above its end full thrust, as
+    /// the autopilot's own inverse clamps.
+    pub fn thrust_fraction(&self, motor: usize, pwm_us: f64) -> f64 {
+        let (min_us, max_us) = self.range_us(motor);
+        let s = (pwm_us - min_us) / (max_us - min_us);
         let fraction = match self.curve {
             ThrustCurve::SpeedLinear => {
                 let s = s.clamp(0.0, 1.0);
@@ -96,9 +106,9 @@ impl ThrustModel {
         fraction.clamp(0.0, 1.0)
     }
 
-    /// The rotor speed over its maximum (0..=1) for a pulse of `pwm_us`.
-    pub fn speed_fraction(&self, pwm_us: f64) -> f64 {
-        self.thrust_fraction(pwm_us).sqrt()
+    /// The rotor speed over its maximum (0..=1) for a pulse of `pwm_us` on motor `motor`.
+    pub fn speed_fraction(&self, motor: usize, pwm_us: f64) -> f64 {
+        self.thrust_fraction(motor, pwm_us).sqrt()
     }
 }
 
@@ -170,8 +180,10 @@ pub fn check_output_channels(channels: &[u8], motors: usize) -> Result<(), Outpu
 
 /// The thrust curve's parameters against the ranges the autopilot itself accepts (ArduPilot:
 /// MOT_SPIN_MIN 0..0.3, MOT_SPIN_MAX 0.9..1, MOT_THST_EXPO −1..1 in `AP_Motors`' parameter
-/// tables; PX4: THR_MDL_FAC 0..1, PWM_MAIN_MINn 800..1400, PWM_MAIN_MAXn 1600..2200).
-pub fn check_thrust_model(v: &VehicleConfig) -> Result<(), OutputConfigError> {
+/// tables; PX4: THR_MDL_FAC 0..1, PWM_MAIN_MINn 800..1400, PWM_MAIN_MAXn 1600..2200), for an
+/// airframe of `motors` rotors: a per-motor pulse list has one value per motor, and ArduPilot,
+/// whose motor outputs share MOT_PWM_MIN/MAX, takes one range for all.
+pub fn check_thrust_model(v: &VehicleConfig, motors: usize) -> Result<(), OutputConfigError> {
     let range = |key: &str, x: f64, (lo, hi): (f64, f64), whose: &str| {
         if x.is_finite() && lo <= x && x <= hi {
             Ok(())
@@ -183,34 +195,51 @@ pub fn check_thrust_model(v: &VehicleConfig) -> Result<(), OutputConfigError> {
             )
         }
     };
-    match v.thrust_model {
-        ThrustModelKind::SpeedLinear => {
-            range(
-                "pwm_min_us",
-                v.pwm_min_us,
-                PWM_LIMITS_US,
-                "an ESC pulse, µs",
-            )?;
-            range(
-                "pwm_max_us",
-                v.pwm_max_us,
-                PWM_LIMITS_US,
-                "an ESC pulse, µs",
-            )?;
+    // Each motor's pulse, named by motor when the key is a list.
+    let pulses = |key: &str, p: &PulseUs, limits: (f64, f64), whose: &str| match p {
+        PulseUs::All(us) => range(key, *us, limits, whose),
+        PulseUs::PerMotor(list) => {
+            if list.len() != motors {
+                return refuse(
+                    &format!("vehicle.{key}"),
+                    format!("one pulse for all motors, or a list of one per motor ({motors})"),
+                    format!("{} values {list:?}", list.len()),
+                );
+            }
+            for (i, &us) in list.iter().enumerate() {
+                range(key, us, limits, whose).map_err(|e| OutputConfigError {
+                    got: format!("{} for motor {}", e.got, i + 1),
+                    ..e
+                })?;
+            }
+            Ok(())
         }
+    };
+    let (min_limits, max_limits, whose_min, whose_max) = match v.thrust_model {
+        ThrustModelKind::SpeedLinear => (
+            PWM_LIMITS_US,
+            PWM_LIMITS_US,
+            "an ESC pulse, µs",
+            "an ESC pulse, µs",
+        ),
+        ThrustModelKind::Px4 => (
+            (800.0, 1400.0),
+            (1600.0, 2200.0),
+            "PX4's PWM_MAIN_MINn, µs",
+            "PX4's PWM_MAIN_MAXn, µs",
+        ),
+        ThrustModelKind::Ardupilot => (
+            PWM_LIMITS_US,
+            PWM_LIMITS_US,
+            "ArduPilot's MOT_PWM_MIN as a pulse, µs; for 0 (= RC3_MIN) give RC3_MIN itself",
+            "ArduPilot's MOT_PWM_MAX as a pulse, µs; for 0 (= RC3_MAX) give RC3_MAX itself",
+        ),
+    };
+    pulses("pwm_min_us", &v.pwm_min_us, min_limits, whose_min)?;
+    pulses("pwm_max_us", &v.pwm_max_us, max_limits, whose_max)?;
+    match v.thrust_model {
+        ThrustModelKind::SpeedLinear => {}
         ThrustModelKind::Px4 => {
-            range(
-                "pwm_min_us",
-                v.pwm_min_us,
-                (800.0, 1400.0),
-                "PX4's PWM_MAIN_MINn, µs",
-            )?;
-            range(
-                "pwm_max_us",
-                v.pwm_max_us,
-                (1600.0, 2200.0),
-                "PX4's PWM_MAIN_MAXn, µs",
-            )?;
             range(
                 "thr_mdl_fac",
                 v.thr_mdl_fac,
@@ -219,18 +248,20 @@ pub fn check_thrust_model(v: &VehicleConfig) -> Result<(), OutputConfigError> {
             )?;
         }
         ThrustModelKind::Ardupilot => {
-            range(
-                "pwm_min_us",
-                v.pwm_min_us,
-                PWM_LIMITS_US,
-                "ArduPilot's MOT_PWM_MIN as a pulse, µs; for 0 (= RC3_MIN) give RC3_MIN itself",
-            )?;
-            range(
-                "pwm_max_us",
-                v.pwm_max_us,
-                PWM_LIMITS_US,
-                "ArduPilot's MOT_PWM_MAX as a pulse, µs; for 0 (= RC3_MAX) give RC3_MAX itself",
-            )?;
+            for (key, p, name) in [
+                ("pwm_min_us", &v.pwm_min_us, "MOT_PWM_MIN"),
+                ("pwm_max_us", &v.pwm_max_us, "MOT_PWM_MAX"),
+            ] {
+                if let PulseUs::PerMotor(list) = p
+                    && list.iter().any(|us| *us != list[0])
+                {
+                    return refuse(
+                        &format!("vehicle.{key}"),
+                        format!("one pulse for all motors (ArduPilot's motors share {name})"),
+                        format!("{list:?}"),
+                    );
+                }
+            }
             range(
                 "spin_min",
                 v.spin_min,
@@ -251,15 +282,18 @@ pub fn check_thrust_model(v: &VehicleConfig) -> Result<(), OutputConfigError> {
             )?;
         }
     }
-    if v.pwm_max_us < v.pwm_min_us + 100.0 {
-        return refuse(
-            "vehicle.pwm_max_us",
-            format!(
-                "at least 100 µs above vehicle.pwm_min_us = {}",
-                v.pwm_min_us
-            ),
-            v.pwm_max_us.to_string(),
-        );
+    for i in 0..motors {
+        let (min_us, max_us) = (v.pwm_min_us.motor(i), v.pwm_max_us.motor(i));
+        if max_us < min_us + 100.0 {
+            return refuse(
+                "vehicle.pwm_max_us",
+                format!("at least 100 µs above vehicle.pwm_min_us = {min_us}"),
+                match (&v.pwm_min_us, &v.pwm_max_us) {
+                    (PulseUs::All(_), PulseUs::All(_)) => max_us.to_string(),
+                    _ => format!("{max_us} for motor {}", i + 1),
+                },
+            );
+        }
     }
     Ok(())
 }

@@ -13,7 +13,6 @@ use aadc::sim::Mode;
 use aadc::sim::progress::ProgressBoard;
 use aadc::sim::runner::{Setup, run_all};
 use sitl::mav::{AutopilotKind, Personality};
-use sitl::rotors::ROTORS;
 use sitl::scenario::Scenario;
 
 /// sim2's shape, short enough for a debug build: a pitch sine and a roll step.
@@ -63,6 +62,9 @@ fn tracking(autopilot: Personality, config: Config) -> (f64, f64) {
     ((err / n as f64).sqrt(), (dist / n as f64).sqrt())
 }
 
+/// The paper hexarotor's motors on outputs 1-6, before the settings move them.
+const HEX: [usize; 6] = [0, 1, 2, 3, 4, 5];
+
 fn px4_remapped() -> Personality {
     let settings = [
         "PWM_MAIN_FUNC1=102",
@@ -70,7 +72,7 @@ fn px4_remapped() -> Personality {
         "THR_MDL_FAC=0.5",
     ];
     let settings: Vec<String> = settings.iter().map(|s| s.to_string()).collect();
-    Personality::with_settings(AutopilotKind::Px4, ROTORS, &settings).unwrap()
+    Personality::with_settings(AutopilotKind::Px4, &HEX, &settings).unwrap()
 }
 
 /// ArduPilot's defaults with motors 1-6 on outputs 3-8.
@@ -81,7 +83,7 @@ fn ardupilot_remapped() -> Personality {
             format!("SERVO{n}_FUNCTION={f}")
         })
         .collect();
-    Personality::with_settings(AutopilotKind::ArduPilot, ROTORS, &settings).unwrap()
+    Personality::with_settings(AutopilotKind::ArduPilot, &HEX, &settings).unwrap()
 }
 
 fn config(source: TorqueSource, model: ThrustModelKind, channels: &[u8]) -> Config {

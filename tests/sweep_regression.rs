@@ -10,12 +10,14 @@ use aadc::sim::sweep::stats::{self, Summary};
 use aadc::sim::sweep::{Campaign, Flight, fly};
 
 /// The controller does not meet the targets yet (`aadc sweep --count 100 --seed 1` gives a
-/// median max-offset ratio of 0.65, README): this check is marked expected-to-fail and fails
+/// max-offset ratio median 0.454 and p90 0.681, README): this check is marked expected-to-fail and fails
 /// both ways, so the day the targets are met it fails until the mark is taken off.
 const EXPECTED_TO_MISS: bool = true;
 
-/// A few dozen cases: the campaign's seed is arbitrary and fixed.
-const CASES: usize = 36;
+/// A few dozen cases: the campaign's seed is arbitrary and fixed. About a third of the
+/// family's flights lose yaw control without the swing and are counted apart, so half the
+/// cases scored is the floor.
+const CASES: usize = 48;
 const SEED: u64 = 2026;
 
 #[test]
@@ -30,7 +32,7 @@ fn random_family_keeps_the_sweep_targets() {
     let file = fly(&flight, &|| {}).unwrap();
     let summary = Summary::of(&file.cases);
     assert!(
-        summary.scored >= CASES * 3 / 4,
+        summary.scored >= CASES / 2,
         "only {} of {CASES} cases scored",
         summary.scored
     );

@@ -27,7 +27,7 @@ use nalgebra::{Matrix4, Rotation3, SMatrix, UnitQuaternion, Vector4};
 use serde::{Deserialize, Serialize};
 
 use crate::arm::{M3, V3};
-use crate::rotors::{ROTORS, RotorParams};
+use crate::rotors::{MAX_ROTORS, PerRotor, RotorParams};
 
 pub use paper::Gains;
 
@@ -54,6 +54,11 @@ impl Controller {
             Controller::Px4 => "px4",
             Controller::ArduPilot => "ardupilot",
         }
+    }
+
+    /// The cascade's parameters at their defaults, under its project's names and units.
+    pub fn default_tuning(self) -> Vec<(&'static str, f64)> {
+        AutopilotParams::default().with_controller(self).tuning()
     }
 
     /// The rate the cascade's innermost loop runs at, Hz: the paper's 250 Hz; PX4's rate loop
@@ -100,6 +105,10 @@ pub struct AutopilotParams {
     /// Time constant of the paper controller's filters on the differentiated ω_d and ω_r, s.
     pub filter_tau_s: f64,
     pub rotors: RotorParams,
+    /// The PX4 cascade's parameters (its defaults unless set).
+    pub px4: px4::Px4Params,
+    /// The ArduPilot cascade's parameters (its defaults unless set).
+    pub ardupilot: ardupilot::ArduPilotParams,
 }
 
 impl Default for AutopilotParams {
@@ -113,6 +122,8 @@ impl Default for AutopilotParams {
             rate_hz: Controller::Paper.rate_hz(),
             filter_tau_s: 0.01,
             rotors: RotorParams::default(),
+            px4: px4::Px4Params::default(),
+            ardupilot: ardupilot::ArduPilotParams::default(),
         }
     }
 }
@@ -127,11 +138,32 @@ impl AutopilotParams {
         }
     }
 
+    /// The flying cascade's parameters under its project's names and units, as the SITL
+    /// serves them over MAVLink (none for the paper's controller).
+    pub fn tuning(&self) -> Vec<(&'static str, f64)> {
+        match self.controller {
+            Controller::Paper => vec![],
+            Controller::Px4 => self.px4.named(),
+            Controller::ArduPilot => self.ardupilot.named(),
+        }
+    }
+
+    /// Sets one of the flying cascade's parameters by its project's name and units.
+    pub fn set_tuning(&mut self, name: &str, value: f64) -> Result<(), String> {
+        match self.controller {
+            Controller::Paper => Err(format!(
+                "{name}: the paper's controller has no autopilot parameters"
+            )),
+            Controller::Px4 => self.px4.set(name, value),
+            Controller::ArduPilot => self.ardupilot.set(name, value),
+        }
+    }
+
     /// The frame as the mixers see it, with the inertia the autopilot assumes.
     pub fn frame(&self) -> gain_scale::Frame {
         gain_scale::Frame {
-            positions: self.rotors.positions[..self.rotors.count.min(ROTORS)].to_vec(),
-            spin: self.rotors.spin[..self.rotors.count.min(ROTORS)].to_vec(),
+            positions: self.rotors.positions[..self.rotors.used()].to_vec(),
+            spin: self.rotors.spin[..self.rotors.used()].to_vec(),
             rotor_max_n: self.rotors.thrust(self.rotors.max_speed),
             k_m: self.rotors.k_m,
             inertia: self.inertia.diagonal(),
@@ -140,7 +172,7 @@ impl AutopilotParams {
 
     /// The collective thrust of all rotors at full speed, N.
     fn max_collective_n(&self) -> f64 {
-        self.rotors.count.min(ROTORS) as f64 * self.rotors.thrust(self.rotors.max_speed)
+        self.rotors.used() as f64 * self.rotors.thrust(self.rotors.max_speed)
     }
 
     /// The hover thrust as a fraction of the maximum (PX4's `MPC_THR_HOVER`, ArduPilot's
@@ -190,7 +222,7 @@ pub struct Output {
     /// Commanded torque, N·m (body).
     pub torque: V3,
     /// Rotor speed commands after allocation and saturation, rad/s.
-    pub rotor_cmd: [f64; ROTORS],
+    pub rotor_cmd: PerRotor,
     /// Whether allocation had to give up some of the demand.
     pub saturated: bool,
 }
@@ -296,6 +328,36 @@ impl Autopilot {
     }
 }
 
+/// A personality's parameter table (name, field, project units per SI unit) as names and
+/// values in the project's units.
+fn named_values(table: Vec<(&'static str, &mut f64, f64)>) -> Vec<(&'static str, f64)> {
+    table
+        .into_iter()
+        .map(|(name, field, unit)| (name, *field * unit))
+        .collect()
+}
+
+/// Sets the entry `name` of a personality's parameter table (name, field, project units per
+/// SI unit) to `value` in the project's units: a finite value, not negative (every gain,
+/// limit, rate and cutoff the personalities carry is one).
+fn set_named(
+    table: Vec<(&'static str, &mut f64, f64)>,
+    project: &str,
+    name: &str,
+    value: f64,
+) -> Result<(), String> {
+    let Some((_, field, unit)) = table.into_iter().find(|(n, _, _)| *n == name) else {
+        return Err(format!(
+            "{name} is not a parameter of the SITL's {project} cascade"
+        ));
+    };
+    if !(value.is_finite() && value >= 0.0) {
+        return Err(format!("{name} = {value}: expected a finite value >= 0"));
+    }
+    *field = value / unit;
+    Ok(())
+}
+
 /// The quaternion of an orthonormal matrix (closed form, no iteration).
 fn quaternion_of(r: &M3) -> UnitQuaternion<f64> {
     UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r))
@@ -335,7 +397,7 @@ impl Shortfall {
 #[derive(Debug, Clone)]
 struct Mixer {
     /// Pseudo-inverse of the effectiveness matrix (thrust, τx, τy, τz) ← rotor thrusts.
-    pinv: SMatrix<f64, ROTORS, 4>,
+    pinv: SMatrix<f64, MAX_ROTORS, 4>,
     max_thrust: f64,
     k_f: f64,
     /// Rotors in use (the others are never commanded).
@@ -344,8 +406,8 @@ struct Mixer {
 
 impl Mixer {
     fn new(rotors: &RotorParams) -> Mixer {
-        let mut a = SMatrix::<f64, 4, ROTORS>::zeros();
-        for i in 0..ROTORS {
+        let mut a = SMatrix::<f64, 4, MAX_ROTORS>::zeros();
+        for i in 0..rotors.used() {
             let r = &rotors.positions[i];
             a[(0, i)] = 1.0;
             a[(1, i)] = -r.y;
@@ -358,14 +420,14 @@ impl Mixer {
             pinv: a.transpose() * inv,
             max_thrust: rotors.thrust(rotors.max_speed),
             k_f: rotors.k_f,
-            count: rotors.count.min(ROTORS),
+            count: rotors.used(),
         }
     }
 
     /// Keeps roll/pitch first, then collective thrust, then yaw, as PX4's
     /// mixers do when the motors saturate.
     fn allocate(&self, thrust: f64, torque: &V3) -> Output {
-        let part = |v: Vector4<f64>| -> [f64; ROTORS] { (self.pinv * v).into() };
+        let part = |v: Vector4<f64>| -> PerRotor { (self.pinv * v).into() };
         let thrust_in = if thrust.is_finite() {
             thrust.max(0.0)
         } else {
@@ -383,7 +445,7 @@ impl Mixer {
         let mut saturated = false;
 
         let count = self.count;
-        let spread = |v: &[f64; ROTORS]| {
+        let spread = |v: &PerRotor| {
             let (lo, hi) = v[..count]
                 .iter()
                 .fold((f64::MAX, f64::MIN), |(lo, hi), &x| (lo.min(x), hi.max(x)));
@@ -395,7 +457,7 @@ impl Mixer {
             rp = rp.map(|x| x * k);
             saturated = true;
         }
-        let mut base: [f64; ROTORS] = std::array::from_fn(|i| collective[i] + rp[i]);
+        let mut base: PerRotor = std::array::from_fn(|i| collective[i] + rp[i]);
         let (lo, hi) = spread(&base);
         let shift = if lo < 0.0 {
             -lo
@@ -409,7 +471,7 @@ impl Mixer {
             base = base.map(|x| x + shift);
         }
         let mut k_yaw: f64 = 1.0;
-        for i in 0..ROTORS {
+        for i in 0..count {
             let room = if yaw[i] > 0.0 {
                 (fmax - base[i]) / yaw[i]
             } else if yaw[i] < 0.0 {
@@ -441,6 +503,81 @@ impl Mixer {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn personality_parameters_carry_their_projects_names_and_units() {
+        let px4 = Controller::Px4.default_tuning();
+        let ap = Controller::ArduPilot.default_tuning();
+        assert!(Controller::Paper.default_tuning().is_empty());
+        let value = |t: &[(&str, f64)], name: &str| {
+            t.iter()
+                .find(|(n, _)| *n == name)
+                .unwrap_or_else(|| panic!("no {name}"))
+                .1
+        };
+        // The defaults as each project's parameter reference lists them (degrees, cm/s²,
+        // centidegrees).
+        for (name, expected) in [
+            ("MC_ROLLRATE_MAX", 220.0),
+            ("MC_YAWRATE_MAX", 200.0),
+            ("MPC_TILTMAX_AIR", 45.0),
+            ("MC_PR_INT_LIM", 0.3),
+            ("MC_PITCHRATE_I", 0.2),
+            ("MPC_XY_VEL_P_ACC", 1.8),
+            ("IMU_DGYRO_CUTOFF", 20.0),
+        ] {
+            assert!((value(&px4, name) - expected).abs() < 1e-9, "{name}");
+        }
+        for (name, expected) in [
+            ("ANGLE_MAX", 3000.0),
+            ("WPNAV_ACCEL", 250.0),
+            ("PSC_VELXY_IMAX", 1000.0),
+            ("ATC_ACCEL_R_MAX", 110000.0),
+            ("ATC_ACCEL_Y_MAX", 27000.0),
+            ("ATC_RAT_PIT_IMAX", 0.5),
+            ("ATC_RAT_YAW_FLTE", 2.5),
+        ] {
+            assert!((value(&ap, name) - expected).abs() < 1e-6, "{name}");
+        }
+        for (controller, table) in [(Controller::Px4, &px4), (Controller::ArduPilot, &ap)] {
+            let mut names: Vec<&str> = table.iter().map(|(n, _)| *n).collect();
+            assert!(names.iter().all(|n| n.len() <= 16), "{names:?}");
+            names.sort();
+            names.dedup();
+            assert_eq!(names.len(), table.len(), "a name twice");
+            // Every entry is its own field: setting one moves only it.
+            for (name, v) in table.iter() {
+                let mut p = AutopilotParams::default().with_controller(controller);
+                p.set_tuning(name, v * 1.5 + 1.0).unwrap();
+                for (other, w) in p.tuning() {
+                    let want = if other == *name {
+                        v * 1.5 + 1.0
+                    } else {
+                        value(table, other)
+                    };
+                    assert!(
+                        (w - want).abs() < 1e-9 * (1.0 + want.abs()),
+                        "{name}: {other}"
+                    );
+                }
+            }
+        }
+        let mut p = AutopilotParams::default().with_controller(Controller::Px4);
+        p.set_tuning("MC_PR_INT_LIM", 0.15).unwrap();
+        assert_eq!(p.px4.mc_rate_int_lim.y, 0.15);
+        p.set_tuning("MC_ROLLRATE_MAX", 90.0).unwrap();
+        assert!((p.px4.mc_rate_max.x - 0.5 * std::f64::consts::PI).abs() < 1e-12);
+        let err = p.set_tuning("ATC_RAT_PIT_IMAX", 0.2).unwrap_err();
+        assert!(
+            err.contains("ATC_RAT_PIT_IMAX") && err.contains("PX4"),
+            "{err}"
+        );
+        let err = p.set_tuning("MC_PR_INT_LIM", -0.1).unwrap_err();
+        assert!(err.contains(">= 0"), "{err}");
+        assert!(p.set_tuning("MC_PR_INT_LIM", f64::NAN).is_err());
+        let mut paper = AutopilotParams::default();
+        assert!(paper.set_tuning("MC_PR_INT_LIM", 0.1).is_err());
+    }
 
     #[test]
     fn allocation_reproduces_thrust_and_torque_when_feasible() {

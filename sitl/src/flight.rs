@@ -297,8 +297,9 @@ mod tests {
         );
     }
 
-    /// Hovers `controller` for 30 s without disturbance; the farthest it got, m.
-    fn hover_wander(controller: Controller, gyro_noise: bool) -> f64 {
+    /// Hovers `controller` for 30 s without disturbance, the gyro's noise drawn from `seed`;
+    /// the farthest it got, m.
+    fn hover_wander(controller: Controller, gyro_noise: bool, seed: u64) -> f64 {
         let scenario = Scenario {
             disturbances: vec![],
             controller,
@@ -307,6 +308,7 @@ mod tests {
         let mut config = FlightConfig::for_scenario(&scenario);
         assert_eq!(config.autopilot.rate_hz, controller.rate_hz());
         config.gyro_noise = gyro_noise;
+        config.seed = seed;
         let mut flight = Flight::new(config, scenario, JointState::default()).unwrap();
         // The arm's static torque (1.54 N·m with the ball) is trimmed: by tilting R_d
         // (paper), by the rate integrators (PX4, ArduPilot).
@@ -325,23 +327,24 @@ mod tests {
     fn trimmed_hover_stays_within_a_millimetre() {
         // The trim is exact for every cascade: without noise nothing moves.
         for controller in Controller::ALL {
-            let still = hover_wander(controller, false);
+            let still = hover_wander(controller, false, 1);
             assert!(
                 still < 1e-6,
                 "{controller}: noiseless hover wandered {still} m"
             );
         }
-        // With the gyro's noise (on by default) the paper's stiff position loop holds within
-        // 1 mm (0.23 mm measured), ArduPilot's within 1 mm (0.69 mm); PX4's default position
-        // gains are softer and its rate loop sees the noise at 400 Hz: 1.25 mm measured.
-        for (controller, bound_m) in [
-            (Controller::Paper, 1e-3),
-            (Controller::ArduPilot, 1e-3),
-            (Controller::Px4, 2e-3),
-        ] {
-            let worst = hover_wander(controller, true);
-            eprintln!("{controller}: hover wandered {worst} m with gyro noise");
-            assert!(worst < bound_m, "{controller}: hover wandered {worst} m");
+        // With the gyro's noise (on by default), on four noise draws: the paper's stiff
+        // position loop wanders 0.17-0.26 mm, ArduPilot's 0.60-0.87 mm, PX4's 0.52-0.81 mm
+        // (its D term on the derivative of the filtered rate, as PX4 computes it).
+        for controller in Controller::ALL {
+            for seed in 1..=4 {
+                let worst = hover_wander(controller, true, seed);
+                eprintln!("{controller} seed {seed}: hover wandered {worst:.6} m with gyro noise");
+                assert!(
+                    worst < 1e-3,
+                    "{controller} seed {seed}: hover wandered {worst} m"
+                );
+            }
         }
     }
 

@@ -7,8 +7,10 @@ use rand_distr::{Distribution, Normal};
 
 use crate::arm::V3;
 
-/// Rate noise density of a typical MEMS gyro as PX4's Gazebo models use
-/// (0.0003394 rad/s/√Hz).
+/// Rate noise density, rad/s/√Hz: the RotorS / PX4-Gazebo IMU plugin's default (twice an
+/// ADIS16448's figure, drawn as σ = density·√rate). In amplitude it is about twice a BMI088's
+/// and ten times an ICM-42688-P's datasheet noise: a pessimistic electronic-noise floor
+/// (README, "The gyro noise against real IMUs").
 pub const GYRO_NOISE_DENSITY: f64 = 3.394e-4;
 
 #[derive(Debug, Clone)]

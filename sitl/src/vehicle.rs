@@ -10,7 +10,7 @@ use nalgebra::UnitQuaternion;
 use crate::arm::{JOINTS, JointState};
 use crate::flight::{Flight, FlightConfig, FlightError};
 use crate::mav::{AutopilotKind, Endpoint, Link, Personality, Snapshot};
-use crate::rotors::ROTORS;
+use crate::rotors::PerRotor;
 use crate::scenario::Scenario;
 use crate::truth::TruthRow;
 
@@ -60,13 +60,14 @@ impl VehicleConfig {
         VehicleConfig::new(crate::plant::PlantParams::default(), scenario)
     }
 
-    /// `plant` flying `scenario`.
+    /// `plant` flying `scenario`, played as PX4 with motor k on output k.
     pub fn new(plant: crate::plant::PlantParams, scenario: &Scenario) -> VehicleConfig {
+        let personality = Personality::new(AutopilotKind::Px4, plant.rotors.used());
         VehicleConfig {
             flight: FlightConfig::new(plant, scenario),
             truth_rate_hz: 200.0,
             system_id: 1,
-            personality: Personality::new(AutopilotKind::Px4, ROTORS),
+            personality,
         }
     }
 }
@@ -98,9 +99,26 @@ impl<B: ServoBus> Vehicle<B> {
         bus.advance(0.0);
         let rows =
             ((scenario.settle_s + scenario.duration_s) * config.truth_rate_hz).ceil() as usize + 2;
+        let rotors = config.flight.plant.rotors.used();
+        if config.personality.motors() != rotors {
+            return Err(FlightError::Personality(format!(
+                "the autopilot drives {} motors, the vehicle has {rotors} rotors",
+                config.personality.motors()
+            )));
+        }
+        // The cascade flies the values its parameters are served with.
+        let mut flight_config = config.flight;
+        for (name, _) in flight_config.autopilot.tuning() {
+            if let Some(value) = config.personality.param(name) {
+                flight_config
+                    .autopilot
+                    .set_tuning(name, value)
+                    .map_err(FlightError::Personality)?;
+            }
+        }
         let mav = Endpoint::with_personality(config.system_id, config.personality)
             .map_err(FlightError::Personality)?;
-        let flight = Flight::new(config.flight, scenario, bus.joints())?;
+        let flight = Flight::new(flight_config, scenario, bus.joints())?;
         let mut v = Vehicle {
             flight,
             bus,
@@ -127,24 +145,53 @@ impl<B: ServoBus> Vehicle<B> {
         self.scenario_time() >= self.flight.scenario().duration_s - 1e-9
     }
 
-    /// Advances in plant steps to the last step boundary at or before `t`.
+    /// Advances in plant steps to the last step boundary at or before `t`; every stream
+    /// sample due on the way goes out, each at its step (an in-process peer on the same
+    /// virtual clock).
     pub fn step_to(&mut self, t: f64) {
+        self.advance_to(t, true);
+    }
+
+    /// As [`Vehicle::step_to`], for a driver on the wall clock that ran late (`aadc-sitl`
+    /// woken after a stall): the plant and the truth take every step, but the streams go out
+    /// once, at the last step, with the state then. An autopilot's streams run on a steady
+    /// clock and drop the samples they were late for rather than sending them in a burst; a
+    /// burst would hand the companion samples that are stale on arrival, bunched closer than
+    /// its cycle.
+    pub fn catch_up_to(&mut self, t: f64) {
+        self.advance_to(t, false);
+        self.publish();
+    }
+
+    fn advance_to(&mut self, t: f64, publish_each_step: bool) {
         let dt = self.flight.dt();
         while self.time() + dt <= t + 1e-9 {
             let next = self.time() + dt;
             self.bus.advance(next);
             let joints = self.bus.joints();
             self.flight.step(&joints);
-            self.record_and_publish();
+            self.record();
+            if publish_each_step {
+                self.publish();
+            }
         }
     }
 
     fn record_and_publish(&mut self) {
+        self.record();
+        self.publish();
+    }
+
+    fn record(&mut self) {
         let now = self.time();
         if now + 1e-9 >= self.next_truth_s {
             self.truth.push(self.flight.truth());
             self.next_truth_s += self.truth_period_s;
         }
+    }
+
+    fn publish(&mut self) {
+        let now = self.time();
         if self.mav.due(now) {
             let snap = self.snapshot();
             self.mav.poll(&snap, &mut self.outbox);
@@ -224,7 +271,7 @@ impl<B: ServoBus> Vehicle<B> {
         std::mem::take(&mut self.truth)
     }
     /// The rotors' actual speeds now, rad/s.
-    pub fn rotor_speeds(&self) -> [f64; ROTORS] {
+    pub fn rotor_speeds(&self) -> PerRotor {
         *self.flight.plant().rotor_speeds()
     }
 }
@@ -254,6 +301,53 @@ mod tests {
             j.qdd[1] = -0.5 * w * w * (w * self.t).sin();
             j
         }
+    }
+
+    /// The paper hexarotor's motors on outputs 1-6.
+    const HEX: [usize; 6] = [0, 1, 2, 3, 4, 5];
+
+    /// A cascade parameter set on the personality is what the cascade flies, and what the
+    /// vehicle answers PARAM_REQUEST_READ with.
+    #[test]
+    fn the_cascade_flies_the_parameters_it_serves() {
+        use crate::autopilot::{Autopilot, Controller};
+        for (kind, controller, setting) in [
+            (AutopilotKind::Px4, Controller::Px4, "MC_PR_INT_LIM=0.15"),
+            (
+                AutopilotKind::ArduPilot,
+                Controller::ArduPilot,
+                "ATC_RAT_PIT_IMAX=0.25",
+            ),
+        ] {
+            let scenario = Scenario {
+                controller,
+                ..Scenario::builtin("sim2").unwrap()
+            };
+            let mut config = VehicleConfig::for_scenario(&scenario);
+            config.personality =
+                Personality::with_cascade_settings(kind, &HEX, controller, &[setting.into()])
+                    .unwrap();
+            let (name, value) = setting.split_once('=').unwrap();
+            let value: f64 = value.parse().unwrap();
+            assert_eq!(config.personality.param(name), Some(value));
+            let v = Vehicle::new(config, scenario, HeldArm::default()).unwrap();
+            let flown = match v.flight().autopilot() {
+                Autopilot::Px4(a) => a.px4_params().mc_rate_int_lim.y,
+                Autopilot::ArduPilot(a) => a.ardupilot_params().atc_rat_imax.y,
+                Autopilot::Paper(_) => unreachable!(),
+            };
+            assert_eq!(flown, value, "{setting}");
+            assert_eq!(v.mav.personality().param(name), Some(value));
+        }
+        // A name neither the outputs nor the cascade has is refused.
+        let err = Personality::with_cascade_settings(
+            AutopilotKind::Px4,
+            &HEX,
+            Controller::Paper,
+            &["MC_PR_INT_LIM=0.15".into()],
+        )
+        .unwrap_err();
+        assert!(err.contains("MC_PR_INT_LIM"), "{err}");
     }
 
     #[test]
@@ -331,6 +425,50 @@ mod tests {
         assert!(n.abs_diff(202) <= 1, "{n}");
     }
 
+    /// Attitude timestamps sent on the onboard link.
+    fn attitude_times_ms(out: &[(Link, Vec<u8>)]) -> Vec<u32> {
+        out.iter()
+            .filter(|(l, _)| *l == Link::Onboard)
+            .flat_map(|(_, b)| decode(b))
+            .filter_map(|(_, m)| match m {
+                MavMessage::ATTITUDE(a) => Some(a.time_boot_ms),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// A driver woken 35 ms late gets one sample of each stream, the newest, not the three
+    /// it was late for; the streams then go on at their rate from it (the next is an
+    /// interval later, not at the next tick of the old grid, 5 ms on), and the truth has
+    /// every row.
+    #[test]
+    fn a_late_catch_up_drops_the_samples_it_was_late_for() {
+        let scenario = Scenario::builtin("sim1").unwrap();
+        let config = VehicleConfig::for_scenario(&scenario);
+        let mut v = Vehicle::new(config, scenario, HeldArm::default()).unwrap();
+        v.catch_up_to(0.1);
+        let rows = v.truth().len();
+        v.mavlink_out();
+        v.catch_up_to(0.135);
+        assert_eq!(
+            attitude_times_ms(&v.mavlink_out()),
+            vec![135],
+            "the newest sample only"
+        );
+        assert_eq!(v.truth().len() - rows, 7, "every truth row (200 Hz)");
+        let mut sent = vec![135];
+        for k in 1..=100 {
+            v.catch_up_to(0.135 + f64::from(k) * 0.001);
+            sent.extend(attitude_times_ms(&v.mavlink_out()));
+        }
+        // 100 ms at 100 Hz (a sample on the step boundary may fall one step later).
+        assert!((10..=11).contains(&sent.len()), "{sent:?}");
+        assert!(
+            sent.windows(2).all(|w| (10..=11).contains(&(w[1] - w[0]))),
+            "{sent:?}"
+        );
+    }
+
     #[test]
     fn mavlink_streams_flow_on_the_virtual_clock() {
         let scenario = Scenario::builtin("sim1").unwrap();
@@ -338,15 +476,7 @@ mod tests {
         let mut v = Vehicle::new(config, scenario, HeldArm::default()).unwrap();
         v.step_to(1.0);
         let out = v.mavlink_out();
-        let attitudes: Vec<u32> = out
-            .iter()
-            .filter(|(l, _)| *l == Link::Onboard)
-            .flat_map(|(_, b)| decode(b))
-            .filter_map(|(_, m)| match m {
-                MavMessage::ATTITUDE(a) => Some(a.time_boot_ms),
-                _ => None,
-            })
-            .collect();
+        let attitudes = attitude_times_ms(&out);
         assert!(attitudes.len().abs_diff(101) <= 1, "{}", attitudes.len());
         assert_eq!(attitudes[1] - attitudes[0], 10);
         // HIGHRES_IMU's accelerometer sees the hover: specific force ≈ -g along z.

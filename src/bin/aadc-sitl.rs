@@ -1,16 +1,16 @@
 //! `aadc-sitl`: the software-in-the-loop aerial manipulator (interfaces.md). The simulated
 //! vehicle is the one `--config` describes (`aadc::sim::vehicle::plant_params`), with the
-//! scenario's own `[vehicle]` and `[arm]` keys over it.
+//! scenario's own `[vehicle]` and `[arm]` keys over it, the arm at the configuration's home
+//! pose.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use aadc::config::Config;
-use aadc::sim::vehicle::{plant_params, truth_config};
+use aadc::sim::vehicle::{autopilot, plant_params, truth_config};
 use clap::Parser;
 use sitl::autopilot::Controller;
-use sitl::mav::{AutopilotKind, Personality};
-use sitl::rotors::ROTORS;
+use sitl::mav::AutopilotKind;
 use sitl::scenario::Scenario;
 use sitl::shell::{Options, run_blocking};
 
@@ -22,7 +22,8 @@ struct Args {
     #[arg(long)]
     scenario: String,
     /// The configuration whose `[vehicle]` and `[arm]` describe the simulated vehicle
-    /// (default: the built-in paper hexarotor).
+    /// (default: the built-in paper hexarotor); the arm boots at its `servos.home_pose_rad`,
+    /// where the daemon holds it while idle, as in `aadc sim`.
     #[arg(long)]
     config: Option<PathBuf>,
     /// The onboard link, as PX4 SITL offers it to a companion computer.
@@ -55,8 +56,10 @@ struct Args {
     /// (SERVO_OUTPUT_RAW, ESC_TELEMETRY_1_TO_4; ArduPilot's MOT_* defaults).
     #[arg(long, default_value = "px4", value_parser = ["px4", "ardupilot"])]
     autopilot_kind: String,
-    /// Set one of the autopilot's parameters, NAME=VALUE (repeatable), e.g.
-    /// `--param THR_MDL_FAC=0.4 --param PWM_MAIN_FUNC1=102 --param PWM_MAIN_FUNC2=101`.
+    /// Set one of the autopilot's parameters, NAME=VALUE (repeatable): its output and motor
+    /// parameters, or the flying cascade's (PX4's MC_*/MPC_*/IMU_*, ArduPilot's
+    /// ATC_*/PSC_*/...), which it then flies; e.g. `--param THR_MDL_FAC=0.4
+    /// --param PWM_MAIN_FUNC1=102 --param PWM_MAIN_FUNC2=101 --param MC_PR_INT_LIM=0.15`.
     #[arg(long = "param", value_name = "NAME=VALUE")]
     params: Vec<String>,
     /// The autopilot cascade: paper, px4 or ardupilot (default: the scenario's `controller`,
@@ -74,26 +77,26 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let personality = match args
-        .autopilot_kind
-        .parse::<AutopilotKind>()
-        .and_then(|kind| Personality::with_settings(kind, ROTORS, &args.params))
-    {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("aadc-sitl: {e}");
-            return ExitCode::from(2);
-        }
-    };
     if let Some(c) = args.controller {
         scenario.controller = c;
     }
-    let truth = Config::load_or_default(args.config.as_deref())
+    // The simulated vehicle and the autopilot it plays, both from the configuration.
+    let vehicle = Config::load_or_default(args.config.as_deref())
         .map_err(anyhow::Error::from)
         .and_then(|config| truth_config(&config, &scenario))
-        .and_then(|truth| plant_params(&truth));
-    let plant = match truth {
-        Ok(plant) => plant,
+        .and_then(|truth| {
+            let kind = args
+                .autopilot_kind
+                .parse::<AutopilotKind>()
+                .map_err(anyhow::Error::msg)?;
+            Ok((
+                plant_params(&truth)?,
+                autopilot(&truth, kind, scenario.controller, &args.params)?,
+                truth.servos.home_pose_rad,
+            ))
+        });
+    let (plant, personality, arm_pose_rad) = match vehicle {
+        Ok(v) => v,
         Err(e) => {
             eprintln!("aadc-sitl: {e:#}");
             return ExitCode::from(2);
@@ -111,6 +114,7 @@ fn main() -> ExitCode {
         gyro_noise: !args.no_gyro_noise,
         seed: args.seed,
         personality,
+        arm_pose_rad,
     };
     match run_blocking(opts) {
         Ok(()) => ExitCode::SUCCESS,

@@ -293,6 +293,7 @@ mod tests {
         let servos = crate::config::ServoConfig {
             profile_velocity_raw: 20,
             profile_acceleration_raw: 10,
+            base_profile_acceleration_raw: 10,
             ..Default::default()
         };
         let mut results = Vec::new();

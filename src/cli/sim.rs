@@ -79,19 +79,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(c) = args.controller {
         scenario.controller = c;
     }
-    let autopilot = args
+    let kind = args
         .autopilot_kind
         .parse::<sitl::mav::AutopilotKind>()
-        .and_then(|kind| {
-            sitl::mav::Personality::with_settings(kind, sitl::rotors::ROTORS, &args.params)
-        })
         .map_err(|e| anyhow::anyhow!("the simulated autopilot: {e}"))?;
     let setup = runner::Setup::new(&scenario, args.config.as_deref())?
         .with_operator(runner::OperatorView {
             hover_calibration: args.hover_calibration,
             ..Default::default()
         })
-        .with_autopilot(autopilot);
+        .with_autopilot_kind(kind, &args.params)?;
     let board = ProgressBoard::new();
     let modes = args.mode.modes();
     let records = runner::run_all(&setup, args.mode.modes(), &board)?;

@@ -27,7 +27,9 @@ in any campaign size, shard or thread count. A family draws, all uniform and ind
 each active from a start in [0, duration_s - min_active_s] to an end in
 [start + min_active_s, duration_s]; a payload of `payload_kg` (a list), released with
 probability `drop_probability` at a time in `drop_at_s`. Cases whose no-swing peak offset is
-below `min_no_swing_offset_m` (nothing to win, e.g. yaw alone) are counted, left out.
+below `min_no_swing_offset_m` (nothing to win, e.g. yaw alone) are counted, left out; cases
+whose no-swing flight lost yaw control (spun past 3 rad/s: a yaw torque beyond the airframe's
+authority) are flown both ways and counted apart, their max-offset ratios reported on their own.
 Model errors (the simulated vehicle differs from --config's; off at 0): every link's mass
 scaled by 1 + e with e in ±`link_mass_error` (0.2: ±20 %), the rotor thrust constant by
 1 + e with e in ±`rotor_constant_error`, every centre-of-mass coordinate of every link moved
@@ -235,9 +237,15 @@ fn finish(
     let summary = Summary::of(&file.cases);
     let judged = stats::judge(&summary);
     println!(
-        "{} cases, {} left out, {} scored",
-        summary.cases, summary.excluded, summary.scored
+        "{} cases, {} left out, {} lost yaw control (counted apart), {} scored",
+        summary.cases, summary.excluded, summary.lost_yaw, summary.scored
     );
+    if let Some(d) = &summary.lost_yaw_max_offset {
+        println!(
+            "  lost yaw control, max offset ratio: median {:.3}, p90 {:.3}, worst {:.3}, {} worse than no swing",
+            d.median, d.p90, d.worst, d.worse_than_no_swing
+        );
+    }
     for (field, name) in stats::FIGURES {
         if let Some(d) = summary.distribution(field) {
             println!(

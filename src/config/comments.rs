@@ -57,11 +57,11 @@ const COMMENTS: &[(&str, &str)] = &[
     ),
     (
         "vehicle.pwm_min_us",
-        "Pulse of zero output, µs (PX4 PWM_MAIN_MINn, ArduPilot MOT_PWM_MIN).",
+        "Pulse of zero output, µs: one for all motors, or a list with motor i's at [i-1] (PX4 PWM_MAIN_MINn of its output; ArduPilot MOT_PWM_MIN, one for all).",
     ),
     (
         "vehicle.pwm_max_us",
-        "Pulse of full output, µs (PX4 PWM_MAIN_MAXn, ArduPilot MOT_PWM_MAX).",
+        "Pulse of full output, µs: one for all motors, or a list with motor i's at [i-1] (PX4 PWM_MAIN_MAXn of its output; ArduPilot MOT_PWM_MAX, one for all).",
     ),
     (
         "vehicle.thr_mdl_fac",
@@ -242,6 +242,22 @@ const COMMENTS: &[(&str, &str)] = &[
     (
         "servos.max_joint_accel_rad_s2",
         "Commanded joint acceleration limit while swinging, rad/s² (the arm's reaction torque on the body grows with it and the observer's hover model leaves it out).",
+    ),
+    (
+        "servos.base_joint_speed_rad_s",
+        "Commanded speed limit of joint 1 (the base, about the body's z axis) while swinging, rad/s.",
+    ),
+    (
+        "servos.base_joint_accel_rad_s2",
+        "Commanded acceleration limit of joint 1 while swinging, rad/s². Turning the base turns the arm about the yaw axis: its reaction torque is on yaw, not on the tilt the other joints' reaction makes, so the base may be faster, and most torque directions start with a turn of the base.",
+    ),
+    (
+        "servos.base_profile_acceleration_raw",
+        "Profile Acceleration of joint 1's servo (as servos.profile_acceleration_raw, which the other joints take), 214.577 rev/min² per unit (21 ≈ 7.9 rad/s², the base's own limit).",
+    ),
+    (
+        "servos.max_reaction_torque_nm",
+        "Each joint's acceleration is further limited so that its reaction torque on the body's roll and pitch stays under this, N·m (the arm's model momentum per unit joint rate at the present pose times the acceleration): a folded arm turns fast, an extended one gently. 0: off, the fixed limits alone.",
     ),
     (
         "servos.gripper_open_rad",

@@ -245,7 +245,7 @@ fn outputs(c: &Config) -> Check {
     )
     .map_or(0, |r| r.len());
     crate::thrust_model::check_output_channels(&v.output_channels, motors)
-        .and_then(|()| crate::thrust_model::check_thrust_model(v))
+        .and_then(|()| crate::thrust_model::check_thrust_model(v, motors))
         .map_err(|e| Violation {
             key: e.key,
             expected: e.expected,
@@ -453,6 +453,27 @@ fn servos(c: &Config) -> Check {
         "rad/s²",
         "an acceleration the XM430-W350 can give the arm",
     )?;
+    positive_up_to(
+        "servos.base_joint_speed_rad_s",
+        s.base_joint_speed_rad_s,
+        XM430_NO_LOAD_SPEED_RAD_S,
+        "rad/s",
+        "the XM430-W350's no-load speed, 46 rpm at 12 V",
+    )?;
+    positive_up_to(
+        "servos.base_joint_accel_rad_s2",
+        s.base_joint_accel_rad_s2,
+        100.0,
+        "rad/s²",
+        "an acceleration the XM430-W350 can give the arm",
+    )?;
+    within(
+        "servos.max_reaction_torque_nm",
+        s.max_reaction_torque_nm,
+        (0.0, 10.0),
+        "N·m",
+        "0 (off) or a torque on the order of the disturbances the swing cancels",
+    )?;
     angle("servos.gripper_open_rad", s.gripper_open_rad)?;
     angle("servos.gripper_closed_rad", s.gripper_closed_rad)?;
     for (key, raw, register) in [
@@ -464,6 +485,11 @@ fn servos(c: &Config) -> Check {
         (
             "servos.profile_acceleration_raw",
             s.profile_acceleration_raw,
+            &dynamixel::xm430::PROFILE_ACCELERATION,
+        ),
+        (
+            "servos.base_profile_acceleration_raw",
+            s.base_profile_acceleration_raw,
             &dynamixel::xm430::PROFILE_ACCELERATION,
         ),
     ] {

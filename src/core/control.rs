@@ -571,9 +571,9 @@ impl Control {
         env: &mut Env,
     ) -> (Option<[f64; 4]>, Option<SwingPlan>) {
         let g_body = gravity_body(env.settings, &self.attitude.unwrap_or_default());
+        let s = env.settings;
         self.tau_target = -self.eso.tau_lum();
         let from = self.q_cmd.unwrap_or(q_meas);
-        let s = env.settings;
         self.spinning = spin_guard(self.spinning, self.rates.z, s.swing_max_yaw_rate_rad_s);
         if self.spinning {
             // Spinning, the arm's hover torque model no longer holds: a turning arm's
@@ -639,11 +639,18 @@ impl Control {
                     Some(sh) if sh.pose() == from => sh,
                     slot => slot.insert(JointShaper::at_rest(from)),
                 };
+                let accel = reaction_limited_accel(
+                    self.arm.as_ref(),
+                    &shaper.pose(),
+                    request.load_kg,
+                    s.max_joint_accel_rad_s2,
+                    s.max_reaction_torque_nm,
+                );
                 shaper.step_within(
                     &plan.q,
                     self.arm.limits(),
                     s.max_joint_speed_rad_s,
-                    s.max_joint_accel_rad_s2,
+                    accel,
                     dt,
                 )
             }
@@ -719,6 +726,33 @@ fn count_rejection(counters: &mut Counters, e: inputs::InputError) {
         inputs::InputError::NotUnitQuaternion => counters.rejected_quaternion += 1,
         inputs::InputError::RateTooHigh => counters.rejected_rates += 1,
     }
+}
+
+/// Each joint's acceleration limit at pose `q`: the configured `max_accel`, and at most what
+/// keeps the joint's roll/pitch reaction torque under `budget_nm`. The arm's momentum is
+/// linear in the joint rates, so joint j's column of it (the momentum per unit rate of j
+/// alone) times its acceleration is the reaction torque that joint's acceleration makes
+/// (the velocity terms aside). A `budget_nm` of 0 leaves the configured limits.
+pub(super) fn reaction_limited_accel(
+    arm: &dyn ArmPhysics,
+    q: &[f64; 4],
+    load_kg: f64,
+    max_accel: [f64; 4],
+    budget_nm: f64,
+) -> [f64; 4] {
+    if budget_nm <= 0.0 {
+        return max_accel;
+    }
+    std::array::from_fn(|j| {
+        let unit: [f64; 4] = std::array::from_fn(|i| f64::from(u8::from(i == j)));
+        let h = arm.momentum(q, &unit, load_kg);
+        let lever = h.x.hypot(h.y);
+        if lever > 0.0 {
+            max_accel[j].min(budget_nm / lever)
+        } else {
+            max_accel[j]
+        }
+    })
 }
 
 /// The largest per-joint difference between two poses, rad.

@@ -326,7 +326,7 @@ impl MotorReader {
                         value: p,
                     });
                 }
-                Ok(self.map.thrust_model.speed_fraction(p) * self.map.omega_max_rad_s)
+                Ok(self.map.thrust_model.speed_fraction(i, p) * self.map.omega_max_rad_s)
             })
             .collect()
     }

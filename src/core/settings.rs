@@ -53,10 +53,12 @@ pub struct CoreSettings {
     pub signs: [f64; 4],
     pub zero_offsets_rad: [f64; 4],
     pub home_pose: [f64; 4],
-    /// Joint speed limit while swinging.
-    pub max_joint_speed_rad_s: f64,
-    /// Joint acceleration limit while swinging.
-    pub max_joint_accel_rad_s2: f64,
+    /// Per-joint speed limits while swinging (the base's own, then the others').
+    pub max_joint_speed_rad_s: [f64; 4],
+    /// Per-joint acceleration limits while swinging.
+    pub max_joint_accel_rad_s2: [f64; 4],
+    /// Bound on each joint's roll/pitch reaction torque from its acceleration, N·m (0: none).
+    pub max_reaction_torque_nm: f64,
     /// Joint speed when going home (start-up, idle, failsafe) and when changing branch.
     pub return_speed_rad_s: f64,
     pub gripper_open_rad: f64,
@@ -131,8 +133,15 @@ impl CoreSettings {
             signs: s.signs,
             zero_offsets_rad: s.zero_offsets_rad,
             home_pose: s.home_pose_rad,
-            max_joint_speed_rad_s: s.max_joint_speed_rad_s,
-            max_joint_accel_rad_s2: s.max_joint_accel_rad_s2,
+            max_joint_speed_rad_s: base_and_others(
+                s.base_joint_speed_rad_s,
+                s.max_joint_speed_rad_s,
+            ),
+            max_joint_accel_rad_s2: base_and_others(
+                s.base_joint_accel_rad_s2,
+                s.max_joint_accel_rad_s2,
+            ),
+            max_reaction_torque_nm: s.max_reaction_torque_nm,
             return_speed_rad_s: (0.25 * s.max_joint_speed_rad_s).min(0.5),
             gripper_open_rad: s.gripper_open_rad,
             gripper_closed_rad: s.gripper_closed_rad,
@@ -140,6 +149,11 @@ impl CoreSettings {
             servo_miss_limit: 3,
         })
     }
+}
+
+/// Joint 1's value, then the same value for joints 2-4.
+fn base_and_others(base: f64, others: f64) -> [f64; 4] {
+    [base, others, others, others]
 }
 
 #[cfg(test)]

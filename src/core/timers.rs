@@ -47,6 +47,17 @@ pub const CYCLE_WINDOW: f64 = 0.5;
 /// late, early or in bursts (a loaded autopilot, link or host) is followed as it comes; only a
 /// sample less than a fifth of a period after the cycle before waits, at most that long, and
 /// each cycle's step is the time since the last, so a burst moves the arm no faster.
+///
+/// Why a sample right after a cycle is held, rather than run or superseded: running its cycle
+/// at once would not get its goals out sooner, because they wait on the half-duplex bus behind
+/// the previous cycle's read (its replies and the guard after them, about 2 ms at 1 Mbaud),
+/// and it would run a cycle per sample however close they come, more than the rate from a
+/// bursting link; superseding it (no cycle until the next sample) would make it wait a whole
+/// period. Held, it waits at most a fifth of a period (1 ms at 200 Hz), about the bus turn it
+/// would wait anyway, and cycles stay at least that far apart. Samples that come that close
+/// are the autopilot's or the link's bursts: an autopilot's stream on a steady clock does not
+/// send them (aadc-sitl re-phases a late stream as PX4 does), so at the stream's rate every
+/// sample runs its cycle on arrival.
 pub const CYCLE_SAMPLE_EARLY: f64 = 0.8;
 
 /// The longest step a cycle takes, in periods: after a gap the arm moves on no further than

@@ -39,8 +39,8 @@ impl JointShaper {
         &mut self,
         goal: &[f64; 4],
         (lo, hi): ([f64; 4], [f64; 4]),
-        max_speed: f64,
-        max_accel: f64,
+        max_speed: [f64; 4],
+        max_accel: [f64; 4],
         dt: f64,
     ) -> [f64; 4] {
         self.step(goal, max_speed, max_accel, dt);
@@ -56,9 +56,17 @@ impl JointShaper {
 
     /// Advances by `dt` towards `goal`, each joint's speed at most `max_speed` and its
     /// acceleration at most `max_accel`; returns the new pose.
-    pub fn step(&mut self, goal: &[f64; 4], max_speed: f64, max_accel: f64, dt: f64) -> [f64; 4] {
-        let dv_max = max_accel * dt;
-        for ((q, v), goal) in self.q.iter_mut().zip(&mut self.v).zip(goal) {
+    pub fn step(
+        &mut self,
+        goal: &[f64; 4],
+        max_speed: [f64; 4],
+        max_accel: [f64; 4],
+        dt: f64,
+    ) -> [f64; 4] {
+        for j in 0..4 {
+            let (q, v, goal) = (&mut self.q[j], &mut self.v[j], goal[j]);
+            let (max_speed, max_accel) = (max_speed[j], max_accel[j]);
+            let dv_max = max_accel * dt;
             let e = goal - *q;
             // The fastest speed from which a discrete-time braking at `max_accel` still
             // stops at the goal, and never a step past it.
@@ -88,7 +96,7 @@ mod tests {
         let mut s = JointShaper::at_rest([0.0; 4]);
         let mut path = vec![s.pose()];
         for _ in 0..400 {
-            path.push(s.step(&goal, vmax, amax, DT));
+            path.push(s.step(&goal, [vmax; 4], [amax; 4], DT));
         }
         for w in path.windows(3) {
             for ((a, b), c) in w[0].iter().zip(&w[1]).zip(&w[2]) {
@@ -130,9 +138,9 @@ mod tests {
             let mut within = JointShaper::at_rest([start, 0.0, 0.0, 0.0]);
             let mut plain = within;
             for _ in 0..500 {
-                let q = within.step_within(&goal, (lo, hi), vmax, amax, DT);
+                let q = within.step_within(&goal, (lo, hi), [vmax; 4], [amax; 4], DT);
                 assert!(q[0] <= hi[0], "from {start}: {} past the bound", q[0]);
-                passed_plain |= plain.step(&goal, vmax, amax, DT)[0] > hi[0];
+                passed_plain |= plain.step(&goal, [vmax; 4], [amax; 4], DT)[0] > hi[0];
             }
             assert!((within.pose()[0] - hi[0]).abs() < 1e-6);
         }
@@ -148,10 +156,10 @@ mod tests {
     fn reversal_is_acceleration_limited() {
         let mut s = JointShaper::at_rest([0.0; 4]);
         for _ in 0..100 {
-            s.step(&[2.0; 4], 1.0, 4.0, DT);
+            s.step(&[2.0; 4], [1.0; 4], [4.0; 4], DT);
         }
         assert!((s.velocity()[0] - 1.0).abs() < 1e-12);
-        s.step(&[-2.0; 4], 1.0, 4.0, DT);
+        s.step(&[-2.0; 4], [1.0; 4], [4.0; 4], DT);
         assert!((s.velocity()[0] - (1.0 - 4.0 * DT)).abs() < 1e-12);
     }
 }

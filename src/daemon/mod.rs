@@ -34,7 +34,9 @@ pub enum Event {
 /// On every wake-up, in this order (the way `quinn-proto`'s `Connection` is driven):
 ///
 /// 1. `handle_*` for each input that has come: [`Daemon::handle_mavlink`] for each decoded
-///    MAVLink message, [`Daemon::handle_servo_bytes`] for each chunk read from the servo port.
+///    MAVLink message, [`Daemon::handle_servo_bytes`] for each chunk read from the servo port
+///    (a driver that pays for each read, a system call, may read only while
+///    [`Daemon::awaits_servo_bytes`] says so).
 /// 2. [`Daemon::handle_timeout`] with the time now, whether or not the timeout passed: it is
 ///    cheap when nothing is due, and it is where a control cycle runs right after the sample
 ///    it uses, ends a servo instruction once its replies are in, and gives the bus its next
@@ -96,6 +98,13 @@ impl Daemon {
     /// Bytes read from the servo port.
     pub fn handle_servo_bytes(&mut self, bytes: &[u8]) {
         self.servo.on_bytes(bytes);
+    }
+
+    /// Whether reading the servo port at `now_s` can give anything of use: false while the
+    /// instruction in flight cannot have been answered yet by the bus's timing, and once it
+    /// is answered. Reading regardless is correct too, only dearer.
+    pub fn awaits_servo_bytes(&self, now_s: f64) -> bool {
+        self.servo.awaits_bytes(now_s)
     }
 
     /// Runs what is due at `now_s`: a servo instruction that is answered or past its wait

@@ -143,6 +143,17 @@ impl ServoPipeline {
         flight.tx.on_bytes(bytes);
     }
 
+    /// Whether bytes read from the port at `now_s` can be of use: not while the instruction
+    /// in flight cannot have been answered yet (its replies are not off the bus by their
+    /// timing), nor once it is answered. With nothing in flight they can: late replies to an
+    /// instruction that timed out are read and dropped then, not taken for the next one's.
+    pub fn awaits_bytes(&self, now_s: f64) -> bool {
+        match &self.in_flight {
+            Some(f) => !f.tx.is_complete() && now_s >= f.quiet_s - BUS_QUIET_GUARD_S,
+            None => true,
+        }
+    }
+
     /// At `now_s`: [`ServoPipeline::poll_outcome`], then [`ServoPipeline::transmit`].
     pub fn poll(&mut self, now_s: f64, out: &mut Vec<u8>) -> Option<BusEvent> {
         let ended = self.poll_outcome(now_s);

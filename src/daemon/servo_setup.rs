@@ -41,6 +41,12 @@ pub struct ServoPlan {
 /// the payload with a bounded current), the configured profile.
 pub fn plan(servos: &ServoConfig) -> Vec<ServoPlan> {
     let one = |id: u8, role: Role| {
+        // The base turns the arm about the yaw axis and has its own acceleration.
+        let profile_acceleration_raw = if id == servos.joint_ids[0] {
+            servos.base_profile_acceleration_raw
+        } else {
+            servos.profile_acceleration_raw
+        };
         let mode = match role {
             Role::Joint => operating_mode::POSITION,
             Role::Gripper => operating_mode::CURRENT_BASED_POSITION,
@@ -58,7 +64,7 @@ pub fn plan(servos: &ServoConfig) -> Vec<ServoPlan> {
                 ),
                 setting(
                     &xm430::PROFILE_ACCELERATION,
-                    i64::from(servos.profile_acceleration_raw),
+                    i64::from(profile_acceleration_raw),
                 ),
             ],
         }
@@ -80,18 +86,26 @@ mod tests {
         let servos = ServoConfig {
             profile_velocity_raw: 20,
             profile_acceleration_raw: 10,
+            base_profile_acceleration_raw: 21,
             ..Default::default()
         };
         let p = plan(&servos);
-        let ids: Vec<u8> = p.iter().map(|s| s.id).collect();
-        assert_eq!(ids, vec![11, 12, 13, 14, 15]);
-        let mode = |s: &ServoPlan| {
+        let value = |s: &ServoPlan, register| {
             s.settings
                 .iter()
-                .find(|x| x.register == &xm430::OPERATING_MODE)
+                .find(|x| x.register == register)
                 .unwrap()
                 .value
         };
+        // The base (joint 1) has its own profile acceleration; the rest share one.
+        let accel: Vec<i64> = p
+            .iter()
+            .map(|s| value(s, &xm430::PROFILE_ACCELERATION))
+            .collect();
+        assert_eq!(accel, [21, 10, 10, 10, 10]);
+        let ids: Vec<u8> = p.iter().map(|s| s.id).collect();
+        assert_eq!(ids, vec![11, 12, 13, 14, 15]);
+        let mode = |s: &ServoPlan| value(s, &xm430::OPERATING_MODE);
         assert!(p[..4].iter().all(|s| mode(s) == 3 && s.role == Role::Joint));
         assert_eq!((mode(&p[4]), p[4].role), (5, Role::Gripper));
         for s in &p {

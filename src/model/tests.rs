@@ -225,7 +225,7 @@ fn momentum_matches_the_sitl_plant_reaction() {
     for k in 1..=steps {
         plant.step(
             h,
-            &[0.0; 6],
+            &[0.0; sitl::rotors::MAX_ROTORS],
             &state_at(k as f64 * h),
             nalgebra::Vector3::zeros(),
         );

@@ -15,11 +15,14 @@ pub const START_UNIX_US: u64 = 1_798_761_600_000_000;
 /// Records `seconds` of the SITL's onboard link flying `scenario` (from the start of its
 /// pre-roll) as a tlog.
 pub fn record(scenario: &Scenario, config: &Config, seconds: f64) -> anyhow::Result<Vec<u8>> {
-    let mut vehicle = SimVehicle::new(
-        scenario,
-        config,
-        sitl::mav::Personality::new(sitl::mav::AutopilotKind::Px4, sitl::rotors::ROTORS),
+    let truth = crate::sim::vehicle::truth_config(config, scenario)?;
+    let autopilot = crate::sim::vehicle::autopilot(
+        &truth,
+        sitl::mav::AutopilotKind::Px4,
+        scenario.controller,
+        &[],
     )?;
+    let mut vehicle = SimVehicle::new(scenario, config, autopilot)?;
     let steps = (seconds / vehicle.dt()).round() as u64;
     let mut out = Vec::new();
     for _ in 0..steps {

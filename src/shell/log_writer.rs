@@ -1,15 +1,17 @@
 //! The flight log and the tlog, written on a thread of their own. A `write()` into the page
 //! cache can block for a second and more when the machine writes a lot (the kernel throttles
 //! a writer while dirty pages pile up), and the control loop must never wait on it: the loop
-//! hands each record to a bounded queue without blocking and the writer thread puts it in
-//! its file. The file rules stay those of [`crate::logfile::RecordFile`] (whole records only,
-//! one outage report per disk outage, resume); the writer sends each outage report back for
-//! the loop to tell the operator. A record that finds the queue full is dropped and counted,
+//! hands each record to a bounded queue without blocking and the writer thread, which takes
+//! what is queued every [`WRITER_PERIOD`] (it is never woken per record), puts it in its
+//! file. The file rules stay those of [`crate::logfile::RecordFile`] (whole records only, one
+//! outage report per disk outage, resume); the writer sends each outage report back for the
+//! loop to tell the operator. A record that finds the queue full is dropped and counted,
 //! and the loop says so once per stall; closing the writer writes everything queued, then
 //! syncs and closes the files.
 
-use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
+use std::sync::mpsc::{self, Receiver, SyncSender, TryRecvError, TrySendError};
 use std::thread::JoinHandle;
+use std::time::Duration;
 
 use crate::core::CycleRecord;
 use crate::flightlog::FlightLog;
@@ -17,6 +19,10 @@ use crate::logfile::{AppendFile, Outage, RecordFile};
 
 /// Records the queue holds: several seconds of the flight log and every frame at 200 Hz.
 pub const QUEUE_RECORDS: usize = 8192;
+
+/// How often the writer thread takes what is queued: a few records a cycle at 200 Hz, well
+/// within the queue, and the longest a record waits in memory before its write.
+const WRITER_PERIOD: Duration = Duration::from_millis(20);
 
 /// Drops closer together than this belong to one stall, reported once.
 const STALL_GAP_S: f64 = 1.0;
@@ -132,13 +138,24 @@ impl LogWriter {
             .name("aadc-log".into())
             .spawn(move || {
                 let mut files = files;
-                for record in records {
-                    if let Some(r) = files.write(record) {
-                        // The loop is gone only at shutdown, when nobody hears it anyway.
-                        let _ = report.send(r);
+                loop {
+                    // The queue is looked at every WRITER_PERIOD rather than waited on: a
+                    // thread blocked on it would be woken (a futex call in the loop and a
+                    // context switch) for every record, several a cycle.
+                    loop {
+                        match records.try_recv() {
+                            Ok(record) => {
+                                if let Some(r) = files.write(record) {
+                                    // The loop is gone only at shutdown, when nobody hears it.
+                                    let _ = report.send(r);
+                                }
+                            }
+                            Err(TryRecvError::Empty) => break,
+                            Err(TryRecvError::Disconnected) => return files.close(),
+                        }
                     }
+                    std::thread::sleep(WRITER_PERIOD);
                 }
-                files.close()
             })?;
         Ok(Self {
             queue,

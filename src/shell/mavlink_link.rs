@@ -28,6 +28,10 @@ enum Transport {
     Datagram {
         socket: Arc<UdpSocket>,
         fixed: Option<SocketAddr>,
+        /// The same socket (a duplicate descriptor, non-blocking) read directly by
+        /// [`Link::receive_waiting`]: tokio's `try_recv_from` answers from its cached
+        /// readiness, which its driver has not yet refreshed on a wake-up after a stall.
+        direct: std::net::UdpSocket,
     },
     /// `tcpin:`, `tcpout:`, `serial:`: one peer.
     Stream(StreamConnection),
@@ -68,15 +72,17 @@ pub async fn connect(url: &str, signing_key: Option<[u8; 32]>) -> anyhow::Result
                 "udpin" => (target, None),
                 _ => (SocketAddr::new(unspecified_like(target), 0), Some(target)),
             };
-            let socket = UdpSocket::bind(bind)
-                .await
+            let socket = std::net::UdpSocket::bind(bind)
                 .with_context(|| format!("cannot open MAVLink link {url}"))?;
+            socket.set_nonblocking(true)?;
             if mode == "udpbcast" {
                 socket.set_broadcast(true)?;
             }
+            let direct = socket.try_clone()?;
             Transport::Datagram {
-                socket: Arc::new(socket),
+                socket: Arc::new(UdpSocket::from_std(socket)?),
                 fixed,
+                direct,
             }
         }
         None => {
@@ -165,6 +171,27 @@ impl Link {
         }
     }
 
+    /// Every datagram already waiting in the socket, decoded, without waiting for more
+    /// (datagram links; a stream link leaves its bytes to the reader task). The main loop
+    /// takes these after the reader task's and before a cycle: after the daemon itself was
+    /// off the CPU, what the autopilot sent meanwhile sits in the socket, and the cycle must
+    /// judge the streams on it, not on the part the reader task has passed on so far (it
+    /// would see streams that never stopped as stale and go to failsafe).
+    pub fn receive_waiting(&self, allow: &AllowList, buffer: &mut [u8], out: &mut Vec<Received>) {
+        let Transport::Datagram { direct, .. } = &self.transport else {
+            return;
+        };
+        while let Ok((n, from)) = direct.recv_from(buffer) {
+            if allow.permits(from) {
+                out.extend(datagram_messages(
+                    &buffer[..n],
+                    from,
+                    self.signing.as_deref(),
+                ));
+            }
+        }
+    }
+
     /// Reads frames until the link fails, decoding each; frames that do not decode (unknown
     /// messages, bad enums, bad signatures) are skipped: garbage on the link must not stop the
     /// daemon. On a datagram link, datagrams from addresses `allow` refuses are not read.
@@ -210,19 +237,28 @@ async fn read_datagrams(
             }
             continue;
         }
-        let mut reader = MavlinkReader::new(&buffer[..n]);
-        // Ends at the datagram's end (an EOF error); bad frames are skipped inside.
-        while let Ok(raw) =
-            reader.read_raw_message_signed::<MavMessage>(MavlinkVersion::V2, signing.as_deref())
-        {
-            let Some(received) = decode(&raw, Some(from)) else {
-                continue;
-            };
+        for received in datagram_messages(&buffer[..n], from, signing.as_deref()) {
             if tx.send(received).await.is_err() {
                 return;
             }
         }
     }
+}
+
+/// The messages of one datagram from `from`; frames that do not decode (or whose signature
+/// fails) are skipped.
+fn datagram_messages(
+    datagram: &[u8],
+    from: SocketAddr,
+    signing: Option<&SigningData>,
+) -> Vec<Received> {
+    let mut reader = MavlinkReader::new(datagram);
+    let mut out = Vec::new();
+    // Ends at the datagram's end (an EOF error); bad frames are skipped inside.
+    while let Ok(raw) = reader.read_raw_message_signed::<MavMessage>(MavlinkVersion::V2, signing) {
+        out.extend(decode(&raw, Some(from)));
+    }
+    out
 }
 
 async fn read_stream(conn: StreamConnection, tx: mpsc::Sender<Received>) {

@@ -78,9 +78,9 @@ impl Logs {
     }
 
     /// Queues a frame received or sent, if a tlog is open.
-    fn frame(&mut self, daemon: &mut Daemon, now_s: f64, frame: &[u8]) {
+    fn frame(&mut self, daemon: &mut Daemon, now_s: f64, frame: impl Into<Vec<u8>>) {
         if self.tlog {
-            let frame = frame.to_vec();
+            let frame = frame.into();
             let unix_us = unix_us();
             let record = Record::Frame {
                 now_s,
@@ -200,7 +200,9 @@ pub async fn run_until(
 
     let mut port = BusPort::Open(opened.port);
     let (mav_tx, mut mav_rx) = mpsc::channel(256);
-    let reader = link.spawn_reader(mav_tx, allow);
+    let reader = link.spawn_reader(mav_tx, allow.clone());
+    let mut datagram = vec![0u8; 65_536];
+    let mut waiting = Vec::new();
     let mut destinations = Vec::new();
 
     let epoch = Instant::now();
@@ -248,8 +250,8 @@ pub async fn run_until(
         tokio::select! {
             biased;
             _ = &mut stop => break,
-            Some(m) = mav_rx.recv() => {
-                if let Some(to) = take_message(&mut daemon, router.as_mut(), &mut logs, now(), &m) {
+            Some(mut m) = mav_rx.recv() => {
+                if let Some(to) = take_message(&mut daemon, router.as_mut(), &mut logs, now(), &mut m) {
                     send_queued(&mut daemon, &mut link, &mut logs, &[to], now()).await;
                 }
             }
@@ -257,14 +259,29 @@ pub async fn run_until(
             else => break,
         }
         // Every wake-up follows the daemon's calling contract: every message that has come,
-        // the servos' replies so far, the time, then what it has to send.
-        while let Ok(m) = mav_rx.try_recv() {
-            if let Some(to) = take_message(&mut daemon, router.as_mut(), &mut logs, now(), &m) {
+        // the servos' replies so far, the time, then what it has to send. The time is the
+        // wake-up's, taken before the messages: a host that holds the daemon off the CPU
+        // between taking them and the cycle must not make the cycle judge the streams at a
+        // later instant than what it has been handed.
+        let wake_s = now();
+        while let Ok(mut m) = mav_rx.try_recv() {
+            if let Some(to) = take_message(&mut daemon, router.as_mut(), &mut logs, wake_s, &mut m)
+            {
                 send_queued(&mut daemon, &mut link, &mut logs, &[to], now()).await;
             }
         }
-        // The core faults on the silence while the port is gone.
-        while let Some(p) = port.port() {
+        // ... and what is still in the socket (`Link::receive_waiting`: the reader task may
+        // not have run since the daemon was last off the CPU).
+        link.receive_waiting(&allow, &mut datagram, &mut waiting);
+        for mut m in waiting.drain(..) {
+            if let Some(to) = take_message(&mut daemon, router.as_mut(), &mut logs, wake_s, &mut m)
+            {
+                send_queued(&mut daemon, &mut link, &mut logs, &[to], now()).await;
+            }
+        }
+        // The core faults on the silence while the port is gone. Read only what can be of
+        // use (a read is a system call; most wake-ups come before the replies can have).
+        while let Some(p) = port.port().filter(|_| daemon.awaits_servo_bytes(now())) {
             match p.read_now(&mut servo_bytes) {
                 Ok(0) => break,
                 Ok(n) => daemon.handle_servo_bytes(&servo_bytes[..n]),
@@ -282,7 +299,7 @@ pub async fn run_until(
             );
             daemon.notify(MavSeverity::MAV_SEVERITY_NOTICE, "AADC: servo bus reopened");
         }
-        daemon.handle_timeout(now());
+        daemon.handle_timeout(wake_s);
         to_servos.clear();
         while daemon.poll_servo_transmit(&mut to_servos) {}
         if !to_servos.is_empty()
@@ -359,7 +376,7 @@ fn take_message(
     router: Option<&mut Router>,
     logs: &mut Logs,
     now_s: f64,
-    m: &mavlink_link::Received,
+    m: &mut mavlink_link::Received,
 ) -> Option<std::net::SocketAddr> {
     let mut reply_to = None;
     if let (Some(router), Some(from)) = (router, m.from) {
@@ -384,7 +401,7 @@ fn take_message(
             }
         }
     }
-    logs.frame(daemon, now_s, &m.frame);
+    logs.frame(daemon, now_s, std::mem::take(&mut m.frame));
     daemon.handle_mavlink(now_s, &m.header, &m.message, m.signed);
     reply_to
 }

@@ -189,6 +189,7 @@ mod tests {
         let servos = ServoConfig {
             profile_velocity_raw: 20,
             profile_acceleration_raw: 10,
+            base_profile_acceleration_raw: 10,
             ..Default::default()
         };
         let setup = BusSetup {

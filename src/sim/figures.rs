@@ -83,7 +83,10 @@ fn panels_for(figure: &str, runs: &[RunSeries<'_>]) -> Vec<Panel> {
                 r.control_torque_nm[1]
             }),
         ],
-        "motor_speeds" => (0..6)
+        "motor_speeds" => (0..runs
+            .first()
+            .and_then(|r| r.rows.first())
+            .map_or(0, |r| r.motor_speeds().len()))
             .map(|i| {
                 per_run(
                     runs,

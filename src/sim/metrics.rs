@@ -13,8 +13,6 @@ pub struct RotorDrag {
     pub thrust_coeff: f64,
     /// Drag torque per unit thrust `k_m`, m.
     pub torque_per_thrust_m: f64,
-    /// Rotors in use: the trace's first `count` motor speeds (the others are empty slots).
-    pub count: usize,
 }
 
 impl Default for RotorDrag {
@@ -23,7 +21,6 @@ impl Default for RotorDrag {
         Self {
             thrust_coeff: 8.54858e-6,
             torque_per_thrust_m: 0.016,
-            count: 6,
         }
     }
 }
@@ -52,6 +49,9 @@ pub struct Metrics {
     pub max_motor_speed_rad_s: f64,
     /// ∫ Σ rotor drag torque × speed dt.
     pub rotor_energy_j: f64,
+    /// Peak |yaw rate| (body r), rad/s: far above a hover's, the vehicle lost yaw control.
+    #[serde(default)]
+    pub max_yaw_rate_rad_s: f64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub solver_median_us: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -104,7 +104,7 @@ fn check_finite(rows: &[&TraceRow]) -> Result<(), MetricsError> {
             ("time", std::slice::from_ref(&r.t_s)),
             ("position", &r.position_m),
             ("attitude", &r.attitude_rad),
-            ("motor speed", &r.motor_rad_s),
+            ("motor speed", r.motor_speeds()),
             ("control torque", &r.control_torque_nm),
         ];
         if let Some((what, _)) = groups
@@ -136,9 +136,11 @@ impl Metrics {
         check_finite(&m)?;
         let offset_sq = |r: &TraceRow| r.horizontal_offset_m().powi(2);
         let tilt_sq = |r: &TraceRow| r.tilt_rad().powi(2);
-        let used = rotors.count.clamp(1, 6);
-        let mean_speed = |r: &TraceRow| r.motor_rad_s[..used].iter().sum::<f64>() / used as f64;
-        let drag_power = |r: &TraceRow| r.motor_rad_s.iter().map(|&w| rotors.power_w(w)).sum();
+        let mean_speed = |r: &TraceRow| {
+            let w = r.motor_speeds();
+            w.iter().sum::<f64>() / w.len().max(1) as f64
+        };
+        let drag_power = |r: &TraceRow| r.motor_speeds().iter().map(|&w| rotors.power_w(w)).sum();
         let stats = match mode {
             Mode::Aadc => crate::postflight::summary::solve_time_stats(
                 solve_times
@@ -160,12 +162,13 @@ impl Metrics {
             mean_abs_control_torque_nm: time_mean(&m, TraceRow::control_torque_norm_nm),
             mean_motor_speed_rad_s: time_mean(&m, mean_speed),
             max_motor_speed_rad_s: max_of(&m, |r| {
-                r.motor_rad_s
+                r.motor_speeds()
                     .iter()
                     .copied()
                     .fold(f64::NEG_INFINITY, f64::max)
             }),
             rotor_energy_j: integral(&m, drag_power),
+            max_yaw_rate_rad_s: max_of(&m, |r| r.rates_rad_s[2].abs()),
             solver_median_us: stats.map(|s| s.0),
             solver_p99_us: stats.map(|s| s.1),
             solver_max_us: stats.map(|s| s.2),
@@ -325,14 +328,24 @@ mod tests {
                 let mut r = still_row(t);
                 r.attitude_rad = [0.1 * t, 0.0, 0.0];
                 r.control_torque_nm = [3.0 * t, 4.0 * t];
-                r.motor_rad_s = [400.0, 400.0, 400.0, 400.0, 400.0, 400.0 + 100.0 * t];
+                r.motor_rad_s = [
+                    400.0,
+                    400.0,
+                    400.0,
+                    400.0,
+                    400.0,
+                    400.0 + 100.0 * t,
+                    0.0,
+                    0.0,
+                ];
+                // A turn the wrong way at t = 1: the peak counts by its size.
+                r.rates_rad_s = [9.0, 9.0, if t == 1.0 { -4.0 } else { 1.0 }];
                 r
             })
             .collect();
         let rotors = RotorDrag {
             thrust_coeff: 1e-5,
             torque_per_thrust_m: 0.02,
-            count: 6,
         };
         let m = Metrics::from_trace("t", Mode::NoSwing, 2.0, &rows, &[], rotors).unwrap();
         close(m.max_tilt_deg, 0.2f64.to_degrees());
@@ -343,6 +356,7 @@ mod tests {
         // Mean speed 400 + 100 t / 6; time mean 400 + 100/6.
         close(m.mean_motor_speed_rad_s, 400.0 + 100.0 / 6.0);
         close(m.max_motor_speed_rad_s, 600.0);
+        close(m.max_yaw_rate_rad_s, 4.0);
         let p = |w: f64| 0.02 * 1e-5 * w * w * w;
         let power = |t: f64| 5.0 * p(400.0) + p(400.0 + 100.0 * t);
         close(

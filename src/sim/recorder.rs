@@ -17,6 +17,8 @@ pub struct Truth {
     pub row: TruthRow,
     /// The propellers' torque on the body, N·m.
     pub propeller_torque_nm: [f64; 3],
+    /// The vehicle's rotors: the first `motors` of `row.motors`.
+    pub motors: usize,
 }
 
 /// The daemon's latest word on each quantity.
@@ -71,6 +73,7 @@ impl Recorder {
             attitude_rad: r.euler,
             rates_rad_s: r.rate,
             motor_rad_s: r.motors,
+            motors: truth.motors,
             control_torque_nm: [truth.propeller_torque_nm[0], truth.propeller_torque_nm[1]],
             joint_desired_rad: d.joint_desired_rad.unwrap_or(r.joints),
             joint_rad: r.joints,

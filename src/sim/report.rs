@@ -310,7 +310,7 @@ mod tests {
             .map(|k| {
                 let mut r = still_row(0.1 * f64::from(k));
                 r.position_m = [offset, 0.0, -1.0];
-                r.motor_rad_s = [500.0; 6];
+                r.motor_rad_s = [500.0; sitl::rotors::MAX_ROTORS];
                 r.control_torque_nm = [0.0, offset];
                 r.disturbance_nm = [0.0, 1.0, 0.0];
                 r.swing_torque_nm = [0.0, if mode == Mode::Aadc { -0.75 } else { 0.0 }, 0.0];

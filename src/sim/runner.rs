@@ -75,13 +75,25 @@ impl Setup {
 
     /// The same with the configuration given.
     pub fn with_config(scenario: &Scenario, config: &Config) -> anyhow::Result<Self> {
+        let truth = vehicle::truth_config(config, scenario)?;
         Ok(Self {
             scenario: scenario.clone(),
             config: super::daemon::flight_config(config, scenario),
-            truth: vehicle::truth_config(config, scenario)?,
             operator: OperatorView::default(),
-            autopilot: Personality::new(AutopilotKind::Px4, sitl::rotors::ROTORS),
+            autopilot: vehicle::autopilot(&truth, AutopilotKind::Px4, scenario.controller, &[])?,
+            truth,
         })
+    }
+
+    /// The same flight with the vehicle playing `kind`, its parameters `settings` (`NAME=VALUE`)
+    /// over those of [`vehicle::autopilot`].
+    pub fn with_autopilot_kind(
+        self,
+        kind: AutopilotKind,
+        settings: &[String],
+    ) -> anyhow::Result<Self> {
+        let autopilot = vehicle::autopilot(&self.truth, kind, self.scenario.controller, settings)?;
+        Ok(self.with_autopilot(autopilot))
     }
 
     /// The same flight with the vehicle playing `autopilot`.

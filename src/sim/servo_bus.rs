@@ -109,6 +109,7 @@ mod tests {
         let servos = crate::config::ServoConfig {
             profile_velocity_raw: 200,
             profile_acceleration_raw: 10,
+            base_profile_acceleration_raw: 10,
             ..Default::default()
         };
         let plan = crate::daemon::servo_setup::plan(&servos);

@@ -3,6 +3,8 @@
 
 use std::fmt::Write as _;
 
+use sitl::rotors::{MAX_ROTORS, PerRotor};
+
 /// One sample of a run. Times are scenario time (negative during the pre-roll).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TraceRow {
@@ -14,8 +16,10 @@ pub struct TraceRow {
     pub attitude_rad: [f64; 3],
     /// True body rates p, q, r, rad/s.
     pub rates_rad_s: [f64; 3],
-    /// True rotor speeds, rad/s, PX4 hex-X numbering.
-    pub motor_rad_s: [f64; 6],
+    /// True rotor speeds, rad/s, in the airframe's motor order: the first `motors` slots.
+    pub motor_rad_s: PerRotor,
+    /// The vehicle's rotor count.
+    pub motors: usize,
     /// The propellers' roll and pitch torque on the body, N·m.
     pub control_torque_nm: [f64; 2],
     /// Joint angles the daemon commanded, rad.
@@ -33,6 +37,11 @@ pub struct TraceRow {
 }
 
 impl TraceRow {
+    /// The vehicle's rotor speeds, rad/s.
+    pub fn motor_speeds(&self) -> &[f64] {
+        &self.motor_rad_s[..self.motors.min(MAX_ROTORS)]
+    }
+
     /// Distance from the hover set point in the horizontal plane, m.
     pub fn horizontal_offset_m(&self) -> f64 {
         self.position_m[0].hypot(self.position_m[1])
@@ -50,22 +59,9 @@ impl TraceRow {
     }
 }
 
-/// The header of `trace.csv`, in column order.
-pub fn csv_header() -> String {
-    let mut cols: Vec<String> = [
-        "t_s",
-        "x_m",
-        "y_m",
-        "z_m",
-        "roll_rad",
-        "pitch_rad",
-        "yaw_rad",
-    ]
-    .iter()
-    .chain(&["p_rad_s", "q_rad_s", "r_rad_s"])
-    .map(|s| s.to_string())
-    .collect();
-    cols.extend((1..=6).map(|i| format!("motor{i}_rad_s")));
+/// The header of `trace.csv` for a vehicle of `motors` rotors, in column order.
+pub fn csv_header(motors: usize) -> String {
+    let mut cols = sitl::truth::state_columns(motors);
     cols.extend(["ctrl_roll_nm".into(), "ctrl_pitch_nm".into()]);
     cols.extend((1..=4).map(|i| format!("joint{i}_desired_rad")));
     cols.extend((1..=4).map(|i| format!("joint{i}_rad")));
@@ -76,18 +72,20 @@ pub fn csv_header() -> String {
     cols.join(",")
 }
 
-/// `trace.csv`: the header and one line per row. Numbers are printed with Rust's shortest
-/// round-trip form, so the file is a pure function of the rows (same run, same bytes).
+/// `trace.csv`: the header and one line per row, one motor column per rotor of the run's
+/// vehicle. Numbers are printed with Rust's shortest round-trip form, so the file is a pure
+/// function of the rows (same run, same bytes).
 pub fn to_csv(rows: &[TraceRow]) -> String {
     let mut out = String::with_capacity(rows.len() * 400);
-    out.push_str(&csv_header());
+    let motors = rows.first().map_or(0, |r| r.motors.min(MAX_ROTORS));
+    out.push_str(&csv_header(motors));
     out.push('\n');
     for r in rows {
         let fields = std::iter::once(r.t_s)
             .chain(r.position_m)
             .chain(r.attitude_rad)
             .chain(r.rates_rad_s)
-            .chain(r.motor_rad_s)
+            .chain(r.motor_rad_s[..motors].iter().copied())
             .chain(r.control_torque_nm)
             .chain(r.joint_desired_rad)
             .chain(r.joint_rad)
@@ -117,7 +115,8 @@ pub(crate) mod tests {
             position_m: [0.0; 3],
             attitude_rad: [0.0; 3],
             rates_rad_s: [0.0; 3],
-            motor_rad_s: [0.0; 6],
+            motor_rad_s: [0.0; MAX_ROTORS],
+            motors: 6,
             control_torque_nm: [0.0; 2],
             joint_desired_rad: [0.0; 4],
             joint_rad: [0.0; 4],

@@ -12,18 +12,19 @@ use anyhow::Context as _;
 use dynamixel::mock::MockBus;
 use dynamixel::transaction::Timing;
 use sitl::arm::{ArmTruth, DhRow, LinkInertia, M3, V3};
-use sitl::mav::{Link, Personality};
+use sitl::autopilot::Controller;
+use sitl::mav::{AutopilotKind, Link, Personality};
 use sitl::plant::PlantParams;
-use sitl::rotors::{ROTORS, RotorParams};
+use sitl::rotors::{MAX_ROTORS, RotorParams};
 use sitl::scenario::Scenario;
-use sitl::servos::{ARM_IDS, arm_bus};
+use sitl::servos::arm_bus_at;
 use sitl::vehicle::{Vehicle, VehicleConfig};
 
 use super::metrics::RotorDrag;
 use super::recorder::Truth;
 use super::servo_bus::TimedBus;
 use crate::airframe::geometry;
-use crate::config::Config;
+use crate::config::{Config, ThrustModelKind};
 
 /// The vehicle and its bus.
 pub struct SimVehicle {
@@ -50,12 +51,7 @@ impl SimVehicle {
         config: &Config,
         autopilot: Personality,
     ) -> anyhow::Result<Self> {
-        let mut bus = arm_bus();
-        for (id, q) in ARM_IDS.iter().zip(config.servos.home_pose_rad) {
-            if let Some(s) = bus.servo_mut(*id) {
-                s.place_at_rad(q);
-            }
-        }
+        let bus = arm_bus_at(config.servos.home_pose_rad);
         let plant = plant_params(&truth_config(config, scenario)?)?;
         let mut vehicle_config = VehicleConfig::new(plant, scenario);
         vehicle_config.personality = autopilot;
@@ -110,6 +106,7 @@ impl SimVehicle {
         Truth {
             row: flight.truth(),
             propeller_torque_nm: torque.into(),
+            motors: flight.plant().params().rotors.used(),
         }
     }
 }
@@ -120,8 +117,87 @@ pub fn rotor_drag(truth: &Config) -> RotorDrag {
     RotorDrag {
         thrust_coeff: v.rotor_thrust_coeff,
         torque_per_thrust_m: v.rotor_drag_coeff_m,
-        count: crate::airframe::Airframe::from_config(v).map_or(ROTORS, |a| a.rotor_count()),
     }
+}
+
+// Every layout the configuration accepts fits the SITL's rotor slots.
+const _: () = assert!(geometry::MAX_ROTORS <= MAX_ROTORS);
+
+/// The rotors a configuration describes, where [`geometry::rotors`] puts them (as for the
+/// daemon's model).
+fn layout(config: &Config) -> anyhow::Result<Vec<crate::airframe::Rotor>> {
+    let v = &config.vehicle;
+    geometry::rotors(
+        v.airframe,
+        v.motor_numbering,
+        v.rotor_arm_m,
+        &v.rotors,
+        v.rotor_drag_coeff_m,
+    )
+    .map_err(|e| anyhow::anyhow!("key `vehicle.airframe`: {e}"))
+}
+
+/// The autopilot a simulated vehicle of `truth` plays: `kind`, with motor i on the output
+/// channel `vehicle.output_channels` gives it (output i when empty), so its motor messages
+/// list exactly the outputs the airframe uses; its thrust-curve parameters those the
+/// configuration names when `vehicle.thrust_model` is this autopilot's (PX4: each motor's
+/// output's PWM_MAIN_MINn/MAXn and THR_MDL_FAC, `speed_linear` being THR_MDL_FAC = 1;
+/// ArduPilot: MOT_PWM_MIN/MAX, MOT_SPIN_MIN/MAX, MOT_THST_EXPO), else its own defaults; the
+/// parameters of the cascade `controller` at their defaults; then `settings` (`NAME=VALUE`, as
+/// `aadc-sitl --param`) over them.
+pub fn autopilot(
+    truth: &Config,
+    kind: AutopilotKind,
+    controller: Controller,
+    settings: &[String],
+) -> anyhow::Result<Personality> {
+    let motors = layout(truth)?.len();
+    let channels = crate::thrust_model::output_channels(&truth.vehicle.output_channels, motors)
+        .iter()
+        .map(|&c| {
+            usize::from(c)
+                .checked_sub(1)
+                .with_context(|| format!("key `vehicle.output_channels`: channel {c}"))
+        })
+        .collect::<anyhow::Result<Vec<usize>>>()?;
+    let v = &truth.vehicle;
+    let curve: Vec<(String, f64)> = match (kind, v.thrust_model) {
+        (AutopilotKind::Px4, ThrustModelKind::Px4 | ThrustModelKind::SpeedLinear) => {
+            let fac = match v.thrust_model {
+                ThrustModelKind::Px4 => v.thr_mdl_fac,
+                _ => 1.0,
+            };
+            channels
+                .iter()
+                .enumerate()
+                .flat_map(|(motor, ch)| {
+                    [
+                        (format!("PWM_MAIN_MIN{}", ch + 1), v.pwm_min_us.motor(motor)),
+                        (format!("PWM_MAIN_MAX{}", ch + 1), v.pwm_max_us.motor(motor)),
+                    ]
+                })
+                .chain([("THR_MDL_FAC".to_string(), fac)])
+                .collect()
+        }
+        (AutopilotKind::ArduPilot, ThrustModelKind::Ardupilot) => vec![
+            ("MOT_PWM_MIN".into(), v.pwm_min_us.motor(0)),
+            ("MOT_PWM_MAX".into(), v.pwm_max_us.motor(0)),
+            ("MOT_SPIN_MIN".into(), v.spin_min),
+            ("MOT_SPIN_MAX".into(), v.spin_max),
+            ("MOT_THST_EXPO".into(), v.thrust_expo),
+        ],
+        _ => vec![],
+    };
+    let mut p = Personality::for_outputs(kind, &channels)
+        .map_err(|e| anyhow::anyhow!("the simulated autopilot: {e}"))?;
+    for (name, value) in curve {
+        p.set(&name, value)
+            .map_err(|e| anyhow::anyhow!("the simulated autopilot: {e}"))?;
+    }
+    p.serve_cascade(controller);
+    p.apply(settings)
+        .map_err(|e| anyhow::anyhow!("the simulated autopilot: {e}"))?;
+    Ok(p)
 }
 
 /// The simulated vehicle's configuration: `config` with the keys of the scenario's
@@ -148,26 +224,12 @@ pub fn truth_config(config: &Config, scenario: &Scenario) -> anyhow::Result<Conf
     Ok(Config::from_toml_str(&text, &origin)?)
 }
 
-/// The simulated vehicle a configuration describes: body, rotors (where
-/// [`geometry::rotors`] puts them, as for the daemon's model) and arm. The SITL has six rotor
-/// slots (`sitl::rotors`), so a layout of more rotors is refused here, naming the key.
+/// The simulated vehicle a configuration describes: body, rotors ([`layout`]) and arm.
 pub fn plant_params(config: &Config) -> anyhow::Result<PlantParams> {
     let v = &config.vehicle;
     let a = &config.arm;
     let v3 = |p: [f64; 3]| V3::new(p[0], p[1], p[2]);
-    let layout = geometry::rotors(
-        v.airframe,
-        v.motor_numbering,
-        v.rotor_arm_m,
-        &v.rotors,
-        v.rotor_drag_coeff_m,
-    )
-    .map_err(|e| anyhow::anyhow!("key `vehicle.airframe`: {e}"))?;
-    anyhow::ensure!(
-        layout.len() <= ROTORS,
-        "key `vehicle.airframe`: the SITL flies up to {ROTORS} rotors, this vehicle has {}",
-        layout.len()
-    );
+    let layout = layout(config)?;
     let slot = |i: usize| layout.get(i);
     let positions =
         std::array::from_fn(|i| slot(i).map_or(V3::zeros(), |r| V3::new(r.x_m, r.y_m, 0.0)));
@@ -268,12 +330,7 @@ mod tests {
     fn the_simulated_vehicle_is_the_scenario_s_and_the_daemon_keeps_its_own() {
         let config = Config::default();
         let hover = |s: &Scenario| {
-            let v = SimVehicle::new(
-                s,
-                &config,
-                Personality::new(sitl::mav::AutopilotKind::Px4, sitl::rotors::ROTORS),
-            )
-            .unwrap();
+            let v = SimVehicle::new(s, &config, Personality::new(AutopilotKind::Px4, 6)).unwrap();
             v.inner.rotor_speeds().iter().sum::<f64>() / 6.0
         };
         let exact = Scenario {
@@ -306,6 +363,8 @@ mod tests {
             geometry::Layout::QuadX,
             geometry::Layout::QuadPlus,
             geometry::Layout::HexPlus,
+            geometry::Layout::OctoX,
+            geometry::Layout::OctoPlus,
             geometry::Layout::Y6,
         ] {
             config.vehicle.airframe = layout;
@@ -329,12 +388,9 @@ mod tests {
                 duration_s: 1.0,
                 ..Scenario::builtin("sim1").unwrap()
             };
-            let v = SimVehicle::new(
-                &s,
-                &config,
-                Personality::new(sitl::mav::AutopilotKind::Px4, sitl::rotors::ROTORS),
-            )
-            .unwrap();
+            let autopilot = autopilot(&config, AutopilotKind::Px4, Controller::Paper, &[]).unwrap();
+            assert_eq!(autopilot.motors(), rotors.len());
+            let v = SimVehicle::new(&s, &config, autopilot).unwrap();
             let speeds = v.inner.rotor_speeds();
             let (used, empty) = speeds.split_at(rotors.len());
             assert!(
@@ -342,13 +398,91 @@ mod tests {
                 "{layout:?} {speeds:?}"
             );
             assert!(empty.iter().all(|w| *w == 0.0), "{layout:?} {speeds:?}");
+            // An autopilot of another motor count is refused at boot, naming both.
+            let e = SimVehicle::new(&s, &config, Personality::new(AutopilotKind::Px4, 5))
+                .err()
+                .unwrap()
+                .to_string();
+            assert!(
+                e.contains("drives 5 motors")
+                    && e.contains(&format!("has {} rotors", rotors.len())),
+                "{e}"
+            );
         }
-        config.vehicle.airframe = geometry::Layout::OctoX;
-        let e = plant_params(&config).unwrap_err().to_string();
+    }
+
+    #[test]
+    fn the_autopilot_drives_the_configured_output_channels() {
+        let mut config = Config::default();
+        config.vehicle.airframe = geometry::Layout::QuadX;
+        config.vehicle.output_channels = vec![5, 6, 7, 8];
+        let px4 = autopilot(&config, AutopilotKind::Px4, Controller::Paper, &[]).unwrap();
+        assert_eq!(px4.motor_channels().unwrap(), [4, 5, 6, 7]);
+        assert_eq!(px4.param("PWM_MAIN_FUNC5"), Some(101.0));
+        assert_eq!(px4.param("PWM_MAIN_FUNC1"), Some(0.0));
+        // Settings go over the configured map, and a broken result is refused.
+        let swapped = [
+            "PWM_MAIN_FUNC5=102".to_string(),
+            "PWM_MAIN_FUNC6=101".to_string(),
+        ];
+        let p = autopilot(&config, AutopilotKind::Px4, Controller::Paper, &swapped).unwrap();
+        assert_eq!(p.motor_channels().unwrap(), [5, 4, 6, 7]);
+        let e = autopilot(
+            &config,
+            AutopilotKind::Px4,
+            Controller::Paper,
+            &swapped[..1],
+        )
+        .unwrap_err();
         assert!(
-            e.contains("vehicle.airframe") && e.contains("this vehicle has 8"),
-            "{e}"
+            format!("{e:#}").contains("no output has motor 1's function"),
+            "{e:#}"
         );
+        // Outputs past PX4's eight PWM_MAIN: ArduPilot has them, PX4 does not.
+        config.vehicle.output_channels = vec![1, 2, 3, 12];
+        let ap = autopilot(&config, AutopilotKind::ArduPilot, Controller::Paper, &[]).unwrap();
+        assert_eq!(ap.param("SERVO12_FUNCTION"), Some(36.0));
+        let e = autopilot(&config, AutopilotKind::Px4, Controller::Paper, &[]).unwrap_err();
+        assert!(format!("{e:#}").contains("output 12"), "{e:#}");
+    }
+
+    #[test]
+    fn the_autopilot_has_the_configured_curve_and_each_motor_s_pulse_range() {
+        let mut config = Config::default();
+        config.vehicle.airframe = geometry::Layout::QuadX;
+        config.vehicle.output_channels = vec![3, 4, 1, 2];
+        config.vehicle.thrust_model = ThrustModelKind::Px4;
+        config.vehicle.thr_mdl_fac = 0.3;
+        config.vehicle.pwm_min_us =
+            crate::config::PulseUs::PerMotor(vec![1100.0, 1075.0, 1000.0, 1125.0]);
+        config.validate("test").unwrap();
+        let px4 = autopilot(&config, AutopilotKind::Px4, Controller::Paper, &[]).unwrap();
+        // Motor 1 is on output 3, motor 3 on output 1.
+        assert_eq!(px4.param("PWM_MAIN_MIN3"), Some(1100.0));
+        assert_eq!(px4.param("PWM_MAIN_MIN4"), Some(1075.0));
+        assert_eq!(px4.param("PWM_MAIN_MIN1"), Some(1000.0));
+        assert_eq!(px4.param("PWM_MAIN_MIN2"), Some(1125.0));
+        assert_eq!(px4.param("PWM_MAIN_MAX2"), Some(2000.0));
+        assert_eq!(px4.param("THR_MDL_FAC"), Some(0.3));
+        // The default vehicle's PX4 is the paper convention: THR_MDL_FAC = 1, 1000-2000 µs.
+        let paper = autopilot(
+            &Config::default(),
+            AutopilotKind::Px4,
+            Controller::Paper,
+            &[],
+        )
+        .unwrap();
+        assert_eq!(paper, Personality::new(AutopilotKind::Px4, 6));
+        // ArduPilot takes the configured curve only when the configuration says ArduPilot's.
+        let mut c = Config::default();
+        let defaults = autopilot(&c, AutopilotKind::ArduPilot, Controller::Paper, &[]).unwrap();
+        assert_eq!(defaults, Personality::new(AutopilotKind::ArduPilot, 6));
+        c.vehicle.thrust_model = ThrustModelKind::Ardupilot;
+        c.vehicle.thrust_expo = 0.3;
+        c.vehicle.pwm_min_us = 1100.0.into();
+        let ap = autopilot(&c, AutopilotKind::ArduPilot, Controller::Paper, &[]).unwrap();
+        assert_eq!(ap.param("MOT_THST_EXPO"), Some(0.3));
+        assert_eq!(ap.param("MOT_PWM_MIN"), Some(1100.0));
     }
 
     #[test]

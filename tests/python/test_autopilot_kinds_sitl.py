@@ -4,7 +4,8 @@ configured as that autopilot is (its torque source, `vehicle.output_channels`,
 `vehicle.thrust_model`), must rebuild the propellers' torque from what the autopilot really
 sends (PX4: ACTUATOR_OUTPUT_STATUS in µs; ArduPilot: ESC_TELEMETRY_1_TO_4 and 5_TO_8, rpm by
 output channel), so that its disturbance estimate (the flight log's τ̂_lum, swing off) follows
-the scenario's true disturbance from the SITL's truth file. A 12 s scenario per autopilot.
+the scenario's true disturbance from the SITL's truth file; and the same for the example quad-X
+(deploy/quad-x.toml) given to both. A 12 s scenario per flight.
 """
 
 import csv
@@ -46,6 +47,18 @@ torque_source = "esc_telemetry"
 output_channels = [3, 4, 5, 6, 7, 8]
 thrust_model = "ardupilot"
 """,
+}
+
+# The example quad-X on PX4 as `aadc-sitl --config` builds it: four rotors on outputs 1-4, the
+# daemon configured with the same [vehicle] table.
+QUAD_X = ROOT / "deploy" / "quad-x.toml"
+QUAD = {
+    "sitl": ["--autopilot-kind", "px4", "--config", str(QUAD_X)],
+    "config": """
+[mavlink]
+torque_source = "actuator_output_status"
+[vehicle]"""
+    + QUAD_X.read_text().split("[vehicle]", 1)[1].split("\n[", 1)[0],
 }
 
 
@@ -120,7 +133,7 @@ def tracking_error(truth, log, offset_s):
     return math.sqrt(err / n), math.sqrt(dist / n)
 
 
-@pytest.mark.parametrize("name,kind", [("px4", PX4), ("ardupilot", ARDUPILOT)])
+@pytest.mark.parametrize("name,kind", [("px4", PX4), ("ardupilot", ARDUPILOT), ("quad-x", QUAD)])
 def test_the_daemon_reads_each_autopilot_and_tracks_the_true_disturbance(tmp_path, name, kind):
     truth, log, offset_s = fly(tmp_path, kind)
     err, dist = tracking_error(truth, log, offset_s)

@@ -6,6 +6,7 @@ command, acks), the failsafe on a cut link, and garbage on the link.
 """
 
 import random
+import signal
 import time
 
 import pytest
@@ -119,6 +120,31 @@ def test_link_cut_mid_flight_is_failsafe_with_statustext_and_clean_exit(daemon):
     states = {line.split(",")[1] for line in lines[1:]}
     assert {"idle", "active", "failsafe"} <= states
     assert all(len(line.split(",")) == len(header) for line in lines[1:])
+
+
+def test_a_daemon_held_off_the_cpu_judges_the_streams_on_what_came_meanwhile(daemon):
+    """The daemon stopped for longer than the failsafe timeout (SIGSTOP: as a loaded machine
+    holds it off the CPU) while the autopilot streams on: on waking it reads what came
+    meanwhile before its cycle judges the streams, so it stays active (no failsafe: the data
+    never stopped). The servos never stopped either: no fault."""
+    ap, logs, run = daemon
+    assert ap.pump(5, lambda m: ap.from_daemon(m, "HEARTBEAT") and m.get_srcSystem() == AP_SYSID)
+    ap.mav.mav.param_set_send(AP_SYSID, DAEMON_COMP, b"AADC_ENABLE", 1.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+    active = ap.pump(8, lambda m: m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "AADC_STATE" and m.value == 1.0)
+    assert active is not None, "never active while enabled, armed and streaming"
+    ap.pump(1.0)
+    for _ in range(3):
+        run.send_signal(signal.SIGSTOP)
+        ap.pump(0.8)  # the failsafe timeout is 0.5 s
+        run.send_signal(signal.SIGCONT)
+        ap.pump(1.0)
+    run.terminate()
+    assert run.wait(timeout=10) == 0
+    (csv,) = logs.glob("aadc-*.csv")
+    rows = [line.split(",") for line in csv.read_text().splitlines()[1:]]
+    t_active = next(float(r[0]) for r in rows if r[1] == "active")
+    states = [r[1] for r in rows if float(r[0]) > t_active]
+    assert set(states) == {"active"}, sorted(set(states))
 
 
 def test_garbage_and_malformed_frames_are_ignored_and_the_rate_holds(daemon):

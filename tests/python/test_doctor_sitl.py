@@ -186,7 +186,8 @@ def test_an_ardupilot_read_as_the_paper_vehicle_is_told_key_values_and_fix(ardup
     assert 'set vehicle.thrust_model = "ardupilot"' in done.stdout, done.stdout
 
 
-def test_an_ardupilot_configured_as_it_is_is_ready(ardupilot_sitl, tmp_path):
+def ardupilot_config(tmp_path):
+    """The daemon's configuration for the ARDUPILOT vehicle as it is."""
     config = tmp_path / "ardupilot.toml"
     config.write_text(
         """
@@ -198,6 +199,11 @@ thrust_model = "ardupilot"
 thrust_expo = 0.3
 """
     )
+    return config
+
+
+def test_an_ardupilot_configured_as_it_is_is_ready(ardupilot_sitl, tmp_path):
+    config = ardupilot_config(tmp_path)
     done, took, _ = run_doctor(ardupilot_sitl, config=config)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "(ArduPilot), armed" in done.stdout
@@ -205,3 +211,48 @@ thrust_expo = 0.3
     # Through ArduPilot's curve the hover pulses carry the vehicle's weight.
     assert "ok      torque source" in done.stdout, done.stdout
     assert took < 5.0, took
+
+
+def notes(out):
+    return [line for line in out.splitlines() if line.startswith("note")]
+
+
+def doctor_on_sitl(tmp_path, extra, config=None):
+    proc, onboard, link = start_sitl(tmp_path, extra)
+    try:
+        done, _, _ = run_doctor((onboard, link), config=config)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+    return done
+
+
+def test_the_doctor_reads_px4s_tuning_and_names_an_integrator_limit_below_the_arms_load(tmp_path):
+    """The SITL's PX4 cascade serves its parameters and flies what it serves: with
+    MC_PR_INT_LIM below the 0.080 its pitch integrator holds with the arm at home, the doctor
+    says so from the value it read; the other tuning it read at PX4's defaults is fine."""
+    done = doctor_on_sitl(tmp_path, ["--controller", "px4", "--param", "MC_PR_INT_LIM=0.05"])
+    assert done.returncode == 0, done.stdout + done.stderr  # a note never refuses
+    n = notes(done.stdout)
+    assert len(n) == 1, done.stdout
+    assert "MC_PR_INT_LIM = 0.05" in n[0] and "cannot hold it" in n[0], done.stdout
+    assert "MC_PITCHRATE_I = 0.2 (1.0× the default 0.2)" in done.stdout, done.stdout
+    assert "MPC_XY_P = 0.95, MPC_XY_VEL_P_ACC = 1.8" in done.stdout, done.stdout
+    # The SITL has no MC_AIRMODE to read.
+    assert "did not answer for MC_AIRMODE" in done.stdout, done.stdout
+    # At the defaults nothing is noted.
+    done = doctor_on_sitl(tmp_path, ["--controller", "px4"])
+    assert notes(done.stdout) == [], done.stdout
+    assert "MC_PR_INT_LIM = 0.3 (default 0.3)" in done.stdout, done.stdout
+
+
+def test_the_doctor_reads_ardupilots_tuning_and_names_a_soft_position_loop(tmp_path):
+    config = ardupilot_config(tmp_path)
+    extra = ARDUPILOT + ["--controller", "ardupilot", "--param", "PSC_POSXY_P=0.4"]
+    done = doctor_on_sitl(tmp_path, extra, config=config)
+    assert done.returncode == 0, done.stdout + done.stderr
+    n = notes(done.stdout)
+    assert len(n) == 1, done.stdout
+    assert "PSC_POSXY_P = 0.4, PSC_VELXY_P = 2" in n[0] and "0.40× the default" in n[0], done.stdout
+    assert "ATC_RAT_PIT_IMAX = 0.5 (default 0.5)" in done.stdout, done.stdout
+    assert not any("MC_" in line for line in done.stdout.splitlines() if "tuning" in line)

@@ -88,7 +88,7 @@ class GroundStation:
 RANDOM_STEPS = Path(__file__).resolve().parent / "scenarios" / "random-steps.toml"
 
 
-def fly_sim2(tmp, enable, scenario="sim2", flight_s=50):
+def fly_sim2(tmp, enable, scenario="sim2", flight_s=50, config_text=CONFIG):
     """Flies `scenario` (sim2, or a file) once in real time with the daemon in the loop, its
     pre-roll and measured part lasting `flight_s`; returns the truth rows and the daemon's log."""
     tmp.mkdir()
@@ -97,7 +97,7 @@ def fly_sim2(tmp, enable, scenario="sim2", flight_s=50):
     truth = tmp / "truth.csv"
     servo_record = tmp / "servos.rec"
     config = tmp / "aadc.toml"
-    config.write_text(CONFIG)
+    config.write_text(config_text)
     sitl = subprocess.Popen(
         [
             str(BIN_DIR / "aadc-sitl"),
@@ -281,8 +281,12 @@ def random_steps(tmp_path_factory):
     scenario = tomllib.loads(RANDOM_STEPS.read_text())
     flight_s = scenario["settle_s"] + scenario["duration_s"]
     assert flight_s <= 30, "keep the real-time flights short"
-    off_rows, _, off_excuse = fly_sim2(tmp / "no-swing", False, RANDOM_STEPS, flight_s)
-    on_rows, _, on_excuse = fly_sim2(tmp / "aadc", True, RANDOM_STEPS, flight_s)
+    # The daemon is told the scenario's payload, as the operator configures it for the flight
+    # and as `aadc sim` does (`sim::daemon::flight_config`); a daemon that believes it carries
+    # a payload the vehicle does not have swings against a torque that is not there.
+    flown = CONFIG + f"\n[arm]\npayload_kg = {scenario['load_kg']}\n"
+    off_rows, _, off_excuse = fly_sim2(tmp / "no-swing", False, RANDOM_STEPS, flight_s, flown)
+    on_rows, _, on_excuse = fly_sim2(tmp / "aadc", True, RANDOM_STEPS, flight_s, flown)
     duration_s = scenario["duration_s"]
     off, on = peak_offset(off_rows, duration_s), peak_offset(on_rows, duration_s)
     print(
@@ -292,12 +296,6 @@ def random_steps(tmp_path_factory):
     return off, on, sim_ratio, off_excuse or on_excuse
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="open: the real-time flight and `aadc sim` disagree on this scenario (measured real "
-    "time 0.46 against aadc sim 0.29 on a quiet machine); the limit stays 0.1 until the cause "
-    "is found",
-)
 def test_random_steps_in_real_time_match_aadc_sim(random_steps):
     off, on, sim_ratio, excuse = random_steps
     rig_stalled(excuse)

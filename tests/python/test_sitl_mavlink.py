@@ -160,6 +160,36 @@ def test_heartbeat_is_an_armed_px4_hexarotor(sitl):
     assert sitl.companion.mavlink20()
 
 
+def test_a_quad_configuration_is_a_quadrotor_on_four_outputs(tmp_path):
+    """`aadc-sitl --config deploy/quad-x.toml`: the heartbeat says QUADROTOR (both autopilots'
+    rule for four rotors) and every motor message lists the four outputs the quad uses."""
+    s = Sitl(tmp_path, extra=["--config", str(ROOT / "deploy" / "quad-x.toml")])
+    try:
+        drain(s.companion)
+        hb = recv_from_vehicle(s.companion, "HEARTBEAT")
+        assert hb is not None and hb.type == apm.MAV_TYPE_QUADROTOR, hb
+        msgs = collect(s.companion, 1.5)
+        aos = [m for m in msgs if m.get_type() == "ACTUATOR_OUTPUT_STATUS"]
+        assert len(aos) >= 10
+        for a in aos:
+            assert a.active == 4, a
+            assert all(1000.0 < us < 2000.0 for us in a.actuator[:4]), a.actuator[:4]
+            assert all(us == 0.0 for us in a.actuator[4:]), a.actuator[4:8]
+        raw = [m for m in msgs if m.get_type() == "SERVO_OUTPUT_RAW"]
+        assert raw
+        for r in raw:
+            pwm = [getattr(r, f"servo{n}_raw") for n in range(1, 17)]
+            assert all(1000 < p < 2000 for p in pwm[:4]) and not any(pwm[4:]), pwm
+        escs = [esc_status(m) for m in msgs if m.get_type() in ("ESC_STATUS", "UNKNOWN_291")]
+        assert escs
+        # Four ESCs: one message of four, every one a spinning motor.
+        assert all(e["index"] == 0 and all(r > 0 for r in e["rpm"]) for e in escs), escs[:2]
+    finally:
+        code, err = s.stop()
+    assert code == 0, err
+    assert s.truth.read_text().splitlines()[0].count("motor") == 4
+
+
 def test_every_stream_at_its_rate_with_real_fields(sitl):
     drain(sitl.companion)
     msgs = collect(sitl.companion, 3.0)

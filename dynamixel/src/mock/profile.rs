@@ -194,6 +194,70 @@ impl Motion {
     }
 }
 
+/// The motions a servo has been on, each from the instant its goal arrived. The state at a
+/// time is the one of the motion that had started by then: a caller on a clock behind the
+/// bus's (the SITL's plant, stepping to an instant its pty server has already passed) sees
+/// the servo as it was then, not a goal that had not yet arrived. A simulation on one clock
+/// only ever asks about the present, where this is the latest motion.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Timeline {
+    /// Oldest first; the last is the present motion.
+    motions: std::collections::VecDeque<Motion>,
+}
+
+impl Timeline {
+    /// How far back a motion is kept after the next one replaced it, s: far more than a
+    /// clock lags behind the bus (a tick, or a stall of a loaded machine).
+    const HISTORY_S: f64 = 1.0;
+    /// At most this many motions are kept, however short-lived.
+    const MAX_MOTIONS: usize = 256;
+
+    pub fn new(motion: Motion) -> Timeline {
+        Timeline {
+            motions: std::collections::VecDeque::from([motion]),
+        }
+    }
+
+    /// The motion a goal (or a hold) starts at its own `t0`.
+    pub fn push(&mut self, motion: Motion) {
+        let newest = motion.t0;
+        // A motion replaced at or before the new one's start can no longer be asked for.
+        while self.motions.back().is_some_and(|m| m.t0 >= newest) {
+            self.motions.pop_back();
+        }
+        self.motions.push_back(motion);
+        while self.motions.len() > Self::MAX_MOTIONS
+            || self
+                .motions
+                .get(1)
+                .is_some_and(|next| next.t0 < newest - Self::HISTORY_S)
+        {
+            self.motions.pop_front();
+        }
+    }
+
+    /// The present motion (the latest goal's).
+    pub fn latest(&self) -> &Motion {
+        self.motions
+            .back()
+            .expect("a timeline holds at least one motion")
+    }
+
+    /// The motion the servo was on at `t`.
+    pub fn motion_at(&self, t: f64) -> &Motion {
+        self.motions
+            .iter()
+            .rev()
+            .find(|m| m.t0 <= t)
+            .unwrap_or_else(|| self.motions.front().expect("at least one motion"))
+    }
+
+    /// The state at `t`.
+    pub fn at(&self, t: f64) -> Kinematics {
+        self.motion_at(t).at(t)
+    }
+}
+
 struct Builder {
     t: f64,
     p: f64,
@@ -477,5 +541,43 @@ mod tests {
         assert!(m.is_running(1e9));
         assert_eq!(m.at(10.0).velocity, 100.0);
         assert!((m.at(10.0).position - (100.0 * 10.0 - 5.0)).abs() < 1e-9);
+    }
+
+    /// Asked about an instant before the latest goal arrived, a timeline answers from the
+    /// motion the servo was on then; across the goal's arrival the state is continuous.
+    #[test]
+    fn a_timeline_answers_for_the_instant_asked() {
+        let spec = ProfileSpec::Velocity {
+            v_max: 300.0,
+            a_max: Some(3000.0),
+        };
+        let first = Motion::plan(0.0, 0.0, 0.0, 200.0, spec);
+        let mut timeline = Timeline::new(first.clone());
+        let t_w = 0.25;
+        let k = first.at(t_w);
+        let second = Motion::plan(t_w, k.position, k.velocity, -100.0, spec);
+        timeline.push(second.clone());
+        for t in [0.0, 0.1, t_w - 1e-3, t_w - 1e-9] {
+            assert_eq!(timeline.at(t), first.at(t), "{t}");
+        }
+        for t in [t_w, t_w + 1e-3, 1.0] {
+            assert_eq!(timeline.at(t), second.at(t), "{t}");
+        }
+        let (before, after) = (timeline.at(t_w - 1e-7), timeline.at(t_w + 1e-7));
+        assert!((before.position - after.position).abs() < 1e-3);
+        assert!((before.velocity - after.velocity).abs() < 1.0);
+        assert_eq!(timeline.latest(), &second);
+        // A motion long replaced is forgotten; the oldest kept answers for anything earlier.
+        let mut t = t_w;
+        for _ in 0..10 {
+            t += 0.5;
+            let k = timeline.at(t);
+            timeline.push(Motion::plan(t, k.position, k.velocity, 0.0, spec));
+        }
+        assert!(timeline.motions.len() <= 4, "{}", timeline.motions.len());
+        // A goal at or before the latest start replaces what came after it.
+        timeline.push(Motion::hold(t, 5.0));
+        assert_eq!(timeline.at(t + 1.0).position, 5.0);
+        assert_eq!(timeline.motions.back().unwrap().t0, t);
     }
 }

@@ -1,7 +1,7 @@
 //! One simulated XM430-W350: its control table with the access rules, and the motion that
 //! Goal Position starts. Pure: every call that depends on time takes it.
 
-use super::profile::{Kinematics, Motion, ProfileSpec};
+use super::profile::{Kinematics, Motion, ProfileSpec, Timeline};
 use crate::protocol::ErrorCode;
 use crate::xm430::{self, Access, Area, Register, Valid, operating_mode};
 
@@ -32,7 +32,9 @@ pub struct MockServo {
     table: [u8; TABLE_LEN],
     backup: Option<[u8; TABLE_LEN]>,
     registered: Option<(u16, Vec<u8>)>,
-    motion: Motion,
+    /// The motions Goal Position (or a hold) started, so that a state is answered for the
+    /// time asked even when a caller's clock is behind the bus's ([`Timeline`]).
+    motion: Timeline,
     now_s: f64,
     pub faults: Faults,
 }
@@ -44,7 +46,7 @@ impl MockServo {
             table: [0; TABLE_LEN],
             backup: None,
             registered: None,
-            motion: Motion::hold(now_s, f64::from(xm430::CENTER_RAW)),
+            motion: Timeline::new(Motion::hold(now_s, f64::from(xm430::CENTER_RAW))),
             now_s,
             faults: Faults::default(),
         };
@@ -122,7 +124,7 @@ impl MockServo {
     /// Puts the shaft at `rad`, at rest (a test or the SITL sets the initial pose).
     pub fn place_at_rad(&mut self, rad: f64) {
         let raw = rad / xm430::RAD_PER_PULSE + f64::from(xm430::CENTER_RAW);
-        self.motion = Motion::hold(self.now_s, raw);
+        self.motion = Timeline::new(Motion::hold(self.now_s, raw));
         self.set(&xm430::GOAL_POSITION, raw.round() as i64);
         self.refresh(self.now_s);
     }
@@ -148,7 +150,7 @@ impl MockServo {
 
     fn torque_off(&mut self, now: f64) {
         let p = self.motion.at(now).position;
-        self.motion = Motion::hold(now, p);
+        self.motion.push(Motion::hold(now, p));
         self.set(&xm430::TORQUE_ENABLE, 0);
     }
 
@@ -163,7 +165,9 @@ impl MockServo {
         let present = k.position.round() as i64;
         let velocity = (k.velocity / PULSES_S_PER_VELOCITY_UNIT).round() as i64;
         let threshold = self.get(&xm430::MOVING_THRESHOLD);
-        let running = self.motion.is_running(now);
+        let motion = self.motion.motion_at(now);
+        let running = motion.is_running(now);
+        let kind = motion.kind;
         let goal = self.get(&xm430::GOAL_POSITION);
         let in_position = (goal - present).abs() <= threshold;
         self.set(&xm430::PRESENT_POSITION, present);
@@ -174,8 +178,7 @@ impl MockServo {
             &xm430::MOVING,
             i64::from(running || velocity.abs() > threshold),
         );
-        let status =
-            u8::from(in_position) | (u8::from(running) << 1) | ((self.motion.kind as u8) << 4);
+        let status = u8::from(in_position) | (u8::from(running) << 1) | ((kind as u8) << 4);
         self.set(&xm430::MOVING_STATUS, i64::from(status));
         self.set(
             &xm430::REALTIME_TICK,
@@ -289,7 +292,7 @@ impl MockServo {
                 (1, false) => {
                     // Torque on: hold where the shaft is.
                     let p = self.motion.at(now).position;
-                    self.motion = Motion::hold(now, p);
+                    self.motion.push(Motion::hold(now, p));
                     self.set(&xm430::GOAL_POSITION, p.round() as i64);
                 }
                 (0, true) => {
@@ -312,13 +315,13 @@ impl MockServo {
         );
         if r.address == xm430::GOAL_POSITION.address && is_position {
             let k = self.motion.at(now);
-            self.motion = Motion::plan(
+            self.motion.push(Motion::plan(
                 now,
                 k.position,
                 k.velocity,
                 value as f64,
                 self.position_profile(),
-            );
+            ));
         } else if r.address == xm430::GOAL_VELOCITY.address && mode == operating_mode::VELOCITY {
             let k = self.motion.at(now);
             let a = self.get(&xm430::PROFILE_ACCELERATION);
@@ -326,7 +329,8 @@ impl MockServo {
                 v_goal: value as f64 * PULSES_S_PER_VELOCITY_UNIT,
                 a_max: (a > 0).then_some(a as f64 * PULSES_S2_PER_ACCELERATION_UNIT),
             };
-            self.motion = Motion::plan(now, k.position, k.velocity, f64::NAN, spec);
+            self.motion
+                .push(Motion::plan(now, k.position, k.velocity, f64::NAN, spec));
         }
     }
 
@@ -374,7 +378,7 @@ impl MockServo {
             self.set(r, r.default);
         }
         self.registered = None;
-        self.motion = Motion::hold(now, p);
+        self.motion.push(Motion::hold(now, p));
         self.set(&xm430::GOAL_POSITION, p.round() as i64);
         self.advance(now);
     }
@@ -397,11 +401,11 @@ impl MockServo {
     /// Clear: multi-turn position back into one turn; refused while moving.
     pub fn clear_multi_turn(&mut self, now: f64) -> Result<(), ErrorCode> {
         self.advance(now);
-        if self.motion.is_running(now) {
+        if self.motion.motion_at(now).is_running(now) {
             return Err(ErrorCode::ResultFail);
         }
         let p = self.motion.at(now).position.rem_euclid(4096.0);
-        self.motion = Motion::hold(now, p);
+        self.motion.push(Motion::hold(now, p));
         self.refresh(now);
         Ok(())
     }

@@ -118,6 +118,78 @@ impl Default for ArduPilotParams {
     }
 }
 
+/// Centidegrees per radian: ArduPilot stores angles in centidegrees.
+const CDEG: f64 = 18000.0 / std::f64::consts::PI;
+
+impl ArduPilotParams {
+    /// Every parameter under ArduPilot's name: the field, and ArduPilot's units per SI unit.
+    fn table(&mut self) -> Vec<(&'static str, &mut f64, f64)> {
+        let mut table = vec![
+            ("PSC_POSXY_P", &mut self.psc_posxy_p, 1.0),
+            ("WPNAV_ACCEL", &mut self.wpnav_accel, 100.0),
+            ("PSC_VELXY_P", &mut self.psc_velxy_p, 1.0),
+            ("PSC_VELXY_I", &mut self.psc_velxy_i, 1.0),
+            ("PSC_VELXY_D", &mut self.psc_velxy_d, 1.0),
+            ("PSC_VELXY_IMAX", &mut self.psc_velxy_imax, 100.0),
+            ("PSC_VELXY_FLTE", &mut self.psc_velxy_flte_hz, 1.0),
+            ("PSC_VELXY_FLTD", &mut self.psc_velxy_fltd_hz, 1.0),
+            ("PSC_POSZ_P", &mut self.psc_posz_p, 1.0),
+            ("WPNAV_ACCEL_Z", &mut self.wpnav_accel_z, 100.0),
+            ("PSC_VELZ_P", &mut self.psc_velz_p, 1.0),
+            ("PSC_VELZ_FLTE", &mut self.psc_velz_flte_hz, 1.0),
+            ("PSC_ACCZ_P", &mut self.psc_accz_p, 1.0),
+            ("PSC_ACCZ_I", &mut self.psc_accz_i, 1.0),
+            ("PSC_ACCZ_IMAX", &mut self.psc_accz_imax, 1.0),
+            ("PSC_ACCZ_FLTE", &mut self.psc_accz_flte_hz, 1.0),
+            ("ANGLE_MAX", &mut self.angle_max_rad, CDEG),
+            ("ATC_INPUT_TC", &mut self.atc_input_tc, 1.0),
+            ("INS_GYRO_FILTER", &mut self.ins_gyro_filter_hz, 1.0),
+        ];
+        let accel_names = ["ATC_ACCEL_R_MAX", "ATC_ACCEL_P_MAX", "ATC_ACCEL_Y_MAX"];
+        let names: [[&'static str; 3]; 9] = [
+            ["ATC_ANG_RLL_P", "ATC_ANG_PIT_P", "ATC_ANG_YAW_P"],
+            ["ATC_RAT_RLL_P", "ATC_RAT_PIT_P", "ATC_RAT_YAW_P"],
+            ["ATC_RAT_RLL_I", "ATC_RAT_PIT_I", "ATC_RAT_YAW_I"],
+            ["ATC_RAT_RLL_D", "ATC_RAT_PIT_D", "ATC_RAT_YAW_D"],
+            ["ATC_RAT_RLL_FF", "ATC_RAT_PIT_FF", "ATC_RAT_YAW_FF"],
+            ["ATC_RAT_RLL_IMAX", "ATC_RAT_PIT_IMAX", "ATC_RAT_YAW_IMAX"],
+            ["ATC_RAT_RLL_FLTT", "ATC_RAT_PIT_FLTT", "ATC_RAT_YAW_FLTT"],
+            ["ATC_RAT_RLL_FLTE", "ATC_RAT_PIT_FLTE", "ATC_RAT_YAW_FLTE"],
+            ["ATC_RAT_RLL_FLTD", "ATC_RAT_PIT_FLTD", "ATC_RAT_YAW_FLTD"],
+        ];
+        let vectors = [
+            &mut self.atc_ang_p,
+            &mut self.atc_rat_p,
+            &mut self.atc_rat_i,
+            &mut self.atc_rat_d,
+            &mut self.atc_rat_ff,
+            &mut self.atc_rat_imax,
+            &mut self.atc_rat_fltt_hz,
+            &mut self.atc_rat_flte_hz,
+            &mut self.atc_rat_fltd_hz,
+        ];
+        for (v, axis_names) in vectors.into_iter().zip(names) {
+            for (field, name) in v.iter_mut().zip(axis_names) {
+                table.push((name, field, 1.0));
+            }
+        }
+        for (field, name) in self.atc_accel_max.iter_mut().zip(accel_names) {
+            table.push((name, field, CDEG));
+        }
+        table
+    }
+
+    /// Every parameter with its value, ArduPilot's names and units.
+    pub fn named(&self) -> Vec<(&'static str, f64)> {
+        super::named_values(self.clone().table())
+    }
+
+    /// Sets the parameter ArduPilot calls `name` to `value` in ArduPilot's units.
+    pub fn set(&mut self, name: &str, value: f64) -> Result<(), String> {
+        super::set_named(self.table(), "ArduPilot", name, value)
+    }
+}
+
 /// `sqrt_controller`: P near zero error, square-root (constant deceleration) beyond
 /// `second_ord_lim / p²`, and no step past zero within `dt`.
 pub fn sqrt_controller(error: f64, p: f64, second_ord_lim: f64, dt: f64) -> f64 {
@@ -278,8 +350,10 @@ pub struct ArduPilot {
 }
 
 impl ArduPilot {
+    /// The cascade with the parameters `params.ardupilot`.
     pub fn new(params: AutopilotParams, setpoint: Setpoint) -> ArduPilot {
-        ArduPilot::with_parameters(params, ArduPilotParams::default(), setpoint)
+        let ap = params.ardupilot.clone();
+        ArduPilot::with_parameters(params, ap, setpoint)
     }
 
     pub fn with_parameters(

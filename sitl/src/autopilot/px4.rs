@@ -10,9 +10,16 @@
 //! - `mc_att_control` (`AttitudeControl.cpp`): the quaternion error with roll/pitch
 //!   prioritised over yaw (`MC_YAW_WEIGHT`), P (`MC_ROLL_P`, `MC_PITCH_P`, `MC_YAW_P`) to a rate
 //!   setpoint limited by `MC_ROLLRATE_MAX`, `MC_PITCHRATE_MAX`, `MC_YAWRATE_MAX`;
-//! - `mc_rate_control` (`RateControl.cpp`): `K · (P e + I ∫e − D ω̇) + FF ω_sp` on the gyro
-//!   low-passed at `IMU_GYRO_CUTOFF` (D on the measurement's derivative, low-passed at
-//!   `IMU_DGYRO_CUTOFF`), the integral limited to `MC_*R_INT_LIM`, not grown in a direction
+//! - the gyro pipeline (`VehicleAngularVelocity.cpp`): the rate low-passed by a second-order
+//!   Butterworth at `IMU_GYRO_CUTOFF`; the angular acceleration for the D term is the
+//!   derivative of that *filtered* rate, low-passed again by a first-order filter at
+//!   `IMU_DGYRO_CUTOFF` (`AlphaFilter`; the parameter's text says Butterworth, the code's type
+//!   is first order); the static and dynamic notches are off by default. PX4 runs these
+//!   filters at the IMU's raw rate (1-8 kHz) and publishes every `IMU_GYRO_RATEMAX`; here they
+//!   run at the rate loop's 400 Hz on samples of the same noise density, which below the
+//!   cutoffs gives the same response;
+//! - `mc_rate_control` (`RateControl.cpp`): `K · (P e + I ∫e − D ω̇) + FF ω_sp` on that rate
+//!   and angular acceleration, the integral limited to `MC_*R_INT_LIM`, not grown in a direction
 //!   the mixer is saturated in, its gain reduced at large errors (the 400°/s `i_factor`), and
 //!   the yaw torque low-passed at `MC_YAW_TQ_CUTOFF`.
 //!
@@ -101,8 +108,137 @@ impl Default for Px4Params {
             mc_rate_int_lim: V3::new(0.3, 0.3, 0.3),
             mc_yaw_tq_cutoff_hz: 2.0,
             imu_gyro_cutoff_hz: 40.0,
-            imu_dgyro_cutoff_hz: 30.0,
+            imu_dgyro_cutoff_hz: 20.0,
         }
+    }
+}
+
+/// Degrees per radian: PX4 stores angles and rates in degrees.
+const DEG: f64 = 180.0 / std::f64::consts::PI;
+
+impl Px4Params {
+    /// Every parameter under PX4's name: the field, and PX4's units per SI unit.
+    fn table(&mut self) -> Vec<(&'static str, &mut f64, f64)> {
+        let mut table = vec![
+            ("MPC_XY_P", &mut self.mpc_xy_p, 1.0),
+            ("MPC_Z_P", &mut self.mpc_z_p, 1.0),
+            ("MPC_XY_VEL_P_ACC", &mut self.mpc_xy_vel_p_acc, 1.0),
+            ("MPC_XY_VEL_I_ACC", &mut self.mpc_xy_vel_i_acc, 1.0),
+            ("MPC_XY_VEL_D_ACC", &mut self.mpc_xy_vel_d_acc, 1.0),
+            ("MPC_Z_VEL_P_ACC", &mut self.mpc_z_vel_p_acc, 1.0),
+            ("MPC_Z_VEL_I_ACC", &mut self.mpc_z_vel_i_acc, 1.0),
+            ("MPC_Z_VEL_D_ACC", &mut self.mpc_z_vel_d_acc, 1.0),
+            ("MPC_XY_VEL_MAX", &mut self.mpc_xy_vel_max, 1.0),
+            ("MPC_Z_VEL_MAX_UP", &mut self.mpc_z_vel_max_up, 1.0),
+            ("MPC_Z_VEL_MAX_DN", &mut self.mpc_z_vel_max_dn, 1.0),
+            ("MPC_TILTMAX_AIR", &mut self.mpc_tiltmax_air_rad, DEG),
+            ("MPC_THR_MIN", &mut self.mpc_thr_min, 1.0),
+            ("MPC_THR_MAX", &mut self.mpc_thr_max, 1.0),
+            ("MPC_THR_XY_MARG", &mut self.mpc_thr_xy_marg, 1.0),
+            ("MC_YAW_WEIGHT", &mut self.mc_yaw_weight, 1.0),
+            ("MC_YAW_TQ_CUTOFF", &mut self.mc_yaw_tq_cutoff_hz, 1.0),
+            ("IMU_GYRO_CUTOFF", &mut self.imu_gyro_cutoff_hz, 1.0),
+            ("IMU_DGYRO_CUTOFF", &mut self.imu_dgyro_cutoff_hz, 1.0),
+        ];
+        let per_axis: [(&mut V3, [&'static str; 3], f64); 8] = [
+            (
+                &mut self.mc_att_p,
+                ["MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P"],
+                1.0,
+            ),
+            (
+                &mut self.mc_rate_max,
+                ["MC_ROLLRATE_MAX", "MC_PITCHRATE_MAX", "MC_YAWRATE_MAX"],
+                DEG,
+            ),
+            (
+                &mut self.mc_rate_p,
+                ["MC_ROLLRATE_P", "MC_PITCHRATE_P", "MC_YAWRATE_P"],
+                1.0,
+            ),
+            (
+                &mut self.mc_rate_i,
+                ["MC_ROLLRATE_I", "MC_PITCHRATE_I", "MC_YAWRATE_I"],
+                1.0,
+            ),
+            (
+                &mut self.mc_rate_d,
+                ["MC_ROLLRATE_D", "MC_PITCHRATE_D", "MC_YAWRATE_D"],
+                1.0,
+            ),
+            (
+                &mut self.mc_rate_ff,
+                ["MC_ROLLRATE_FF", "MC_PITCHRATE_FF", "MC_YAWRATE_FF"],
+                1.0,
+            ),
+            (
+                &mut self.mc_rate_k,
+                ["MC_ROLLRATE_K", "MC_PITCHRATE_K", "MC_YAWRATE_K"],
+                1.0,
+            ),
+            (
+                &mut self.mc_rate_int_lim,
+                ["MC_RR_INT_LIM", "MC_PR_INT_LIM", "MC_YR_INT_LIM"],
+                1.0,
+            ),
+        ];
+        for (v, names, unit) in per_axis {
+            for (field, name) in v.iter_mut().zip(names) {
+                table.push((name, field, unit));
+            }
+        }
+        table
+    }
+
+    /// Every parameter with its value, PX4's names and units.
+    pub fn named(&self) -> Vec<(&'static str, f64)> {
+        super::named_values(self.clone().table())
+    }
+
+    /// Sets the parameter PX4 calls `name` to `value` in PX4's units.
+    pub fn set(&mut self, name: &str, value: f64) -> Result<(), String> {
+        super::set_named(self.table(), "PX4", name, value)
+    }
+}
+
+/// `VehicleAngularVelocity`'s filters between the gyro and the rate loop: the rate through
+/// the `IMU_GYRO_CUTOFF` Butterworth, and the angular acceleration as the derivative of that
+/// filtered rate through the first-order `IMU_DGYRO_CUTOFF` filter.
+#[derive(Debug, Clone)]
+struct GyroPipeline {
+    rate_lpf: Butterworth2,
+    accel_lpf: LowPass,
+    /// The previous filtered rate, rad/s.
+    last_rate: V3,
+}
+
+impl GyroPipeline {
+    fn new(px4: &Px4Params) -> GyroPipeline {
+        GyroPipeline {
+            rate_lpf: Butterworth2::new(RATE_LOOP_HZ, px4.imu_gyro_cutoff_hz),
+            accel_lpf: LowPass::new(px4.imu_dgyro_cutoff_hz),
+            last_rate: V3::zeros(),
+        }
+    }
+
+    /// At rest at `rate`.
+    fn reset(&mut self, rate: V3) {
+        self.rate_lpf.reset(rate);
+        self.accel_lpf.value = V3::zeros();
+        self.last_rate = rate;
+    }
+
+    /// One gyro sample `dt_s` after the last: the filtered rate (rad/s) and angular
+    /// acceleration (rad/s²).
+    fn apply(&mut self, gyro: V3, dt_s: f64) -> (V3, V3) {
+        let rate = self.rate_lpf.apply(gyro);
+        let raw_accel = if dt_s > 0.0 {
+            (rate - self.last_rate) / dt_s
+        } else {
+            V3::zeros()
+        };
+        self.last_rate = rate;
+        (rate, self.accel_lpf.apply(raw_accel, dt_s))
     }
 }
 
@@ -119,9 +255,7 @@ struct State {
     thr_sp: V3,
     q_sp: UnitQuaternion<f64>,
     rate_sp: V3,
-    gyro_lpf: Butterworth2,
-    dgyro_lpf: Butterworth2,
-    last_gyro: V3,
+    gyro: GyroPipeline,
     rate_int: V3,
     yaw_torque: LowPass,
     shortfall: Shortfall,
@@ -145,8 +279,10 @@ pub struct Px4 {
 }
 
 impl Px4 {
+    /// The cascade with the parameters `params.px4`.
     pub fn new(params: AutopilotParams, setpoint: Setpoint) -> Px4 {
-        Px4::with_parameters(params, Px4Params::default(), setpoint)
+        let px4 = params.px4.clone();
+        Px4::with_parameters(params, px4, setpoint)
     }
 
     pub fn with_parameters(params: AutopilotParams, px4: Px4Params, setpoint: Setpoint) -> Px4 {
@@ -163,9 +299,7 @@ impl Px4 {
             thr_sp: V3::new(0.0, 0.0, -params.hover_thrust()),
             q_sp: UnitQuaternion::from_euler_angles(0.0, 0.0, setpoint.yaw),
             rate_sp: V3::zeros(),
-            gyro_lpf: Butterworth2::new(RATE_LOOP_HZ, px4.imu_gyro_cutoff_hz),
-            dgyro_lpf: Butterworth2::new(RATE_LOOP_HZ, px4.imu_dgyro_cutoff_hz),
-            last_gyro: V3::zeros(),
+            gyro: GyroPipeline::new(&px4),
             rate_int: V3::zeros(),
             yaw_torque: LowPass::new(px4.mc_yaw_tq_cutoff_hz),
             shortfall: Shortfall::default(),
@@ -400,14 +534,7 @@ impl Px4 {
             self.state.rate_sp = self.attitude_control(&m.attitude, &self.state.q_sp);
             self.state.last_attitude_t = t;
         }
-        let rate = self.state.gyro_lpf.apply(m.gyro);
-        let raw_accel = if dt > 0.0 {
-            (m.gyro - self.state.last_gyro) / dt
-        } else {
-            V3::zeros()
-        };
-        self.state.last_gyro = m.gyro;
-        let angular_accel = self.state.dgyro_lpf.apply(raw_accel);
+        let (rate, angular_accel) = self.state.gyro.apply(m.gyro, dt);
         let (mut torque, int) = self.rate_control(
             &rate,
             &self.state.rate_sp,
@@ -475,9 +602,7 @@ impl Px4 {
         s.thr_sp = thr_sp;
         s.q_sp = q_sp;
         s.rate_int = rate_int;
-        s.gyro_lpf.reset(m.gyro);
-        s.dgyro_lpf.reset(V3::zeros());
-        s.last_gyro = m.gyro;
+        s.gyro.reset(m.gyro);
         s.shortfall = Shortfall::default();
         self.state.rate_sp = self.attitude_control(&m.attitude, &q_sp);
         self.output = self.steady_output(m, x);
@@ -504,6 +629,53 @@ fn limit_tilt(body_unit: &mut V3, max_angle: f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Complex;
+    use std::f64::consts::PI;
+
+    /// The D term's input for a gyro sine has the amplitude of the discrete chain's transfer
+    /// function at that frequency, evaluated on the unit circle from the filters' designs:
+    /// Butterworth (bilinear, `IMU_GYRO_CUTOFF`), backward difference, first-order
+    /// (`IMU_DGYRO_CUTOFF`). A derivative of the unfiltered gyro, or a second-order D filter,
+    /// has another gain.
+    #[test]
+    fn the_d_term_differentiates_the_filtered_rate() {
+        let px4 = Px4Params::default();
+        let fs = RATE_LOOP_HZ;
+        let dt = 1.0 / fs;
+        for f in [5.0, 30.0, 80.0] {
+            let z = Complex::from_polar(1.0, 2.0 * PI * f / fs);
+            let zi = z.inv();
+            let bilinear = |fc: f64| {
+                let ohm = (PI * fc / fs).tan();
+                let s = (Complex::new(1.0, 0.0) - zi) / (Complex::new(1.0, 0.0) + zi) / ohm;
+                (s * s + s * 2f64.sqrt() + 1.0).inv()
+            };
+            let alpha = LowPass::alpha(px4.imu_dgyro_cutoff_hz, dt);
+            let first = (Complex::new(1.0, 0.0) - zi * (1.0 - alpha)).inv() * alpha;
+            let diff = (Complex::new(1.0, 0.0) - zi) / dt;
+            let expected = (bilinear(px4.imu_gyro_cutoff_hz) * diff * first).norm();
+
+            let mut pipe = GyroPipeline::new(&px4);
+            pipe.reset(V3::zeros());
+            // The response's amplitude over whole periods after the transient (2 s each).
+            let (amplitude, settle, n) = (0.01, 2 * fs as usize, 2 * fs as usize);
+            let mut sum = Complex::new(0.0, 0.0);
+            for k in 0..settle + n {
+                let phase = 2.0 * PI * f * k as f64 * dt;
+                let w = amplitude * phase.sin();
+                let (_, accel) = pipe.apply(V3::new(w, 0.0, -w), dt);
+                assert!((accel.x + accel.z).abs() < 1e-12 && accel.y == 0.0);
+                if k >= settle {
+                    sum += Complex::from_polar(accel.x, -phase);
+                }
+            }
+            let gain = 2.0 * sum.norm() / n as f64 / amplitude;
+            assert!(
+                (gain / expected - 1.0).abs() < 0.02,
+                "{f} Hz: gain {gain:.3} rad/s² per rad/s, expected {expected:.3}"
+            );
+        }
+    }
 
     #[test]
     fn the_rate_integral_does_not_grow_into_a_saturated_mixer() {

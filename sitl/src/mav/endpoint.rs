@@ -13,7 +13,7 @@ use nalgebra::UnitQuaternion;
 use super::frame::{self, LinkStats};
 use super::personality::{AutopilotKind, CHANNELS, Personality};
 use crate::arm::V3;
-use crate::rotors::ROTORS;
+use crate::rotors::{PerRotor, RotorParams};
 
 /// The two links PX4 SITL offers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -49,14 +49,14 @@ pub struct Snapshot {
     pub gyro: V3,
     /// Accelerometer reading (specific force, body), m/s².
     pub accel: V3,
-    /// Commanded rotor speeds, rad/s.
-    pub rotor_cmd: [f64; ROTORS],
+    /// Commanded rotor speeds, rad/s (motor order; slots past the vehicle's rotors unused).
+    pub rotor_cmd: PerRotor,
     /// Actual rotor speeds, rad/s.
-    pub rotor_speed: [f64; ROTORS],
+    pub rotor_speed: PerRotor,
     /// Rotor speed at full output, rad/s.
     pub max_rotor_speed: f64,
     /// Mechanical power of each rotor (drag torque × speed), W.
-    pub rotor_power_w: [f64; ROTORS],
+    pub rotor_power_w: PerRotor,
 }
 
 /// The streams, their message ids and PX4's onboard-mode default rates.
@@ -175,7 +175,8 @@ pub struct Endpoint {
 impl Endpoint {
     /// An autopilot with MAVLink system id `system_id`, component 1, the paper vehicle's PX4.
     pub fn new(system_id: u8) -> Endpoint {
-        Self::with_personality(system_id, Personality::new(AutopilotKind::Px4, ROTORS))
+        let personality = Personality::new(AutopilotKind::Px4, RotorParams::default().used());
+        Self::with_personality(system_id, personality)
             .expect("the default personality maps every motor")
     }
 
@@ -183,12 +184,6 @@ impl Endpoint {
     /// every motor exactly once.
     pub fn with_personality(system_id: u8, personality: Personality) -> Result<Endpoint, String> {
         let motor_channels = personality.motor_channels()?;
-        if motor_channels.len() != ROTORS {
-            return Err(format!(
-                "the personality has {} motors, the vehicle {ROTORS}",
-                motor_channels.len()
-            ));
-        }
         let kind = personality.kind();
         Ok(Endpoint {
             system_id,
@@ -391,11 +386,7 @@ impl Endpoint {
                     continue;
                 }
                 if let (true, Some(iv)) = (periodic, sched.interval_s) {
-                    sched.next_s += iv;
-                    // After a stall, resume the cadence instead of bursting.
-                    if sched.next_s <= now_s {
-                        sched.next_s = now_s + iv;
-                    }
+                    sched.next_s = next_sample_s(sched.next_s, iv, now_s);
                 }
                 sched.requested = false;
                 let (sys, comp) = (self.system_id, self.component_id);
@@ -435,7 +426,7 @@ impl Endpoint {
                     // ArduCopter's flight mode number: LOITER.
                     AutopilotKind::ArduPilot => 5,
                 },
-                mavtype: apm::MavType::MAV_TYPE_HEXAROTOR,
+                mavtype: outputs.personality.mav_type(),
                 autopilot: match kind {
                     AutopilotKind::Px4 => apm::MavAutopilot::MAV_AUTOPILOT_PX4,
                     AutopilotKind::ArduPilot => apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
@@ -550,17 +541,19 @@ impl Endpoint {
             Stream::EscStatus => {
                 // PX4: four ESCs per message in motor order; index 0 carries 1-4, 4 carries 5-8.
                 const VOLTS: f64 = 22.2;
-                for block in 0..ROTORS.div_ceil(4) {
+                let motors = outputs.motor_channels.len();
+                for block in 0..motors.div_ceil(4) {
                     let mut d = apm::ESC_STATUS_DATA {
                         time_usec,
                         index: (block * 4) as u8,
                         ..Default::default()
                     };
                     for k in 0..4 {
-                        if let Some(w) = s.rotor_speed.get(block * 4 + k) {
-                            d.rpm[k] = rpm(*w).round() as i32;
+                        let motor = block * 4 + k;
+                        if motor < motors {
+                            d.rpm[k] = rpm(s.rotor_speed[motor]).round() as i32;
                             d.voltage[k] = VOLTS as f32;
-                            d.current[k] = (s.rotor_power_w[block * 4 + k] / VOLTS) as f32;
+                            d.current[k] = (s.rotor_power_w[motor] / VOLTS) as f32;
                         }
                     }
                     emit(MavMessage::ESC_STATUS(d));
@@ -615,6 +608,19 @@ impl Endpoint {
 }
 
 /// rad/s to rpm.
+/// When a stream sample sent at `now_s`, due at `due_s`, is followed by the next: one
+/// interval on, on the stream's steady clock, unless this one went out half an interval or
+/// more late; then one interval after it, so that a late sample and the next never go out
+/// back to back (PX4's `MavlinkStream::update` rule: a fixed increment while the time since
+/// the last send is under 1.5 intervals, the actual send time after).
+fn next_sample_s(due_s: f64, interval_s: f64, now_s: f64) -> f64 {
+    if now_s - due_s < 0.5 * interval_s {
+        due_s + interval_s
+    } else {
+        now_s + interval_s
+    }
+}
+
 fn rpm(omega_rad_s: f64) -> f64 {
     omega_rad_s * 60.0 / std::f64::consts::TAU
 }

@@ -10,12 +10,21 @@
 //!   (Motor1-8 = 33-40, Motor9-12 = 82-85) maps outputs to motors, MOT_PWM_MIN/MAX,
 //!   MOT_SPIN_MIN/MAX and MOT_THST_EXPO shape the pulse.
 //!
+//! The heartbeat's vehicle type follows the rotor count as both autopilots set it: ArduPilot's
+//! `AP_MotorsMatrix` (`setup_quad_matrix` QUADROTOR, `setup_hexa_matrix` and `setup_y6_matrix`
+//! HEXAROTOR, `setup_octa_matrix` OCTOROTOR; a scripted matrix by its motor count: 3 TRICOPTER,
+//! 4 QUADROTOR, 6 HEXAROTOR, 8 OCTOROTOR, else GENERIC) and PX4's multicopter start script
+//! (`MAV_TYPE` from the mixer: quad 2, hexa_x/hexa_+/hexa_cox 13, octo_x/octo_+/octo_cox 14,
+//! tri 15). So a Y6 (coaxial hex) is a HEXAROTOR on both.
+//!
 //! The autopilot's side of each thrust curve (thrust demand to pulse) is here; the daemon's
 //! inverse is `aadc::thrust_model`, from the same published formulas, and the tests
 //! round-trip the two. The built-in paper vehicle's convention (pulse linear in rotor speed,
 //! 1000-2000 µs) is PX4's curve with THR_MDL_FAC = 1, which is this SITL's PX4 default.
 
-use mavlink::dialects::ardupilotmega::MavParamType;
+use mavlink::dialects::ardupilotmega::{MavParamType, MavType};
+
+use crate::autopilot::Controller;
 
 /// The autopilot the SITL plays.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -68,28 +77,66 @@ pub fn ardupilot_motor_function(k: usize) -> f64 {
     }
 }
 
-/// The output channels the SITL has (PWM_MAIN 1-16, SERVO1-16).
+/// The output channels the SITL has (SERVO1-16; PX4's PWM_MAIN are the first [`PX4_CHANNELS`]).
 pub const CHANNELS: usize = 16;
+
+/// PX4's PWM_MAIN outputs (an FMU with an IO board: MAIN 1-8).
+pub const PX4_CHANNELS: usize = 8;
+
+/// The heartbeat's MAV_TYPE of a multirotor of `motors` rotors (the module doc says whose rule).
+pub fn mav_type(motors: usize) -> MavType {
+    match motors {
+        3 => MavType::MAV_TYPE_TRICOPTER,
+        4 => MavType::MAV_TYPE_QUADROTOR,
+        6 => MavType::MAV_TYPE_HEXAROTOR,
+        8 => MavType::MAV_TYPE_OCTOROTOR,
+        _ => MavType::MAV_TYPE_GENERIC,
+    }
+}
 
 impl Personality {
     /// The autopilot's parameters for a vehicle of `motors` rotors, motor k on channel k, with
     /// the defaults of the paper vehicle (PX4) or of ArduPilot.
     pub fn new(kind: AutopilotKind, motors: usize) -> Personality {
+        let channels: Vec<usize> = (0..motors).collect();
+        Personality::for_outputs(kind, &channels)
+            .expect("motor k on output k: every autopilot has an output for each of 8 motors")
+    }
+
+    /// The autopilot's parameters for a vehicle whose motor k (0-based) is on output channel
+    /// `motor_channels[k]` (0-based), with the defaults of the paper vehicle (PX4) or of
+    /// ArduPilot; an error names a channel the autopilot does not have.
+    pub fn for_outputs(
+        kind: AutopilotKind,
+        motor_channels: &[usize],
+    ) -> Result<Personality, String> {
+        let outputs = match kind {
+            AutopilotKind::Px4 => PX4_CHANNELS,
+            AutopilotKind::ArduPilot => CHANNELS,
+        };
+        if let Some((motor, ch)) = motor_channels
+            .iter()
+            .enumerate()
+            .find(|(_, ch)| **ch >= outputs)
+        {
+            return Err(format!(
+                "motor {} on output {}: this autopilot has outputs 1-{outputs}",
+                motor + 1,
+                ch + 1
+            ));
+        }
+        let motor_on = |n: usize| motor_channels.iter().position(|ch| ch + 1 == n);
         let mut params = Vec::new();
         let mut add =
             |name: String, value: f64, kind: MavParamType| params.push(Param { name, value, kind });
         use MavParamType::*;
         match kind {
             AutopilotKind::Px4 => {
-                for n in 1..=CHANNELS.min(8) {
-                    let function = if n <= motors {
-                        px4_motor_function(n)
-                    } else {
-                        0.0
-                    };
+                for n in 1..=PX4_CHANNELS {
+                    let function = motor_on(n).map_or(0.0, |m| px4_motor_function(m + 1));
                     add(format!("PWM_MAIN_FUNC{n}"), function, MAV_PARAM_TYPE_INT32);
                 }
-                for n in 1..=CHANNELS.min(8) {
+                for n in 1..=PX4_CHANNELS {
                     add(format!("PWM_MAIN_MIN{n}"), 1000.0, MAV_PARAM_TYPE_INT32);
                     add(format!("PWM_MAIN_MAX{n}"), 2000.0, MAV_PARAM_TYPE_INT32);
                 }
@@ -97,11 +144,7 @@ impl Personality {
             }
             AutopilotKind::ArduPilot => {
                 for n in 1..=CHANNELS {
-                    let function = if n <= motors {
-                        ardupilot_motor_function(n)
-                    } else {
-                        0.0
-                    };
+                    let function = motor_on(n).map_or(0.0, |m| ardupilot_motor_function(m + 1));
                     add(format!("SERVO{n}_FUNCTION"), function, MAV_PARAM_TYPE_INT16);
                 }
                 add("MOT_PWM_MIN".into(), 1000.0, MAV_PARAM_TYPE_INT16);
@@ -111,20 +154,54 @@ impl Personality {
                 add("MOT_THST_EXPO".into(), 0.65, MAV_PARAM_TYPE_REAL32);
             }
         }
-        Personality {
+        Ok(Personality {
             kind,
-            motors,
+            motors: motor_channels.len(),
             params,
+        })
+    }
+
+    /// The personality of [`for_outputs`](Self::for_outputs) with `NAME=VALUE` settings applied
+    /// in order (`aadc-sitl --param`).
+    pub fn with_settings(
+        kind: AutopilotKind,
+        motor_channels: &[usize],
+        settings: &[String],
+    ) -> Result<Personality, String> {
+        Personality::with_cascade_settings(kind, motor_channels, Controller::Paper, settings)
+    }
+
+    /// The personality of [`for_outputs`](Self::for_outputs) that also serves the parameters of
+    /// the cascade `controller` ([`serve_cascade`](Self::serve_cascade)), with `NAME=VALUE`
+    /// settings applied in order to either kind.
+    pub fn with_cascade_settings(
+        kind: AutopilotKind,
+        motor_channels: &[usize],
+        controller: Controller,
+        settings: &[String],
+    ) -> Result<Personality, String> {
+        let mut p = Personality::for_outputs(kind, motor_channels)?;
+        p.serve_cascade(controller);
+        p.apply(settings)?;
+        Ok(p)
+    }
+
+    /// Also serves the parameters of the cascade `controller` at their defaults (none for the
+    /// paper's): the vehicle flies the cascade's values as they are served (`Vehicle::new`).
+    pub fn serve_cascade(&mut self, controller: Controller) {
+        for (name, value) in controller.default_tuning() {
+            if self.param(name).is_none() {
+                self.params.push(Param {
+                    name: name.to_string(),
+                    value,
+                    kind: MavParamType::MAV_PARAM_TYPE_REAL32,
+                });
+            }
         }
     }
 
-    /// The personality with `NAME=VALUE` settings applied in order (`aadc-sitl --param`).
-    pub fn with_settings(
-        kind: AutopilotKind,
-        motors: usize,
-        settings: &[String],
-    ) -> Result<Personality, String> {
-        let mut p = Personality::new(kind, motors);
+    /// Applies `NAME=VALUE` settings in order, then checks the output map as a whole.
+    pub fn apply(&mut self, settings: &[String]) -> Result<(), String> {
         for setting in settings {
             let (name, value) = setting
                 .split_once('=')
@@ -133,14 +210,24 @@ impl Personality {
                 .trim()
                 .parse()
                 .map_err(|_| format!("parameter setting {setting:?}: {value:?} is not a number"))?;
-            p.set(name.trim(), value)?;
+            self.set(name.trim(), value)?;
         }
-        p.motor_channels()?;
-        Ok(p)
+        self.motor_channels()?;
+        Ok(())
     }
 
     pub fn kind(&self) -> AutopilotKind {
         self.kind
+    }
+
+    /// How many motors the vehicle has.
+    pub fn motors(&self) -> usize {
+        self.motors
+    }
+
+    /// The heartbeat's vehicle type.
+    pub fn mav_type(&self) -> MavType {
+        mav_type(self.motors)
     }
 
     pub fn params(&self) -> &[Param] {
@@ -237,6 +324,8 @@ pub fn quadratic_inverse(e: f64, t: f64) -> f64 {
 mod tests {
     use super::*;
 
+    const HEX: [usize; 6] = [0, 1, 2, 3, 4, 5];
+
     #[test]
     fn default_maps_put_motor_k_on_output_k() {
         for kind in [AutopilotKind::Px4, AutopilotKind::ArduPilot] {
@@ -249,9 +338,37 @@ mod tests {
     }
 
     #[test]
+    fn a_channel_map_becomes_the_output_functions() {
+        // A quad wired to outputs 5, 6, 1, 2: the functions sit on those outputs only.
+        let map = [4, 5, 0, 1];
+        let px4 = Personality::for_outputs(AutopilotKind::Px4, &map).unwrap();
+        assert_eq!(px4.motor_channels().unwrap(), map);
+        let functions: Vec<f64> = (1..=8)
+            .map(|n| px4.param(&format!("PWM_MAIN_FUNC{n}")).unwrap())
+            .collect();
+        assert_eq!(functions, [103.0, 104.0, 0.0, 0.0, 101.0, 102.0, 0.0, 0.0]);
+        let ap = Personality::for_outputs(AutopilotKind::ArduPilot, &[11, 0, 1, 2]).unwrap();
+        assert_eq!(ap.param("SERVO12_FUNCTION"), Some(33.0));
+        assert_eq!(ap.param("SERVO3_FUNCTION"), Some(36.0));
+        assert_eq!(ap.param("SERVO4_FUNCTION"), Some(0.0));
+        assert_eq!(ap.motor_channels().unwrap(), [11, 0, 1, 2]);
+        // PX4 has no PWM_MAIN9.
+        let e = Personality::for_outputs(AutopilotKind::Px4, &[0, 1, 2, 8]).unwrap_err();
+        assert!(
+            e.contains("motor 4 on output 9") && e.contains("1-8"),
+            "{e}"
+        );
+        assert_eq!(px4.motors(), 4);
+        assert_eq!(px4.mav_type(), MavType::MAV_TYPE_QUADROTOR);
+        assert_eq!(mav_type(6), MavType::MAV_TYPE_HEXAROTOR);
+        assert_eq!(mav_type(8), MavType::MAV_TYPE_OCTOROTOR);
+        assert_eq!(mav_type(5), MavType::MAV_TYPE_GENERIC);
+    }
+
+    #[test]
     fn a_motor_on_two_outputs_or_none_is_refused() {
         let twice = |kind, setting: &str| {
-            Personality::with_settings(kind, 6, &[setting.to_string()]).unwrap_err()
+            Personality::with_settings(kind, &HEX, &[setting.to_string()]).unwrap_err()
         };
         assert!(twice(AutopilotKind::Px4, "PWM_MAIN_FUNC2=101").contains("outputs [1, 2]"));
         assert!(twice(AutopilotKind::ArduPilot, "SERVO6_FUNCTION=0").contains("no output"));
@@ -260,7 +377,7 @@ mod tests {
         // A swap is two settings that are only consistent together.
         let swapped = Personality::with_settings(
             AutopilotKind::Px4,
-            6,
+            &HEX,
             &["PWM_MAIN_FUNC1=102".into(), "PWM_MAIN_FUNC2=101".into()],
         )
         .unwrap();

@@ -23,7 +23,7 @@ use nalgebra::{Quaternion, UnitQuaternion};
 
 use crate::arm::{ArmMotion, ArmTruth, Chain, JOINTS, JointState, M3, V3};
 use crate::joint_path::JointPath;
-use crate::rotors::{ROTORS, RotorParams};
+use crate::rotors::{MAX_ROTORS, PerRotor, RotorParams};
 
 /// The true vehicle (paper §4.1, method.md defaults).
 #[derive(Debug, Clone, PartialEq)]
@@ -123,11 +123,11 @@ pub struct Plant {
     /// Pose-dependent mass properties for `joints` and `load_kg`.
     frame: ArmFrame,
     body: BodyState,
-    rotor_speeds: [f64; ROTORS],
+    rotor_speeds: PerRotor,
     joints: JointState,
     load_kg: f64,
     /// Inputs of the last step, held for sensor evaluation.
-    rotor_cmd: [f64; ROTORS],
+    rotor_cmd: PerRotor,
     disturbance: V3,
 }
 
@@ -142,10 +142,10 @@ impl Plant {
             chain,
             frame,
             body: BodyState::default(),
-            rotor_speeds: [0.0; ROTORS],
+            rotor_speeds: [0.0; MAX_ROTORS],
             joints,
             load_kg,
-            rotor_cmd: [0.0; ROTORS],
+            rotor_cmd: [0.0; MAX_ROTORS],
             disturbance: V3::zeros(),
         }
     }
@@ -159,12 +159,12 @@ impl Plant {
     pub fn set_body(&mut self, body: BodyState) {
         self.body = body;
     }
-    pub fn rotor_speeds(&self) -> &[f64; ROTORS] {
+    pub fn rotor_speeds(&self) -> &PerRotor {
         &self.rotor_speeds
     }
     /// Sets the actual rotor speeds (and holds them as the command).
-    pub fn set_rotor_speeds(&mut self, speeds: [f64; ROTORS]) {
-        self.rotor_speeds = speeds.map(|s| self.params.rotors.limit(s));
+    pub fn set_rotor_speeds(&mut self, speeds: PerRotor) {
+        self.rotor_speeds = self.params.rotors.commands(&speeds);
         self.rotor_cmd = self.rotor_speeds;
     }
     pub fn joints(&self) -> &JointState {
@@ -197,18 +197,12 @@ impl Plant {
     /// Advances by `h` seconds. Rotor commands are held over the step (the
     /// motors lag behind them); the joints move from their present state to
     /// `joints_end` along a quintic; the disturbance torque (body frame) is held.
-    pub fn step(
-        &mut self,
-        h: f64,
-        rotor_cmd: &[f64; ROTORS],
-        joints_end: &JointState,
-        disturbance: V3,
-    ) {
-        let cmd = rotor_cmd.map(|c| self.params.rotors.limit(c));
+    pub fn step(&mut self, h: f64, rotor_cmd: &PerRotor, joints_end: &JointState, disturbance: V3) {
+        let cmd = self.params.rotors.commands(rotor_cmd);
         let path = JointPath::new(&self.joints, joints_end, h);
         let decay_half = (-0.5 * h / self.params.rotors.tau_s).exp();
         let decay_full = decay_half * decay_half;
-        let speeds_at = |decay: f64| -> [f64; ROTORS] {
+        let speeds_at = |decay: f64| -> PerRotor {
             let mut w = cmd;
             for (wi, now) in w.iter_mut().zip(&self.rotor_speeds) {
                 *wi += (now - *wi) * decay;
@@ -259,7 +253,7 @@ impl Plant {
     fn derivative(
         &self,
         y: &BodyState,
-        speeds: &[f64; ROTORS],
+        speeds: &PerRotor,
         frame: &ArmFrame,
         dist: &V3,
     ) -> BodyState {
@@ -273,7 +267,7 @@ impl Plant {
         &self,
         y: &BodyState,
         rot: &M3,
-        speeds: &[f64; ROTORS],
+        speeds: &PerRotor,
         frame: &ArmFrame,
         dist: &V3,
     ) -> (V3, V3) {

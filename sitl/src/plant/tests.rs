@@ -103,7 +103,7 @@ fn momenta_and_com_conserved_while_the_arm_swings_fast() {
     let offset0 = plant.body().position - start.com;
     for k in 1..=steps {
         let t = k as f64 * H;
-        plant.step(H, &[0.0; ROTORS], &swing(t), V3::zeros());
+        plant.step(H, &[0.0; MAX_ROTORS], &swing(t), V3::zeros());
         if k % 50 == 0 {
             let now = invariants(&plant);
             worst_p = worst_p.max((now.p - start.p).norm() / start.p.norm());
@@ -142,7 +142,7 @@ fn energy_conserved_with_rotors_off_and_joints_locked() {
     let mut worst = 0.0f64;
     let mut max_kinetic = start.kinetic;
     for k in 1..=5000 {
-        plant.step(H, &[0.0; ROTORS], &pose, V3::zeros());
+        plant.step(H, &[0.0; MAX_ROTORS], &pose, V3::zeros());
         if k % 50 == 0 {
             let now = invariants(&plant);
             max_kinetic = max_kinetic.max(now.kinetic);
@@ -186,11 +186,11 @@ fn steady_gravity_torque_is_the_hover_torque() {
         let mut plant = Plant::new(PlantParams::default(), *pose, load);
         let hover =
             (plant.mass() * plant.params().gravity / (6.0 * plant.params().rotors.k_f)).sqrt();
-        plant.set_rotor_speeds([hover; ROTORS]);
+        plant.set_rotor_speeds([hover; MAX_ROTORS]);
         // The disturbance torque cancels method.md's hover torque exactly:
         // the vehicle must then stay at rest.
         let tau = hover_torque(&plant, pose, load);
-        plant.step(H, &[hover; ROTORS], pose, -tau);
+        plant.step(H, &[hover; MAX_ROTORS], pose, -tau);
         let (lin, ang) = plant.current_accelerations();
         assert!(
             lin.norm() < 1e-9,
@@ -202,7 +202,7 @@ fn steady_gravity_torque_is_the_hover_torque() {
         );
         assert!(plant.body().rate.norm() < 1e-12);
         // Without that torque the vehicle does tip: the check is not vacuous.
-        plant.step(H, &[hover; ROTORS], pose, V3::zeros());
+        plant.step(H, &[hover; MAX_ROTORS], pose, V3::zeros());
         let (_, ang) = plant.current_accelerations();
         assert!(ang.norm() > 1e-3);
     }
@@ -224,7 +224,7 @@ fn steady_gravity_torque_is_the_hover_torque() {
 #[test]
 fn rotors_follow_a_first_order_lag_and_the_speed_limit() {
     let mut plant = Plant::new(PlantParams::default(), JointState::default(), 0.0);
-    let cmd = [2000.0, 500.0, 500.0, 500.0, 500.0, f64::NAN];
+    let cmd = [2000.0, 500.0, 500.0, 500.0, 500.0, f64::NAN, 700.0, 700.0];
     for _ in 0..20 {
         plant.step(H, &cmd, &JointState::default(), V3::zeros());
     }
@@ -234,6 +234,8 @@ fn rotors_follow_a_first_order_lag_and_the_speed_limit() {
     assert!((s[0] - 1100.0 * frac).abs() < 1e-9, "{}", s[0]);
     assert!((s[1] - 500.0 * frac).abs() < 1e-9);
     assert_eq!(s[5], 0.0);
+    // The hexarotor has no seventh and eighth rotor: commands there do nothing.
+    assert_eq!((s[6], s[7]), (0.0, 0.0));
 }
 
 #[test]

@@ -16,7 +16,7 @@ use tokio::time::MissedTickBehavior;
 use crate::mav::Link;
 use crate::plant::PlantParams;
 use crate::scenario::Scenario;
-use crate::servos::{SharedBus, arm_bus};
+use crate::servos::{SharedBus, arm_bus_at};
 use crate::truth;
 use crate::vehicle::{Vehicle, VehicleConfig};
 use udp::UdpLink;
@@ -37,6 +37,8 @@ pub struct Options {
     pub seed: u64,
     /// The autopilot the vehicle plays.
     pub personality: crate::mav::Personality,
+    /// Where joints 1-4 stand at boot, rad ([`crate::servos::arm_bus_at`]).
+    pub arm_pose_rad: [f64; crate::arm::JOINTS],
 }
 
 /// [`run`] on a runtime of its own with two workers. Built here, not in the binary, so the
@@ -63,8 +65,8 @@ pub async fn run(opts: Options) -> anyhow::Result<()> {
     config.flight.seed = opts.seed;
     config.personality = opts.personality.clone();
 
-    let bus = Arc::new(Mutex::new(arm_bus()));
-    let mut vehicle = Vehicle::new(config, opts.scenario.clone(), SharedBus(bus.clone()))?;
+    let bus = Arc::new(Mutex::new(arm_bus_at(opts.arm_pose_rad)));
+    let mut vehicle = Vehicle::new(config, opts.scenario.clone(), SharedBus::new(bus.clone()))?;
     let mut onboard = UdpLink::open(&opts.autopilot_url).await?;
     let mut gcs = UdpLink::open(&opts.gcs_url).await?;
 
@@ -112,7 +114,7 @@ pub async fn run(opts: Options) -> anyhow::Result<()> {
                 let now = clock.now_s().min(end_s);
                 note_stall(recorder.as_deref(), now, now - last_step_s);
                 last_step_s = now;
-                vehicle.step_to(now);
+                vehicle.catch_up_to(now);
             }
             r = onboard.recv(&mut buf_onboard) => {
                 let n = r?;
@@ -176,6 +178,7 @@ fn write_truth<B: crate::vehicle::ServoBus>(
     path: &Path,
     vehicle: &Vehicle<B>,
 ) -> anyhow::Result<()> {
-    std::fs::write(path, truth::to_csv(vehicle.truth()))
+    let motors = vehicle.flight().plant().params().rotors.used();
+    std::fs::write(path, truth::to_csv(vehicle.truth(), motors))
         .map_err(|e| anyhow::anyhow!("writing truth file {}: {e}", path.display()))
 }

@@ -41,6 +41,14 @@ pub struct Expectations {
     pub servo_baud: u32,
 }
 
+/// The parameters the doctor asks the autopilot for: the output mapping and thrust curve's,
+/// and the tuning's that interact with the swing.
+pub fn params_to_read(kind: super::observations::AutopilotKind) -> Vec<String> {
+    let mut names = outputs::params_to_read(kind);
+    names.extend(tuning::params_to_read(kind));
+    names
+}
+
 /// Every finding, link first, then streams, torque source, servo bus and home pose.
 pub fn diagnose(expect: &Expectations, seen: &Observations) -> Vec<Finding> {
     let mut findings = link::check(expect, &seen.link);
@@ -130,6 +138,18 @@ pub(crate) mod fixtures {
             })
             .collect();
         p.push(("THR_MDL_FAC".into(), 1.0));
+        // PX4's defaults for the tuning the swing interacts with.
+        for (name, value) in [
+            ("MC_RR_INT_LIM", 0.3),
+            ("MC_PR_INT_LIM", 0.3),
+            ("MC_ROLLRATE_I", 0.2),
+            ("MC_PITCHRATE_I", 0.2),
+            ("MPC_XY_P", 0.95),
+            ("MPC_XY_VEL_P_ACC", 1.8),
+            ("MC_AIRMODE", 0.0),
+        ] {
+            p.push((name.into(), value));
+        }
         p
     }
 
@@ -204,7 +224,7 @@ mod tests {
         assert!(problems.is_empty(), "{problems:#?}");
         assert!(ready(&findings));
         // link, 2 streams, 2 timings, torque source, motor outputs, adapter, 5 servos, home
-        // pose, tuning
-        assert_eq!(findings.len(), 15, "{findings:#?}");
+        // pose, 4 tuning
+        assert_eq!(findings.len(), 18, "{findings:#?}");
     }
 }

@@ -8,6 +8,9 @@ pub enum Severity {
     Ok,
     /// Could not be judged now (e.g. hover thrust on the ground); not a reason to refuse.
     NotChecked,
+    /// Worth knowing before a flight (a setting that changes what the swing achieves), not a
+    /// reason to refuse.
+    Note,
     Problem,
 }
 
@@ -57,6 +60,15 @@ impl Finding {
         }
     }
 
+    pub fn note(topic: Topic, what: impl Into<String>, fix: impl Into<String>) -> Self {
+        Self {
+            topic,
+            severity: Severity::Note,
+            what: what.into(),
+            fix: fix.into(),
+        }
+    }
+
     pub fn problem(topic: Topic, what: impl Into<String>, fix: impl Into<String>) -> Self {
         Self {
             topic,
@@ -94,6 +106,7 @@ pub fn render(findings: &[Finding]) -> String {
         let tag = match f.severity {
             Severity::Ok => "ok     ",
             Severity::NotChecked => "skipped",
+            Severity::Note => "note   ",
             Severity::Problem => "PROBLEM",
         };
         let _ = writeln!(out, "{tag} {}: {}", topic_label(&f.topic), f.what);
@@ -122,6 +135,7 @@ mod tests {
         let findings = vec![
             Finding::ok(Topic::Link, "heartbeat"),
             Finding::not_checked(Topic::TorqueSource, "on the ground"),
+            Finding::note(Topic::Tuning, "soft", "stiffen it"),
             Finding::problem(Topic::Servo(12), "silent", "power it"),
         ];
         assert!(!ready(&findings));
@@ -134,7 +148,8 @@ mod tests {
             text.ends_with("NOT READY: 1 problem(s) to fix first.\n"),
             "{text}"
         );
-        assert!(ready(&findings[..2]));
-        assert!(render(&findings[..2]).ends_with("READY: nothing found that stops a flight.\n"));
+        assert!(text.contains("note    autopilot tuning: soft\n        fix: stiffen it"));
+        assert!(ready(&findings[..3]));
+        assert!(render(&findings[..3]).ends_with("READY: nothing found that stops a flight.\n"));
     }
 }

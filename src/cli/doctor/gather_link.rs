@@ -10,7 +10,7 @@ use mavlink::dialects::ardupilotmega::{
 use mavlink::{AsyncMavConnection, MavHeader, Message};
 use tokio::time::{Instant, timeout_at};
 
-use super::checks::{Expectations, ExpectedStream, outputs};
+use super::checks::{self, Expectations, ExpectedStream};
 use super::link_recorder::LinkRecorder;
 use super::observations::{AutopilotHeartbeat, LinkObservation};
 
@@ -61,7 +61,7 @@ pub async fn gather(url: &str, component_id: u8, expect: &Expectations) -> LinkO
     own.system_id = u32::from(autopilot.system_id);
     send_heartbeat(&conn, &own).await;
     request_streams(&conn, &own, &autopilot, expect.streams.iter()).await;
-    let params = outputs::params_to_read(autopilot.kind);
+    let params = checks::params_to_read(autopilot.kind);
     request_params(&conn, &own, &autopilot, &params).await;
     let resend_at = Instant::now() + Duration::from_secs_f64(RESEND_AFTER_S);
     let window_at = Instant::now() + Duration::from_secs_f64(SETTLE_S);

@@ -127,6 +127,7 @@ fn settings(torque_source: TorqueSource) -> CoreSettings {
     c.servos.zero_offsets_rad = [0.0, 0.1, 0.0, 0.0];
     c.servos.home_pose_rad = [0.0; 4];
     c.servos.max_joint_accel_rad_s2 = 4.0;
+    c.servos.base_joint_accel_rad_s2 = 6.0;
     CoreSettings::from_config(&c).expect("a valid test configuration")
 }
 

@@ -42,7 +42,7 @@ fn a_pose_the_solver_gets_wrong_is_refused_by_the_independent_check() {
     // A brisk trajectory, so the arm meets the plane before the residual has stayed large
     // long enough for a branch search.
     let mut s = settings(TorqueSource::ActuatorOutputStatus);
-    s.max_joint_accel_rad_s2 = 40.0;
+    s.max_joint_accel_rad_s2 = [40.0; 4];
     let mut rig = Rig::new(s);
     rig.core.control.planner = Box::new(GradientPlanner {
         calls: 0,
@@ -188,13 +188,65 @@ fn swing_commands_respect_the_joint_speed_and_acceleration_limits() {
         for (j, ((a, b), c)) in w[0].iter().zip(&w[1]).zip(&w[2]).enumerate() {
             let (v1, v2) = ((b - a) / dt, (c - b) / dt);
             moved = moved.max(v2.abs());
-            assert!(v2.abs() <= vmax + 1e-9, "joint {j} speed {v2}");
+            assert!(v2.abs() <= vmax[j] + 1e-9, "joint {j} speed {v2}");
             assert!(
-                ((v2 - v1) / dt).abs() <= amax + 1e-6,
+                ((v2 - v1) / dt).abs() <= amax[j] + 1e-6,
                 "joint {j} accel {}",
                 (v2 - v1) / dt
             );
         }
     }
     assert!(moved > 0.1, "the arm should have swung");
+}
+
+/// The reaction-torque bound by finite differences on the real arm model: at each joint's
+/// bounded acceleration, the roll/pitch part of the arm's momentum change over a short
+/// time is the budget (where the bound binds) or less; a folded arm turns its base faster
+/// than an extended one; a budget of 0 leaves the configured limits.
+#[test]
+fn the_reaction_bound_keeps_each_joints_roll_pitch_reaction_within_the_budget() {
+    let config = crate::config::Config::default();
+    let arm = crate::model::ArmModel::new(&config);
+    let max = [20.0, 5.0, 5.0, 5.0];
+    let budget = 0.1;
+    let folded = [0.0, -1.0, 1.4, 1.0];
+    let extended = [0.0, 1.2, -0.6, 0.0];
+    let limits =
+        |q: &[f64; 4]| super::super::control::reaction_limited_accel(&arm, q, 0.4, max, budget);
+    for q in [folded, extended, config.servos.home_pose_rad] {
+        let a = limits(&q);
+        for j in 0..4 {
+            assert!(a[j] > 0.0 && a[j] <= max[j], "joint {j} at {q:?}: {}", a[j]);
+            // From rest, dt later the rate is a·dt: the momentum is then h(q, a·dt·e_j).
+            let dt = 1e-4;
+            let qd: [f64; 4] = std::array::from_fn(|i| if i == j { a[j] * dt } else { 0.0 });
+            let h = ArmPhysics::momentum(&arm, &q, &qd, 0.4);
+            let reaction = h.x.hypot(h.y) / dt;
+            let binds = a[j] < max[j];
+            assert!(
+                reaction <= budget * (1.0 + 1e-9),
+                "joint {j} at {q:?}: {reaction}"
+            );
+            if binds {
+                assert!(
+                    (reaction - budget).abs() < 1e-6 * budget,
+                    "joint {j}: {reaction}"
+                );
+            }
+        }
+    }
+    assert!(
+        limits(&folded)[0] > limits(&extended)[0],
+        "folded {:?}, extended {:?}",
+        limits(&folded),
+        limits(&extended)
+    );
+    assert!(
+        limits(&extended)[0] < max[0],
+        "the bound never binds on the base"
+    );
+    assert_eq!(
+        super::super::control::reaction_limited_accel(&arm, &extended, 0.4, max, 0.0),
+        max
+    );
 }

@@ -253,3 +253,36 @@ fn a_queued_read_goes_after_the_next_cycles_goals() {
         "goals first, one read"
     );
 }
+
+/// A driver that reads the port only while the pipeline awaits bytes loses nothing: the
+/// same outcomes come at the same wake-ups as when it reads at every one, with fewer reads
+/// (a cycle every 5 ms, a wake-up every 0.5 ms: none while a read's replies cannot be in).
+#[test]
+fn reading_only_while_bytes_are_awaited_loses_nothing() {
+    let run = |gated: bool| {
+        let mut l = Loop::new(ReadMode::Fast);
+        let (mut events, mut reads) = (Vec::new(), 0);
+        for k in 0..400 {
+            let t = f64::from(k) * 0.0005;
+            if k % 10 == 0 {
+                l.cycle(2048 + k / 10);
+            }
+            if !gated || l.pipeline.awaits_bytes(t) {
+                reads += 1;
+                l.deliver(t);
+            }
+            if let Some(event) = l.wake(t) {
+                events.push((k, event));
+            }
+        }
+        (events, reads)
+    };
+    let (every, reads_every) = run(false);
+    let (awaited, reads_awaited) = run(true);
+    assert_eq!(every.len(), 40, "a reading per cycle");
+    assert_eq!(awaited, every);
+    assert!(
+        reads_awaited < reads_every,
+        "{reads_awaited} reads against {reads_every}"
+    );
+}

@@ -203,7 +203,23 @@ pub struct Case {
     pub solver_failures: u64,
 }
 
+/// A no-swing flight whose yaw rate passed this lost its heading (rad/s): holding it, the
+/// vehicle turns at a fraction of a rad/s at most, while a yaw torque beyond the airframe's
+/// authority (the rotors' drag torque: about 0.4 N·m on the paper hexarotor) spins it at
+/// 5-40 rad/s. Measured on `random` seed 1: no-swing peaks up to 1.6 rad/s, then nothing
+/// until 5.4 rad/s.
+pub const LOST_YAW_RATE_RAD_S: f64 = 3.0;
+
 impl Case {
+    /// The no-swing flight lost yaw control (it spun past [`LOST_YAW_RATE_RAD_S`]): no hover to
+    /// hold, and the swing stands down by design while the vehicle spins
+    /// (`daemon.max_swing_yaw_rate_rad_s`), so the case compares two spinning flights and is
+    /// counted apart. Judged on the no-swing flight alone: a swing that makes a vehicle spin
+    /// that holds its heading without it stays in the statistics.
+    pub fn lost_yaw_control(&self) -> bool {
+        self.no_swing.max_yaw_rate_rad_s > LOST_YAW_RATE_RAD_S
+    }
+
     /// The ratio AADC / no-swing of the figure named `field`.
     pub fn ratio(&self, field: &str) -> Option<f64> {
         self.comparison.as_ref().and_then(|c| c.ratio(field))
@@ -451,6 +467,7 @@ pub(crate) mod tests {
             mean_motor_speed_rad_s: 560.0,
             max_motor_speed_rad_s: 600.0,
             rotor_energy_j: 15000.0,
+            max_yaw_rate_rad_s: 0.1,
             solver_median_us: None,
             solver_p99_us: None,
             solver_max_us: None,

@@ -136,13 +136,22 @@ pub fn render(file: &SweepFile, worst: usize) -> String {
     }
     let _ = writeln!(
         out,
-        "{} cases flown; {} left out (no-swing peak offset below {} m: nothing for the swing to win, e.g. yaw alone); {} in the statistics. Branch escapes over the AADC runs: {}.\n",
+        "{} cases flown; {} left out (no-swing peak offset below {} m: nothing for the swing to win, e.g. yaw alone); {} counted apart (the no-swing flight lost yaw control, spinning past {} rad/s: no hover to hold, and the swing stands down while the vehicle spins); {} in the statistics. Branch escapes over the AADC runs: {}.\n",
         summary.cases,
         summary.excluded,
         campaign.min_no_swing_offset_m,
+        summary.lost_yaw,
+        super::LOST_YAW_RATE_RAD_S,
         summary.scored,
         summary.branch_escapes
     );
+    if let Some(d) = &summary.lost_yaw_max_offset {
+        let _ = writeln!(
+            out,
+            "In the cases counted apart, the max-offset ratio: median {:.3}, p90 {:.3}, worst {:.3}, {} worse than no swing.\n",
+            d.median, d.p90, d.worst, d.worse_than_no_swing
+        );
+    }
     out.push_str("| ratio AADC / no-swing | median | p90 | worst | worse than no swing |\n");
     out.push_str("|---|---|---|---|---|\n");
     for (field, name) in FIGURES {

@@ -56,6 +56,10 @@ pub struct Summary {
     pub cases: usize,
     /// Left out: the no-swing peak offset was below the campaign's floor.
     pub excluded: usize,
+    /// Counted apart: the no-swing flight lost yaw control ([`Case::lost_yaw_control`]).
+    pub lost_yaw: usize,
+    /// The max-offset ratios of those, for the report (`None` with none).
+    pub lost_yaw_max_offset: Option<Distribution>,
     /// Cases in the statistics.
     pub scored: usize,
     /// Per figure of [`FIGURES`], by its field name (`None` with nothing scored).
@@ -75,10 +79,17 @@ fn as_map<S: serde::Serializer>(
 
 impl Summary {
     pub fn of(cases: &[Case]) -> Self {
-        let scored: Vec<&Case> = cases.iter().filter(|c| c.comparison.is_some()).collect();
+        let (spun, scored): (Vec<&Case>, Vec<&Case>) = cases
+            .iter()
+            .filter(|c| c.comparison.is_some())
+            .partition(|c| c.lost_yaw_control());
         Self {
             cases: cases.len(),
-            excluded: cases.len() - scored.len(),
+            excluded: cases.len() - scored.len() - spun.len(),
+            lost_yaw: spun.len(),
+            lost_yaw_max_offset: Distribution::of(
+                spun.iter().map(|c| c.ratio("max_horizontal_offset_m")),
+            ),
             scored: scored.len(),
             ratios: FIGURES
                 .iter()
@@ -230,5 +241,35 @@ mod tests {
         );
         assert!(Summary::of(&[]).distribution("max_tilt_deg").is_none());
         assert!(!TARGETS[0].judge(&Summary::of(&[])).met);
+    }
+
+    /// A case whose no-swing flight spun is counted apart, judged on the no-swing flight
+    /// alone: the same spin in the AADC flight only (the swing made it) stays scored.
+    #[test]
+    fn a_case_whose_no_swing_flight_spun_is_counted_apart() {
+        let spun = |index: usize, ratio: f64, no_swing_r: f64, aadc_r: f64| {
+            let mut c = case_with(index, ratio);
+            c.no_swing.max_yaw_rate_rad_s = no_swing_r;
+            if let Some(a) = c.aadc.as_mut() {
+                a.max_yaw_rate_rad_s = aadc_r;
+            }
+            c
+        };
+        let cases = [
+            case_with(0, 0.3),
+            spun(1, 1.4, 12.0, 12.0),
+            spun(2, 0.9, 5.0, 0.5),
+            spun(3, 1.2, 0.5, 12.0),
+            spun(4, 0.4, 2.9, 2.9),
+        ];
+        let s = Summary::of(&cases);
+        assert_eq!((s.cases, s.excluded, s.lost_yaw, s.scored), (5, 0, 2, 3));
+        let d = s.distribution("max_horizontal_offset_m").unwrap();
+        assert_eq!(d.worse_than_no_swing, 1, "the swing's own spin counts");
+        assert!((d.worst - 1.2).abs() < 1e-12);
+        let apart = s.lost_yaw_max_offset.as_ref().unwrap();
+        assert!((apart.worst - 1.4).abs() < 1e-12);
+        assert_eq!(apart.worse_than_no_swing, 1);
+        assert!(Summary::of(&cases[..1]).lost_yaw_max_offset.is_none());
     }
 }

@@ -10,10 +10,11 @@ fn snapshot(t: f64) -> Snapshot {
         attitude: UnitQuaternion::from_euler_angles(0.05, -0.1, 0.3),
         gyro: V3::new(0.01, -0.02, 0.03),
         accel: V3::new(0.0, 0.0, -9.81),
-        rotor_cmd: [550.0, 660.0, 770.0, 880.0, 990.0, 1100.0],
-        rotor_speed: [500.0, 600.0, 700.0, 800.0, 900.0, 1000.0],
+        // Eight slots: a hexarotor reports the first six, an octorotor all.
+        rotor_cmd: [550.0, 660.0, 770.0, 880.0, 990.0, 1100.0, 440.0, 330.0],
+        rotor_speed: [500.0, 600.0, 700.0, 800.0, 900.0, 1000.0, 400.0, 300.0],
         max_rotor_speed: 1100.0,
-        rotor_power_w: [10.0, 20.0, 30.0, 40.0, 50.0, 60.0],
+        rotor_power_w: [10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0],
     }
 }
 
@@ -138,6 +139,76 @@ fn fields_carry_the_motor_outputs_and_armed_hexarotor() {
         }
     }
     assert!(esc_seen >= 2);
+}
+
+/// What one 0.11 s run of a PX4 endpoint of `motors` motors on outputs 1..=motors sends:
+/// (heartbeat types, ACTUATOR_OUTPUT_STATUS, SERVO_OUTPUT_RAW, ESC_STATUS).
+#[allow(clippy::type_complexity)]
+fn outputs_of(
+    motors: usize,
+) -> (
+    Vec<apm::MavType>,
+    Vec<apm::ACTUATOR_OUTPUT_STATUS_DATA>,
+    Vec<apm::SERVO_OUTPUT_RAW_DATA>,
+    Vec<apm::ESC_STATUS_DATA>,
+) {
+    let p = Personality::new(AutopilotKind::Px4, motors);
+    let mut ep = Endpoint::with_personality(1, p).unwrap();
+    let (mut hb, mut aos, mut raw, mut esc) = (vec![], vec![], vec![], vec![]);
+    for (l, _, m) in run(&mut ep, 0.0, 0.11) {
+        if l != Link::Onboard {
+            continue;
+        }
+        match m {
+            MavMessage::HEARTBEAT(h) => hb.push(h.mavtype),
+            MavMessage::ACTUATOR_OUTPUT_STATUS(a) => aos.push(a),
+            MavMessage::SERVO_OUTPUT_RAW(s) => raw.push(s),
+            MavMessage::ESC_STATUS(e) => esc.push(e),
+            _ => {}
+        }
+    }
+    (hb, aos, raw, esc)
+}
+
+#[test]
+fn a_quad_and_an_octorotor_report_exactly_their_motors() {
+    let (hb, aos, raw, esc) = outputs_of(4);
+    assert_eq!(hb, [apm::MavType::MAV_TYPE_QUADROTOR]);
+    for a in &aos {
+        assert_eq!(a.active, 4);
+        assert!(a.actuator[..4].iter().all(|&us| us >= 1000.0));
+        assert!(a.actuator[4..].iter().all(|&us| us == 0.0));
+    }
+    let s = &raw[0];
+    assert_eq!(
+        (s.servo4_raw, s.servo5_raw, s.servo6_raw),
+        (1800, 0, 0),
+        "outputs 5 and 6 drive nothing on a quad"
+    );
+    // Four ESCs: one ESC_STATUS per period, all four slots motors.
+    assert!(
+        esc.iter()
+            .all(|e| e.index == 0 && e.rpm.iter().all(|&r| r > 0))
+    );
+
+    let (hb, aos, raw, esc) = outputs_of(8);
+    assert_eq!(hb, [apm::MavType::MAV_TYPE_OCTOROTOR]);
+    assert!(aos.iter().all(|a| a.active == 8));
+    // Motor 8's command 330 rad/s is 0.3 of full speed: 1300 µs on output 8.
+    assert!(
+        (aos[0].actuator[7] - 1300.0).abs() < 1e-3,
+        "{}",
+        aos[0].actuator[7]
+    );
+    assert_eq!(
+        (raw[0].servo7_raw, raw[0].servo8_raw, raw[0].servo9_raw),
+        (1400, 1300, 0)
+    );
+    let second = esc.iter().find(|e| e.index == 4).unwrap();
+    assert_eq!(
+        second.rpm[3],
+        (300.0 * 60.0 / std::f64::consts::TAU).round() as i32
+    );
 }
 
 #[test]
@@ -274,7 +345,7 @@ fn a_silenced_link_sends_nothing_and_streams_can_be_set_directly() {
 
 fn ardupilot_remapped() -> Endpoint {
     // Motors 1-6 on outputs 3-8, as a wiring that needed outputs 1-2 for something else.
-    let mut p = Personality::new(AutopilotKind::ArduPilot, ROTORS);
+    let mut p = Personality::new(AutopilotKind::ArduPilot, 6);
     for n in 1..=8 {
         let f = if n >= 3 { 30.0 + n as f64 } else { 0.0 };
         p.set(&format!("SERVO{n}_FUNCTION"), f).unwrap();
@@ -394,7 +465,7 @@ fn param_values(ep: &mut Endpoint) -> Vec<apm::PARAM_VALUE_DATA> {
 
 #[test]
 fn parameters_are_read_by_name_index_and_list_in_each_autopilots_encoding() {
-    let mut p = Personality::new(AutopilotKind::Px4, ROTORS);
+    let mut p = Personality::new(AutopilotKind::Px4, 6);
     p.set("THR_MDL_FAC", 0.4).unwrap();
     let mut ep = Endpoint::with_personality(1, p).unwrap();
     ep.receive(Link::Onboard, &param_request(-1, "PWM_MAIN_FUNC3"), 0.0);

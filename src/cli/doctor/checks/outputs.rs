@@ -56,6 +56,63 @@ fn motor_function(kind: AutopilotKind, k: usize) -> f64 {
 /// Floats from the parameter protocol: equal to a config value within this (REAL32 round-off).
 const PARAM_TOLERANCE: f64 = 1e-4;
 
+fn differs(config: f64, autopilot: f64) -> bool {
+    (autopilot - config).abs() > PARAM_TOLERANCE * autopilot.abs().max(1.0)
+}
+
+/// A pulse limit that is set per output (PX4's `name`n) against the configuration's per-motor
+/// value: `found[i]` is motor i's output (1-based), `config(i)` its configured value,
+/// `autopilot(n)` output n's parameter. On a disagreement: the configured value(s), the
+/// disagreeing outputs' parameters, and the value to configure (one, or one per motor).
+fn pulse_disagreement(
+    found: &[Option<usize>],
+    config: impl Fn(usize) -> f64,
+    autopilot: impl Fn(usize) -> Option<f64>,
+    name: &str,
+) -> Option<(String, String, String)> {
+    let motors: Vec<(f64, Option<f64>)> = found
+        .iter()
+        .enumerate()
+        .map(|(i, ch)| (config(i), ch.and_then(&autopilot)))
+        .collect();
+    let mut off: Vec<(usize, f64)> = found
+        .iter()
+        .zip(&motors)
+        .filter_map(|(ch, (c, a))| Some((ch.as_ref()?, c, a.as_ref()?)))
+        .filter(|(_, c, a)| differs(**c, **a))
+        .map(|(ch, _, a)| (*ch, *a))
+        .collect();
+    if off.is_empty() {
+        return None;
+    }
+    off.sort_by_key(|(ch, _)| *ch);
+    let one_or_list = |values: Vec<f64>| {
+        if values.windows(2).all(|w| w[0] == w[1]) {
+            values.first().map_or(String::new(), |v| v.to_string())
+        } else {
+            format!("{values:?}")
+        }
+    };
+    let config = one_or_list(motors.iter().map(|(c, _)| *c).collect());
+    let mut groups: Vec<(f64, Vec<usize>)> = vec![];
+    for (ch, v) in off {
+        match groups.iter_mut().find(|(g, _)| *g == v) {
+            Some((_, chs)) => chs.push(ch),
+            None => groups.push((v, vec![ch])),
+        }
+    }
+    let autopilot_text = groups
+        .iter()
+        .map(|(v, chs)| match chs.as_slice() {
+            [ch] => format!("{name}{ch} = {v}"),
+            _ => format!("{name}n = {v} on outputs {chs:?}"),
+        })
+        .collect::<Vec<_>>()
+        .join(", ");
+    let fix = one_or_list(motors.iter().map(|(c, a)| a.unwrap_or(*c)).collect());
+    Some((config, autopilot_text, fix))
+}
+
 pub fn check(expect: &Expectations, link: &LinkObservation) -> Vec<Finding> {
     let LinkObservation::Listened {
         heartbeat: Some(hb),
@@ -157,11 +214,33 @@ pub fn check(expect: &Expectations, link: &LinkObservation) -> Vec<Finding> {
         );
     }
 
-    // The thrust curve.
+    // The thrust curve. PX4 sets the pulse range per output: each motor against its own
+    // channel's.
     let model = &map.thrust_model;
+    if hb.kind == AutopilotKind::Px4 {
+        for (key, name, end) in [
+            ("pwm_min_us", "PWM_MAIN_MIN", 0),
+            ("pwm_max_us", "PWM_MAIN_MAX", 1),
+        ] {
+            let pick = |(min_us, max_us): (f64, f64)| if end == 0 { min_us } else { max_us };
+            if let Some((config, autopilot, fix)) = pulse_disagreement(
+                &found,
+                |motor| pick(model.range_us(motor)),
+                |ch| param(&format!("{name}{ch}")),
+                name,
+            ) {
+                disagree(
+                    format!("vehicle.{key}"),
+                    config,
+                    autopilot,
+                    format!("set vehicle.{key} = {fix}"),
+                );
+            }
+        }
+    }
     let mut compare = |key: &str, config: f64, name: &str| {
         if let Some(v) = param(name)
-            && (v - config).abs() > PARAM_TOLERANCE * v.abs().max(1.0)
+            && differs(config, v)
         {
             disagree(
                 format!("vehicle.{key}"),
@@ -173,10 +252,6 @@ pub fn check(expect: &Expectations, link: &LinkObservation) -> Vec<Finding> {
     };
     match (hb.kind, model.curve) {
         (AutopilotKind::Px4, curve) => {
-            if let Some(Some(ch)) = found.first() {
-                compare("pwm_min_us", model.pwm_min_us, &format!("PWM_MAIN_MIN{ch}"));
-                compare("pwm_max_us", model.pwm_max_us, &format!("PWM_MAIN_MAX{ch}"));
-            }
             match curve {
                 ThrustCurve::Px4 { thr_mdl_fac } => {
                     compare("thr_mdl_fac", thr_mdl_fac, "THR_MDL_FAC")
@@ -215,8 +290,10 @@ pub fn check(expect: &Expectations, link: &LinkObservation) -> Vec<Finding> {
                 thrust_expo,
             },
         ) => {
-            compare("pwm_min_us", model.pwm_min_us, "MOT_PWM_MIN");
-            compare("pwm_max_us", model.pwm_max_us, "MOT_PWM_MAX");
+            // One range for every motor: ArduPilot's (the check refuses a list that differs).
+            let (min_us, max_us) = model.range_us(0);
+            compare("pwm_min_us", min_us, "MOT_PWM_MIN");
+            compare("pwm_max_us", max_us, "MOT_PWM_MAX");
             compare("spin_min", spin_min, "MOT_SPIN_MIN");
             compare("spin_max", spin_max, "MOT_SPIN_MAX");
             compare("thrust_expo", thrust_expo, "MOT_THST_EXPO");

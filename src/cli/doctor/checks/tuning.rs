@@ -1,66 +1,381 @@
-//! What the autopilot's tuning means for the swing, by flight stack. Not a check the vehicle
-//! can fail: the parameters that interact with the swing, and what the SITL's PX4 and
-//! ArduPilot personalities (`aadc sim --controller`) showed about them on the paper's vehicle.
+//! What the autopilot's tuning means for the swing, from the parameters it answered with.
+//!
+//! Four settings interact with the swing, and the SITL's PX4 and ArduPilot personalities
+//! (`aadc sim --controller px4|ardupilot --param NAME=VALUE`, the paper's vehicle) measured
+//! how (README, "The autopilot's tuning and the swing"):
+//! - the rate integrators' limit (`MC_RR/PR_INT_LIM`, `ATC_RAT_RLL/PIT_IMAX`): in a hover they
+//!   hold the arm's static torque; a limit below that load leaves the rest to a standing
+//!   attitude error the position loop has to tilt away;
+//! - the rate integrators' gain (`MC_ROLL/PITCHRATE_I`, `ATC_RAT_RLL/PIT_I`): how fast they
+//!   absorb a slow torque, the same slow torque the swing takes over;
+//! - the position loop's stiffness (`MPC_XY_P` × `MPC_XY_VEL_P_ACC`, `PSC_POSXY_P` ×
+//!   `PSC_VELXY_P`): how far a torque drifts the vehicle before it answers, with or without
+//!   the swing;
+//! - the yaw headroom (`MC_AIRMODE`, `MOT_YAW_HEADROOM`): the sweeps' worst cases are yaw
+//!   torques beyond the rotors' authority, where the daemon stands the swing down.
+//!
+//! A finding is a note, never a reason to refuse: the figures are the paper vehicle's, and a
+//! value the autopilot did not answer with is said to be unread.
 
 use crate::cli::doctor::findings::{Finding, Topic};
 use crate::cli::doctor::observations::{AutopilotKind, LinkObservation};
 
+/// One stack's names, defaults and measured figures for the four interactions.
+struct Stack {
+    name: &'static str,
+    /// Roll and pitch integrator limits, and their default.
+    int_lim: [&'static str; 2],
+    int_lim_default: f64,
+    /// The pitch integrator's share holding the paper arm with its 0.4 kg ball at the
+    /// daemon's home pose in the SITL's hover: 0.56 N·m over the frame's unit torque (PX4
+    /// 6.97 N·m, ArduPilot 4.93 N·m; README "Rate gains scaled to the airframe").
+    trim_pitch_load: f64,
+    /// Roll and pitch integrator gains, and their default.
+    int_gain: [&'static str; 2],
+    int_gain_default: f64,
+    /// The position loop's P and velocity P, and their defaults.
+    stiffness: [&'static str; 2],
+    stiffness_default: [f64; 2],
+    /// What the runs showed at an interacting value of each: (setting, figures).
+    low_limit_run: &'static str,
+    high_gain_run: &'static str,
+    soft_position_run: &'static str,
+    /// The yaw headroom parameter, and what its values mean.
+    yaw: &'static str,
+    yaw_meaning: fn(f64) -> String,
+    /// How the SITL's mixer stands against that parameter.
+    sitl_yaw: &'static str,
+}
+
+const PX4: Stack = Stack {
+    name: "PX4",
+    int_lim: ["MC_RR_INT_LIM", "MC_PR_INT_LIM"],
+    int_lim_default: 0.3,
+    trim_pitch_load: 0.080,
+    int_gain: ["MC_ROLLRATE_I", "MC_PITCHRATE_I"],
+    int_gain_default: 0.2,
+    stiffness: ["MPC_XY_P", "MPC_XY_VEL_P_ACC"],
+    stiffness_default: [0.95, 1.8],
+    low_limit_run: LOW_LIMIT_RUN_PX4,
+    high_gain_run: HIGH_GAIN_RUN_PX4,
+    soft_position_run: SOFT_POSITION_RUN_PX4,
+    yaw: "MC_AIRMODE",
+    yaw_meaning: px4_airmode,
+    sitl_yaw: "as MC_AIRMODE 0 does",
+};
+
+const ARDUPILOT: Stack = Stack {
+    name: "ArduPilot",
+    int_lim: ["ATC_RAT_RLL_IMAX", "ATC_RAT_PIT_IMAX"],
+    int_lim_default: 0.5,
+    trim_pitch_load: 0.114,
+    int_gain: ["ATC_RAT_RLL_I", "ATC_RAT_PIT_I"],
+    int_gain_default: 0.135,
+    stiffness: ["PSC_POSXY_P", "PSC_VELXY_P"],
+    stiffness_default: [1.0, 2.0],
+    low_limit_run: LOW_LIMIT_RUN_ARDUPILOT,
+    high_gain_run: HIGH_GAIN_RUN_ARDUPILOT,
+    soft_position_run: SOFT_POSITION_RUN_ARDUPILOT,
+    yaw: "MOT_YAW_HEADROOM",
+    yaw_meaning: ardupilot_yaw_headroom,
+    sitl_yaw: "with no MOT_YAW_HEADROOM reserved",
+};
+
+// The SITL's runs behind the advice (sim2, `aadc sim --mode compare`, release, seed 1; ratios
+// AADC / no swing), README "The autopilot's tuning and the swing".
+const LOW_LIMIT_RUN_PX4: &str = "in the SITL (sim2) MC_PR_INT_LIM = 0.05 raised the no-swing RMS \
+     offset from 0.064 to 0.083 m while the swing's stayed at 0.020 m (the swing balances the arm \
+     and takes that load off the integrator), but whenever the swing stands down the arm goes \
+     home and the whole load is back";
+const HIGH_GAIN_RUN_PX4: &str = "in the SITL (sim2) MC_ROLLRATE_I = MC_PITCHRATE_I = 0.5 cut the \
+     no-swing max offset from 0.124 to 0.054 m and the swing's from 0.039 to 0.025 m: the ratio \
+     rose from 0.31 to 0.47, the swing's benefit shrinks as the integrator does the same work";
+const SOFT_POSITION_RUN_PX4: &str = "in the SITL (sim2) MPC_XY_P = 0.4 drifted 0.205 m without the \
+     swing (0.124 m at the default) and 0.056 m with it (ratio 0.27 against 0.31): the swing wins \
+     more the softer the loop";
+const LOW_LIMIT_RUN_ARDUPILOT: &str = "in the SITL (sim2) ATC_RAT_PIT_IMAX = 0.08 raised the \
+     no-swing RMS offset from 0.123 to 0.133 m while the swing's stayed at 0.029 m (the swing \
+     balances the arm and takes that load off the integrator), but whenever the swing stands down \
+     the arm goes home and the whole load is back";
+const HIGH_GAIN_RUN_ARDUPILOT: &str = "in the SITL (sim2) ATC_RAT_RLL_I = ATC_RAT_PIT_I = 0.34 cut \
+     the no-swing max offset from 0.238 to 0.108 m and the swing's from 0.057 to 0.031 m: the \
+     ratio rose from 0.24 to 0.29, the swing's benefit shrinks as the integrator does the same \
+     work";
+const SOFT_POSITION_RUN_ARDUPILOT: &str = "in the SITL (sim2) PSC_POSXY_P = 0.4 drifted 0.410 m \
+     without the swing (0.238 m at the default) and 0.091 m with it (ratio 0.22 against 0.24): \
+     the swing wins more the softer the loop";
+
+fn px4_airmode(v: f64) -> String {
+    match v.round() as i64 {
+        0 => "0: when the motors saturate, yaw gets only what roll, pitch and thrust leave".into(),
+        1 => "1 (roll/pitch airmode): yaw still gives way first when the motors saturate".into(),
+        2 => "2 (roll/pitch/yaw airmode): yaw keeps its authority by raising the thrust".into(),
+        _ => format!("{v}: not one of PX4's values (0, 1, 2)"),
+    }
+}
+
+fn ardupilot_yaw_headroom(v: f64) -> String {
+    format!("{v:.0} PWM: the mixer keeps that much of the output range for yaw before it gives way")
+}
+
+/// The parameters the doctor asks the autopilot for, by stack.
+pub fn params_to_read(kind: AutopilotKind) -> Vec<String> {
+    let Some(s) = stack(kind) else {
+        return vec![];
+    };
+    s.int_lim
+        .iter()
+        .chain(&s.int_gain)
+        .chain(&s.stiffness)
+        .chain(std::iter::once(&s.yaw))
+        .map(|n| n.to_string())
+        .collect()
+}
+
+fn stack(kind: AutopilotKind) -> Option<&'static Stack> {
+    match kind {
+        AutopilotKind::Px4 => Some(&PX4),
+        AutopilotKind::ArduPilot => Some(&ARDUPILOT),
+        AutopilotKind::Other => None,
+    }
+}
+
 pub fn check(link: &LinkObservation) -> Vec<Finding> {
     let LinkObservation::Listened {
         heartbeat: Some(hb),
+        autopilot_params,
         ..
     } = link
     else {
         return vec![];
     };
-    let note = match hb.kind {
-        AutopilotKind::Px4 => {
-            "PX4: the swing takes over the slow torque the rate integrators \
-             (MC_ROLLRATE_I, MC_PITCHRATE_I) would otherwise hold, up to MC_RR_INT_LIM / \
-             MC_PR_INT_LIM of the frame's torque; in simulation the paper's arm with its payload held \
-             in trim used 74 % of MC_PR_INT_LIM at its default 0.3, so keep the limits at their defaults or \
-             above and tune the rate loop (MC_*RATE_P/I/D) with the arm mounted and at home. \
-             MPC_XY_P and MPC_XY_VEL_*_ACC set how far the vehicle drifts before the \
-             position loop answers: softer gains leave more offset for the swing to remove"
-        }
-        AutopilotKind::ArduPilot => {
-            "ArduPilot: the swing takes over the slow torque the rate integrators \
-             (ATC_RAT_RLL_I, ATC_RAT_PIT_I) would otherwise hold, up to ATC_RAT_*_IMAX of the \
-             frame's torque; in simulation the paper's arm with its payload held in trim \
-             used 62 % of ATC_RAT_PIT_IMAX at its default 0.5, so keep IMAX at its default or above and run \
-             AutoTune with the arm mounted and at home. PSC_POSXY_P and PSC_VELXY_P/I/D set how \
-             far the vehicle drifts before the position loop answers; ATC_INPUT_TC only shapes \
-             pilot and navigation inputs, not the response to a torque"
-        }
-        AutopilotKind::Other => return vec![],
+    let Some(s) = stack(hb.kind) else {
+        return vec![];
     };
-    vec![Finding::ok(Topic::Tuning, note)]
+    let read = |name: &str| {
+        autopilot_params
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| *v)
+    };
+    vec![
+        integrator_limit(s, read(s.int_lim[0]), read(s.int_lim[1])),
+        integrator_gain(s, read(s.int_gain[0]), read(s.int_gain[1])),
+        position_stiffness(s, read(s.stiffness[0]), read(s.stiffness[1])),
+        yaw_headroom(s, read(s.yaw)),
+    ]
+}
+
+/// A parameter's value as the autopilot stores it (REAL32), without the widening's digits.
+fn shown(v: f64) -> f32 {
+    v as f32
+}
+
+fn unread(s: &Stack, names: &[&str]) -> Finding {
+    Finding::not_checked(
+        Topic::Tuning,
+        format!(
+            "{} did not answer for {}: its effect on the swing is not judged",
+            s.name,
+            names.join(", ")
+        ),
+    )
+}
+
+fn integrator_limit(s: &Stack, roll: Option<f64>, pitch: Option<f64>) -> Finding {
+    let (Some(roll), Some(pitch)) = (roll, pitch) else {
+        return unread(s, &s.int_lim);
+    };
+    let lim = roll.min(pitch);
+    let values = format!(
+        "{} = {}, {} = {} (default {})",
+        s.int_lim[0],
+        shown(roll),
+        s.int_lim[1],
+        shown(pitch),
+        s.int_lim_default
+    );
+    let load = s.trim_pitch_load;
+    let what = format!(
+        "{values}: the rate integrators hold the arm's static torque in a hover; on the SITL's \
+         paper vehicle the arm with its 0.4 kg ball at the daemon's home pose takes {load} of the \
+         pitch integrator, {:.0} % of this limit",
+        100.0 * load / lim.max(f64::MIN_POSITIVE)
+    );
+    if lim < load {
+        Finding::note(
+            Topic::Tuning,
+            format!("{what}: it cannot hold it; {}", s.low_limit_run),
+            format!(
+                "raise {} and {} to {} or more, or trim the arm's static torque (home pose, \
+                 payload) below the limit",
+                s.int_lim[0], s.int_lim[1], s.int_lim_default
+            ),
+        )
+    } else {
+        Finding::ok(Topic::Tuning, what)
+    }
+}
+
+fn integrator_gain(s: &Stack, roll: Option<f64>, pitch: Option<f64>) -> Finding {
+    let (Some(roll), Some(pitch)) = (roll, pitch) else {
+        return unread(s, &s.int_gain);
+    };
+    let k = roll.max(pitch) / s.int_gain_default;
+    let what = format!(
+        "{} = {}, {} = {} ({k:.1}× the default {}): the rate integrators absorb a slow torque at \
+         this rate, the same slow torque the swing takes over",
+        s.int_gain[0],
+        shown(roll),
+        s.int_gain[1],
+        shown(pitch),
+        s.int_gain_default
+    );
+    if k > 1.5 {
+        Finding::note(
+            Topic::Tuning,
+            format!("{what}; {}", s.high_gain_run),
+            String::new(),
+        )
+    } else {
+        Finding::ok(Topic::Tuning, what)
+    }
+}
+
+fn position_stiffness(s: &Stack, p: Option<f64>, vel_p: Option<f64>) -> Finding {
+    let (Some(p), Some(vel_p)) = (p, vel_p) else {
+        return unread(s, &s.stiffness);
+    };
+    let [p0, v0] = s.stiffness_default;
+    let k = (p * vel_p) / (p0 * v0);
+    let what = format!(
+        "{} = {}, {} = {}: the position loop's stiffness (their product) is {k:.2}× the \
+         default's ({p0} × {v0}); the drift a torque causes before the loop answers grows as it \
+         softens, with the swing and without",
+        s.stiffness[0],
+        shown(p),
+        s.stiffness[1],
+        shown(vel_p)
+    );
+    if k < 0.67 {
+        Finding::note(
+            Topic::Tuning,
+            format!("{what}; {}", s.soft_position_run),
+            String::new(),
+        )
+    } else {
+        Finding::ok(Topic::Tuning, what)
+    }
+}
+
+fn yaw_headroom(s: &Stack, value: Option<f64>) -> Finding {
+    let Some(v) = value else {
+        return unread(s, &[s.yaw]);
+    };
+    Finding::ok(
+        Topic::Tuning,
+        format!(
+            "{} = {}; the sweeps' cases where the swing did worse than none are mostly yaw \
+             torques beyond the rotors' authority: the vehicle spins, and the daemon stands the \
+             swing down above daemon.max_swing_yaw_rate_rad_s (the SITL's mixer, which those \
+             runs flew, gives yaw what roll, pitch and thrust leave, {})",
+            s.yaw,
+            (s.yaw_meaning)(v),
+            s.sitl_yaw
+        ),
+    )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::cli::doctor::findings::{Severity, ready};
     use crate::cli::doctor::observations::AutopilotHeartbeat;
 
-    fn seen(kind: AutopilotKind) -> LinkObservation {
+    /// The healthy vehicle as `kind`, its parameters `params`.
+    fn seen(kind: AutopilotKind, params: Vec<(String, f64)>) -> LinkObservation {
         let mut link = crate::cli::doctor::checks::fixtures::healthy().link;
-        if let LinkObservation::Listened { heartbeat, .. } = &mut link {
+        if let LinkObservation::Listened {
+            heartbeat,
+            autopilot_params,
+            ..
+        } = &mut link
+        {
             *heartbeat = Some(AutopilotHeartbeat {
                 kind,
                 ..heartbeat.expect("the healthy fixture has a heartbeat")
             });
+            *autopilot_params = params;
         }
         link
     }
 
+    /// The healthy PX4's parameters (its tuning at PX4's defaults) with `name` set to `value`.
+    fn px4_with(name: &str, value: f64) -> Vec<(String, f64)> {
+        let mut p = crate::cli::doctor::checks::fixtures::px4_params();
+        let entry = p
+            .iter_mut()
+            .find(|(n, _)| n == name)
+            .expect("in the fixture");
+        entry.1 = value;
+        p
+    }
+
     #[test]
-    fn each_stack_hears_of_its_own_parameters() {
-        let px4 = check(&seen(AutopilotKind::Px4));
-        assert!(px4[0].what.contains("MC_PR_INT_LIM") && !px4[0].what.contains("ATC_"));
-        let ap = check(&seen(AutopilotKind::ArduPilot));
-        assert!(ap[0].what.contains("ATC_RAT_PIT_IMAX") && !ap[0].what.contains("MC_"));
-        assert!(check(&seen(AutopilotKind::Other)).is_empty());
-        // A note, never a reason to refuse.
-        assert!(crate::cli::doctor::findings::ready(&px4));
+    fn defaults_are_fine_and_each_interacting_value_is_named_with_its_runs() {
+        let f = check(&seen(AutopilotKind::Px4, px4_with("MC_AIRMODE", 0.0)));
+        assert_eq!(f.len(), 4);
+        assert!(f.iter().all(|f| f.severity == Severity::Ok), "{f:#?}");
+        assert!(f[0].what.contains("MC_PR_INT_LIM = 0.3") && f[0].what.contains("27 %"));
+        for (name, value, expect) in [
+            ("MC_PR_INT_LIM", 0.05, "cannot hold it"),
+            ("MC_PITCHRATE_I", 0.5, "2.5× the default"),
+            ("MPC_XY_P", 0.4, "0.42× the default"),
+        ] {
+            let f = check(&seen(AutopilotKind::Px4, px4_with(name, value)));
+            let notes: Vec<_> = f.iter().filter(|f| f.severity == Severity::Note).collect();
+            assert_eq!(notes.len(), 1, "{name}: {f:#?}");
+            assert!(notes[0].what.contains(expect), "{name}: {}", notes[0].what);
+            assert!(notes[0].what.contains(&format!("{name} = {value}")));
+            assert!(ready(&f), "a note never refuses");
+        }
+        let f = check(&seen(AutopilotKind::Px4, px4_with("MC_PR_INT_LIM", 0.05)));
+        assert!(
+            f[0].fix
+                .contains("raise MC_RR_INT_LIM and MC_PR_INT_LIM to 0.3")
+        );
+        let f = check(&seen(AutopilotKind::Px4, px4_with("MC_AIRMODE", 2.0)));
+        assert!(
+            f[3].what.contains("yaw keeps its authority"),
+            "{}",
+            f[3].what
+        );
+    }
+
+    #[test]
+    fn ardupilot_hears_of_its_own_parameters_and_unread_ones_are_said_so() {
+        let f = check(&seen(
+            AutopilotKind::ArduPilot,
+            vec![
+                ("ATC_RAT_RLL_IMAX".into(), 0.5),
+                ("ATC_RAT_PIT_IMAX".into(), 0.1),
+                ("MOT_YAW_HEADROOM".into(), 200.0),
+            ],
+        ));
+        assert_eq!(f[0].severity, Severity::Note);
+        assert!(f[0].what.contains("ATC_RAT_PIT_IMAX = 0.1") && f[0].what.contains("114 %"));
+        assert!(!f.iter().any(|f| f.what.contains("MC_")));
+        // The gains and the position loop were not answered.
+        assert_eq!(f[1].severity, Severity::NotChecked);
+        assert!(
+            f[1].what.contains("ATC_RAT_RLL_I, ATC_RAT_PIT_I"),
+            "{}",
+            f[1].what
+        );
+        assert_eq!(f[2].severity, Severity::NotChecked);
+        assert!(f[3].what.contains("200 PWM"));
+        assert!(check(&seen(AutopilotKind::Other, vec![])).is_empty());
+        assert!(params_to_read(AutopilotKind::ArduPilot).contains(&"PSC_VELXY_P".to_string()));
+        assert!(params_to_read(AutopilotKind::Other).is_empty());
     }
 }

@@ -91,16 +91,50 @@ fn a_px4_config_disagreeing_on_thr_mdl_fac_and_pwm_range_is_told() {
     let e = expect_from(|c| {
         c.vehicle.thrust_model = ThrustModelKind::Px4;
         c.vehicle.thr_mdl_fac = 0.5;
-        c.vehicle.pwm_min_us = 1100.0;
+        c.vehicle.pwm_min_us = 1100.0.into();
     });
     let f = check(&e, &seen(AutopilotKind::Px4, fixtures::px4_params()));
     let what: Vec<&str> = problems(&f).iter().map(|f| f.what.as_str()).collect();
     assert_eq!(
         what,
         vec![
-            "vehicle.pwm_min_us = 1100, the autopilot has PWM_MAIN_MIN1 = 1000",
+            "vehicle.pwm_min_us = 1100, the autopilot has PWM_MAIN_MINn = 1000 on outputs [1, 2, 3, 4, 5, 6]",
             "vehicle.thr_mdl_fac = 0.5, the autopilot has THR_MDL_FAC = 1",
         ]
+    );
+}
+
+#[test]
+fn px4_pulse_ranges_are_compared_output_by_output() {
+    // Motors 1 and 2 swapped onto outputs 2 and 1; output 2 (motor 1) calibrated to 1100 µs.
+    let mut params = fixtures::px4_params();
+    set(&mut params, "PWM_MAIN_FUNC1", 102.0);
+    set(&mut params, "PWM_MAIN_FUNC2", 101.0);
+    set(&mut params, "PWM_MAIN_MIN2", 1100.0);
+    let per_motor = |c: &mut Config| {
+        c.vehicle.output_channels = vec![2, 1, 3, 4, 5, 6];
+        c.vehicle.pwm_min_us =
+            crate::config::PulseUs::PerMotor(vec![1100.0, 1000.0, 1000.0, 1000.0, 1000.0, 1000.0]);
+    };
+    let f = check(
+        &expect_from(per_motor),
+        &seen(AutopilotKind::Px4, params.clone()),
+    );
+    assert!(problems(&f).is_empty(), "{f:#?}");
+    // The one-range configuration disagrees on motor 1's output only, and is told the list.
+    let f = check(
+        &expect_from(|c| c.vehicle.output_channels = vec![2, 1, 3, 4, 5, 6]),
+        &seen(AutopilotKind::Px4, params),
+    );
+    let p = problems(&f);
+    assert_eq!(p.len(), 1, "{f:#?}");
+    assert_eq!(
+        p[0].what,
+        "vehicle.pwm_min_us = 1000, the autopilot has PWM_MAIN_MIN2 = 1100"
+    );
+    assert_eq!(
+        p[0].fix,
+        "set vehicle.pwm_min_us = [1100.0, 1000.0, 1000.0, 1000.0, 1000.0, 1000.0]"
     );
 }
 
