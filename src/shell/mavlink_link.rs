@@ -1,9 +1,14 @@
 //! The autopilot link: MAVLink 2 frames over UDP (our own socket, so that each frame's sender
 //! address is known and output goes where [`crate::routing::Router`] says), or over TCP and
 //! serial through the `mavlink` crate's connection (one peer: nothing to route). Optional
-//! MAVLink 2 signing; a reader task hands each decoded message, its raw frame (for the tlog)
-//! and its sender's address to the main loop. Frames are encoded here, with our own sequence
-//! numbers and signatures, so what the tlog records is byte for byte what was sent.
+//! MAVLink 2 signing. The main loop waits on the link ([`Link::readable`]) and then takes
+//! every message that has come in one turn ([`Link::receive_waiting`]), each decoded with its
+//! raw frame (for the tlog) and its sender's address. A datagram link is read by the loop
+//! itself, straight from the socket until it is empty: no task in between, so the datagrams
+//! of one burst cost one wake-up, and a cycle never waits for another task to hand over the
+//! sample it follows. A stream link's bytes are framed by the `mavlink` crate on a reader
+//! task. Frames are encoded here, with our own sequence numbers and signatures, so what the
+//! tlog records is byte for byte what was sent.
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -14,8 +19,10 @@ use mavlink::{
     AsyncMavConnection, MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, MavlinkReader,
     MavlinkVersion, Message, SigningConfig, SigningData,
 };
-use tokio::net::UdpSocket;
+use tokio::io::Interest;
+use tokio::io::unix::AsyncFd;
 use tokio::sync::mpsc;
+use tokio::task::JoinHandle;
 
 use crate::routing::{AllowList, Router};
 
@@ -26,16 +33,27 @@ enum Transport {
     /// `udpin:` (listens; destinations from the routing table) or `udpout:`/`udpbcast:` (a
     /// fixed destination besides).
     Datagram {
-        socket: Arc<UdpSocket>,
+        /// Non-blocking, registered with tokio's reactor for reading only: [`Link::readable`]
+        /// waits on it. Sends go straight out (a UDP send does not wait, and a socket also
+        /// watched for writing would wake the loop each time its send buffer drained).
+        socket: AsyncFd<std::net::UdpSocket>,
         fixed: Option<SocketAddr>,
-        /// The same socket (a duplicate descriptor, non-blocking) read directly by
-        /// [`Link::receive_waiting`]: tokio's `try_recv_from` answers from its cached
-        /// readiness, which its driver has not yet refreshed on a wake-up after a stall.
-        direct: std::net::UdpSocket,
+        /// Whether a datagram from a refused address was reported (once).
+        refused_reported: bool,
     },
-    /// `tcpin:`, `tcpout:`, `serial:`: one peer.
-    Stream(StreamConnection),
+    /// `tcpin:`, `tcpout:`, `serial:`: one peer, framed by a reader task.
+    Stream {
+        conn: StreamConnection,
+        inbox: mpsc::Receiver<Received>,
+        /// The message [`Link::readable`] took off the inbox to know that one had come.
+        first: Option<Box<Received>>,
+        reader: JoinHandle<()>,
+    },
 }
+
+/// At most this many datagrams are read in one turn of the loop, so that a flood cannot
+/// hold the cycle off; what is left is read on the next turn, straight after the cycle.
+const DATAGRAMS_PER_TURN: usize = 256;
 
 /// The open link.
 pub struct Link {
@@ -78,11 +96,13 @@ pub async fn connect(url: &str, signing_key: Option<[u8; 32]>) -> anyhow::Result
             if mode == "udpbcast" {
                 socket.set_broadcast(true)?;
             }
-            let direct = socket.try_clone()?;
+            // SAFETY: the AsyncFd owns the socket, whose descriptor stays open and the same
+            // until the AsyncFd is dropped.
+            let socket = unsafe { AsyncFd::register_with_interest(socket, Interest::READABLE) }?;
             Transport::Datagram {
-                socket: Arc::new(UdpSocket::from_std(socket)?),
+                socket,
                 fixed,
-                direct,
+                refused_reported: false,
             }
         }
         None => {
@@ -91,7 +111,15 @@ pub async fn connect(url: &str, signing_key: Option<[u8; 32]>) -> anyhow::Result
                 .with_context(|| format!("cannot open MAVLink link {url}"))?;
             conn.set_protocol_version(MavlinkVersion::V2);
             conn.setup_signing(config.clone());
-            Transport::Stream(Arc::new(conn))
+            let conn = Arc::new(conn);
+            let (tx, inbox) = mpsc::channel(256);
+            let reader = tokio::spawn(read_stream(conn.clone(), tx));
+            Transport::Stream {
+                conn,
+                inbox,
+                first: None,
+                reader,
+            }
         }
     };
     Ok(Link {
@@ -119,7 +147,7 @@ impl Link {
     pub fn router(&self, allow: AllowList, timeout_s: f64) -> Option<Router> {
         match &self.transport {
             Transport::Datagram { fixed, .. } => Some(Router::new(allow, *fixed, timeout_s)),
-            Transport::Stream(_) => None,
+            Transport::Stream { .. } => None,
         }
     }
 
@@ -154,7 +182,7 @@ impl Link {
             Transport::Datagram { socket, .. } => {
                 let mut result = Ok(false);
                 for to in destinations {
-                    match socket.send_to(frame.raw_bytes(), to).await {
+                    match socket.get_ref().send_to(frame.raw_bytes(), to) {
                         Ok(_) => {
                             result = result.map(|_| true);
                         }
@@ -163,7 +191,7 @@ impl Link {
                 }
                 result
             }
-            Transport::Stream(conn) => conn
+            Transport::Stream { conn, .. } => conn
                 .send_raw(&MAVLinkMessageRaw::V2(*frame))
                 .await
                 .map(|n| n > 0)
@@ -171,94 +199,123 @@ impl Link {
         }
     }
 
-    /// Every datagram already waiting in the socket, decoded, without waiting for more
-    /// (datagram links; a stream link leaves its bytes to the reader task). The main loop
-    /// takes these after the reader task's and before a cycle: after the daemon itself was
-    /// off the CPU, what the autopilot sent meanwhile sits in the socket, and the cycle must
-    /// judge the streams on it, not on the part the reader task has passed on so far (it
-    /// would see streams that never stopped as stale and go to failsafe).
-    pub fn receive_waiting(&self, allow: &AllowList, buffer: &mut [u8], out: &mut Vec<Received>) {
-        let Transport::Datagram { direct, .. } = &self.transport else {
-            return;
-        };
-        while let Ok((n, from)) = direct.recv_from(buffer) {
-            if allow.permits(from) {
-                out.extend(datagram_messages(
-                    &buffer[..n],
-                    from,
-                    self.signing.as_deref(),
-                ));
-            }
-        }
-    }
-
-    /// Reads frames until the link fails, decoding each; frames that do not decode (unknown
-    /// messages, bad enums, bad signatures) are skipped: garbage on the link must not stop the
-    /// daemon. On a datagram link, datagrams from addresses `allow` refuses are not read.
-    pub fn spawn_reader(
-        &self,
-        tx: mpsc::Sender<Received>,
-        allow: AllowList,
-    ) -> tokio::task::JoinHandle<()> {
-        match &self.transport {
+    /// Waits until a message may have come: the socket is readable (datagram links) or the
+    /// reader task has framed one (stream links). Cancel-safe (the loop selects on it with
+    /// its timers); a stream link whose reader has ended never wakes.
+    pub async fn readable(&mut self) {
+        match &mut self.transport {
             Transport::Datagram { socket, .. } => {
-                let socket = socket.clone();
-                let signing = self.signing.clone();
-                tokio::spawn(read_datagrams(socket, signing, allow, tx))
+                // An error here is the socket's, and the receive that follows reports it.
+                let _ = socket.readable().await;
             }
-            Transport::Stream(conn) => tokio::spawn(read_stream(conn.clone(), tx)),
+            Transport::Stream { inbox, first, .. } => {
+                if first.is_some() {
+                    return;
+                }
+                match inbox.recv().await {
+                    Some(m) => *first = Some(Box::new(m)),
+                    None => std::future::pending().await,
+                }
+            }
+        }
+    }
+
+    /// Appends to `out` every message that has come, decoded, without waiting for more. On
+    /// a datagram link: every datagram in the socket (up to [`DATAGRAMS_PER_TURN`]), read
+    /// until it is empty with one system call each and one to find it empty, so that the
+    /// cycle after it judges the streams on all the autopilot has sent, also after the daemon
+    /// was held off the CPU; datagrams from addresses `allow` refuses are dropped, frames
+    /// that do not decode (unknown messages, bad enums, bad signatures) skipped: garbage on
+    /// the link must not stop the daemon.
+    pub fn receive_waiting(
+        &mut self,
+        allow: &AllowList,
+        buffer: &mut [u8],
+        out: &mut Vec<Received>,
+    ) {
+        let signing = self.signing.as_deref();
+        match &mut self.transport {
+            Transport::Datagram {
+                socket,
+                refused_reported,
+                ..
+            } => {
+                for _ in 0..DATAGRAMS_PER_TURN {
+                    let (n, from) = match receive_datagram(socket, buffer) {
+                        Ok(got) => got,
+                        Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return,
+                        Err(e) => {
+                            // ICMP port unreachable from a peer that went away, and the like.
+                            tracing::debug!("MAVLink link: {e}");
+                            continue;
+                        }
+                    };
+                    if !allow.permits(from) {
+                        if !*refused_reported {
+                            tracing::warn!(
+                                "MAVLink from {from} ignored: not in mavlink.allow_from"
+                            );
+                            *refused_reported = true;
+                        }
+                        continue;
+                    }
+                    datagram_messages(&buffer[..n], from, signing, out);
+                }
+            }
+            Transport::Stream { inbox, first, .. } => {
+                out.extend(first.take().map(|m| *m));
+                while let Ok(m) = inbox.try_recv() {
+                    out.push(m);
+                }
+            }
         }
     }
 }
 
-async fn read_datagrams(
-    socket: Arc<UdpSocket>,
-    signing: Option<Arc<SigningData>>,
-    allow: AllowList,
-    tx: mpsc::Sender<Received>,
-) {
-    let mut buffer = vec![0u8; 65_536];
-    let mut refused_reported = false;
-    loop {
-        let (n, from) = match socket.recv_from(&mut buffer).await {
-            Ok(got) => got,
-            Err(e) => {
-                // ICMP port unreachable from a peer that went away, and the like; a pause so
-                // that an error that persists cannot spin.
-                tracing::debug!("MAVLink link: {e}");
-                tokio::time::sleep(std::time::Duration::from_millis(1)).await;
-                continue;
-            }
-        };
-        if !allow.permits(from) {
-            if !refused_reported {
-                tracing::warn!("MAVLink from {from} ignored: not in mavlink.allow_from");
-                refused_reported = true;
-            }
-            continue;
-        }
-        for received in datagram_messages(&buffer[..n], from, signing.as_deref()) {
-            if tx.send(received).await.is_err() {
-                return;
-            }
+impl Drop for Link {
+    fn drop(&mut self) {
+        if let Transport::Stream { reader, .. } = &self.transport {
+            reader.abort();
         }
     }
 }
 
-/// The messages of one datagram from `from`; frames that do not decode (or whose signature
-/// fails) are skipped.
+/// One datagram from the socket, or `WouldBlock` once it is empty. The read goes through
+/// tokio's readiness while tokio believes the socket readable, so that finding it empty
+/// clears that belief (and [`Link::readable`] sleeps until the next datagram); otherwise it
+/// goes to the socket directly, since tokio's belief is only as fresh as the loop's last
+/// sleep. Either way the socket itself says when it is empty, with one system call.
+fn receive_datagram(
+    socket: &AsyncFd<std::net::UdpSocket>,
+    buffer: &mut [u8],
+) -> std::io::Result<(usize, SocketAddr)> {
+    let mut asked = false;
+    match socket.try_io(Interest::READABLE, |s| {
+        asked = true;
+        s.recv_from(buffer)
+    }) {
+        Err(e) if e.kind() == std::io::ErrorKind::WouldBlock && !asked => {
+            socket.get_ref().recv_from(buffer)
+        }
+        result => result,
+    }
+}
+
+/// Appends the messages of one datagram from `from` to `out`; frames that do not decode (or
+/// whose signature fails) are skipped.
 fn datagram_messages(
     datagram: &[u8],
     from: SocketAddr,
     signing: Option<&SigningData>,
-) -> Vec<Received> {
-    let mut reader = MavlinkReader::new(datagram);
-    let mut out = Vec::new();
+    out: &mut Vec<Received>,
+) {
+    // The smallest read-ahead (one frame): the source is already in memory, and the default
+    // buffer, allocated zeroed for every datagram, cost more than decoding it.
+    let mut reader = MavlinkReader::with_capacity(0, datagram);
     // Ends at the datagram's end (an EOF error); bad frames are skipped inside.
     while let Ok(raw) = reader.read_raw_message_signed::<MavMessage>(MavlinkVersion::V2, signing) {
         out.extend(decode(&raw, Some(from)));
     }
-    out
 }
 
 async fn read_stream(conn: StreamConnection, tx: mpsc::Sender<Received>) {
@@ -313,4 +370,92 @@ fn decode(raw: &MAVLinkMessageRaw, from: Option<SocketAddr>) -> Option<Received>
         from,
         frame: frame_bytes(raw).to_vec(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::ardupilotmega::{ATTITUDE_QUATERNION_DATA, HEARTBEAT_DATA};
+    use std::time::Duration;
+
+    fn frame(sequence: u8, message: &MavMessage) -> Vec<u8> {
+        let header = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence,
+        };
+        let mut raw = MAVLinkV2MessageRaw::new();
+        raw.serialize_message(header, message);
+        raw.raw_bytes().to_vec()
+    }
+
+    async fn udpin() -> (Link, SocketAddr) {
+        let link = connect("udpin:127.0.0.1:0", None).await.unwrap();
+        let Transport::Datagram { socket, .. } = &link.transport else {
+            unreachable!("a udpin link is a datagram link")
+        };
+        let at = socket.get_ref().local_addr().unwrap();
+        (link, at)
+    }
+
+    async fn woken(link: &mut Link, within: Duration) -> bool {
+        tokio::time::timeout(within, link.readable()).await.is_ok()
+    }
+
+    /// A burst of datagrams (one with two frames) is taken in one wake-up, every message in
+    /// order, and the link then sleeps until the next datagram: finding the socket empty
+    /// clears the readiness the wait was woken by.
+    #[tokio::test]
+    async fn a_burst_is_taken_in_one_turn_and_the_link_then_sleeps_until_the_next_datagram() {
+        let (mut link, at) = udpin().await;
+        let peer = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let attitude = MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA::default());
+        let heartbeat = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
+        for seq in 0..5u8 {
+            peer.send_to(&frame(seq, &attitude), at).unwrap();
+        }
+        let mut two = frame(5, &heartbeat);
+        two.extend(frame(6, &attitude));
+        peer.send_to(&two, at).unwrap();
+        assert!(woken(&mut link, Duration::from_secs(5)).await);
+        let (mut buffer, mut out) = (vec![0u8; 65_536], Vec::new());
+        link.receive_waiting(&AllowList::default(), &mut buffer, &mut out);
+        let sequences: Vec<u8> = out.iter().map(|m| m.header.sequence).collect();
+        assert_eq!(sequences, [0, 1, 2, 3, 4, 5, 6]);
+        assert!(
+            out.iter()
+                .all(|m| m.from == Some(peer.local_addr().unwrap()))
+        );
+        assert!(matches!(out[5].message, MavMessage::HEARTBEAT(_)));
+        assert!(
+            !woken(&mut link, Duration::from_millis(50)).await,
+            "woken with nothing to read"
+        );
+        peer.send_to(&frame(7, &heartbeat), at).unwrap();
+        assert!(woken(&mut link, Duration::from_secs(5)).await);
+        out.clear();
+        link.receive_waiting(&AllowList::default(), &mut buffer, &mut out);
+        assert_eq!(out.len(), 1);
+    }
+
+    /// Datagrams that came while the loop was not asleep (tokio's readiness has not seen
+    /// them) are read all the same, and so are those from allowed senders only.
+    #[tokio::test]
+    async fn what_came_without_a_wake_up_is_read_and_refused_senders_are_dropped() {
+        let (mut link, at) = udpin().await;
+        let heartbeat = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
+        let allowed = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let refused = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let allow = AllowList::parse(&[allowed.local_addr().unwrap().to_string()]).unwrap();
+        refused.send_to(&frame(1, &heartbeat), at).unwrap();
+        allowed.send_to(&frame(2, &heartbeat), at).unwrap();
+        // No wait on the link first: the reactor has not polled the socket.
+        let (mut buffer, mut out) = (vec![0u8; 65_536], Vec::new());
+        let deadline = std::time::Instant::now() + Duration::from_secs(5);
+        while out.is_empty() && std::time::Instant::now() < deadline {
+            link.receive_waiting(&allow, &mut buffer, &mut out);
+        }
+        let sequences: Vec<u8> = out.iter().map(|m| m.header.sequence).collect();
+        assert_eq!(sequences, [2]);
+    }
 }

@@ -14,7 +14,6 @@ use anyhow::Context as _;
 use mavlink::Message as _;
 use mavlink::dialects::ardupilotmega::MavSeverity;
 use tokio::signal::unix::{SignalKind, signal};
-use tokio::sync::mpsc;
 use tokio::time::Instant;
 
 use crate::config::Config;
@@ -199,10 +198,8 @@ pub async fn run_until(
     tracing::info!("MAVLink on {}", options.mavlink_url);
 
     let mut port = BusPort::Open(opened.port);
-    let (mav_tx, mut mav_rx) = mpsc::channel(256);
-    let reader = link.spawn_reader(mav_tx, allow.clone());
     let mut datagram = vec![0u8; 65_536];
-    let mut waiting = Vec::new();
+    let mut received = Vec::new();
     let mut destinations = Vec::new();
 
     let epoch = Instant::now();
@@ -250,30 +247,19 @@ pub async fn run_until(
         tokio::select! {
             biased;
             _ = &mut stop => break,
-            Some(mut m) = mav_rx.recv() => {
-                if let Some(to) = take_message(&mut daemon, router.as_mut(), &mut logs, now(), &mut m) {
-                    send_queued(&mut daemon, &mut link, &mut logs, &[to], now()).await;
-                }
-            }
+            _ = link.readable() => {}
             _ = tokio::time::sleep_until(deadline) => {}
-            else => break,
         }
         // Every wake-up follows the daemon's calling contract: every message that has come,
         // the servos' replies so far, the time, then what it has to send. The time is the
         // wake-up's, taken before the messages: a host that holds the daemon off the CPU
         // between taking them and the cycle must not make the cycle judge the streams at a
-        // later instant than what it has been handed.
+        // later instant than what it has been handed. All messages of a wake-up are taken in
+        // it (`Link::receive_waiting`), so a burst of datagrams costs one wake-up and the
+        // cycle runs on the one its sample came in.
         let wake_s = now();
-        while let Ok(mut m) = mav_rx.try_recv() {
-            if let Some(to) = take_message(&mut daemon, router.as_mut(), &mut logs, wake_s, &mut m)
-            {
-                send_queued(&mut daemon, &mut link, &mut logs, &[to], now()).await;
-            }
-        }
-        // ... and what is still in the socket (`Link::receive_waiting`: the reader task may
-        // not have run since the daemon was last off the CPU).
-        link.receive_waiting(&allow, &mut datagram, &mut waiting);
-        for mut m in waiting.drain(..) {
+        link.receive_waiting(&allow, &mut datagram, &mut received);
+        for mut m in received.drain(..) {
             if let Some(to) = take_message(&mut daemon, router.as_mut(), &mut logs, wake_s, &mut m)
             {
                 send_queued(&mut daemon, &mut link, &mut logs, &[to], now()).await;
@@ -321,7 +307,6 @@ pub async fn run_until(
         }
     }
     // Hold: no further goals go out; the servos keep the last one with torque on.
-    reader.abort();
     logs.close();
     if let Some(router) = router.as_ref().filter(|r| r.spoofed_frames() > 0) {
         tracing::warn!(

@@ -10,9 +10,11 @@ the swing must be the one `aadc sim --mode compare` gives for it, within 0.1: th
 simulation stands for the real-time system.
 
 Each pair of flights runs once for the module (about 100 s and 70 s of wall clock); the tests
-judge them. A fault while flying fails them, except where the SITL's own servo record proves
-that the SITL itself stalled (its loop or a reply late by more than the daemon's read timeout)
-just before it.
+judge them. A fault or a failsafe while flying fails them, except where the SITL's own servo
+record proves that the SITL itself stalled just before it: for a fault (a servo stopped
+answering), its loop or a reply late by more than the daemon's read timeout; for a failsafe
+(autopilot data lost), its loop, whose streams stop with it, by more than the daemon's
+failsafe timeout (`rig_excuse`).
 """
 
 import csv
@@ -38,7 +40,11 @@ DAEMON_COMP = 191
 # The servo pty is served by another process on a shared two-core test machine: give its
 # replies more time than a real bus needs (silence still faults the daemon).
 READ_TIMEOUT_S = 0.1
+# The daemon's default: a stream silent this long is data lost.
+FAILSAFE_TIMEOUT_S = 0.5
 CONFIG = f"""
+[daemon]
+failsafe_timeout_s = {FAILSAFE_TIMEOUT_S}
 [servos]
 read_timeout_ms = {round(READ_TIMEOUT_S * 1000)}
 """
@@ -177,26 +183,45 @@ def fly_sim2(tmp, enable, scenario="sim2", flight_s=50, config_text=CONFIG):
     logs = list((tmp / "log").glob("*.csv"))
     assert len(logs) == 1, f"flight logs: {logs}"
     log = list(csv.DictReader(open(logs[0])))
-    faults = [r for r in while_flying(log) if r["state"] == "fault"]
-    excuse = None
-    if faults:
-        # The daemon's log counts from its start, the SITL's bus clock from "ready".
-        fault_bus_s = float(faults[0]["t_s"]) + (daemon_start_s - sitl_ready_s)
-        # The first change to fault in the daemon's stderr says why ("AADC: active -> fault: ...").
-        causes = [line for line in open(tmp / "daemon.err") if "-> fault:" in line]
-        stopped = causes[:1] if causes and "stopped answering" in causes[0] else []
-        stalls = [
-            (t, d)
-            for kind, t, d in rig_timing_notes(servo_record)
-            if d >= READ_TIMEOUT_S and fault_bus_s - 1.0 <= t <= fault_bus_s + 0.5
-        ]
-        if stopped and stalls:
-            t, d = max(stalls, key=lambda s: s[1])
-            excuse = (
-                f"aadc-sitl stalled {d * 1e3:.0f} ms at bus time {t:.2f} s, the daemon faulted "
-                f"at {fault_bus_s:.2f} s: {stopped[0].strip()[-60:]}"
-            )
-    return rows, log, excuse
+    return rows, log, rig_excuse(log, tmp / "daemon.err", servo_record,
+                                 daemon_start_s - sitl_ready_s)
+
+
+def rig_excuse(log, daemon_err, servo_record, daemon_to_bus_s):
+    """Why the daemon's first departure from its states while flying (a fault or a failsafe)
+    was the SITL's doing, if its own servo record proves it; None otherwise, and then the
+    departure fails the tests. Each departure has one excuse:
+    - a fault because a servo stopped answering, if the SITL's replies went out late or its
+      loop stalled (`late` or `stall` notes) for at least the daemon's read timeout;
+    - a failsafe (autopilot data lost), if the SITL's loop itself stalled (`stall` notes,
+      its streams stop with it) for at least the daemon's failsafe timeout.
+    Either within the second before the departure (or half a second after: the two clocks
+    are a few tens of milliseconds apart). Anything else is the daemon's failure."""
+    departed = [r for r in while_flying(log) if r["state"] in ("fault", "failsafe")]
+    if not departed:
+        return None
+    state = departed[0]["state"]
+    # The daemon's log counts from its start, the SITL's bus clock from "ready".
+    at_bus_s = float(departed[0]["t_s"]) + daemon_to_bus_s
+    # The first change in the daemon's stderr says why ("AADC: active -> fault: ...").
+    causes = [line for line in open(daemon_err) if f"-> {state}:" in line]
+    cause = causes[0].strip() if causes else ""
+    if state == "fault":
+        kinds, least_s, proven = ("late", "stall"), READ_TIMEOUT_S, "stopped answering" in cause
+    else:
+        kinds, least_s, proven = ("stall",), FAILSAFE_TIMEOUT_S, "autopilot data lost" in cause
+    stalls = [
+        (t, d)
+        for kind, t, d in rig_timing_notes(servo_record)
+        if kind in kinds and d >= least_s and at_bus_s - 1.0 <= t <= at_bus_s + 0.5
+    ]
+    if not (proven and stalls):
+        return None
+    t, d = max(stalls, key=lambda s: s[1])
+    return (
+        f"aadc-sitl stalled {d * 1e3:.0f} ms at bus time {t:.2f} s, the daemon went to {state} "
+        f"at {at_bus_s:.2f} s: {cause[-60:]}"
+    )
 
 
 def rig_timing_notes(path):
@@ -232,8 +257,8 @@ def flights(tmp_path_factory):
 
 
 def rig_stalled(excuse):
-    """Not the daemon's fault: the SITL's own record shows that the SITL stalled for longer
-    than the daemon waits for a reply, just before the daemon faulted (README, SITL)."""
+    """Not the daemon's failure: the SITL's own record shows that the SITL stalled just
+    before the daemon left its states (`rig_excuse`; README, SITL)."""
     if excuse:
         pytest.xfail(excuse)
 
@@ -303,3 +328,27 @@ def test_random_steps_in_real_time_match_aadc_sim(random_steps):
     assert abs(on / off - sim_ratio) <= 0.1, (
         f"real time: ratio {on / off:.3f} ({on:.4f} m / {off:.4f} m); aadc sim: {sim_ratio:.3f}"
     )
+
+
+def excuse_for(tmp_path, state, cause, notes):
+    """`rig_excuse` for a 10 s flight log that leaves active at 5 s for `state`."""
+    log = [{"t_s": f"{0.1 * k:.1f}", "state": "active" if k < 50 else state} for k in range(100)]
+    (tmp_path / "daemon.err").write_text(f"AADC: active -> {state}: {cause}\n")
+    (tmp_path / "servo.rec").write_text("".join(f"# {k} {t} {d}\n" for k, t, d in notes))
+    return rig_excuse(log, tmp_path / "daemon.err", tmp_path / "servo.rec", 0.0)
+
+
+def test_only_a_stall_in_the_sitl_s_own_record_excuses_a_failsafe_or_a_fault(tmp_path):
+    # The SITL's loop stalled longer than the failsafe timeout just before: the rig's doing.
+    assert excuse_for(tmp_path, "failsafe", "autopilot data lost", [("stall", 4.6, 0.6)])
+    # A shorter stall, one long before, or only late replies do not explain lost data.
+    assert excuse_for(tmp_path, "failsafe", "autopilot data lost", [("stall", 4.6, 0.3)]) is None
+    assert excuse_for(tmp_path, "failsafe", "autopilot data lost", [("stall", 2.0, 0.9)]) is None
+    assert excuse_for(tmp_path, "failsafe", "autopilot data lost", [("late", 4.6, 0.9)]) is None
+    assert excuse_for(tmp_path, "failsafe", "autopilot data lost", []) is None
+    # A servo that stopped answering behind a late reply or a stall of the read timeout.
+    stopped = "servo 2 stopped answering"
+    assert excuse_for(tmp_path, "fault", stopped, [("late", 4.8, 0.2)])
+    assert excuse_for(tmp_path, "fault", stopped, [("late", 4.8, 0.05)]) is None
+    # Any other fault is the daemon's, whatever the SITL did.
+    assert excuse_for(tmp_path, "fault", "servo 2 hardware error", [("stall", 4.8, 0.9)]) is None
