@@ -228,10 +228,10 @@ impl Default for VehicleConfig {
             pwm_max_us: PulseUs::All(2000.0),
             // The autopilots' own defaults (PX4 THR_MDL_FAC; ArduPilot MOT_SPIN_MIN/MAX,
             // MOT_THST_EXPO), used when `thrust_model` names that autopilot.
-            thr_mdl_fac: 0.0,
-            spin_min: 0.15,
-            spin_max: 0.95,
-            thrust_expo: 0.65,
+            thr_mdl_fac: autopilot_params::px4::THR_MDL_FAC.default,
+            spin_min: autopilot_params::ardupilot::MOT_SPIN_MIN.default,
+            spin_max: autopilot_params::ardupilot::MOT_SPIN_MAX.default,
+            thrust_expo: autopilot_params::ardupilot::MOT_THST_EXPO.default,
         }
     }
 }

@@ -9,6 +9,7 @@
 //! configuration's values, which is how a model error is flown.
 
 use anyhow::Context as _;
+use autopilot_params::{ardupilot as ap, px4};
 use dynamixel::mock::MockBus;
 use dynamixel::transaction::Timing;
 use sitl::arm::{ArmTruth, DhRow, LinkInertia, M3, V3};
@@ -172,20 +173,22 @@ pub fn autopilot(
                 .enumerate()
                 .flat_map(|(motor, ch)| {
                     [
-                        (format!("PWM_MAIN_MIN{}", ch + 1), v.pwm_min_us.motor(motor)),
-                        (format!("PWM_MAIN_MAX{}", ch + 1), v.pwm_max_us.motor(motor)),
+                        (px4::output_min(ch + 1), v.pwm_min_us.motor(motor)),
+                        (px4::output_max(ch + 1), v.pwm_max_us.motor(motor)),
                     ]
                 })
-                .chain([("THR_MDL_FAC".to_string(), fac)])
+                .chain([(px4::THR_MDL_FAC.name.to_string(), fac)])
                 .collect()
         }
-        (AutopilotKind::ArduPilot, ThrustModelKind::Ardupilot) => vec![
-            ("MOT_PWM_MIN".into(), v.pwm_min_us.motor(0)),
-            ("MOT_PWM_MAX".into(), v.pwm_max_us.motor(0)),
-            ("MOT_SPIN_MIN".into(), v.spin_min),
-            ("MOT_SPIN_MAX".into(), v.spin_max),
-            ("MOT_THST_EXPO".into(), v.thrust_expo),
-        ],
+        (AutopilotKind::ArduPilot, ThrustModelKind::Ardupilot) => [
+            (ap::MOT_PWM_MIN, v.pwm_min_us.motor(0)),
+            (ap::MOT_PWM_MAX, v.pwm_max_us.motor(0)),
+            (ap::MOT_SPIN_MIN, v.spin_min),
+            (ap::MOT_SPIN_MAX, v.spin_max),
+            (ap::MOT_THST_EXPO, v.thrust_expo),
+        ]
+        .map(|(p, value)| (p.name.to_string(), value))
+        .to_vec(),
         _ => vec![],
     };
     let mut p = Personality::for_outputs(kind, &channels)

@@ -27,6 +27,7 @@
 //! physical torque through the frame's authority and the rate gains are scaled to the frame
 //! (`gain_scale`).
 
+use autopilot_params::ardupilot as table;
 use nalgebra::{UnitQuaternion, Vector2, Vector4};
 
 use super::filter::{Butterworth2, LowPass};
@@ -84,9 +85,9 @@ impl Default for ArduPilotParams {
     fn default() -> Self {
         let cdeg = |x: f64| (x / 100.0).to_radians();
         ArduPilotParams {
-            psc_posxy_p: 1.0,
+            psc_posxy_p: table::PSC_POSXY_P.default,
             wpnav_accel: 2.5,
-            psc_velxy_p: 2.0,
+            psc_velxy_p: table::PSC_VELXY_P.default,
             psc_velxy_i: 1.0,
             psc_velxy_d: 0.5,
             psc_velxy_imax: 10.0,
@@ -106,10 +107,18 @@ impl Default for ArduPilotParams {
             atc_accel_max: V3::new(cdeg(110000.0), cdeg(110000.0), cdeg(27000.0)),
             atc_ang_p: V3::new(4.5, 4.5, 4.5),
             atc_rat_p: V3::new(0.135, 0.135, 0.18),
-            atc_rat_i: V3::new(0.135, 0.135, 0.018),
+            atc_rat_i: V3::new(
+                table::ATC_RAT_RLL_I.default,
+                table::ATC_RAT_PIT_I.default,
+                table::ATC_RAT_YAW_I.default,
+            ),
             atc_rat_d: V3::new(0.0036, 0.0036, 0.0),
             atc_rat_ff: V3::zeros(),
-            atc_rat_imax: V3::new(0.5, 0.5, 0.5),
+            atc_rat_imax: V3::new(
+                table::ATC_RAT_RLL_IMAX.default,
+                table::ATC_RAT_PIT_IMAX.default,
+                table::ATC_RAT_YAW_IMAX.default,
+            ),
             atc_rat_fltt_hz: V3::new(20.0, 20.0, 20.0),
             atc_rat_flte_hz: V3::new(0.0, 0.0, 2.5),
             atc_rat_fltd_hz: V3::new(20.0, 20.0, 0.0),
@@ -125,9 +134,9 @@ impl ArduPilotParams {
     /// Every parameter under ArduPilot's name: the field, and ArduPilot's units per SI unit.
     fn table(&mut self) -> Vec<(&'static str, &mut f64, f64)> {
         let mut table = vec![
-            ("PSC_POSXY_P", &mut self.psc_posxy_p, 1.0),
+            (table::PSC_POSXY_P.name, &mut self.psc_posxy_p, 1.0),
             ("WPNAV_ACCEL", &mut self.wpnav_accel, 100.0),
-            ("PSC_VELXY_P", &mut self.psc_velxy_p, 1.0),
+            (table::PSC_VELXY_P.name, &mut self.psc_velxy_p, 1.0),
             ("PSC_VELXY_I", &mut self.psc_velxy_i, 1.0),
             ("PSC_VELXY_D", &mut self.psc_velxy_d, 1.0),
             ("PSC_VELXY_IMAX", &mut self.psc_velxy_imax, 100.0),
@@ -149,10 +158,18 @@ impl ArduPilotParams {
         let names: [[&'static str; 3]; 9] = [
             ["ATC_ANG_RLL_P", "ATC_ANG_PIT_P", "ATC_ANG_YAW_P"],
             ["ATC_RAT_RLL_P", "ATC_RAT_PIT_P", "ATC_RAT_YAW_P"],
-            ["ATC_RAT_RLL_I", "ATC_RAT_PIT_I", "ATC_RAT_YAW_I"],
+            [
+                table::ATC_RAT_RLL_I.name,
+                table::ATC_RAT_PIT_I.name,
+                table::ATC_RAT_YAW_I.name,
+            ],
             ["ATC_RAT_RLL_D", "ATC_RAT_PIT_D", "ATC_RAT_YAW_D"],
             ["ATC_RAT_RLL_FF", "ATC_RAT_PIT_FF", "ATC_RAT_YAW_FF"],
-            ["ATC_RAT_RLL_IMAX", "ATC_RAT_PIT_IMAX", "ATC_RAT_YAW_IMAX"],
+            [
+                table::ATC_RAT_RLL_IMAX.name,
+                table::ATC_RAT_PIT_IMAX.name,
+                table::ATC_RAT_YAW_IMAX.name,
+            ],
             ["ATC_RAT_RLL_FLTT", "ATC_RAT_PIT_FLTT", "ATC_RAT_YAW_FLTT"],
             ["ATC_RAT_RLL_FLTE", "ATC_RAT_PIT_FLTE", "ATC_RAT_YAW_FLTE"],
             ["ATC_RAT_RLL_FLTD", "ATC_RAT_PIT_FLTD", "ATC_RAT_YAW_FLTD"],

@@ -29,6 +29,7 @@
 //! becomes physical torque through the frame's authority and the rate gains are scaled to the
 //! frame (`gain_scale`).
 
+use autopilot_params::px4 as table;
 use nalgebra::{UnitQuaternion, Vector4};
 
 use super::filter::{Butterworth2, LowPass};
@@ -82,9 +83,9 @@ pub struct Px4Params {
 impl Default for Px4Params {
     fn default() -> Self {
         Px4Params {
-            mpc_xy_p: 0.95,
+            mpc_xy_p: table::MPC_XY_P.default,
             mpc_z_p: 1.0,
-            mpc_xy_vel_p_acc: 1.8,
+            mpc_xy_vel_p_acc: table::MPC_XY_VEL_P_ACC.default,
             mpc_xy_vel_i_acc: 0.4,
             mpc_xy_vel_d_acc: 0.2,
             mpc_z_vel_p_acc: 4.0,
@@ -101,11 +102,19 @@ impl Default for Px4Params {
             mc_yaw_weight: 0.4,
             mc_rate_max: V3::new(220f64, 220.0, 200.0).map(f64::to_radians),
             mc_rate_p: V3::new(0.15, 0.15, 0.2),
-            mc_rate_i: V3::new(0.2, 0.2, 0.1),
+            mc_rate_i: V3::new(
+                table::MC_ROLLRATE_I.default,
+                table::MC_PITCHRATE_I.default,
+                table::MC_YAWRATE_I.default,
+            ),
             mc_rate_d: V3::new(0.003, 0.003, 0.0),
             mc_rate_ff: V3::zeros(),
             mc_rate_k: V3::new(1.0, 1.0, 1.0),
-            mc_rate_int_lim: V3::new(0.3, 0.3, 0.3),
+            mc_rate_int_lim: V3::new(
+                table::MC_RR_INT_LIM.default,
+                table::MC_PR_INT_LIM.default,
+                table::MC_YR_INT_LIM.default,
+            ),
             mc_yaw_tq_cutoff_hz: 2.0,
             imu_gyro_cutoff_hz: 40.0,
             imu_dgyro_cutoff_hz: 20.0,
@@ -120,9 +129,13 @@ impl Px4Params {
     /// Every parameter under PX4's name: the field, and PX4's units per SI unit.
     fn table(&mut self) -> Vec<(&'static str, &mut f64, f64)> {
         let mut table = vec![
-            ("MPC_XY_P", &mut self.mpc_xy_p, 1.0),
+            (table::MPC_XY_P.name, &mut self.mpc_xy_p, 1.0),
             ("MPC_Z_P", &mut self.mpc_z_p, 1.0),
-            ("MPC_XY_VEL_P_ACC", &mut self.mpc_xy_vel_p_acc, 1.0),
+            (
+                table::MPC_XY_VEL_P_ACC.name,
+                &mut self.mpc_xy_vel_p_acc,
+                1.0,
+            ),
             ("MPC_XY_VEL_I_ACC", &mut self.mpc_xy_vel_i_acc, 1.0),
             ("MPC_XY_VEL_D_ACC", &mut self.mpc_xy_vel_d_acc, 1.0),
             ("MPC_Z_VEL_P_ACC", &mut self.mpc_z_vel_p_acc, 1.0),
@@ -158,7 +171,11 @@ impl Px4Params {
             ),
             (
                 &mut self.mc_rate_i,
-                ["MC_ROLLRATE_I", "MC_PITCHRATE_I", "MC_YAWRATE_I"],
+                [
+                    table::MC_ROLLRATE_I.name,
+                    table::MC_PITCHRATE_I.name,
+                    table::MC_YAWRATE_I.name,
+                ],
                 1.0,
             ),
             (
@@ -178,7 +195,11 @@ impl Px4Params {
             ),
             (
                 &mut self.mc_rate_int_lim,
-                ["MC_RR_INT_LIM", "MC_PR_INT_LIM", "MC_YR_INT_LIM"],
+                [
+                    table::MC_RR_INT_LIM.name,
+                    table::MC_PR_INT_LIM.name,
+                    table::MC_YR_INT_LIM.name,
+                ],
                 1.0,
             ),
         ];

@@ -22,6 +22,7 @@
 //! round-trip the two. The built-in paper vehicle's convention (pulse linear in rotor speed,
 //! 1000-2000 µs) is PX4's curve with THR_MDL_FAC = 1, which is this SITL's PX4 default.
 
+use autopilot_params::{ardupilot as ap, px4};
 use mavlink::dialects::ardupilotmega::{MavParamType, MavType};
 
 use crate::autopilot::Controller;
@@ -63,25 +64,14 @@ pub struct Personality {
     params: Vec<Param>,
 }
 
-/// PX4's output function of motor k (1-based).
-pub fn px4_motor_function(k: usize) -> f64 {
-    100.0 + k as f64
-}
-
-/// ArduPilot's SERVOn_FUNCTION of motor k (1-based): Motor1-8 = 33-40, Motor9-12 = 82-85.
-pub fn ardupilot_motor_function(k: usize) -> f64 {
-    if k <= 8 {
-        32.0 + k as f64
-    } else {
-        73.0 + k as f64
-    }
-}
+pub use autopilot_params::ardupilot::motor_function as ardupilot_motor_function;
+pub use autopilot_params::px4::motor_function as px4_motor_function;
 
 /// The output channels the SITL has (SERVO1-16; PX4's PWM_MAIN are the first [`PX4_CHANNELS`]).
-pub const CHANNELS: usize = 16;
+pub const CHANNELS: usize = ap::OUTPUTS;
 
 /// PX4's PWM_MAIN outputs (an FMU with an IO board: MAIN 1-8).
-pub const PX4_CHANNELS: usize = 8;
+pub const PX4_CHANNELS: usize = px4::MAIN_OUTPUTS;
 
 /// The heartbeat's MAV_TYPE of a multirotor of `motors` rotors (the module doc says whose rule).
 pub fn mav_type(motors: usize) -> MavType {
@@ -134,24 +124,34 @@ impl Personality {
             AutopilotKind::Px4 => {
                 for n in 1..=PX4_CHANNELS {
                     let function = motor_on(n).map_or(0.0, |m| px4_motor_function(m + 1));
-                    add(format!("PWM_MAIN_FUNC{n}"), function, MAV_PARAM_TYPE_INT32);
+                    add(px4::output_function(n), function, MAV_PARAM_TYPE_INT32);
                 }
                 for n in 1..=PX4_CHANNELS {
-                    add(format!("PWM_MAIN_MIN{n}"), 1000.0, MAV_PARAM_TYPE_INT32);
-                    add(format!("PWM_MAIN_MAX{n}"), 2000.0, MAV_PARAM_TYPE_INT32);
+                    add(
+                        px4::output_min(n),
+                        px4::OUTPUT_MIN_DEFAULT_US,
+                        MAV_PARAM_TYPE_INT32,
+                    );
+                    add(
+                        px4::output_max(n),
+                        px4::OUTPUT_MAX_DEFAULT_US,
+                        MAV_PARAM_TYPE_INT32,
+                    );
                 }
-                add("THR_MDL_FAC".into(), 1.0, MAV_PARAM_TYPE_REAL32);
+                // The paper vehicle's pulse linear in rotor speed, not PX4's default 0.
+                add(px4::THR_MDL_FAC.name.into(), 1.0, MAV_PARAM_TYPE_REAL32);
             }
             AutopilotKind::ArduPilot => {
                 for n in 1..=CHANNELS {
                     let function = motor_on(n).map_or(0.0, |m| ardupilot_motor_function(m + 1));
-                    add(format!("SERVO{n}_FUNCTION"), function, MAV_PARAM_TYPE_INT16);
+                    add(ap::output_function(n), function, MAV_PARAM_TYPE_INT16);
                 }
-                add("MOT_PWM_MIN".into(), 1000.0, MAV_PARAM_TYPE_INT16);
-                add("MOT_PWM_MAX".into(), 2000.0, MAV_PARAM_TYPE_INT16);
-                add("MOT_SPIN_MIN".into(), 0.15, MAV_PARAM_TYPE_REAL32);
-                add("MOT_SPIN_MAX".into(), 0.95, MAV_PARAM_TYPE_REAL32);
-                add("MOT_THST_EXPO".into(), 0.65, MAV_PARAM_TYPE_REAL32);
+                for p in [ap::MOT_PWM_MIN, ap::MOT_PWM_MAX] {
+                    add(p.name.into(), p.default, MAV_PARAM_TYPE_INT16);
+                }
+                for p in [ap::MOT_SPIN_MIN, ap::MOT_SPIN_MAX, ap::MOT_THST_EXPO] {
+                    add(p.name.into(), p.default, MAV_PARAM_TYPE_REAL32);
+                }
             }
         }
         Ok(Personality {
@@ -255,12 +255,12 @@ impl Personality {
     pub fn motor_channels(&self) -> Result<Vec<usize>, String> {
         (1..=self.motors)
             .map(|k| {
-                let (prefix, suffix, function) = match self.kind {
-                    AutopilotKind::Px4 => ("PWM_MAIN_FUNC", "", px4_motor_function(k)),
-                    AutopilotKind::ArduPilot => ("SERVO", "_FUNCTION", ardupilot_motor_function(k)),
+                let (output_function, function): (fn(usize) -> String, f64) = match self.kind {
+                    AutopilotKind::Px4 => (px4::output_function, px4_motor_function(k)),
+                    AutopilotKind::ArduPilot => (ap::output_function, ardupilot_motor_function(k)),
                 };
                 let found: Vec<usize> = (1..=CHANNELS)
-                    .filter(|n| self.param(&format!("{prefix}{n}{suffix}")) == Some(function))
+                    .filter(|&n| self.param(&output_function(n)) == Some(function))
                     .collect();
                 match found.as_slice() {
                     [n] => Ok(n - 1),
@@ -283,25 +283,20 @@ impl Personality {
         };
         let n = channel + 1;
         let get = |name: String, default: f64| self.param(&name).unwrap_or(default);
+        let get_p = |p: autopilot_params::Param| self.param(p.name).unwrap_or(p.default);
         match self.kind {
             AutopilotKind::Px4 => {
                 let (min, max) = (
-                    get(format!("PWM_MAIN_MIN{n}"), 1000.0),
-                    get(format!("PWM_MAIN_MAX{n}"), 2000.0),
+                    get(px4::output_min(n), px4::OUTPUT_MIN_DEFAULT_US),
+                    get(px4::output_max(n), px4::OUTPUT_MAX_DEFAULT_US),
                 );
-                let s = quadratic_inverse(get("THR_MDL_FAC".into(), 0.0), t);
+                let s = quadratic_inverse(get_p(px4::THR_MDL_FAC), t);
                 min + (max - min) * s
             }
             AutopilotKind::ArduPilot => {
-                let (min, max) = (
-                    get("MOT_PWM_MIN".into(), 1000.0),
-                    get("MOT_PWM_MAX".into(), 2000.0),
-                );
-                let (spin_min, spin_max) = (
-                    get("MOT_SPIN_MIN".into(), 0.15),
-                    get("MOT_SPIN_MAX".into(), 0.95),
-                );
-                let r = quadratic_inverse(get("MOT_THST_EXPO".into(), 0.65), t);
+                let (min, max) = (get_p(ap::MOT_PWM_MIN), get_p(ap::MOT_PWM_MAX));
+                let (spin_min, spin_max) = (get_p(ap::MOT_SPIN_MIN), get_p(ap::MOT_SPIN_MAX));
+                let r = quadratic_inverse(get_p(ap::MOT_THST_EXPO), t);
                 let a = spin_min + (spin_max - spin_min) * r;
                 min + (max - min) * a
             }

@@ -125,30 +125,31 @@ pub(crate) mod fixtures {
     /// A PX4 with motor k on output k, 1000-2000 µs and THR_MDL_FAC = 1: what the default
     /// configuration (speed_linear) expects.
     pub fn px4_params() -> Vec<(String, f64)> {
-        let mut p: Vec<(String, f64)> = (1..=8)
+        use autopilot_params::px4;
+        let mut p: Vec<(String, f64)> = (1..=px4::MAIN_OUTPUTS)
             .flat_map(|n| {
                 [
                     (
-                        format!("PWM_MAIN_FUNC{n}"),
-                        if n <= 6 { 100.0 + n as f64 } else { 0.0 },
+                        px4::output_function(n),
+                        if n <= 6 { px4::motor_function(n) } else { 0.0 },
                     ),
-                    (format!("PWM_MAIN_MIN{n}"), 1000.0),
-                    (format!("PWM_MAIN_MAX{n}"), 2000.0),
+                    (px4::output_min(n), px4::OUTPUT_MIN_DEFAULT_US),
+                    (px4::output_max(n), px4::OUTPUT_MAX_DEFAULT_US),
                 ]
             })
             .collect();
-        p.push(("THR_MDL_FAC".into(), 1.0));
+        p.push((px4::THR_MDL_FAC.name.into(), 1.0));
         // PX4's defaults for the tuning the swing interacts with.
-        for (name, value) in [
-            ("MC_RR_INT_LIM", 0.3),
-            ("MC_PR_INT_LIM", 0.3),
-            ("MC_ROLLRATE_I", 0.2),
-            ("MC_PITCHRATE_I", 0.2),
-            ("MPC_XY_P", 0.95),
-            ("MPC_XY_VEL_P_ACC", 1.8),
-            ("MC_AIRMODE", 0.0),
+        for param in [
+            px4::MC_RR_INT_LIM,
+            px4::MC_PR_INT_LIM,
+            px4::MC_ROLLRATE_I,
+            px4::MC_PITCHRATE_I,
+            px4::MPC_XY_P,
+            px4::MPC_XY_VEL_P_ACC,
+            px4::MC_AIRMODE,
         ] {
-            p.push((name.into(), value));
+            p.push((param.name.into(), param.default));
         }
         p
     }

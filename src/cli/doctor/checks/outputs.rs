@@ -2,54 +2,43 @@
 //! parameters: a motor on another channel, or another curve, makes the daemon rebuild the
 //! wrong torque from correct motor reports (../shared/reference/airframes.md §2-4).
 
+use autopilot_params::{ardupilot, px4};
+
 use super::Expectations;
 use crate::cli::doctor::findings::{Finding, Topic};
 use crate::cli::doctor::observations::{AutopilotKind, LinkObservation};
 use crate::core::inputs;
 use crate::thrust_model::ThrustCurve;
 
-/// PX4's PWM_MAIN outputs the doctor asks about (the FMU's eight).
-const PX4_MAIN_OUTPUTS: usize = 8;
-/// ArduPilot's SERVOn outputs the doctor asks about (SERVO_OUTPUT_RAW port 0's sixteen).
-const ARDUPILOT_OUTPUTS: usize = 16;
-
-/// The parameters that say where the motors are and how a thrust becomes a pulse.
+/// The parameters that say where the motors are and how a thrust becomes a pulse: PX4's
+/// PWM_MAIN outputs (the FMU's eight), ArduPilot's SERVOn outputs (SERVO_OUTPUT_RAW port 0's
+/// sixteen).
 pub fn params_to_read(kind: AutopilotKind) -> Vec<String> {
     match kind {
-        AutopilotKind::Px4 => (1..=PX4_MAIN_OUTPUTS)
+        AutopilotKind::Px4 => (1..=px4::MAIN_OUTPUTS)
             .flat_map(|n| {
                 [
-                    format!("PWM_MAIN_FUNC{n}"),
-                    format!("PWM_MAIN_MIN{n}"),
-                    format!("PWM_MAIN_MAX{n}"),
+                    px4::output_function(n),
+                    px4::output_min(n),
+                    px4::output_max(n),
                 ]
             })
-            .chain(["THR_MDL_FAC".to_string()])
+            .chain([px4::THR_MDL_FAC.name.to_string()])
             .collect(),
-        AutopilotKind::ArduPilot => (1..=ARDUPILOT_OUTPUTS)
-            .map(|n| format!("SERVO{n}_FUNCTION"))
+        AutopilotKind::ArduPilot => (1..=ardupilot::OUTPUTS)
+            .map(ardupilot::output_function)
             .chain(
                 [
-                    "MOT_PWM_MIN",
-                    "MOT_PWM_MAX",
-                    "MOT_SPIN_MIN",
-                    "MOT_SPIN_MAX",
-                    "MOT_THST_EXPO",
+                    ardupilot::MOT_PWM_MIN,
+                    ardupilot::MOT_PWM_MAX,
+                    ardupilot::MOT_SPIN_MIN,
+                    ardupilot::MOT_SPIN_MAX,
+                    ardupilot::MOT_THST_EXPO,
                 ]
-                .map(String::from),
+                .map(|p| p.name.to_string()),
             )
             .collect(),
         AutopilotKind::Other => vec![],
-    }
-}
-
-/// The output function motor k (1-based) has: PX4 Motor1-12 = 101-112, ArduPilot Motor1-8 =
-/// 33-40, Motor9-12 = 82-85.
-fn motor_function(kind: AutopilotKind, k: usize) -> f64 {
-    match kind {
-        AutopilotKind::ArduPilot if k > 8 => 73.0 + k as f64,
-        AutopilotKind::ArduPilot => 32.0 + k as f64,
-        _ => 100.0 + k as f64,
     }
 }
 
@@ -175,13 +164,18 @@ pub fn check(expect: &Expectations, link: &LinkObservation) -> Vec<Finding> {
     };
 
     // Where each motor is.
-    let (outputs, func_name): (usize, fn(usize) -> String) = match hb.kind {
-        AutopilotKind::Px4 => (PX4_MAIN_OUTPUTS, |n| format!("PWM_MAIN_FUNC{n}")),
-        _ => (ARDUPILOT_OUTPUTS, |n| format!("SERVO{n}_FUNCTION")),
+    type Numbering = (usize, fn(usize) -> String, fn(usize) -> f64);
+    let (outputs, func_name, motor_function): Numbering = match hb.kind {
+        AutopilotKind::Px4 => (px4::MAIN_OUTPUTS, px4::output_function, px4::motor_function),
+        _ => (
+            ardupilot::OUTPUTS,
+            ardupilot::output_function,
+            ardupilot::motor_function,
+        ),
     };
     let mut found: Vec<Option<usize>> = vec![];
     for k in 1..=map.output_channels.len() {
-        let function = motor_function(hb.kind, k);
+        let function = motor_function(k);
         let on: Vec<usize> = (1..=outputs)
             .filter(|&n| param(&func_name(n)).is_some_and(|v| (v - function).abs() < 0.5))
             .collect();
@@ -254,11 +248,11 @@ pub fn check(expect: &Expectations, link: &LinkObservation) -> Vec<Finding> {
         (AutopilotKind::Px4, curve) => {
             match curve {
                 ThrustCurve::Px4 { thr_mdl_fac } => {
-                    compare("thr_mdl_fac", thr_mdl_fac, "THR_MDL_FAC")
+                    compare("thr_mdl_fac", thr_mdl_fac, px4::THR_MDL_FAC.name)
                 }
                 // Speed linear in the pulse is PX4's curve at THR_MDL_FAC = 1.
                 ThrustCurve::SpeedLinear => {
-                    if let Some(f) = param("THR_MDL_FAC")
+                    if let Some(f) = param(px4::THR_MDL_FAC.name)
                         && (f - 1.0).abs() > PARAM_TOLERANCE
                     {
                         disagree(
@@ -277,7 +271,7 @@ pub fn check(expect: &Expectations, link: &LinkObservation) -> Vec<Finding> {
                     "PX4's THR_MDL_FAC curve".into(),
                     format!(
                         "set vehicle.thrust_model = \"px4\" and vehicle.thr_mdl_fac = {}",
-                        param("THR_MDL_FAC").unwrap_or(0.0)
+                        param(px4::THR_MDL_FAC.name).unwrap_or(px4::THR_MDL_FAC.default)
                     ),
                 ),
             }
@@ -292,11 +286,11 @@ pub fn check(expect: &Expectations, link: &LinkObservation) -> Vec<Finding> {
         ) => {
             // One range for every motor: ArduPilot's (the check refuses a list that differs).
             let (min_us, max_us) = model.range_us(0);
-            compare("pwm_min_us", min_us, "MOT_PWM_MIN");
-            compare("pwm_max_us", max_us, "MOT_PWM_MAX");
-            compare("spin_min", spin_min, "MOT_SPIN_MIN");
-            compare("spin_max", spin_max, "MOT_SPIN_MAX");
-            compare("thrust_expo", thrust_expo, "MOT_THST_EXPO");
+            compare("pwm_min_us", min_us, ardupilot::MOT_PWM_MIN.name);
+            compare("pwm_max_us", max_us, ardupilot::MOT_PWM_MAX.name);
+            compare("spin_min", spin_min, ardupilot::MOT_SPIN_MIN.name);
+            compare("spin_max", spin_max, ardupilot::MOT_SPIN_MAX.name);
+            compare("thrust_expo", thrust_expo, ardupilot::MOT_THST_EXPO.name);
         }
         (_, _) => {
             // Rotor-speed sources (ESC rpm) do not go through the curve.
@@ -310,18 +304,18 @@ pub fn check(expect: &Expectations, link: &LinkObservation) -> Vec<Finding> {
                     "not \"ardupilot\"".into(),
                     format!(
                         "ArduPilot's curve (MOT_THST_EXPO = {}, MOT_SPIN_MIN = {}, MOT_SPIN_MAX = {})",
-                        get("MOT_THST_EXPO"),
-                        get("MOT_SPIN_MIN"),
-                        get("MOT_SPIN_MAX")
+                        get(ardupilot::MOT_THST_EXPO.name),
+                        get(ardupilot::MOT_SPIN_MIN.name),
+                        get(ardupilot::MOT_SPIN_MAX.name)
                     ),
                     format!(
                         "set vehicle.thrust_model = \"ardupilot\" with pwm_min_us = {}, pwm_max_us = {}, \
                          spin_min = {}, spin_max = {}, thrust_expo = {}",
-                        get("MOT_PWM_MIN"),
-                        get("MOT_PWM_MAX"),
-                        get("MOT_SPIN_MIN"),
-                        get("MOT_SPIN_MAX"),
-                        get("MOT_THST_EXPO")
+                        get(ardupilot::MOT_PWM_MIN.name),
+                        get(ardupilot::MOT_PWM_MAX.name),
+                        get(ardupilot::MOT_SPIN_MIN.name),
+                        get(ardupilot::MOT_SPIN_MAX.name),
+                        get(ardupilot::MOT_THST_EXPO.name)
                     ),
                 );
             }

@@ -17,31 +17,31 @@
 //! A finding is a note, never a reason to refuse: the figures are the paper vehicle's, and a
 //! value the autopilot did not answer with is said to be unread.
 
+use autopilot_params::{Param, ardupilot, px4};
+
 use crate::cli::doctor::findings::{Finding, Topic};
 use crate::cli::doctor::observations::{AutopilotKind, LinkObservation};
 
-/// One stack's names, defaults and measured figures for the four interactions.
+/// One stack's parameters (names and defaults from the table the SITL flies) and measured
+/// figures for the four interactions.
 struct Stack {
     name: &'static str,
-    /// Roll and pitch integrator limits, and their default.
-    int_lim: [&'static str; 2],
-    int_lim_default: f64,
+    /// Roll and pitch integrator limits.
+    int_lim: [Param; 2],
     /// The pitch integrator's share holding the paper arm with its 0.4 kg ball at the
     /// daemon's home pose in the SITL's hover: 0.56 N·m over the frame's unit torque (PX4
     /// 6.97 N·m, ArduPilot 4.93 N·m; README "Rate gains scaled to the airframe").
     trim_pitch_load: f64,
-    /// Roll and pitch integrator gains, and their default.
-    int_gain: [&'static str; 2],
-    int_gain_default: f64,
-    /// The position loop's P and velocity P, and their defaults.
-    stiffness: [&'static str; 2],
-    stiffness_default: [f64; 2],
+    /// Roll and pitch integrator gains.
+    int_gain: [Param; 2],
+    /// The position loop's P and velocity P.
+    stiffness: [Param; 2],
     /// What the runs showed at an interacting value of each: (setting, figures).
     low_limit_run: &'static str,
     high_gain_run: &'static str,
     soft_position_run: &'static str,
     /// The yaw headroom parameter, and what its values mean.
-    yaw: &'static str,
+    yaw: Param,
     yaw_meaning: fn(f64) -> String,
     /// How the SITL's mixer stands against that parameter.
     sitl_yaw: &'static str,
@@ -49,34 +49,28 @@ struct Stack {
 
 const PX4: Stack = Stack {
     name: "PX4",
-    int_lim: ["MC_RR_INT_LIM", "MC_PR_INT_LIM"],
-    int_lim_default: 0.3,
+    int_lim: [px4::MC_RR_INT_LIM, px4::MC_PR_INT_LIM],
     trim_pitch_load: 0.080,
-    int_gain: ["MC_ROLLRATE_I", "MC_PITCHRATE_I"],
-    int_gain_default: 0.2,
-    stiffness: ["MPC_XY_P", "MPC_XY_VEL_P_ACC"],
-    stiffness_default: [0.95, 1.8],
+    int_gain: [px4::MC_ROLLRATE_I, px4::MC_PITCHRATE_I],
+    stiffness: [px4::MPC_XY_P, px4::MPC_XY_VEL_P_ACC],
     low_limit_run: LOW_LIMIT_RUN_PX4,
     high_gain_run: HIGH_GAIN_RUN_PX4,
     soft_position_run: SOFT_POSITION_RUN_PX4,
-    yaw: "MC_AIRMODE",
+    yaw: px4::MC_AIRMODE,
     yaw_meaning: px4_airmode,
     sitl_yaw: "as MC_AIRMODE 0 does",
 };
 
 const ARDUPILOT: Stack = Stack {
     name: "ArduPilot",
-    int_lim: ["ATC_RAT_RLL_IMAX", "ATC_RAT_PIT_IMAX"],
-    int_lim_default: 0.5,
+    int_lim: [ardupilot::ATC_RAT_RLL_IMAX, ardupilot::ATC_RAT_PIT_IMAX],
     trim_pitch_load: 0.114,
-    int_gain: ["ATC_RAT_RLL_I", "ATC_RAT_PIT_I"],
-    int_gain_default: 0.135,
-    stiffness: ["PSC_POSXY_P", "PSC_VELXY_P"],
-    stiffness_default: [1.0, 2.0],
+    int_gain: [ardupilot::ATC_RAT_RLL_I, ardupilot::ATC_RAT_PIT_I],
+    stiffness: [ardupilot::PSC_POSXY_P, ardupilot::PSC_VELXY_P],
     low_limit_run: LOW_LIMIT_RUN_ARDUPILOT,
     high_gain_run: HIGH_GAIN_RUN_ARDUPILOT,
     soft_position_run: SOFT_POSITION_RUN_ARDUPILOT,
-    yaw: "MOT_YAW_HEADROOM",
+    yaw: ardupilot::MOT_YAW_HEADROOM,
     yaw_meaning: ardupilot_yaw_headroom,
     sitl_yaw: "with no MOT_YAW_HEADROOM reserved",
 };
@@ -128,7 +122,7 @@ pub fn params_to_read(kind: AutopilotKind) -> Vec<String> {
         .chain(&s.int_gain)
         .chain(&s.stiffness)
         .chain(std::iter::once(&s.yaw))
-        .map(|n| n.to_string())
+        .map(|p| p.name.to_string())
         .collect()
 }
 
@@ -158,11 +152,14 @@ pub fn check(link: &LinkObservation) -> Vec<Finding> {
             .find(|(n, _)| n == name)
             .map(|(_, v)| *v)
     };
+    let [lim_roll, lim_pitch] = s.int_lim.map(|p| read(p.name));
+    let [gain_roll, gain_pitch] = s.int_gain.map(|p| read(p.name));
+    let [p, vel_p] = s.stiffness.map(|p| read(p.name));
     vec![
-        integrator_limit(s, read(s.int_lim[0]), read(s.int_lim[1])),
-        integrator_gain(s, read(s.int_gain[0]), read(s.int_gain[1])),
-        position_stiffness(s, read(s.stiffness[0]), read(s.stiffness[1])),
-        yaw_headroom(s, read(s.yaw)),
+        integrator_limit(s, lim_roll, lim_pitch),
+        integrator_gain(s, gain_roll, gain_pitch),
+        position_stiffness(s, p, vel_p),
+        yaw_headroom(s, read(s.yaw.name)),
     ]
 }
 
@@ -171,7 +168,8 @@ fn shown(v: f64) -> f32 {
     v as f32
 }
 
-fn unread(s: &Stack, names: &[&str]) -> Finding {
+fn unread(s: &Stack, params: &[Param]) -> Finding {
+    let names: Vec<&str> = params.iter().map(|p| p.name).collect();
     Finding::not_checked(
         Topic::Tuning,
         format!(
@@ -187,13 +185,14 @@ fn integrator_limit(s: &Stack, roll: Option<f64>, pitch: Option<f64>) -> Finding
         return unread(s, &s.int_lim);
     };
     let lim = roll.min(pitch);
+    let [roll_p, pitch_p] = s.int_lim;
     let values = format!(
         "{} = {}, {} = {} (default {})",
-        s.int_lim[0],
+        roll_p.name,
         shown(roll),
-        s.int_lim[1],
+        pitch_p.name,
         shown(pitch),
-        s.int_lim_default
+        pitch_p.default
     );
     let load = s.trim_pitch_load;
     let what = format!(
@@ -209,7 +208,7 @@ fn integrator_limit(s: &Stack, roll: Option<f64>, pitch: Option<f64>) -> Finding
             format!(
                 "raise {} and {} to {} or more, or trim the arm's static torque (home pose, \
                  payload) below the limit",
-                s.int_lim[0], s.int_lim[1], s.int_lim_default
+                roll_p.name, pitch_p.name, pitch_p.default
             ),
         )
     } else {
@@ -221,15 +220,16 @@ fn integrator_gain(s: &Stack, roll: Option<f64>, pitch: Option<f64>) -> Finding 
     let (Some(roll), Some(pitch)) = (roll, pitch) else {
         return unread(s, &s.int_gain);
     };
-    let k = roll.max(pitch) / s.int_gain_default;
+    let [roll_p, pitch_p] = s.int_gain;
+    let k = roll.max(pitch) / pitch_p.default;
     let what = format!(
         "{} = {}, {} = {} ({k:.1}× the default {}): the rate integrators absorb a slow torque at \
          this rate, the same slow torque the swing takes over",
-        s.int_gain[0],
+        roll_p.name,
         shown(roll),
-        s.int_gain[1],
+        pitch_p.name,
         shown(pitch),
-        s.int_gain_default
+        pitch_p.default
     );
     if k > 1.5 {
         Finding::note(
@@ -246,15 +246,15 @@ fn position_stiffness(s: &Stack, p: Option<f64>, vel_p: Option<f64>) -> Finding 
     let (Some(p), Some(vel_p)) = (p, vel_p) else {
         return unread(s, &s.stiffness);
     };
-    let [p0, v0] = s.stiffness_default;
+    let [p0, v0] = s.stiffness.map(|p| p.default);
     let k = (p * vel_p) / (p0 * v0);
     let what = format!(
         "{} = {}, {} = {}: the position loop's stiffness (their product) is {k:.2}× the \
          default's ({p0} × {v0}); the drift a torque causes before the loop answers grows as it \
          softens, with the swing and without",
-        s.stiffness[0],
+        s.stiffness[0].name,
         shown(p),
-        s.stiffness[1],
+        s.stiffness[1].name,
         shown(vel_p)
     );
     if k < 0.67 {
@@ -279,7 +279,7 @@ fn yaw_headroom(s: &Stack, value: Option<f64>) -> Finding {
              torques beyond the rotors' authority: the vehicle spins, and the daemon stands the \
              swing down above daemon.max_swing_yaw_rate_rad_s (the SITL's mixer, which those \
              runs flew, gives yaw what roll, pitch and thrust leave, {})",
-            s.yaw,
+            s.yaw.name,
             (s.yaw_meaning)(v),
             s.sitl_yaw
         ),
