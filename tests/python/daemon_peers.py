@@ -2,17 +2,14 @@
 
 import contextlib
 import os
-import socket
 import subprocess
 import time
-from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: rust-mavlink drops MAVLink 1
 
 from pymavlink import mavutil
+from testbed import BIN_DIR, free_udp_port
 
-ROOT = Path(__file__).resolve().parents[2]
-BIN_DIR = Path(os.environ.get("AADC_BIN_DIR", ROOT / "target" / "debug"))
 AP_SYSID = 42
 DAEMON_COMP = 191
 HOVER_PWM = 1770  # equal outputs: no propeller torque
@@ -41,12 +38,6 @@ def daemon_params():
         name, lo, hi = line.split()[:3]
         table[name] = (float(lo), float(hi))
     return table
-
-
-def free_udp_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Autopilot:
@@ -104,6 +95,11 @@ class Autopilot:
         return msg.get_type() == kind and msg.get_srcComponent() == DAEMON_COMP
 
 
+def signing_lines(tmp_path, key):
+    """The `[mavlink]` line that has the daemon sign with `key` (written to a file in tmp_path)."""
+    key_file = tmp_path / "signing.key"
+    key_file.write_text(key.hex() + "\n")
+    return f'signing_key_file = "{key_file}"\n'
 
 
 def start_mockbus(link, args=()):

@@ -10,18 +10,14 @@ the scenario's true disturbance from the SITL's truth file; and the same for the
 
 import csv
 import math
-import os
 import signal
-import socket
 import subprocess
 import time
 import tomllib
-from pathlib import Path
 
 import pytest
+from testbed import ROOT, BIN_DIR, free_udp_port
 
-ROOT = Path(__file__).resolve().parents[2]
-BIN_DIR = Path(os.environ.get("AADC_BIN_DIR", ROOT / "target" / "debug"))
 SCENARIO = ROOT / "tests" / "scenarios" / "replay-short.toml"
 SETTLE_S = tomllib.loads(SCENARIO.read_text())["settle_s"]
 
@@ -60,12 +56,6 @@ torque_source = "actuator_output_status"
 [vehicle]"""
     + QUAD_X.read_text().split("[vehicle]", 1)[1].split("\n[", 1)[0],
 }
-
-
-def free_udp_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def fly(tmp, kind):

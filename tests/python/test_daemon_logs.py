@@ -11,7 +11,7 @@ import subprocess
 import time
 
 import pytest
-from daemon_peers import AP_SYSID, DAEMON_COMP, Autopilot, mavutil, start_daemon
+from daemon_peers import AP_SYSID, DAEMON_COMP, Autopilot, mavutil, signing_lines, start_daemon
 
 FLIGHT_LOG_FIELDS = 25
 KEY = hashlib.sha256(b"aadc tlog test").digest()
@@ -51,11 +51,7 @@ def csv_lines(logs):
 
 @pytest.mark.parametrize("signing", [False, True], ids=["unsigned", "signed"])
 def test_the_tlog_holds_every_frame_both_ways_and_pymavlink_reads_it(tmp_path, signing):
-    lines = ""
-    if signing:
-        key_file = tmp_path / "signing.key"
-        key_file.write_text(KEY.hex() + "\n")
-        lines = f'signing_key_file = "{key_file}"\n'
+    lines = signing_lines(tmp_path, KEY) if signing else ""
     with start_daemon(tmp_path, lines) as (port, logs, run):
         ap = Autopilot(port)
         if signing:

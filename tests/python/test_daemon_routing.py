@@ -13,7 +13,8 @@ import threading
 import time
 
 import pytest
-from daemon_peers import AP_SYSID, DAEMON_COMP, Autopilot, free_udp_port, mavutil, start_daemon
+from daemon_peers import AP_SYSID, DAEMON_COMP, Autopilot, free_udp_port, mavutil, signing_lines, start_daemon
+from testbed import free_tcp_port
 
 KEY = hashlib.sha256(b"aadc routing test").digest()
 FLOOD_HZ = 2000
@@ -95,11 +96,7 @@ def run_flood(ap, port, bind_ip="127.0.0.1"):
 
 @pytest.mark.parametrize("signing", [False, True], ids=["unsigned", "signed"])
 def test_a_flooding_peer_does_not_take_the_autopilots_stream(tmp_path, signing):
-    lines = ""
-    if signing:
-        key_file = tmp_path / "signing.key"
-        key_file.write_text(KEY.hex() + "\n")
-        lines = f'signing_key_file = "{key_file}"\n'
+    lines = signing_lines(tmp_path, KEY) if signing else ""
     with start_daemon(tmp_path, lines) as (port, _, run):
         ap = Autopilot(port)
         if signing:
@@ -130,12 +127,6 @@ def test_allow_from_shuts_other_addresses_out(tmp_path):
         ap.mav.mav.param_request_read_send(AP_SYSID, DAEMON_COMP, b"AADC_ENABLE", -1)
         assert ap.pump(2, lambda m: m.get_type() == "PARAM_VALUE") is not None
         assert run.poll() is None
-
-
-def free_tcp_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.mark.parametrize("scheme", ["udpout", "tcpout"])

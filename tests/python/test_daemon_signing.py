@@ -6,7 +6,7 @@ import hashlib
 import time
 
 import pytest
-from daemon_peers import AP_SYSID, DAEMON_COMP, Autopilot, mavutil, start_daemon
+from daemon_peers import AP_SYSID, DAEMON_COMP, Autopilot, mavutil, signing_lines, start_daemon
 
 
 KEY = hashlib.sha256(b"aadc signing test").digest()
@@ -14,9 +14,7 @@ KEY = hashlib.sha256(b"aadc signing test").digest()
 
 @pytest.fixture
 def signed_daemon(tmp_path):
-    key_file = tmp_path / "signing.key"
-    key_file.write_text(KEY.hex() + "\n")
-    with start_daemon(tmp_path, f'signing_key_file = "{key_file}"\n') as (port, logs, run):
+    with start_daemon(tmp_path, signing_lines(tmp_path, KEY)) as (port, logs, run):
         yield Autopilot(port), run
 
 

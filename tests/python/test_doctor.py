@@ -10,22 +10,18 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"
 import pytest  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 from dynamixel_sdk import PacketHandler, PortHandler  # noqa: E402
 import dynamixel_sdk.port_handler as sdk_port  # noqa: E402
+from testbed import ROOT, BIN_DIR, free_udp_port
 
 # The SDK waits 2 × LATENCY_TIMER (16 ms, an FTDI's default) + 2 ms for a reply; a pty on a loaded
 # two-core machine can be later than that (as in test_dxl_sdk.py).
 sdk_port.LATENCY_TIMER = 50
 
-ROOT = Path(__file__).resolve().parents[2]
-BIN = Path(os.environ.get("AADC_BIN_DIR", ROOT / "target" / "debug"))
-if not BIN.is_absolute():
-    BIN = ROOT / BIN
 SERVO_IDS = [11, 12, 13, 14, 15]
 RETURN_DELAY_TIME = 9  # XM430 control table address
 
@@ -33,12 +29,6 @@ RETURN_DELAY_TIME = 9  # XM430 control table address
 ARM_KG = 0.238 + 0.123 + 0.118 + 0.224
 WEIGHT_N = (2.65 + ARM_KG + 0.4) * 9.81
 HOVER_U = math.sqrt(WEIGHT_N / 6 / 8.54858e-6) / 1100.0
-
-
-def free_udp_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class FakeAutopilot(threading.Thread):
@@ -131,7 +121,7 @@ def mockbus(tmp_path):
     """dxl-mockbus with every servo's Return Delay Time set to 0 except those listed later."""
     link = tmp_path / "dxl"
     proc = subprocess.Popen(
-        [BIN / "dxl-mockbus", "--link", str(link), "--ids", ",".join(map(str, SERVO_IDS))],
+        [BIN_DIR / "dxl-mockbus", "--link", str(link), "--ids", ",".join(map(str, SERVO_IDS))],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     assert proc.stdout.readline().strip() == "ready"
@@ -152,7 +142,7 @@ def mockbus(tmp_path):
 
 def doctor(*args):
     start = time.monotonic()
-    done = subprocess.run([BIN / "aadc", "doctor", *map(str, args)], capture_output=True, text=True, timeout=30)
+    done = subprocess.run([BIN_DIR / "aadc", "doctor", *map(str, args)], capture_output=True, text=True, timeout=30)
     return done, time.monotonic() - start
 
 

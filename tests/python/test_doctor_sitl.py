@@ -6,21 +6,16 @@ filter, an instance out of bandwidth): the doctor must name that stream."""
 import os
 import select
 import socket
-import struct
 import subprocess
 import threading
 import time
-from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"
 import pytest  # noqa: E402
 from dynamixel_sdk import PacketHandler, PortHandler  # noqa: E402
 from test_doctor import write_with_retries  # noqa: E402
+from testbed import BIN_DIR, free_udp_port
 
-ROOT = Path(__file__).resolve().parents[2]
-BIN = Path(os.environ.get("AADC_BIN_DIR", ROOT / "target" / "debug"))
-if not BIN.is_absolute():
-    BIN = ROOT / BIN
 
 SCENARIO = """
 name = "doctor-hover"
@@ -28,12 +23,6 @@ duration_s = 600.0
 settle_s = 0.0
 load_kg = 0.4
 """
-
-
-def free_udp_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def frames(datagram):
@@ -91,7 +80,7 @@ def start_sitl(tmp_path, extra=()):
     link = tmp_path / "ttySITL"
     proc = subprocess.Popen(
         [
-            BIN / "aadc-sitl", "--scenario", scenario, "--autopilot", f"udpout:127.0.0.1:{onboard}",
+            BIN_DIR / "aadc-sitl", "--scenario", scenario, "--autopilot", f"udpout:127.0.0.1:{onboard}",
             "--gcs", f"udpin:127.0.0.1:{gcs}", "--servo-link", link, "--speed", "1", *extra,
         ],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -136,7 +125,7 @@ def run_doctor(sitl, drop=(), config=None):
     try:
         start = time.monotonic()
         done = subprocess.run(
-            [BIN / "aadc", "doctor", "--mavlink", f"udpin:127.0.0.1:{doctor_port}", "--servo", link]
+            [BIN_DIR / "aadc", "doctor", "--mavlink", f"udpin:127.0.0.1:{doctor_port}", "--servo", link]
             + (["--config", config] if config else []),
             capture_output=True, text=True, timeout=30,
         )

@@ -4,10 +4,8 @@ An independent peer: if the mock's framing, CRC, stuffing, Fast Sync Read layout
 or error codes were wrong, the SDK would report COMM_RX_CORRUPT, timeouts or wrong values.
 """
 
-import os
 import subprocess
 import time
-from pathlib import Path
 
 import pytest
 from dynamixel_sdk import (
@@ -21,13 +19,12 @@ from dynamixel_sdk import (
 )
 
 import dynamixel_sdk.port_handler as sdk_port
+from testbed import BIN_DIR
 
 # The SDK waits 2 × LATENCY_TIMER (16 ms, an FTDI's default) + 2 ms beyond the wire time.
 # A pty on a loaded two-core CI machine can be late by more than that; give it 50 ms.
 sdk_port.LATENCY_TIMER = 50
 
-ROOT = Path(__file__).resolve().parents[2]
-BIN_DIR = Path(os.environ.get("AADC_BIN_DIR", ROOT / "target" / "debug"))
 IDS = [11, 12, 13, 14, 15]
 BAUD = 1_000_000
 

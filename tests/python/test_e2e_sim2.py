@@ -20,7 +20,6 @@ import json
 import math
 import os
 import signal
-import socket
 import subprocess
 import time
 import tomllib
@@ -31,9 +30,8 @@ os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: rust-mavlink drop
 import pytest
 from pymavlink import mavutil
 from daemon_peers import daemon_params
+from testbed import BIN_DIR, free_udp_port
 
-ROOT = Path(__file__).resolve().parents[2]
-BIN_DIR = Path(os.environ.get("AADC_BIN_DIR", ROOT / "target" / "debug"))
 DAEMON_COMP = 191
 # The servo pty is served by another process on a shared two-core test machine: give its
 # replies more time than a real bus needs (silence still faults the daemon).
@@ -42,12 +40,6 @@ CONFIG = f"""
 [servos]
 read_timeout_ms = {round(READ_TIMEOUT_S * 1000)}
 """
-
-
-def free_udp_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wait_for_line(proc, word, timeout):

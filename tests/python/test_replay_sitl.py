@@ -9,7 +9,6 @@ import csv
 import math
 import os
 import shutil
-import socket
 import struct
 import subprocess
 import sys
@@ -21,17 +20,10 @@ os.environ["MAVLINK20"] = "1"  # before pymavlink is imported
 
 import pytest
 from pymavlink import mavutil
+from testbed import ROOT, BIN_DIR, free_udp_port
 
-ROOT = Path(__file__).resolve().parents[2]
-BIN_DIR = Path(os.environ.get("AADC_BIN_DIR", ROOT / "target" / "debug"))
 SCENARIO = ROOT / "tests" / "scenarios" / "replay-short.toml"
 SETTLE_S = tomllib.loads(SCENARIO.read_text())["settle_s"]
-
-
-def free_udp_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def start_sitl(tmp, port):

@@ -1,13 +1,9 @@
 """`aadc servo` against `dxl-mockbus`, as a person at the bench would use them."""
 
-import os
 import subprocess
-from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
-BIN_DIR = Path(os.environ.get("AADC_BIN_DIR", ROOT / "target" / "debug"))
+from testbed import BIN_DIR
 
 
 @pytest.fixture

@@ -8,17 +8,14 @@ import os
 os.environ["MAVLINK20"] = "1"  # before pymavlink is imported
 
 import random
-import socket
 import struct
 import subprocess
 import time
-from pathlib import Path
 
 import pytest
 from pymavlink import mavutil
+from testbed import ROOT, BIN_DIR, free_udp_port
 
-ROOT = Path(__file__).resolve().parents[2]
-BIN_DIR = Path(os.environ.get("AADC_BIN_DIR", ROOT / "target" / "debug"))
 apm = mavutil.mavlink
 
 SCENARIO = """
@@ -29,15 +26,9 @@ load_kg = 0.4
 """
 
 
-def free_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class Sitl:
     def __init__(self, tmp, servo_record=None, extra=()):
-        self.onboard_port, self.gcs_port = free_port(), free_port()
+        self.onboard_port, self.gcs_port = free_udp_port(), free_udp_port()
         scenario = tmp / "hover.toml"
         scenario.write_text(SCENARIO)
         self.truth = tmp / "truth.csv"

@@ -154,6 +154,21 @@ pub(crate) mod fixtures {
         p
     }
 
+    /// The healthy vehicle's link with the autopilot as `kind`, its parameters `params`.
+    pub fn heard_from(kind: AutopilotKind, params: Vec<(String, f64)>) -> LinkObservation {
+        let mut link = healthy().link;
+        if let LinkObservation::Listened {
+            heartbeat: Some(hb),
+            autopilot_params,
+            ..
+        } = &mut link
+        {
+            hb.kind = kind;
+            *autopilot_params = params;
+        }
+        link
+    }
+
     pub fn healthy() -> Observations {
         let e = expectations();
         let streams = e

@@ -73,6 +73,11 @@ pub enum LinkObservation {
     },
 }
 
+/// The value the autopilot answered for parameter `name`, if it did (`autopilot_params`).
+pub fn answered(params: &[(String, f64)], name: &str) -> Option<f64> {
+    params.iter().find(|(n, _)| n == name).map(|(_, v)| *v)
+}
+
 /// The USB-serial adapter the servo bus is on.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum AdapterLatency {

@@ -6,7 +6,7 @@ use autopilot_params::{ardupilot, px4};
 
 use super::Expectations;
 use crate::cli::doctor::findings::{Finding, Topic};
-use crate::cli::doctor::observations::{AutopilotKind, LinkObservation};
+use crate::cli::doctor::observations::{AutopilotKind, LinkObservation, answered};
 use crate::core::inputs;
 use crate::thrust_model::ThrustCurve;
 
@@ -141,12 +141,7 @@ pub fn check(expect: &Expectations, link: &LinkObservation) -> Vec<Finding> {
             ),
         ));
     }
-    let param = |name: &str| {
-        autopilot_params
-            .iter()
-            .find(|(n, _)| n == name)
-            .map(|(_, v)| *v)
-    };
+    let param = |name: &str| answered(autopilot_params, name);
     if autopilot_params.is_empty() {
         findings.push(Finding::not_checked(
             topic,

@@ -20,7 +20,7 @@
 use autopilot_params::{Param, ardupilot, px4};
 
 use crate::cli::doctor::findings::{Finding, Topic};
-use crate::cli::doctor::observations::{AutopilotKind, LinkObservation};
+use crate::cli::doctor::observations::{AutopilotKind, LinkObservation, answered};
 
 /// One stack's parameters (names and defaults from the table the SITL flies) and measured
 /// figures for the four interactions.
@@ -146,12 +146,7 @@ pub fn check(link: &LinkObservation) -> Vec<Finding> {
     let Some(s) = stack(hb.kind) else {
         return vec![];
     };
-    let read = |name: &str| {
-        autopilot_params
-            .iter()
-            .find(|(n, _)| n == name)
-            .map(|(_, v)| *v)
-    };
+    let read = |name: &str| answered(autopilot_params, name);
     let [lim_roll, lim_pitch] = s.int_lim.map(|p| read(p.name));
     let [gain_roll, gain_pitch] = s.int_gain.map(|p| read(p.name));
     let [p, vel_p] = s.stiffness.map(|p| read(p.name));
@@ -290,25 +285,8 @@ fn yaw_headroom(s: &Stack, value: Option<f64>) -> Finding {
 mod tests {
     use super::*;
     use crate::cli::doctor::findings::{Severity, ready};
-    use crate::cli::doctor::observations::AutopilotHeartbeat;
 
-    /// The healthy vehicle as `kind`, its parameters `params`.
-    fn seen(kind: AutopilotKind, params: Vec<(String, f64)>) -> LinkObservation {
-        let mut link = crate::cli::doctor::checks::fixtures::healthy().link;
-        if let LinkObservation::Listened {
-            heartbeat,
-            autopilot_params,
-            ..
-        } = &mut link
-        {
-            *heartbeat = Some(AutopilotHeartbeat {
-                kind,
-                ..heartbeat.expect("the healthy fixture has a heartbeat")
-            });
-            *autopilot_params = params;
-        }
-        link
-    }
+    use crate::cli::doctor::checks::fixtures::heard_from as seen;
 
     /// The healthy PX4's parameters (its tuning at PX4's defaults) with `name` set to `value`.
     fn px4_with(name: &str, value: f64) -> Vec<(String, f64)> {

@@ -12,39 +12,32 @@ fn expect_from(edit: impl FnOnce(&mut Config)) -> Expectations {
     e
 }
 
-fn seen(kind: AutopilotKind, params: Vec<(String, f64)>) -> LinkObservation {
-    let mut link = fixtures::healthy().link;
-    if let LinkObservation::Listened {
-        heartbeat: Some(hb),
-        autopilot_params,
-        ..
-    } = &mut link
-    {
-        hb.kind = kind;
-        *autopilot_params = params;
-    }
-    link
-}
+use fixtures::heard_from as seen;
 
 fn set(params: &mut [(String, f64)], name: &str, value: f64) {
     params.iter_mut().find(|(n, _)| n == name).unwrap().1 = value;
 }
 
+/// An ArduPilot hexarotor, motor k on output k, its motor curve at ArduPilot's defaults.
 fn ardupilot_defaults() -> Vec<(String, f64)> {
-    let mut p: Vec<(String, f64)> = (1..=16)
+    let mut p: Vec<(String, f64)> = (1..=ardupilot::OUTPUTS)
         .map(|n| {
-            let f = if n <= 6 { 32.0 + n as f64 } else { 0.0 };
-            (format!("SERVO{n}_FUNCTION"), f)
+            let f = if n <= 6 {
+                ardupilot::motor_function(n)
+            } else {
+                0.0
+            };
+            (ardupilot::output_function(n), f)
         })
         .collect();
-    for (name, v) in [
-        ("MOT_PWM_MIN", 1000.0),
-        ("MOT_PWM_MAX", 2000.0),
-        ("MOT_SPIN_MIN", 0.15),
-        ("MOT_SPIN_MAX", 0.95),
-        ("MOT_THST_EXPO", 0.65),
+    for param in [
+        ardupilot::MOT_PWM_MIN,
+        ardupilot::MOT_PWM_MAX,
+        ardupilot::MOT_SPIN_MIN,
+        ardupilot::MOT_SPIN_MAX,
+        ardupilot::MOT_THST_EXPO,
     ] {
-        p.push((name.into(), v));
+        p.push((param.name.into(), param.default));
     }
     p
 }
