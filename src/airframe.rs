@@ -139,14 +139,7 @@ impl Airframe {
 
     /// The vehicle `[vehicle]` describes: its layout ([`geometry::rotors`]) and rotor model.
     pub fn from_config(v: &crate::config::VehicleConfig) -> Result<Self, AirframeError> {
-        let rotors = geometry::rotors(
-            v.airframe,
-            v.motor_numbering,
-            v.rotor_arm_m,
-            &v.rotors,
-            v.rotor_drag_coeff_m,
-        )
-        .map_err(AirframeError::Geometry)?;
+        let rotors = geometry::vehicle_rotors(v).map_err(AirframeError::Geometry)?;
         Self::new(
             rotors,
             v.rotor_thrust_coeff,

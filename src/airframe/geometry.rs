@@ -152,6 +152,19 @@ fn table(layout: Layout, numbering: MotorNumbering) -> Option<Table> {
     })
 }
 
+/// The rotors `[vehicle]` describes (`airframe`, `motor_numbering`, `rotor_arm_m`, `rotors`,
+/// `rotor_drag_coeff_m`): what the configuration's check, the daemon's airframe and the
+/// simulated vehicle are all built from.
+pub fn vehicle_rotors(v: &crate::config::VehicleConfig) -> Result<Vec<Rotor>, GeometryError> {
+    rotors(
+        v.airframe,
+        v.motor_numbering,
+        v.rotor_arm_m,
+        &v.rotors,
+        v.rotor_drag_coeff_m,
+    )
+}
+
 /// The rotors of a vehicle, motor 1 first: a named layout on arms of `rotor_arm_m` in
 /// `numbering`'s order, or `custom` as given. Checked: positions finite, 4 to
 /// [`MAX_ROTORS`] rotors, and thrust, roll, pitch and yaw each reachable (the allocation's

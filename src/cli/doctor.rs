@@ -18,7 +18,7 @@ use crate::config::Config;
 use crate::core::CoreSettings;
 use crate::core::inputs;
 use crate::model::ArmModel;
-use checks::{Expectations, ExpectedStream};
+use checks::Expectations;
 use observations::{HomePose, Observations};
 
 /// Arguments of `aadc doctor`.
@@ -84,22 +84,8 @@ fn expectations(config: &Config) -> anyhow::Result<Expectations> {
         .context("the configuration does not give the daemon's settings")?;
     let (torque_id, _) = inputs::torque_source_message(settings.torque_source);
     let arm_kg: f64 = config.arm.links.iter().map(|l| l.mass_kg).sum();
-    let streams = inputs::required_streams(
-        settings.rate_source,
-        settings.torque_source,
-        settings.attitude_hz,
-        settings.actuator_hz,
-    );
     Ok(Expectations {
-        streams: streams
-            .into_iter()
-            .map(|s| ExpectedStream {
-                message_id: s.message_id,
-                name: s.name,
-                rate_hz: s.rate_hz,
-                rate_key: s.rate_key,
-            })
-            .collect(),
+        streams: settings.required_streams(),
         torque_stream_id: torque_id,
         weight_n: (config.vehicle.mass_kg + arm_kg + config.arm.payload_kg)
             * config.vehicle.gravity_m_s2,

@@ -200,13 +200,7 @@ fn vehicle(c: &Config) -> Check {
 /// The rotors the layout keys make, checked where the daemon and the simulation build them.
 fn layout(v: &super::VehicleConfig) -> Check {
     use crate::airframe::geometry::{self, GeometryError};
-    let Err(e) = geometry::rotors(
-        v.airframe,
-        v.motor_numbering,
-        v.rotor_arm_m,
-        &v.rotors,
-        v.rotor_drag_coeff_m,
-    ) else {
+    let Err(e) = geometry::vehicle_rotors(v) else {
         return Ok(());
     };
     let (key, expected) = match &e {
@@ -236,14 +230,7 @@ fn layout(v: &super::VehicleConfig) -> Check {
 fn outputs(c: &Config) -> Check {
     let v = &c.vehicle;
     // The layout passed its own check above.
-    let motors = crate::airframe::geometry::rotors(
-        v.airframe,
-        v.motor_numbering,
-        v.rotor_arm_m,
-        &v.rotors,
-        v.rotor_drag_coeff_m,
-    )
-    .map_or(0, |r| r.len());
+    let motors = crate::airframe::geometry::vehicle_rotors(v).map_or(0, |r| r.len());
     crate::thrust_model::check_output_channels(&v.output_channels, motors)
         .and_then(|()| crate::thrust_model::check_thrust_model(v, motors))
         .map_err(|e| Violation {

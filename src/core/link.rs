@@ -50,20 +50,16 @@ pub struct Link {
 
 impl Link {
     pub fn new(settings: &CoreSettings) -> Self {
-        let streams = inputs::required_streams(
-            settings.rate_source,
-            settings.torque_source,
-            settings.attitude_hz,
-            settings.actuator_hz,
-        )
-        .into_iter()
-        .map(|spec| Stream {
-            spec,
-            last_seen_s: None,
-            last_request_s: None,
-            reported_stopped: false,
-        })
-        .collect();
+        let streams = settings
+            .required_streams()
+            .into_iter()
+            .map(|spec| Stream {
+                spec,
+                last_seen_s: None,
+                last_request_s: None,
+                reported_stopped: false,
+            })
+            .collect();
         Self {
             system_id: settings.system_id,
             component_id: settings.component_id,

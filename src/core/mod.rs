@@ -18,7 +18,7 @@ mod control;
 pub mod inputs;
 pub mod interface;
 mod link;
-mod messages;
+pub(crate) mod messages;
 pub mod params;
 pub mod safety;
 pub mod settings;

@@ -5,7 +5,7 @@ use nalgebra::Matrix3;
 
 use crate::airframe::Airframe;
 use crate::config::{Config, ConfigError};
-use crate::core::inputs::MotorMap;
+use crate::core::inputs::{self, MotorMap, StreamSpec};
 use crate::thrust_model::ThrustModel;
 
 pub use crate::config::{RateSource, TorqueSource};
@@ -71,6 +71,16 @@ pub struct CoreSettings {
 }
 
 impl CoreSettings {
+    /// The streams the daemon asks the autopilot for, and `aadc doctor` expects.
+    pub fn required_streams(&self) -> Vec<StreamSpec> {
+        inputs::required_streams(
+            self.rate_source,
+            self.torque_source,
+            self.attitude_hz,
+            self.actuator_hz,
+        )
+    }
+
     /// How the motors are read: the torque source through the channel map and thrust curve.
     pub fn motor_map(&self) -> MotorMap {
         MotorMap {

@@ -124,18 +124,11 @@ pub fn rotor_drag(truth: &Config) -> RotorDrag {
 // Every layout the configuration accepts fits the SITL's rotor slots.
 const _: () = assert!(geometry::MAX_ROTORS <= MAX_ROTORS);
 
-/// The rotors a configuration describes, where [`geometry::rotors`] puts them (as for the
-/// daemon's model).
+/// The rotors a configuration describes, where [`geometry::vehicle_rotors`] puts them (as
+/// for the daemon's model).
 fn layout(config: &Config) -> anyhow::Result<Vec<crate::airframe::Rotor>> {
-    let v = &config.vehicle;
-    geometry::rotors(
-        v.airframe,
-        v.motor_numbering,
-        v.rotor_arm_m,
-        &v.rotors,
-        v.rotor_drag_coeff_m,
-    )
-    .map_err(|e| anyhow::anyhow!("key `vehicle.airframe`: {e}"))
+    geometry::vehicle_rotors(&config.vehicle)
+        .map_err(|e| anyhow::anyhow!("key `vehicle.airframe`: {e}"))
 }
 
 /// The autopilot a simulated vehicle of `truth` plays: `kind`, with motor i on the output

@@ -13,15 +13,8 @@ use super::observations::Observations;
 use crate::airframe::Airframe;
 use crate::core::inputs::MotorMap;
 
-/// An input stream the daemon requests, at its configured rate.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ExpectedStream {
-    pub message_id: u32,
-    pub name: &'static str,
-    pub rate_hz: f64,
-    /// The configuration key that sets the rate, for the fix.
-    pub rate_key: &'static str,
-}
+/// An input stream the daemon requests, at its configured rate (the core's own list).
+pub type ExpectedStream = crate::core::inputs::StreamSpec;
 
 /// What a ready vehicle looks like, from the configuration.
 #[derive(Debug, Clone, PartialEq)]

@@ -4,8 +4,7 @@
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::{
-    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavState,
-    MavType, PARAM_REQUEST_READ_DATA,
+    COMMAND_LONG_DATA, MavCmd, MavMessage, PARAM_REQUEST_READ_DATA,
 };
 use mavlink::{AsyncMavConnection, MavHeader, Message};
 use tokio::time::{Instant, timeout_at};
@@ -123,14 +122,8 @@ async fn receive_until(
 }
 
 async fn send_heartbeat(conn: &Connection, own: &MavHeader) {
-    let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        custom_mode: 0,
-        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
-        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-        base_mode: MavModeFlag::empty(),
-        system_status: MavState::MAV_STATE_STANDBY,
-        mavlink_version: 3,
-    });
+    // The daemon's own heartbeat while idle: the autopilot sees the companion it will fly with.
+    let hb = crate::core::messages::heartbeat(crate::core::SupervisorState::Idle);
     // Before the first datagram on udpin this sends nothing; that is fine.
     let _ = conn.send(own, &hb).await;
 }
