@@ -498,6 +498,8 @@ pub struct DaemonConfig {
     pub cycle_hz: f64,
     pub failsafe_timeout_s: f64,
     pub max_swing_yaw_rate_rad_s: f64,
+    pub stand_down_torque_rate_nm_s: f64,
+    pub spin_home_yaw_rate_rad_s: f64,
     pub log_dir: String,
     pub tlog: bool,
 }
@@ -511,6 +513,13 @@ impl Default for DaemonConfig {
             // The arm's hover torque model leaves out the centrifugal and gyroscopic loads of
             // a turning arm: at 2 rad/s a link 0.2 m off the yaw axis feels 0.8 m/s², 8 % of g.
             max_swing_yaw_rate_rad_s: 2.0,
+            // PX4's and ArduPilot's rate integrators hold the arm's static torque; at
+            // 0.1 N·m/s the home pose's 0.56 N·m comes and goes over 5-6 s, slow enough for
+            // them to follow.
+            stand_down_torque_rate_nm_s: 0.1,
+            // At 10 rad/s the centrifugal acceleration of an arm's centre of mass 5 cm off the
+            // yaw axis is half of g.
+            spin_home_yaw_rate_rad_s: 10.0,
             log_dir: "aadc-logs".to_string(),
             tlog: true,
         }

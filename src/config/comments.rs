@@ -286,7 +286,15 @@ const COMMENTS: &[(&str, &str)] = &[
     ),
     (
         "daemon.max_swing_yaw_rate_rad_s",
-        "Above this yaw rate the swing stands down (the arm goes home as when idle) until the turn slows below half of it, rad/s (the hover torque model leaves out a turning arm's centrifugal and gyroscopic loads).",
+        "Above this yaw rate the swing stands down (the arm holds its pose) until the turn slows below half of it, rad/s (the hover torque model leaves out a turning arm's centrifugal and gyroscopic loads).",
+    ),
+    (
+        "daemon.spin_home_yaw_rate_rad_s",
+        "Standing down, above this yaw rate the arm goes home until the spin is over, rad/s (a displaced arm's centrifugal load grows with the square of the rate).",
+    ),
+    (
+        "daemon.stand_down_torque_rate_nm_s",
+        "How fast the arm's roll/pitch torque may change going home in a spin and resuming the swing after one, N·m/s (an autopilot's rate integrator holds the arm's static torque and re-learns a faster change over seconds).",
     ),
     ("daemon.log_dir", "Directory for flight logs."),
     (

@@ -533,6 +533,20 @@ fn daemon(c: &Config) -> Check {
         "rad/s",
         "the fastest rate the daemon takes from the autopilot",
     )?;
+    positive_up_to(
+        "daemon.stand_down_torque_rate_nm_s",
+        d.stand_down_torque_rate_nm_s,
+        100.0,
+        "N·m/s",
+        "a rate of change of the arm's torque",
+    )?;
+    positive_up_to(
+        "daemon.spin_home_yaw_rate_rad_s",
+        d.spin_home_yaw_rate_rad_s,
+        35.0,
+        "rad/s",
+        "the fastest rate the daemon takes from the autopilot",
+    )?;
     if d.log_dir.is_empty() {
         return fail("daemon.log_dir", "a directory path", "\"\"");
     }

@@ -11,6 +11,7 @@ use mavlink::dialects::ardupilotmega::{
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use super::arm::{ArmPhysics, SwingPlan, SwingPlanner, SwingRequest};
+use super::authority::{SpinGuard, SpinLimits, Stance, TorqueSlew};
 use super::branch::BranchEscape;
 use super::calibration::{HoverCalibration, HoverEstimate, HoverSample};
 use super::inputs::{self, AttitudeSample, MotorReader};
@@ -48,8 +49,6 @@ const MAX_SAMPLE_LEAD_S: f64 = 0.25;
 /// servos this close to the command, on every joint (rad): then a large residual is the
 /// solver's, not the arm's lag.
 const CAUGHT_UP_RAD: f64 = 0.05;
-/// A spin guard that engaged releases below this fraction of its yaw-rate limit.
-const SPIN_RELEASE_FRACTION: f64 = 0.5;
 
 /// When the control cycle may run within its window ([`super::timers`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -119,8 +118,11 @@ pub struct Control {
     /// The last reading had every joint servo answering without a hardware alert.
     servos_clean: bool,
     branch: BranchEscape,
-    /// The vehicle spins faster than the swing's hover model holds: the arm goes home.
-    spinning: bool,
+    /// Whether the vehicle spins (or has only just stopped) faster than the swing's hover
+    /// model holds.
+    spin: SpinGuard,
+    /// The swing's target torque on its way back after a stand-down.
+    slew: TorqueSlew,
 }
 
 impl Control {
@@ -157,7 +159,8 @@ impl Control {
             servo_fault: None,
             servos_clean: false,
             branch: BranchEscape::default(),
-            spinning: false,
+            spin: SpinGuard::default(),
+            slew: TorqueSlew::default(),
         }
     }
 
@@ -572,19 +575,18 @@ impl Control {
     ) -> (Option<[f64; 4]>, Option<SwingPlan>) {
         let g_body = gravity_body(env.settings, &self.attitude.unwrap_or_default());
         let s = env.settings;
-        self.tau_target = -self.eso.tau_lum();
         let from = self.q_cmd.unwrap_or(q_meas);
-        self.spinning = spin_guard(self.spinning, self.rates.z, s.swing_max_yaw_rate_rad_s);
-        if self.spinning {
-            // Spinning, the arm's hover torque model no longer holds: a turning arm's
-            // centrifugal and gyroscopic loads are not in it, and whatever the observer makes
-            // of the turn is no disturbance the arm can cancel. The arm goes home as when idle,
-            // where those loads are what they are without a swing.
-            self.branch.cancel();
-            self.shaper = None;
-            let goal = safety::limit_step(&from, &s.home_pose, s.return_speed_rad_s, dt);
-            return (Some(goal), None);
+        let limits = SpinLimits {
+            stand_down_rad_s: s.swing_max_yaw_rate_rad_s,
+            home_rad_s: s.spin_home_yaw_rate_rad_s,
+        };
+        match self.spin.update(self.rates.z, &limits) {
+            Stance::Swing => {}
+            stance => return (Some(self.stand_down(stance, &from, &g_body, dt, env)), None),
         }
+        self.tau_target = self
+            .slew
+            .target(-self.eso.tau_lum(), s.stand_down_torque_rate_nm_s, dt);
         let request = SwingRequest {
             tau_target: self.tau_target,
             q_now: from,
@@ -656,6 +658,40 @@ impl Control {
             }
         };
         (Some(goal), Some(plan))
+    }
+
+    /// The swing standing down in a spin ([`SpinGuard`] says why and how), from the
+    /// commanded pose `from`; returns the goal. Held, the arm's torque stays; going home, it
+    /// changes no faster than an integrating rate loop follows. The resume starts from the
+    /// torque the arm then makes.
+    fn stand_down(
+        &mut self,
+        stance: Stance,
+        from: &[f64; 4],
+        g_body: &Vector3<f64>,
+        dt: f64,
+        env: &Env,
+    ) -> [f64; 4] {
+        let s = env.settings;
+        self.branch.cancel();
+        self.shaper = None;
+        let load_kg = self.load_kg(env.params);
+        let arm = self.arm.as_ref();
+        let torque = |q: &[f64; 4]| arm.torque(q, load_kg, g_body);
+        let goal = match stance {
+            Stance::Home => safety::limit_torque_step(
+                torque,
+                from,
+                &s.home_pose,
+                s.return_speed_rad_s,
+                s.stand_down_torque_rate_nm_s,
+                dt,
+            ),
+            Stance::Hold | Stance::Swing => *from,
+        };
+        self.tau_target = torque(&goal);
+        self.slew.stand_down(self.tau_target);
+        goal
     }
 
     /// Checks a pose independently of the solver and queues its Sync Write.
@@ -761,14 +797,6 @@ fn max_joint_gap(a: &[f64; 4], b: &[f64; 4]) -> f64 {
         .zip(b)
         .map(|(x, y)| (x - y).abs())
         .fold(0.0, f64::max)
-}
-
-/// Whether the swing stands down for the vehicle's yaw rate `r_rad_s`: from above
-/// `limit_rad_s` until the turn has slowed below half of it (a margin, so that a rate near the
-/// limit does not start and stop the arm every cycle).
-fn spin_guard(spinning: bool, r_rad_s: f64, limit_rad_s: f64) -> bool {
-    let release_rad_s = SPIN_RELEASE_FRACTION * limit_rad_s;
-    r_rad_s.abs() > if spinning { release_rad_s } else { limit_rad_s }
 }
 
 fn gravity_body(settings: &CoreSettings, attitude: &UnitQuaternion<f64>) -> Vector3<f64> {

@@ -12,6 +12,7 @@
 
 pub mod adapters;
 pub mod arm;
+mod authority;
 mod branch;
 pub mod calibration;
 mod control;

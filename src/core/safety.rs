@@ -1,4 +1,7 @@
-//! Checks every commanded pose independently of the solver, and limits joint speed.
+//! Checks every commanded pose independently of the solver, and limits joint speed and the
+//! rate at which the arm's static torque changes.
+
+use nalgebra::Vector3;
 
 use super::arm::ArmPhysics;
 
@@ -106,6 +109,48 @@ pub fn limit_step(from: &[f64; 4], to: &[f64; 4], max_speed: f64, dt: f64) -> [f
     std::array::from_fn(|i| from[i] + (to[i] - from[i]) * scale)
 }
 
+/// The roll/pitch part of a torque's change, N·m: the arm's gravity torque has no yaw part to
+/// speak of, and the autopilot's yaw loop is not what a moving arm disturbs.
+pub fn tilt_torque_change_nm(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    (a.x - b.x).hypot(a.y - b.y)
+}
+
+/// Bisection steps that place a torque-limited step within 1/256 of its longest allowed part.
+const TORQUE_STEP_BISECTIONS: u32 = 8;
+
+/// [`limit_step`], and on top the arm's roll/pitch hover torque changes by at most
+/// `max_torque_rate_nm_s · dt` over the step (`torque`: the arm's model torque at a pose): an integrating rate loop (PX4's, ArduPilot's)
+/// holds the arm's static torque in its integrator, and a faster change of it is a step the
+/// integrator re-learns over seconds while the vehicle drifts. The step stays on the straight
+/// joint-space line towards `to`; its length is bisected on the torque bound.
+pub fn limit_torque_step(
+    torque: impl Fn(&[f64; 4]) -> Vector3<f64>,
+    from: &[f64; 4],
+    to: &[f64; 4],
+    max_speed: f64,
+    max_torque_rate_nm_s: f64,
+    dt: f64,
+) -> [f64; 4] {
+    let full = limit_step(from, to, max_speed, dt);
+    let tau_from = torque(from);
+    let budget_nm = max_torque_rate_nm_s * dt;
+    let along = |s: f64| -> [f64; 4] { std::array::from_fn(|i| from[i] + (full[i] - from[i]) * s) };
+    let within = |s: f64| tilt_torque_change_nm(&torque(&along(s)), &tau_from) <= budget_nm;
+    if within(1.0) {
+        return full;
+    }
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..TORQUE_STEP_BISECTIONS {
+        let mid = 0.5 * (lo + hi);
+        if within(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    along(lo)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -119,5 +164,55 @@ mod tests {
         assert!((q[1] + 0.01).abs() < 1e-15);
         assert!((q[3] - 0.005).abs() < 1e-15);
         assert_eq!(limit_step(&from, &[0.001; 4], 2.0, 0.01), [0.001; 4]);
+    }
+
+    /// A point mass 0.2 m out on a base turn q0 and a tilt q1 from straight down, 0.5 kg.
+    fn point_torque(q: &[f64; 4]) -> Vector3<f64> {
+        let r = 0.2 * q[1].sin();
+        let p = Vector3::new(r * q[0].cos(), r * q[0].sin(), 0.2 * q[1].cos());
+        0.5 * p.cross(&Vector3::new(0.0, 0.0, 9.81))
+    }
+
+    #[test]
+    fn a_torque_limited_step_changes_the_torque_at_the_rate_along_the_straight_path() {
+        let home = [0.0, -1.0, 1.0, 0.0];
+        let mut q = [2.5, 0.6, -0.3, 0.4];
+        let (speed, rate, dt) = (0.5, 0.1, 0.01);
+        let mut steps = 0;
+        while q != home {
+            let next = limit_torque_step(point_torque, &q, &home, speed, rate, dt);
+            let change = tilt_torque_change_nm(&point_torque(&next), &point_torque(&q));
+            assert!(change <= rate * dt + 1e-12, "{change} N·m in one step");
+            assert!(
+                next.iter()
+                    .zip(&q)
+                    .all(|(a, b)| (a - b).abs() <= speed * dt + 1e-12)
+            );
+            // Still on the straight line to home: the remaining gap shrinks in proportion.
+            let k = (home[0] - next[0]) / (home[0] - q[0]);
+            for j in 0..4 {
+                assert!((home[j] - next[j] - k * (home[j] - q[j])).abs() < 1e-9);
+            }
+            q = next;
+            steps += 1;
+            assert!(steps < 100_000, "stuck at {q:?}");
+        }
+        // Far from home the torque bound, not the speed, set the pace somewhere on the way.
+        let speed_only = (2.5_f64 / (speed * dt)).ceil() as usize;
+        assert!(
+            steps > speed_only,
+            "{steps} steps, {speed_only} at speed alone"
+        );
+    }
+
+    #[test]
+    fn a_torque_limited_step_within_the_budget_is_the_plain_step() {
+        let from = [0.0, -1.0, 1.0, 0.0];
+        let to = [0.0, -1.0, 1.0, 0.3];
+        // Joint 4 does not move the point mass: the torque does not change.
+        assert_eq!(
+            limit_torque_step(point_torque, &from, &to, 0.5, 0.1, 0.01),
+            limit_step(&from, &to, 0.5, 0.01)
+        );
     }
 }

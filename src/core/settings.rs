@@ -63,9 +63,13 @@ pub struct CoreSettings {
     pub return_speed_rad_s: f64,
     pub gripper_open_rad: f64,
     pub gripper_closed_rad: f64,
-    /// Above this yaw rate the swing stands down and the arm goes home (see
-    /// `daemon.max_swing_yaw_rate_rad_s`).
+    /// Above this yaw rate the swing stands down (see `daemon.max_swing_yaw_rate_rad_s`).
     pub swing_max_yaw_rate_rad_s: f64,
+    /// How fast the arm's torque may change standing down and resuming, N·m/s
+    /// (`daemon.stand_down_torque_rate_nm_s`).
+    pub stand_down_torque_rate_nm_s: f64,
+    /// Standing down, above this yaw rate the arm goes home (`daemon.spin_home_yaw_rate_rad_s`).
+    pub spin_home_yaw_rate_rad_s: f64,
     /// This many consecutive failed reads of one servo make a fault.
     pub servo_miss_limit: u32,
 }
@@ -146,6 +150,8 @@ impl CoreSettings {
             gripper_open_rad: s.gripper_open_rad,
             gripper_closed_rad: s.gripper_closed_rad,
             swing_max_yaw_rate_rad_s: config.daemon.max_swing_yaw_rate_rad_s,
+            stand_down_torque_rate_nm_s: config.daemon.stand_down_torque_rate_nm_s,
+            spin_home_yaw_rate_rad_s: config.daemon.spin_home_yaw_rate_rad_s,
             servo_miss_limit: 3,
         })
     }

@@ -158,6 +158,8 @@ struct Rig {
     /// When set, the gyro comes in HIGHRES_IMU and ATTITUDE_QUATERNION carries rates that
     /// ramp at this many rad/s² (wrong: the vehicle stays level), to show which one is used.
     highres_imu_with_bad_quaternion_rates: Option<f32>,
+    /// The yaw rate the autopilot reports (the vehicle spins at it, level).
+    yaw_rate_rad_s: f32,
     /// The arm's true torque (the same model the core uses: perfect knowledge).
     truth: Box<dyn ArmPhysics>,
 }
@@ -202,6 +204,7 @@ impl Rig {
             allocation_pinv: b.pseudo_inverse(1e-12).unwrap(),
             sample_ms: 1000,
             highres_imu_with_bad_quaternion_rates: None,
+            yaw_rate_rad_s: 0.0,
             truth,
         }
     }
@@ -247,7 +250,7 @@ impl Rig {
             q4: 0.0,
             rollspeed: bad,
             pitchspeed: bad,
-            yawspeed: 0.0,
+            yawspeed: self.yaw_rate_rad_s,
             repr_offset_q: [0.0; 4],
         })
     }

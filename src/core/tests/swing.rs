@@ -250,3 +250,70 @@ fn the_reaction_bound_keeps_each_joints_roll_pitch_reaction_within_the_budget() 
         max
     );
 }
+
+#[test]
+fn in_a_spin_the_arm_holds_its_pose_and_its_torque_comes_back_at_the_configured_rate() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    let rate_nm_s = rig.core.settings.stand_down_torque_rate_nm_s;
+    let g = Vector3::new(0.0, 0.0, 9.81);
+    rig.tau_lum = Vector3::new(0.3, -0.2, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(8.0);
+    let held = rig.core.commanded_pose().unwrap();
+    let tau_held = PointArm.torque(&held, 0.0, &g);
+    assert!((tau_held + rig.tau_lum).norm() < 0.03, "{tau_held:?}");
+    // Spinning faster than the guard's limit (and slower than the one that sends the arm
+    // home), the disturbance changes: the arm holds still.
+    rig.yaw_rate_rad_s = 4.0;
+    rig.tau_lum = Vector3::new(-0.2, 0.1, 0.0);
+    let spin_start = rig.logs.len();
+    rig.run(3.0);
+    assert!(rig.logs[spin_start..].iter().all(|r| r.q_cmd == Some(held)));
+    // The spin is over: the arm's torque comes back no faster than the rate allows (the
+    // trajectory shaper adds a little lag, never a step), and arrives.
+    rig.yaw_rate_rad_s = 0.0;
+    let resume = rig.logs.len();
+    rig.run(12.0);
+    let torques: Vec<Vector3<f64>> = rig.logs[resume..]
+        .iter()
+        .map(|r| PointArm.torque(&r.q_cmd.unwrap(), 0.0, &g))
+        .collect();
+    for (i, w) in torques.windows(100).enumerate() {
+        let change = safety::tilt_torque_change_nm(&w[99], &w[0]);
+        assert!(
+            change <= rate_nm_s * 0.99 + 0.02,
+            "{change:.3} N·m within 1 s from {:.2} s after the spin",
+            i as f64 * 0.01
+        );
+    }
+    // 0.58 N·m to go at 0.1 N·m/s: after 3 s it is not there yet, after 12 s it is.
+    let gap = |t: &Vector3<f64>| safety::tilt_torque_change_nm(t, &-rig.tau_lum);
+    assert!(gap(&torques[300]) > 0.2, "{:?}", torques[300]);
+    let last = torques.last().unwrap();
+    assert!(gap(last) < 0.03, "{last:?}");
+}
+
+#[test]
+fn a_fast_spin_sends_the_arm_home_at_the_torque_rate() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    let s = rig.core.settings.clone();
+    let g = Vector3::new(0.0, 0.0, 9.81);
+    rig.tau_lum = Vector3::new(0.3, -0.2, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(8.0);
+    rig.yaw_rate_rad_s = (s.spin_home_yaw_rate_rad_s + 1.0) as f32;
+    let spin_start = rig.logs.len();
+    rig.run(15.0);
+    let torques: Vec<Vector3<f64>> = rig.logs[spin_start - 1..]
+        .iter()
+        .map(|r| PointArm.torque(&r.q_cmd.unwrap(), 0.0, &g))
+        .collect();
+    for w in torques.windows(2) {
+        let change = safety::tilt_torque_change_nm(&w[1], &w[0]);
+        assert!(
+            change <= s.stand_down_torque_rate_nm_s * 0.01 + 1e-9,
+            "{change} N·m"
+        );
+    }
+    assert_eq!(rig.core.commanded_pose(), Some(s.home_pose));
+}
