@@ -159,7 +159,7 @@ pub fn autopilot(
         (AutopilotKind::Px4, ThrustModelKind::Px4 | ThrustModelKind::SpeedLinear) => {
             let fac = match v.thrust_model {
                 ThrustModelKind::Px4 => v.thr_mdl_fac,
-                _ => 1.0,
+                _ => px4::SPEED_LINEAR_THR_MDL_FAC,
             };
             channels
                 .iter()

@@ -51,6 +51,10 @@ pub mod px4 {
     /// The thrust model factor: thrust = f·s² + (1 − f)·s of the output s (0..1).
     pub const THR_MDL_FAC: Param = param("THR_MDL_FAC", 0.0);
 
+    /// The THR_MDL_FAC that makes rotor speed linear in the output (thrust ∝ speed², so
+    /// thrust = s²): the paper vehicle's convention, the daemon's `speed_linear` model.
+    pub const SPEED_LINEAR_THR_MDL_FAC: f64 = 1.0;
+
     /// Roll, pitch and yaw rate integrator limits (normalised torque).
     pub const MC_RR_INT_LIM: Param = param("MC_RR_INT_LIM", 0.3);
     pub const MC_PR_INT_LIM: Param = param("MC_PR_INT_LIM", 0.3);

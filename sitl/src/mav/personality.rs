@@ -139,7 +139,8 @@ impl Personality {
                     );
                 }
                 // The paper vehicle's pulse linear in rotor speed, not PX4's default 0.
-                add(px4::THR_MDL_FAC.name.into(), 1.0, MAV_PARAM_TYPE_REAL32);
+                let fac = px4::SPEED_LINEAR_THR_MDL_FAC;
+                add(px4::THR_MDL_FAC.name.into(), fac, MAV_PARAM_TYPE_REAL32);
             }
             AutopilotKind::ArduPilot => {
                 for n in 1..=CHANNELS {

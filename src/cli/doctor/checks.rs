@@ -131,7 +131,7 @@ pub(crate) mod fixtures {
                 ]
             })
             .collect();
-        p.push((px4::THR_MDL_FAC.name.into(), 1.0));
+        p.push((px4::THR_MDL_FAC.name.into(), px4::SPEED_LINEAR_THR_MDL_FAC));
         // PX4's defaults for the tuning the swing interacts with.
         for param in [
             px4::MC_RR_INT_LIM,

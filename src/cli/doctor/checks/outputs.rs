@@ -248,7 +248,7 @@ pub fn check(expect: &Expectations, link: &LinkObservation) -> Vec<Finding> {
                 // Speed linear in the pulse is PX4's curve at THR_MDL_FAC = 1.
                 ThrustCurve::SpeedLinear => {
                     if let Some(f) = param(px4::THR_MDL_FAC.name)
-                        && (f - 1.0).abs() > PARAM_TOLERANCE
+                        && (f - px4::SPEED_LINEAR_THR_MDL_FAC).abs() > PARAM_TOLERANCE
                     {
                         disagree(
                             "vehicle.thrust_model".into(),
