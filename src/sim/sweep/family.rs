@@ -21,8 +21,8 @@
 //!   0: every link's mass scaled by `1 + e` with `e` in `±link_mass_error`, the rotor
 //!   thrust constant by `1 + e` with `e` in `±rotor_constant_error`, every coordinate of every
 //!   link's centre of mass moved by up to `±com_error_m`. They are drawn from the case seed's
-//!   second ChaCha stream, so a family without them draws the same scenarios as before they
-//!   existed, and turning them on leaves the disturbances and payloads of each case as they are.
+//!   second ChaCha stream, so they never shift the first stream's draws: each case's
+//!   disturbances and payload are the same with the model errors on and off.
 
 use rand::{Rng as _, SeedableRng as _};
 use rand_chacha::ChaCha8Rng;
