@@ -100,6 +100,9 @@ pub struct Control {
     backwards_in_row: u32,
     /// When the rate source last delivered an accepted sample (driver clock).
     last_data_s: Option<f64>,
+    /// Every input the cycle needs (attitude, rates, motor outputs, heartbeat) has been fresh
+    /// at once: from then on, inputs that stop are a failsafe.
+    inputs_were_complete: bool,
     /// An accepted sample of the rate source has come since the last cycle.
     sample_since_cycle: bool,
     load_held: bool,
@@ -146,6 +149,7 @@ impl Control {
             last_sample_t: None,
             backwards_in_row: 0,
             last_data_s: None,
+            inputs_were_complete: false,
             sample_since_cycle: false,
             load_held: settings.load_held_at_start,
             q_meas: None,
@@ -492,7 +496,7 @@ impl Control {
         Conditions {
             enabled: env.params.enabled(),
             armed: autopilot.is_some_and(|ap| ap.armed),
-            data_seen: self.last_data_s.is_some(),
+            data_seen: self.inputs_were_complete || data_fresh,
             data_fresh,
             servo_fault: self.servo_fault.is_some(),
             pose_known: self.q_meas.is_some(),
@@ -515,6 +519,7 @@ impl Control {
             self.servo_fault = None;
         }
         let conditions = self.conditions(now_s, autopilot, env);
+        self.inputs_were_complete |= conditions.data_fresh;
         let next = supervisor::next_state(self.state, &conditions);
         if next != self.state {
             self.on_state_change(next, env);

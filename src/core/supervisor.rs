@@ -9,7 +9,8 @@ pub struct Conditions {
     pub enabled: bool,
     /// The autopilot's heartbeat says armed.
     pub armed: bool,
-    /// The autopilot's data has ever arrived.
+    /// The autopilot's data has ever arrived complete (every input fresh at once): streams
+    /// that start one after another at start-up are not a loss of data.
     pub data_seen: bool,
     /// Attitude, rates, motor outputs and heartbeat are all recent enough.
     pub data_fresh: bool,

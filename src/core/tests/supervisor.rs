@@ -235,3 +235,33 @@ fn nothing_is_commanded_before_the_servos_have_been_read() {
     assert!(rig.goal_writes().is_empty());
     assert!(rig.core.commanded_pose().is_none());
 }
+
+/// At start-up the autopilot's streams begin one after another (the heartbeat, then the
+/// attitude, the motor outputs a little later): until every input has been fresh at once the
+/// daemon is idle, not in failsafe, and it goes active when the last stream starts.
+#[test]
+fn streams_that_start_one_after_another_are_not_a_failsafe() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    let ap = Rig::header(AP_SYS, AP_COMP);
+    for _ in 0..20 {
+        rig.t += 0.01;
+        rig.sample_ms += 10;
+        let hb = rig.heartbeat();
+        rig.core.handle_mavlink(rig.t, &ap, &hb, false);
+        let att = rig.attitude();
+        rig.core.handle_mavlink(rig.t, &ap, &att, false);
+        rig.core.handle_timeout(rig.t);
+        rig.collect();
+        assert_eq!(
+            rig.core.state(),
+            SupervisorState::Idle,
+            "attitude without motor outputs yet, at {} s",
+            rig.t
+        );
+    }
+    rig.run(1.0);
+    assert_eq!(rig.core.state(), SupervisorState::Active);
+    let texts = rig.status_texts();
+    assert!(!texts.iter().any(|t| t.contains("failsafe")), "{texts:?}");
+}
