@@ -156,7 +156,7 @@ impl Control {
             last_answer_s: [None; 4],
             servo_fault: None,
             servos_clean: false,
-            branch: BranchEscape::default(),
+            branch: BranchEscape::new(&settings.home_pose),
             spinning: false,
         }
     }

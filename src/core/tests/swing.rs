@@ -97,13 +97,27 @@ fn branch_escape_leaves_a_base_joint_stuck_at_its_bound() {
         "q {q:?}, arm {arm:?}, needed {:?}",
         -rig.tau_lum
     );
-    assert!(q[0] > 0.0, "on the other branch: q1 = {}", q[0]);
-    // Always inside the constraints on the way.
+    assert!(q[0] > -PI + 0.5, "off the bound: q1 = {}", q[0]);
+    // Always inside the constraints on the way, and the torque error never beyond the larger
+    // of the target and what the stuck pose left (plus the escape's margin): the straight
+    // line would sweep the reaching arm through every direction, twice the target's error.
+    let g = Vector3::new(0.0, 0.0, 9.81);
+    let needed = -rig.tau_lum;
+    let stuck_error = (PointArm.torque(&q_stuck, 0.0, &g) - needed).norm();
+    let bound = needed.norm().max(stuck_error) + 0.1;
+    let mut worst = 0.0_f64;
     for r in &rig.logs {
         if let Some(q) = r.q_cmd {
             assert!(safety::check_pose(&PointArm, &q, 0.0).is_ok());
+            if r.state == SupervisorState::Active {
+                worst = worst.max((PointArm.torque(&q, 0.0, &g) - needed).norm());
+            }
         }
     }
+    assert!(
+        worst <= bound + 1e-6,
+        "torque error {worst} on the way, bound {bound}"
+    );
 }
 
 /// The same loop with the real OpenMANIPULATOR-X model and the SQP solver, the default
