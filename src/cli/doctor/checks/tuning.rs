@@ -79,8 +79,8 @@ const ARDUPILOT: Stack = Stack {
 // AADC / no swing), README "The autopilot's tuning and the swing".
 const LOW_LIMIT_RUN_PX4: &str = "in the SITL (sim2) MC_PR_INT_LIM = 0.05 raised the no-swing RMS \
      offset from 0.064 to 0.083 m while the swing's stayed at 0.020 m (the swing balances the arm \
-     and takes that load off the integrator), but whenever the swing stands down the arm goes \
-     home and the whole load is back";
+     and takes that load off the integrator), but whenever the arm goes home (swing disabled, a \
+     lost link, a fast spin) the whole load is back";
 const HIGH_GAIN_RUN_PX4: &str = "in the SITL (sim2) MC_ROLLRATE_I = MC_PITCHRATE_I = 0.5 cut the \
      no-swing max offset from 0.124 to 0.054 m and the swing's from 0.039 to 0.025 m: the ratio \
      rose from 0.31 to 0.47, the swing's benefit shrinks as the integrator does the same work";
@@ -89,8 +89,8 @@ const SOFT_POSITION_RUN_PX4: &str = "in the SITL (sim2) MPC_XY_P = 0.4 drifted 0
      more the softer the loop";
 const LOW_LIMIT_RUN_ARDUPILOT: &str = "in the SITL (sim2) ATC_RAT_PIT_IMAX = 0.08 raised the \
      no-swing RMS offset from 0.123 to 0.133 m while the swing's stayed at 0.029 m (the swing \
-     balances the arm and takes that load off the integrator), but whenever the swing stands down \
-     the arm goes home and the whole load is back";
+     balances the arm and takes that load off the integrator), but whenever the arm goes home \
+     (swing disabled, a lost link, a fast spin) the whole load is back";
 const HIGH_GAIN_RUN_ARDUPILOT: &str = "in the SITL (sim2) ATC_RAT_RLL_I = ATC_RAT_PIT_I = 0.34 cut \
      the no-swing max offset from 0.238 to 0.108 m and the swing's from 0.057 to 0.031 m: the \
      ratio rose from 0.24 to 0.29, the swing's benefit shrinks as the integrator does the same \
