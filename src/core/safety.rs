@@ -119,9 +119,10 @@ pub fn tilt_torque_change_nm(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
 const TORQUE_STEP_BISECTIONS: u32 = 8;
 
 /// [`limit_step`], and on top the arm's roll/pitch hover torque changes by at most
-/// `max_torque_rate_nm_s · dt` over the step (`torque`: the arm's model torque at a pose): an integrating rate loop (PX4's, ArduPilot's)
-/// holds the arm's static torque in its integrator, and a faster change of it is a step the
-/// integrator re-learns over seconds while the vehicle drifts. The step stays on the straight
+/// `max_torque_rate_nm_s · dt` over the step (`torque`: the arm's model torque at a pose): an
+/// integrating rate loop (PX4's, ArduPilot's) holds the arm's static torque in its
+/// integrator, and a faster change of it is a step the integrator re-learns over seconds
+/// while the vehicle drifts. The step stays on the straight
 /// joint-space line towards `to`; its length is bisected on the torque bound.
 pub fn limit_torque_step(
     torque: impl Fn(&[f64; 4]) -> Vector3<f64>,
