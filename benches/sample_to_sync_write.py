@@ -3,7 +3,7 @@
 Write of the goals leaving on its servo port, at 200 Hz (cycle, attitude and motor outputs).
 
 The times are the daemon's own system calls, from strace (`-ttt`, attached once the daemon
-runs): the recvfrom/recvmsg that returns the datagram, the write() whose bytes start with a
+runs): the recvfrom/recvmsg/recvmmsg that returns the datagram, the write() whose bytes start with a
 Sync Write (instruction 0x83). Each sample counts once, up to the first Sync Write after it: a
 sample that comes just after a cycle and waits for the next one shows as a long latency.
 strace slows every system call down, so the figures are pessimistic.
@@ -23,8 +23,13 @@ dxl-mockbus and this script's pymavlink autopilot) and strace run under the same
 real autopilot and its servos are not starved by other builds, and a traced daemon waits for
 strace at every call.
 
+Counts that do not depend on the machine's load, over the same CPU window: the loop's
+wake-ups (voluntary context switches of the daemon's main thread, /proc) and the log writer
+thread's, per second. `--syscalls` replaces the latency trace by `strace -c -f` over
+`--seconds` and prints the daemon's system calls per second, by call.
+
     MAVLINK20=1 python3 benches/sample_to_sync_write.py [--autopilot sitl|pymavlink|both]
-        [--bin-dir target/release] [--seconds 20] [--sched normal|nice|fifo]
+        [--bin-dir target/release] [--seconds 20] [--sched normal|nice|fifo] [--syscalls]
 """
 
 import argparse
@@ -57,6 +62,9 @@ actuator_hz = 200.0
 """
 
 LINE = re.compile(r'^(?:\[pid\s+)?(\d+)\]?\s+(\d+\.\d+) (\w+)\((\d+), "((?:[^"\\]|\\.)*)"')
+# recvmmsg: each datagram's bytes are an iov_base string.
+BATCH = re.compile(r'^(?:\[pid\s+)?(\d+)\]?\s+(\d+\.\d+) recvmmsg\(\d+, \[(.*)\], \d+, [^)]*\) = [1-9]')
+IOV = re.compile(r'iov_base="((?:[^"\\]|\\.)*)"')
 WAIT = re.compile(r"^(?:\[pid\s+)?(\d+)\]?\s+(\d+\.\d+) epoll_wait\(")
 SCHED = {"normal": [], "nice": ["nice", "-n", "-10"], "fifo": ["chrt", "-f", "50"]}
 SLOW_S = 1e-3
@@ -86,6 +94,11 @@ def latencies(trace_path):
         if WAIT.match(line):
             for p in pending:
                 p[1] = True
+            continue
+        b = BATCH.match(line)
+        if b:
+            if any(is_attitude(unescape(d)) for d in IOV.findall(b.group(3))):
+                pending.append([float(b.group(2)), False])
             continue
         m = LINE.match(line)
         if not m:
@@ -121,14 +134,40 @@ def start_daemon(opts, tmp, port, link, extra=""):
     return run
 
 
-def trace(pid, path, sched):
-    """strace the daemon's receives, writes and waits until terminated."""
+def trace(pid, path, sched, count):
+    """strace the daemon until terminated: its receives, writes and waits with their times, or
+    with `count` every system call counted (`strace -c`)."""
+    what = (["-c"] if count else
+            ["-ttt", "-x", "-s", "16", "-e",
+             "trace=recvfrom,recvmsg,recvmmsg,recv,write,epoll_wait,epoll_pwait"])
     return subprocess.Popen(
-        SCHED[sched] + ["strace", "-f", "-ttt", "-x", "-s", "16", "-e",
-         "trace=recvfrom,recvmsg,recv,write,epoll_wait,epoll_pwait", "-o", str(path), "-p",
-         str(pid)],
+        SCHED[sched] + ["strace", "-f"] + what + ["-o", str(path), "-p", str(pid)],
         stderr=subprocess.DEVNULL,
     )
+
+
+def syscalls_per_s(path, seconds):
+    """`strace -c` output as [(call, calls per second)], most first, and the total."""
+    rows = []
+    for line in Path(path).read_text().splitlines():
+        f = line.split()
+        if len(f) >= 5 and f[-1] not in ("syscall", "total") and f[3].isdigit():
+            rows.append((f[-1], int(f[3]) / seconds))
+    rows.sort(key=lambda r: -r[1])
+    return rows, sum(n for _, n in rows)
+
+
+def voluntary_switches(pid):
+    """Voluntary context switches so far: (the main thread's, the other threads')."""
+    main, others = 0, 0
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        status = (task / "status").read_text()
+        n = int(status.split("\nvoluntary_ctxt_switches:")[1].split()[0])
+        if task.name == str(pid):
+            main = n
+        else:
+            others += n
+    return main, others
 
 
 class Phases:
@@ -140,16 +179,19 @@ class Phases:
         self.cpu_from = self.t0 + 3.0
         self.trace_from = self.cpu_from + opts.cpu_seconds
         self.end = self.trace_from + opts.seconds
-        self.cpu0 = self.cpu = self.strace = None
+        self.cpu0 = self.cpu = self.strace = self.wakeups = None
 
     def step(self, now):
         """Moves on to the phase `now` is in; false once over."""
         if self.cpu0 is None and now >= self.cpu_from:
-            self.cpu0 = (cpu_s(self.pid), now)
+            self.cpu0 = (cpu_s(self.pid), voluntary_switches(self.pid), now)
         if self.strace is None and now >= self.trace_from:
-            c0, w0 = self.cpu0
-            self.cpu = 100 * (cpu_s(self.pid) - c0) / (now - w0)
-            self.strace = trace(self.pid, self.tmp / "strace.txt", self.opts.sched)
+            c0, (m0, o0), w0 = self.cpu0
+            (m1, o1), wall = voluntary_switches(self.pid), now - w0
+            self.cpu = 100 * (cpu_s(self.pid) - c0) / wall
+            self.wakeups = ((m1 - m0) / wall, (o1 - o0) / wall)
+            self.strace = trace(self.pid, self.tmp / "strace.txt", self.opts.sched,
+                                self.opts.syscalls)
         return now < self.end
 
     def stop(self):
@@ -182,7 +224,7 @@ def against_sitl(opts, tmp):
             if p is not None and p.poll() is None:
                 p.terminate()
                 p.wait(timeout=10)
-    return latencies(tmp / "strace.txt"), phases.cpu
+    return phases
 
 
 def against_pymavlink(opts, tmp):
@@ -228,7 +270,7 @@ def against_pymavlink(opts, tmp):
             if p is not None and p.poll() is None:
                 p.terminate()
                 p.wait(timeout=10)
-    return latencies(tmp / "strace.txt"), phases.cpu
+    return phases
 
 
 def main():
@@ -239,6 +281,8 @@ def main():
     ap.add_argument("--cpu-seconds", type=float, default=10.0, help="CPU measured before")
     ap.add_argument("--sched", choices=sorted(SCHED), default="normal",
                     help="run the daemon under chrt -f 50 (fifo) or nice -n -10 (nice)")
+    ap.add_argument("--syscalls", action="store_true",
+                    help="count the system calls (strace -c) instead of tracing the latency")
     opts = ap.parse_args()
     opts.bins = Path(opts.bin_dir)
     if opts.sched == "fifo":
@@ -249,7 +293,16 @@ def main():
     for kind in kinds:
         tmp = Path(tempfile.mkdtemp(prefix=f"aadc-latency-{kind}-"))
         run = against_sitl if kind == "sitl" else against_pymavlink
-        lat, cpu = run(opts, tmp)
+        phases = run(opts, tmp)
+        cpu, (loop_wakes, other_wakes) = phases.cpu, phases.wakeups
+        counts = (f"CPU {cpu:.2f} % of a core and {loop_wakes:.0f} loop wake-ups/s "
+                  f"({other_wakes:.0f}/s other threads) before tracing")
+        if opts.syscalls:
+            rows, total = syscalls_per_s(tmp / "strace.txt", opts.seconds)
+            calls = ", ".join(f"{n:.0f} {c}" for c, n in rows if n >= 0.5)
+            print(f"{kind} ({opts.sched}): {counts}; {total:.0f} system calls/s: {calls}")
+            continue
+        lat = latencies(tmp / "strace.txt")
         if len(lat) < 10:
             raise SystemExit(f"{kind}: only {len(lat)} samples followed by a Sync Write ({tmp})")
         ms = [1e3 * x for x, _ in lat]
@@ -258,8 +311,7 @@ def main():
         print(f"{kind} ({opts.sched}): {len(ms)} samples, sample to Sync Write median "
               f"{percentile(ms, 0.5):.2f} ms, p90 {percentile(ms, 0.9):.2f} ms, p99 "
               f"{percentile(ms, 0.99):.2f} ms, max {max(ms):.2f} ms; {len(slow)} over 1 ms "
-              f"({waited} waited, {len(slow) - waited} off-CPU); CPU {cpu:.2f} % of a core "
-              f"before tracing; trace in {tmp}")
+              f"({waited} waited, {len(slow) - waited} off-CPU); {counts}; trace in {tmp}")
 
 
 if __name__ == "__main__":

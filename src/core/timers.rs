@@ -1,5 +1,11 @@
 //! The core's periodic timers in one table: when each is next due, how early it may run, and
 //! the driver's wake-up time they give together.
+//!
+//! Wake-ups are most of the daemon's CPU time at 200 Hz, so the timers that only send (the
+//! heartbeat, the telemetry) have a window of a cycle period on either side of their tick
+//! ([`RIDE_WINDOW_PERIODS`]): they run on the wake-up of a cycle (or of any message) that falls
+//! in it, and wake the driver themselves only at its end, which a running cycle never lets
+//! come. Their ticks stay on their grid, so their rates are kept exactly on average.
 
 use super::control::CycleTrigger;
 
@@ -64,6 +70,17 @@ pub const CYCLE_SAMPLE_EARLY: f64 = 0.8;
 /// this.
 pub const CYCLE_MAX_STEP: f64 = 2.0;
 
+/// The window of the heartbeat and telemetry timers, in cycle periods, on either side of
+/// their tick: wide enough that a cycle (one a period while the samples come, or on its own
+/// ticks without them) always falls in it. Never more than a quarter of the timer's own period
+/// ([`ride_window_s`]), so that two runs of it are at least half its period apart.
+pub const RIDE_WINDOW_PERIODS: f64 = 1.0;
+
+/// The window of a timer of `period_s` that rides on the cycles of `cycle_hz`.
+fn ride_window_s(period_s: f64, cycle_hz: f64) -> f64 {
+    (RIDE_WINDOW_PERIODS / cycle_hz).min(0.25 * period_s)
+}
+
 impl Timers {
     /// All due at `now_s` (the first cycle, heartbeat and telemetry go out at once).
     pub fn new(now_s: f64, cycle_hz: f64, telemetry_hz: f64) -> Self {
@@ -75,8 +92,11 @@ impl Timers {
         Self {
             timers: [
                 at(1.0 / cycle_hz, CYCLE_WINDOW / cycle_hz),
-                at(1.0, 0.0),
-                at(1.0 / telemetry_hz, 0.0),
+                at(1.0, ride_window_s(1.0, cycle_hz)),
+                at(
+                    1.0 / telemetry_hz,
+                    ride_window_s(1.0 / telemetry_hz, cycle_hz),
+                ),
             ],
             last_cycle_s: None,
         }
@@ -185,11 +205,27 @@ mod tests {
         assert!((t.deadline_s(CycleTrigger::SampleIn) - 0.012).abs() < 1e-12);
     }
 
-    /// Drives the cycle timer the way the core does: a poll at each of `polls_s` (with a
-    /// sample) and at every deadline. Returns (when each cycle ran, whether by a sample, step).
-    fn run_cycles(cycle_hz: f64, polls_s: &[f64]) -> Vec<(f64, bool, f64)> {
-        let mut t = Timers::new(0.0, cycle_hz, 1.0);
-        let mut ran = Vec::new();
+    /// What [`drive`] saw.
+    struct Driven {
+        /// When each cycle ran, whether by a sample, its step.
+        cycles: Vec<(f64, bool, f64)>,
+        /// When the telemetry and the heartbeat ran.
+        telemetry_s: Vec<f64>,
+        heartbeat_s: Vec<f64>,
+        /// Polls at a deadline (a wake-up of the timers' own), not at a sample.
+        timer_polls_s: Vec<f64>,
+    }
+
+    /// Drives the timers the way the core does: a poll at each of `polls_s` (with a sample)
+    /// and at every deadline.
+    fn drive(cycle_hz: f64, telemetry_hz: f64, polls_s: &[f64]) -> Driven {
+        let mut t = Timers::new(0.0, cycle_hz, telemetry_hz);
+        let mut out = Driven {
+            cycles: Vec::new(),
+            telemetry_s: Vec::new(),
+            heartbeat_s: Vec::new(),
+            timer_polls_s: Vec::new(),
+        };
         let mut sample_in = false;
         let mut next = polls_s.iter().copied().peekable();
         while let Some(&at_s) = next.peek() {
@@ -199,20 +235,86 @@ mod tests {
             };
             let deadline_s = t.deadline_s(trigger(sample_in));
             let now_s = if deadline_s < at_s {
+                out.timer_polls_s.push(deadline_s);
                 deadline_s
             } else {
                 next.next();
                 sample_in = true;
                 at_s
             };
-            t.fire(Timer::Heartbeat, now_s);
-            t.fire(Timer::Telemetry, now_s);
+            if t.fire(Timer::Heartbeat, now_s) {
+                out.heartbeat_s.push(now_s);
+            }
+            if t.fire(Timer::Telemetry, now_s) {
+                out.telemetry_s.push(now_s);
+            }
             if let Some(step_s) = t.fire_cycle(now_s, trigger(sample_in)) {
-                ran.push((now_s, sample_in, step_s));
+                out.cycles.push((now_s, sample_in, step_s));
                 sample_in = false;
             }
         }
-        ran
+        out
+    }
+
+    /// Drives the cycle timer the way the core does (see [`drive`]). Returns (when each cycle
+    /// ran, whether by a sample, step).
+    fn run_cycles(cycle_hz: f64, polls_s: &[f64]) -> Vec<(f64, bool, f64)> {
+        drive(cycle_hz, 1.0, polls_s).cycles
+    }
+
+    /// While the samples stream, the heartbeat and the telemetry run on the cycles' wake-ups
+    /// and wake the driver never themselves, at their rates on average, each run within a
+    /// cycle period of its tick; once the samples stop, they run on the cycles' own ticks.
+    #[test]
+    fn heartbeat_and_telemetry_ride_on_the_cycles() {
+        for (cycle_hz, telemetry_hz, rate_hz, offset_s) in [
+            (200.0, 20.0, 200.0, 0.0031),
+            (200.0, 20.0, 196.0, 0.0007),
+            (100.0, 20.0, 102.0, 0.0042),
+            (200.0, 50.0, 200.0, 0.0049),
+        ] {
+            let jitter = |k: usize| ((k * 7919) % 21) as f64 * 1e-4 - 1e-3;
+            let samples: Vec<f64> = (0..(10.0 * rate_hz) as usize)
+                .map(|k| offset_s + k as f64 / rate_hz + jitter(k))
+                .chain([12.0])
+                .collect();
+            let d = drive(cycle_hz, telemetry_hz, &samples);
+            // The first cycle's tick (at the start, before the first sample) aside.
+            let streaming: Vec<f64> = (d.timer_polls_s.iter().copied())
+                .filter(|t| *t > 1.0 / cycle_hz && *t < 9.9)
+                .collect();
+            assert!(
+                streaming.is_empty(),
+                "{cycle_hz} Hz: wake-ups of the timers' own while the samples came: {streaming:?}"
+            );
+            let period_s = 1.0 / telemetry_hz;
+            let in_10_s = d.telemetry_s.iter().filter(|t| **t < 10.0).count() as f64;
+            assert!(
+                (in_10_s - 10.0 * telemetry_hz).abs() <= 1.0,
+                "{in_10_s} telemetry runs in 10 s at {telemetry_hz} Hz"
+            );
+            for (k, at_s) in d.telemetry_s.iter().enumerate() {
+                let off_s = at_s - k as f64 * period_s;
+                assert!(
+                    off_s.abs() <= 1.0 / cycle_hz + 1e-9,
+                    "telemetry run {k} at {at_s} s, {off_s} s off its tick"
+                );
+            }
+            assert_eq!(d.heartbeat_s.len(), 13, "{:?}", d.heartbeat_s);
+            // Without samples (10 s to 12 s) each timer's wake-up is a cycle's.
+            let cycles_s: Vec<f64> = d.cycles.iter().map(|c| c.0).collect();
+            let quiet = d
+                .telemetry_s
+                .iter()
+                .chain(&d.heartbeat_s)
+                .filter(|t| **t > 10.1);
+            for at_s in quiet {
+                assert!(
+                    cycles_s.contains(at_s),
+                    "{at_s} s: no cycle on that wake-up"
+                );
+            }
+        }
     }
 
     /// Per sample, how long after its poll the cycle that took it ran.
