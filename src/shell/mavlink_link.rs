@@ -4,9 +4,10 @@
 //! MAVLink 2 signing. The main loop waits on the link ([`Link::readable`]) and then takes
 //! every message that has come in one turn ([`Link::receive_waiting`]), each decoded with its
 //! raw frame (for the tlog) and its sender's address. A datagram link is read by the loop
-//! itself, straight from the socket until it is empty: no task in between, so the datagrams
-//! of one burst cost one wake-up, and a cycle never waits for another task to hand over the
-//! sample it follows. A stream link's bytes are framed by the `mavlink` crate on a reader
+//! itself, straight from the socket until it is empty, a burst per system call
+//! ([`super::datagrams`]): no task in between, so the datagrams of one burst cost one wake-up
+//! and usually one call, and a cycle never waits for another task to hand over the sample it
+//! follows. A stream link's bytes are framed by the `mavlink` crate on a reader
 //! task. Frames are encoded here, with our own sequence numbers and signatures, so what the
 //! tlog records is byte for byte what was sent.
 
@@ -24,6 +25,7 @@ use tokio::io::unix::AsyncFd;
 use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 
+use super::datagrams::{self, Batch};
 use crate::routing::{AllowList, Router};
 
 /// A stream connection of the `mavlink` crate, shared between the reader task and the sender.
@@ -37,6 +39,8 @@ enum Transport {
         /// waits on it. Sends go straight out (a UDP send does not wait, and a socket also
         /// watched for writing would wake the loop each time its send buffer drained).
         socket: AsyncFd<std::net::UdpSocket>,
+        /// The receive buffers.
+        batch: Box<Batch>,
         fixed: Option<SocketAddr>,
         /// Whether a datagram from a refused address was reported (once).
         refused_reported: bool,
@@ -101,6 +105,7 @@ pub async fn connect(url: &str, signing_key: Option<[u8; 32]>) -> anyhow::Result
             let socket = unsafe { AsyncFd::register_with_interest(socket, Interest::READABLE) }?;
             Transport::Datagram {
                 socket,
+                batch: Box::new(Batch::new()),
                 fixed,
                 refused_reported: false,
             }
@@ -222,44 +227,50 @@ impl Link {
 
     /// Appends to `out` every message that has come, decoded, without waiting for more. On
     /// a datagram link: every datagram in the socket (up to [`DATAGRAMS_PER_TURN`]), read
-    /// until it is empty with one system call each and one to find it empty, so that the
-    /// cycle after it judges the streams on all the autopilot has sent, also after the daemon
-    /// was held off the CPU; datagrams from addresses `allow` refuses are dropped, frames
-    /// that do not decode (unknown messages, bad enums, bad signatures) skipped: garbage on
-    /// the link must not stop the daemon.
-    pub fn receive_waiting(
-        &mut self,
-        allow: &AllowList,
-        buffer: &mut [u8],
-        out: &mut Vec<Received>,
-    ) {
+    /// until it is empty, [`datagrams::SLOTS`] per system call (a short batch says it is
+    /// empty), so that the cycle after it judges the streams on all the autopilot has sent,
+    /// also after the daemon was held off the CPU; datagrams from addresses `allow` refuses
+    /// are dropped, frames that do not decode (unknown messages, bad enums, bad signatures)
+    /// skipped: garbage on the link must not stop the daemon.
+    pub fn receive_waiting(&mut self, allow: &AllowList, out: &mut Vec<Received>) {
         let signing = self.signing.as_deref();
         match &mut self.transport {
             Transport::Datagram {
                 socket,
+                batch,
                 refused_reported,
                 ..
             } => {
-                for _ in 0..DATAGRAMS_PER_TURN {
-                    let (n, from) = match receive_datagram(socket, buffer) {
-                        Ok(got) => got,
+                let mut taken = 0;
+                while taken < DATAGRAMS_PER_TURN {
+                    let n = match receive_batch(socket, batch) {
+                        Ok(n) => n,
                         Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return,
                         Err(e) => {
                             // ICMP port unreachable from a peer that went away, and the like.
                             tracing::debug!("MAVLink link: {e}");
+                            taken += 1;
                             continue;
                         }
                     };
-                    if !allow.permits(from) {
-                        if !*refused_reported {
-                            tracing::warn!(
-                                "MAVLink from {from} ignored: not in mavlink.allow_from"
-                            );
-                            *refused_reported = true;
+                    taken += n;
+                    for i in 0..n {
+                        let (bytes, from) = batch.get(i);
+                        let Some(from) = from else { continue };
+                        if !allow.permits(from) {
+                            if !*refused_reported {
+                                tracing::warn!(
+                                    "MAVLink from {from} ignored: not in mavlink.allow_from"
+                                );
+                                *refused_reported = true;
+                            }
+                            continue;
                         }
-                        continue;
+                        datagram_messages(bytes, from, signing, out);
                     }
-                    datagram_messages(&buffer[..n], from, signing, out);
+                    if n < datagrams::SLOTS {
+                        return;
+                    }
                 }
             }
             Transport::Stream { inbox, first, .. } => {
@@ -280,23 +291,41 @@ impl Drop for Link {
     }
 }
 
-/// One datagram from the socket, or `WouldBlock` once it is empty. The read goes through
-/// tokio's readiness while tokio believes the socket readable, so that finding it empty
-/// clears that belief (and [`Link::readable`] sleeps until the next datagram); otherwise it
-/// goes to the socket directly, since tokio's belief is only as fresh as the loop's last
-/// sleep. Either way the socket itself says when it is empty, with one system call.
-fn receive_datagram(
+/// The datagrams waiting in the socket, up to a batch (`Ok(n)`, `n` short of a batch once the
+/// socket is empty), or `WouldBlock` if there were none. The read goes through tokio's
+/// readiness while tokio believes the socket readable, so that finding it empty clears that
+/// belief (and [`Link::readable`] sleeps until the next datagram); otherwise it goes to the
+/// socket directly, since tokio's belief is only as fresh as the loop's last sleep.
+///
+/// A short batch clears the readiness as `WouldBlock` would, without the call that would
+/// return it. That loses no datagram: the socket was empty when the batch returned, and a
+/// datagram that comes after that, even before the readiness is cleared, queues the socket on
+/// the epoll instance's ready list again (tokio registers it edge-triggered, and each arrival
+/// is an edge), so the next `epoll_wait` reports it and tokio sets the readiness anew, with a
+/// new tick; tokio clears only the readiness of the tick this read was woken by
+/// (`ScheduledIo::clear_readiness`), so a reactor running on another thread meanwhile cannot
+/// have its news cleared either. (`Link` tests this with a datagram sent right after a read.)
+fn receive_batch(
     socket: &AsyncFd<std::net::UdpSocket>,
-    buffer: &mut [u8],
-) -> std::io::Result<(usize, SocketAddr)> {
+    batch: &mut Batch,
+) -> std::io::Result<usize> {
     let mut asked = false;
+    let mut short = None;
     match socket.try_io(Interest::READABLE, |s| {
         asked = true;
-        s.recv_from(buffer)
-    }) {
-        Err(e) if e.kind() == std::io::ErrorKind::WouldBlock && !asked => {
-            socket.get_ref().recv_from(buffer)
+        match batch.receive(s)? {
+            n if n < datagrams::SLOTS => {
+                short = Some(n);
+                Err(std::io::ErrorKind::WouldBlock.into())
+            }
+            n => Ok(n),
         }
+    }) {
+        Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => match short {
+            Some(n) => Ok(n),
+            None if !asked => batch.receive(socket.get_ref()),
+            None => Err(e),
+        },
         result => result,
     }
 }
@@ -418,8 +447,8 @@ mod tests {
         two.extend(frame(6, &attitude));
         peer.send_to(&two, at).unwrap();
         assert!(woken(&mut link, Duration::from_secs(5)).await);
-        let (mut buffer, mut out) = (vec![0u8; 65_536], Vec::new());
-        link.receive_waiting(&AllowList::default(), &mut buffer, &mut out);
+        let mut out = Vec::new();
+        link.receive_waiting(&AllowList::default(), &mut out);
         let sequences: Vec<u8> = out.iter().map(|m| m.header.sequence).collect();
         assert_eq!(sequences, [0, 1, 2, 3, 4, 5, 6]);
         assert!(
@@ -434,7 +463,53 @@ mod tests {
         peer.send_to(&frame(7, &heartbeat), at).unwrap();
         assert!(woken(&mut link, Duration::from_secs(5)).await);
         out.clear();
-        link.receive_waiting(&AllowList::default(), &mut buffer, &mut out);
+        link.receive_waiting(&AllowList::default(), &mut out);
+        assert_eq!(out.len(), 1);
+    }
+
+    /// Bursts that fill the batches exactly and one more than that are read whole in one turn;
+    /// a datagram that comes after a read has found the socket empty, before the loop waits
+    /// again, still wakes it (the readiness a short batch clears is the old one), and so does
+    /// one that comes while it waits.
+    #[tokio::test]
+    async fn full_batches_are_read_on_and_a_datagram_after_a_short_one_still_wakes() {
+        let (mut link, at) = udpin().await;
+        let peer = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let heartbeat = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
+        let mut out = Vec::new();
+        let mut sequence = 0u8;
+        for burst in [datagrams::SLOTS, 2 * datagrams::SLOTS + 1, 1] {
+            for _ in 0..burst {
+                peer.send_to(&frame(sequence, &heartbeat), at).unwrap();
+                sequence = sequence.wrapping_add(1);
+            }
+            assert!(woken(&mut link, Duration::from_secs(5)).await);
+            out.clear();
+            link.receive_waiting(&AllowList::default(), &mut out);
+            assert_eq!(out.len(), burst, "a burst of {burst}");
+            // Sent after the read, before the wait.
+            peer.send_to(&frame(sequence, &heartbeat), at).unwrap();
+            sequence = sequence.wrapping_add(1);
+            assert!(
+                woken(&mut link, Duration::from_secs(5)).await,
+                "a datagram after a burst of {burst} did not wake the link"
+            );
+            out.clear();
+            link.receive_waiting(&AllowList::default(), &mut out);
+            assert_eq!(out.len(), 1);
+            assert!(!woken(&mut link, Duration::from_millis(50)).await);
+        }
+        // Sent while the link waits.
+        let wait = tokio::spawn(async move {
+            let woke = woken(&mut link, Duration::from_secs(5)).await;
+            (woke, link)
+        });
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        peer.send_to(&frame(sequence, &heartbeat), at).unwrap();
+        let (woke, mut link) = wait.await.unwrap();
+        assert!(woke);
+        out.clear();
+        link.receive_waiting(&AllowList::default(), &mut out);
         assert_eq!(out.len(), 1);
     }
 
@@ -450,10 +525,10 @@ mod tests {
         refused.send_to(&frame(1, &heartbeat), at).unwrap();
         allowed.send_to(&frame(2, &heartbeat), at).unwrap();
         // No wait on the link first: the reactor has not polled the socket.
-        let (mut buffer, mut out) = (vec![0u8; 65_536], Vec::new());
+        let mut out = Vec::new();
         let deadline = std::time::Instant::now() + Duration::from_secs(5);
         while out.is_empty() && std::time::Instant::now() < deadline {
-            link.receive_waiting(&allow, &mut buffer, &mut out);
+            link.receive_waiting(&allow, &mut out);
         }
         let sequences: Vec<u8> = out.iter().map(|m| m.header.sequence).collect();
         assert_eq!(sequences, [2]);

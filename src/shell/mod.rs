@@ -3,6 +3,7 @@
 //! time between them and the core. Nothing here decides anything; the core does.
 
 mod bus_port;
+mod datagrams;
 pub mod log_writer;
 pub mod mavlink_link;
 pub mod servo;
@@ -198,7 +199,6 @@ pub async fn run_until(
     tracing::info!("MAVLink on {}", options.mavlink_url);
 
     let mut port = BusPort::Open(opened.port);
-    let mut datagram = vec![0u8; 65_536];
     let mut received = Vec::new();
     let mut destinations = Vec::new();
 
@@ -258,7 +258,7 @@ pub async fn run_until(
         // it (`Link::receive_waiting`), so a burst of datagrams costs one wake-up and the
         // cycle runs on the one its sample came in.
         let wake_s = now();
-        link.receive_waiting(&allow, &mut datagram, &mut received);
+        link.receive_waiting(&allow, &mut received);
         for mut m in received.drain(..) {
             if let Some(to) = take_message(&mut daemon, router.as_mut(), &mut logs, wake_s, &mut m)
             {
