@@ -104,6 +104,8 @@ pub struct ServoPipeline {
     read: Option<Vec<u8>>,
     gripper: VecDeque<(u8, i32)>,
     in_flight: Option<InFlight>,
+    /// The last instruction ended without all its replies, so late ones may still come.
+    late_replies: bool,
     /// Goal sets replaced by newer ones before they went out.
     superseded_goals: u64,
 }
@@ -117,6 +119,7 @@ impl ServoPipeline {
             read: None,
             gripper: VecDeque::new(),
             in_flight: None,
+            late_replies: false,
             superseded_goals: 0,
         }
     }
@@ -145,12 +148,14 @@ impl ServoPipeline {
 
     /// Whether bytes read from the port at `now_s` can be of use: not while the instruction
     /// in flight cannot have been answered yet (its replies are not off the bus by their
-    /// timing), nor once it is answered. With nothing in flight they can: late replies to an
-    /// instruction that timed out are read and dropped then, not taken for the next one's.
+    /// timing), nor once it is answered. With nothing in flight, only after an instruction
+    /// that ended without all its replies: its late replies are read and dropped then, not
+    /// taken for the next one's. After one that was answered in full no byte is due (each
+    /// servo answers an instruction once), and a read would only find the port empty.
     pub fn awaits_bytes(&self, now_s: f64) -> bool {
         match &self.in_flight {
             Some(f) => !f.tx.is_complete() && now_s >= f.quiet_s - BUS_QUIET_GUARD_S,
-            None => true,
+            None => self.late_replies,
         }
     }
 
@@ -257,6 +262,7 @@ impl ServoPipeline {
 
     fn finish(&mut self) -> Option<BusEvent> {
         let flight = self.in_flight.take()?;
+        self.late_replies = !flight.tx.is_complete();
         let outcomes = flight.tx.finish();
         match flight.expecting {
             Expecting::Positions(ids) => Some(BusEvent::Readings(ServoReadings {

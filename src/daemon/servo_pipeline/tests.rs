@@ -254,6 +254,42 @@ fn a_queued_read_goes_after_the_next_cycles_goals() {
     );
 }
 
+/// Once a read is answered in full and nothing is in flight, no byte is awaited; after one
+/// that timed out, the late replies are, until the next instruction goes out, and they are
+/// dropped, not taken for its replies.
+#[test]
+fn bytes_are_awaited_with_nothing_in_flight_only_after_a_timeout() {
+    let mut l = Loop::new(ReadMode::Fast);
+    l.cycle(2048);
+    l.wake(0.0);
+    positions(l.wake(0.005));
+    assert!(!l.pipeline.awaits_bytes(0.005), "answered in full");
+    assert!(!l.pipeline.awaits_bytes(0.009));
+    // Servo 14 answers 20 ms late, after the read's deadline (its replies' time on the bus
+    // plus the 10 ms margin).
+    let mut l = Loop::new(ReadMode::Fast);
+    l.bus.bus.servo_mut(14).unwrap().faults.extra_delay_s = 0.020;
+    l.cycle(2048);
+    l.wake(0.0);
+    let outcomes = positions(l.wake(0.015));
+    assert!(
+        outcomes.iter().any(|(id, r)| *id == 14 && r.is_err()),
+        "{outcomes:?}"
+    );
+    assert!(
+        l.pipeline.awaits_bytes(0.015),
+        "servo 14's reply may still come"
+    );
+    // It comes and is dropped; the next read's replies are the servos' own.
+    l.deliver(0.025);
+    l.bus.bus.servo_mut(14).unwrap().faults.extra_delay_s = 0.0;
+    l.cycle(2100);
+    l.wake(0.025);
+    let outcomes = positions(l.wake(0.030));
+    assert!(outcomes.iter().all(|(_, r)| r.is_ok()), "{outcomes:?}");
+    assert!(!l.pipeline.awaits_bytes(0.030), "answered in full");
+}
+
 /// A driver that reads the port only while the pipeline awaits bytes loses nothing: the
 /// same outcomes come at the same wake-ups as when it reads at every one, with fewer reads
 /// (a cycle every 5 ms, a wake-up every 0.5 ms: none while a read's replies cannot be in).
