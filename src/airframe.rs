@@ -11,6 +11,7 @@
 
 pub mod geometry;
 
+use autopilot_params::gain_scale;
 use nalgebra::Vector3;
 
 /// Spin direction of a rotor seen from above.
@@ -163,6 +164,22 @@ impl Airframe {
 
     pub fn omega_max(&self) -> f64 {
         self.omega_max
+    }
+
+    /// The frame as PX4's and ArduPilot's mixers see it (their torque normalisation,
+    /// [`autopilot_params::gain_scale`]), with the principal inertia the autopilot assumes.
+    pub fn mixer_frame(&self, inertia_kg_m2: [f64; 3]) -> gain_scale::Frame {
+        gain_scale::Frame {
+            positions: self
+                .rotors
+                .iter()
+                .map(|r| Vector3::new(r.x_m, r.y_m, 0.0))
+                .collect(),
+            spin: self.rotors.iter().map(|r| r.spin.sign()).collect(),
+            rotor_max_n: self.k_f * self.omega_max * self.omega_max,
+            k_m: self.k_m,
+            inertia: inertia_kg_m2.into(),
+        }
     }
 
     /// The wrench from rotor speeds (rad/s).

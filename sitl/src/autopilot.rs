@@ -17,7 +17,7 @@
 
 pub mod ardupilot;
 pub mod filter;
-pub mod gain_scale;
+pub use autopilot_params::gain_scale;
 pub mod paper;
 pub mod px4;
 #[cfg(test)]

@@ -14,11 +14,13 @@ use std::path::PathBuf;
 
 use anyhow::Context as _;
 
+use crate::airframe::Airframe;
 use crate::config::Config;
 use crate::core::CoreSettings;
 use crate::core::inputs;
 use crate::model::ArmModel;
 use checks::Expectations;
+pub use checks::IntegratorLoad;
 use observations::{HomePose, Observations};
 
 /// Arguments of `aadc doctor`.
@@ -100,7 +102,24 @@ fn expectations(config: &Config) -> anyhow::Result<Expectations> {
             .collect(),
         servo_model_number: dynamixel::xm430::MODEL_NUMBER,
         servo_baud: config.servos.baud,
+        integrator_load: integrator_load(config)?,
     })
+}
+
+/// What the arm's static torque takes of PX4's and ArduPilot's rate integrators in a level
+/// hover under this configuration: the torque at the home pose with the configured payload,
+/// over the frame's unit torque under each project's mixer normalisation.
+pub fn integrator_load(config: &Config) -> anyhow::Result<IntegratorLoad> {
+    let airframe = Airframe::from_config(&config.vehicle)
+        .context("the configuration's [vehicle] does not give an airframe")?;
+    let g_body = [0.0, 0.0, config.vehicle.gravity_m_s2];
+    let torque_nm =
+        ArmModel::new(config).torque(&config.servos.home_pose_rad, config.arm.payload_kg, &g_body);
+    Ok(IntegratorLoad::new(
+        torque_nm,
+        config.arm.payload_kg,
+        &airframe.mixer_frame(config.vehicle.inertia_kg_m2),
+    ))
 }
 
 /// The configured home pose on the arm model.

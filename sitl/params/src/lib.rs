@@ -3,8 +3,12 @@
 //! output functions (../shared/reference/airframes.md §2-5). The SITL's PX4 and ArduPilot
 //! cascades fly these defaults and its personalities serve them; `aadc doctor` asks a real
 //! autopilot for the same names and judges its answers against the same defaults; the
-//! configuration's thrust-curve keys default to them. A leaf crate without dependencies, so
-//! that the onboard build, which leaves the simulation (the `sitl` crate) out, reads it too.
+//! configuration's thrust-curve keys default to them. [`gain_scale`] is how each project's
+//! mixer normalises torque, which the SITL's rate gains and the doctor's integrator loads both
+//! need. A leaf crate (nalgebra its one dependency), so that the onboard build, which leaves
+//! the simulation (the `sitl` crate) out, reads it too.
+
+pub mod gain_scale;
 
 /// One parameter: its name as the autopilot stores it, its default in the project's units.
 #[derive(Debug, Clone, Copy, PartialEq)]

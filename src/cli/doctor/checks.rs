@@ -8,6 +8,8 @@ pub mod outputs;
 mod thrust;
 mod tuning;
 
+pub use tuning::IntegratorLoad;
+
 use super::findings::Finding;
 use super::observations::Observations;
 use crate::airframe::Airframe;
@@ -32,6 +34,8 @@ pub struct Expectations {
     pub servo_ids: Vec<u8>,
     pub servo_model_number: u16,
     pub servo_baud: u32,
+    /// What the arm's static torque takes of the autopilot's rate integrators in a hover.
+    pub integrator_load: IntegratorLoad,
 }
 
 /// The parameters the doctor asks the autopilot for: the output mapping and thrust curve's,
@@ -49,7 +53,7 @@ pub fn diagnose(expect: &Expectations, seen: &Observations) -> Vec<Finding> {
     findings.extend(outputs::check(expect, &seen.link));
     findings.extend(bus::check(expect, &seen.bus));
     findings.extend(home::check(&seen.home));
-    findings.extend(tuning::check(&seen.link));
+    findings.extend(tuning::check(&expect.integrator_load, &seen.link));
     findings
 }
 
@@ -93,6 +97,8 @@ pub(crate) mod fixtures {
             servo_ids: vec![11, 12, 13, 14, 15],
             servo_model_number: 1020,
             servo_baud: 1_000_000,
+            integrator_load: crate::cli::doctor::integrator_load(&crate::config::Config::default())
+                .unwrap(),
         }
     }
 

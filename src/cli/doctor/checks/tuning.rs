@@ -14,9 +14,12 @@
 //! - the yaw headroom (`MC_AIRMODE`, `MOT_YAW_HEADROOM`): the sweeps' worst cases are yaw
 //!   torques beyond the rotors' authority, where the daemon stands the swing down.
 //!
-//! A finding is a note, never a reason to refuse: the figures are the paper vehicle's, and a
-//! value the autopilot did not answer with is said to be unread.
+//! The integrator load is this vehicle's: the arm's static torque at the home pose with the
+//! configured payload, over the frame's unit torque under each project's mixer normalisation
+//! ([`IntegratorLoad`]). A finding is a note, never a reason to refuse: the runs it cites are
+//! the paper vehicle's, and a value the autopilot did not answer with is said to be unread.
 
+use autopilot_params::gain_scale::{Frame, Normalisation, unit_torque_nm};
 use autopilot_params::{Param, ardupilot, px4};
 
 use crate::cli::doctor::findings::{Finding, Topic};
@@ -28,10 +31,8 @@ struct Stack {
     name: &'static str,
     /// Roll and pitch integrator limits.
     int_lim: [Param; 2],
-    /// The pitch integrator's share holding the paper arm with its 0.4 kg ball at the
-    /// daemon's home pose in the SITL's hover: 0.56 N·m over the frame's unit torque (PX4
-    /// 6.97 N·m, ArduPilot 4.93 N·m; README "Rate gains scaled to the airframe").
-    trim_pitch_load: f64,
+    /// How its mixer normalises torque: what a unit of the integrators is in N·m.
+    normalisation: Normalisation,
     /// Roll and pitch integrator gains.
     int_gain: [Param; 2],
     /// The position loop's P and velocity P.
@@ -50,7 +51,7 @@ struct Stack {
 const PX4: Stack = Stack {
     name: "PX4",
     int_lim: [px4::MC_RR_INT_LIM, px4::MC_PR_INT_LIM],
-    trim_pitch_load: 0.080,
+    normalisation: Normalisation::Px4,
     int_gain: [px4::MC_ROLLRATE_I, px4::MC_PITCHRATE_I],
     stiffness: [px4::MPC_XY_P, px4::MPC_XY_VEL_P_ACC],
     low_limit_run: LOW_LIMIT_RUN_PX4,
@@ -64,7 +65,7 @@ const PX4: Stack = Stack {
 const ARDUPILOT: Stack = Stack {
     name: "ArduPilot",
     int_lim: [ardupilot::ATC_RAT_RLL_IMAX, ardupilot::ATC_RAT_PIT_IMAX],
-    trim_pitch_load: 0.114,
+    normalisation: Normalisation::ArduPilot,
     int_gain: [ardupilot::ATC_RAT_RLL_I, ardupilot::ATC_RAT_PIT_I],
     stiffness: [ardupilot::PSC_POSXY_P, ardupilot::PSC_VELXY_P],
     low_limit_run: LOW_LIMIT_RUN_ARDUPILOT,
@@ -112,6 +113,47 @@ fn ardupilot_yaw_headroom(v: f64) -> String {
     format!("{v:.0} PWM: the mixer keeps that much of the output range for yaw before it gives way")
 }
 
+/// The rate integrators' share (roll, pitch) that holds the arm's static torque in a hover:
+/// what the integrator limits are judged against.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IntegratorLoad {
+    /// The payload the arm holds, kg.
+    pub payload_kg: f64,
+    /// PX4's normalised roll and pitch torque.
+    pub px4: [f64; 2],
+    /// ArduPilot's.
+    pub ardupilot: [f64; 2],
+}
+
+impl IntegratorLoad {
+    /// The load of the arm's hover torque `arm_torque_nm` (level, body frame) on `frame`.
+    pub fn new(arm_torque_nm: [f64; 3], payload_kg: f64, frame: &Frame) -> IntegratorLoad {
+        let share = |rule| {
+            let unit = unit_torque_nm(frame, rule);
+            [0, 1].map(|i| {
+                let u = unit[i];
+                if u > 0.0 {
+                    arm_torque_nm[i].abs() / u
+                } else {
+                    f64::INFINITY
+                }
+            })
+        };
+        IntegratorLoad {
+            payload_kg,
+            px4: share(Normalisation::Px4),
+            ardupilot: share(Normalisation::ArduPilot),
+        }
+    }
+
+    fn of(&self, rule: Normalisation) -> [f64; 2] {
+        match rule {
+            Normalisation::Px4 => self.px4,
+            Normalisation::ArduPilot => self.ardupilot,
+        }
+    }
+}
+
 /// The parameters the doctor asks the autopilot for, by stack.
 pub fn params_to_read(kind: AutopilotKind) -> Vec<String> {
     let Some(s) = stack(kind) else {
@@ -134,7 +176,7 @@ fn stack(kind: AutopilotKind) -> Option<&'static Stack> {
     }
 }
 
-pub fn check(link: &LinkObservation) -> Vec<Finding> {
+pub fn check(load: &IntegratorLoad, link: &LinkObservation) -> Vec<Finding> {
     let LinkObservation::Listened {
         heartbeat: Some(hb),
         autopilot_params,
@@ -151,7 +193,7 @@ pub fn check(link: &LinkObservation) -> Vec<Finding> {
     let [gain_roll, gain_pitch] = s.int_gain.map(|p| read(p.name));
     let [p, vel_p] = s.stiffness.map(|p| read(p.name));
     vec![
-        integrator_limit(s, lim_roll, lim_pitch),
+        integrator_limit(s, load, lim_roll, lim_pitch),
         integrator_gain(s, gain_roll, gain_pitch),
         position_stiffness(s, p, vel_p),
         yaw_headroom(s, read(s.yaw.name)),
@@ -175,11 +217,15 @@ fn unread(s: &Stack, params: &[Param]) -> Finding {
     )
 }
 
-fn integrator_limit(s: &Stack, roll: Option<f64>, pitch: Option<f64>) -> Finding {
+fn integrator_limit(
+    s: &Stack,
+    load: &IntegratorLoad,
+    roll: Option<f64>,
+    pitch: Option<f64>,
+) -> Finding {
     let (Some(roll), Some(pitch)) = (roll, pitch) else {
         return unread(s, &s.int_lim);
     };
-    let lim = roll.min(pitch);
     let [roll_p, pitch_p] = s.int_lim;
     let values = format!(
         "{} = {}, {} = {} (default {})",
@@ -189,21 +235,30 @@ fn integrator_limit(s: &Stack, roll: Option<f64>, pitch: Option<f64>) -> Finding
         shown(pitch),
         pitch_p.default
     );
-    let load = s.trim_pitch_load;
+    let [load_roll, load_pitch] = load.of(s.normalisation);
+    let percent = |load: f64, lim: f64| 100.0 * load / lim.max(f64::MIN_POSITIVE);
     let what = format!(
-        "{values}: the rate integrators hold the arm's static torque in a hover; on the SITL's \
-         paper vehicle the arm with its 0.4 kg ball at the daemon's home pose takes {load} of the \
-         pitch integrator, {:.0} % of this limit",
-        100.0 * load / lim.max(f64::MIN_POSITIVE)
+        "{values}: the rate integrators hold the arm's static torque in a hover; with its {} kg \
+         payload at the daemon's home pose the arm takes {load_roll:.3} of the roll integrator \
+         and {load_pitch:.3} of the pitch integrator, {:.0} % and {:.0} % of these limits",
+        load.payload_kg,
+        percent(load_roll, roll),
+        percent(load_pitch, pitch)
     );
-    if lim < load {
+    if load_roll > roll || load_pitch > pitch {
+        let needed = load_roll.max(load_pitch);
+        let to = if pitch_p.default > needed {
+            format!("to {} (the default) or more", pitch_p.default)
+        } else {
+            format!("well above {needed:.3}, which the arm alone takes")
+        };
         Finding::note(
             Topic::Tuning,
-            format!("{what}: it cannot hold it; {}", s.low_limit_run),
+            format!("{what}: they cannot hold it; {}", s.low_limit_run),
             format!(
-                "raise {} and {} to {} or more, or trim the arm's static torque (home pose, \
-                 payload) below the limit",
-                roll_p.name, pitch_p.name, pitch_p.default
+                "raise {} and {} {to}, or trim the arm's static torque (home pose, payload) \
+                 below the limit",
+                roll_p.name, pitch_p.name
             ),
         )
     } else {
@@ -288,6 +343,11 @@ mod tests {
 
     use crate::cli::doctor::checks::fixtures::heard_from as seen;
 
+    /// The default configuration's load: the paper vehicle with its 0.4 kg ball.
+    fn paper_load() -> IntegratorLoad {
+        crate::cli::doctor::checks::fixtures::expectations().integrator_load
+    }
+
     /// The healthy PX4's parameters (its tuning at PX4's defaults) with `name` set to `value`.
     fn px4_with(name: &str, value: f64) -> Vec<(String, f64)> {
         let mut p = crate::cli::doctor::checks::fixtures::px4_params();
@@ -301,7 +361,10 @@ mod tests {
 
     #[test]
     fn defaults_are_fine_and_each_interacting_value_is_named_with_its_runs() {
-        let f = check(&seen(AutopilotKind::Px4, px4_with("MC_AIRMODE", 0.0)));
+        let f = check(
+            &paper_load(),
+            &seen(AutopilotKind::Px4, px4_with("MC_AIRMODE", 0.0)),
+        );
         assert_eq!(f.len(), 4);
         assert!(f.iter().all(|f| f.severity == Severity::Ok), "{f:#?}");
         assert!(f[0].what.contains("MC_PR_INT_LIM = 0.3") && f[0].what.contains("27 %"));
@@ -310,19 +373,28 @@ mod tests {
             ("MC_PITCHRATE_I", 0.5, "2.5× the default"),
             ("MPC_XY_P", 0.4, "0.42× the default"),
         ] {
-            let f = check(&seen(AutopilotKind::Px4, px4_with(name, value)));
+            let f = check(
+                &paper_load(),
+                &seen(AutopilotKind::Px4, px4_with(name, value)),
+            );
             let notes: Vec<_> = f.iter().filter(|f| f.severity == Severity::Note).collect();
             assert_eq!(notes.len(), 1, "{name}: {f:#?}");
             assert!(notes[0].what.contains(expect), "{name}: {}", notes[0].what);
             assert!(notes[0].what.contains(&format!("{name} = {value}")));
             assert!(ready(&f), "a note never refuses");
         }
-        let f = check(&seen(AutopilotKind::Px4, px4_with("MC_PR_INT_LIM", 0.05)));
+        let f = check(
+            &paper_load(),
+            &seen(AutopilotKind::Px4, px4_with("MC_PR_INT_LIM", 0.05)),
+        );
         assert!(
             f[0].fix
                 .contains("raise MC_RR_INT_LIM and MC_PR_INT_LIM to 0.3")
         );
-        let f = check(&seen(AutopilotKind::Px4, px4_with("MC_AIRMODE", 2.0)));
+        let f = check(
+            &paper_load(),
+            &seen(AutopilotKind::Px4, px4_with("MC_AIRMODE", 2.0)),
+        );
         assert!(
             f[3].what.contains("yaw keeps its authority"),
             "{}",
@@ -332,14 +404,17 @@ mod tests {
 
     #[test]
     fn ardupilot_hears_of_its_own_parameters_and_unread_ones_are_said_so() {
-        let f = check(&seen(
-            AutopilotKind::ArduPilot,
-            vec![
-                ("ATC_RAT_RLL_IMAX".into(), 0.5),
-                ("ATC_RAT_PIT_IMAX".into(), 0.1),
-                ("MOT_YAW_HEADROOM".into(), 200.0),
-            ],
-        ));
+        let f = check(
+            &paper_load(),
+            &seen(
+                AutopilotKind::ArduPilot,
+                vec![
+                    ("ATC_RAT_RLL_IMAX".into(), 0.5),
+                    ("ATC_RAT_PIT_IMAX".into(), 0.1),
+                    ("MOT_YAW_HEADROOM".into(), 200.0),
+                ],
+            ),
+        );
         assert_eq!(f[0].severity, Severity::Note);
         assert!(f[0].what.contains("ATC_RAT_PIT_IMAX = 0.1") && f[0].what.contains("114 %"));
         assert!(!f.iter().any(|f| f.what.contains("MC_")));
@@ -352,8 +427,51 @@ mod tests {
         );
         assert_eq!(f[2].severity, Severity::NotChecked);
         assert!(f[3].what.contains("200 PWM"));
-        assert!(check(&seen(AutopilotKind::Other, vec![])).is_empty());
+        assert!(check(&paper_load(), &seen(AutopilotKind::Other, vec![])).is_empty());
         assert!(params_to_read(AutopilotKind::ArduPilot).contains(&"PSC_VELXY_P".to_string()));
         assert!(params_to_read(AutopilotKind::Other).is_empty());
+    }
+
+    #[test]
+    fn the_load_is_the_frames_and_either_axis_over_its_limit_is_named() {
+        use crate::airframe::Airframe;
+        let frame = |arm_m: f64| {
+            Airframe::hex_x(arm_m, 8.54858e-6, 0.016, 1100.0)
+                .unwrap()
+                .mixer_frame([0.067, 0.067, 0.127])
+        };
+        let torque_nm = [0.05, -0.56, 0.0];
+        let wide = IntegratorLoad::new(torque_nm, 0.4, &frame(0.275));
+        let narrow = IntegratorLoad::new(torque_nm, 0.4, &frame(0.1375));
+        for (w, n) in wide
+            .px4
+            .iter()
+            .chain(&wide.ardupilot)
+            .zip(narrow.px4.iter().chain(&narrow.ardupilot))
+        {
+            // Half the rotor arm, half the unit torque: the same torque is twice the share.
+            assert!((n / w - 2.0).abs() < 1e-9, "{w} {n}");
+        }
+        // A roll load over the roll limit is named though pitch has room.
+        let load = IntegratorLoad {
+            payload_kg: 0.4,
+            px4: [0.2, 0.01],
+            ardupilot: [0.0; 2],
+        };
+        let f = check(
+            &load,
+            &seen(AutopilotKind::Px4, px4_with("MC_RR_INT_LIM", 0.1)),
+        );
+        assert_eq!(f[0].severity, Severity::Note, "{f:#?}");
+        assert!(
+            f[0].what.contains("0.200 of the roll integrator"),
+            "{}",
+            f[0].what
+        );
+        assert!(
+            f[0].fix.contains("to 0.3 (the default) or more"),
+            "{}",
+            f[0].fix
+        );
     }
 }

@@ -34,7 +34,8 @@
 
 use nalgebra::{DMatrix, Vector3};
 
-use crate::arm::V3;
+/// A vector in the body frame (FRD).
+pub type V3 = Vector3<f64>;
 
 /// A multirotor as its mixer sees it.
 #[derive(Debug, Clone, PartialEq)]
