@@ -20,9 +20,10 @@ use crate::logfile::{AppendFile, Outage, RecordFile};
 /// Records the queue holds: several seconds of the flight log and every frame at 200 Hz.
 pub const QUEUE_RECORDS: usize = 8192;
 
-/// How often the writer thread takes what is queued: a few records a cycle at 200 Hz, well
-/// within the queue, and the longest a record waits in memory before its write.
-const WRITER_PERIOD: Duration = Duration::from_millis(20);
+/// How often the writer thread takes what is queued, and the longest a record waits in memory
+/// before its write: about 90 records at 200 Hz with the tlog on, a hundredth of the queue.
+/// Each pass is a wake-up of the thread; longer than the page cache's own delay it is not.
+const WRITER_PERIOD: Duration = Duration::from_millis(100);
 
 /// Drops closer together than this belong to one stall, reported once.
 const STALL_GAP_S: f64 = 1.0;
