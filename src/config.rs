@@ -500,6 +500,11 @@ pub struct DaemonConfig {
     pub max_swing_yaw_rate_rad_s: f64,
     pub stand_down_torque_rate_nm_s: f64,
     pub spin_home_yaw_rate_rad_s: f64,
+    pub authority_window_s: f64,
+    pub authority_rate_per_s: f64,
+    pub authority_floor_nm: f64,
+    pub authority_min: f64,
+    pub authority_band_rad_s: f64,
     pub log_dir: String,
     pub tlog: bool,
 }
@@ -520,6 +525,18 @@ impl Default for DaemonConfig {
             // At 10 rad/s the centrifugal acceleration of an arm's centre of mass 5 cm off the
             // yaw axis is half of g.
             spin_home_yaw_rate_rad_s: 10.0,
+            // Long enough to hold a few periods of the torques the arm lags (above ~0.3 Hz),
+            // short against the 10 s and more a gust or a sine lasts.
+            authority_window_s: 2.0,
+            // From full authority to none in 2 s: slower than the window fills.
+            authority_rate_per_s: 0.5,
+            // A torque below this moves the vehicle less than the judgement's own noise.
+            authority_floor_nm: 0.05,
+            // 1 keeps the whole disturbance: judged authority is off by default (README,
+            // "The swing's authority": on the turbulence sweeps it helped the paper's
+            // controller and not PX4's or ArduPilot's).
+            authority_min: 1.0,
+            authority_band_rad_s: 0.0,
             log_dir: "aadc-logs".to_string(),
             tlog: true,
         }

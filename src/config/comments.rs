@@ -296,6 +296,26 @@ const COMMENTS: &[(&str, &str)] = &[
         "daemon.stand_down_torque_rate_nm_s",
         "How fast the arm's roll/pitch torque may change going home in a spin and resuming the swing after one, N·m/s (an autopilot's rate integrator holds the arm's static torque and re-learns a faster change over seconds).",
     ),
+    (
+        "daemon.authority_window_s",
+        "The swing cancels a·(the observer's disturbance), per roll/pitch axis, with a the least-squares gain of the arm's torque against that disturbance over an exponential window of this time constant, s (a torque the arm lags by more than 60° is better cancelled in part: the best scale is the cosine of the lag).",
+    ),
+    (
+        "daemon.authority_rate_per_s",
+        "How fast the swing's authority a may change, 1/s.",
+    ),
+    (
+        "daemon.authority_floor_nm",
+        "A windowed RMS disturbance below this (per axis) is not judged, and the authority stays, N·m.",
+    ),
+    (
+        "daemon.authority_min",
+        "The least authority, 0..=1 (1: the swing always cancels the whole disturbance estimate).",
+    ),
+    (
+        "daemon.authority_band_rad_s",
+        "The authority is judged on both torques through two first-order lags at this bandwidth, rad/s: the band that moves the vehicle's position (0: every frequency alike).",
+    ),
     ("daemon.log_dir", "Directory for flight logs."),
     (
         "daemon.tlog",

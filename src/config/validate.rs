@@ -534,6 +534,41 @@ fn daemon(c: &Config) -> Check {
         "rad/s",
         "the fastest rate the daemon takes from the autopilot",
     )?;
+    positive_up_to(
+        "daemon.authority_window_s",
+        d.authority_window_s,
+        60.0,
+        "s",
+        "a window over the disturbances of one flight",
+    )?;
+    positive_up_to(
+        "daemon.authority_rate_per_s",
+        d.authority_rate_per_s,
+        1000.0,
+        "1/s",
+        "a rate of change of a fraction",
+    )?;
+    positive_up_to(
+        "daemon.authority_floor_nm",
+        d.authority_floor_nm,
+        10.0,
+        "N·m",
+        "a torque on a multirotor",
+    )?;
+    within(
+        "daemon.authority_min",
+        d.authority_min,
+        (0.0, 1.0),
+        "",
+        "a fraction of the disturbance",
+    )?;
+    within(
+        "daemon.authority_band_rad_s",
+        d.authority_band_rad_s,
+        (0.0, 1000.0),
+        "rad/s",
+        "0 or a bandwidth below the control cycle's",
+    )?;
     if d.log_dir.is_empty() {
         return fail("daemon.log_dir", "a directory path", "\"\"");
     }

@@ -89,7 +89,6 @@ impl TorqueSlew {
     }
 
     /// Whether the target is still on its way back to the swing's.
-    #[cfg(test)]
     pub fn catching_up(&self) -> bool {
         self.resume_from.is_some()
     }

@@ -14,6 +14,7 @@ use super::arm::{ArmPhysics, SwingPlan, SwingPlanner, SwingRequest};
 use super::authority::{SpinGuard, SpinLimits, Stance, TorqueSlew};
 use super::branch::BranchEscape;
 use super::calibration::{HoverCalibration, HoverEstimate, HoverSample};
+use super::effectiveness::Authority;
 use super::inputs::{self, AttitudeSample, MotorReader};
 use super::interface::{
     self, Counters, CycleRecord, ServoFailure, ServoReading, ServoReadings, ServoRequest,
@@ -49,6 +50,9 @@ const MAX_SAMPLE_LEAD_S: f64 = 0.25;
 /// servos this close to the command, on every joint (rad): then a large residual is the
 /// solver's, not the arm's lag.
 const CAUGHT_UP_RAD: f64 = 0.05;
+
+/// In failsafe the way home keeps at least this fraction of the return speed.
+const FAILSAFE_MIN_SPEED_FRACTION: f64 = 0.5;
 
 /// When the control cycle may run within its window ([`super::timers`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -126,6 +130,8 @@ pub struct Control {
     spin: SpinGuard,
     /// The swing's target torque on its way back after a stand-down.
     slew: TorqueSlew,
+    /// How much of the observer's disturbance the swing cancels.
+    authority: Authority,
 }
 
 impl Control {
@@ -165,6 +171,7 @@ impl Control {
             branch: BranchEscape::new(&settings.home_pose),
             spin: SpinGuard::default(),
             slew: TorqueSlew::default(),
+            authority: Authority::default(),
         }
     }
 
@@ -324,9 +331,7 @@ impl Control {
             arm_inertia: Matrix3::zeros(),
         };
         if let Some(q) = self.q_meas {
-            // The arm's model torque and the static offset the hover calibration found.
-            let [ofs_r, ofs_p] = env.params.tau_offset_nm();
-            input.tau_arm = self.arm.torque(&q, load_kg, &g_body) + Vector3::new(ofs_r, ofs_p, 0.0);
+            input.tau_arm = self.arm_torque_known(&q, load_kg, &g_body, env.params);
             if env.settings.observer_arm_motion {
                 input.arm_inertia = self.arm.locked_inertia(&q, load_kg);
                 if let Some(qd) = self.qd_meas {
@@ -345,6 +350,19 @@ impl Control {
             Err(ObserverError::TimeNotIncreasing { .. }) => env.counters.rejected_time += 1,
             Err(_) => env.counters.rejected_non_finite += 1,
         }
+    }
+
+    /// The arm's torque the observer takes as known at pose `q`: its model torque and the
+    /// static offset the hover calibration found.
+    fn arm_torque_known(
+        &self,
+        q: &[f64; 4],
+        load_kg: f64,
+        g_body: &Vector3<f64>,
+        params: &ParamValues,
+    ) -> Vector3<f64> {
+        let [ofs_r, ofs_p] = params.tau_offset_nm();
+        self.arm.torque(q, load_kg, g_body) + Vector3::new(ofs_r, ofs_p, 0.0)
     }
 
     /// The hover calibration's sample after an observer update; says so when an estimate is
@@ -465,6 +483,12 @@ impl Control {
         let out = &mut env.outbox.mavlink;
         out.push(messages::debug_vect("TAU_LUM", usec, &self.eso.tau_lum()));
         out.push(messages::debug_vect("TAU_CMD", usec, &tau_cmd));
+        let auth = self.authority.authority();
+        out.push(messages::debug_vect(
+            "AADC_AUTH",
+            usec,
+            &Vector3::new(auth.x, auth.y, 0.0),
+        ));
         out.push(messages::named_value_float("AADC_US", ms, solve_us));
         out.push(messages::named_value_float(
             "AADC_STATE",
@@ -537,16 +561,8 @@ impl Control {
                 goal
             }
             (SupervisorState::Idle | SupervisorState::Failsafe, Some(q_meas)) => {
-                self.tau_target = Vector3::zeros();
-                self.branch.cancel();
-                self.shaper = None;
                 let from = self.q_cmd.unwrap_or(q_meas);
-                Some(safety::limit_step(
-                    &from,
-                    &env.settings.home_pose,
-                    env.settings.return_speed_rad_s,
-                    dt,
-                ))
+                Some(self.go_home(&from, conditions.armed, dt, env))
             }
         };
         let commanded = goal.and_then(|q| self.command(q, env));
@@ -589,9 +605,8 @@ impl Control {
             Stance::Swing => {}
             stance => return (Some(self.stand_down(stance, &from, &g_body, dt, env)), None),
         }
-        self.tau_target = self
-            .slew
-            .target(-self.eso.tau_lum(), s.stand_down_torque_rate_nm_s, dt);
+        let wanted = self.judged_target(&q_meas, &g_body, dt, env);
+        self.tau_target = self.slew.target(wanted, s.stand_down_torque_rate_nm_s, dt);
         let request = SwingRequest {
             tau_target: self.tau_target,
             q_now: from,
@@ -619,8 +634,8 @@ impl Control {
         self.last_plan = Some(plan);
         // A large residual means a real bound only once the arm is where the solver last
         // asked: while the command or the servos still lag, it is the lag.
-        let caught_up = max_joint_gap(&from, &plan.q) <= CAUGHT_UP_RAD
-            && max_joint_gap(&q_meas, &from) <= CAUGHT_UP_RAD;
+        let caught_up = safety::max_joint_gap(&from, &plan.q) <= CAUGHT_UP_RAD
+            && safety::max_joint_gap(&q_meas, &from) <= CAUGHT_UP_RAD;
         let escape = self.branch.update(
             now_s,
             caught_up,
@@ -665,6 +680,26 @@ impl Control {
         (Some(goal), Some(plan))
     }
 
+    /// The swing's wanted torque: the observer's disturbance cancelled at the authority the
+    /// arm's measured torque earns ([`Authority`]). While the target comes back after a
+    /// stand-down the arm makes the slew's torque, not the swing's, and is not judged.
+    fn judged_target(
+        &mut self,
+        q_meas: &[f64; 4],
+        g_body: &Vector3<f64>,
+        dt: f64,
+        env: &Env,
+    ) -> Vector3<f64> {
+        let d_hat = self.eso.tau_lum();
+        let tau_arm = self.arm_torque_known(q_meas, self.load_kg(env.params), g_body, env.params);
+        let [w_r, w_p, _] = self.eso.bandwidth();
+        if !self.slew.catching_up() {
+            self.authority
+                .update(&d_hat, &tau_arm, [w_r, w_p], &env.settings.authority, dt);
+        }
+        self.authority.target(&d_hat)
+    }
+
     /// The swing standing down in a spin ([`SpinGuard`] says why and how), from the
     /// commanded pose `from`; returns the goal. Held, the arm's torque stays; going home, it
     /// changes no faster than an integrating rate loop follows. The resume starts from the
@@ -688,7 +723,10 @@ impl Control {
                 torque,
                 from,
                 &s.home_pose,
-                s.return_speed_rad_s,
+                safety::StepSpeeds {
+                    max: s.return_speed_rad_s,
+                    min: 0.0,
+                },
                 s.stand_down_torque_rate_nm_s,
                 dt,
             ),
@@ -697,6 +735,42 @@ impl Control {
         self.tau_target = torque(&goal);
         self.slew.stand_down(self.tau_target);
         goal
+    }
+
+    /// Idle or failsafe: this cycle's step home from the commanded pose `from`. While the
+    /// vehicle flies (armed) the arm's torque changes at the stand-down rate, which an
+    /// integrating rate loop follows, rather than stepping onto it at the return speed. Idle,
+    /// the swing is off by choice and the autopilot flies on: the torque rate alone sets the
+    /// pace. In failsafe the daemon has lost the autopilot's data and can judge nothing, so
+    /// the way home keeps at least half the return speed: home within twice the plain
+    /// return's time. Disarmed (on the ground, at start-up) there is nothing to disturb.
+    fn go_home(&mut self, from: &[f64; 4], armed: bool, dt: f64, env: &Env) -> [f64; 4] {
+        let s = env.settings;
+        self.tau_target = Vector3::zeros();
+        self.branch.cancel();
+        self.shaper = None;
+        if !armed {
+            return safety::limit_step(from, &s.home_pose, s.return_speed_rad_s, dt);
+        }
+        let min = match self.state {
+            SupervisorState::Failsafe => FAILSAFE_MIN_SPEED_FRACTION * s.return_speed_rad_s,
+            _ => 0.0,
+        };
+        let speeds = safety::StepSpeeds {
+            max: s.return_speed_rad_s,
+            min,
+        };
+        let g_body = gravity_body(s, &self.attitude.unwrap_or_default());
+        let load_kg = self.load_kg(env.params);
+        let arm = self.arm.as_ref();
+        safety::limit_torque_step(
+            |q: &[f64; 4]| arm.torque(q, load_kg, &g_body),
+            from,
+            &s.home_pose,
+            speeds,
+            s.stand_down_torque_rate_nm_s,
+            dt,
+        )
     }
 
     /// Checks a pose independently of the solver and queues its Sync Write.
@@ -755,6 +829,7 @@ impl Control {
         }
         if next == SupervisorState::Active {
             self.last_plan = None;
+            self.authority.reset();
         }
         self.state = next;
         env.status(severity, &text);
@@ -794,14 +869,6 @@ pub(super) fn reaction_limited_accel(
             max_accel[j]
         }
     })
-}
-
-/// The largest per-joint difference between two poses, rad.
-fn max_joint_gap(a: &[f64; 4], b: &[f64; 4]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max)
 }
 
 fn gravity_body(settings: &CoreSettings, attitude: &UnitQuaternion<f64>) -> Vector3<f64> {

@@ -16,6 +16,7 @@ mod authority;
 mod branch;
 pub mod calibration;
 mod control;
+pub mod effectiveness;
 pub mod inputs;
 pub mod interface;
 mod link;

@@ -97,11 +97,7 @@ pub fn project_below_plane(arm: &dyn ArmPhysics, q: &[f64; 4], d_s: f64) -> [f64
 /// is scaled by the slowest joint so the path stays the straight line in joint space.
 pub fn limit_step(from: &[f64; 4], to: &[f64; 4], max_speed: f64, dt: f64) -> [f64; 4] {
     let max_step = max_speed * dt;
-    let largest = from
-        .iter()
-        .zip(to)
-        .map(|(a, b)| (b - a).abs())
-        .fold(0.0, f64::max);
+    let largest = max_joint_gap(from, to);
     if largest <= max_step {
         return *to;
     }
@@ -118,21 +114,33 @@ pub fn tilt_torque_change_nm(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
 /// Bisection steps that place a torque-limited step within 1/256 of its longest allowed part.
 const TORQUE_STEP_BISECTIONS: u32 = 8;
 
+/// Joint speeds for [`limit_torque_step`], rad/s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepSpeeds {
+    /// No joint moves faster.
+    pub max: f64,
+    /// The path moves at least this fast, whatever the torque bound (0: the bound alone),
+    /// so that it ends in bounded time.
+    pub min: f64,
+}
+
 /// [`limit_step`], and on top the arm's roll/pitch hover torque changes by at most
 /// `max_torque_rate_nm_s · dt` over the step (`torque`: the arm's model torque at a pose): an
 /// integrating rate loop (PX4's, ArduPilot's) holds the arm's static torque in its
 /// integrator, and a faster change of it is a step the integrator re-learns over seconds
 /// while the vehicle drifts. The step stays on the straight
-/// joint-space line towards `to`; its length is bisected on the torque bound.
+/// joint-space line towards `to`; its length is bisected on the torque bound, and is at least
+/// the step at `speeds.min`.
 pub fn limit_torque_step(
     torque: impl Fn(&[f64; 4]) -> Vector3<f64>,
     from: &[f64; 4],
     to: &[f64; 4],
-    max_speed: f64,
+    speeds: StepSpeeds,
     max_torque_rate_nm_s: f64,
     dt: f64,
 ) -> [f64; 4] {
-    let full = limit_step(from, to, max_speed, dt);
+    let floor = limit_step(from, to, speeds.min.min(speeds.max), dt);
+    let full = limit_step(from, to, speeds.max, dt);
     let tau_from = torque(from);
     let budget_nm = max_torque_rate_nm_s * dt;
     let along = |s: f64| -> [f64; 4] { std::array::from_fn(|i| from[i] + (full[i] - from[i]) * s) };
@@ -149,7 +157,20 @@ pub fn limit_torque_step(
             hi = mid;
         }
     }
-    along(lo)
+    let bounded = along(lo);
+    if max_joint_gap(from, &bounded) < max_joint_gap(from, &floor) {
+        floor
+    } else {
+        bounded
+    }
+}
+
+/// The largest per-joint difference between two poses, rad.
+pub fn max_joint_gap(a: &[f64; 4], b: &[f64; 4]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
 }
 
 #[cfg(test)]
@@ -181,7 +202,11 @@ mod tests {
         let (speed, rate, dt) = (0.5, 0.1, 0.01);
         let mut steps = 0;
         while q != home {
-            let next = limit_torque_step(point_torque, &q, &home, speed, rate, dt);
+            let speeds = StepSpeeds {
+                max: speed,
+                min: 0.0,
+            };
+            let next = limit_torque_step(point_torque, &q, &home, speeds, rate, dt);
             let change = tilt_torque_change_nm(&point_torque(&next), &point_torque(&q));
             assert!(change <= rate * dt + 1e-12, "{change} N·m in one step");
             assert!(
@@ -211,9 +236,37 @@ mod tests {
         let from = [0.0, -1.0, 1.0, 0.0];
         let to = [0.0, -1.0, 1.0, 0.3];
         // Joint 4 does not move the point mass: the torque does not change.
+        let speeds = StepSpeeds { max: 0.5, min: 0.0 };
         assert_eq!(
-            limit_torque_step(point_torque, &from, &to, 0.5, 0.1, 0.01),
+            limit_torque_step(point_torque, &from, &to, speeds, 0.1, 0.01),
             limit_step(&from, &to, 0.5, 0.01)
+        );
+    }
+
+    #[test]
+    fn a_torque_limited_step_moves_at_least_at_its_floor_speed() {
+        let home = [0.0, -1.0, 1.0, 0.0];
+        let from = [2.5, 0.6, -0.3, 0.4];
+        let dt = 0.01;
+        let bound_only = StepSpeeds { max: 0.5, min: 0.0 };
+        let slow = limit_torque_step(point_torque, &from, &home, bound_only, 0.01, dt);
+        assert!(max_joint_gap(&from, &slow) < 0.1 * dt, "{slow:?}");
+        let floored = StepSpeeds {
+            max: 0.5,
+            min: 0.25,
+        };
+        let q = limit_torque_step(point_torque, &from, &home, floored, 0.01, dt);
+        assert_eq!(q, limit_step(&from, &home, 0.25, dt));
+        // Home within the longest joint gap at the floor speed.
+        let mut q = from;
+        let mut steps = 0;
+        while q != home {
+            q = limit_torque_step(point_torque, &q, &home, floored, 0.01, dt);
+            steps += 1;
+        }
+        assert!(
+            steps <= (2.5 / (0.25 * dt)).ceil() as usize + 1,
+            "{steps} steps"
         );
     }
 }

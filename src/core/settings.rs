@@ -5,6 +5,7 @@ use nalgebra::Matrix3;
 
 use crate::airframe::Airframe;
 use crate::config::{Config, ConfigError};
+use crate::core::effectiveness::AuthorityLimits;
 use crate::core::inputs::{self, MotorMap, StreamSpec};
 use crate::thrust_model::ThrustModel;
 
@@ -70,6 +71,8 @@ pub struct CoreSettings {
     pub stand_down_torque_rate_nm_s: f64,
     /// Standing down, above this yaw rate the arm goes home (`daemon.spin_home_yaw_rate_rad_s`).
     pub spin_home_yaw_rate_rad_s: f64,
+    /// The swing's authority over the observer's disturbance (`daemon.authority_*`).
+    pub authority: AuthorityLimits,
     /// This many consecutive failed reads of one servo make a fault.
     pub servo_miss_limit: u32,
 }
@@ -162,6 +165,13 @@ impl CoreSettings {
             swing_max_yaw_rate_rad_s: config.daemon.max_swing_yaw_rate_rad_s,
             stand_down_torque_rate_nm_s: config.daemon.stand_down_torque_rate_nm_s,
             spin_home_yaw_rate_rad_s: config.daemon.spin_home_yaw_rate_rad_s,
+            authority: AuthorityLimits {
+                window_s: config.daemon.authority_window_s,
+                rate_per_s: config.daemon.authority_rate_per_s,
+                floor_nm: config.daemon.authority_floor_nm,
+                min: config.daemon.authority_min,
+                band_rad_s: config.daemon.authority_band_rad_s,
+            },
             servo_miss_limit: 3,
         })
     }

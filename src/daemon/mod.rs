@@ -212,7 +212,7 @@ mod tests {
     use crate::core::{CoreSettings, SolverPlanner};
     use crate::model::ArmModel;
     use mavlink::dialects::ardupilotmega::{
-        COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavType,
+        COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavModeFlag, MavType,
     };
     use test_bus::TestBus;
 
@@ -265,9 +265,11 @@ mod tests {
     }
 
     fn autopilot() -> (MavHeader, MavMessage) {
+        // Disarmed (on the ground): the idle arm goes home at the return speed.
         let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
             mavtype: MavType::MAV_TYPE_HEXAROTOR,
             autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+            base_mode: MavModeFlag::empty(),
             ..Default::default()
         });
         let header = MavHeader {

@@ -265,3 +265,74 @@ fn streams_that_start_one_after_another_are_not_a_failsafe() {
     let texts = rig.status_texts();
     assert!(!texts.iter().any(|t| t.contains("failsafe")), "{texts:?}");
 }
+
+/// The roll/pitch torque of the point arm at each commanded pose from log record `from` on.
+fn commanded_torques(rig: &Rig, from: usize) -> Vec<Vector3<f64>> {
+    let g = Vector3::new(0.0, 0.0, 9.81);
+    rig.logs[from..]
+        .iter()
+        .map(|r| PointArm.torque(&r.q_cmd.unwrap(), 0.0, &g))
+        .collect()
+}
+
+#[test]
+fn disabled_in_flight_the_arm_goes_home_at_the_torque_rate() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    let s = rig.core.settings.clone();
+    rig.tau_lum = Vector3::new(0.3, -0.5, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(8.0);
+    assert_eq!(rig.core.state(), SupervisorState::Active);
+    let start = rig.logs.len() - 1;
+    rig.set_param("AADC_ENABLE", 0.0, false);
+    rig.run(20.0);
+    assert_eq!(rig.core.state(), SupervisorState::Idle);
+    let torques = commanded_torques(&rig, start);
+    for w in torques.windows(2) {
+        let change = safety::tilt_torque_change_nm(&w[1], &w[0]);
+        assert!(
+            change <= s.stand_down_torque_rate_nm_s * 0.01 + 1e-9,
+            "{change} N·m in one cycle"
+        );
+    }
+    // About 0.58 N·m from the swing's pose to home's: more than 5 s at 0.1 N·m/s.
+    let gap = safety::tilt_torque_change_nm(&torques[0], torques.last().unwrap());
+    assert!(gap > 0.4, "{gap} N·m");
+    assert!(rig.at_home());
+}
+
+#[test]
+fn in_failsafe_the_arm_goes_home_gently_but_within_bounded_time() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    let s = rig.core.settings.clone();
+    rig.tau_lum = Vector3::new(0.3, -0.5, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(8.0);
+    let swung = rig.core.commanded_pose().unwrap();
+    rig.autopilot_alive = false;
+    rig.run(0.6);
+    assert_eq!(rig.core.state(), SupervisorState::Failsafe);
+    let start = rig.logs.len() - 1;
+    let floor = 0.5 * s.return_speed_rad_s;
+    let longest = swung
+        .iter()
+        .zip(&s.home_pose)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    rig.run(longest / floor + 0.1);
+    assert!(rig.at_home(), "not home after {:.1} s", longest / floor);
+    let poses: Vec<[f64; 4]> = rig.logs[start..].iter().map(|r| r.q_cmd.unwrap()).collect();
+    let mut torque_bound = false;
+    for w in poses.windows(2) {
+        if w[0] == s.home_pose {
+            break;
+        }
+        let step = safety::max_joint_gap(&w[0], &w[1]);
+        assert!(step <= s.return_speed_rad_s * 0.01 + 1e-12, "{step} rad");
+        let arrived = w[1] == s.home_pose;
+        assert!(arrived || step >= floor * 0.01 - 1e-12, "{step} rad");
+        // Slower than the return speed somewhere: the torque's rate set the pace.
+        torque_bound |= !arrived && step < s.return_speed_rad_s * 0.01 - 1e-9;
+    }
+    assert!(torque_bound, "never slowed for the torque");
+}
