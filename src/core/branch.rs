@@ -10,8 +10,10 @@
 //! turn of the base, and that sweep disturbs the vehicle more than the residual it escapes.
 //! A path counts only if its torque error stays within the larger of the target and the
 //! present residual (plus a margin) at every checked point: the straight line when it does,
-//! else fold the arm (joints 2..4 to the home pose's, where its centre of mass is near the yaw
-//! axis and the torque small), turn the base folded, and unfold. The move stops as soon as the
+//! else fold the arm (joints 2..4 to the home pose's, its centre of mass within 1.5 cm of the
+//! yaw axis, so turning the base moves it little; it still makes a pitch torque, 0.56 N·m with
+//! the paper's payload, which the path check counts like any other), turn the base folded, and
+//! unfold. The move stops as soon as the
 //! local solve reaches the target again from where the arm is (the target moved, or the arm
 //! got past the bound) or the new branch no longer beats it: the escape never outlives the
 //! torque it was for.
