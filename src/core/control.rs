@@ -691,6 +691,11 @@ impl Control {
         env: &Env,
     ) -> Vector3<f64> {
         let d_hat = self.eso.tau_lum();
+        if env.settings.authority.min >= 1.0 {
+            // Judging off: the authority is pinned at 1, so the arm's torque need not be
+            // computed and filtered every cycle.
+            return -d_hat;
+        }
         let tau_arm = self.arm_torque_known(q_meas, self.load_kg(env.params), g_body, env.params);
         let [w_r, w_p, _] = self.eso.bandwidth();
         if !self.slew.catching_up() {
@@ -712,29 +717,42 @@ impl Control {
         dt: f64,
         env: &Env,
     ) -> [f64; 4] {
-        let s = env.settings;
         self.branch.cancel();
         self.shaper = None;
-        let load_kg = self.load_kg(env.params);
-        let arm = self.arm.as_ref();
-        let torque = |q: &[f64; 4]| arm.torque(q, load_kg, g_body);
         let goal = match stance {
-            Stance::Home => safety::limit_torque_step(
-                torque,
-                from,
-                &s.home_pose,
-                safety::StepSpeeds {
-                    max: s.return_speed_rad_s,
-                    min: 0.0,
-                },
-                s.stand_down_torque_rate_nm_s,
-                dt,
-            ),
+            Stance::Home => self.home_step_at_torque_rate(from, g_body, 0.0, dt, env),
             Stance::Hold | Stance::Swing => *from,
         };
-        self.tau_target = torque(&goal);
+        self.tau_target = self.arm.torque(&goal, self.load_kg(env.params), g_body);
         self.slew.stand_down(self.tau_target);
         goal
+    }
+
+    /// One step home from `from` along [`safety::limit_torque_step`]: the arm's roll/pitch
+    /// torque changes at most at the stand-down rate, each joint no faster than the return
+    /// speed and, while the torque allows, no slower than `min_speed_rad_s`.
+    fn home_step_at_torque_rate(
+        &self,
+        from: &[f64; 4],
+        g_body: &Vector3<f64>,
+        min_speed_rad_s: f64,
+        dt: f64,
+        env: &Env,
+    ) -> [f64; 4] {
+        let s = env.settings;
+        let load_kg = self.load_kg(env.params);
+        let arm = self.arm.as_ref();
+        safety::limit_torque_step(
+            |q: &[f64; 4]| arm.torque(q, load_kg, g_body),
+            from,
+            &s.home_pose,
+            safety::StepSpeeds {
+                max: s.return_speed_rad_s,
+                min: min_speed_rad_s,
+            },
+            s.stand_down_torque_rate_nm_s,
+            dt,
+        )
     }
 
     /// Idle or failsafe: this cycle's step home from the commanded pose `from`. While the
@@ -752,25 +770,12 @@ impl Control {
         if !armed {
             return safety::limit_step(from, &s.home_pose, s.return_speed_rad_s, dt);
         }
-        let min = match self.state {
+        let min_speed_rad_s = match self.state {
             SupervisorState::Failsafe => FAILSAFE_MIN_SPEED_FRACTION * s.return_speed_rad_s,
             _ => 0.0,
         };
-        let speeds = safety::StepSpeeds {
-            max: s.return_speed_rad_s,
-            min,
-        };
         let g_body = gravity_body(s, &self.attitude.unwrap_or_default());
-        let load_kg = self.load_kg(env.params);
-        let arm = self.arm.as_ref();
-        safety::limit_torque_step(
-            |q: &[f64; 4]| arm.torque(q, load_kg, &g_body),
-            from,
-            &s.home_pose,
-            speeds,
-            s.stand_down_torque_rate_nm_s,
-            dt,
-        )
+        self.home_step_at_torque_rate(from, &g_body, min_speed_rad_s, dt, env)
     }
 
     /// Checks a pose independently of the solver and queues its Sync Write.

@@ -275,13 +275,19 @@ fn commanded_torques(rig: &Rig, from: usize) -> Vec<Vector3<f64>> {
         .collect()
 }
 
-#[test]
-fn disabled_in_flight_the_arm_goes_home_at_the_torque_rate() {
+/// A rig swinging against a roll/pitch disturbance for 8 s.
+fn swinging_rig() -> Rig {
     let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
-    let s = rig.core.settings.clone();
     rig.tau_lum = Vector3::new(0.3, -0.5, 0.0);
     rig.set_param("AADC_ENABLE", 1.0, false);
     rig.run(8.0);
+    rig
+}
+
+#[test]
+fn disabled_in_flight_the_arm_goes_home_at_the_torque_rate() {
+    let mut rig = swinging_rig();
+    let s = rig.core.settings.clone();
     assert_eq!(rig.core.state(), SupervisorState::Active);
     let start = rig.logs.len() - 1;
     rig.set_param("AADC_ENABLE", 0.0, false);
@@ -303,11 +309,8 @@ fn disabled_in_flight_the_arm_goes_home_at_the_torque_rate() {
 
 #[test]
 fn in_failsafe_the_arm_goes_home_gently_but_within_bounded_time() {
-    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    let mut rig = swinging_rig();
     let s = rig.core.settings.clone();
-    rig.tau_lum = Vector3::new(0.3, -0.5, 0.0);
-    rig.set_param("AADC_ENABLE", 1.0, false);
-    rig.run(8.0);
     let swung = rig.core.commanded_pose().unwrap();
     rig.autopilot_alive = false;
     rig.run(0.6);
