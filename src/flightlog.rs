@@ -16,7 +16,7 @@ pub mod read;
 pub const HEADER: &str = "t_s,state,qw,qx,qy,qz,p_rad_s,q_rad_s,r_rad_s,\
 tau_lum_x_nm,tau_lum_y_nm,tau_lum_z_nm,tau_target_x_nm,tau_target_y_nm,tau_target_z_nm,\
 q1_cmd_rad,q2_cmd_rad,q3_cmd_rad,q4_cmd_rad,q1_meas_rad,q2_meas_rad,q3_meas_rad,q4_meas_rad,\
-solve_us,solver_status";
+solve_us,solver_status,authority_roll,authority_pitch";
 
 /// How often buffered lines reach the file, at least.
 const FLUSH_INTERVAL_S: f64 = 1.0;
@@ -24,28 +24,28 @@ const FLUSH_INTERVAL_S: f64 = 1.0;
 /// Appends one record as a CSV line (with its newline). Unknown values are empty fields.
 pub fn format_record(out: &mut String, r: &CycleRecord) {
     let _ = write!(out, "{:.6},{}", r.t_s, r.state.name());
-    let mut num = |v: f64| {
-        if v.is_finite() {
-            let _ = write!(out, ",{v:.6}");
-        } else {
-            out.push(',');
-        }
-    };
-    r.attitude.iter().for_each(|v| num(*v));
-    r.rates.iter().for_each(|v| num(*v));
-    r.tau_lum.iter().for_each(|v| num(*v));
-    r.tau_target.iter().for_each(|v| num(*v));
-    r.q_cmd
-        .unwrap_or([f64::NAN; 4])
-        .iter()
-        .for_each(|v| num(*v));
-    r.q_meas
-        .unwrap_or([f64::NAN; 4])
-        .iter()
-        .for_each(|v| num(*v));
-    num(r.solve_us);
+    let numbers = r.attitude.iter().copied();
+    let numbers = numbers.chain(r.rates.iter().copied());
+    let numbers = numbers.chain(r.tau_lum.iter().copied());
+    let numbers = numbers.chain(r.tau_target.iter().copied());
+    let numbers = numbers.chain(r.q_cmd.unwrap_or([f64::NAN; 4]));
+    let numbers = numbers.chain(r.q_meas.unwrap_or([f64::NAN; 4]));
+    numbers
+        .chain([r.solve_us])
+        .for_each(|v| push_number(out, v));
     let status = r.solver_status.map_or("", SolveStatus::as_str);
-    let _ = writeln!(out, ",{status}");
+    let _ = write!(out, ",{status}");
+    r.authority.iter().for_each(|v| push_number(out, *v));
+    out.push('\n');
+}
+
+/// Appends `,v` (six decimals), or `,` alone for a value that is not finite.
+fn push_number(out: &mut String, v: f64) {
+    if v.is_finite() {
+        let _ = write!(out, ",{v:.6}");
+    } else {
+        out.push(',');
+    }
 }
 
 /// A CSV flight log file.

@@ -31,6 +31,7 @@ fn flight_log(n: usize) -> String {
                 q_meas: Some([0.0, -1.0 + 0.29 * d, 1.0, 0.0]),
                 solve_us: if active { 50.0 + k as f64 } else { 0.0 },
                 solver_status: active.then_some(aadc::solver::SolveStatus::Solved),
+                authority: [1.0; 2],
             },
         );
     }

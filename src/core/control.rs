@@ -583,6 +583,7 @@ impl Control {
             q_meas: self.q_meas,
             solve_us,
             solver_status,
+            authority: self.authority.authority().into(),
         });
     }
 

@@ -52,12 +52,11 @@ const ARM_FLOOR_FRACTION: f64 = 0.2;
 #[derive(Debug, Clone, PartialEq)]
 pub struct Authority {
     a: Vector2<f64>,
-    /// The arm's torque through the observer's response: the first and the second lag.
-    lag1: Vector2<f64>,
-    lag2: Vector2<f64>,
-    /// The band's lags on the disturbance and on the arm's torque.
-    band_d: [Vector2<f64>; 2],
-    band_u: [Vector2<f64>; 2],
+    /// The arm's torque through the observer's disturbance response.
+    observed_u: TwoLag,
+    /// The band's lags on the disturbance and on the observed arm torque.
+    band_d: TwoLag,
+    band_u: TwoLag,
     /// Exponentially weighted moments: ⟨d̂ ũ⟩, ⟨ũ ũ⟩, ⟨d̂ d̂⟩.
     du: Vector2<f64>,
     uu: Vector2<f64>,
@@ -69,15 +68,39 @@ impl Default for Authority {
     fn default() -> Self {
         Self {
             a: Vector2::new(1.0, 1.0),
-            lag1: Vector2::zeros(),
-            lag2: Vector2::zeros(),
-            band_d: [Vector2::zeros(); 2],
-            band_u: [Vector2::zeros(); 2],
+            observed_u: TwoLag::default(),
+            band_d: TwoLag::default(),
+            band_u: TwoLag::default(),
             du: Vector2::zeros(),
             uu: Vector2::zeros(),
             dd: Vector2::zeros(),
             started: false,
         }
+    }
+}
+
+/// Two first-order lags in series per axis, `w² / (s + w)²` in discrete time: each stage
+/// moves the fraction `gain` (`1 − e^(−w·dt)` for a bandwidth `w`) of the way to its input.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct TwoLag {
+    first: Vector2<f64>,
+    second: Vector2<f64>,
+}
+
+impl TwoLag {
+    /// At rest at `x` (its input has been `x` for long).
+    fn at(x: Vector2<f64>) -> Self {
+        Self {
+            first: x,
+            second: x,
+        }
+    }
+
+    /// Steps axis `i` towards the input `x`; returns the output.
+    fn step(&mut self, i: usize, x: f64, gain: f64) -> f64 {
+        self.first[i] += gain * (x - self.first[i]);
+        self.second[i] += gain * (self.first[i] - self.second[i]);
+        self.second[i]
     }
 }
 
@@ -119,10 +142,9 @@ impl Authority {
         let tau = tau_arm_nm.xy();
         if !self.started {
             // The observer's response has been at the arm's torque for long.
-            self.lag1 = tau;
-            self.lag2 = tau;
-            self.band_d = [d; 2];
-            self.band_u = [tau; 2];
+            self.observed_u = TwoLag::at(tau);
+            self.band_d = TwoLag::at(d);
+            self.band_u = TwoLag::at(tau);
             self.started = true;
         }
         let k = 1.0 - (-dt_s / limits.window_s.max(dt_s)).exp();
@@ -135,14 +157,9 @@ impl Authority {
         };
         for i in 0..2 {
             let g = 1.0 - (-w_rad_s[i].max(0.0) * dt_s).exp();
-            self.lag1[i] += g * (tau[i] - self.lag1[i]);
-            self.lag2[i] += g * (self.lag1[i] - self.lag2[i]);
-            let [bd, bu] = [&mut self.band_d, &mut self.band_u];
-            bd[0][i] += band * (d[i] - bd[0][i]);
-            bd[1][i] += band * (bd[0][i] - bd[1][i]);
-            bu[0][i] += band * (self.lag2[i] - bu[0][i]);
-            bu[1][i] += band * (bu[0][i] - bu[1][i]);
-            let (d, u) = (bd[1][i], bu[1][i]);
+            let observed = self.observed_u.step(i, tau[i], g);
+            let u = self.band_u.step(i, observed, band);
+            let d = self.band_d.step(i, d[i], band);
             self.du[i] += k * (d * u - self.du[i]);
             self.uu[i] += k * (u * u - self.uu[i]);
             self.dd[i] += k * (d * d - self.dd[i]);
@@ -176,19 +193,12 @@ mod tests {
     const W: f64 = 8.0;
     const DT: f64 = 0.01;
 
-    /// Two first-order lags at `w` (the observer's disturbance response), stepped as the
-    /// estimator steps its own copy.
+    /// The observer's disturbance response: two first-order lags at `W`.
     #[derive(Default)]
-    struct Observer {
-        l1: f64,
-        l2: f64,
-    }
+    struct Observer(TwoLag);
     impl Observer {
         fn step(&mut self, x: f64) -> f64 {
-            let g = 1.0 - (-W * DT).exp();
-            self.l1 += g * (x - self.l1);
-            self.l2 += g * (self.l1 - self.l2);
-            self.l2
+            self.0.step(0, x, 1.0 - (-W * DT).exp())
         }
     }
 

@@ -124,6 +124,9 @@ pub struct CycleRecord {
     pub solve_us: f64,
     /// How the solve ended, when one ran.
     pub solver_status: Option<SolveStatus>,
+    /// The swing's authority over the observer's disturbance, roll and pitch (1 while it is
+    /// not judged).
+    pub authority: [f64; 2],
 }
 
 /// Counts of what the core refused or noticed, for tests, logs and `aadc doctor`.

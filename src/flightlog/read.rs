@@ -25,6 +25,8 @@ pub struct LogRow {
     pub q_meas_rad: [f64; 4],
     pub solve_us: f64,
     pub solver_status: String,
+    /// The swing's authority, roll and pitch (NaN in a log written without it).
+    pub authority: [f64; 2],
     /// The values of [`FlightLogData::extra_columns`], in that order.
     pub extra: Vec<f64>,
 }
@@ -179,7 +181,7 @@ fn parse_row(
         .map(|c| c.map_or(Ok(f64::NAN), number))
         .collect::<Result<_, _>>()?;
     // `values` follows HEADER's numeric columns: t_s, qw..qz, p..r, tau_lum, tau_target,
-    // q_cmd, q_meas, solve_us.
+    // q_cmd, q_meas, solve_us, authority.
     let take = |from: usize| -> [f64; 4] { std::array::from_fn(|k| values[from + k]) };
     let take3 = |from: usize| -> [f64; 3] { std::array::from_fn(|k| values[from + k]) };
     Ok(LogRow {
@@ -193,6 +195,7 @@ fn parse_row(
         q_meas_rad: take(18),
         solve_us: values[22],
         solver_status: status_col.map_or(String::new(), |c| fields[c].to_string()),
+        authority: [values[23], values[24]],
         extra: extra_cols
             .iter()
             .map(|&c| number(c))
@@ -255,6 +258,7 @@ mod tests {
                     q_meas: Some([0.0; 4]),
                     solve_us: if k < 3 { 0.0 } else { 40.0 },
                     solver_status: (k >= 3).then_some(crate::solver::SolveStatus::Solved),
+                    authority: [1.0, 0.25 * k as f64],
                 },
             );
         }
@@ -275,6 +279,8 @@ mod tests {
         assert_eq!(r.q_cmd_rad, [0.1, 0.2, 0.3, 0.4]);
         assert_eq!(r.q_meas_rad, [0.0; 4]);
         assert_eq!((r.solve_us, r.solver_status.as_str()), (40.0, "solved"));
+        assert_eq!(r.authority, [1.0, 1.0]);
+        assert_eq!(data.rows[2].authority, [1.0, 0.5]);
         assert!(data.rows[0].q_cmd_rad.iter().all(|v| v.is_nan()));
         assert_eq!(data.rows[0].euler_rad(), [0.0, 0.0, 0.0]);
     }

@@ -14,6 +14,7 @@ fn record(t_s: f64) -> CycleRecord {
         q_meas: None,
         solve_us: 17.0,
         solver_status: Some(SolveStatus::Solved),
+        authority: [1.0, 0.5],
     }
 }
 
@@ -37,6 +38,7 @@ fn a_line_has_one_field_per_header_column_and_empty_unknowns() {
     assert_eq!(&fields[19..23], ["", "", "", ""]);
     assert_eq!(fields[23], "17.000000");
     assert_eq!(fields[24], "solved");
+    assert_eq!(&fields[25..], ["1.000000", "0.500000"]);
 }
 
 #[test]

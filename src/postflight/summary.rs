@@ -319,6 +319,7 @@ mod tests {
             q_meas_rad: [0.0; 4],
             solve_us: 0.0,
             solver_status: String::new(),
+            authority: [1.0; 2],
             extra: vec![],
         }
     }

@@ -101,6 +101,7 @@ pub fn as_flight_log(rows: &[Row], warnings: Vec<String>) -> FlightLogData {
                     q_meas_rad: c.q_meas.unwrap_or(nan4),
                     solve_us: c.solve_us,
                     solver_status: c.solver_status.map_or("", SolveStatus::as_str).to_string(),
+                    authority: c.authority,
                     extra: extra_values(r, recorded),
                 }
             })

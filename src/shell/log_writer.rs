@@ -257,6 +257,7 @@ mod tests {
                 q_meas: None,
                 solve_us: 0.0,
                 solver_status: None,
+                authority: [1.0; 2],
             },
         }
     }
