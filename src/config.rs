@@ -505,6 +505,7 @@ pub struct DaemonConfig {
     pub authority_floor_nm: f64,
     pub authority_min: f64,
     pub authority_band_rad_s: f64,
+    pub keep_arm_tilt_torque: bool,
     pub log_dir: String,
     pub tlog: bool,
 }
@@ -537,6 +538,10 @@ impl Default for DaemonConfig {
             // controller and not PX4's or ArduPilot's).
             authority_min: 1.0,
             authority_band_rad_s: 0.0,
+            // A held arm's gravity torque changes with the body's tilt (a pendulum's); the
+            // vehicle without the swing has it, and cancelling it costs offset (README,
+            // "The arm's tilt torque").
+            keep_arm_tilt_torque: true,
             log_dir: "aadc-logs".to_string(),
             tlog: true,
         }

@@ -298,7 +298,7 @@ const COMMENTS: &[(&str, &str)] = &[
     ),
     (
         "daemon.authority_window_s",
-        "The swing cancels a·(the observer's disturbance), per roll/pitch axis, with a the least-squares gain of the arm's torque against that disturbance over an exponential window of this time constant, s (a torque the arm lags by more than 60° is better cancelled in part: the best scale is the cosine of the lag).",
+        "The swing cancels a·(the observer's disturbance), per roll/pitch axis, with a the correlation of the arm's torque with that disturbance over an exponential window of this time constant, s (a torque the arm lags by more than 60° is better cancelled in part: the best scale is the cosine of the lag).",
     ),
     (
         "daemon.authority_rate_per_s",
@@ -315,6 +315,10 @@ const COMMENTS: &[(&str, &str)] = &[
     (
         "daemon.authority_band_rad_s",
         "The authority is judged on both torques through two first-order lags at this bandwidth, rad/s: the band that moves the vehicle's position (0: every frequency alike).",
+    ),
+    (
+        "daemon.keep_arm_tilt_torque",
+        "The swing leaves the arm's roll/pitch gravity torque that comes from the body's tilt (the part a held arm makes, a pendulum's) and cancels the disturbance and the arm's torque as if level (false: it cancels the arm's whole torque).",
     ),
     ("daemon.log_dir", "Directory for flight logs."),
     (

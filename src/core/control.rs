@@ -14,7 +14,7 @@ use super::arm::{ArmPhysics, SwingPlan, SwingPlanner, SwingRequest};
 use super::authority::{SpinGuard, SpinLimits, Stance, TorqueSlew};
 use super::branch::BranchEscape;
 use super::calibration::{HoverCalibration, HoverEstimate, HoverSample};
-use super::effectiveness::Authority;
+use super::effectiveness::{Authority, arm_tilt_torque};
 use super::inputs::{self, AttitudeSample, MotorReader};
 use super::interface::{
     self, Counters, CycleRecord, ServoFailure, ServoReading, ServoReadings, ServoRequest,
@@ -682,8 +682,10 @@ impl Control {
     }
 
     /// The swing's wanted torque: the observer's disturbance cancelled at the authority the
-    /// arm's measured torque earns ([`Authority`]). While the target comes back after a
-    /// stand-down the arm makes the slew's torque, not the swing's, and is not judged.
+    /// arm's measured torque earns ([`Authority`]), plus the arm's tilt torque
+    /// ([`arm_tilt_torque`]) unless `daemon.keep_arm_tilt_torque` is off. While the target
+    /// comes back after a stand-down the arm makes the slew's torque, not the swing's, and is
+    /// not judged.
     fn judged_target(
         &mut self,
         q_meas: &[f64; 4],
@@ -692,18 +694,31 @@ impl Control {
         env: &Env,
     ) -> Vector3<f64> {
         let d_hat = self.eso.tau_lum();
+        let load_kg = self.load_kg(env.params);
+        let level = gravity_body(env.settings, &UnitQuaternion::identity());
+        let tilt = if env.settings.keep_arm_tilt_torque {
+            arm_tilt_torque(self.arm.as_ref(), q_meas, load_kg, g_body, &level)
+        } else {
+            Vector3::zeros()
+        };
         if env.settings.authority.min >= 1.0 {
             // Judging off: the authority is pinned at 1, so the arm's torque need not be
             // computed and filtered every cycle.
-            return -d_hat;
+            return tilt - d_hat;
         }
-        let tau_arm = self.arm_torque_known(q_meas, self.load_kg(env.params), g_body, env.params);
+        // Judged is the torque the swing aims: the arm's as if level when the tilt's is left.
+        let g_aimed = if env.settings.keep_arm_tilt_torque {
+            &level
+        } else {
+            g_body
+        };
+        let tau_arm = self.arm_torque_known(q_meas, load_kg, g_aimed, env.params);
         let [w_r, w_p, _] = self.eso.bandwidth();
         if !self.slew.catching_up() {
             self.authority
                 .update(&d_hat, &tau_arm, [w_r, w_p], &env.settings.authority, dt);
         }
-        self.authority.target(&d_hat)
+        self.authority.target(&d_hat) + tilt
     }
 
     /// The swing standing down in a spin ([`SpinGuard`] says why and how), from the

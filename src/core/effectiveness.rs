@@ -26,8 +26,33 @@
 //! judged (below it the authority stays: nothing to win or lose); an arm making almost
 //! nothing against a disturbance above the floor (the authority near zero) cannot be judged
 //! either, and its authority then grows back at the same rate, so that the next window can.
+//!
+//! What the swing cancels is the disturbance, not the arm's own pendulum: a held arm's gravity
+//! torque changes with the body's tilt ([`arm_tilt_torque`]; with its centre of mass below the
+//! body, a restoring torque), the vehicle without the swing flies with it, and its autopilot's
+//! tuning assumes it. A target of the arm's *whole* torque at `−a·d̂` cancels that stiffness
+//! too; the swing keeps it (`daemon.keep_arm_tilt_torque`) by aiming at `−a·d̂` with the arm's
+//! torque as if the body were level, its tilt torque added.
 
 use nalgebra::{Vector2, Vector3};
+
+use super::arm::ArmPhysics;
+
+/// The roll/pitch part of the arm's gravity torque at `q` that the body's tilt makes: its
+/// torque under the body-frame gravity `g_body` less its torque under `level` (a level
+/// body's). The gravity torque is the arm's mass moment crossed with gravity, linear in
+/// gravity, so one evaluation at the difference gives it. Yaw is left out: the swing's yaw
+/// target stays the disturbance's.
+pub fn arm_tilt_torque(
+    arm: &dyn ArmPhysics,
+    q: &[f64; 4],
+    load_kg: f64,
+    g_body: &Vector3<f64>,
+    level: &Vector3<f64>,
+) -> Vector3<f64> {
+    let tilt = arm.torque(q, load_kg, &(g_body - level));
+    Vector3::new(tilt.x, tilt.y, 0.0)
+}
 
 /// The estimator's settings (`daemon.authority_*`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -309,6 +334,64 @@ mod tests {
             assert!((0.0..=1.0).contains(&v));
             assert!((v - last).abs() <= LIMITS.rate_per_s * DT + 1e-12);
             last = v;
+        }
+    }
+
+    /// A point mass `m` at `com` in the body frame.
+    struct Point {
+        com: Vector3<f64>,
+        m: f64,
+    }
+    impl ArmPhysics for Point {
+        fn torque(&self, _: &[f64; 4], load_kg: f64, g: &Vector3<f64>) -> Vector3<f64> {
+            (self.m + load_kg) * self.com.cross(g)
+        }
+        fn momentum(&self, _: &[f64; 4], _: &[f64; 4], _: f64) -> Vector3<f64> {
+            Vector3::zeros()
+        }
+        fn locked_inertia(&self, _: &[f64; 4], _: f64) -> nalgebra::Matrix3<f64> {
+            nalgebra::Matrix3::zeros()
+        }
+        fn link_coms(&self, _: &[f64; 4]) -> [Vector3<f64>; 4] {
+            [self.com; 4]
+        }
+        fn limits(&self) -> ([f64; 4], [f64; 4]) {
+            ([-PI; 4], [PI; 4])
+        }
+    }
+
+    #[test]
+    fn the_tilt_torque_is_a_pendulum_s_and_nothing_when_level() {
+        let g = 9.81;
+        let level = Vector3::new(0.0, 0.0, g);
+        let q = [0.0; 4];
+        // 0.1 m below and 0.2 m ahead of the body's centre (NED body axes: z down).
+        let arm = Point {
+            com: Vector3::new(0.2, 0.0, 0.1),
+            m: 0.5,
+        };
+        assert_eq!(
+            arm_tilt_torque(&arm, &q, 0.2, &level, &level),
+            Vector3::zeros()
+        );
+        for (roll, pitch) in [
+            (0.05, 0.0),
+            (-0.05, 0.0),
+            (0.0, 0.04),
+            (0.0, -0.04),
+            (0.03, -0.02),
+        ] {
+            let att = nalgebra::UnitQuaternion::from_euler_angles(roll, pitch, 0.3);
+            let g_body = crate::core::gravity_in_body(&att, g);
+            let tilt = arm_tilt_torque(&arm, &q, 0.2, &g_body, &level);
+            // The whole torque less the level one (linearity), roll and pitch only.
+            let whole = arm.torque(&q, 0.2, &g_body) - arm.torque(&q, 0.2, &level);
+            assert!((tilt - Vector3::new(whole.x, whole.y, 0.0)).norm() < 1e-12);
+            assert_eq!(tilt.z, 0.0);
+            // Restoring: against the tilt, about m·g·h per radian for the mass below.
+            assert!(tilt.x * roll <= 0.0 && tilt.y * pitch <= 0.0, "{tilt:?}");
+            let stiffness = 0.7 * g * 0.1;
+            assert!((tilt.x + stiffness * roll).abs() < 0.1 * stiffness * 0.05 + 1e-3);
         }
     }
 

@@ -73,6 +73,8 @@ pub struct CoreSettings {
     pub spin_home_yaw_rate_rad_s: f64,
     /// The swing's authority over the observer's disturbance (`daemon.authority_*`).
     pub authority: AuthorityLimits,
+    /// The swing leaves the arm's tilt torque alone (`daemon.keep_arm_tilt_torque`).
+    pub keep_arm_tilt_torque: bool,
     /// This many consecutive failed reads of one servo make a fault.
     pub servo_miss_limit: u32,
 }
@@ -172,6 +174,7 @@ impl CoreSettings {
                 min: config.daemon.authority_min,
                 band_rad_s: config.daemon.authority_band_rad_s,
             },
+            keep_arm_tilt_torque: config.daemon.keep_arm_tilt_torque,
             servo_miss_limit: 3,
         })
     }
