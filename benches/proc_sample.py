@@ -12,12 +12,23 @@ def cpu_s(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def status_kb(pid, key):
-    """A kB figure of /proc/PID/status (VmRSS, VmHWM, ...); 0 when absent."""
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+def status_kb(pid, key, task=None):
+    """A kB figure (or count) of /proc/PID/status (VmRSS, VmHWM, ...), or of one thread's
+    /proc/PID/task/TID/status; 0 when absent."""
+    path = Path(f"/proc/{pid}/status" if task is None else f"/proc/{pid}/task/{task}/status")
+    for line in path.read_text().splitlines():
         if line.startswith(key + ":"):
             return int(line.split()[1])
     return 0
+
+
+def loop_task(pid):
+    """The thread id of the daemon's loop: the thread named `aadc-loop`, or the main thread
+    in a build that runs the loop there."""
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        if (task / "comm").read_text().strip() == "aadc-loop":
+            return int(task.name)
+    return pid
 
 
 def rss_mb(pid):
@@ -26,8 +37,10 @@ def rss_mb(pid):
 
 
 def switches(pid):
-    """Voluntary + involuntary context switches of the main thread so far."""
-    return status_kb(pid, "voluntary_ctxt_switches") + status_kb(pid, "nonvoluntary_ctxt_switches")
+    """Voluntary + involuntary context switches of the loop thread so far."""
+    task = loop_task(pid)
+    return (status_kb(pid, "voluntary_ctxt_switches", task)
+            + status_kb(pid, "nonvoluntary_ctxt_switches", task))
 
 
 def run_delay_s(pid):

@@ -14,7 +14,7 @@ Two autopilots:
 
 Before strace attaches, the daemon's CPU time over `--cpu-seconds` comes from /proc (strace
 would inflate it). Each latency over 1 ms is put down to one of two causes by the daemon's
-epoll_wait calls (also traced): `waited` if the daemon went back to sleep between the sample
+waits (`poll`, also traced): `waited` if the daemon went back to sleep between the sample
 and the Sync Write (the design held the sample), `off-CPU` if it did not (it was preempted or
 runnable behind other work: the machine's doing). `--sched fifo` runs the daemon under
 `chrt -f 50` (SCHED_FIFO, as `deploy/aadc.service` does), `--sched nice` under `nice -n -10`,
@@ -24,7 +24,7 @@ real autopilot and its servos are not starved by other builds, and a traced daem
 strace at every call.
 
 Counts that do not depend on the machine's load, over the same CPU window: the loop's
-wake-ups (voluntary context switches of the daemon's main thread, /proc) and the log writer
+wake-ups (voluntary context switches of the daemon's loop thread, /proc) and the log writer
 thread's, per second. `--syscalls` replaces the latency trace by `strace -c -f` over
 `--seconds` and prints the daemon's system calls per second, by call.
 
@@ -48,7 +48,7 @@ sys.path.insert(0, str(ROOT / "tests" / "python"))
 sys.path.insert(0, str(ROOT / "benches"))
 
 from daemon_peers import free_udp_port  # noqa: E402
-from proc_sample import cpu_s  # noqa: E402
+from proc_sample import cpu_s, loop_task, status_kb  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 CONFIG = """
@@ -65,7 +65,9 @@ LINE = re.compile(r'^(?:\[pid\s+)?(\d+)\]?\s+(\d+\.\d+) (\w+)\((\d+), "((?:[^"\\
 # recvmmsg: each datagram's bytes are an iov_base string.
 BATCH = re.compile(r'^(?:\[pid\s+)?(\d+)\]?\s+(\d+\.\d+) recvmmsg\(\d+, \[(.*)\], \d+, [^)]*\) = [1-9]')
 IOV = re.compile(r'iov_base="((?:[^"\\]|\\.)*)"')
-WAIT = re.compile(r"^(?:\[pid\s+)?(\d+)\]?\s+(\d+\.\d+) epoll_wait\(")
+# The loop's sleep: `poll` on its own thread, or `epoll_wait` in a build whose loop sleeps
+# in tokio's reactor (the other threads' waits do not return while the daemon runs).
+WAIT = re.compile(r"^(?:\[pid\s+)?(\d+)\]?\s+(\d+\.\d+) (?:epoll_wait|epoll_pwait|poll|ppoll)\(")
 SCHED = {"normal": [], "nice": ["nice", "-n", "-10"], "fifo": ["chrt", "-f", "50"]}
 SLOW_S = 1e-3
 HEX = re.compile(r"\\x([0-9a-f]{2})")
@@ -139,7 +141,7 @@ def trace(pid, path, sched, count):
     with `count` every system call counted (`strace -c`)."""
     what = (["-c"] if count else
             ["-ttt", "-x", "-s", "16", "-e",
-             "trace=recvfrom,recvmsg,recvmmsg,recv,write,epoll_wait,epoll_pwait"])
+             "trace=recvfrom,recvmsg,recvmmsg,recv,write,epoll_wait,epoll_pwait,poll,ppoll"])
     return subprocess.Popen(
         SCHED[sched] + ["strace", "-f"] + what + ["-o", str(path), "-p", str(pid)],
         stderr=subprocess.DEVNULL,
@@ -158,16 +160,11 @@ def syscalls_per_s(path, seconds):
 
 
 def voluntary_switches(pid):
-    """Voluntary context switches so far: (the main thread's, the other threads')."""
-    main, others = 0, 0
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        status = (task / "status").read_text()
-        n = int(status.split("\nvoluntary_ctxt_switches:")[1].split()[0])
-        if task.name == str(pid):
-            main = n
-        else:
-            others += n
-    return main, others
+    """Voluntary context switches so far: (the loop thread's, the other threads')."""
+    counts = {int(t.name): status_kb(pid, "voluntary_ctxt_switches", t.name)
+              for t in Path(f"/proc/{pid}/task").iterdir()}
+    main = counts.pop(loop_task(pid), 0)
+    return main, sum(counts.values())
 
 
 class Phases:

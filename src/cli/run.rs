@@ -49,10 +49,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         },
         config,
     };
-    // One thread: the loop's work per cycle is microseconds, and cross-thread wake-ups would
-    // cost more than they save on a companion computer's small cores. The loop runs as a
-    // task, not as `block_on`'s own future: waking that one from another task writes the
-    // runtime's eventfd every time (a system call and an extra turn of the poll loop).
+    // One runtime thread, for start-up, the signals, a stream link's reader and the servo
+    // bus's reopening; the loop itself runs on a thread of its own (`shell::run`) and sleeps
+    // in `poll`, not on this runtime's timer.
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;

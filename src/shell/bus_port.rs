@@ -98,9 +98,10 @@ impl BusPort {
         }
     }
 
-    /// While lost: starts an attempt when one is due, and returns the bus when an attempt
-    /// succeeded (the port is then open again).
-    pub async fn poll_reopen(
+    /// While lost: starts an attempt when one is due (a task on the async runtime, so the
+    /// loop goes on meanwhile), and returns the bus when an attempt succeeded (the port is
+    /// then open again). Called from the loop's thread, outside the runtime.
+    pub fn poll_reopen(
         &mut self,
         now_s: f64,
         path: &str,
@@ -124,7 +125,10 @@ impl BusPort {
                 None
             }
             Some(task) if task.is_finished() => {
-                let outcome = task.await.unwrap_or_else(|e| Err(anyhow::anyhow!(e)));
+                // Finished: the wait returns at once.
+                let outcome = tokio::runtime::Handle::current()
+                    .block_on(task)
+                    .unwrap_or_else(|e| Err(anyhow::anyhow!(e)));
                 *attempt = None;
                 match outcome {
                     Ok(bus) => {

@@ -1,17 +1,19 @@
 //! The autopilot link: MAVLink 2 frames over UDP (our own socket, so that each frame's sender
 //! address is known and output goes where [`crate::routing::Router`] says), or over TCP and
 //! serial through the `mavlink` crate's connection (one peer: nothing to route). Optional
-//! MAVLink 2 signing. The main loop waits on the link ([`Link::readable`]) and then takes
-//! every message that has come in one turn ([`Link::receive_waiting`]), each decoded with its
-//! raw frame (for the tlog) and its sender's address. A datagram link is read by the loop
-//! itself, straight from the socket until it is empty, a burst per system call
+//! MAVLink 2 signing. The main loop polls the link's descriptor ([`Link::wait_fd`]) and then
+//! takes every message that has come in one turn ([`Link::receive_waiting`]), each decoded
+//! with its raw frame (for the tlog) and its sender's address. A datagram link is read by the
+//! loop itself, straight from the socket until it is empty, a burst per system call
 //! ([`super::datagrams`]): no task in between, so the datagrams of one burst cost one wake-up
 //! and usually one call, and a cycle never waits for another task to hand over the sample it
-//! follows. A stream link's bytes are framed by the `mavlink` crate on a reader
-//! task. Frames are encoded here, with our own sequence numbers and signatures, so what the
-//! tlog records is byte for byte what was sent.
+//! follows. A stream link's bytes are framed by the `mavlink` crate on a reader task of the
+//! async runtime, which rings the loop's bell ([`super::wait`]) for each message. Frames are
+//! encoded here, with our own sequence numbers and signatures, so what the tlog records is
+//! byte for byte what was sent.
 
 use std::net::SocketAddr;
+use std::os::fd::{AsFd as _, BorrowedFd};
 use std::sync::Arc;
 
 use anyhow::Context as _;
@@ -20,12 +22,11 @@ use mavlink::{
     AsyncMavConnection, MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, MavlinkReader,
     MavlinkVersion, Message, SigningConfig, SigningData,
 };
-use tokio::io::Interest;
-use tokio::io::unix::AsyncFd;
 use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 
 use super::datagrams::{self, Batch};
+use super::wait::{self, Bell, Ringer};
 use crate::routing::{AllowList, Router};
 
 /// A stream connection of the `mavlink` crate, shared between the reader task and the sender.
@@ -35,10 +36,10 @@ enum Transport {
     /// `udpin:` (listens; destinations from the routing table) or `udpout:`/`udpbcast:` (a
     /// fixed destination besides).
     Datagram {
-        /// Non-blocking, registered with tokio's reactor for reading only: [`Link::readable`]
-        /// waits on it. Sends go straight out (a UDP send does not wait, and a socket also
-        /// watched for writing would wake the loop each time its send buffer drained).
-        socket: AsyncFd<std::net::UdpSocket>,
+        /// Non-blocking; the loop polls it for reading only. Sends go straight out (a UDP
+        /// send does not wait, and a socket also watched for writing would wake the loop each
+        /// time its send buffer drained).
+        socket: std::net::UdpSocket,
         /// The receive buffers.
         batch: Box<Batch>,
         fixed: Option<SocketAddr>,
@@ -49,9 +50,11 @@ enum Transport {
     Stream {
         conn: StreamConnection,
         inbox: mpsc::Receiver<Received>,
-        /// The message [`Link::readable`] took off the inbox to know that one had come.
-        first: Option<Box<Received>>,
+        /// Rung by the reader for each message it puts in the inbox.
+        bell: Bell,
         reader: JoinHandle<()>,
+        /// The runtime the connection's I/O belongs to, for sending from the loop's thread.
+        runtime: tokio::runtime::Handle,
     },
 }
 
@@ -100,9 +103,6 @@ pub async fn connect(url: &str, signing_key: Option<[u8; 32]>) -> anyhow::Result
             if mode == "udpbcast" {
                 socket.set_broadcast(true)?;
             }
-            // SAFETY: the AsyncFd owns the socket, whose descriptor stays open and the same
-            // until the AsyncFd is dropped.
-            let socket = unsafe { AsyncFd::register_with_interest(socket, Interest::READABLE) }?;
             Transport::Datagram {
                 socket,
                 batch: Box::new(Batch::new()),
@@ -118,12 +118,14 @@ pub async fn connect(url: &str, signing_key: Option<[u8; 32]>) -> anyhow::Result
             conn.setup_signing(config.clone());
             let conn = Arc::new(conn);
             let (tx, inbox) = mpsc::channel(256);
-            let reader = tokio::spawn(read_stream(conn.clone(), tx));
+            let (ringer, bell) = wait::bell()?;
+            let reader = tokio::spawn(read_stream(conn.clone(), tx, ringer));
             Transport::Stream {
                 conn,
                 inbox,
-                first: None,
+                bell,
                 reader,
+                runtime: tokio::runtime::Handle::current(),
             }
         }
     };
@@ -177,8 +179,9 @@ impl Link {
 
     /// Sends one frame: to each of `destinations` on a datagram link (the router's), to the
     /// peer on a stream link. Returns whether it went anywhere (a datagram link with no
-    /// destination yet, or a `tcpin:` link with no client, sends nothing).
-    pub async fn send(
+    /// destination yet, or a `tcpin:` link with no client, sends nothing). Called from the
+    /// loop's thread, outside the async runtime (a stream link's send waits on it there).
+    pub fn send(
         &self,
         frame: &MAVLinkV2MessageRaw,
         destinations: &[SocketAddr],
@@ -187,7 +190,7 @@ impl Link {
             Transport::Datagram { socket, .. } => {
                 let mut result = Ok(false);
                 for to in destinations {
-                    match socket.get_ref().send_to(frame.raw_bytes(), to) {
+                    match socket.send_to(frame.raw_bytes(), to) {
                         Ok(_) => {
                             result = result.map(|_| true);
                         }
@@ -196,32 +199,20 @@ impl Link {
                 }
                 result
             }
-            Transport::Stream { conn, .. } => conn
-                .send_raw(&MAVLinkMessageRaw::V2(*frame))
-                .await
+            Transport::Stream { conn, runtime, .. } => runtime
+                .block_on(conn.send_raw(&MAVLinkMessageRaw::V2(*frame)))
                 .map(|n| n > 0)
                 .map_err(std::io::Error::other),
         }
     }
 
-    /// Waits until a message may have come: the socket is readable (datagram links) or the
-    /// reader task has framed one (stream links). Cancel-safe (the loop selects on it with
-    /// its timers); a stream link whose reader has ended never wakes.
-    pub async fn readable(&mut self) {
-        match &mut self.transport {
-            Transport::Datagram { socket, .. } => {
-                // An error here is the socket's, and the receive that follows reports it.
-                let _ = socket.readable().await;
-            }
-            Transport::Stream { inbox, first, .. } => {
-                if first.is_some() {
-                    return;
-                }
-                match inbox.recv().await {
-                    Some(m) => *first = Some(Box::new(m)),
-                    None => std::future::pending().await,
-                }
-            }
+    /// The descriptor that becomes readable when a message may have come: the socket
+    /// (datagram links) or the reader's bell (stream links; a reader that has ended never
+    /// rings).
+    pub fn wait_fd(&self) -> BorrowedFd<'_> {
+        match &self.transport {
+            Transport::Datagram { socket, .. } => socket.as_fd(),
+            Transport::Stream { bell, .. } => bell.as_fd(),
         }
     }
 
@@ -243,7 +234,7 @@ impl Link {
             } => {
                 let mut taken = 0;
                 while taken < DATAGRAMS_PER_TURN {
-                    let n = match receive_batch(socket, batch) {
+                    let n = match batch.receive(socket) {
                         Ok(n) => n,
                         Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return,
                         Err(e) => {
@@ -273,8 +264,9 @@ impl Link {
                     }
                 }
             }
-            Transport::Stream { inbox, first, .. } => {
-                out.extend(first.take().map(|m| *m));
+            Transport::Stream { inbox, bell, .. } => {
+                // Cleared first: a message put in after this rings again.
+                bell.clear();
                 while let Ok(m) = inbox.try_recv() {
                     out.push(m);
                 }
@@ -288,45 +280,6 @@ impl Drop for Link {
         if let Transport::Stream { reader, .. } = &self.transport {
             reader.abort();
         }
-    }
-}
-
-/// The datagrams waiting in the socket, up to a batch (`Ok(n)`, `n` short of a batch once the
-/// socket is empty), or `WouldBlock` if there were none. The read goes through tokio's
-/// readiness while tokio believes the socket readable, so that finding it empty clears that
-/// belief (and [`Link::readable`] sleeps until the next datagram); otherwise it goes to the
-/// socket directly, since tokio's belief is only as fresh as the loop's last sleep.
-///
-/// A short batch clears the readiness as `WouldBlock` would, without the call that would
-/// return it. That loses no datagram: the socket was empty when the batch returned, and a
-/// datagram that comes after that, even before the readiness is cleared, queues the socket on
-/// the epoll instance's ready list again (tokio registers it edge-triggered, and each arrival
-/// is an edge), so the next `epoll_wait` reports it and tokio sets the readiness anew, with a
-/// new tick; tokio clears only the readiness of the tick this read was woken by
-/// (`ScheduledIo::clear_readiness`), so a reactor running on another thread meanwhile cannot
-/// have its news cleared either. (`Link` tests this with a datagram sent right after a read.)
-fn receive_batch(
-    socket: &AsyncFd<std::net::UdpSocket>,
-    batch: &mut Batch,
-) -> std::io::Result<usize> {
-    let mut asked = false;
-    let mut short = None;
-    match socket.try_io(Interest::READABLE, |s| {
-        asked = true;
-        match batch.receive(s)? {
-            n if n < datagrams::SLOTS => {
-                short = Some(n);
-                Err(std::io::ErrorKind::WouldBlock.into())
-            }
-            n => Ok(n),
-        }
-    }) {
-        Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => match short {
-            Some(n) => Ok(n),
-            None if !asked => batch.receive(socket.get_ref()),
-            None => Err(e),
-        },
-        result => result,
     }
 }
 
@@ -347,7 +300,7 @@ fn datagram_messages(
     }
 }
 
-async fn read_stream(conn: StreamConnection, tx: mpsc::Sender<Received>) {
+async fn read_stream(conn: StreamConnection, tx: mpsc::Sender<Received>, bell: Ringer) {
     loop {
         let raw = match conn.recv_raw().await {
             Ok(raw) => raw,
@@ -370,6 +323,7 @@ async fn read_stream(conn: StreamConnection, tx: mpsc::Sender<Received>) {
         if tx.send(received).await.is_err() {
             return;
         }
+        bell.ring();
     }
 }
 
@@ -405,6 +359,7 @@ fn decode(raw: &MAVLinkMessageRaw, from: Option<SocketAddr>) -> Option<Received>
 mod tests {
     use super::*;
     use mavlink::dialects::ardupilotmega::{ATTITUDE_QUATERNION_DATA, HEARTBEAT_DATA};
+    use std::os::fd::AsFd;
     use std::time::Duration;
 
     fn frame(sequence: u8, message: &MavMessage) -> Vec<u8> {
@@ -423,17 +378,20 @@ mod tests {
         let Transport::Datagram { socket, .. } = &link.transport else {
             unreachable!("a udpin link is a datagram link")
         };
-        let at = socket.get_ref().local_addr().unwrap();
+        let at = socket.local_addr().unwrap();
         (link, at)
     }
 
-    async fn woken(link: &mut Link, within: Duration) -> bool {
-        tokio::time::timeout(within, link.readable()).await.is_ok()
+    /// Whether the loop's wait on the link would end within `within`.
+    fn woken(link: &Link, within: Duration) -> bool {
+        let (_ringer, stop) = wait::bell().unwrap();
+        wait::wait(link.wait_fd(), stop.as_fd(), within.as_secs_f64())
+            .unwrap()
+            .link
     }
 
     /// A burst of datagrams (one with two frames) is taken in one wake-up, every message in
-    /// order, and the link then sleeps until the next datagram: finding the socket empty
-    /// clears the readiness the wait was woken by.
+    /// order, and the link then sleeps until the next datagram.
     #[tokio::test]
     async fn a_burst_is_taken_in_one_turn_and_the_link_then_sleeps_until_the_next_datagram() {
         let (mut link, at) = udpin().await;
@@ -446,7 +404,7 @@ mod tests {
         let mut two = frame(5, &heartbeat);
         two.extend(frame(6, &attitude));
         peer.send_to(&two, at).unwrap();
-        assert!(woken(&mut link, Duration::from_secs(5)).await);
+        assert!(woken(&link, Duration::from_secs(5)));
         let mut out = Vec::new();
         link.receive_waiting(&AllowList::default(), &mut out);
         let sequences: Vec<u8> = out.iter().map(|m| m.header.sequence).collect();
@@ -457,11 +415,11 @@ mod tests {
         );
         assert!(matches!(out[5].message, MavMessage::HEARTBEAT(_)));
         assert!(
-            !woken(&mut link, Duration::from_millis(50)).await,
+            !woken(&link, Duration::from_millis(50)),
             "woken with nothing to read"
         );
         peer.send_to(&frame(7, &heartbeat), at).unwrap();
-        assert!(woken(&mut link, Duration::from_secs(5)).await);
+        assert!(woken(&link, Duration::from_secs(5)));
         out.clear();
         link.receive_waiting(&AllowList::default(), &mut out);
         assert_eq!(out.len(), 1);
@@ -469,8 +427,7 @@ mod tests {
 
     /// Bursts that fill the batches exactly and one more than that are read whole in one turn;
     /// a datagram that comes after a read has found the socket empty, before the loop waits
-    /// again, still wakes it (the readiness a short batch clears is the old one), and so does
-    /// one that comes while it waits.
+    /// again, still wakes it, and so does one that comes while it waits.
     #[tokio::test]
     async fn full_batches_are_read_on_and_a_datagram_after_a_short_one_still_wakes() {
         let (mut link, at) = udpin().await;
@@ -483,7 +440,7 @@ mod tests {
                 peer.send_to(&frame(sequence, &heartbeat), at).unwrap();
                 sequence = sequence.wrapping_add(1);
             }
-            assert!(woken(&mut link, Duration::from_secs(5)).await);
+            assert!(woken(&link, Duration::from_secs(5)));
             out.clear();
             link.receive_waiting(&AllowList::default(), &mut out);
             assert_eq!(out.len(), burst, "a burst of {burst}");
@@ -491,30 +448,30 @@ mod tests {
             peer.send_to(&frame(sequence, &heartbeat), at).unwrap();
             sequence = sequence.wrapping_add(1);
             assert!(
-                woken(&mut link, Duration::from_secs(5)).await,
+                woken(&link, Duration::from_secs(5)),
                 "a datagram after a burst of {burst} did not wake the link"
             );
             out.clear();
             link.receive_waiting(&AllowList::default(), &mut out);
             assert_eq!(out.len(), 1);
-            assert!(!woken(&mut link, Duration::from_millis(50)).await);
+            assert!(!woken(&link, Duration::from_millis(50)));
         }
         // Sent while the link waits.
-        let wait = tokio::spawn(async move {
-            let woke = woken(&mut link, Duration::from_secs(5)).await;
+        let wait = std::thread::spawn(move || {
+            let woke = woken(&link, Duration::from_secs(5));
             (woke, link)
         });
-        tokio::time::sleep(Duration::from_millis(20)).await;
+        std::thread::sleep(Duration::from_millis(20));
         peer.send_to(&frame(sequence, &heartbeat), at).unwrap();
-        let (woke, mut link) = wait.await.unwrap();
+        let (woke, mut link) = wait.join().unwrap();
         assert!(woke);
         out.clear();
         link.receive_waiting(&AllowList::default(), &mut out);
         assert_eq!(out.len(), 1);
     }
 
-    /// Datagrams that came while the loop was not asleep (tokio's readiness has not seen
-    /// them) are read all the same, and so are those from allowed senders only.
+    /// Datagrams that came while the loop was not asleep are read without a wait first, and
+    /// only those from allowed senders.
     #[tokio::test]
     async fn what_came_without_a_wake_up_is_read_and_refused_senders_are_dropped() {
         let (mut link, at) = udpin().await;
@@ -524,7 +481,6 @@ mod tests {
         let allow = AllowList::parse(&[allowed.local_addr().unwrap().to_string()]).unwrap();
         refused.send_to(&frame(1, &heartbeat), at).unwrap();
         allowed.send_to(&frame(2, &heartbeat), at).unwrap();
-        // No wait on the link first: the reactor has not polled the socket.
         let mut out = Vec::new();
         let deadline = std::time::Instant::now() + Duration::from_secs(5);
         while out.is_empty() && std::time::Instant::now() < deadline {

@@ -1,21 +1,24 @@
-//! The tokio shell of `aadc run`: owns the MAVLink link, the servo bus, the timers, the
-//! signals and the log files (written on their own thread, `log_writer`), and moves bytes and
-//! time between them and the core. Nothing here decides anything; the core does.
+//! The shell of `aadc run`: owns the MAVLink link, the servo bus, the timers, the signals and
+//! the log files (written on their own thread, `log_writer`), and moves bytes and time between
+//! them and the core. Nothing here decides anything; the core does. Start-up, the signals, a
+//! stream link's reader and the servo bus's reopening run on tokio; the loop runs on a thread
+//! of its own and sleeps in one `poll` with the daemon's deadline as its timeout (`wait`).
 
 mod bus_port;
 mod datagrams;
 pub mod log_writer;
 pub mod mavlink_link;
 pub mod servo;
+mod wait;
 
+use std::os::fd::AsFd as _;
 use std::path::PathBuf;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::Context as _;
 use mavlink::Message as _;
 use mavlink::dialects::ardupilotmega::MavSeverity;
 use tokio::signal::unix::{SignalKind, signal};
-use tokio::time::Instant;
 
 use crate::config::Config;
 use crate::core::{Core, CoreSettings, CycleRecord, SolverPlanner};
@@ -239,92 +242,116 @@ pub async fn run_until(
     };
     eprintln!("aadc run: ready");
 
-    let mut servo_bytes = [0u8; 512];
-    let mut to_servos = Vec::with_capacity(128);
-    tokio::pin!(stop);
-    loop {
-        let deadline = epoch + Duration::from_secs_f64(daemon.poll_timeout().max(0.0));
-        tokio::select! {
-            biased;
-            _ = &mut stop => break,
-            _ = link.readable() => {}
-            _ = tokio::time::sleep_until(deadline) => {}
-        }
-        // Every wake-up follows the daemon's calling contract: every message that has come,
-        // the servos' replies so far, the time, then what it has to send. The time is the
-        // wake-up's, taken before the messages: a host that holds the daemon off the CPU
-        // between taking them and the cycle must not make the cycle judge the streams at a
-        // later instant than what it has been handed. All messages of a wake-up are taken in
-        // it (`Link::receive_waiting`), so a burst of datagrams costs one wake-up and the
-        // cycle runs on the one its sample came in.
-        let wake_s = now();
-        link.receive_waiting(&allow, &mut received);
-        for mut m in received.drain(..) {
-            if let Some(to) = take_message(&mut daemon, router.as_mut(), &mut logs, wake_s, &mut m)
+    let (ringer, stop_bell) = wait::bell().context("cannot create the loop's stop bell")?;
+    let (ended_tx, mut ended) = tokio::sync::oneshot::channel();
+    let runtime = tokio::runtime::Handle::current();
+    let turns = move || {
+        // The reopening's tasks and a stream link's sends go to the runtime.
+        let _runtime = runtime.enter();
+        let config = &options.config;
+        let now = || epoch.elapsed().as_secs_f64();
+        let mut servo_bytes = [0u8; 512];
+        let mut to_servos = Vec::with_capacity(128);
+        loop {
+            let woken = wait::wait(
+                link.wait_fd(),
+                stop_bell.as_fd(),
+                daemon.poll_timeout() - now(),
+            )
+            .context("the loop's wait")?;
+            if woken.stop {
+                break;
+            }
+            // Every wake-up follows the daemon's calling contract: every message that has
+            // come, the servos' replies so far, the time, then what it has to send. The time
+            // is the wake-up's, taken before the messages: a host that holds the daemon off
+            // the CPU between taking them and the cycle must not make the cycle judge the
+            // streams at a later instant than what it has been handed. All messages of a
+            // wake-up are taken in it (`Link::receive_waiting`), so a burst of datagrams costs
+            // one wake-up and the cycle runs on the one its sample came in.
+            let wake_s = now();
+            link.receive_waiting(&allow, &mut received);
+            for mut m in received.drain(..) {
+                if let Some(to) =
+                    take_message(&mut daemon, router.as_mut(), &mut logs, wake_s, &mut m)
+                {
+                    send_queued(&mut daemon, &mut link, &mut logs, &[to], now());
+                }
+            }
+            // The core faults on the silence while the port is gone. Read only what can be
+            // of use (a read is a system call; most wake-ups come before the replies can
+            // have).
+            while let Some(p) = port.port().filter(|_| daemon.awaits_servo_bytes(now())) {
+                match p.read_now(&mut servo_bytes) {
+                    Ok(0) => break,
+                    Ok(n) => daemon.handle_servo_bytes(&servo_bytes[..n]),
+                    Err(e) => port.lose(now(), &options.servo_path, &e),
+                }
+            }
+            if let Some((timing, mode)) =
+                port.poll_reopen(now(), &options.servo_path, config.servos.baud, &setup)
             {
-                send_queued(&mut daemon, &mut link, &mut logs, &[to], now()).await;
+                daemon.reset_servo_bus(timing, mode);
+                tracing::info!(
+                    "servo bus {} reopened ({mode:?} Sync Read)",
+                    options.servo_path
+                );
+                daemon.notify(MavSeverity::MAV_SEVERITY_NOTICE, "AADC: servo bus reopened");
+            }
+            daemon.handle_timeout(wake_s);
+            to_servos.clear();
+            while daemon.poll_servo_transmit(&mut to_servos) {}
+            if !to_servos.is_empty()
+                && let Some(p) = port.port()
+                && let Err(e) = p.write_now(&to_servos)
+            {
+                port.lose(now(), &options.servo_path, &e);
+            }
+            while let Some(Event::GripperFailed { id, error }) = daemon.poll_event() {
+                tracing::error!("gripper servo {id}: {error}");
+            }
+            if let Some(router) = &router {
+                router.destinations(now(), daemon.core().autopilot_id(), &mut destinations);
+            }
+            send_queued(&mut daemon, &mut link, &mut logs, &destinations, now());
+            let t = now();
+            while let Some(r) = daemon.poll_log() {
+                logs.cycle(&mut daemon, t, r);
             }
         }
-        // The core faults on the silence while the port is gone. Read only what can be of
-        // use (a read is a system call; most wake-ups come before the replies can have).
-        while let Some(p) = port.port().filter(|_| daemon.awaits_servo_bytes(now())) {
-            match p.read_now(&mut servo_bytes) {
-                Ok(0) => break,
-                Ok(n) => daemon.handle_servo_bytes(&servo_bytes[..n]),
-                Err(e) => port.lose(now(), &options.servo_path, &e),
-            }
-        }
-        if let Some((timing, mode)) = port
-            .poll_reopen(now(), &options.servo_path, config.servos.baud, &setup)
-            .await
-        {
-            daemon.reset_servo_bus(timing, mode);
-            tracing::info!(
-                "servo bus {} reopened ({mode:?} Sync Read)",
-                options.servo_path
+        // Hold: no further goals go out; the servos keep the last one with torque on.
+        logs.close();
+        if let Some(router) = router.as_ref().filter(|r| r.spoofed_frames() > 0) {
+            tracing::warn!(
+                "{} MAVLink frames dropped: their ids belong to another address",
+                router.spoofed_frames()
             );
-            daemon.notify(MavSeverity::MAV_SEVERITY_NOTICE, "AADC: servo bus reopened");
         }
-        daemon.handle_timeout(wake_s);
-        to_servos.clear();
-        while daemon.poll_servo_transmit(&mut to_servos) {}
-        if !to_servos.is_empty()
-            && let Some(p) = port.port()
-            && let Err(e) = p.write_now(&to_servos)
-        {
-            port.lose(now(), &options.servo_path, &e);
-        }
-        while let Some(Event::GripperFailed { id, error }) = daemon.poll_event() {
-            tracing::error!("gripper servo {id}: {error}");
-        }
-        if let Some(router) = &router {
-            router.destinations(now(), daemon.core().autopilot_id(), &mut destinations);
-        }
-        send_queued(&mut daemon, &mut link, &mut logs, &destinations, now()).await;
-        let t = now();
-        while let Some(r) = daemon.poll_log() {
-            logs.cycle(&mut daemon, t, r);
-        }
-    }
-    // Hold: no further goals go out; the servos keep the last one with torque on.
-    logs.close();
-    if let Some(router) = router.as_ref().filter(|r| r.spoofed_frames() > 0) {
-        tracing::warn!(
-            "{} MAVLink frames dropped: their ids belong to another address",
-            router.spoofed_frames()
+        tracing::info!(
+            "stopped: {:?}, {} goal sets superseded while the bus was busy",
+            daemon.core().counters(),
+            daemon.superseded_goals()
         );
+        anyhow::Ok(())
+    };
+    std::thread::Builder::new()
+        .name("aadc-loop".into())
+        .spawn(move || {
+            let _ = ended_tx.send(turns());
+        })
+        .context("cannot start the loop's thread")?;
+    let loop_ended = || anyhow::anyhow!("the loop's thread ended without a result");
+    tokio::pin!(stop);
+    tokio::select! {
+        result = &mut ended => return result.map_err(|_| loop_ended())?,
+        _ = &mut stop => ringer.ring(),
     }
-    tracing::info!(
-        "stopped: {:?}, {} goal sets superseded while the bus was busy",
-        daemon.core().counters(),
-        daemon.superseded_goals()
-    );
-    Ok(())
+    ended.await.map_err(|_| loop_ended())?
 }
 
 /// Sends everything the daemon has queued to `destinations` (ignored on a stream link) and
 /// records it in the tlog.
-async fn send_queued(
+fn send_queued(
     daemon: &mut Daemon,
     link: &mut mavlink_link::Link,
     logs: &mut Logs,
@@ -337,7 +364,7 @@ async fn send_queued(
             tracing::info!("{}", t.text.to_str().unwrap_or(""));
         }
         let frame = link.encode(&header, &m);
-        let sent = match link.send(&frame, destinations).await {
+        let sent = match link.send(&frame, destinations) {
             Ok(sent) => sent,
             Err(e) => {
                 tracing::warn!("MAVLink send: {e}");
