@@ -12,6 +12,7 @@ use mavlink::dialects::ardupilotmega::{
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 use crate::config::{RateSource, TorqueSource};
+use crate::routing::FrameKind;
 use crate::thrust_model::{PWM_LIMITS_US, ThrustModel};
 
 /// Whether a heartbeat is an autopilot's (not a ground station's or a companion computer's).
@@ -39,16 +40,41 @@ pub fn torque_source_message(source: TorqueSource) -> (u32, &'static str) {
 }
 
 /// Every message id a torque source arrives in.
-pub fn torque_source_messages(source: TorqueSource) -> Vec<u32> {
+pub fn torque_source_messages(source: TorqueSource) -> &'static [u32] {
     match source {
-        TorqueSource::EscTelemetry => vec![
+        TorqueSource::ActuatorOutputStatus => &[ACTUATOR_OUTPUT_STATUS_DATA::ID],
+        TorqueSource::ServoOutputRaw => &[SERVO_OUTPUT_RAW_DATA::ID],
+        TorqueSource::EscStatus => &[ESC_STATUS_DATA::ID],
+        TorqueSource::EscTelemetry => &[
             ESC_TELEMETRY_1_TO_4_DATA::ID,
             ESC_TELEMETRY_5_TO_8_DATA::ID,
             ESC_TELEMETRY_9_TO_12_DATA::ID,
             ESC_TELEMETRY_13_TO_16_DATA::ID,
         ],
-        other => vec![torque_source_message(other).0],
     }
+}
+
+/// Every torque source.
+pub const TORQUE_SOURCES: [TorqueSource; 4] = [
+    TorqueSource::ActuatorOutputStatus,
+    TorqueSource::ServoOutputRaw,
+    TorqueSource::EscStatus,
+    TorqueSource::EscTelemetry,
+];
+
+/// Whether the daemon takes messages with this id at all, whatever its configuration: a
+/// heartbeat, a request to it (parameters and commands, [`FrameKind::Request`]), the attitude,
+/// the raw gyro, any torque source. The link parses no other message (it still routes and
+/// records the frame): an autopilot streams many the daemon has no use for (ATTITUDE,
+/// LOCAL_POSITION_NED, ... at up to 100 Hz each), and decoding them cost more than the rest
+/// of their way.
+pub fn is_taken(message_id: u32) -> bool {
+    FrameKind::of_message_id(message_id) != FrameKind::Other
+        || message_id == ATTITUDE_QUATERNION_DATA::ID
+        || message_id == HIGHRES_IMU_DATA::ID
+        || TORQUE_SOURCES
+            .iter()
+            .any(|s| torque_source_messages(*s).contains(&message_id))
 }
 
 /// Whether an autopilot of this kind sends the torque source at all: ArduPilot has no
@@ -374,6 +400,44 @@ mod tests {
             thrust_model: ThrustModel::from_config(&v),
             omega_max_rad_s: 1100.0,
         })
+    }
+
+    /// The link parses what any configuration asks for (its streams, every message of its
+    /// torque source), the heartbeats and the requests; not the streams an autopilot sends
+    /// unasked.
+    #[test]
+    fn what_any_configuration_reads_is_taken_and_the_unasked_streams_are_not() {
+        use mavlink::dialects::ardupilotmega::{
+            ATTITUDE_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, LOCAL_POSITION_NED_DATA,
+            PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA, SYS_STATUS_DATA,
+        };
+        for rate in [RateSource::AttitudeQuaternion, RateSource::HighresImu] {
+            for torque in TORQUE_SOURCES {
+                for s in required_streams(rate, torque, 200.0, 200.0) {
+                    assert!(is_taken(s.message_id), "{} ({rate:?}, {torque:?})", s.name);
+                }
+                for &id in torque_source_messages(torque) {
+                    assert!(is_taken(id), "{id} of {torque:?}");
+                }
+            }
+        }
+        for id in [
+            HEARTBEAT_DATA::ID,
+            PARAM_REQUEST_LIST_DATA::ID,
+            PARAM_REQUEST_READ_DATA::ID,
+            PARAM_SET_DATA::ID,
+            COMMAND_LONG_DATA::ID,
+            COMMAND_INT_DATA::ID,
+        ] {
+            assert!(is_taken(id), "{id}");
+        }
+        for id in [
+            ATTITUDE_DATA::ID,
+            LOCAL_POSITION_NED_DATA::ID,
+            SYS_STATUS_DATA::ID,
+        ] {
+            assert!(!is_taken(id), "{id}");
+        }
     }
 
     #[test]

@@ -27,6 +27,7 @@ use tokio::task::JoinHandle;
 
 use super::datagrams::{self, Batch};
 use super::wait::{self, Bell, Ringer};
+use crate::core::inputs;
 use crate::routing::{AllowList, Router};
 
 /// A stream connection of the `mavlink` crate, shared between the reader task and the sender.
@@ -72,7 +73,10 @@ pub struct Link {
 /// One received message.
 pub struct Received {
     pub header: MavHeader,
-    pub message: MavMessage,
+    pub message_id: u32,
+    /// `None` for a message the daemon does not take ([`inputs::is_taken`]): not parsed,
+    /// routed and recorded all the same.
+    pub message: Option<MavMessage>,
     /// The frame carried a signature the link verified.
     pub signed: bool,
     /// The sender's address on a datagram link.
@@ -336,7 +340,11 @@ pub fn frame_bytes(raw: &MAVLinkMessageRaw) -> &[u8] {
 }
 
 fn decode(raw: &MAVLinkMessageRaw, from: Option<SocketAddr>) -> Option<Received> {
-    let message = MavMessage::parse(raw.version(), raw.message_id(), raw.payload()).ok()?;
+    let message_id = raw.message_id();
+    let message = match inputs::is_taken(message_id) {
+        true => Some(MavMessage::parse(raw.version(), message_id, raw.payload()).ok()?),
+        false => None,
+    };
     let signed = match raw {
         MAVLinkMessageRaw::V2(v2) => v2.incompatibility_flags() & 0x01 != 0,
         MAVLinkMessageRaw::V1(_) => false,
@@ -348,6 +356,7 @@ fn decode(raw: &MAVLinkMessageRaw, from: Option<SocketAddr>) -> Option<Received>
     };
     Some(Received {
         header,
+        message_id,
         message,
         signed,
         from,
@@ -358,7 +367,10 @@ fn decode(raw: &MAVLinkMessageRaw, from: Option<SocketAddr>) -> Option<Received>
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mavlink::dialects::ardupilotmega::{ATTITUDE_QUATERNION_DATA, HEARTBEAT_DATA};
+    use mavlink::MessageData;
+    use mavlink::dialects::ardupilotmega::{
+        ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, HEARTBEAT_DATA,
+    };
     use std::os::fd::AsFd;
     use std::time::Duration;
 
@@ -413,7 +425,7 @@ mod tests {
             out.iter()
                 .all(|m| m.from == Some(peer.local_addr().unwrap()))
         );
-        assert!(matches!(out[5].message, MavMessage::HEARTBEAT(_)));
+        assert!(matches!(out[5].message, Some(MavMessage::HEARTBEAT(_))));
         assert!(
             !woken(&link, Duration::from_millis(50)),
             "woken with nothing to read"
@@ -423,6 +435,17 @@ mod tests {
         out.clear();
         link.receive_waiting(&AllowList::default(), &mut out);
         assert_eq!(out.len(), 1);
+        // A message the daemon does not take comes unparsed, with its frame for the tlog.
+        let unused = MavMessage::ATTITUDE(ATTITUDE_DATA::default());
+        let sent = frame(8, &unused);
+        peer.send_to(&sent, at).unwrap();
+        assert!(woken(&link, Duration::from_secs(5)));
+        out.clear();
+        link.receive_waiting(&AllowList::default(), &mut out);
+        assert_eq!(out.len(), 1);
+        assert_eq!(out[0].message_id, ATTITUDE_DATA::ID);
+        assert!(out[0].message.is_none());
+        assert_eq!(out[0].frame, sent);
     }
 
     /// Bursts that fill the batches exactly and one more than that are read whole in one turn;

@@ -16,7 +16,6 @@ use std::path::PathBuf;
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::Context as _;
-use mavlink::Message as _;
 use mavlink::dialects::ardupilotmega::MavSeverity;
 use tokio::signal::unix::{SignalKind, signal};
 
@@ -397,7 +396,7 @@ fn take_message(
         let Ok(system_id) = u8::try_from(m.header.system_id) else {
             return None;
         };
-        let kind = FrameKind::of_message_id(m.message.message_id());
+        let kind = FrameKind::of_message_id(m.message_id);
         match router.on_frame(now_s, from, system_id, m.header.component_id, kind) {
             Verdict::Accept => reply_to = (kind == FrameKind::Request).then_some(from),
             Verdict::NotAllowed => return None,
@@ -416,6 +415,8 @@ fn take_message(
         }
     }
     logs.frame(daemon, now_s, std::mem::take(&mut m.frame));
-    daemon.handle_mavlink(now_s, &m.header, &m.message, m.signed);
+    if let Some(message) = &m.message {
+        daemon.handle_mavlink(now_s, &m.header, message, m.signed);
+    }
     reply_to
 }
