@@ -13,7 +13,13 @@ import time
 import pytest
 from daemon_peers import AP_SYSID, DAEMON_COMP, Autopilot, mavutil, signing_lines, start_daemon
 
-FLIGHT_LOG_FIELDS = 25
+# The flight log's columns as the README documents them: every line has as many fields.
+FLIGHT_LOG_HEADER = (
+    "t_s,state,qw,qx,qy,qz,p_rad_s,q_rad_s,r_rad_s,tau_lum_x_nm,tau_lum_y_nm,tau_lum_z_nm,"
+    "tau_target_x_nm,tau_target_y_nm,tau_target_z_nm,q1_cmd_rad,q2_cmd_rad,q3_cmd_rad,q4_cmd_rad,"
+    "q1_meas_rad,q2_meas_rad,q3_meas_rad,q4_meas_rad,solve_us,solver_status,authority_roll,"
+    "authority_pitch"
+)
 KEY = hashlib.sha256(b"aadc tlog test").digest()
 
 
@@ -45,7 +51,9 @@ def csv_lines(logs):
     text = csv.read_text()
     assert text.endswith("\n"), "the flight log ends in a torn line"
     lines = text.splitlines()
-    assert all(len(line.split(",")) == FLIGHT_LOG_FIELDS for line in lines), "a torn line"
+    assert lines[0] == FLIGHT_LOG_HEADER
+    fields = FLIGHT_LOG_HEADER.count(",") + 1
+    assert all(len(line.split(",")) == fields for line in lines), "a torn line"
     return lines
 
 
@@ -133,7 +141,7 @@ def test_a_full_disk_tears_nothing_warns_once_resumes_and_sigterm_exits_0(tmp_pa
         assert run.wait(timeout=10) == 0, (tmp_path / "aadc-run.stderr").read_text()
 
     lines = csv_lines(logs)
-    assert lines[0].startswith("t_s,state") and len(lines) >= csv_before_stop
+    assert len(lines) >= csv_before_stop
     times = [float(line.split(",")[0]) for line in lines[1:]]
     assert all(b > a for a, b in zip(times, times[1:]))
     walk_tlog(next(logs.glob("aadc-*.tlog")).read_bytes())
