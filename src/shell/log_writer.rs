@@ -53,8 +53,38 @@ pub enum Record {
     Frame {
         now_s: f64,
         unix_us: u64,
-        frame: Vec<u8>,
+        frame: FrameBytes,
     },
+}
+
+/// One MAVLink frame's bytes, held inline: a frame goes from the link to the writer thread
+/// without a heap allocation (one per frame in both directions at 200 Hz).
+#[derive(Clone, Copy)]
+pub struct FrameBytes {
+    bytes: [u8; mavlink::consts::MAX_FRAME_SIZE],
+    len: u16,
+}
+
+impl FrameBytes {
+    /// A copy of `frame`; `None` if it is longer than any MAVLink frame.
+    pub fn new(frame: &[u8]) -> Option<FrameBytes> {
+        let mut bytes = [0; mavlink::consts::MAX_FRAME_SIZE];
+        bytes.get_mut(..frame.len())?.copy_from_slice(frame);
+        Some(FrameBytes {
+            bytes,
+            len: frame.len() as u16,
+        })
+    }
+
+    pub fn as_slice(&self) -> &[u8] {
+        &self.bytes[..usize::from(self.len)]
+    }
+}
+
+impl std::fmt::Debug for FrameBytes {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_tuple("FrameBytes").field(&self.as_slice()).finish()
+    }
 }
 
 impl Record {
@@ -94,7 +124,7 @@ impl LogFiles for Files {
                 unix_us,
                 frame,
             } => self.tlog.as_mut()?.append(now_s, |buffer| {
-                crate::tlog::encode_record(buffer, unix_us, &frame)
+                crate::tlog::encode_record(buffer, unix_us, frame.as_slice())
             }),
         };
         outage.map(|o| (kind, o))

@@ -7,10 +7,11 @@
 //! loop itself, straight from the socket until it is empty, a burst per system call
 //! ([`super::datagrams`]): no task in between, so the datagrams of one burst cost one wake-up
 //! and usually one call, and a cycle never waits for another task to hand over the sample it
-//! follows. A stream link's bytes are framed by the `mavlink` crate on a reader task of the
-//! async runtime, which rings the loop's bell ([`super::wait`]) for each message. Frames are
-//! encoded here, with our own sequence numbers and signatures, so what the tlog records is
-//! byte for byte what was sent.
+//! follows. Its frames are cut from each datagram's bytes in place (the `mavlink` crate's
+//! reader would allocate a zeroed buffer per datagram). A stream link's bytes are framed by
+//! the `mavlink` crate on a reader task of the async runtime, which rings the loop's bell
+//! ([`super::wait`]) for each message. Frames are encoded here, with our own sequence numbers
+//! and signatures, so what the tlog records is byte for byte what was sent.
 
 use std::net::SocketAddr;
 use std::os::fd::{AsFd as _, BorrowedFd};
@@ -19,13 +20,14 @@ use std::sync::Arc;
 use anyhow::Context as _;
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::{
-    AsyncMavConnection, MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, MavlinkReader,
-    MavlinkVersion, Message, SigningConfig, SigningData,
+    AsyncMavConnection, MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message,
+    SigningConfig, SigningData,
 };
 use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 
 use super::datagrams::{self, Batch};
+use super::log_writer::FrameBytes;
 use super::wait::{self, Bell, Ringer};
 use crate::core::inputs;
 use crate::routing::{AllowList, Router};
@@ -82,7 +84,7 @@ pub struct Received {
     /// The sender's address on a datagram link.
     pub from: Option<SocketAddr>,
     /// The frame as it came (for the tlog).
-    pub frame: Vec<u8>,
+    pub frame: FrameBytes,
 }
 
 /// Opens the link. With a key, outgoing frames are signed and incoming signed frames are
@@ -287,20 +289,58 @@ impl Drop for Link {
     }
 }
 
-/// Appends the messages of one datagram from `from` to `out`; frames that do not decode (or
-/// whose signature fails) are skipped.
+/// Appends the messages of one datagram from `from` to `out`, framed straight from the
+/// datagram's bytes (no reader, no buffer on the heap: a datagram is already whole in
+/// memory). The framing is the `mavlink` crate's for MAVLink 2: a candidate starts at a start
+/// byte; one with unknown incompatibility flags or a bad CRC is retried from its next byte
+/// (a start byte inside it may begin a real frame); one whose signature fails is skipped
+/// whole; one that runs past the datagram's end ends it.
 fn datagram_messages(
     datagram: &[u8],
     from: SocketAddr,
     signing: Option<&SigningData>,
     out: &mut Vec<Received>,
 ) {
-    // The smallest read-ahead (one frame): the source is already in memory, and the default
-    // buffer, allocated zeroed for every datagram, cost more than decoding it.
-    let mut reader = MavlinkReader::with_capacity(0, datagram);
-    // Ends at the datagram's end (an EOF error); bad frames are skipped inside.
-    while let Ok(raw) = reader.read_raw_message_signed::<MavMessage>(MavlinkVersion::V2, signing) {
-        out.extend(decode(&raw, Some(from)));
+    use mavlink::consts::{CHECKSUM_SIZE, MAX_FRAME_SIZE, STX_SIZE, v2};
+    let mut at = 0;
+    while let Some(offset) = datagram[at..]
+        .iter()
+        .position(|&b| b == mavlink::MAV_STX_V2)
+    {
+        at += offset;
+        let candidate = &datagram[at..];
+        let [_, payload_len, flags, ..] = *candidate else {
+            return;
+        };
+        if flags & !v2::SUPPORTED_IFLAGS != 0 {
+            at += 1;
+            continue;
+        }
+        let header_len = match flags & v2::IFLAG_SYSID32 != 0 {
+            true => v2::MAX_HEADER_SIZE,
+            false => v2::MIN_HEADER_SIZE,
+        };
+        let signature_len = match flags & v2::IFLAG_SIGNED != 0 {
+            true => v2::SIGNATURE_SIZE,
+            false => 0,
+        };
+        let frame_len =
+            STX_SIZE + header_len + usize::from(payload_len) + CHECKSUM_SIZE + signature_len;
+        let Some(frame) = candidate.get(..frame_len) else {
+            return;
+        };
+        let mut bytes = [0; MAX_FRAME_SIZE];
+        bytes[..frame_len].copy_from_slice(frame);
+        let raw = MAVLinkV2MessageRaw::from_bytes_unparsed(bytes);
+        if !raw.has_valid_crc::<MavMessage>() {
+            at += 1;
+            continue;
+        }
+        at += frame_len;
+        if signing.is_some_and(|s| !s.verify_signature(&raw)) {
+            continue;
+        }
+        out.extend(decode(&MAVLinkMessageRaw::V2(raw), Some(from)));
     }
 }
 
@@ -360,17 +400,17 @@ fn decode(raw: &MAVLinkMessageRaw, from: Option<SocketAddr>) -> Option<Received>
         message,
         signed,
         from,
-        frame: frame_bytes(raw).to_vec(),
+        frame: FrameBytes::new(frame_bytes(raw))?,
     })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mavlink::MessageData;
     use mavlink::dialects::ardupilotmega::{
         ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, HEARTBEAT_DATA,
     };
+    use mavlink::{MavlinkReader, MessageData};
     use std::os::fd::AsFd;
     use std::time::Duration;
 
@@ -445,7 +485,7 @@ mod tests {
         assert_eq!(out.len(), 1);
         assert_eq!(out[0].message_id, ATTITUDE_DATA::ID);
         assert!(out[0].message.is_none());
-        assert_eq!(out[0].frame, sent);
+        assert_eq!(out[0].frame.as_slice(), sent);
     }
 
     /// Bursts that fill the batches exactly and one more than that are read whole in one turn;
@@ -511,5 +551,80 @@ mod tests {
         }
         let sequences: Vec<u8> = out.iter().map(|m| m.header.sequence).collect();
         assert_eq!(sequences, [2]);
+    }
+
+    /// The datagram framing agrees with the `mavlink` crate's reader on the same bytes, frame
+    /// for frame: whole frames, frames with a corrupted byte (bad CRC, a bad length, unknown
+    /// flags, a start byte moved), signed frames with a good and a bad signature, a frame cut
+    /// off at the datagram's end, garbage in between.
+    #[test]
+    fn datagram_framing_agrees_with_the_mavlink_reader() {
+        let key = [7u8; 32];
+        let signer = SigningData::from_config(SigningConfig::new(key, 0, true, false));
+        let attitude = MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA::default());
+        let heartbeat = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = move |n: usize| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % n as u64) as usize
+        };
+        for round in 0..400 {
+            let mut datagram = Vec::new();
+            for sequence in 0..(1 + next(5)) as u8 {
+                let message = if next(2) == 0 { &attitude } else { &heartbeat };
+                let header = MavHeader {
+                    system_id: 1,
+                    component_id: 1,
+                    sequence,
+                };
+                let mut raw = MAVLinkV2MessageRaw::new();
+                if next(2) == 0 {
+                    raw.serialize_message_for_signing(header, message);
+                    signer.sign_message(&mut raw);
+                } else {
+                    raw.serialize_message(header, message);
+                }
+                let mut bytes = raw.raw_bytes().to_vec();
+                match next(4) {
+                    0 => {
+                        let at = next(bytes.len());
+                        bytes[at] = next(256) as u8;
+                    }
+                    1 => datagram.extend((0..next(6)).map(|_| [0xfd, 0, 3][next(3)])),
+                    _ => {}
+                }
+                datagram.extend(bytes);
+            }
+            if next(3) == 0 {
+                datagram.truncate(datagram.len() - 1 - next(datagram.len()));
+            }
+            let from: SocketAddr = "127.0.0.1:9".parse().unwrap();
+            for signing in [false, true] {
+                let verifier = |signing: bool| {
+                    signing
+                        .then(|| SigningData::from_config(SigningConfig::new(key, 0, true, true)))
+                };
+                let mut ours = Vec::new();
+                datagram_messages(&datagram, from, verifier(signing).as_ref(), &mut ours);
+                let ours: Vec<&[u8]> = ours.iter().map(|m| m.frame.as_slice()).collect();
+                let reference_signing = verifier(signing);
+                let mut reader = MavlinkReader::new(&datagram[..]);
+                let mut theirs = Vec::new();
+                while let Ok(raw) = reader.read_raw_message_signed::<MavMessage>(
+                    MavlinkVersion::V2,
+                    reference_signing.as_ref(),
+                ) {
+                    if decode(&raw, Some(from)).is_some() {
+                        theirs.push(frame_bytes(&raw).to_vec());
+                    }
+                }
+                assert_eq!(
+                    ours, theirs,
+                    "round {round}, signing {signing}: {datagram:?}"
+                );
+            }
+        }
     }
 }

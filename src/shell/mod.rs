@@ -27,7 +27,7 @@ use crate::logfile::{AppendFile, Outage, RecordFile};
 use crate::model::ArmModel;
 use crate::routing::{AllowList, FrameKind, Router, Verdict};
 use bus_port::BusPort;
-use log_writer::{LogKind, LogWriter, Record};
+use log_writer::{FrameBytes, LogKind, LogWriter, Record};
 
 /// What `aadc run` was asked to do.
 #[derive(Debug, Clone)]
@@ -80,9 +80,8 @@ impl Logs {
     }
 
     /// Queues a frame received or sent, if a tlog is open.
-    fn frame(&mut self, daemon: &mut Daemon, now_s: f64, frame: impl Into<Vec<u8>>) {
+    fn frame(&mut self, daemon: &mut Daemon, now_s: f64, frame: FrameBytes) {
         if self.tlog {
-            let frame = frame.into();
             let unix_us = unix_us();
             let record = Record::Frame {
                 now_s,
@@ -372,8 +371,9 @@ fn send_queued(
                 true // to some destination, perhaps
             }
         };
-        if sent {
-            logs.frame(daemon, now_s, frame.raw_bytes());
+        // Every encoded frame fits (the link's frames are at most a MAVLink frame long).
+        if sent && let Some(frame) = FrameBytes::new(frame.raw_bytes()) {
+            logs.frame(daemon, now_s, frame);
         }
     }
 }
@@ -414,7 +414,7 @@ fn take_message(
             }
         }
     }
-    logs.frame(daemon, now_s, std::mem::take(&mut m.frame));
+    logs.frame(daemon, now_s, m.frame);
     if let Some(message) = &m.message {
         daemon.handle_mavlink(now_s, &m.header, message, m.signed);
     }
