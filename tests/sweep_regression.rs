@@ -10,7 +10,7 @@ use aadc::sim::sweep::stats::{self, Summary};
 use aadc::sim::sweep::{Campaign, Flight, fly};
 
 /// The controller does not meet the targets yet (`aadc sweep --count 100 --seed 1` gives a
-/// max-offset ratio median 0.456 and p90 0.680, README): this check is marked expected-to-fail and fails
+/// max-offset ratio median 0.454 and p90 0.681, README): this check is marked expected-to-fail and fails
 /// both ways, so the day the targets are met it fails until the mark is taken off.
 const EXPECTED_TO_MISS: bool = true;
 
