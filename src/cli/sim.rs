@@ -69,6 +69,12 @@ pub struct Args {
     /// `controller`, else `paper`).
     #[arg(long, value_name = "NAME")]
     pub controller: Option<Controller>,
+    /// The rig's command latency, ms: the daemon's servo bytes reach the bus this long after
+    /// the sample they answer (a companion computer's cycle time plus its USB adapter's
+    /// write latency; the in-process daemon's own turn takes no time). On the plant's 1 ms
+    /// step.
+    #[arg(long, value_name = "MS", default_value_t = 0.0)]
+    pub command_latency_ms: f64,
 }
 
 /// Runs `aadc sim`.
@@ -88,7 +94,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             hover_calibration: args.hover_calibration,
             ..Default::default()
         })
-        .with_autopilot_kind(kind, &args.params)?;
+        .with_autopilot_kind(kind, &args.params)?
+        .with_command_latency_ms(args.command_latency_ms)?;
     let board = ProgressBoard::new();
     let modes = args.mode.modes();
     let records = runner::run_all(&setup, args.mode.modes(), &board)?;
@@ -98,7 +105,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         description: describe(&scenario),
     };
     let command = format!(
-        "aadc sim --scenario {} --mode {}{} --out {}{}{}",
+        "aadc sim --scenario {} --mode {}{}{} --out {}{}{}",
         args.scenario,
         match args.mode {
             ModeArg::Compare => "compare",
@@ -106,6 +113,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         },
         args.controller
             .map_or(String::new(), |c| format!(" --controller {c}")),
+        runner::latency_flag(args.command_latency_ms),
         args.out.display(),
         args.config
             .as_ref()

@@ -114,6 +114,9 @@ pub struct CampaignArgs {
     /// scenario's `controller`, else `paper`).
     #[arg(long, value_name = "NAME")]
     pub controller: Option<sitl::autopilot::Controller>,
+    /// The rig's command latency for every case, ms, as `aadc sim --command-latency-ms`.
+    #[arg(long, value_name = "MS", default_value_t = 0.0)]
+    pub command_latency_ms: f64,
     /// Fly only shard K of N (0 <= K < N): the cases i with i mod N = K.
     #[arg(long, value_name = "K/N")]
     pub shard: Option<String>,
@@ -175,6 +178,8 @@ fn campaign(args: &CampaignArgs, config: &Config) -> anyhow::Result<Campaign> {
     }?;
     Ok(Campaign {
         controller: args.controller,
+        command_latency_ms: crate::sim::runner::check_command_latency_ms(args.command_latency_ms)
+            .context("--command-latency-ms")?,
         ..campaign
     })
 }

@@ -695,23 +695,20 @@ impl Control {
     ) -> Vector3<f64> {
         let d_hat = self.eso.tau_lum();
         let load_kg = self.load_kg(env.params);
-        let level = gravity_body(env.settings, &UnitQuaternion::identity());
-        let tilt = if env.settings.keep_arm_tilt_torque {
+        let level = env
+            .settings
+            .keep_arm_tilt_torque
+            .then(|| gravity_body(env.settings, &UnitQuaternion::identity()));
+        let tilt = level.map_or_else(Vector3::zeros, |level| {
             arm_tilt_torque(self.arm.as_ref(), q_meas, load_kg, g_body, &level)
-        } else {
-            Vector3::zeros()
-        };
+        });
         if env.settings.authority.min >= 1.0 {
             // Judging off: the authority is pinned at 1, so the arm's torque need not be
             // computed and filtered every cycle.
             return tilt - d_hat;
         }
         // Judged is the torque the swing aims: the arm's as if level when the tilt's is left.
-        let g_aimed = if env.settings.keep_arm_tilt_torque {
-            &level
-        } else {
-            g_body
-        };
+        let g_aimed = level.as_ref().unwrap_or(g_body);
         let tau_arm = self.arm_torque_known(q_meas, load_kg, g_aimed, env.params);
         let [w_r, w_p, _] = self.eso.bandwidth();
         if !self.slew.catching_up() {

@@ -20,7 +20,7 @@ use super::metrics::RotorDrag;
 use super::output::RunRecord;
 use super::progress::ProgressBoard;
 use super::recorder::{Recorder, TRACE_HZ};
-use super::servo_bus::{ServoWire, TimedBus as _};
+use super::servo_bus::{DelayLine, ServoWire, TimedBus as _};
 use super::vehicle::{self, SimVehicle};
 use crate::config::Config;
 use crate::daemon::servo_pipeline::ReadMode;
@@ -35,6 +35,28 @@ const GCS: MavHeader = MavHeader {
     sequence: 0,
 };
 
+/// Longest command latency a run takes, ms: far past any servo read timeout, where every
+/// read times out.
+pub const MAX_COMMAND_LATENCY_MS: f64 = 1000.0;
+
+/// `ms` if it is a command latency a run takes (0 to [`MAX_COMMAND_LATENCY_MS`]).
+pub fn check_command_latency_ms(ms: f64) -> anyhow::Result<f64> {
+    anyhow::ensure!(
+        ms.is_finite() && (0.0..=MAX_COMMAND_LATENCY_MS).contains(&ms),
+        "the command latency must be 0 to {MAX_COMMAND_LATENCY_MS} ms, got {ms}"
+    );
+    Ok(ms)
+}
+
+/// The `--command-latency-ms` of a repeat command (`aadc sim`, `aadc sweep`), none at 0.
+pub fn latency_flag(ms: f64) -> String {
+    if ms > 0.0 {
+        format!(" --command-latency-ms {ms}")
+    } else {
+        String::new()
+    }
+}
+
 /// What every run of one command shares: the scenario, the daemon's configuration and what
 /// the operator tells the daemon.
 pub struct Setup {
@@ -46,6 +68,9 @@ pub struct Setup {
     pub operator: OperatorView,
     /// The autopilot the simulated vehicle plays (default: the paper vehicle's PX4).
     pub autopilot: Personality,
+    /// How long after the daemon hands its servo bytes over they reach the bus, s
+    /// ([`DelayLine`]; default 0).
+    pub command_latency_s: f64,
 }
 
 /// What the operator tells the daemon against what the plant does. A real operator neither
@@ -82,7 +107,16 @@ impl Setup {
             operator: OperatorView::default(),
             autopilot: vehicle::autopilot(&truth, AutopilotKind::Px4, scenario.controller, &[])?,
             truth,
+            command_latency_s: 0.0,
         })
+    }
+
+    /// The same flight with the daemon's servo bytes reaching the bus `ms` milliseconds
+    /// after it sends them (the companion computer's cycle time and its USB adapter's write
+    /// latency); taken on the plant's step, 1 ms by default.
+    pub fn with_command_latency_ms(mut self, ms: f64) -> anyhow::Result<Self> {
+        self.command_latency_s = check_command_latency_ms(ms)? * 1e-3;
+        Ok(self)
     }
 
     /// The same flight with the vehicle playing `kind`, its parameters `settings` (`NAME=VALUE`)
@@ -159,6 +193,8 @@ struct Links {
     /// Servo replies on their way, with when their last byte arrives.
     servo_replies: Vec<(f64, Vec<u8>)>,
     servo_bytes: Vec<u8>,
+    /// Daemon → bus, through the rig's command latency.
+    to_bus: DelayLine,
 }
 
 /// Flies one run of the scenario in `mode`, reporting simulated seconds done to `progress`.
@@ -185,6 +221,7 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
         gcs_bytes: MavDecoder::default(),
         servo_replies: Vec::new(),
         servo_bytes: Vec::new(),
+        to_bus: DelayLine::new(setup.command_latency_s),
     };
     let mut daemon = Daemon::new(core, start_up.timing(), ReadMode::Fast);
     let mut gripper_failures = Vec::new();
@@ -262,7 +299,10 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
             if !daemon.poll_servo_transmit(&mut links.servo_bytes) {
                 break;
             }
-            let replies = vehicle.servo_bus().exchange(&links.servo_bytes, now);
+            links.to_bus.push(links.servo_bytes.clone(), now);
+        }
+        while let Some(bytes) = links.to_bus.pop_due(now) {
+            let replies = vehicle.servo_bus().exchange(&bytes, now);
             links.servo_replies.extend(replies);
         }
         let mut to_autopilot = Vec::new();

@@ -127,3 +127,62 @@ mod tests {
         assert_eq!(wire.timing().return_delay_s, 0.0);
     }
 }
+
+/// The host's writes on their way to the bus: each chunk reaches it `latency_s` after the
+/// daemon hands it over, in the order handed over. It stands for what a real companion
+/// computer adds between a sample and its Sync Write on the wire (the cycle's own run time,
+/// the USB adapter's write latency); the in-process daemon's turn takes no virtual time.
+#[derive(Debug, Default)]
+pub struct DelayLine {
+    latency_s: f64,
+    queue: std::collections::VecDeque<(f64, Vec<u8>)>,
+}
+
+impl DelayLine {
+    pub fn new(latency_s: f64) -> Self {
+        Self {
+            latency_s,
+            queue: Default::default(),
+        }
+    }
+
+    /// A chunk the host sent at `now_s`.
+    pub fn push(&mut self, bytes: Vec<u8>, now_s: f64) {
+        self.queue.push_back((now_s + self.latency_s, bytes));
+    }
+
+    /// The next chunk that has reached the bus by `now_s` (within a nanosecond: the
+    /// latency is a whole number of the caller's steps when it is one).
+    pub fn pop_due(&mut self, now_s: f64) -> Option<Vec<u8>> {
+        match self.queue.front() {
+            Some((at_s, _)) if *at_s <= now_s + 1e-9 => self.queue.pop_front().map(|(_, b)| b),
+            _ => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod delay_tests {
+    use super::DelayLine;
+
+    #[test]
+    fn chunks_arrive_after_the_latency_in_order() {
+        let mut line = DelayLine::new(0.003);
+        line.push(vec![1], 1.000);
+        line.push(vec![2], 1.000);
+        line.push(vec![3], 1.001);
+        assert_eq!(line.pop_due(1.002), None);
+        assert_eq!(line.pop_due(1.003), Some(vec![1]));
+        assert_eq!(line.pop_due(1.003), Some(vec![2]));
+        assert_eq!(line.pop_due(1.003), None);
+        assert_eq!(line.pop_due(1.004), Some(vec![3]));
+        assert_eq!(line.pop_due(10.0), None);
+    }
+
+    #[test]
+    fn no_latency_passes_each_chunk_at_once() {
+        let mut line = DelayLine::new(0.0);
+        line.push(vec![7], 2.5);
+        assert_eq!(line.pop_due(2.5), Some(vec![7]));
+    }
+}

@@ -146,6 +146,13 @@ pub struct Campaign {
     /// The SITL autopilot cascade every case is flown with, over the scenarios' own.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub controller: Option<Controller>,
+    /// The rig's command latency every case is flown with, ms (`runner::Setup`).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub command_latency_ms: f64,
+}
+
+fn is_zero(ms: &f64) -> bool {
+    *ms == 0.0
 }
 
 impl Campaign {
@@ -160,6 +167,7 @@ impl Campaign {
             config: toml::to_string(config)?,
             min_no_swing_offset_m,
             controller: None,
+            command_latency_ms: 0.0,
         })
     }
 
@@ -397,7 +405,9 @@ fn fly_case(flight: &Flight<'_>, index: usize) -> anyhow::Result<Case> {
         scenario.controller = c;
     }
     let context = || format!("case {index} ({})", scenario.name);
-    let setup = Setup::with_config(&scenario, flight.config).with_context(context)?;
+    let setup = Setup::with_config(&scenario, flight.config)
+        .and_then(|s| s.with_command_latency_ms(flight.campaign.command_latency_ms))
+        .with_context(context)?;
     let summary = ScenarioSummary {
         name: scenario.name.clone(),
         duration_s: scenario.duration_s,
@@ -503,6 +513,7 @@ pub(crate) mod tests {
                 config: String::new(),
                 min_no_swing_offset_m: 0.005,
                 controller: None,
+                command_latency_ms: 0.0,
             },
             shard,
             cases,

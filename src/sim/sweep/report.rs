@@ -71,7 +71,8 @@ fn changed_keys(config: &str) -> Vec<String> {
 fn command(campaign: &Campaign) -> String {
     let controller = campaign
         .controller
-        .map_or(String::new(), |c| format!(" --controller {c}"));
+        .map_or(String::new(), |c| format!(" --controller {c}"))
+        + &crate::sim::runner::latency_flag(campaign.command_latency_ms);
     match &campaign.source {
         Source::Family { seed, count, .. } => format!(
             "aadc sweep --family family.toml --seed {seed} --count {count}{controller} --config config.toml --out OUT"
@@ -95,7 +96,11 @@ pub fn render(file: &SweepFile, worst: usize) -> String {
     };
     let flown_by = campaign.controller.map_or(String::new(), |c| {
         format!(", flown by the `{c}` controller")
-    });
+    }) + &if campaign.command_latency_ms > 0.0 {
+        format!(", {} ms command latency", campaign.command_latency_ms)
+    } else {
+        String::new()
+    };
     let _ = writeln!(out, "# aadc sweep: {title}{flown_by}\n");
     if let Some(s) = file.shard {
         let _ = writeln!(
@@ -335,7 +340,7 @@ mod tests {
     }
 
     #[test]
-    fn the_repeat_command_keeps_the_controller() {
+    fn the_repeat_command_keeps_the_controller_and_the_latency() {
         let mut campaign = Campaign::of_family(
             super::super::family::Family::default(),
             3,
@@ -349,5 +354,18 @@ mod tests {
             command(&campaign),
             "aadc sweep --family family.toml --seed 3 --count 7 --controller ardupilot --config config.toml --out OUT"
         );
+        campaign.command_latency_ms = 2.5;
+        assert_eq!(
+            command(&campaign),
+            "aadc sweep --family family.toml --seed 3 --count 7 --controller ardupilot --command-latency-ms 2.5 --config config.toml --out OUT"
+        );
+        let file = SweepFile {
+            format: super::super::FORMAT.into(),
+            campaign: campaign.clone(),
+            shard: None,
+            cases: vec![],
+        };
+        let back: SweepFile = serde_json::from_str(&serde_json::to_string(&file).unwrap()).unwrap();
+        assert_eq!(back.campaign.command_latency_ms, 2.5);
     }
 }
