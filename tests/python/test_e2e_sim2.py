@@ -216,6 +216,24 @@ def rig_excuse(log, daemon_err, servo_record, daemon_to_bus_s):
     )
 
 
+# The SITL streams the attitude the daemon's cycle follows at 100 Hz from bus time 0.
+SAMPLE_PERIOD_S = 0.01
+SYNC_WRITE = 0x83
+
+
+def command_latency_ms(path):
+    """The median time from a sample's grid point to the daemon's Sync Write of goals on the
+    bus, ms, from the SITL's servo record: what `aadc sim --command-latency-ms` stands for."""
+    phases = []
+    for line in open(path):
+        parts = line.split()
+        if len(parts) > 8 and parts[1] == ">" and int(parts[9], 16) == SYNC_WRITE:
+            phases.append(float(parts[0]) % SAMPLE_PERIOD_S)
+    assert phases, "no Sync Write in the servo record"
+    phases.sort()
+    return phases[len(phases) // 2] * 1e3
+
+
 def rig_timing_notes(path):
     """The SITL's `# late T D` and `# stall T D` notes (dynamixel's record format): when the
     SITL's replies went out late or its loop did not run."""
@@ -306,20 +324,37 @@ def random_steps(tmp_path_factory):
     on_rows, _, on_excuse = fly_sim2(tmp / "aadc", True, RANDOM_STEPS, flight_s, flown)
     duration_s = scenario["duration_s"]
     off, on = peak_offset(off_rows, duration_s), peak_offset(on_rows, duration_s)
+    latency_ms = command_latency_ms(tmp / "aadc" / "servos.rec")
     print(
         f"random steps end to end: peak offset {off:.4f} m without swing, {on:.4f} m with, "
-        f"ratio {on / off:.3f}; aadc sim ratio {sim_ratio:.3f}"
+        f"ratio {on / off:.3f}; aadc sim ratio {sim_ratio:.3f}; the rig's Sync Write "
+        f"{latency_ms:.1f} ms after its sample (median)"
     )
-    return off, on, sim_ratio, off_excuse or on_excuse
+    return off, on, sim_ratio, latency_ms, off_excuse or on_excuse
 
 
 def test_random_steps_in_real_time_match_aadc_sim(random_steps):
-    off, on, sim_ratio, excuse = random_steps
+    off, on, sim_ratio, latency_ms, excuse = random_steps
     rig_stalled(excuse)
     assert off > 0.02, "the steps should move the vehicle without the swing"
+    # This case's ratio moves with the rig's command latency (README, "The rig's latency"):
+    # the message says the rig's, for `aadc sim --command-latency-ms` to fly it again.
     assert abs(on / off - sim_ratio) <= 0.1, (
-        f"real time: ratio {on / off:.3f} ({on:.4f} m / {off:.4f} m); aadc sim: {sim_ratio:.3f}"
+        f"real time: ratio {on / off:.3f} ({on:.4f} m / {off:.4f} m); aadc sim: {sim_ratio:.3f}; "
+        f"the rig's Sync Write {latency_ms:.1f} ms after its sample"
     )
+
+
+def test_the_servo_record_gives_the_command_latency(tmp_path):
+    record = tmp_path / "servos.rec"
+    write = "FF FF FD 00 FE 1B 00 83 74 00 04 00"
+    read = "FF FF FD 00 FE 0B 00 8A 80 00 08 00"
+    record.write_text(
+        "# dxl-bus-recording v1\n"
+        f"1.0018 > {write}\n1.0020 > {read}\n1.0031 < FF FF FD 00 FE 31 00 55 00\n"
+        f"1.0122 > {write}\n1.0215 > {write}\n"
+    )
+    assert command_latency_ms(record) == pytest.approx(1.8, abs=1e-6)
 
 
 def excuse_for(tmp_path, state, cause, notes):
