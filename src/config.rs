@@ -539,9 +539,9 @@ impl Default for DaemonConfig {
             authority_min: 1.0,
             authority_band_rad_s: 0.0,
             // A held arm's gravity torque changes with the body's tilt (a pendulum's); the
-            // vehicle without the swing has it, and cancelling it costs offset in `aadc sim`
-            // (README, "The arm's tilt torque"). Off: in real time against `aadc-sitl` the
-            // swing with it on does not yet match `aadc sim` (random-steps e2e test).
+            // vehicle without the swing has it, and cancelling it costs offset (README,
+            // "The arm's tilt torque"). Off: keeping it cuts the turbulence sweep's worse
+            // cases under the paper's controller and PX4 but not under ArduPilot's.
             keep_arm_tilt_torque: false,
             log_dir: "aadc-logs".to_string(),
             tlog: true,

@@ -192,7 +192,6 @@ struct Links {
     gcs_bytes: MavDecoder,
     /// Servo replies on their way, with when their last byte arrives.
     servo_replies: Vec<(f64, Vec<u8>)>,
-    servo_bytes: Vec<u8>,
     /// Daemon → bus, through the rig's command latency.
     to_bus: DelayLine,
 }
@@ -220,7 +219,6 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
         gcs: MavEncoder::default(),
         gcs_bytes: MavDecoder::default(),
         servo_replies: Vec::new(),
-        servo_bytes: Vec::new(),
         to_bus: DelayLine::new(setup.command_latency_s),
     };
     let mut daemon = Daemon::new(core, start_up.timing(), ReadMode::Fast);
@@ -295,11 +293,11 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
         daemon.handle_timeout(now);
         // Each chunk reaches the bus as its own write, as the bus schedule made it.
         loop {
-            links.servo_bytes.clear();
-            if !daemon.poll_servo_transmit(&mut links.servo_bytes) {
+            let mut chunk = Vec::new();
+            if !daemon.poll_servo_transmit(&mut chunk) {
                 break;
             }
-            links.to_bus.push(links.servo_bytes.clone(), now);
+            links.to_bus.push(chunk, now);
         }
         while let Some(bytes) = links.to_bus.pop_due(now) {
             let replies = vehicle.servo_bus().exchange(&bytes, now);

@@ -94,40 +94,6 @@ impl ServoWire {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use dynamixel::mock::MockBus;
-    use dynamixel::xm430;
-
-    const IDS: [u8; 5] = [11, 12, 13, 14, 15];
-
-    #[test]
-    fn start_up_leaves_the_servos_set_and_the_host_without_return_delay() {
-        let mut bus = MockBus::new(&IDS, 1_000_000);
-        let mut wire = ServoWire::new(Timing::new(1_000_000));
-        let servos = crate::config::ServoConfig {
-            profile_velocity_raw: 200,
-            profile_acceleration_raw: 10,
-            base_profile_acceleration_raw: 10,
-            ..Default::default()
-        };
-        let plan = crate::daemon::servo_setup::plan(&servos);
-        let t = wire.prepare(&mut bus, &plan, 0.0).unwrap();
-        assert!(t > 0.0 && t < 0.05, "{t}");
-        for id in IDS {
-            let s = bus.servo(id).unwrap();
-            assert!(s.torque_enabled());
-            assert_eq!(s.get(&xm430::RETURN_DELAY_TIME), 0);
-            assert_eq!(s.get(&xm430::PROFILE_VELOCITY), 200);
-            assert_eq!(s.get(&xm430::PROFILE_ACCELERATION), 10);
-            let mode = if id == 15 { 5 } else { 3 };
-            assert_eq!(s.get(&xm430::OPERATING_MODE), mode, "servo {id}");
-        }
-        assert_eq!(wire.timing().return_delay_s, 0.0);
-    }
-}
-
 /// The host's writes on their way to the bus: each chunk reaches it `latency_s` after the
 /// daemon hands it over, in the order handed over. It stands for what a real companion
 /// computer adds between a sample and its Sync Write on the wire (the cycle's own run time,
@@ -162,8 +128,37 @@ impl DelayLine {
 }
 
 #[cfg(test)]
-mod delay_tests {
-    use super::DelayLine;
+mod tests {
+    use super::*;
+    use dynamixel::mock::MockBus;
+    use dynamixel::xm430;
+
+    const IDS: [u8; 5] = [11, 12, 13, 14, 15];
+
+    #[test]
+    fn start_up_leaves_the_servos_set_and_the_host_without_return_delay() {
+        let mut bus = MockBus::new(&IDS, 1_000_000);
+        let mut wire = ServoWire::new(Timing::new(1_000_000));
+        let servos = crate::config::ServoConfig {
+            profile_velocity_raw: 200,
+            profile_acceleration_raw: 10,
+            base_profile_acceleration_raw: 10,
+            ..Default::default()
+        };
+        let plan = crate::daemon::servo_setup::plan(&servos);
+        let t = wire.prepare(&mut bus, &plan, 0.0).unwrap();
+        assert!(t > 0.0 && t < 0.05, "{t}");
+        for id in IDS {
+            let s = bus.servo(id).unwrap();
+            assert!(s.torque_enabled());
+            assert_eq!(s.get(&xm430::RETURN_DELAY_TIME), 0);
+            assert_eq!(s.get(&xm430::PROFILE_VELOCITY), 200);
+            assert_eq!(s.get(&xm430::PROFILE_ACCELERATION), 10);
+            let mode = if id == 15 { 5 } else { 3 };
+            assert_eq!(s.get(&xm430::OPERATING_MODE), mode, "servo {id}");
+        }
+        assert_eq!(wire.timing().return_delay_s, 0.0);
+    }
 
     #[test]
     fn chunks_arrive_after_the_latency_in_order() {
