@@ -1,9 +1,9 @@
-//! The core's fuzz driver (`fuzz/core_driver.rs`, the cargo-fuzz target's) on seeded random
+//! The core's fuzz driver (`tests/fuzz/core_driver.rs`, the cargo-fuzz target's) on seeded random
 //! runs, so that `cargo test` keeps its invariants without nightly: no panic, every queued
 //! goal the commanded pose and inside the joint limits and below the propeller plane, nothing
 //! commanded in fault, no non-finite value sent.
 
-#[path = "../fuzz/core_driver.rs"]
+#[path = "fuzz/core_driver.rs"]
 mod driver;
 
 use rand::{RngCore, SeedableRng};

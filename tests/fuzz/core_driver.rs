@@ -8,7 +8,7 @@
 //! - a core in fault before and after a step queued no goal (it holds, commanding nothing);
 //! - every MAVLink float the core sends (telemetry, parameter values) is finite.
 //!
-//! Shared by the cargo-fuzz target (`fuzz/fuzz_targets/core.rs`) and a short seeded run in
+//! Shared by the cargo-fuzz target (`tests/fuzz/fuzz_targets/core.rs`) and a short seeded run in
 //! the normal tests (`tests/core_fuzz.rs`), through `#[path]`.
 
 use aadc::config::{Config, RateSource, TorqueSource};
