@@ -20,9 +20,9 @@ fuzz_target!(|data: &[u8]| {
                 let _ = split_fast_reply(packet, &[4, 4, 4]);
                 let _ = Status::from_packet(packet.clone());
             }
-            tx.on_packet(item);
         }
         assert!(decoder.pending().len() < 512 + 7);
+        tx.on_bytes(piece);
     }
-    let _ = tx.finish(stream);
+    let _ = tx.finish();
 });
