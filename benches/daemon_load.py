@@ -20,17 +20,11 @@ os.environ["MAVLINK20"] = "1"
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "python"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import daemon_200hz  # noqa: E402
 from daemon_peers import free_udp_port  # noqa: E402
 from proc_sample import cpu_s, status_kb  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
-CONFIG = """
-[daemon]
-cycle_hz = 200.0
-[mavlink]
-attitude_hz = 200.0
-actuator_hz = 200.0
-"""
 ROTOR_DEG = [90.0, -90.0, -30.0, 150.0, 30.0, -150.0]
 
 
@@ -44,7 +38,7 @@ def main():
     link = tmp / "ttyDXL"
     bus = subprocess.Popen([str(bins / "dxl-mockbus"), "--link", str(link)], stdout=subprocess.PIPE, text=True)
     assert bus.stdout.readline().strip() == "ready"
-    (tmp / "aadc.toml").write_text(CONFIG)
+    (tmp / "aadc.toml").write_text(daemon_200hz.config())
     port = free_udp_port()
     stderr = tmp / "stderr"
     run = subprocess.Popen(

@@ -25,17 +25,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "python"))
 sys.path.insert(0, str(ROOT / "benches"))
 
+import daemon_200hz  # noqa: E402
 from daemon_peers import free_udp_port  # noqa: E402
 from proc_sample import cpu_s, status_kb, switches, wait_for  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
-
-CONFIG = """
-[daemon]
-cycle_hz = 200.0
-[mavlink]
-attitude_hz = 200.0
-actuator_hz = 200.0
-"""
 
 
 def main():
@@ -45,7 +38,7 @@ def main():
     args = ap.parse_args()
     bins = Path(args.bin_dir)
     tmp = Path(tempfile.mkdtemp(prefix="aadc-sitl-load-"))
-    (tmp / "aadc.toml").write_text(CONFIG)
+    (tmp / "aadc.toml").write_text(daemon_200hz.config())
     onboard, gcs_port = free_udp_port(), free_udp_port()
     link = tmp / "arm"
     sitl = subprocess.Popen(

@@ -47,19 +47,10 @@ sys.path.insert(0, str(ROOT / "tests" / "python"))
 
 sys.path.insert(0, str(ROOT / "benches"))
 
+import daemon_200hz  # noqa: E402
 from daemon_peers import free_udp_port  # noqa: E402
 from proc_sample import cpu_s, loop_task, status_kb  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
-
-CONFIG = """
-[daemon]
-cycle_hz = 200.0
-enable_at_start = true
-[mavlink]
-attitude_hz = 200.0
-actuator_hz = 200.0
-{extra}
-"""
 
 LINE = re.compile(r'^(?:\[pid\s+)?(\d+)\]?\s+(\d+\.\d+) (\w+)\((\d+), "((?:[^"\\]|\\.)*)"')
 # recvmmsg: each datagram's bytes are an iov_base string.
@@ -119,8 +110,8 @@ def percentile(values, p):
     return v[min(len(v) - 1, int(round(p * (len(v) - 1))))]
 
 
-def start_daemon(opts, tmp, port, link, extra=""):
-    (tmp / "aadc.toml").write_text(CONFIG.format(extra=extra))
+def start_daemon(opts, tmp, port, link, mavlink=""):
+    (tmp / "aadc.toml").write_text(daemon_200hz.config("enable_at_start = true\n", mavlink))
     stderr = tmp / "daemon.err"
     run = subprocess.Popen(
         SCHED[opts.sched] + [
@@ -233,7 +224,7 @@ def against_pymavlink(opts, tmp):
     try:
         assert bus.stdout.readline().strip() == "ready"
         port = free_udp_port()
-        run = start_daemon(opts, tmp, port, link, 'torque_source = "servo_output_raw"')
+        run = start_daemon(opts, tmp, port, link, 'torque_source = "servo_output_raw"\n')
         mav = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=42,
                                          source_component=1, dialect="ardupilotmega")
         phases = Phases(opts, run.pid, tmp)
