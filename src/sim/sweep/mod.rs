@@ -12,6 +12,7 @@ pub mod family;
 pub mod report;
 pub mod settings;
 pub mod stats;
+pub mod timescale;
 
 use std::path::Path;
 use std::sync::Mutex;

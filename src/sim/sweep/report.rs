@@ -10,6 +10,7 @@ use std::path::Path;
 use anyhow::Context as _;
 
 use super::stats::{self, FIGURES, Summary};
+use super::timescale;
 use super::{Campaign, Case, Source, SweepFile};
 use crate::config::Config;
 use crate::plot::{Line, Panel, RGBColor, draw_xy_figure};
@@ -184,6 +185,7 @@ pub fn render(file: &SweepFile, worst: usize) -> String {
         );
     }
     out.push_str("\n![Cumulative distribution of the ratios AADC / no-swing](cdf.png)\n\n");
+    by_timescale(&mut out, &file.cases);
     let ranked = worst_first(&file.cases);
     if file.shard.is_none() && !ranked.is_empty() {
         let _ = writeln!(
@@ -210,6 +212,32 @@ pub fn render(file: &SweepFile, worst: usize) -> String {
         }
     }
     out
+}
+
+/// The max-offset ratios by the pace of each scored case's dominant roll/pitch term
+/// ([`timescale::rows`]); nothing when no case is scored.
+fn by_timescale(out: &mut String, cases: &[Case]) {
+    let (scored, _) = stats::scored_and_spun(cases);
+    let rows = timescale::rows(&scored);
+    if rows.is_empty() {
+        return;
+    }
+    out.push_str(
+        "## By the disturbance's timescale\n\nThe scored cases grouped by the roll/pitch term of the largest RMS torque in each: a sine's period, a turbulence term's 1 / corner_hz, or a step. The arm answers a torque about 0.45 s late: below a period of about 3 s it cancels little, below 2 s it adds (README, \"Where the swing cannot help\").\n\n",
+    );
+    out.push_str(
+        "| dominant term | cases | max offset: median | p90 | worst | worse than no swing |\n",
+    );
+    out.push_str("|---|---|---|---|---|---|\n");
+    for r in rows {
+        let d = &r.max_offset;
+        let _ = writeln!(
+            out,
+            "| {} | {} | {:.3} | {:.3} | {:.3} | {} |",
+            r.label, r.cases, d.median, d.p90, d.worst, d.worse_than_no_swing
+        );
+    }
+    out.push('\n');
 }
 
 /// A worst case's scenario file: the scenario with where it came from and how it scored.

@@ -27,7 +27,7 @@ pub struct Distribution {
 
 impl Distribution {
     /// `None` when no case has a defined ratio.
-    fn of(ratios: impl Iterator<Item = Option<f64>>) -> Option<Self> {
+    pub(super) fn of(ratios: impl Iterator<Item = Option<f64>>) -> Option<Self> {
         let mut undefined = 0;
         let mut values: Vec<f64> = ratios
             .filter_map(|r| {
@@ -47,6 +47,15 @@ impl Distribution {
             undefined,
         })
     }
+}
+
+/// The flown cases split into those in the statistics and those counted apart because the
+/// no-swing flight lost yaw control ([`Case::lost_yaw_control`]); excluded cases in neither.
+pub fn scored_and_spun(cases: &[Case]) -> (Vec<&Case>, Vec<&Case>) {
+    cases
+        .iter()
+        .filter(|c| c.comparison.is_some())
+        .partition(|c| !c.lost_yaw_control())
 }
 
 /// The campaign's statistics.
@@ -79,10 +88,7 @@ fn as_map<S: serde::Serializer>(
 
 impl Summary {
     pub fn of(cases: &[Case]) -> Self {
-        let (spun, scored): (Vec<&Case>, Vec<&Case>) = cases
-            .iter()
-            .filter(|c| c.comparison.is_some())
-            .partition(|c| c.lost_yaw_control());
+        let (scored, spun) = scored_and_spun(cases);
         Self {
             cases: cases.len(),
             excluded: cases.len() - scored.len() - spun.len(),
