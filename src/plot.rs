@@ -119,6 +119,20 @@ fn segments(points: &[(f64, f64)]) -> impl Iterator<Item = &[(f64, f64)]> {
         .filter(|s| !s.is_empty())
 }
 
+/// The legend of `chart`'s labelled series, in its upper right corner: every figure's alike.
+fn draw_legend<'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, CT>,
+) -> anyhow::Result<()> {
+    chart
+        .configure_series_labels()
+        .label_font((FAMILY, 13))
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(|e| anyhow::anyhow!("legend: {e}"))
+}
+
 /// `x_label`: what the horizontal axis is, spanning `(t_min, t_max)`.
 fn draw_panel(
     area: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
@@ -188,14 +202,7 @@ fn draw_panel(
         }
     }
     if legend_entries(panel) > 0 {
-        chart
-            .configure_series_labels()
-            .label_font((FAMILY, 13))
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(180, 180, 180))
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(|e| anyhow::anyhow!("legend: {e}"))?;
+        draw_legend(&mut chart)?;
     }
     Ok(())
 }
@@ -238,6 +245,81 @@ pub fn draw_xy_figure(
     let root = BitMapBackend::new(path, (900, 520)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
     draw_panel(&root, panel, x_range, x_label)?;
+    root.present()
+        .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+    Ok(())
+}
+
+/// A set of points drawn as dots, one colour and legend entry.
+pub struct Dots {
+    pub label: String,
+    pub color: RGBColor,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// A scatter of `dots` over a logarithmic horizontal axis `x_range` (both ends > 0) and a
+/// linear vertical one `y_range`, with a dashed horizontal reference line at `reference_y`
+/// labelled `reference`, into the PNG at `path`. Points outside the ranges are not drawn.
+pub fn draw_scatter_log_x(
+    path: &Path,
+    title: &str,
+    (x_label, y_label): (&str, &str),
+    dots: &[Dots],
+    (x_range, y_range): ((f64, f64), (f64, f64)),
+    (reference, reference_y): (&str, f64),
+) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        x_range.0 > 0.0 && x_range.1 > x_range.0 && y_range.1 > y_range.0,
+        "a scatter needs 0 < x_min < x_max and y_min < y_max, got {x_range:?}, {y_range:?}"
+    );
+    register_font()?;
+    let root = BitMapBackend::new(path, (900, 520)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, (FAMILY, 20))
+        .margin(8)
+        .margin_right(24)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d((x_range.0..x_range.1).log_scale(), y_range.0..y_range.1)
+        .map_err(|e| anyhow::anyhow!("chart: {e}"))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .label_style((FAMILY, 14))
+        .axis_desc_style((FAMILY, 15))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| anyhow::anyhow!("axes: {e}"))?;
+    let inside = |&(x, y): &(f64, f64)| {
+        (x_range.0..=x_range.1).contains(&x) && (y_range.0..=y_range.1).contains(&y)
+    };
+    let grey = RGBColor(40, 40, 40);
+    chart
+        .draw_series(DashedLineSeries::new(
+            [(x_range.0, reference_y), (x_range.1, reference_y)],
+            6,
+            4,
+            grey.stroke_width(2),
+        ))
+        .map_err(|e| anyhow::anyhow!("series: {e}"))?
+        .label(reference)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 8, y)], grey.stroke_width(2)));
+    for d in dots {
+        let color = d.color;
+        chart
+            .draw_series(
+                d.points
+                    .iter()
+                    .filter(|p| inside(p))
+                    .map(|&p| Circle::new(p, 4, color.filled())),
+            )
+            .map_err(|e| anyhow::anyhow!("series: {e}"))?
+            .label(&d.label)
+            .legend(move |(x, y)| Circle::new((x + 4, y), 4, color.filled()));
+    }
+    draw_legend(&mut chart)?;
     root.present()
         .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
     Ok(())

@@ -502,7 +502,7 @@ pub(crate) mod tests {
         }
     }
 
-    fn file(shard: Option<Shard>, cases: Vec<Case>) -> SweepFile {
+    pub(crate) fn file(shard: Option<Shard>, cases: Vec<Case>) -> SweepFile {
         SweepFile {
             format: FORMAT.into(),
             campaign: Campaign {

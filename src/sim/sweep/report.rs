@@ -13,7 +13,7 @@ use super::stats::{self, FIGURES, Summary};
 use super::timescale;
 use super::{Campaign, Case, Source, SweepFile};
 use crate::config::Config;
-use crate::plot::{Line, Panel, RGBColor, draw_xy_figure};
+use crate::plot::{Dots, Line, Panel, RGBColor, draw_scatter_log_x, draw_xy_figure};
 
 fn write_file(path: &Path, contents: &str) -> anyhow::Result<()> {
     std::fs::write(path, contents).with_context(|| format!("writing {}", path.display()))
@@ -238,6 +238,9 @@ fn by_timescale(out: &mut String, cases: &[Case]) {
         );
     }
     out.push('\n');
+    if timescale::any_timed(&timescale::paced(&scored)) {
+        out.push_str("![Max-offset ratio by the dominant term's timescale](timescale.png)\n\n");
+    }
 }
 
 /// A worst case's scenario file: the scenario with where it came from and how it scored.
@@ -313,6 +316,67 @@ fn write_cdf(path: &Path, cases: &[Case]) -> anyhow::Result<()> {
     draw_xy_figure(path, &panel, "ratio AADC / no-swing", (0.0, x_end))
 }
 
+/// `timescale.png`: each scored case's max-offset ratio against the timescale of its dominant
+/// roll/pitch term ([`timescale::dominant_pace`]), sines and turbulence apart, a dashed line at 1
+/// (as good as no swing); steps, which have no timescale, and ratios above [`CDF_X_CUT`] are
+/// left out and the title says how many. Nothing is written without a timed case
+/// ([`timescale::any_timed`]).
+fn write_timescale(path: &Path, cases: &[Case]) -> anyhow::Result<()> {
+    use timescale::Pace;
+    let (scored, _) = stats::scored_and_spun(cases);
+    let paced = timescale::paced(&scored);
+    if !timescale::any_timed(&paced) {
+        return Ok(());
+    }
+    let (mut sines, mut gusts, mut left_out) = (Vec::new(), Vec::new(), 0);
+    let (mut x_lo, mut x_hi, mut y_hi) = (f64::INFINITY, 0.0_f64, 1.2_f64);
+    for (pace, case) in &paced {
+        let ratio = case.ratio("max_horizontal_offset_m");
+        let (Some(t), Some(r)) = (pace.and_then(Pace::timescale_s), ratio) else {
+            left_out += 1;
+            continue;
+        };
+        (x_lo, x_hi) = (x_lo.min(t), x_hi.max(t));
+        if r > CDF_X_CUT {
+            left_out += 1;
+            continue;
+        }
+        y_hi = y_hi.max(r);
+        match pace {
+            Some(Pace::Sine(_)) => sines.push((t, r)),
+            _ => gusts.push((t, r)),
+        }
+    }
+    let dots = [
+        Dots {
+            label: "sine: its period".into(),
+            color: RGBColor(30, 90, 200),
+            points: sines,
+        },
+        Dots {
+            label: "turbulence: 1 / corner".into(),
+            color: RGBColor(205, 70, 40),
+            points: gusts,
+        },
+    ];
+    let dots: Vec<Dots> = dots.into_iter().filter(|d| !d.points.is_empty()).collect();
+    let mut title = "Max-offset ratio by the dominant term's timescale".to_string();
+    if left_out > 0 {
+        title += &format!(" ({left_out} left out: steps, untimed, > {CDF_X_CUT})");
+    }
+    draw_scatter_log_x(
+        path,
+        &title,
+        (
+            "timescale of the dominant roll/pitch term (s, log axis)",
+            "max offset ratio AADC / no-swing",
+        ),
+        &dots,
+        ((0.8 * x_lo, 1.25 * x_hi), (0.0, 1.08 * y_hi)),
+        ("as no swing (1)", 1.0),
+    )
+}
+
 /// Writes everything of `file` into `out`; `worst` worst cases as scenario files.
 pub fn write(out: &Path, file: &SweepFile, worst: usize) -> anyhow::Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
@@ -323,6 +387,7 @@ pub fn write(out: &Path, file: &SweepFile, worst: usize) -> anyhow::Result<()> {
     }
     write_file(&out.join("report.md"), &render(file, worst))?;
     write_cdf(&out.join("cdf.png"), &file.cases)?;
+    write_timescale(&out.join("timescale.png"), &file.cases)?;
     if file.shard.is_none() {
         let dir = out.join("worst");
         if dir.exists() {
@@ -343,6 +408,51 @@ pub fn write(out: &Path, file: &SweepFile, worst: usize) -> anyhow::Result<()> {
 mod tests {
     use super::super::tests::case_with;
     use super::*;
+
+    /// A case whose scenario is one pitch term `kind` (`sine` of `period_s`, or `step`).
+    fn paced_case(index: usize, ratio: f64, kind: &str) -> Case {
+        let size = match kind {
+            "step" => "amplitude_nm = 0.3".to_string(),
+            _ => format!("amplitude_nm = 0.5\nperiod_s = {}", 1.0 + index as f64),
+        };
+        Case {
+            scenario: format!(
+                "name = \"c{index}\"\nduration_s = 30.0\nload_kg = 0.0\n[[disturbance]]\naxis = \"pitch\"\nkind = \"{kind}\"\n{size}\nstart_s = 1.0\nend_s = 20.0\n"
+            ),
+            ..case_with(index, ratio)
+        }
+    }
+
+    #[test]
+    fn the_timescale_figure_comes_with_timed_cases_only() {
+        let dir = std::env::temp_dir().join(format!("aadc-sweep-timescale-{}", std::process::id()));
+        let timed: Vec<Case> = (0..4)
+            .map(|i| paced_case(i, 0.3 * i as f64, "sine"))
+            .collect();
+        write(
+            &dir.join("timed"),
+            &super::super::tests::file(None, timed),
+            2,
+        )
+        .unwrap();
+        let png = std::fs::read(dir.join("timed/timescale.png")).unwrap();
+        assert!(png.starts_with(b"\x89PNG"), "a PNG");
+        let report = std::fs::read_to_string(dir.join("timed/report.md")).unwrap();
+        assert!(report.contains("## By the disturbance's timescale"));
+        assert!(report.contains("](timescale.png)"));
+        let steps: Vec<Case> = (0..3).map(|i| paced_case(i, 0.5, "step")).collect();
+        write(
+            &dir.join("steps"),
+            &super::super::tests::file(None, steps),
+            2,
+        )
+        .unwrap();
+        assert!(!dir.join("steps/timescale.png").exists());
+        let report = std::fs::read_to_string(dir.join("steps/report.md")).unwrap();
+        assert!(report.contains("| steps | 3 |"), "{report}");
+        assert!(!report.contains("timescale.png"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn changed_keys_are_listed() {

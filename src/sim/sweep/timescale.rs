@@ -16,10 +16,22 @@ use super::stats::Distribution;
 /// What sets the pace of a case's roll/pitch disturbance.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Pace {
-    /// A sine's period or a turbulence term's `1 / corner_hz`, s.
-    Timescale(f64),
+    /// A sine of this period, s.
+    Sine(f64),
+    /// Turbulence of this timescale, `1 / corner_hz`, s.
+    Turbulence(f64),
     /// A step: an edge, then a constant torque.
     Step,
+}
+
+impl Pace {
+    /// The sine's period or the turbulence's timescale, s; `None` for a step.
+    pub fn timescale_s(self) -> Option<f64> {
+        match self {
+            Pace::Sine(t) | Pace::Turbulence(t) => Some(t),
+            Pace::Step => None,
+        }
+    }
 }
 
 /// The pace of `scenario`'s roll/pitch term of the largest RMS torque (a sine's peak over
@@ -30,15 +42,36 @@ pub fn dominant_pace(scenario: &Scenario) -> Option<Pace> {
         .iter()
         .filter(|d| d.axis != Axis::Yaw)
         .map(|d| match &d.profile {
-            Profile::Sine { period_s } => (
-                d.amplitude_nm.abs() / 2f64.sqrt(),
-                Pace::Timescale(*period_s),
-            ),
+            Profile::Sine { period_s } => {
+                (d.amplitude_nm.abs() / 2f64.sqrt(), Pace::Sine(*period_s))
+            }
             Profile::Step => (d.amplitude_nm.abs(), Pace::Step),
-            Profile::Turbulence(t) => (d.amplitude_nm.abs(), Pace::Timescale(1.0 / t.corner_hz)),
+            Profile::Turbulence(t) => (d.amplitude_nm.abs(), Pace::Turbulence(1.0 / t.corner_hz)),
         })
         .max_by(|a, b| a.0.total_cmp(&b.0))
         .map(|(_, pace)| pace)
+}
+
+/// Each case with the pace of its scenario ([`dominant_pace`]; `None` for a scenario that
+/// does not read, which a campaign's own cases always do).
+pub fn paced<'a>(cases: &[&'a Case]) -> Vec<(Option<Pace>, &'a Case)> {
+    cases
+        .iter()
+        .map(|c| {
+            let pace = Scenario::from_toml(&c.scenario)
+                .ok()
+                .and_then(|s| dominant_pace(&s));
+            (pace, *c)
+        })
+        .collect()
+}
+
+/// Whether any of `paced`'s cases has a timescale (a sine or turbulence leads it): the
+/// cases the report's `timescale.png` shows.
+pub fn any_timed(paced: &[(Option<Pace>, &Case)]) -> bool {
+    paced
+        .iter()
+        .any(|(p, _)| p.and_then(Pace::timescale_s).is_some())
 }
 
 /// The bands of the timescale the report shows, s: `[lower, upper)`.
@@ -63,12 +96,7 @@ pub struct Row {
 /// band with cases, then the steps, then the cases with no roll/pitch term or an unreadable
 /// scenario; empty groups left out.
 pub fn rows(scored: &[&Case]) -> Vec<Row> {
-    let pace = |c: &Case| {
-        Scenario::from_toml(&c.scenario)
-            .ok()
-            .and_then(|s| dominant_pace(&s))
-    };
-    let paces: Vec<(Option<Pace>, &Case)> = scored.iter().map(|c| (pace(c), *c)).collect();
+    let paces = paced(scored);
     let mut groups: Vec<(String, Vec<&Case>)> = BANDS_S
         .iter()
         .map(|&(lo, hi)| {
@@ -79,7 +107,10 @@ pub fn rows(scored: &[&Case]) -> Vec<Row> {
             };
             let members = paces
                 .iter()
-                .filter(|(p, _)| matches!(p, Some(Pace::Timescale(t)) if (lo..hi).contains(t)))
+                .filter(|(p, _)| {
+                    p.and_then(Pace::timescale_s)
+                        .is_some_and(|t| (lo..hi).contains(&t))
+                })
                 .map(|(_, c)| *c)
                 .collect();
             (label, members)
@@ -152,14 +183,17 @@ mod tests {
         };
         // A 0.5 N·m peak sine is 0.354 N·m RMS: a 0.3 N·m step is smaller, 0.4 larger.
         let mixed = |level| sine("roll", 0.5, 1.5) + &step("pitch", level);
-        assert_eq!(pace_of(&mixed(0.3)), Some(Pace::Timescale(1.5)));
+        assert_eq!(pace_of(&mixed(0.3)), Some(Pace::Sine(1.5)));
         assert_eq!(pace_of(&mixed(0.4)), Some(Pace::Step));
         // A negative peak counts by its size; yaw never counts.
         assert_eq!(
             pace_of(&(sine("pitch", -0.6, 7.0) + &sine("yaw", 0.8, 1.0))),
-            Some(Pace::Timescale(7.0))
+            Some(Pace::Sine(7.0))
         );
-        assert_eq!(pace_of(&gust("roll", 0.2, 0.5)), Some(Pace::Timescale(2.0)));
+        assert_eq!(
+            pace_of(&gust("roll", 0.2, 0.5)),
+            Some(Pace::Turbulence(2.0))
+        );
         assert_eq!(pace_of(&sine("yaw", 0.8, 1.0)), None);
         assert_eq!(pace_of(""), None);
     }
