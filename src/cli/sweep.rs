@@ -15,8 +15,9 @@ use crate::sim::sweep::{self, Campaign, Flight, Shard, Source, SweepFile, report
 /// The long help of `aadc sweep`.
 pub const ABOUT: &str = "\
 Flies many scenarios as `aadc sim --mode compare` does, on all cores, and writes the
-distribution of the ratios AADC / no-swing: sweep.json, report.md, cdf.png, the worst cases
-as scenario files (worst/*.toml, for `aadc sim --scenario`), family.toml and config.toml.
+distribution of the ratios AADC / no-swing: sweep.json, report.md (with the max-offset ratios
+by the timescale of each case's dominant roll/pitch term), cdf.png, timescale.png, the worst
+cases as scenario files (worst/*.toml, for `aadc sim --scenario`), family.toml and config.toml.
 
 Scenarios come from a family (`--family`, drawn with `--seed`) or a directory (`--scenarios`).
 Case i of a family is drawn from its own seed (from --seed and i alone), so a case is the same

@@ -1,7 +1,7 @@
 //! What a campaign writes, all from its [`SweepFile`] alone (so a merged campaign writes the
-//! same as an unsharded one): `sweep.json`, `report.md`, `cdf.png`, the campaign's own
-//! `family.toml` (or nothing for a directory) and `config.toml`, and the worst cases as
-//! scenario files under `worst/`, each ready for `aadc sim --scenario`.
+//! same as an unsharded one): `sweep.json`, `report.md`, `cdf.png`, `timescale.png`, the
+//! campaign's own `family.toml` (or nothing for a directory) and `config.toml`, and the worst
+//! cases as scenario files under `worst/`, each ready for `aadc sim --scenario`.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
