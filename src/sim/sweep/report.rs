@@ -218,7 +218,8 @@ pub fn render(file: &SweepFile, worst: usize) -> String {
 /// ([`timescale::rows`]); nothing when no case is scored.
 fn by_timescale(out: &mut String, cases: &[Case]) {
     let (scored, _) = stats::scored_and_spun(cases);
-    let rows = timescale::rows(&scored);
+    let paced = timescale::paced(&scored);
+    let rows = timescale::rows(&paced);
     if rows.is_empty() {
         return;
     }
@@ -238,7 +239,7 @@ fn by_timescale(out: &mut String, cases: &[Case]) {
         );
     }
     out.push('\n');
-    if timescale::any_timed(&timescale::paced(&scored)) {
+    if timescale::any_timed(&paced) {
         out.push_str("![Max-offset ratio by the dominant term's timescale](timescale.png)\n\n");
     }
 }

@@ -92,11 +92,10 @@ pub struct Row {
     pub cases: usize,
 }
 
-/// The scored cases (`scored`: in the statistics) grouped by [`dominant_pace`], one row per
-/// band with cases, then the steps, then the cases with no roll/pitch term or an unreadable
+/// The scored cases with their paces (`paces`, from [`paced`]) grouped into one row per band
+/// with cases, then the steps, then the cases with no roll/pitch term or an unreadable
 /// scenario; empty groups left out.
-pub fn rows(scored: &[&Case]) -> Vec<Row> {
-    let paces = paced(scored);
+pub fn rows(paces: &[(Option<Pace>, &Case)]) -> Vec<Row> {
     let mut groups: Vec<(String, Vec<&Case>)> = BANDS_S
         .iter()
         .map(|&(lo, hi)| {
@@ -224,7 +223,7 @@ mod tests {
             },
         ];
         let scored: Vec<&Case> = cases.iter().collect();
-        let rows = rows(&scored);
+        let rows = rows(&paced(&scored));
         let labels: Vec<&str> = rows.iter().map(|r| r.label.as_str()).collect();
         assert_eq!(
             labels,
