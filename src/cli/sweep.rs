@@ -211,9 +211,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         jobs,
         case_dir: args.case_figures.then_some(case_dir.as_path()),
     };
-    let total = (0..campaign.source.len())
-        .filter(|&i| shard.is_none_or(|s| s.holds(i)))
-        .count();
+    let total = shard
+        .unwrap_or(Shard::WHOLE)
+        .cases_of(campaign.source.len());
     let bar = ProgressBoard::new().cases(total);
     let file = sweep::fly(&flight, &|| bar.done())?;
     bar.finish();

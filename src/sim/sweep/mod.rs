@@ -111,21 +111,52 @@ impl Source {
 }
 
 /// Slice `index` of `count` (0-based): the cases whose index is `index` modulo `count`.
+///
+/// Read back from a `sweep.json`, a shard is checked as `--shard` is (`0 <= index < count`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "ShardFile")]
 pub struct Shard {
     pub index: usize,
     pub count: usize,
 }
 
+/// A shard as written, before its check.
+#[derive(Deserialize)]
+struct ShardFile {
+    index: usize,
+    count: usize,
+}
+
+impl TryFrom<ShardFile> for Shard {
+    type Error = String;
+
+    fn try_from(f: ShardFile) -> Result<Self, String> {
+        Shard::new(f.index, f.count).ok_or_else(|| {
+            format!(
+                "shard {}/{}: expected index/count with 0 <= index < count",
+                f.index, f.count
+            )
+        })
+    }
+}
+
 impl Shard {
+    /// The whole campaign as one shard.
+    pub const WHOLE: Shard = Shard { index: 0, count: 1 };
+
+    /// Shard `index` of `count`, if `index < count`.
+    pub fn new(index: usize, count: usize) -> Option<Shard> {
+        (index < count).then_some(Shard { index, count })
+    }
+
     /// `K/N` with `0 <= K < N`.
     pub fn parse(text: &str) -> anyhow::Result<Shard> {
         let parsed = text
             .split_once('/')
-            .and_then(|(k, n)| Some((k.trim().parse().ok()?, n.trim().parse().ok()?)));
+            .and_then(|(k, n)| Shard::new(k.trim().parse().ok()?, n.trim().parse().ok()?));
         match parsed {
-            Some((index, count)) if index < count => Ok(Shard { index, count }),
-            _ => anyhow::bail!(
+            Some(shard) => Ok(shard),
+            None => anyhow::bail!(
                 "--shard `{text}`: expected K/N with 0 <= K < N, e.g. 0/4 (Slurm: $SLURM_ARRAY_TASK_ID/N)"
             ),
         }
@@ -133,6 +164,20 @@ impl Shard {
 
     pub fn holds(&self, case: usize) -> bool {
         case % self.count == self.index
+    }
+
+    /// The `k`-th case (0-based) this shard holds of a campaign of `len` cases, computed
+    /// rather than listed: a campaign's size is bounded by time, not by memory.
+    pub fn nth_case(&self, k: usize, len: usize) -> Option<usize> {
+        k.checked_mul(self.count)?
+            .checked_add(self.index)
+            .filter(|&i| i < len)
+    }
+
+    /// How many of a campaign's `len` cases this shard holds.
+    pub fn cases_of(&self, len: usize) -> usize {
+        len.checked_sub(self.index)
+            .map_or(0, |after| after.div_ceil(self.count))
     }
 }
 
@@ -287,24 +332,24 @@ pub fn merge(files: Vec<(String, SweepFile)>) -> anyhow::Result<SweepFile> {
     };
     let campaign = first.campaign.clone();
     let count = first.shard.map_or(1, |s| s.count);
-    let mut seen = vec![None::<&str>; count];
+    let mut seen = std::collections::BTreeMap::<usize, &str>::new();
     for (name, f) in &files {
         anyhow::ensure!(
             f.campaign == campaign,
             "{name} is another campaign than {first_name} (scenarios, configuration or floor differ)"
         );
-        let shard = f.shard.unwrap_or(Shard { index: 0, count: 1 });
+        let shard = f.shard.unwrap_or(Shard::WHOLE);
         anyhow::ensure!(
             shard.count == count,
             "{name} is shard {}/{}, {first_name} is of {count} shards",
             shard.index,
             shard.count
         );
-        if let Some(other) = seen[shard.index].replace(name) {
+        if let Some(other) = seen.insert(shard.index, name) {
             anyhow::bail!("{name} and {other} are both shard {}/{count}", shard.index);
         }
     }
-    if let Some(k) = seen.iter().position(Option::is_none) {
+    if let Some(k) = (0..count).find(|k| !seen.contains_key(k)) {
         anyhow::bail!("shard {k}/{count} is missing");
     }
     let mut cases: Vec<Case> = files.into_iter().flat_map(|(_, f)| f.cases).collect();
@@ -351,18 +396,17 @@ impl<'a> Flight<'a> {
 /// Flies the campaign's cases (those of the shard), calling `done` after each; the cases come
 /// back in index order. The first failure stops the campaign and names its case.
 pub fn fly(flight: &Flight<'_>, done: &(dyn Fn() + Sync)) -> anyhow::Result<SweepFile> {
-    let source = &flight.campaign.source;
-    let indices: Vec<usize> = (0..source.len())
-        .filter(|&i| flight.shard.is_none_or(|s| s.holds(i)))
-        .collect();
+    let len = flight.campaign.source.len();
+    let shard = flight.shard.unwrap_or(Shard::WHOLE);
     let next = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);
-    let results = Mutex::new(Vec::with_capacity(indices.len()));
+    let results = Mutex::new(Vec::new());
     std::thread::scope(|scope| {
         for _ in 0..flight.jobs.max(1) {
             scope.spawn(|| {
                 while !failed.load(Ordering::Relaxed) {
-                    let Some(&index) = indices.get(next.fetch_add(1, Ordering::Relaxed)) else {
+                    let Some(index) = shard.nth_case(next.fetch_add(1, Ordering::Relaxed), len)
+                    else {
                         break;
                     };
                     let result = fly_case(flight, index);
@@ -584,5 +628,51 @@ pub(crate) mod tests {
         let back: Case = serde_json::from_str(&serde_json::to_string(&c).unwrap()).unwrap();
         assert_eq!(back, c);
         assert_eq!(c.comparison.unwrap().ratios.len(), COMPARED.len());
+    }
+
+    #[test]
+    fn a_shard_lists_its_cases_without_listing_the_campaign() {
+        for len in [0, 1, 2, 5, 17] {
+            for count in 1..6 {
+                for index in 0..count {
+                    let shard = Shard::new(index, count).unwrap();
+                    let held: Vec<usize> = (0..len).filter(|&i| shard.holds(i)).collect();
+                    let nth: Vec<usize> = (0..).map_while(|k| shard.nth_case(k, len)).collect();
+                    assert_eq!(nth, held, "{index}/{count} of {len}");
+                    assert_eq!(shard.cases_of(len), held.len(), "{index}/{count} of {len}");
+                }
+            }
+        }
+        // A campaign far larger than memory: its cases are computed, none overflows.
+        let last = Shard::new(2, 3).unwrap();
+        assert_eq!(last.cases_of(usize::MAX), usize::MAX / 3);
+        assert_eq!(
+            last.nth_case(usize::MAX / 3 - 1, usize::MAX),
+            Some(usize::MAX - 1)
+        );
+        assert_eq!(last.nth_case(usize::MAX / 3, usize::MAX), None);
+        assert_eq!(Shard::WHOLE.cases_of(usize::MAX), usize::MAX);
+    }
+
+    #[test]
+    fn a_corrupt_shard_in_a_file_is_refused_by_the_rule_of_the_flag() {
+        let mut text = sharded(2).remove(1).1.to_json();
+        for (bad, why) in [
+            ("\"index\": 5,\n    \"count\": 2", "shard 5/2"),
+            ("\"index\": 0,\n    \"count\": 0", "shard 0/0"),
+        ] {
+            let good = "\"index\": 1,\n    \"count\": 2";
+            assert!(text.contains(good), "{text}");
+            let corrupt = text.replace(good, bad);
+            let err = serde_json::from_str::<SweepFile>(&corrupt)
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(why), "{err}");
+        }
+        // A valid shard of an absurd campaign is merely missing its siblings.
+        text = text.replace("\"count\": 2", &format!("\"count\": {}", usize::MAX));
+        let lone: SweepFile = serde_json::from_str(&text).unwrap();
+        let err = merge(vec![("lone".into(), lone)]).unwrap_err().to_string();
+        assert!(err.contains("shard 0/"), "{err}");
     }
 }
