@@ -97,6 +97,10 @@ pub struct Control {
     hover: HoverCalibration,
     /// Latest attitude (for gravity) and rates.
     attitude: Option<UnitQuaternion<f64>>,
+    /// When the latest attitude arrived (driver clock): with the gyro from HIGHRES_IMU the
+    /// rate samples keep coming when ATTITUDE_QUATERNION stops, and a stale attitude is a
+    /// wrong gravity direction for the arm's model torque.
+    attitude_s: Option<f64>,
     rates: Vector3<f64>,
     /// Last accepted sample time of the rate source, and how many samples in a row went back
     /// or leapt ahead of it.
@@ -151,6 +155,7 @@ impl Control {
             thrust_n: 0.0,
             hover: HoverCalibration::default(),
             attitude: None,
+            attitude_s: None,
             rates: Vector3::zeros(),
             last_sample_t: None,
             backwards_in_row: 0,
@@ -257,6 +262,7 @@ impl Control {
                 match inputs::attitude_quaternion(a, MAX_RATE_RAD_S) {
                     Ok(sample) => {
                         self.attitude = Some(sample.attitude);
+                        self.attitude_s = Some(now_s);
                         if rate_source == RateSource::AttitudeQuaternion {
                             self.take_rate_sample(now_s, sample, env);
                         }
@@ -515,8 +521,10 @@ impl Control {
         let fresh = |t: Option<f64>| t.is_some_and(|t| now_s - t <= s.failsafe_timeout_s);
         let heartbeat_fresh =
             autopilot.is_some_and(|ap| now_s - ap.last_heartbeat_s <= s.heartbeat_timeout_s);
-        let data_fresh =
-            fresh(self.last_data_s) && fresh(self.tau_prop.map(|(_, t)| t)) && heartbeat_fresh;
+        let data_fresh = fresh(self.last_data_s)
+            && fresh(self.attitude_s)
+            && fresh(self.tau_prop.map(|(_, t)| t))
+            && heartbeat_fresh;
         Conditions {
             enabled: env.params.enabled(),
             armed: autopilot.is_some_and(|ap| ap.armed),

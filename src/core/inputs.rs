@@ -214,7 +214,21 @@ pub enum MotorError {
     },
     #[error("motor {motor} reports {value} rpm")]
     BadRpm { motor: usize, value: f64 },
+    #[error(
+        "motor {motor} reports {value} rpm, over {limit_rpm:.0} rpm (twice the configured full-thrust speed)"
+    )]
+    RpmTooHigh {
+        motor: usize,
+        value: f64,
+        limit_rpm: f64,
+    },
 }
+
+/// The fastest a measured rotor speed may be, as a multiple of the configured full-thrust
+/// speed: twice it is four times full thrust, which no motor of the airframe makes. A
+/// reading beyond it is an ESC's glitch (a telemetry frame's all-ones value, a wrapped
+/// counter), and taken as a speed it would be a torque of thousands of N·m in the observer.
+const MAX_SPEED_OVER_FULL_THRUST: f64 = 2.0;
 
 /// How the daemon reads the vehicle's motors: the message, each motor's output channel and
 /// the thrust curve that made the channel's value (`crate::thrust_model`).
@@ -358,6 +372,8 @@ impl MotorReader {
     }
 
     fn take_rpm(&mut self, first: usize, rpm: [f64; 4]) -> Option<Result<Vec<f64>, MotorError>> {
+        let limit_rpm =
+            MAX_SPEED_OVER_FULL_THRUST * self.map.omega_max_rad_s * 60.0 / std::f64::consts::TAU;
         if first > self.last_slot {
             return None;
         }
@@ -377,6 +393,13 @@ impl MotorReader {
                 return Some(Err(MotorError::BadRpm {
                     motor: i + 1,
                     value: v,
+                }));
+            }
+            if v > limit_rpm {
+                return Some(Err(MotorError::RpmTooHigh {
+                    motor: i + 1,
+                    value: v,
+                    limit_rpm,
                 }));
             }
             speeds.push(v * std::f64::consts::TAU / 60.0);
@@ -399,6 +422,14 @@ mod tests {
             output_channels: channels.to_vec(),
             thrust_model: ThrustModel::from_config(&v),
             omega_max_rad_s: 1100.0,
+        })
+    }
+
+    fn esc_status(index: u8, rpm: [i32; 4]) -> MavMessage {
+        MavMessage::ESC_STATUS(ESC_STATUS_DATA {
+            index,
+            rpm,
+            ..Default::default()
         })
     }
 
@@ -553,15 +584,8 @@ mod tests {
             &[6, 5, 4, 3, 2, 1],
             ThrustModelKind::SpeedLinear,
         );
-        let esc = |index, rpm| {
-            MavMessage::ESC_STATUS(ESC_STATUS_DATA {
-                index,
-                rpm,
-                ..Default::default()
-            })
-        };
-        assert!(r.take(&esc(0, [60, 120, 180, 240])).is_none());
-        let w = r.take(&esc(4, [300, -360, 0, 0])).unwrap();
+        assert!(r.take(&esc_status(0, [60, 120, 180, 240])).is_none());
+        let w = r.take(&esc_status(4, [300, -360, 0, 0])).unwrap();
         assert_eq!(
             w,
             Err(MotorError::BadRpm {
@@ -569,8 +593,51 @@ mod tests {
                 value: -360.0
             })
         );
-        let w = r.take(&esc(4, [300, 360, 0, 0])).unwrap().unwrap();
+        let w = r.take(&esc_status(4, [300, 360, 0, 0])).unwrap().unwrap();
         assert!((w[0] - std::f64::consts::TAU).abs() < 1e-12 && w.len() == 6);
+    }
+
+    /// A glitching ESC's reading (DShot telemetry's all-ones 65535, an i32 counter gone
+    /// wild) is refused naming the motor; a speed under twice full thrust's is still taken.
+    #[test]
+    fn an_rpm_beyond_twice_the_full_thrust_speed_is_refused() {
+        let full_rpm = 1100.0 * 60.0 / std::f64::consts::TAU;
+        let mut r = reader(
+            TorqueSource::EscTelemetry,
+            &[1, 2, 3, 4],
+            ThrustModelKind::SpeedLinear,
+        );
+        let telemetry = |rpm| {
+            MavMessage::ESC_TELEMETRY_1_TO_4(ESC_TELEMETRY_1_TO_4_DATA {
+                rpm,
+                ..Default::default()
+            })
+        };
+        let fast = (1.9 * full_rpm) as u16;
+        let w = r
+            .take(&telemetry([fast, 7000, 7000, 7000]))
+            .unwrap()
+            .unwrap();
+        assert!((w[0] / 1100.0 - 1.9).abs() < 1e-3, "{w:?}");
+        assert!(matches!(
+            r.take(&telemetry([7000, 7000, u16::MAX, 7000])).unwrap(),
+            Err(MotorError::RpmTooHigh { motor: 3, value, .. }) if value == 65535.0
+        ));
+        let mut r = reader(
+            TorqueSource::EscStatus,
+            &[1, 2, 3, 4, 5, 6],
+            ThrustModelKind::SpeedLinear,
+        );
+        assert!(
+            r.take(&esc_status(0, [7000, i32::MAX, 7000, 7000]))
+                .is_none()
+        );
+        let e = r.take(&esc_status(4, [7000; 4])).unwrap().unwrap_err();
+        assert!(matches!(e, MotorError::RpmTooHigh { motor: 2, .. }), "{e}");
+        assert!(
+            e.to_string().contains("motor 2 reports 2147483647 rpm"),
+            "{e}"
+        );
     }
 
     #[test]

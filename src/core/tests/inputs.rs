@@ -11,18 +11,25 @@ fn raw_conversion_follows_the_servo_convention_with_sign_and_offset() {
     assert!((q - 0.7).abs() < PI / 4096.0);
 }
 
+/// A rig with `rate_source = highres_imu`, swinging against a roll/pitch disturbance for
+/// `seconds`, ATTITUDE_QUATERNION's rates ramping at `quaternion_rate_ramp` rad/s².
+fn swinging_on_highres_imu(quaternion_rate_ramp: f32, seconds: f64) -> Rig {
+    let mut s = settings(TorqueSource::ActuatorOutputStatus);
+    s.rate_source = RateSource::HighresImu;
+    let mut rig = Rig::new(s);
+    rig.highres_imu_with_bad_quaternion_rates = Some(quaternion_rate_ramp);
+    rig.tau_lum = Vector3::new(0.3, -0.5, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(seconds);
+    rig
+}
+
 /// With `rate_source = highres_imu` the observer takes the gyro from HIGHRES_IMU, which the
 /// daemon requests; rates in ATTITUDE_QUATERNION that would bias the estimate are not used.
 #[test]
 fn highres_imu_as_rate_source_is_requested_and_feeds_the_observer() {
-    let mut s = settings(TorqueSource::ActuatorOutputStatus);
-    s.rate_source = RateSource::HighresImu;
-    let mut rig = Rig::new(s);
     // Rates ramping at 0.5 rad/s² would read as J·0.5 ≈ 0.03 N·m of lumped torque.
-    rig.highres_imu_with_bad_quaternion_rates = Some(0.5);
-    rig.tau_lum = Vector3::new(0.3, -0.5, 0.0);
-    rig.set_param("AADC_ENABLE", 1.0, false);
-    rig.run(6.0);
+    let rig = swinging_on_highres_imu(0.5, 6.0);
     assert_eq!(rig.core.state(), SupervisorState::Active);
     let lum = rig.core.tau_lum();
     assert!((lum - rig.tau_lum).norm() < 0.005, "estimate {lum:?}");
@@ -51,6 +58,39 @@ fn highres_imu_as_rate_source_is_requested_and_feeds_the_observer() {
     rig.run(6.0);
     let lum = rig.core.tau_lum();
     assert!((lum - rig.tau_lum).norm() > 0.02, "estimate {lum:?}");
+}
+
+/// With the gyro from HIGHRES_IMU the rate samples keep coming when ATTITUDE_QUATERNION
+/// stops: the attitude (gravity's direction for the arm's torque) is an input of its own, and
+/// going stale it is a loss of data like any other; when it comes back the swing resumes.
+#[test]
+fn with_highres_imu_rates_an_attitude_that_stops_is_a_failsafe() {
+    let mut rig = swinging_on_highres_imu(0.0, 3.0);
+    let timeout_s = rig.core.settings.failsafe_timeout_s;
+    assert_eq!(rig.core.state(), SupervisorState::Active);
+    rig.attitude_alive = false;
+    rig.logs.clear();
+    rig.run(timeout_s + 0.1);
+    assert_eq!(rig.core.state(), SupervisorState::Failsafe);
+    let swung = rig
+        .logs
+        .iter()
+        .filter(|r| r.state == SupervisorState::Active)
+        .count();
+    assert!(
+        swung as f64 <= timeout_s / 0.01 + 1.0,
+        "swung {swung} cycles on a stale attitude"
+    );
+    assert!(
+        rig.status_texts()
+            .iter()
+            .any(|t| t == "AADC: active -> failsafe: autopilot data lost"),
+        "{:?}",
+        rig.status_texts()
+    );
+    rig.attitude_alive = true;
+    rig.run(0.5);
+    assert_eq!(rig.core.state(), SupervisorState::Active);
 }
 
 #[test]

@@ -147,6 +147,8 @@ struct Rig {
     tau_lum: Vector3<f64>,
     armed: bool,
     autopilot_alive: bool,
+    /// Whether the autopilot sends ATTITUDE_QUATERNION (its other streams go on regardless).
+    attitude_alive: bool,
     servo_mode: ServoMode,
     /// Raw goal position per joint ID.
     servo_raw: [i32; 4],
@@ -196,6 +198,7 @@ impl Rig {
             tau_lum: Vector3::zeros(),
             armed: true,
             autopilot_alive: true,
+            attitude_alive: true,
             servo_mode: ServoMode::Follow,
             servo_raw: [2048, 2048 + 65, 2048, 2048],
             sent: Vec::new(),
@@ -300,8 +303,10 @@ impl Rig {
                 }
                 let act = self.actuator_status();
                 self.core.handle_mavlink(self.t, &ap, &act, false);
-                let att = self.attitude();
-                self.core.handle_mavlink(self.t, &ap, &att, false);
+                if self.attitude_alive {
+                    let att = self.attitude();
+                    self.core.handle_mavlink(self.t, &ap, &att, false);
+                }
                 if self.highres_imu_with_bad_quaternion_rates.is_some() {
                     let imu = MavMessage::HIGHRES_IMU(HIGHRES_IMU_DATA {
                         time_usec: u64::from(self.sample_ms) * 1000,
