@@ -66,7 +66,12 @@ fn main() -> anyhow::Result<()> {
             arm: ArmAssumption::Held,
             held_pose: None,
         };
-        output::write(&dir.join("out"), &replay, &head, &PoseTorque::new(&config))?;
+        output::write(
+            output::begin(&dir.join("out"))?,
+            &replay,
+            &head,
+            &PoseTorque::new(&config),
+        )?;
         let total = start.elapsed().as_secs_f64();
         println!(
             "run {run}: {} frames, {:.0} s of recording, {} cycles: decode {t_decode:.2} s, core {t_core:.2} s, \

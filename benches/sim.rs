@@ -34,7 +34,7 @@ fn sim2_compare(c: &mut Criterion) {
             let runs =
                 run_all(&setup, &[Mode::NoSwing, Mode::Aadc], &ProgressBoard::new()).unwrap();
             output::write(
-                &out,
+                output::begin(&out, true).unwrap(),
                 &summary,
                 &runs,
                 setup.rotor_drag(),

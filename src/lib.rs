@@ -14,6 +14,7 @@ pub mod logfile;
 pub mod model;
 pub mod numfmt;
 pub mod observer;
+pub mod outdir;
 #[cfg(feature = "plot")]
 pub mod plot;
 #[cfg(feature = "plot")]

@@ -87,6 +87,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         arm: args.arm,
         held_pose: args.arm_pose,
     };
+    let out = output::begin(&args.out)?;
+    crate::outdir::say_on_interrupt(&format!(
+        "aadc: interrupted: {} holds no complete replay (its report.md is written last)",
+        args.out.display()
+    ));
     let replay = drive::replay(&decoded.frames, &config, &options, &file)?;
     let command = std::env::args().collect::<Vec<_>>().join(" ");
     let head = output::ReportHead {
@@ -97,7 +102,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         arm: args.arm,
         held_pose: args.arm_pose,
     };
-    output::write(&args.out, &replay, &head, &PoseTorque::new(&config))?;
+    output::write(out, &replay, &head, &PoseTorque::new(&config))?;
     eprintln!(
         "aadc: replayed {:.1} s of {} in {:.2} s; wrote {}",
         replay.span_s,

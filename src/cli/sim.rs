@@ -96,8 +96,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         })
         .with_autopilot_kind(kind, &args.params)?
         .with_command_latency_ms(args.command_latency_ms)?;
-    let board = ProgressBoard::new();
     let modes = args.mode.modes();
+    let out = output::begin(&args.out, modes.len() > 1)?;
+    crate::outdir::say_on_interrupt(&format!(
+        "aadc: interrupted: {} holds no complete result (its report.md is written last)",
+        args.out.display()
+    ));
+    let board = ProgressBoard::new();
     let records = runner::run_all(&setup, args.mode.modes(), &board)?;
     let summary = ScenarioSummary {
         name: scenario.name.clone(),
@@ -125,7 +130,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     );
     let written = output::write(
-        &args.out,
+        out,
         &summary,
         &records,
         setup.rotor_drag(),

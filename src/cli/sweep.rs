@@ -203,6 +203,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let jobs = args
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let out_dir = report::begin(out)?;
+    crate::outdir::say_on_interrupt(&format!(
+        "aadc: interrupted: {} holds no complete campaign (its sweep.json and report.md are written at the end, report.md last)",
+        out.display()
+    ));
     let case_dir = out.join("cases");
     let flight = Flight {
         campaign: &campaign,
@@ -218,7 +223,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let file = sweep::fly(&flight, &|| bar.done())?;
     bar.finish();
     let wall_s = started.elapsed().as_secs_f64();
-    report::write(out, &file, args.worst)?;
+    report::write(out_dir, &file, args.worst)?;
     finish(&file, out, Some((wall_s, jobs)), args.check)
 }
 
@@ -229,7 +234,7 @@ fn merge(args: MergeArgs) -> anyhow::Result<()> {
         .map(|p| Ok((p.display().to_string(), SweepFile::load(p)?)))
         .collect::<anyhow::Result<Vec<_>>>()?;
     let merged = sweep::merge(files)?;
-    report::write(&args.out, &merged, args.worst)?;
+    report::write(report::begin(&args.out)?, &merged, args.worst)?;
     finish(&merged, &args.out, None, false)
 }
 

@@ -41,8 +41,8 @@ impl PoseTorque {
     }
 }
 
-/// Writes the figures of `data` and `summary.md` into `out` (created if missing); returns the
-/// summary's text. `title` heads it, `notes` follow the title.
+/// Writes the figures of `data` and then `summary.md` into `out` (created if missing; see
+/// [`crate::outdir`]); returns the summary's text. `title` heads it, `notes` follow the title.
 pub fn write_summary_and_figures(
     out: &std::path::Path,
     title: &str,
@@ -50,12 +50,10 @@ pub fn write_summary_and_figures(
     pose: &PoseTorque,
     notes: &[String],
 ) -> anyhow::Result<String> {
-    use anyhow::Context as _;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let out_dir = crate::outdir::OutDir::begin(out, "summary.md", &[])?;
     let figures = figures::write_all(out, data, pose)?;
     let listed: Vec<(&str, &str)> = figures.iter().map(|f| (f.file, f.caption)).collect();
     let text = summary::render(title, data, notes, &listed);
-    let path = out.join("summary.md");
-    std::fs::write(&path, &text).with_context(|| format!("writing {}", path.display()))?;
+    out_dir.finish(text.as_bytes())?;
     Ok(text)
 }

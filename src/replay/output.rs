@@ -11,12 +11,11 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::Context as _;
-
 use super::drive::{ArmAssumption, Replay, Row};
 use super::input::Decoded;
 use crate::flightlog::read::{FlightLogData, LogRow};
 use crate::flightlog::{HEADER, format_record};
+use crate::outdir::OutDir;
 use crate::postflight::{PoseTorque, figures, summary};
 use crate::solver::SolveStatus;
 
@@ -235,25 +234,25 @@ fn head(h: &ReportHead<'_>, replay: &Replay) -> Vec<String> {
     notes
 }
 
-fn write_file(path: &Path, text: &str) -> anyhow::Result<()> {
-    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+/// Opens `out` for a replay (see [`crate::outdir`]): `report.md` is written last.
+pub fn begin(out: &Path) -> anyhow::Result<OutDir> {
+    OutDir::begin(out, "report.md", &[])
 }
 
-/// Writes everything into `out` (created if missing); returns the report's text.
+/// Writes everything into `out` (from [`begin`]), `report.md` last; returns the report's text.
 pub fn write(
-    out: &Path,
+    out: OutDir,
     replay: &Replay,
     h: &ReportHead<'_>,
     pose: &PoseTorque,
 ) -> anyhow::Result<String> {
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    write_file(&out.join("trace.csv"), &trace_csv(&replay.rows))?;
-    write_file(&out.join("solve_times.csv"), &solve_times_csv(&replay.rows))?;
+    out.write("trace.csv", trace_csv(&replay.rows).as_bytes())?;
+    out.write("solve_times.csv", solve_times_csv(&replay.rows).as_bytes())?;
     let data = as_flight_log(&replay.rows, h.decoded.warnings.clone());
-    let figures = figures::write_all(out, &data, pose)?;
+    let figures = figures::write_all(out.path(), &data, pose)?;
     let listed: Vec<(&str, &str)> = figures.iter().map(|f| (f.file, f.caption)).collect();
     let title = format!("`aadc replay`: `{}`", h.file);
     let text = summary::render(&title, &data, &head(h, replay), &listed);
-    write_file(&out.join("report.md"), &text)?;
+    out.finish(text.as_bytes())?;
     Ok(text)
 }

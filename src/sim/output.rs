@@ -12,6 +12,7 @@ use super::figures::{self, AADC_COLOR, NO_SWING_COLOR, RunSeries};
 use super::metrics::{Comparison, Metrics, RotorDrag};
 use super::report::{self, ReportInput, ReportRun};
 use super::trace::{self, TraceRow};
+use crate::outdir::OutDir;
 
 /// What one run recorded.
 #[derive(Debug, Clone, PartialEq)]
@@ -42,14 +43,35 @@ pub struct Written {
     pub comparison: Option<Comparison>,
 }
 
-fn write_file(path: &Path, contents: &str) -> anyhow::Result<()> {
-    std::fs::write(path, contents).with_context(|| format!("writing {}", path.display()))
-}
-
-fn write_json(path: &Path, value: &impl serde::Serialize) -> anyhow::Result<()> {
+fn write_json(
+    out: &OutDir,
+    name: impl AsRef<Path>,
+    value: &impl serde::Serialize,
+) -> anyhow::Result<()> {
     let mut text = serde_json::to_string_pretty(value)?;
     text.push('\n');
-    write_file(path, &text)
+    out.write(name, text.as_bytes())
+}
+
+/// The files of one layout that the other does not write: a run into a directory that holds
+/// the other layout's removes them, so no earlier comparison sits beside a new single run.
+const SINGLE_ONLY: [&str; 2] = ["metrics.json", "trace.csv"];
+const COMPARE_ONLY: [&str; 5] = [
+    "comparison.json",
+    "aadc/metrics.json",
+    "aadc/trace.csv",
+    "no-swing/metrics.json",
+    "no-swing/trace.csv",
+];
+
+/// Opens `out` for a run of one mode or, with `compare`, both (see [`crate::outdir`]):
+/// `report.md` is written last.
+pub fn begin(out: &Path, compare: bool) -> anyhow::Result<OutDir> {
+    OutDir::begin(
+        out,
+        "report.md",
+        if compare { &SINGLE_ONLY } else { &COMPARE_ONLY },
+    )
 }
 
 /// The metrics of each of `runs`, in order, and their comparison when both modes flew.
@@ -85,9 +107,10 @@ pub fn score(
     })
 }
 
-/// Scores `runs` (one, or no-swing and AADC) and writes everything into `out`.
+/// Scores `runs` (one, or no-swing and AADC) and writes everything into `out` (from
+/// [`begin`] with as many modes), `report.md` last.
 pub fn write(
-    out: &Path,
+    out: OutDir,
     scenario: &ScenarioSummary,
     runs: &[RunRecord],
     rotors: RotorDrag,
@@ -96,23 +119,20 @@ pub fn write(
     started: Instant,
 ) -> anyhow::Result<Written> {
     let compare = runs.len() > 1;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let Written {
         metrics,
         comparison,
     } = score(scenario, runs, rotors)?;
     for (run, m) in runs.iter().zip(&metrics) {
-        let dir = if compare {
-            out.join(run.mode.as_str())
-        } else {
-            out.to_path_buf()
-        };
-        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        write_json(&dir.join("metrics.json"), m)?;
-        write_file(&dir.join("trace.csv"), &trace::to_csv(&run.rows))?;
+        let dir = if compare { run.mode.as_str() } else { "" };
+        write_json(&out, Path::new(dir).join("metrics.json"), m)?;
+        out.write(
+            Path::new(dir).join("trace.csv"),
+            trace::to_csv(&run.rows).as_bytes(),
+        )?;
     }
     if let Some(c) = &comparison {
-        write_json(&out.join("comparison.json"), c)?;
+        write_json(&out, "comparison.json", c)?;
     }
     let series: Vec<RunSeries<'_>> = runs
         .iter()
@@ -130,7 +150,7 @@ pub fn write(
             rows: &r.rows,
         })
         .collect();
-    let figures = figures::write_all(out, &series, scenario.duration_s)?;
+    let figures = figures::write_all(out.path(), &series, scenario.duration_s)?;
     let text = report::render(&ReportInput {
         command: command.to_string(),
         scenario_description: scenario.description.clone(),
@@ -149,7 +169,7 @@ pub fn write(
         wall_s: started.elapsed().as_secs_f64(),
         joint_limits,
     });
-    write_file(&out.join("report.md"), &text)?;
+    out.finish(text.as_bytes())?;
     Ok(Written {
         metrics,
         comparison,

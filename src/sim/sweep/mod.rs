@@ -469,7 +469,7 @@ fn fly_case(flight: &Flight<'_>, index: usize) -> anyhow::Result<Case> {
         let limits = (setup.config.arm.q_min_rad, setup.config.arm.q_max_rad);
         let command = format!("aadc sim --scenario {}.toml --mode compare", scenario.name);
         output::write(
-            &dir.join(&scenario.name),
+            output::begin(&dir.join(&scenario.name), runs.len() > 1)?,
             &summary,
             &runs,
             setup.rotor_drag(),

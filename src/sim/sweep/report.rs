@@ -13,11 +13,8 @@ use super::stats::{self, FIGURES, Summary};
 use super::timescale;
 use super::{Campaign, Case, Source, SweepFile};
 use crate::config::Config;
+use crate::outdir::OutDir;
 use crate::plot::{Dots, Line, Panel, RGBColor, draw_scatter_log_x, draw_xy_figure};
-
-fn write_file(path: &Path, contents: &str) -> anyhow::Result<()> {
-    std::fs::write(path, contents).with_context(|| format!("writing {}", path.display()))
-}
 
 /// The scored cases, worst max-offset ratio first (index order among equals).
 fn worst_first(cases: &[Case]) -> Vec<&Case> {
@@ -378,31 +375,36 @@ fn write_timescale(path: &Path, cases: &[Case]) -> anyhow::Result<()> {
     )
 }
 
-/// Writes everything of `file` into `out`; `worst` worst cases as scenario files.
-pub fn write(out: &Path, file: &SweepFile, worst: usize) -> anyhow::Result<()> {
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    write_file(&out.join("sweep.json"), &file.to_json())?;
-    write_file(&out.join("config.toml"), &file.campaign.config)?;
+/// Opens `out` for a campaign (see [`crate::outdir`]): an earlier campaign's `sweep.json`
+/// and `family.toml` go first, `report.md` is written last. (`worst/` is replaced when the
+/// new one is written: its scenarios may be the very campaign being flown.)
+pub fn begin(out: &Path) -> anyhow::Result<OutDir> {
+    OutDir::begin(out, "report.md", &["sweep.json", "family.toml"])
+}
+
+/// Writes everything of `file` into `out` (from [`begin`]), `report.md` last; `worst` worst
+/// cases as scenario files.
+pub fn write(out: OutDir, file: &SweepFile, worst: usize) -> anyhow::Result<()> {
+    out.write("sweep.json", file.to_json().as_bytes())?;
+    out.write("config.toml", file.campaign.config.as_bytes())?;
     if let Source::Family { family, .. } = &file.campaign.source {
-        write_file(&out.join("family.toml"), &family.to_toml())?;
+        out.write("family.toml", family.to_toml().as_bytes())?;
     }
-    write_file(&out.join("report.md"), &render(file, worst))?;
-    write_cdf(&out.join("cdf.png"), &file.cases)?;
-    write_timescale(&out.join("timescale.png"), &file.cases)?;
+    write_cdf(&out.path().join("cdf.png"), &file.cases)?;
+    write_timescale(&out.path().join("timescale.png"), &file.cases)?;
     if file.shard.is_none() {
-        let dir = out.join("worst");
+        let dir = out.path().join("worst");
         if dir.exists() {
             std::fs::remove_dir_all(&dir).with_context(|| format!("clearing {}", dir.display()))?;
         }
-        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         for (rank, case) in worst_first(&file.cases).iter().take(worst).enumerate() {
-            write_file(
-                &out.join(worst_file(rank, case)),
-                &worst_scenario(file, case),
+            out.write(
+                worst_file(rank, case),
+                worst_scenario(file, case).as_bytes(),
             )?;
         }
     }
-    Ok(())
+    out.finish(render(file, worst).as_bytes())
 }
 
 #[cfg(test)]
@@ -431,7 +433,7 @@ mod tests {
             .map(|i| paced_case(i, 0.3 * i as f64, "sine"))
             .collect();
         write(
-            &dir.join("timed"),
+            begin(&dir.join("timed")).unwrap(),
             &super::super::tests::file(None, timed),
             2,
         )
@@ -443,7 +445,7 @@ mod tests {
         assert!(report.contains("](timescale.png)"));
         let steps: Vec<Case> = (0..3).map(|i| paced_case(i, 0.5, "step")).collect();
         write(
-            &dir.join("steps"),
+            begin(&dir.join("steps")).unwrap(),
             &super::super::tests::file(None, steps),
             2,
         )
