@@ -82,3 +82,30 @@ fn an_unknown_builtin_is_named() {
         "{stderr}"
     );
 }
+
+#[test]
+fn absurd_sizes_are_refused_before_flying() {
+    // A day-long flight would fill the memory with its trace before it said anything.
+    let (ok, stderr, out) = sim_with("long", "name = \"x\"\nduration_s = 1e9\nload_kg = 0.0\n");
+    assert!(!ok);
+    assert!(
+        stderr.contains("settle_s + duration_s") && stderr.contains("at most 3600 s"),
+        "{stderr}"
+    );
+    assert!(!out.exists(), "nothing is written for a refused scenario");
+    let (ok, stderr, _) = sim_with(
+        "settle",
+        "name = \"x\"\nduration_s = 1.0\nsettle_s = 1e9\nload_kg = 0.0\n",
+    );
+    assert!(!ok);
+    assert!(stderr.contains("at most 3600 s"), "{stderr}");
+    // A million terms would be summed on every 1 ms step.
+    let term = "[[disturbance]]\naxis = \"roll\"\nkind = \"step\"\namplitude_nm = 0.0\nstart_s = 0.0\nend_s = 1.0\n";
+    let (ok, stderr, out) = sim_with("terms", &format!("{GOOD_HEAD}{}", term.repeat(1001)));
+    assert!(!ok);
+    assert!(
+        stderr.contains("`disturbance`") && stderr.contains("1001 terms"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
+}

@@ -88,6 +88,11 @@ pub struct Turbulence {
 /// Grid points per `1 / corner_hz`: the interpolation then keeps ≥ 99 % of the variance.
 pub const TURBULENCE_GRID_PER_CORNER: f64 = 100.0;
 
+/// The most `[[disturbance]]` terms a scenario may have: the plant sums them all on every
+/// 1 ms step, so a thousand cost it about as much as the rest of the step, and a million
+/// would slow `aadc sim` a thousandfold and let `aadc-sitl` fall behind real time.
+pub const MAX_DISTURBANCES: usize = 1000;
+
 /// The most grid points one turbulence term may take (8 bytes each).
 const TURBULENCE_MAX_POINTS: usize = 4_000_000;
 
@@ -397,6 +402,15 @@ impl Scenario {
                 Some(t)
             }
         };
+        if file.disturbance.len() > MAX_DISTURBANCES {
+            return Err(field_error(
+                "disturbance",
+                format!(
+                    "{} terms: at most {MAX_DISTURBANCES} (sum them into fewer, or split the scenario)",
+                    file.disturbance.len()
+                ),
+            ));
+        }
         let disturbances = file
             .disturbance
             .iter()

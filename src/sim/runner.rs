@@ -5,6 +5,7 @@
 //! timing, which is reported but never steers the run, so a run is a pure function of its
 //! inputs.
 
+use anyhow::Context as _;
 use sitl::mav::{AutopilotKind, Personality};
 use std::path::Path;
 
@@ -46,6 +47,23 @@ pub fn check_command_latency_ms(ms: f64) -> anyhow::Result<f64> {
         "the command latency must be 0 to {MAX_COMMAND_LATENCY_MS} ms, got {ms}"
     );
     Ok(ms)
+}
+
+/// Longest flight a run takes, pre-roll and measured time together, s: a run keeps its whole
+/// trace in memory and writes it at the end (an hour is about 0.5 GB of memory and a 250 MB
+/// `trace.csv` per run, and 40 s per run on one core), so a day-long scenario would exhaust
+/// the machine before it said anything. `aadc-sitl` flies longer scenarios in real time.
+pub const MAX_FLIGHT_S: f64 = 3600.0;
+
+/// Checks that a run of `settle_s` + `duration_s` fits [`MAX_FLIGHT_S`].
+pub fn check_flight_span(settle_s: f64, duration_s: f64) -> anyhow::Result<()> {
+    let span_s = settle_s + duration_s;
+    anyhow::ensure!(
+        span_s <= MAX_FLIGHT_S,
+        "settle_s + duration_s = {span_s} s: a simulated flight is at most {MAX_FLIGHT_S} s \
+         (its trace is kept in memory); shorten the scenario or split it into several"
+    );
+    Ok(())
 }
 
 /// The `--command-latency-ms` of a repeat command (`aadc sim`, `aadc sweep`), none at 0.
@@ -100,6 +118,8 @@ impl Setup {
 
     /// The same with the configuration given.
     pub fn with_config(scenario: &Scenario, config: &Config) -> anyhow::Result<Self> {
+        check_flight_span(scenario.settle_s, scenario.duration_s)
+            .with_context(|| format!("scenario `{}`", scenario.name))?;
         let truth = vehicle::truth_config(config, scenario)?;
         Ok(Self {
             scenario: scenario.clone(),

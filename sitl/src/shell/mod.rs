@@ -83,6 +83,16 @@ pub async fn run(opts: Options) -> anyhow::Result<()> {
         ))),
         None => None,
     };
+    // The truth file is opened now, so a path that cannot be written is said before the
+    // flight rather than after it.
+    let truth_file = match &opts.truth_out {
+        Some(path) => Some((
+            path,
+            std::fs::File::create(path)
+                .map_err(|e| anyhow::anyhow!("truth file {}: {e}", path.display()))?,
+        )),
+        None => None,
+    };
     let _pty = serve_pty_recorded(&link_path, bus, Arc::new(clock), recorder.clone())
         .map_err(|e| anyhow::anyhow!("servo link {}: {e}", link_path.display()))?;
     eprintln!(
@@ -144,8 +154,8 @@ pub async fn run(opts: Options) -> anyhow::Result<()> {
             s.frames, s.malformed, s.discarded_bytes
         );
     }
-    if let Some(path) = &opts.truth_out {
-        write_truth(path, &vehicle)?;
+    if let Some((path, file)) = truth_file {
+        write_truth(path, file, &vehicle)?;
     }
     Ok(())
 }
@@ -176,9 +186,10 @@ fn note_stall(recorder: Option<&Mutex<Recorder>>, now_s: f64, gap_s: f64) {
 
 fn write_truth<B: crate::vehicle::ServoBus>(
     path: &Path,
+    mut file: std::fs::File,
     vehicle: &Vehicle<B>,
 ) -> anyhow::Result<()> {
     let motors = vehicle.flight().plant().params().rotors.used();
-    std::fs::write(path, truth::to_csv(vehicle.truth(), motors))
+    file.write_all(truth::to_csv(vehicle.truth(), motors).as_bytes())
         .map_err(|e| anyhow::anyhow!("writing truth file {}: {e}", path.display()))
 }

@@ -159,10 +159,16 @@ impl Family {
             "`settle_s` = {}: expected >= 0",
             self.settle_s
         );
+        crate::sim::runner::check_flight_span(self.settle_s, self.duration_s)?;
         let [lo, hi] = self.disturbances;
         anyhow::ensure!(
             lo <= hi,
             "`disturbances` = [{lo}, {hi}]: expected [fewest, most]"
+        );
+        anyhow::ensure!(
+            hi as usize <= sitl::scenario::MAX_DISTURBANCES,
+            "`disturbances` = [{lo}, {hi}]: a scenario has at most {} terms",
+            sitl::scenario::MAX_DISTURBANCES
         );
         anyhow::ensure!(
             hi == 0 || (!self.axes.is_empty() && !self.kinds.is_empty()),
@@ -464,5 +470,10 @@ mod tests {
         assert!(err("payload_kg = []\n").contains("`payload_kg`"));
         assert!(err("amplitude_nm = [-0.5, 0.5]\n").contains("`amplitude_nm`"));
         assert!(err("kinds = [\"gust\"]\n").contains("gust"));
+        // Absurd sizes are refused before anything flies, by the rules a scenario's obey.
+        let e = err("duration_s = 1e9\ndrop_probability = 0.0\n");
+        assert!(e.contains("at most 3600 s"), "{e}");
+        let e = err("disturbances = [1, 1000000]\n");
+        assert!(e.contains("at most 1000 terms"), "{e}");
     }
 }
