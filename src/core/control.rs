@@ -126,6 +126,8 @@ pub struct Control {
     /// When each joint servo last answered (driver clock).
     last_answer_s: [Option<f64>; 4],
     servo_fault: Option<String>,
+    /// Whether the servos go where they are sent.
+    follow: safety::FollowWatch,
     /// The last reading had every joint servo answering without a hardware alert.
     servos_clean: bool,
     branch: BranchEscape,
@@ -172,6 +174,7 @@ impl Control {
             misses: [0; 4],
             last_answer_s: [None; 4],
             servo_fault: None,
+            follow: safety::FollowWatch::default(),
             servos_clean: false,
             branch: BranchEscape::new(&settings.home_pose),
             spin: SpinGuard::default(),
@@ -467,6 +470,22 @@ impl Control {
         self.servos_clean = complete;
         if complete || self.q_meas.is_some() && q.iter().all(|v| v.is_finite()) {
             self.q_meas = Some(q);
+        }
+        // A servo that answers but does not go where it is sent (torque off after a reboot,
+        // goals lost) is a fault too; in fault nothing is sent, so nothing is judged.
+        // A reading with a joint missing leaves the watch as it was (silence has its rule).
+        match self.q_cmd {
+            Some(cmd) if self.state != SupervisorState::Fault => {
+                if let Some(j) = complete
+                    .then(|| self.follow.update(now_s, &cmd, &q))
+                    .flatten()
+                {
+                    let id = s.joint_ids[j];
+                    self.servo_fault
+                        .get_or_insert_with(|| format!("servo {id} not following"));
+                }
+            }
+            _ => self.follow.reset(),
         }
         // The arm's momentum needs every joint's velocity of this reading: otherwise it is
         // unknown, and the observer goes without it.
@@ -856,6 +875,13 @@ impl Control {
         if next == SupervisorState::Active {
             self.last_plan = None;
             self.authority.reset();
+        }
+        if next == SupervisorState::Fault {
+            // Hold: a servo that rebooted has its torque off and its profile gone; torqued
+            // on again it holds where it is (one with a hardware error stays off).
+            env.outbox.servo.push(ServoRequest::Restore {
+                writes: env.settings.servo_restore.clone(),
+            });
         }
         self.state = next;
         env.status(severity, &text);

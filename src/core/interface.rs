@@ -32,6 +32,16 @@ pub enum ServoRequest {
     ReadPositions { ids: Vec<u8> },
     /// Write Goal Position of the gripper servo (raw units).
     WriteGripper { id: u8, raw: i32 },
+    /// Sync Writes, in order, without replies: what a rebooted servo lost
+    /// ([`crate::daemon::servo_setup::restore`]), sent when a servo fault stands.
+    Restore { writes: Vec<RegisterWrite> },
+}
+
+/// One register written to several servos in one Sync Write, each its own value.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RegisterWrite {
+    pub register: &'static dynamixel::xm430::Register,
+    pub values: Vec<(u8, i64)>,
 }
 
 /// Why a servo gave no usable reading.

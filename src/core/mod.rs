@@ -37,7 +37,8 @@ use nalgebra::{UnitQuaternion, Vector3};
 pub use adapters::SolverPlanner;
 pub use arm::{ArmPhysics, SwingPlan, SwingPlanner, SwingRequest};
 pub use interface::{
-    Counters, CycleRecord, ServoFailure, ServoReading, ServoReadings, ServoRequest, SupervisorState,
+    Counters, CycleRecord, RegisterWrite, ServoFailure, ServoReading, ServoReadings, ServoRequest,
+    SupervisorState,
 };
 pub use messages::name_of;
 pub use settings::{CoreSettings, RateSource, TorqueSource};

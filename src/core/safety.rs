@@ -1,5 +1,6 @@
-//! Checks every commanded pose independently of the solver, and limits joint speed and the
-//! rate at which the arm's static torque changes.
+//! Checks every commanded pose independently of the solver, limits joint speed and the
+//! rate at which the arm's static torque changes, and watches that the servos go where they
+//! are sent.
 
 use nalgebra::Vector3;
 
@@ -173,9 +174,76 @@ pub fn max_joint_gap(a: &[f64; 4], b: &[f64; 4]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// How far from its commanded goal (rad) a joint may be for [`FOLLOW_TIMEOUT_S`] before it
+/// counts as not following ([`FollowWatch`]): a servo with its torque off (one that rebooted
+/// on a supply dip: torque off, registers at their defaults), a slipped horn or goals lost on
+/// the bus (a Sync Write has no reply) leaves the goal behind for good. A servo that follows
+/// lags a moving goal (it plans each goal to a stop on its own profile, so the lag grows with
+/// the square of the speed: up to v²/2a, about 1 rad for the base at 4 rad/s and 7.9 rad/s²),
+/// but only while the goal moves.
+pub const FOLLOW_GAP_RAD: f64 = 0.25;
+/// How long a joint may stay more than [`FOLLOW_GAP_RAD`] from its goal: longer than any
+/// swing move keeps going (a whole turn of the base at 4 rad/s, about 1.6 s; in `aadc sweep`
+/// cases the longest lag over 0.2 rad lasted 0.37 s).
+pub const FOLLOW_TIMEOUT_S: f64 = 2.0;
+
+/// Watches that each joint follows its commanded goal: a joint further than
+/// [`FOLLOW_GAP_RAD`] from it for [`FOLLOW_TIMEOUT_S`] does not.
+#[derive(Debug, Clone, Default)]
+pub struct FollowWatch {
+    /// Since when each joint has been too far from its goal.
+    gap_since_s: [Option<f64>; 4],
+}
+
+impl FollowWatch {
+    /// A reading `q_meas` at `now_s` of the servos last sent `q_cmd`; returns the first joint
+    /// (0-based) that does not follow.
+    pub fn update(&mut self, now_s: f64, q_cmd: &[f64; 4], q_meas: &[f64; 4]) -> Option<usize> {
+        let mut lost = None;
+        for (j, since) in self.gap_since_s.iter_mut().enumerate() {
+            if (q_meas[j] - q_cmd[j]).abs() > FOLLOW_GAP_RAD {
+                let t0 = *since.get_or_insert(now_s);
+                if now_s - t0 >= FOLLOW_TIMEOUT_S && lost.is_none() {
+                    lost = Some(j);
+                }
+            } else {
+                *since = None;
+            }
+        }
+        lost
+    }
+
+    /// Forgets the gaps: nothing is commanded (a fault), or the command restarts from the
+    /// measured pose.
+    pub fn reset(&mut self) {
+        self.gap_since_s = [None; 4];
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_joint_left_behind_for_the_timeout_does_not_follow() {
+        let mut w = FollowWatch::default();
+        let cmd = [0.0, 1.0, 0.0, 0.0];
+        // A lag under the gap is following, however long it lasts.
+        for k in 0..200 {
+            let lag = [0.0, 1.0 - 0.9 * FOLLOW_GAP_RAD, 0.0, 0.0];
+            assert_eq!(w.update(0.01 * f64::from(k), &cmd, &lag), None);
+        }
+        // Beyond it for less than the timeout, then back: following.
+        let off = [0.0, 1.0 - 1.5 * FOLLOW_GAP_RAD, 0.0, 0.0];
+        assert_eq!(w.update(2.0, &cmd, &off), None);
+        assert_eq!(w.update(2.0 + 0.9 * FOLLOW_TIMEOUT_S, &cmd, &off), None);
+        assert_eq!(w.update(2.0 + FOLLOW_TIMEOUT_S, &cmd, &cmd), None);
+        assert_eq!(w.update(3.0, &cmd, &off), None);
+        // Beyond it for the timeout: joint 1 (0-based) does not follow.
+        assert_eq!(w.update(3.0 + FOLLOW_TIMEOUT_S, &cmd, &off), Some(1));
+        w.reset();
+        assert_eq!(w.update(4.0, &cmd, &off), None);
+    }
 
     #[test]
     fn limited_step_keeps_direction_and_speed() {

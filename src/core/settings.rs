@@ -77,6 +77,9 @@ pub struct CoreSettings {
     pub keep_arm_tilt_torque: bool,
     /// This many consecutive failed reads of one servo make a fault.
     pub servo_miss_limit: u32,
+    /// What a servo loses when it reboots, written when a servo fault stands
+    /// ([`crate::daemon::servo_setup::restore`]).
+    pub servo_restore: Vec<crate::core::RegisterWrite>,
 }
 
 impl CoreSettings {
@@ -176,6 +179,7 @@ impl CoreSettings {
             },
             keep_arm_tilt_torque: config.daemon.keep_arm_tilt_torque,
             servo_miss_limit: 3,
+            servo_restore: crate::daemon::servo_setup::restore(s),
         })
     }
 }

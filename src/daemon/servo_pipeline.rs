@@ -18,7 +18,7 @@ use dynamixel::protocol::Instruction;
 use dynamixel::transaction::{Outcomes, ServoError, Timing, Transaction};
 use dynamixel::xm430;
 
-use crate::core::{ServoFailure, ServoReading, ServoReadings, ServoRequest};
+use crate::core::{RegisterWrite, ServoFailure, ServoReading, ServoReadings, ServoRequest};
 
 /// What one read takes from each servo: Present Velocity (128, 4 B) and Present Position
 /// (132, 4 B), adjacent in the XM430's table, so one 8-byte block. The core uses the velocity
@@ -101,6 +101,8 @@ pub struct ServoPipeline {
     timing: Timing,
     mode: ReadMode,
     goals: Option<Vec<(u8, i32)>>,
+    /// Sync Writes that go out before the next goals (a restore after a servo fault).
+    restore: Vec<RegisterWrite>,
     read: Option<Vec<u8>>,
     gripper: VecDeque<(u8, i32)>,
     in_flight: Option<InFlight>,
@@ -116,6 +118,7 @@ impl ServoPipeline {
             timing,
             mode,
             goals: None,
+            restore: Vec::new(),
             read: None,
             gripper: VecDeque::new(),
             in_flight: None,
@@ -134,6 +137,7 @@ impl ServoPipeline {
             }
             ServoRequest::ReadPositions { ids } => self.read = Some(ids),
             ServoRequest::WriteGripper { id, raw } => self.gripper.push_back((id, raw)),
+            ServoRequest::Restore { writes } => self.restore.extend(writes),
         }
     }
 
@@ -227,13 +231,27 @@ impl ServoPipeline {
     /// takes them.
     pub fn poll_timeout(&self) -> Option<f64> {
         match &self.in_flight {
-            Some(f) if self.goals.is_some() => Some(f.quiet_s),
+            Some(f) if self.goals.is_some() || !self.restore.is_empty() => Some(f.quiet_s),
             _ => None,
         }
     }
 
-    /// Appends the newest goals' Sync Write to `out`, if any wait.
+    /// Appends the restore's Sync Writes and the newest goals' to `out`, if any wait.
     fn write_goals(&mut self, out: &mut Vec<u8>) {
+        for w in std::mem::take(&mut self.restore) {
+            let write = Instruction::SyncWrite {
+                address: w.register.address,
+                length: u16::from(w.register.size),
+                data: w
+                    .values
+                    .iter()
+                    .map(|(id, v)| (*id, w.register.encode(*v)))
+                    .collect(),
+            };
+            if let Err(e) = write.encode_into(out) {
+                tracing::error!("{} Sync Write: {e}", w.register.name);
+            }
+        }
         let Some(goals) = self.goals.take() else {
             return;
         };

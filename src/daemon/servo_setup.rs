@@ -1,11 +1,14 @@
 //! The servo set-up plan: which register settings each servo of the arm should have, from the
 //! configuration. One plan, three executors: `aadc run`'s start-up and `aadc servo setup` with
 //! the DYNAMIXEL client (`shell::servo::apply`), the simulation on its virtual-time wire
-//! (`sim::servo_bus`). So the gripper gets the same operating mode whoever sets it up.
+//! (`sim::servo_bus`). So the gripper gets the same operating mode whoever sets it up. Its RAM
+//! part, which a servo loses when it reboots, is also what the core writes again when a servo
+//! fault stands ([`restore`]).
 
 use dynamixel::xm430::{self, Area, Register, operating_mode};
 
 use crate::config::ServoConfig;
+use crate::core::RegisterWrite;
 
 /// One register and the value it should hold.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -77,9 +80,59 @@ pub fn plan(servos: &ServoConfig) -> Vec<ServoPlan> {
         .collect()
 }
 
+/// What a servo loses when it reboots (a dip of the servo supply): the plan's RAM settings
+/// (the profile) and its torque, register by register, torque last. Written to servos that
+/// did not reboot it changes nothing; one that did holds where it is once its torque is on.
+pub fn restore(servos: &ServoConfig) -> Vec<RegisterWrite> {
+    let plans = plan(servos);
+    let mut writes: Vec<RegisterWrite> = Vec::new();
+    let torque_on = Setting {
+        register: &xm430::TORQUE_ENABLE,
+        value: 1,
+    };
+    for p in &plans {
+        let ram = p.settings.iter().copied().filter(|x| !x.is_eeprom());
+        for setting in ram.chain([torque_on]) {
+            match writes.iter_mut().find(|w| w.register == setting.register) {
+                Some(w) => w.values.push((p.id, setting.value)),
+                None => writes.push(RegisterWrite {
+                    register: setting.register,
+                    values: vec![(p.id, setting.value)],
+                }),
+            }
+        }
+    }
+    writes
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_restore_writes_the_profile_then_torque_on_to_every_servo() {
+        let servos = ServoConfig {
+            profile_velocity_raw: 20,
+            profile_acceleration_raw: 10,
+            base_profile_acceleration_raw: 21,
+            ..Default::default()
+        };
+        let w = restore(&servos);
+        let names: Vec<&str> = w.iter().map(|x| x.register.name).collect();
+        assert_eq!(
+            names,
+            [
+                xm430::PROFILE_VELOCITY.name,
+                xm430::PROFILE_ACCELERATION.name,
+                xm430::TORQUE_ENABLE.name
+            ]
+        );
+        assert_eq!(
+            w[1].values,
+            [(11, 21), (12, 10), (13, 10), (14, 10), (15, 10)]
+        );
+        assert!(w[2].values.iter().all(|&(_, v)| v == 1) && w[2].values.len() == 5);
+    }
 
     #[test]
     fn joints_in_position_mode_the_gripper_in_current_based_position_eeprom_first() {

@@ -182,7 +182,7 @@ impl Run {
                     let readings = self.servos.read(&ids);
                     self.core.handle_servo_readings(now_s, &readings);
                 }
-                ServoRequest::WriteGripper { .. } => {}
+                ServoRequest::WriteGripper { .. } | ServoRequest::Restore { .. } => {}
             }
         }
         for msg in out.mavlink {

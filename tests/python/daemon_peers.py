@@ -51,6 +51,7 @@ class Autopilot:
         )
         self.streaming = True
         self.armed = True
+        self.pwm = [HOVER_PWM] * 6  # the six motor outputs, µs
         self.t0 = time.monotonic()
         self.next_hb = 0.0
         self.next_data = 0.0
@@ -76,7 +77,7 @@ class Autopilot:
             self.next_data = now + 0.02
             t = self.ms()
             m.attitude_quaternion_send(t, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, repr_offset_q=[0, 0, 0, 0])
-            m.servo_output_raw_send(t * 1000, 0, *([HOVER_PWM] * 6), 0, 0)
+            m.servo_output_raw_send(t * 1000, 0, *self.pwm, 0, 0)
 
     def pump(self, seconds, until=None):
         """Runs the peer for up to `seconds`; returns the first message satisfying `until`."""

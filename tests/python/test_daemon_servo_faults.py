@@ -6,6 +6,9 @@ pymavlink autopilot: what the README promises for servo faults, in the real shel
 - a silent servo and a second of corrupt replies are each a fault (AADC_STATE 3, STATUSTEXT),
   which clears by the README's rule (AADC_ENABLE 0 once the servos answer cleanly again);
 - an overload is a fault naming the servo;
+- a servo that reboots mid-flight (torque off, profile lost) and stays behind its goals is a
+  fault naming it; the fault torques it on again with its profile, and once cleared the arm
+  swings again without another fault;
 - SIGTERM and SIGINT leave the arm held: torque on, the last goal kept (read back from the
   mock's registers with ROBOTIS's SDK after the daemon has exited).
 """
@@ -16,14 +19,14 @@ import subprocess
 import time
 
 import pytest
-from daemon_peers import AP_SYSID, BASE_CONFIG, BIN_DIR, DAEMON_COMP, Autopilot, mavutil, start_daemon, start_mockbus
+from daemon_peers import AP_SYSID, BASE_CONFIG, BIN_DIR, DAEMON_COMP, HOVER_PWM, Autopilot, mavutil, start_daemon, start_mockbus
 from dynamixel_sdk import COMM_SUCCESS, PacketHandler, PortHandler
 
 import dynamixel_sdk.port_handler as sdk_port
 
 sdk_port.LATENCY_TIMER = 50  # a pty on a loaded CI machine can be late (see test_dxl_sdk)
 
-TORQUE_ENABLE, GOAL_POSITION, PRESENT_POSITION = 64, 116, 132
+TORQUE_ENABLE, PROFILE_ACCELERATION, GOAL_POSITION, PRESENT_POSITION = 64, 108, 116, 132
 SERVO_IDS = [11, 12, 13, 14, 15]
 
 
@@ -147,6 +150,48 @@ def test_an_overload_while_swinging_is_a_fault_naming_the_servo(tmp_path):
         set_enable(ap, 0.0)
         ap.pump(1.0)
         assert state_is(ap, 3.0, 0.5) is not None
+
+
+def test_a_servo_that_reboots_mid_flight_is_a_fault_that_restores_its_torque(tmp_path):
+    buses = []
+    link = tmp_path / "ttyDXL"
+    with start_daemon(tmp_path, buses=buses, bus_args=["--faults-stdin"]) as (port, _, run):
+        (bus,) = buses
+        ap = Autopilot(port)
+        active(ap)
+        ap.pump(1.0)
+        t = time.monotonic()
+        cue(bus, '{ at_s = 0.0, ids = [12], kind = "reboot" }')
+        # A roll torque (motors 1 and 2 sit at +-90 degrees): the swing moves the arm, and
+        # servo 12, its torque off, stays where it was.
+        ap.pwm = [HOVER_PWM + 60, HOVER_PWM - 60] + [HOVER_PWM] * 4
+        assert state_is(ap, 3.0, 8) is not None, texts_since(ap, t)
+        ap.pump(0.3)
+        assert "AADC: active -> fault: servo 12 not following" in texts_since(ap, t), texts_since(ap, t)
+        set_enable(ap, 0.0)
+        assert state_is(ap, 0.0, 3) is not None, texts_since(ap, t)
+        active(ap)
+        # Swinging again under the same torque: servo 12 follows, no new fault.
+        t_active = time.monotonic()
+        ap.pump(5.0)
+        again = [x for x in texts_since(ap, t_active) if "-> fault" in x]
+        assert not again, again
+        run.send_signal(signal.SIGTERM)
+        assert run.wait(timeout=10) == 0
+        sdk = PortHandler(str(link))
+        assert sdk.openPort() and sdk.setBaudRate(1_000_000)
+        ph = PacketHandler(2.0)
+        for _ in range(5):
+            torque, result, _ = ph.read1ByteTxRx(sdk, 12, TORQUE_ENABLE)
+            if result == COMM_SUCCESS:
+                break
+        for _ in range(5):
+            accel, result_accel, _ = ph.read4ByteTxRx(sdk, 12, PROFILE_ACCELERATION)
+            if result_accel == COMM_SUCCESS:
+                break
+        sdk.closePort()
+        assert (result, torque) == (COMM_SUCCESS, 1)
+        assert (result_accel, accel) == (COMM_SUCCESS, 13), "the profile is the configured one again"
 
 
 @pytest.mark.parametrize("stop", [signal.SIGTERM, signal.SIGINT])

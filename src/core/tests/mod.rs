@@ -137,6 +137,8 @@ enum ServoMode {
     Follow,
     Silent,
     Alert,
+    /// Servo 12 answers but ignores its goals (torque off after a reboot); the rest follow.
+    Limp,
 }
 
 /// The core, a simulated autopilot that holds the vehicle level by putting the whole
@@ -329,7 +331,8 @@ impl Rig {
                 ServoRequest::WriteGoals { goals } => {
                     for (id, raw) in goals {
                         let j = (*id - 11) as usize;
-                        if self.servo_mode == ServoMode::Follow {
+                        let limp = self.servo_mode == ServoMode::Limp && *id == 12;
+                        if matches!(self.servo_mode, ServoMode::Follow | ServoMode::Limp) && !limp {
                             self.servo_raw[j] = *raw;
                         }
                     }
@@ -340,7 +343,7 @@ impl Rig {
                         .map(|id| {
                             let raw = self.servo_raw[(*id - 11) as usize];
                             let r = match self.servo_mode {
-                                ServoMode::Follow => Ok(ServoReading {
+                                ServoMode::Follow | ServoMode::Limp => Ok(ServoReading {
                                     position_raw: raw,
                                     velocity_raw: Some(0),
                                     hardware_alert: false,
@@ -358,7 +361,11 @@ impl Rig {
                     self.core
                         .handle_servo_readings(self.t, &ServoReadings { outcomes });
                 }
-                ServoRequest::WriteGripper { .. } => {}
+                // Torque on again: a limp servo follows from then on.
+                ServoRequest::Restore { .. } if self.servo_mode == ServoMode::Limp => {
+                    self.servo_mode = ServoMode::Follow;
+                }
+                ServoRequest::WriteGripper { .. } | ServoRequest::Restore { .. } => {}
             }
         }
         self.servo_requests.extend(out.servo);

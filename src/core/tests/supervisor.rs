@@ -227,6 +227,77 @@ fn a_servo_that_stops_answering_is_a_fault_after_a_tenth_of_a_second() {
     );
 }
 
+/// A servo that answers cleanly but stays where it is while its goal moves on (its torque
+/// off after a reboot on a supply dip) is a fault naming it; the fault restores what a reboot
+/// loses (the profile, torque on: the servo holds), and in fault nothing is commanded. Cleared
+/// by the README's rule, the arm goes home and swings again without another fault.
+#[test]
+fn a_servo_that_answers_but_does_not_follow_its_goal_is_a_fault_that_restores_it() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    rig.tau_lum = Vector3::new(0.0, -0.6, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(3.0);
+    assert_eq!(rig.core.state(), SupervisorState::Active);
+    rig.servo_mode = ServoMode::Limp;
+    // The disturbance turns: the swing sends the arm elsewhere, servo 12 stays.
+    rig.tau_lum = Vector3::new(0.0, 0.6, 0.0);
+    rig.run(6.0);
+    assert_eq!(rig.core.state(), SupervisorState::Fault);
+    assert!(
+        rig.status_texts()
+            .iter()
+            .any(|t| t == "AADC: active -> fault: servo 12 not following"),
+        "{:?}",
+        rig.status_texts()
+    );
+    let gap = |r: &CycleRecord| {
+        let (cmd, meas) = (r.q_cmd?, r.q_meas?);
+        Some(safety::max_joint_gap(&cmd, &meas))
+    };
+    let fault_at = rig
+        .logs
+        .iter()
+        .position(|r| r.state == SupervisorState::Fault)
+        .unwrap();
+    let far_from = rig
+        .logs
+        .iter()
+        .position(|r| gap(r).is_some_and(|g| g > safety::FOLLOW_GAP_RAD))
+        .unwrap();
+    let late_s = 0.01 * (fault_at - far_from) as f64;
+    assert!(
+        (safety::FOLLOW_TIMEOUT_S - 0.02..=safety::FOLLOW_TIMEOUT_S + 0.05).contains(&late_s),
+        "fault {late_s} s after the gap"
+    );
+    let writes_before = rig.goal_writes().len();
+    rig.run(1.0);
+    assert_eq!(rig.goal_writes().len(), writes_before);
+    let restores: Vec<_> = rig
+        .servo_requests
+        .iter()
+        .filter_map(|r| match r {
+            ServoRequest::Restore { writes } => Some(writes),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(restores, [&rig.core.settings.servo_restore]);
+    rig.set_param("AADC_ENABLE", 0.0, false);
+    rig.run(4.0);
+    assert_eq!(rig.core.state(), SupervisorState::Idle);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(4.0);
+    assert_eq!(rig.core.state(), SupervisorState::Active);
+    assert_eq!(
+        rig.status_texts()
+            .iter()
+            .filter(|t| t.contains("-> fault"))
+            .count(),
+        1,
+        "{:?}",
+        rig.status_texts()
+    );
+}
+
 #[test]
 fn nothing_is_commanded_before_the_servos_have_been_read() {
     let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));

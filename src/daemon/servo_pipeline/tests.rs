@@ -184,6 +184,50 @@ fn a_late_reply_is_dropped_not_taken_for_the_next_one() {
     assert!(second.iter().all(|(_, r)| r.is_ok()), "{second:?}");
 }
 
+/// A servo that rebooted (torque off, profile at its defaults) gets the restore's Sync
+/// Writes before the next goals and follows them again; the other servos keep their settings.
+#[test]
+fn a_restore_torques_a_rebooted_servo_on_with_its_profile_before_the_goals() {
+    let servos = crate::config::ServoConfig::default();
+    let mut l = Loop::new(ReadMode::Fast);
+    let rebooted = l.bus.bus.servo_mut(12).unwrap();
+    let reg = &xm430::PROFILE_ACCELERATION;
+    let configured = i64::from(servos.profile_acceleration_raw);
+    rebooted
+        .write(reg.address, &reg.encode(configured), 0.0)
+        .unwrap();
+    rebooted.reboot(0.0);
+    assert!(!rebooted.torque_enabled());
+    assert_ne!(rebooted.get(reg), configured);
+    l.pipeline.submit(ServoRequest::Restore {
+        writes: crate::daemon::servo_setup::restore(&servos),
+    });
+    l.cycle(2300);
+    l.wake(0.001);
+    let mut last = Vec::new();
+    for k in 1..100 {
+        l.cycle(2300);
+        if let Some(event) = l.wake(0.001 + 0.01 * f64::from(k)) {
+            last = positions(Some(event));
+        }
+    }
+    for id in IDS {
+        let servo = l.bus.bus.servo(id).unwrap();
+        assert!(servo.torque_enabled(), "servo {id}");
+        let want = i64::from(if id == servos.joint_ids[0] {
+            servos.base_profile_acceleration_raw
+        } else {
+            servos.profile_acceleration_raw
+        });
+        assert_eq!(servo.get(&xm430::PROFILE_ACCELERATION), want, "servo {id}");
+    }
+    assert!(
+        last.iter()
+            .all(|(_, r)| r.as_ref().is_ok_and(|r| (r.position_raw - 2300).abs() <= 1)),
+        "{last:?}"
+    );
+}
+
 /// Gripper writes go out in order, each acknowledged; a refused one is reported.
 #[test]
 fn gripper_writes_are_acknowledged_and_failures_reported() {
