@@ -97,6 +97,10 @@ pub struct Control {
     hover: HoverCalibration,
     /// Latest attitude (for gravity) and rates.
     attitude: Option<UnitQuaternion<f64>>,
+    /// When the latest attitude arrived (driver clock): with the gyro from HIGHRES_IMU the
+    /// rate samples keep coming when ATTITUDE_QUATERNION stops, and a stale attitude is a
+    /// wrong gravity direction for the arm's model torque.
+    attitude_s: Option<f64>,
     rates: Vector3<f64>,
     /// Last accepted sample time of the rate source, and how many samples in a row went back
     /// or leapt ahead of it.
@@ -122,6 +126,8 @@ pub struct Control {
     /// When each joint servo last answered (driver clock).
     last_answer_s: [Option<f64>; 4],
     servo_fault: Option<String>,
+    /// Whether the servos go where they are sent.
+    follow: safety::FollowWatch,
     /// The last reading had every joint servo answering without a hardware alert.
     servos_clean: bool,
     branch: BranchEscape,
@@ -151,6 +157,7 @@ impl Control {
             thrust_n: 0.0,
             hover: HoverCalibration::default(),
             attitude: None,
+            attitude_s: None,
             rates: Vector3::zeros(),
             last_sample_t: None,
             backwards_in_row: 0,
@@ -167,6 +174,7 @@ impl Control {
             misses: [0; 4],
             last_answer_s: [None; 4],
             servo_fault: None,
+            follow: safety::FollowWatch::default(),
             servos_clean: false,
             branch: BranchEscape::new(&settings.home_pose),
             spin: SpinGuard::default(),
@@ -257,6 +265,7 @@ impl Control {
                 match inputs::attitude_quaternion(a, MAX_RATE_RAD_S) {
                     Ok(sample) => {
                         self.attitude = Some(sample.attitude);
+                        self.attitude_s = Some(now_s);
                         if rate_source == RateSource::AttitudeQuaternion {
                             self.take_rate_sample(now_s, sample, env);
                         }
@@ -462,6 +471,22 @@ impl Control {
         if complete || self.q_meas.is_some() && q.iter().all(|v| v.is_finite()) {
             self.q_meas = Some(q);
         }
+        // A servo that answers but does not go where it is sent (torque off after a reboot,
+        // goals lost) is a fault too; in fault nothing is sent, so nothing is judged.
+        // A reading with a joint missing leaves the watch as it was (silence has its rule).
+        match self.q_cmd {
+            Some(cmd) if self.state != SupervisorState::Fault => {
+                if let Some(j) = complete
+                    .then(|| self.follow.update(now_s, &cmd, &q))
+                    .flatten()
+                {
+                    let id = s.joint_ids[j];
+                    self.servo_fault
+                        .get_or_insert_with(|| format!("servo {id} not following"));
+                }
+            }
+            _ => self.follow.reset(),
+        }
         // The arm's momentum needs every joint's velocity of this reading: otherwise it is
         // unknown, and the observer goes without it.
         self.qd_meas = qd.iter().all(|v| v.is_finite()).then_some(qd);
@@ -515,8 +540,10 @@ impl Control {
         let fresh = |t: Option<f64>| t.is_some_and(|t| now_s - t <= s.failsafe_timeout_s);
         let heartbeat_fresh =
             autopilot.is_some_and(|ap| now_s - ap.last_heartbeat_s <= s.heartbeat_timeout_s);
-        let data_fresh =
-            fresh(self.last_data_s) && fresh(self.tau_prop.map(|(_, t)| t)) && heartbeat_fresh;
+        let data_fresh = fresh(self.last_data_s)
+            && fresh(self.attitude_s)
+            && fresh(self.tau_prop.map(|(_, t)| t))
+            && heartbeat_fresh;
         Conditions {
             enabled: env.params.enabled(),
             armed: autopilot.is_some_and(|ap| ap.armed),
@@ -848,6 +875,13 @@ impl Control {
         if next == SupervisorState::Active {
             self.last_plan = None;
             self.authority.reset();
+        }
+        if next == SupervisorState::Fault {
+            // Hold: a servo that rebooted has its torque off and its profile gone; torqued
+            // on again it holds where it is (one with a hardware error stays off).
+            env.outbox.servo.push(ServoRequest::Restore {
+                writes: env.settings.servo_restore.clone(),
+            });
         }
         self.state = next;
         env.status(severity, &text);

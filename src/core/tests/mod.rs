@@ -137,6 +137,8 @@ enum ServoMode {
     Follow,
     Silent,
     Alert,
+    /// Servo 12 answers but ignores its goals (torque off after a reboot); the rest follow.
+    Limp,
 }
 
 /// The core, a simulated autopilot that holds the vehicle level by putting the whole
@@ -147,6 +149,8 @@ struct Rig {
     tau_lum: Vector3<f64>,
     armed: bool,
     autopilot_alive: bool,
+    /// Whether the autopilot sends ATTITUDE_QUATERNION (its other streams go on regardless).
+    attitude_alive: bool,
     servo_mode: ServoMode,
     /// Raw goal position per joint ID.
     servo_raw: [i32; 4],
@@ -196,6 +200,7 @@ impl Rig {
             tau_lum: Vector3::zeros(),
             armed: true,
             autopilot_alive: true,
+            attitude_alive: true,
             servo_mode: ServoMode::Follow,
             servo_raw: [2048, 2048 + 65, 2048, 2048],
             sent: Vec::new(),
@@ -300,8 +305,10 @@ impl Rig {
                 }
                 let act = self.actuator_status();
                 self.core.handle_mavlink(self.t, &ap, &act, false);
-                let att = self.attitude();
-                self.core.handle_mavlink(self.t, &ap, &att, false);
+                if self.attitude_alive {
+                    let att = self.attitude();
+                    self.core.handle_mavlink(self.t, &ap, &att, false);
+                }
                 if self.highres_imu_with_bad_quaternion_rates.is_some() {
                     let imu = MavMessage::HIGHRES_IMU(HIGHRES_IMU_DATA {
                         time_usec: u64::from(self.sample_ms) * 1000,
@@ -324,7 +331,8 @@ impl Rig {
                 ServoRequest::WriteGoals { goals } => {
                     for (id, raw) in goals {
                         let j = (*id - 11) as usize;
-                        if self.servo_mode == ServoMode::Follow {
+                        let limp = self.servo_mode == ServoMode::Limp && *id == 12;
+                        if matches!(self.servo_mode, ServoMode::Follow | ServoMode::Limp) && !limp {
                             self.servo_raw[j] = *raw;
                         }
                     }
@@ -335,7 +343,7 @@ impl Rig {
                         .map(|id| {
                             let raw = self.servo_raw[(*id - 11) as usize];
                             let r = match self.servo_mode {
-                                ServoMode::Follow => Ok(ServoReading {
+                                ServoMode::Follow | ServoMode::Limp => Ok(ServoReading {
                                     position_raw: raw,
                                     velocity_raw: Some(0),
                                     hardware_alert: false,
@@ -353,7 +361,11 @@ impl Rig {
                     self.core
                         .handle_servo_readings(self.t, &ServoReadings { outcomes });
                 }
-                ServoRequest::WriteGripper { .. } => {}
+                // Torque on again: a limp servo follows from then on.
+                ServoRequest::Restore { .. } if self.servo_mode == ServoMode::Limp => {
+                    self.servo_mode = ServoMode::Follow;
+                }
+                ServoRequest::WriteGripper { .. } | ServoRequest::Restore { .. } => {}
             }
         }
         self.servo_requests.extend(out.servo);
