@@ -7,10 +7,16 @@ use dynamixel::transaction::{Timing, Transaction};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let Some((&chunk, stream)) = data.split_first() else { return };
+    let Some((&chunk, stream)) = data.split_first() else {
+        return;
+    };
     let chunk = usize::from(chunk).max(1);
     let mut decoder = Decoder::with_max_length(512);
-    let request = Instruction::FastSyncRead { address: 132, length: 4, ids: vec![11, 12, 13] };
+    let request = Instruction::FastSyncRead {
+        address: 132,
+        length: 4,
+        ids: vec![11, 12, 13],
+    };
     let mut tx = Transaction::new(&request, &Timing::new(1_000_000)).expect("a valid request");
     for piece in stream.chunks(chunk) {
         decoder.push(piece);
