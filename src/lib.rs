@@ -1,6 +1,6 @@
 //! `aadc`: active anti-disturbance control for an unmanned aerial manipulator.
 //!
-//! Pure cores (model, solver, observer, airframe, core) take time and inputs as arguments;
+//! Pure cores (model, solver, observer, airframe, core, the servo set-up plan) take time and inputs as arguments;
 //! `daemon` puts the core and its servo bus schedule behind one sans-IO calling contract,
 //! which the tokio shell (`shell`, `aadc run`) and the in-process simulation (`sim`) drive.
 
@@ -22,6 +22,7 @@ pub mod postflight;
 #[cfg(feature = "sim")]
 pub mod replay;
 pub mod routing;
+pub mod servo_setup;
 pub mod shell;
 #[cfg(feature = "sim")]
 pub mod sim;

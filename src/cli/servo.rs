@@ -8,7 +8,7 @@ use dynamixel::client::Client;
 use dynamixel::transaction::Timing;
 use dynamixel::xm430::{self, Register};
 
-use crate::daemon::servo_setup;
+use crate::servo_setup;
 use std::path::PathBuf;
 use tokio::io::{AsyncRead, AsyncWrite};
 

@@ -33,7 +33,7 @@ pub enum ServoRequest {
     /// Write Goal Position of the gripper servo (raw units).
     WriteGripper { id: u8, raw: i32 },
     /// Sync Writes, in order, without replies: what a rebooted servo lost
-    /// ([`crate::daemon::servo_setup::restore`]), sent when a servo fault stands.
+    /// ([`crate::servo_setup::restore`]), sent when a servo fault stands.
     Restore { writes: Vec<RegisterWrite> },
 }
 

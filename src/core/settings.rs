@@ -78,7 +78,7 @@ pub struct CoreSettings {
     /// This many consecutive failed reads of one servo make a fault.
     pub servo_miss_limit: u32,
     /// What a servo loses when it reboots, written when a servo fault stands
-    /// ([`crate::daemon::servo_setup::restore`]).
+    /// ([`crate::servo_setup::restore`]).
     pub servo_restore: Vec<crate::core::RegisterWrite>,
 }
 
@@ -179,7 +179,7 @@ impl CoreSettings {
             },
             keep_arm_tilt_torque: config.daemon.keep_arm_tilt_torque,
             servo_miss_limit: 3,
-            servo_restore: crate::daemon::servo_setup::restore(s),
+            servo_restore: crate::servo_setup::restore(s),
         })
     }
 }

@@ -7,7 +7,6 @@
 //! exist once, here.
 
 pub mod servo_pipeline;
-pub mod servo_setup;
 #[cfg(test)]
 mod test_bus;
 

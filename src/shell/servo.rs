@@ -11,7 +11,7 @@ use tokio::io::{AsyncRead, AsyncWrite};
 use crate::config::ServoConfig;
 use crate::core::ServoReadings;
 use crate::daemon::servo_pipeline::{ReadMode, to_readings};
-use crate::daemon::servo_setup::{self, ServoPlan};
+use crate::servo_setup::{self, ServoPlan};
 
 /// What start-up applies.
 #[derive(Debug, Clone)]

@@ -25,8 +25,8 @@ use super::servo_bus::{DelayLine, ServoWire, TimedBus as _};
 use super::vehicle::{self, SimVehicle};
 use crate::config::Config;
 use crate::daemon::servo_pipeline::ReadMode;
-use crate::daemon::servo_setup;
 use crate::daemon::{Daemon, Event};
+use crate::servo_setup;
 
 /// The ground station the runner plays: it switches the swing on or off and commands the
 /// drop, as an operator would.

@@ -7,7 +7,7 @@ use dynamixel::protocol::{EncodeError, Instruction};
 use dynamixel::transaction::{Outcomes, Timing, Transaction};
 use dynamixel::xm430::TORQUE_ENABLE;
 
-use crate::daemon::servo_setup::ServoPlan;
+use crate::servo_setup::ServoPlan;
 
 /// A servo bus in virtual time: bytes the host sends at `now_s` in, the replies out as
 /// `(time the last byte arrives, bytes)`.
@@ -53,7 +53,7 @@ impl ServoWire {
     }
 
     /// What the daemon's start-up leaves on the bus before flight: the set-up plan
-    /// ([`crate::daemon::servo_setup::plan`]), one Write per servo and setting (the SITL's
+    /// ([`crate::servo_setup::plan`]), one Write per servo and setting (the SITL's
     /// servos start with torque off, so EEPROM is writable), then torque on. Returns when the
     /// bus is free; the host then expects replies without delay ([`ServoWire::timing`]).
     pub fn prepare(
@@ -64,7 +64,7 @@ impl ServoWire {
     ) -> Result<f64, anyhow::Error> {
         let mut t = now_s;
         for servo in plan {
-            let torque_on = crate::daemon::servo_setup::Setting {
+            let torque_on = crate::servo_setup::Setting {
                 register: &TORQUE_ENABLE,
                 value: 1,
             };
@@ -145,7 +145,7 @@ mod tests {
             base_profile_acceleration_raw: 10,
             ..Default::default()
         };
-        let plan = crate::daemon::servo_setup::plan(&servos);
+        let plan = crate::servo_setup::plan(&servos);
         let t = wire.prepare(&mut bus, &plan, 0.0).unwrap();
         assert!(t > 0.0 && t < 0.05, "{t}");
         for id in IDS {

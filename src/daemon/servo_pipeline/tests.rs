@@ -200,7 +200,7 @@ fn a_restore_torques_a_rebooted_servo_on_with_its_profile_before_the_goals() {
     assert!(!rebooted.torque_enabled());
     assert_ne!(rebooted.get(reg), configured);
     l.pipeline.submit(ServoRequest::Restore {
-        writes: crate::daemon::servo_setup::restore(&servos),
+        writes: crate::servo_setup::restore(&servos),
     });
     l.cycle(2300);
     l.wake(0.001);
