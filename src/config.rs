@@ -18,12 +18,12 @@ use crate::airframe::geometry::{Layout, MotorNumbering, RotorConfig};
 /// Why a configuration could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    /// The file could not be read.
-    #[error("cannot read configuration file {path}: {source}")]
+    /// The file could not be read. (The cause is in the message, not also a `source()`, so
+    /// an error chain prints it once.)
+    #[error("cannot read configuration file {path}: {error}")]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The file is not valid TOML or does not match the schema (toml's message names the
     /// line, column and key).
@@ -58,9 +58,9 @@ pub struct Config {
 impl Config {
     /// Reads, parses and validates the TOML file at `path`.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Io {
             path: path.to_path_buf(),
-            source,
+            error,
         })?;
         Config::from_toml_str(&text, &path.display().to_string())
     }

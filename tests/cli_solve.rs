@@ -138,6 +138,17 @@ fn model_and_config_reject_bad_input_with_a_message() {
     let out = aadc().args(["model", "--q", "0,0,0"]).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("expected 4"));
+    let out = aadc()
+        .args(["model", "--q", "0,0,0,0", "--load", "1e308"])
+        .output()
+        .unwrap();
+    assert!(
+        !out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--load: a payload of 1e308 kg"));
+    assert!(out.stdout.is_empty(), "no JSON with nulls");
 
     let dir = std::env::temp_dir().join(format!("aadc-cli-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

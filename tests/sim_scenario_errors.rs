@@ -109,3 +109,31 @@ fn absurd_sizes_are_refused_before_flying() {
     );
     assert!(!out.exists());
 }
+
+#[test]
+fn a_directory_given_as_the_scenario_or_the_configuration_is_named_once() {
+    let dir = scratch("a-directory");
+    for flag in ["--scenario", "--config"] {
+        let mut args = vec!["sim", "--scenario", "sim1", "--mode", "aadc"];
+        let d = dir.display().to_string();
+        if flag == "--scenario" {
+            args[2] = &d;
+        } else {
+            args.extend(["--config", &d]);
+        }
+        let out = Command::new(env!("CARGO_BIN_EXE_aadc"))
+            .args(&args)
+            .arg("--out")
+            .arg(dir.join("out"))
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(
+            stderr.matches("Is a directory").count(),
+            1,
+            "{flag}: the cause once: {stderr}"
+        );
+        assert!(stderr.contains(&d), "{stderr}");
+    }
+}

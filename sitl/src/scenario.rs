@@ -22,11 +22,9 @@ pub const DEFAULT_SETTLE_S: f64 = 20.0;
 /// Why a scenario could not be loaded. `Field` names the offending field.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
-    #[error("scenario file {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    /// The cause is in the message, not also a `source()`, so an error chain prints it once.
+    #[error("scenario file {path}: {error}")]
+    Io { path: String, error: std::io::Error },
     #[error("scenario TOML: {0}")]
     Toml(String),
     #[error("scenario field `{field}`: {problem}")]
@@ -366,9 +364,9 @@ impl Scenario {
     }
 
     pub fn from_file(path: &Path) -> Result<Scenario, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| ScenarioError::Io {
             path: path.display().to_string(),
-            source,
+            error,
         })?;
         Scenario::from_toml(&text)
     }

@@ -64,6 +64,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let model = ArmModel::new(&config);
     let json = model_json(&model, &q, args.load, config.vehicle.gravity_m_s2);
+    // serde_json prints a non-finite number as `null`: an absurd --load overflows the torque.
+    let tau = model.torque(&q, args.load, &[0.0, 0.0, config.vehicle.gravity_m_s2]);
+    let com = model.vehicle_com(&q, args.load);
+    if tau.iter().chain(com.iter()).any(|v| !v.is_finite()) {
+        bail!(
+            "--load: a payload of {:e} kg makes the model's torque not finite (no payload is that heavy)",
+            args.load
+        );
+    }
     println!("{json}");
     Ok(())
 }

@@ -61,12 +61,22 @@ enum Command {
 
 /// Runs `aadc servo`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let config = crate::config::Config::load_or_default(args.config.as_deref())?;
+    let mut config = crate::config::Config::load_or_default(args.config.as_deref())?;
+    if let Some(baud) = args.baud {
+        // A rate the servos cannot run at (0 would hang the line up) is refused by the
+        // configuration's own rule.
+        config.servos.baud = baud;
+        let file = args
+            .config
+            .as_ref()
+            .map_or("(built-in)".to_string(), |p| p.display().to_string());
+        config.validate(&format!("{file} with --baud"))?;
+    }
     let path = args
         .servo
         .clone()
         .unwrap_or_else(|| PathBuf::from(&config.servos.path));
-    let baud = args.baud.unwrap_or(config.servos.baud);
+    let baud = config.servos.baud;
     if let Some(warning) = dynamixel::port::check_latency_timer(&path) {
         eprintln!("warning: {warning}");
     }

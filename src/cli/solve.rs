@@ -50,6 +50,11 @@ fn answer(solver: &mut SwingSolver, config: &Config, line: &str) -> serde_json::
         problem.w2 = w2;
     }
     match solver.solve(&problem, None) {
+        // Inputs each finite but absurd together (a payload of 1e308 kg) overflow the model's
+        // torque: say so rather than print `null` where a number is promised.
+        Ok(s) if !s.tau.iter().chain([&s.objective]).all(|v| v.is_finite()) => serde_json::json!({
+            "error": "the model torque at the solution is not finite: load_kg or gravity_body is too large"
+        }),
         Ok(s) => serde_json::json!({
             "q": s.q,
             "tau": s.tau,

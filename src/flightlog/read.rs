@@ -76,8 +76,15 @@ pub fn read(path: &Path) -> anyhow::Result<FlightLogData> {
 }
 
 /// Parses a flight log's bytes; `file` names it in errors and warnings.
+///
+/// A log saved again by a spreadsheet (a UTF-8 byte order mark first, CRLF line ends) reads
+/// as the log itself.
 pub fn parse(bytes: &[u8], file: &str) -> anyhow::Result<FlightLogData> {
-    let mut lines = LineIter { bytes, at: 0 };
+    const BOM: &[u8] = b"\xef\xbb\xbf";
+    let mut lines = LineIter {
+        bytes,
+        at: if bytes.starts_with(BOM) { BOM.len() } else { 0 },
+    };
     let Some((_, header, complete)) = lines.next() else {
         anyhow::bail!("{file}: empty file: not a flight log");
     };
@@ -85,7 +92,9 @@ pub fn parse(bytes: &[u8], file: &str) -> anyhow::Result<FlightLogData> {
         .ok()
         .filter(|h| complete && h.starts_with("t_s,"))
         .with_context(|| {
-            format!("{file}: line 1 is not a flight log header (it starts with `t_s,state,`)")
+            format!(
+                "{file}: line 1 is not a flight log header (a flight log's first line starts with `t_s,state,`)"
+            )
         })?;
     let names: Vec<&str> = header.trim_end_matches('\r').split(',').collect();
     let find = |name: &str| names.iter().position(|n| *n == name);

@@ -81,3 +81,18 @@ fn dropping_the_log_keeps_the_buffered_lines() {
     assert_eq!(std::fs::read_to_string(&path).unwrap().lines().count(), 2);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_log_saved_again_by_a_spreadsheet_reads_as_the_log() {
+    let mut log = format!("{HEADER}\n");
+    for k in 0..3 {
+        format_record(&mut log, &record(k as f64 * 0.01));
+    }
+    let plain = read::parse(log.as_bytes(), "a.csv").unwrap();
+    let saved = format!("\u{feff}{}", log.replace('\n', "\r\n"));
+    let again = read::parse(saved.as_bytes(), "a.csv").unwrap();
+    // Compared as printed: the rows hold NaN for the missing measured pose.
+    assert_eq!(format!("{:?}", again.rows), format!("{:?}", plain.rows));
+    assert!(again.warnings.is_empty(), "{:?}", again.warnings);
+    assert_eq!(plain.rows.len(), 3);
+}

@@ -10,14 +10,15 @@ use tokio::net::{UdpSocket, lookup_host};
 pub enum LinkError {
     #[error("link URL `{0}`: expected udpin:ADDR:PORT or udpout:HOST:PORT")]
     BadUrl(String),
-    #[error("link URL `{url}`: cannot resolve `{addr}`: {source}")]
+    // The causes are in the messages, not also a `source()`, so an error chain prints them once.
+    #[error("link URL `{url}`: cannot resolve `{addr}`: {error}")]
     Resolve {
         url: String,
         addr: String,
-        source: std::io::Error,
+        error: std::io::Error,
     },
-    #[error("link URL `{url}`: {source}")]
-    Socket { url: String, source: std::io::Error },
+    #[error("link URL `{url}`: {error}")]
+    Socket { url: String, error: std::io::Error },
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -48,16 +49,16 @@ impl UdpLink {
         }
         let resolved = lookup_host(addr)
             .await
-            .map_err(|source| LinkError::Resolve {
+            .map_err(|error| LinkError::Resolve {
                 url: url.to_string(),
                 addr: addr.to_string(),
-                source,
+                error,
             })?
             .next()
             .ok_or_else(|| LinkError::BadUrl(url.to_string()))?;
-        let socket_err = |source| LinkError::Socket {
+        let socket_err = |error| LinkError::Socket {
             url: url.to_string(),
-            source,
+            error,
         };
         let (socket, peer) = match mode {
             Mode::In => (UdpSocket::bind(resolved).await.map_err(socket_err)?, None),
