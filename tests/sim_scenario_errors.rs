@@ -137,3 +137,27 @@ fn a_directory_given_as_the_scenario_or_the_configuration_is_named_once() {
         assert!(stderr.contains(&d), "{stderr}");
     }
 }
+
+#[test]
+fn a_name_that_is_no_file_name_is_refused() {
+    // The name becomes `worst/01-NAME.toml` and `cases/NAME/` under a sweep's --out. The
+    // names as TOML values: a literal backslash, and a tab.
+    for name in [
+        "'../../escaped'",
+        "'/etc/x'",
+        "'a\\b'",
+        "'..'",
+        "\"tab\\tthere\"",
+    ] {
+        let (ok, stderr, out) = sim_with(
+            "name",
+            &format!("name = {name}\nduration_s = 1.0\nload_kg = 0.0\n"),
+        );
+        assert!(!ok, "{name}");
+        assert!(
+            stderr.contains("`name`") && stderr.contains("not a file name"),
+            "{name}: {stderr}"
+        );
+        assert!(!out.exists());
+    }
+}

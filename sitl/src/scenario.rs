@@ -304,6 +304,26 @@ fn non_negative(field: &str, v: f64) -> Result<f64, ScenarioError> {
     }
 }
 
+/// Why `name` cannot name a scenario, if it cannot: it becomes a file and a directory name
+/// (`aadc sweep` writes `worst/01-NAME.toml` and `cases/NAME/`), so it must stay one path
+/// component: not empty, no `/` or `\\`, no control characters, not `.` or `..`.
+pub fn name_problem(name: &str) -> Option<String> {
+    if name.trim().is_empty() {
+        return Some("must not be empty".into());
+    }
+    if name.contains(['/', '\\'])
+        || name.chars().any(char::is_control)
+        || name == "."
+        || name == ".."
+    {
+        return Some(format!(
+            "`{}` is not a file name (no `/`, `\\`, control characters, `.` or `..`): the name becomes one",
+            name.escape_default()
+        ));
+    }
+    None
+}
+
 impl Scenario {
     /// A built-in scenario by name (`sim1`, `sim2`), else a TOML file at that path.
     pub fn load(name_or_path: &str) -> Result<Scenario, ScenarioError> {
@@ -375,8 +395,8 @@ impl Scenario {
     pub fn from_toml(text: &str) -> Result<Scenario, ScenarioError> {
         let file: ScenarioFile =
             toml::from_str(text).map_err(|e| ScenarioError::Toml(e.to_string()))?;
-        if file.name.trim().is_empty() {
-            return Err(field_error("name", "must not be empty"));
+        if let Some(problem) = name_problem(&file.name) {
+            return Err(field_error("name", problem));
         }
         let duration_s = positive("duration_s", file.duration_s)?;
         let settle_s = non_negative("settle_s", file.settle_s.unwrap_or(DEFAULT_SETTLE_S))?;

@@ -148,7 +148,9 @@ impl Family {
             );
             Ok(())
         };
-        anyhow::ensure!(!self.name.trim().is_empty(), "`name` must not be empty");
+        if let Some(problem) = sitl::scenario::name_problem(&self.name) {
+            anyhow::bail!("`name`: {problem}");
+        }
         anyhow::ensure!(
             self.duration_s.is_finite() && self.duration_s > 0.0,
             "`duration_s` = {}: expected > 0",
@@ -475,5 +477,8 @@ mod tests {
         assert!(e.contains("at most 3600 s"), "{e}");
         let e = err("disturbances = [1, 1000000]\n");
         assert!(e.contains("at most 1000 terms"), "{e}");
+        // The name becomes the cases' file names.
+        let e = err("name = \"../../x\"\n");
+        assert!(e.contains("`name`") && e.contains("not a file name"), "{e}");
     }
 }
