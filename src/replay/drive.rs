@@ -213,6 +213,16 @@ pub fn replay(
 ) -> anyhow::Result<Replay> {
     let config = replay_config(config);
     let settings = CoreSettings::from_config(&config)?;
+    if let Some(q) = &options.held_pose {
+        // A pose the arm stood at is within its joints' reach. (The propeller plane is the
+        // swing's rule, not the arm's: no plane here.)
+        let arm = crate::model::ArmModel::new(&config);
+        crate::core::safety::check_pose(&arm, q, f64::NEG_INFINITY).map_err(|e| {
+            anyhow::anyhow!(
+                "--arm-pose: {e} (joints counted from 0; the limits are arm.q_min_rad and arm.q_max_rad)"
+            )
+        })?;
+    }
     let servos = Servos::new(&settings, options.arm, options.held_pose);
     let core = crate::sim::daemon::build(&config, 0.0)?;
     let mut run = Run {

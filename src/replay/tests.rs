@@ -187,3 +187,26 @@ fn the_recording_daemons_own_frames_are_kept_out_and_its_estimate_kept() {
             .ends_with(",rec_tau_lum_z_nm")
     );
 }
+
+#[test]
+fn a_held_pose_beyond_the_joints_reach_is_refused() {
+    let d = decode(&recording()[..200_000], "r.tlog").unwrap();
+    let with_pose = |q: [f64; 4]| Options {
+        held_pose: Some(q),
+        ..options(&[])
+    };
+    let e = replay(
+        &d.frames,
+        &Config::default(),
+        &with_pose([100.0, 0.0, 0.0, 0.0]),
+        "r",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("--arm-pose") && e.contains("joint 0 at 100.000 rad"),
+        "{e}"
+    );
+    // A pose in reach is taken, on the propeller plane's wrong side too (the swing's rule).
+    replay(&d.frames, &Config::default(), &with_pose([0.0; 4]), "r").unwrap();
+}
