@@ -13,13 +13,14 @@ use thiserror::Error;
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt, ReadBuf};
 use tokio::time::Instant;
 
-/// Why a client call failed.
+/// Why a client call failed. A cause is in the message, not also a `source()`, so an error
+/// chain (`{:#}`) prints it once.
 #[derive(Debug, Error)]
 pub enum ClientError {
     #[error("bus I/O: {0}")]
-    Io(#[from] std::io::Error),
+    Io(std::io::Error),
     #[error("cannot build the request: {0}")]
-    Encode(#[from] EncodeError),
+    Encode(EncodeError),
     #[error(transparent)]
     Unit(#[from] UnitError),
     #[error("servo {id}: {error}")]
@@ -38,6 +39,18 @@ pub struct PingInfo {
     pub model: u16,
     pub firmware: u8,
     pub alert: bool,
+}
+
+impl From<std::io::Error> for ClientError {
+    fn from(e: std::io::Error) -> Self {
+        ClientError::Io(e)
+    }
+}
+
+impl From<EncodeError> for ClientError {
+    fn from(e: EncodeError) -> Self {
+        ClientError::Encode(e)
+    }
 }
 
 impl PingInfo {
@@ -433,5 +446,26 @@ fn checked(register: &Register, value: i64) -> Result<(), ClientError> {
             value,
             size: register.size,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::error::Error as _;
+
+    #[test]
+    fn a_cause_is_told_once_in_an_error_chain() {
+        let errors = [
+            ClientError::from(EncodeError::InvalidId(253)),
+            ClientError::from(std::io::Error::other("the port went away")),
+        ];
+        for e in errors {
+            // The message carries the cause; a chain printer (anyhow's `{:#}`) that walks
+            // `source()` would print it a second time.
+            assert!(e.source().is_none(), "{e}");
+        }
+        let e = ClientError::from(EncodeError::InvalidId(253)).to_string();
+        assert!(e.contains("cannot build the request: ID 253"), "{e}");
     }
 }
