@@ -109,3 +109,55 @@ fn absurd_sizes_are_refused_before_flying() {
     );
     assert!(!out.exists());
 }
+
+#[test]
+fn a_directory_given_as_the_scenario_or_the_configuration_is_named_once() {
+    let dir = scratch("a-directory");
+    for flag in ["--scenario", "--config"] {
+        let mut args = vec!["sim", "--scenario", "sim1", "--mode", "aadc"];
+        let d = dir.display().to_string();
+        if flag == "--scenario" {
+            args[2] = &d;
+        } else {
+            args.extend(["--config", &d]);
+        }
+        let out = Command::new(env!("CARGO_BIN_EXE_aadc"))
+            .args(&args)
+            .arg("--out")
+            .arg(dir.join("out"))
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(
+            stderr.matches("Is a directory").count(),
+            1,
+            "{flag}: the cause once: {stderr}"
+        );
+        assert!(stderr.contains(&d), "{stderr}");
+    }
+}
+
+#[test]
+fn a_name_that_is_no_file_name_is_refused() {
+    // The name becomes `worst/01-NAME.toml` and `cases/NAME/` under a sweep's --out. The
+    // names as TOML values: a literal backslash, and a tab.
+    for name in [
+        "'../../escaped'",
+        "'/etc/x'",
+        "'a\\b'",
+        "'..'",
+        "\"tab\\tthere\"",
+    ] {
+        let (ok, stderr, out) = sim_with(
+            "name",
+            &format!("name = {name}\nduration_s = 1.0\nload_kg = 0.0\n"),
+        );
+        assert!(!ok, "{name}");
+        assert!(
+            stderr.contains("`name`") && stderr.contains("not a file name"),
+            "{name}: {stderr}"
+        );
+        assert!(!out.exists());
+    }
+}
