@@ -235,6 +235,8 @@ fn a_directory_of_scenarios_is_a_campaign() {
         out.to_str().unwrap(),
     ]);
     assert!(err.contains("no key `nope`"), "{err}");
+    let err = failure(&["sweep", "--jobs", "0", "--out", out.to_str().unwrap()]);
+    assert!(err.contains("at least 1 worker thread"), "{err}");
     let err = failure(&["sweep", "--family", "calm", "--out", out.to_str().unwrap()]);
     assert!(err.contains("neither a built-in family"), "{err}");
     let err = failure(&[

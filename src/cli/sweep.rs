@@ -121,8 +121,8 @@ pub struct CampaignArgs {
     /// Fly only shard K of N (0 <= K < N): the cases i with i mod N = K.
     #[arg(long, value_name = "K/N")]
     pub shard: Option<String>,
-    /// Worker threads (default: one per core).
-    #[arg(long)]
+    /// Worker threads, at least 1 (default: one per core).
+    #[arg(long, value_parser = at_least_one)]
     pub jobs: Option<usize>,
     /// How many worst cases to write as scenario files.
     #[arg(long, default_value_t = 5)]
@@ -155,6 +155,14 @@ fn load_family(name_or_path: &str) -> anyhow::Result<Family> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     Family::from_toml(&text, &path.display().to_string())
+}
+
+fn at_least_one(text: &str) -> Result<usize, String> {
+    match text.parse::<usize>() {
+        Ok(0) => Err("at least 1 worker thread is needed".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(format!("{e}")),
+    }
 }
 
 /// The daemon's configuration: the file or the default, with the `--set` changes.

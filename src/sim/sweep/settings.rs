@@ -13,6 +13,26 @@ fn parse_value(value: &str) -> toml::Value {
         .unwrap_or_else(|| toml::Value::String(value.to_string()))
 }
 
+/// Whether `new` can replace `old`: the same TOML kind (a number for a number, an array for
+/// an array, …), so a wrong type is named at the key the user typed, not at a line of the
+/// re-serialised file.
+fn same_kind(old: &toml::Value, new: &toml::Value) -> bool {
+    use toml::Value::{Float, Integer};
+    matches!((old, new), (Integer(_) | Float(_), Integer(_) | Float(_)))
+        || std::mem::discriminant(old) == std::mem::discriminant(new)
+}
+
+fn kind_of(v: &toml::Value) -> &'static str {
+    match v {
+        toml::Value::Integer(_) | toml::Value::Float(_) => "a number",
+        toml::Value::String(_) => "a string",
+        toml::Value::Boolean(_) => "true or false",
+        toml::Value::Array(_) => "an array",
+        toml::Value::Table(_) => "a table",
+        toml::Value::Datetime(_) => "a date",
+    }
+}
+
 /// Replaces one key of `table`; the key must exist already, so a typo is an error.
 fn set_one(table: &mut toml::Table, assignment: &str, what: &str) -> anyhow::Result<()> {
     let (key, value) = assignment.split_once('=').ok_or_else(|| {
@@ -25,7 +45,13 @@ fn set_one(table: &mut toml::Table, assignment: &str, what: &str) -> anyhow::Res
         let unknown = || anyhow::anyhow!("`{key}`: {what} has no key `{part}` there");
         if parts.peek().is_none() {
             let slot = here.get_mut(part).ok_or_else(unknown)?;
-            *slot = parse_value(value.trim());
+            let new = parse_value(value.trim());
+            anyhow::ensure!(
+                same_kind(slot, &new),
+                "`{key}`: expected {} like its present value {slot}, got {new}",
+                kind_of(slot)
+            );
+            *slot = new;
             return Ok(());
         }
         here = here
@@ -51,7 +77,8 @@ pub fn apply<T: Serialize + DeserializeOwned>(
     for a in assignments {
         set_one(&mut table, a, what)?;
     }
-    let origin = format!("{what} with {}", assignments.join(", "));
+    // The parser names its input ("family …", "configuration file …"): here the changes.
+    let origin = format!("with {}", assignments.join(", "));
     parse(&toml::to_string(&table)?, &origin)
 }
 
@@ -84,5 +111,21 @@ mod tests {
         // Checked as a file is: a value out of range names the key.
         let bad = err(&["servos.max_joint_accel_rad_s2 = -1"]);
         assert!(bad.contains("max_joint_accel_rad_s2"), "{bad}");
+        // A value of the wrong kind is named at the key, with the kind it needs.
+        let bad = err(&["observer.bandwidth_rad_s = \"x\""]);
+        assert!(
+            bad.starts_with("`observer.bandwidth_rad_s`: expected an array like its present value"),
+            "{bad}"
+        );
+        let bad = err(&["servos.max_joint_accel_rad_s2 = [1, 2]"]);
+        assert!(bad.contains("expected a number"), "{bad}");
+        // An integer for a float is a number all the same.
+        assert_eq!(
+            config(&["observer.bandwidth_rad_s = [10, 10, 2]"])
+                .unwrap()
+                .observer
+                .bandwidth_rad_s,
+            [10.0, 10.0, 2.0]
+        );
     }
 }
