@@ -24,6 +24,12 @@ impl Setting {
     }
 }
 
+/// Torque on: what every executor writes after a servo's settings.
+pub const TORQUE_ON: Setting = Setting {
+    register: &xm430::TORQUE_ENABLE,
+    value: 1,
+};
+
 /// What a servo does on the arm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Role {
@@ -86,13 +92,9 @@ pub fn plan(servos: &ServoConfig) -> Vec<ServoPlan> {
 pub fn restore(servos: &ServoConfig) -> Vec<RegisterWrite> {
     let plans = plan(servos);
     let mut writes: Vec<RegisterWrite> = Vec::new();
-    let torque_on = Setting {
-        register: &xm430::TORQUE_ENABLE,
-        value: 1,
-    };
     for p in &plans {
         let ram = p.settings.iter().copied().filter(|x| !x.is_eeprom());
-        for setting in ram.chain([torque_on]) {
+        for setting in ram.chain([TORQUE_ON]) {
             match writes.iter_mut().find(|w| w.register == setting.register) {
                 Some(w) => w.values.push((p.id, setting.value)),
                 None => writes.push(RegisterWrite {

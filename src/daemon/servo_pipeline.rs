@@ -20,6 +20,26 @@ use dynamixel::xm430;
 
 use crate::core::{RegisterWrite, ServoFailure, ServoReading, ServoReadings, ServoRequest};
 
+/// Appends a Sync Write of `register` (each servo its own value) to `out`; one that cannot be
+/// encoded is logged and left out.
+fn append_sync_write(
+    register: &xm430::Register,
+    values: impl IntoIterator<Item = (u8, i64)>,
+    out: &mut Vec<u8>,
+) {
+    let write = Instruction::SyncWrite {
+        address: register.address,
+        length: u16::from(register.size),
+        data: values
+            .into_iter()
+            .map(|(id, v)| (id, register.encode(v)))
+            .collect(),
+    };
+    if let Err(e) = write.encode_into(out) {
+        tracing::error!("{} Sync Write: {e}", register.name);
+    }
+}
+
 /// What one read takes from each servo: Present Velocity (128, 4 B) and Present Position
 /// (132, 4 B), adjacent in the XM430's table, so one 8-byte block. The core uses the velocity
 /// for the arm's angular momentum (its reaction torque on the body).
@@ -239,33 +259,11 @@ impl ServoPipeline {
     /// Appends the restore's Sync Writes and the newest goals' to `out`, if any wait.
     fn write_goals(&mut self, out: &mut Vec<u8>) {
         for w in std::mem::take(&mut self.restore) {
-            let write = Instruction::SyncWrite {
-                address: w.register.address,
-                length: u16::from(w.register.size),
-                data: w
-                    .values
-                    .iter()
-                    .map(|(id, v)| (*id, w.register.encode(*v)))
-                    .collect(),
-            };
-            if let Err(e) = write.encode_into(out) {
-                tracing::error!("{} Sync Write: {e}", w.register.name);
-            }
+            append_sync_write(w.register, w.values, out);
         }
-        let Some(goals) = self.goals.take() else {
-            return;
-        };
-        let reg = &xm430::GOAL_POSITION;
-        let write = Instruction::SyncWrite {
-            address: reg.address,
-            length: u16::from(reg.size),
-            data: goals
-                .iter()
-                .map(|(id, raw)| (*id, raw.to_le_bytes().to_vec()))
-                .collect(),
-        };
-        if let Err(e) = write.encode_into(out) {
-            tracing::error!("goal Sync Write: {e}");
+        if let Some(goals) = self.goals.take() {
+            let raw = goals.into_iter().map(|(id, raw)| (id, i64::from(raw)));
+            append_sync_write(&xm430::GOAL_POSITION, raw, out);
         }
     }
 

@@ -5,7 +5,6 @@
 
 use dynamixel::protocol::{EncodeError, Instruction};
 use dynamixel::transaction::{Outcomes, Timing, Transaction};
-use dynamixel::xm430::TORQUE_ENABLE;
 
 use crate::servo_setup::ServoPlan;
 
@@ -64,11 +63,11 @@ impl ServoWire {
     ) -> Result<f64, anyhow::Error> {
         let mut t = now_s;
         for servo in plan {
-            let torque_on = crate::servo_setup::Setting {
-                register: &TORQUE_ENABLE,
-                value: 1,
-            };
-            for setting in servo.settings.iter().chain([&torque_on]) {
+            for setting in servo
+                .settings
+                .iter()
+                .chain([&crate::servo_setup::TORQUE_ON])
+            {
                 let register = setting.register;
                 let write = Instruction::Write {
                     id: servo.id,
