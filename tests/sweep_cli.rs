@@ -75,6 +75,21 @@ fn tree(dir: &Path) -> Vec<(String, Vec<u8>)> {
     files
 }
 
+/// `other` holds the same files as `whole`, byte for byte.
+fn same_files(whole: &Path, other: &Path, what: &str) {
+    let (a, b) = (tree(whole), tree(other));
+    assert_eq!(
+        a.iter().map(|f| &f.0).collect::<Vec<_>>(),
+        b.iter().map(|f| &f.0).collect::<Vec<_>>()
+    );
+    for ((name, x), (_, y)) in a.iter().zip(&b) {
+        assert!(
+            x == y,
+            "{name} differs between the {what} and the whole campaign"
+        );
+    }
+}
+
 fn summary_line(stdout: &str) -> serde_json::Value {
     let last = stdout.lines().last().unwrap();
     let json = last.strip_prefix("sweep-summary ").expect("a summary line");
@@ -110,17 +125,7 @@ fn sharded_and_merged_is_the_unsharded_campaign() {
     ];
     args.extend(jsons.iter().map(String::as_str));
     let merged_stdout = ok(&args);
-    let (a, b) = (tree(&whole), tree(&merged));
-    assert_eq!(
-        a.iter().map(|f| &f.0).collect::<Vec<_>>(),
-        b.iter().map(|f| &f.0).collect::<Vec<_>>()
-    );
-    for ((name, x), (_, y)) in a.iter().zip(&b) {
-        assert!(
-            x == y,
-            "{name} differs between the merged and the whole campaign"
-        );
-    }
+    same_files(&whole, &merged, "merged");
     assert_eq!(summary_line(&merged_stdout)["summary"], summary["summary"]);
     let report = std::fs::read_to_string(whole.join("report.md")).unwrap();
     assert!(
@@ -247,5 +252,101 @@ fn a_directory_of_scenarios_is_a_campaign() {
         dir.join("missing.json").to_str().unwrap(),
     ]);
     assert!(err.contains("missing.json"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The arguments of a short campaign of `count` cases with `seed` into `out`.
+fn campaign_args(out: &Path, count: &str, seed: &str) -> Vec<String> {
+    let mut args: Vec<String> = ["sweep", "--count", count, "--seed", seed, "--worst", "3"]
+        .map(String::from)
+        .to_vec();
+    args.extend(SHORT.map(String::from));
+    args.extend(["--out".into(), out.display().to_string()]);
+    args
+}
+
+/// The whole case lines of a campaign's journal, its header first.
+fn journal_lines(out: &Path) -> usize {
+    std::fs::read_to_string(out.join("cases.partial.jsonl")).map_or(0, |t| t.matches('\n').count())
+}
+
+#[test]
+fn an_interrupted_campaign_resumes_to_the_uninterrupted_one() {
+    let dir = scratch("resume");
+    let whole = dir.join("whole");
+    let args = campaign_args(&whole, "10", "4");
+    let stdout = ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(summary_line(&stdout)["summary"]["cases"], 10);
+    assert!(
+        !whole.join("cases.partial.jsonl").exists(),
+        "removed at the end"
+    );
+
+    // Stopped as a cluster's time limit stops it, after a few cases.
+    let cut = dir.join("cut");
+    let mut args = campaign_args(&cut, "10", "4");
+    args.extend(["--jobs".into(), "2".into()]);
+    let child = Command::new(env!("CARGO_BIN_EXE_aadc"))
+        .args(&args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while journal_lines(&cut) < 4 {
+        assert!(started.elapsed().as_secs() < 120, "no 3 cases in 120 s");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    // SAFETY: kill(2) on our own child's pid.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    let killed = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&killed.stderr);
+    assert_eq!(killed.status.code(), Some(128 + 15), "{stderr}");
+    assert!(!cut.join("sweep.json").exists() && !cut.join("report.md").exists());
+    // The message gives the command that resumes, quoted for the shell.
+    assert!(
+        stderr.contains("--family-set 'drop_at_s=[1.0, 3.0]'") && stderr.contains(" --resume`"),
+        "{stderr}"
+    );
+    // A kill in the middle of writing a case leaves half a line: ignored.
+    let journal = cut.join("cases.partial.jsonl");
+    let text = std::fs::read_to_string(&journal).unwrap();
+    let last = text.lines().last().unwrap();
+    std::fs::write(&journal, format!("{text}{}", &last[..last.len() / 2])).unwrap();
+    let kept = text.lines().count() - 1;
+
+    args.push("--resume".into());
+    let resumed = aadc(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let stderr = String::from_utf8_lossy(&resumed.stderr);
+    assert!(resumed.status.success(), "{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "resuming: {kept} cases flown before, {} to fly",
+            10 - kept
+        )),
+        "{stderr}"
+    );
+    same_files(&whole, &cut, "resumed");
+
+    // A finished campaign resumes to itself, flying nothing.
+    let again = aadc(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let stderr = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        stderr.contains("resuming: 10 cases flown before, 0 to fly"),
+        "{stderr}"
+    );
+    same_files(&whole, &cut, "resumed again");
+
+    // Another campaign in the directory is refused, naming what differs; nothing is removed.
+    let mut other = campaign_args(&cut, "10", "5");
+    other.extend(["--set".into(), "servos.max_joint_accel_rad_s2=3".into()]);
+    other.push("--resume".into());
+    let err = failure(&other.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(
+        err.contains("seed: 4 there, 5 here")
+            && err.contains("servos.max_joint_accel_rad_s2 = 5.0 there, 3.0 here"),
+        "{err}"
+    );
+    same_files(&whole, &cut, "refused");
     std::fs::remove_dir_all(&dir).unwrap();
 }

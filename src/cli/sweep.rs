@@ -47,6 +47,11 @@ Across machines: `--shard K/N` flies the cases i with i mod N = K (0 <= K < N) a
 that shard's sweep.json; `aadc sweep merge --out DIR A/sweep.json B/sweep.json ...` checks the
 shards are one campaign, complete, and writes the report an unsharded run would.
 
+Each case is recorded in OUT/cases.partial.jsonl as it finishes. A campaign stopped part-way
+(Ctrl-C, SIGTERM at a cluster job's time limit) keeps them: the same command with `--resume`
+checks OUT holds the same campaign, flies only the missing cases and writes what an
+uninterrupted run writes (the file is removed once report.md is written).
+
 The last line on standard output is `sweep-summary {JSON}`: the statistics, the targets and
 the throughput, for scripts.";
 
@@ -136,6 +141,12 @@ pub struct CampaignArgs {
     /// Print the family NAME (or FILE, checked) as TOML and exit.
     #[arg(long, value_name = "NAME|FILE", exclusive = true)]
     pub print_family: Option<String>,
+    /// Keep the cases an interrupted run of the same campaign into --out finished (its
+    /// cases.partial.jsonl, or a finished campaign's sweep.json) and fly only the rest; the
+    /// campaign (family, seed, count, shard, configuration, controller, scenarios) must be
+    /// the same. Without anything to resume, flies every case.
+    #[arg(long)]
+    pub resume: bool,
     /// Where to write the campaign (created if missing).
     #[arg(long, value_name = "DIR", required_unless_present = "print_family")]
     pub out: Option<PathBuf>,
@@ -211,10 +222,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let jobs = args
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let finished = if args.resume {
+        sweep::journal::finished(out, &campaign, shard)?
+    } else {
+        Vec::new()
+    };
     let out_dir = report::begin(out)?;
+    let journal = sweep::journal::Journal::start(out, &campaign, shard, &finished)?;
     crate::outdir::say_on_interrupt(&format!(
-        "aadc: interrupted: {} holds no complete campaign (its sweep.json and report.md are written at the end, report.md last)",
-        out.display()
+        "aadc: interrupted: {} holds no complete campaign (its sweep.json and report.md are written at the end, report.md last); \
+         the finished cases are kept in {}: `{}` flies only the rest",
+        out.display(),
+        out.join(sweep::journal::FILE).display(),
+        resume_command()
     ));
     let case_dir = out.join("cases");
     let flight = Flight {
@@ -223,16 +243,42 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         shard,
         jobs,
         case_dir: args.case_figures.then_some(case_dir.as_path()),
+        finished,
+        journal: Some(&journal),
     };
-    let total = shard
-        .unwrap_or(Shard::WHOLE)
-        .cases_of(campaign.source.len());
-    let bar = ProgressBoard::new().cases(total);
+    let flying = sweep::to_fly(&flight);
+    if args.resume {
+        eprintln!(
+            "resuming: {} cases flown before, {flying} to fly",
+            flight.finished.len()
+        );
+    }
+    let bar = ProgressBoard::new().cases(flying);
     let file = sweep::fly(&flight, &|| bar.done())?;
     bar.finish();
     let wall_s = started.elapsed().as_secs_f64();
     report::write(out_dir, &file, args.worst)?;
-    finish(&file, out, Some((wall_s, jobs)), args.check)
+    journal.remove()?;
+    finish(&file, out, Some((wall_s, jobs, flying)), args.check)
+}
+
+/// This process's command line with `--resume`, quoted for a POSIX shell.
+fn resume_command() -> String {
+    let quote = |a: String| {
+        let plain = !a.is_empty()
+            && a.chars()
+                .all(|c| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c));
+        if plain {
+            a
+        } else {
+            format!("'{}'", a.replace('\'', "'\\''"))
+        }
+    };
+    let mut words: Vec<String> = std::env::args().map(quote).collect();
+    if !words.iter().any(|w| w == "--resume") {
+        words.push("--resume".into());
+    }
+    words.join(" ")
 }
 
 fn merge(args: MergeArgs) -> anyhow::Result<()> {
@@ -250,7 +296,7 @@ fn merge(args: MergeArgs) -> anyhow::Result<()> {
 fn finish(
     file: &SweepFile,
     out: &Path,
-    timing: Option<(f64, usize)>,
+    timing: Option<(f64, usize, usize)>,
     check: bool,
 ) -> anyhow::Result<()> {
     let summary = Summary::of(&file.cases);
@@ -286,16 +332,16 @@ fn finish(
         "targets_met": judged.iter().all(|j| j.met),
         "out": out.display().to_string(),
     });
-    if let Some((wall_s, jobs)) = timing {
+    if let Some((wall_s, jobs, flown)) = timing {
         let runs = summary.cases + summary.scored;
         println!(
             "wrote {} in {wall_s:.1} s: {} compare runs/s on {jobs} threads",
             out.join("report.md").display(),
-            fmt_rate(file.cases.len(), wall_s)
+            fmt_rate(flown, wall_s)
         );
         line["wall_s"] = wall_s.into();
         line["runs"] = runs.into();
-        line["compare_runs_per_s"] = (file.cases.len() as f64 / wall_s).into();
+        line["compare_runs_per_s"] = (flown as f64 / wall_s).into();
     } else {
         println!("wrote {}", out.join("report.md").display());
     }

@@ -9,6 +9,7 @@
 //! ([`merge`]) gives the same `sweep.json` and `report.md` as one run.
 
 pub mod family;
+pub mod journal;
 pub mod report;
 pub mod settings;
 pub mod stats;
@@ -201,6 +202,52 @@ fn is_zero(ms: &f64) -> bool {
     *ms == 0.0
 }
 
+/// The leaves of a TOML document as `dotted.key = value`, for naming the keys in which two
+/// documents differ (unparsable text has none).
+pub(crate) fn toml_leaves(text: &str) -> std::collections::BTreeMap<String, String> {
+    fn flatten(
+        prefix: &str,
+        table: &toml::Table,
+        out: &mut std::collections::BTreeMap<String, String>,
+    ) {
+        for (k, v) in table {
+            let key = if prefix.is_empty() {
+                k.clone()
+            } else {
+                format!("{prefix}.{k}")
+            };
+            match v {
+                toml::Value::Table(t) => flatten(&key, t, out),
+                other => {
+                    out.insert(key, other.to_string());
+                }
+            }
+        }
+    }
+    let mut out = std::collections::BTreeMap::new();
+    if let Ok(t) = toml::from_str::<toml::Table>(text) {
+        flatten("", &t, &mut out);
+    }
+    out
+}
+
+/// `key: A there, B here` for each key whose value differs between the two documents.
+fn differing_leaves(there: &str, here: &str) -> Vec<String> {
+    let (a, b) = (toml_leaves(there), toml_leaves(here));
+    let keys: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
+    let none = "(none)".to_string();
+    keys.into_iter()
+        .filter(|k| a.get(*k) != b.get(*k))
+        .map(|k| {
+            format!(
+                "{k} = {} there, {} here",
+                a.get(k).unwrap_or(&none),
+                b.get(k).unwrap_or(&none)
+            )
+        })
+        .collect()
+}
+
 impl Campaign {
     /// The campaign of `source` under the daemon's `config`.
     pub fn new(
@@ -236,6 +283,102 @@ impl Campaign {
             floor,
         )
     }
+}
+
+/// What tells two campaigns (or two slices of them) apart: one line per difference, "what: its
+/// value there (`self`), its value here (`here`)"; empty for the same campaign.
+pub fn differences(
+    (there, there_shard): (&Campaign, Option<Shard>),
+    (here, here_shard): (&Campaign, Option<Shard>),
+) -> Vec<String> {
+    let mut out = Vec::new();
+    match (&there.source, &here.source) {
+        (
+            Source::Family {
+                family: fa,
+                seed: sa,
+                count: ca,
+            },
+            Source::Family {
+                family: fb,
+                seed: sb,
+                count: cb,
+            },
+        ) => {
+            if fa != fb {
+                let keys = differing_leaves(&fa.to_toml(), &fb.to_toml());
+                out.push(format!("family: {}", keys.join(", ")));
+            }
+            if sa != sb {
+                out.push(format!("seed: {sa} there, {sb} here"));
+            }
+            if ca != cb {
+                out.push(format!("count: {ca} there, {cb} here"));
+            }
+        }
+        (
+            Source::Files {
+                directory: da,
+                files: xa,
+            },
+            Source::Files {
+                directory: db,
+                files: xb,
+            },
+        ) => {
+            if da != db {
+                out.push(format!("scenarios: directory {da} there, {db} here"));
+            }
+            if xa != xb {
+                out.push(format!(
+                    "scenarios: files {} there, {} here",
+                    xa.join(" "),
+                    xb.join(" ")
+                ));
+            }
+        }
+        (a, b) => {
+            let what = |s: &Source| match s {
+                Source::Family { family, .. } => format!("the family `{}`", family.name),
+                Source::Files { directory, .. } => format!("the directory {directory}"),
+            };
+            out.push(format!("scenarios: {} there, {} here", what(a), what(b)));
+        }
+    }
+    if there.config != here.config {
+        let keys = differing_leaves(&there.config, &here.config);
+        out.push(format!("configuration: {}", keys.join(", ")));
+    }
+    if there.min_no_swing_offset_m != here.min_no_swing_offset_m {
+        out.push(format!(
+            "no-swing offset floor: {} m there, {} m here",
+            there.min_no_swing_offset_m, here.min_no_swing_offset_m
+        ));
+    }
+    if there.controller != here.controller {
+        let name = |c: Option<Controller>| c.map_or("each scenario's".into(), |c| c.to_string());
+        out.push(format!(
+            "controller: {} there, {} here",
+            name(there.controller),
+            name(here.controller)
+        ));
+    }
+    if there.command_latency_ms != here.command_latency_ms {
+        out.push(format!(
+            "command latency: {} ms there, {} ms here",
+            there.command_latency_ms, here.command_latency_ms
+        ));
+    }
+    if there_shard != here_shard {
+        let name =
+            |s: Option<Shard>| s.map_or("none".into(), |s| format!("{}/{}", s.index, s.count));
+        out.push(format!(
+            "shard: {} there, {} here",
+            name(there_shard),
+            name(here_shard)
+        ));
+    }
+    out
 }
 
 /// One flown case.
@@ -334,11 +477,13 @@ pub fn merge(files: Vec<(String, SweepFile)>) -> anyhow::Result<SweepFile> {
     let count = first.shard.map_or(1, |s| s.count);
     let mut seen = std::collections::BTreeMap::<usize, &str>::new();
     for (name, f) in &files {
-        anyhow::ensure!(
-            f.campaign == campaign,
-            "{name} is another campaign than {first_name} (scenarios, configuration or floor differ)"
-        );
         let shard = f.shard.unwrap_or(Shard::WHOLE);
+        let differ = differences((&f.campaign, None), (&campaign, None));
+        anyhow::ensure!(
+            differ.is_empty(),
+            "{name} is another campaign than {first_name}: {}",
+            differ.join("; ")
+        );
         anyhow::ensure!(
             shard.count == count,
             "{name} is shard {}/{}, {first_name} is of {count} shards",
@@ -378,6 +523,10 @@ pub struct Flight<'a> {
     pub jobs: usize,
     /// Where to write each case's full `aadc sim` output (figures, traces), if asked.
     pub case_dir: Option<&'a Path>,
+    /// Cases flown before (`--resume`), not flown again.
+    pub finished: Vec<Case>,
+    /// Where each case is recorded as it finishes, if anywhere.
+    pub journal: Option<&'a journal::Journal>,
 }
 
 impl<'a> Flight<'a> {
@@ -389,15 +538,20 @@ impl<'a> Flight<'a> {
             shard: None,
             jobs: std::thread::available_parallelism().map_or(1, |n| n.get()),
             case_dir: None,
+            finished: Vec::new(),
+            journal: None,
         }
     }
 }
 
-/// Flies the campaign's cases (those of the shard), calling `done` after each; the cases come
-/// back in index order. The first failure stops the campaign and names its case.
+/// Flies the campaign's cases (those of the shard) but the finished ones, recording each in
+/// the journal and calling `done` after it; the cases, the finished ones among them, come back
+/// in index order. The first failure stops the campaign and names its case.
 pub fn fly(flight: &Flight<'_>, done: &(dyn Fn() + Sync)) -> anyhow::Result<SweepFile> {
     let len = flight.campaign.source.len();
     let shard = flight.shard.unwrap_or(Shard::WHOLE);
+    let finished: std::collections::BTreeSet<usize> =
+        flight.finished.iter().map(|c| c.index).collect();
     let next = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);
     let results = Mutex::new(Vec::new());
@@ -409,7 +563,15 @@ pub fn fly(flight: &Flight<'_>, done: &(dyn Fn() + Sync)) -> anyhow::Result<Swee
                     else {
                         break;
                     };
-                    let result = fly_case(flight, index);
+                    if finished.contains(&index) {
+                        continue;
+                    }
+                    let result = fly_case(flight, index).and_then(|case| {
+                        if let Some(journal) = flight.journal {
+                            journal.append(&case)?;
+                        }
+                        Ok(case)
+                    });
                     failed.fetch_or(result.is_err(), Ordering::Relaxed);
                     results
                         .lock()
@@ -425,6 +587,7 @@ pub fn fly(flight: &Flight<'_>, done: &(dyn Fn() + Sync)) -> anyhow::Result<Swee
         .expect("no worker panicked")
         .into_iter()
         .collect::<anyhow::Result<Vec<_>>>()?;
+    cases.extend(flight.finished.iter().cloned());
     cases.sort_by_key(|c| c.index);
     Ok(SweepFile {
         format: FORMAT.into(),
@@ -432,6 +595,14 @@ pub fn fly(flight: &Flight<'_>, done: &(dyn Fn() + Sync)) -> anyhow::Result<Swee
         shard: flight.shard,
         cases,
     })
+}
+
+/// How many of the campaign's cases (those of the shard) are still to fly.
+pub fn to_fly(flight: &Flight<'_>) -> usize {
+    let shard = flight.shard.unwrap_or(Shard::WHOLE);
+    shard
+        .cases_of(flight.campaign.source.len())
+        .saturating_sub(flight.finished.len())
 }
 
 /// Metrics without the solver's wall-clock timing, which depends on the machine.

@@ -3,7 +3,6 @@
 //! campaign's own `family.toml` (or nothing for a directory) and `config.toml`, and the worst
 //! cases as scenario files under `worst/`, each ready for `aadc sim --scenario`.
 
-use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -35,28 +34,7 @@ fn fmt_ratio(r: Option<f64>) -> String {
 
 /// The keys of `config` (TOML) that differ from the built-in default, as `key = value`.
 fn changed_keys(config: &str) -> Vec<String> {
-    fn flatten(prefix: &str, table: &toml::Table, out: &mut BTreeMap<String, String>) {
-        for (k, v) in table {
-            let key = if prefix.is_empty() {
-                k.clone()
-            } else {
-                format!("{prefix}.{k}")
-            };
-            match v {
-                toml::Value::Table(t) => flatten(&key, t, out),
-                other => {
-                    out.insert(key, other.to_string());
-                }
-            }
-        }
-    }
-    let parse = |text: &str| {
-        let mut out = BTreeMap::new();
-        if let Ok(t) = toml::from_str::<toml::Table>(text) {
-            flatten("", &t, &mut out);
-        }
-        out
-    };
+    let parse = super::toml_leaves;
     let default = parse(&toml::to_string(&Config::default()).expect("the default serialises"));
     parse(config)
         .into_iter()
