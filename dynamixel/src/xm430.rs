@@ -300,34 +300,43 @@ pub mod operating_mode {
 /// Drive Mode bit 2: the profile is given in milliseconds (time-based).
 pub const DRIVE_MODE_TIME_BASED: u8 = 1 << 2;
 
+/// The baud rates the Baud Rate register selects, by its value (0-7).
+pub const BAUD_RATES: [u32; 8] = [
+    9_600, 57_600, 115_200, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 4_500_000,
+];
+
 /// The baud rate a Baud Rate register value selects.
 pub fn baud_of_code(code: u8) -> Option<u32> {
-    Some(match code {
-        0 => 9_600,
-        1 => 57_600,
-        2 => 115_200,
-        3 => 1_000_000,
-        4 => 2_000_000,
-        5 => 3_000_000,
-        6 => 4_000_000,
-        7 => 4_500_000,
-        _ => return None,
-    })
+    BAUD_RATES.get(usize::from(code)).copied()
 }
 
 /// The Baud Rate register value for a baud rate.
 pub fn code_of_baud(baud: u32) -> Option<u8> {
-    (0..=7).find(|&c| baud_of_code(c) == Some(baud))
+    BAUD_RATES
+        .iter()
+        .position(|&b| b == baud)
+        .map(|code| code as u8)
 }
 
+/// The baud rates an XM430 supports, for a message: "9600, 57600, …, 4500000".
+pub fn baud_rates_text() -> String {
+    BAUD_RATES.map(|b| b.to_string()).join(", ")
+}
+
+/// Position pulses per revolution.
+pub const PULSES_PER_REV: f64 = 4096.0;
 /// Radians per position pulse.
-pub const RAD_PER_PULSE: f64 = 2.0 * PI / 4096.0;
+pub const RAD_PER_PULSE: f64 = 2.0 * PI / PULSES_PER_REV;
 /// Raw position of 0 rad.
 pub const CENTER_RAW: i32 = 2048;
-/// rad/s per velocity unit (0.229 rpm).
-pub const RAD_S_PER_VELOCITY_UNIT: f64 = 0.229 * 2.0 * PI / 60.0;
-/// rad/s² per profile acceleration unit (214.577 rev/min²).
-pub const RAD_S2_PER_ACCELERATION_UNIT: f64 = 214.577 * 2.0 * PI / 3600.0;
+/// rev/min per velocity unit.
+pub const RPM_PER_VELOCITY_UNIT: f64 = 0.229;
+/// rad/s per velocity unit.
+pub const RAD_S_PER_VELOCITY_UNIT: f64 = RPM_PER_VELOCITY_UNIT * 2.0 * PI / 60.0;
+/// rev/min² per profile acceleration unit.
+pub const REV_MIN2_PER_ACCELERATION_UNIT: f64 = 214.577;
+/// rad/s² per profile acceleration unit.
+pub const RAD_S2_PER_ACCELERATION_UNIT: f64 = REV_MIN2_PER_ACCELERATION_UNIT * 2.0 * PI / 3600.0;
 /// Amperes per current unit (2.69 mA).
 pub const A_PER_CURRENT_UNIT: f64 = 0.00269;
 
@@ -491,5 +500,11 @@ mod tests {
         assert!((t_ms - 64.0 * pv / pa).abs() < 0.1, "{t_ms}");
         assert_eq!(baud_of_code(3), Some(1_000_000));
         assert_eq!(code_of_baud(4_000_000), Some(6));
+        assert_eq!((baud_of_code(7), baud_of_code(8)), (Some(4_500_000), None));
+        assert_eq!(code_of_baud(1_000_001), None);
+        assert_eq!(
+            baud_rates_text(),
+            "9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000, 4500000"
+        );
     }
 }

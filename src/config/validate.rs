@@ -390,7 +390,10 @@ fn servos(c: &Config) -> Check {
     if dynamixel::xm430::code_of_baud(s.baud).is_none() {
         return fail(
             "servos.baud",
-            "a baud rate the XM430 supports (9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000, 4500000)",
+            format!(
+                "a baud rate the XM430 supports ({})",
+                dynamixel::xm430::baud_rates_text()
+            ),
             s.baud,
         );
     }

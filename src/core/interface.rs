@@ -5,9 +5,10 @@ use nalgebra::Vector3;
 
 use crate::solver::SolveStatus;
 
-/// Raw DYNAMIXEL position units per radian: 4096 per turn, 2048 = 0 rad.
-const RAW_PER_RAD: f64 = 4096.0 / std::f64::consts::TAU;
-const RAW_ZERO: f64 = 2048.0;
+/// Raw DYNAMIXEL position units per radian.
+const RAW_PER_RAD: f64 = dynamixel::xm430::PULSES_PER_REV / std::f64::consts::TAU;
+/// The raw position of 0 rad.
+const RAW_ZERO: f64 = dynamixel::xm430::CENTER_RAW as f64;
 
 /// Joint angle (rad) → raw servo position, with the joint's sign and zero offset
 /// (`q = sign · servo_rad + offset`, interfaces.md "Servo conventions").

@@ -66,8 +66,9 @@ fn run(args: Args) -> anyhow::Result<()> {
     }
     if dynamixel::xm430::code_of_baud(args.baud).is_none() {
         anyhow::bail!(
-            "--baud {}: an XM430 runs at 9600, 57600, 115200, 1M, 2M, 3M, 4M or 4.5M",
-            args.baud
+            "--baud {}: an XM430 runs at {} baud",
+            args.baud,
+            dynamixel::xm430::baud_rates_text()
         );
     }
     let script = match &args.faults {

@@ -5,10 +5,11 @@ use super::profile::{Kinematics, Motion, ProfileSpec, Timeline};
 use crate::protocol::ErrorCode;
 use crate::xm430::{self, Access, Area, Register, Valid, operating_mode};
 
-/// Raw pulses per second per velocity unit (0.229 rpm).
-const PULSES_S_PER_VELOCITY_UNIT: f64 = 0.229 * 4096.0 / 60.0;
-/// Raw pulses per second² per acceleration unit (214.577 rev/min²).
-const PULSES_S2_PER_ACCELERATION_UNIT: f64 = 214.577 * 4096.0 / 3600.0;
+/// Raw pulses per second per velocity unit.
+const PULSES_S_PER_VELOCITY_UNIT: f64 = xm430::RPM_PER_VELOCITY_UNIT * xm430::PULSES_PER_REV / 60.0;
+/// Raw pulses per second² per acceleration unit.
+const PULSES_S2_PER_ACCELERATION_UNIT: f64 =
+    xm430::REV_MIN2_PER_ACCELERATION_UNIT * xm430::PULSES_PER_REV / 3600.0;
 const TABLE_LEN: usize = xm430::TABLE_END as usize;
 
 /// Faults a test can inject.
@@ -404,7 +405,11 @@ impl MockServo {
         if self.motion.motion_at(now).is_running(now) {
             return Err(ErrorCode::ResultFail);
         }
-        let p = self.motion.at(now).position.rem_euclid(4096.0);
+        let p = self
+            .motion
+            .at(now)
+            .position
+            .rem_euclid(xm430::PULSES_PER_REV);
         self.motion.push(Motion::hold(now, p));
         self.refresh(now);
         Ok(())
