@@ -8,7 +8,9 @@
 //! anything is flown, every file is written whole (into a hidden temporary file beside it,
 //! then renamed over the name, so a reader sees the old file or the new one, never a torn
 //! one), and [`OutDir::finish`] writes the marker last. [`say_on_interrupt`] makes SIGINT and
-//! SIGTERM say so before the process ends.
+//! SIGTERM say so before the process ends. A write killed between the two leaves its hidden
+//! temporary file: `begin` removes such leftovers (only names of that pattern) from the
+//! directory and its subdirectories (a layout's, such as `aadc/`, one level down).
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicPtr, AtomicUsize, Ordering};
@@ -45,6 +47,7 @@ impl OutDir {
                 let _ = std::fs::remove_dir(parent);
             }
         }
+        remove_partial_leftovers(dir, 1)?;
         Ok(OutDir {
             dir: dir.to_path_buf(),
             marker,
@@ -71,17 +74,52 @@ impl OutDir {
     }
 }
 
-/// Writes `contents` to `path` whole or not at all: into `.NAME.PID.partial` beside it, then
+/// The temporary file [`write_whole`] writes `name` into: `.NAME.PID.partial`.
+fn partial_name(name: &str) -> String {
+    format!(".{name}.{}.partial", std::process::id())
+}
+
+/// Whether `name` is one of [`partial_name`]'s: `.`, a name, `.`, digits, `.partial`.
+fn is_partial_name(name: &str) -> bool {
+    name.strip_prefix('.')
+        .and_then(|n| n.strip_suffix(".partial"))
+        .and_then(|n| n.rsplit_once('.'))
+        .is_some_and(|(file, pid)| {
+            !file.is_empty() && !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit())
+        })
+}
+
+/// Removes the [`partial_name`] files a killed write left in `dir`, and in its
+/// subdirectories down to `depth` levels.
+fn remove_partial_leftovers(dir: &Path, depth: usize) -> anyhow::Result<()> {
+    let entries = std::fs::read_dir(dir).with_context(|| format!("listing {}", dir.display()))?;
+    for entry in entries {
+        let entry = entry.with_context(|| format!("listing {}", dir.display()))?;
+        let path = entry.path();
+        let kind = entry
+            .file_type()
+            .with_context(|| format!("reading {}", path.display()))?;
+        if kind.is_dir() && depth > 0 {
+            remove_partial_leftovers(&path, depth - 1)?;
+        } else if kind.is_file() && is_partial_name(&entry.file_name().to_string_lossy()) {
+            std::fs::remove_file(&path).with_context(|| {
+                format!(
+                    "removing {}, left by a write that was killed",
+                    path.display()
+                )
+            })?;
+        }
+    }
+    Ok(())
+}
+
+/// Writes `contents` to `path` whole or not at all: into [`partial_name`] beside it, then
 /// renamed over `path` (a rename within a directory is atomic).
 pub fn write_whole(path: &Path, contents: &[u8]) -> anyhow::Result<()> {
     let name = path
         .file_name()
         .with_context(|| format!("writing {}: not a file name", path.display()))?;
-    let partial = path.with_file_name(format!(
-        ".{}.{}.partial",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
+    let partial = path.with_file_name(partial_name(&name.to_string_lossy()));
     let written = std::fs::write(&partial, contents).and_then(|()| std::fs::rename(&partial, path));
     if written.is_err() {
         let _ = std::fs::remove_file(&partial);
@@ -168,6 +206,37 @@ mod tests {
             .filter(|n| n.ends_with(".partial"))
             .collect();
         assert!(left.is_empty(), "{left:?}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_new_set_removes_the_leftovers_of_killed_writes_and_nothing_else() {
+        let dir = scratch("leftovers");
+        std::fs::create_dir_all(dir.join("aadc/deeper")).unwrap();
+        let leftovers = [".report.md.4242.partial", "aadc/.trace.csv.7.partial"];
+        let others = [
+            "notes.partial",
+            ".notes.partial",
+            ".notes.12a.partial",
+            "..1.partial",
+            ".x.1.partial.bak",
+            "cases.partial.jsonl",
+            "aadc/deeper/.trace.csv.7.partial",
+        ];
+        for f in leftovers.iter().chain(&others) {
+            std::fs::write(dir.join(f), "x").unwrap();
+        }
+        // The leftover's name is the one a write makes.
+        let made = partial_name("report.md");
+        assert!(is_partial_name(&made), "{made}");
+        let out = OutDir::begin(&dir, "report.md", &[]).unwrap();
+        for f in leftovers {
+            assert!(!dir.join(f).exists(), "{f} is left");
+        }
+        for f in others {
+            assert!(dir.join(f).exists(), "{f} was removed");
+        }
+        out.finish(b"done").unwrap();
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
