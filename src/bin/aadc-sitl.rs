@@ -39,7 +39,7 @@ struct Args {
     /// `dxl-mockbus --record` writes and the replay tests read.
     #[arg(long)]
     servo_record: Option<PathBuf>,
-    /// Real-time factor (1 = wall clock).
+    /// Real-time factor, 0.01 to 100 (1 = wall clock).
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
     /// Write the true state as CSV here at exit.

@@ -64,6 +64,19 @@ fn run(args: Args) -> anyhow::Result<()> {
     {
         anyhow::bail!("--ids: {bad} is not a servo ID (0-252)");
     }
+    if let Some((i, &id)) =
+        (args.ids.iter().enumerate()).find(|(i, id)| args.ids[..*i].contains(id))
+    {
+        anyhow::bail!(
+            "--ids: {id} is given twice (entries {} and {}): two servos of one ID answer at once",
+            args.ids
+                .iter()
+                .position(|&x| x == id)
+                .expect("found before")
+                + 1,
+            i + 1
+        );
+    }
     if dynamixel::xm430::code_of_baud(args.baud).is_none() {
         anyhow::bail!(
             "--baud {}: an XM430 runs at {} baud",

@@ -21,6 +21,12 @@ use crate::truth;
 use crate::vehicle::{Vehicle, VehicleConfig};
 use udp::UdpLink;
 
+/// The real-time factors `--speed` takes. Slower than 0.01, sim2's 50 s of flight take more
+/// than an hour and a half; faster than 100, one 1 ms tick of the loop is more than 0.1 s of
+/// flight (ten of the daemon's 100 Hz cycles, whose samples and servo replies then come in
+/// bursts), and the plant and autopilot alone run only about 1340 times real time.
+pub const SPEED_RANGE: std::ops::RangeInclusive<f64> = 0.01..=100.0;
+
 /// What `aadc-sitl` was asked to do.
 #[derive(Debug, Clone)]
 pub struct Options {
@@ -56,9 +62,11 @@ pub fn run_blocking(opts: Options) -> anyhow::Result<()> {
 /// truth file last.
 pub async fn run(opts: Options) -> anyhow::Result<()> {
     anyhow::ensure!(
-        opts.speed.is_finite() && opts.speed > 0.0,
-        "--speed must be a positive number, got {}",
-        opts.speed
+        SPEED_RANGE.contains(&opts.speed),
+        "--speed {}: expected a real-time factor in {}..={} (1 = wall clock)",
+        opts.speed,
+        SPEED_RANGE.start(),
+        SPEED_RANGE.end()
     );
     let mut config = VehicleConfig::new(opts.plant.clone(), &opts.scenario);
     config.flight.gyro_noise = opts.gyro_noise;
