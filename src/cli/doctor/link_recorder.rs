@@ -2,9 +2,7 @@
 //! gatherer feeds it decoded messages with the time they arrived.
 
 use mavlink::MavlinkVersion;
-use mavlink::dialects::ardupilotmega::{
-    MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavParamType, MavResult,
-};
+use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, MavModeFlag, MavParamType, MavResult};
 
 use super::observations::{
     Arrival, AutopilotHeartbeat, AutopilotKind, IntervalAnswer, LinkObservation, MotorSample,
@@ -103,11 +101,7 @@ impl LinkRecorder {
             self.heartbeat = Some(AutopilotHeartbeat {
                 system_id,
                 component_id,
-                kind: match hb.autopilot {
-                    MavAutopilot::MAV_AUTOPILOT_PX4 => AutopilotKind::Px4,
-                    MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA => AutopilotKind::ArduPilot,
-                    _ => AutopilotKind::Other,
-                },
+                kind: AutopilotKind::of(hb.autopilot),
                 armed: hb
                     .base_mode
                     .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),

@@ -1,6 +1,8 @@
 //! What `aadc doctor` saw on the autopilot link and the servo bus: plain data, gathered by the
 //! I/O side and judged by `checks`, so every judgement can be tested on made-up observations.
 
+use mavlink::dialects::ardupilotmega::MavAutopilot;
+
 /// One message of a stream as it arrived.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Arrival {
@@ -34,6 +36,26 @@ pub enum AutopilotKind {
     Px4,
     ArduPilot,
     Other,
+}
+
+impl AutopilotKind {
+    /// The kind a heartbeat's `autopilot` field names.
+    pub fn of(autopilot: MavAutopilot) -> AutopilotKind {
+        match autopilot {
+            MavAutopilot::MAV_AUTOPILOT_PX4 => AutopilotKind::Px4,
+            MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA => AutopilotKind::ArduPilot,
+            _ => AutopilotKind::Other,
+        }
+    }
+
+    /// The heartbeat's `autopilot` value of a known kind; `None` for `Other`.
+    pub fn mav_autopilot(self) -> Option<MavAutopilot> {
+        match self {
+            AutopilotKind::Px4 => Some(MavAutopilot::MAV_AUTOPILOT_PX4),
+            AutopilotKind::ArduPilot => Some(MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA),
+            AutopilotKind::Other => None,
+        }
+    }
 }
 
 /// The autopilot's heartbeat.
@@ -141,4 +163,21 @@ pub struct Observations {
     pub link: LinkObservation,
     pub bus: BusObservation,
     pub home: HomePose,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_kind_and_its_heartbeat_value_map_both_ways() {
+        for kind in [AutopilotKind::Px4, AutopilotKind::ArduPilot] {
+            assert_eq!(AutopilotKind::of(kind.mav_autopilot().unwrap()), kind);
+        }
+        assert_eq!(
+            AutopilotKind::of(MavAutopilot::MAV_AUTOPILOT_GENERIC),
+            AutopilotKind::Other
+        );
+        assert_eq!(AutopilotKind::Other.mav_autopilot(), None);
+    }
 }

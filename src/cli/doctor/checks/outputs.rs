@@ -113,18 +113,12 @@ pub fn check(expect: &Expectations, link: &LinkObservation) -> Vec<Finding> {
     };
     let topic = Topic::MotorOutputs;
     let map = &expect.motor_map;
-    let mavlink_kind = match hb.kind {
-        AutopilotKind::Px4 => mavlink::dialects::ardupilotmega::MavAutopilot::MAV_AUTOPILOT_PX4,
-        AutopilotKind::ArduPilot => {
-            mavlink::dialects::ardupilotmega::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA
-        }
-        AutopilotKind::Other => {
-            return vec![Finding::not_checked(
-                topic,
-                "the autopilot is neither PX4 nor ArduPilot: its output mapping and thrust curve \
-                 were not compared with vehicle.output_channels and vehicle.thrust_model",
-            )];
-        }
+    let Some(mavlink_kind) = hb.kind.mav_autopilot() else {
+        return vec![Finding::not_checked(
+            topic,
+            "the autopilot is neither PX4 nor ArduPilot: its output mapping and thrust curve \
+             were not compared with vehicle.output_channels and vehicle.thrust_model",
+        )];
     };
     let mut findings = vec![];
     if inputs::autopilot_sends(mavlink_kind, map.source) == Some(false) {
