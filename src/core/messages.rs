@@ -1,4 +1,5 @@
-//! Builders for the MAVLink messages the daemon sends.
+//! Builders for the MAVLink messages the daemon sends, and for the gripper command it obeys
+//! (which the simulation's ground station and the tests send).
 
 use mavlink::dialects::ardupilotmega::{
     COMMAND_ACK_DATA, COMMAND_LONG_DATA, DEBUG_VECT_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd,
@@ -65,6 +66,19 @@ pub fn command_ack(
         result_param2: 0,
         target_system,
         target_component,
+    })
+}
+
+/// MAV_CMD_DO_GRIPPER to release the payload: param1 the gripper instance (1), param2 the
+/// action (0 = release; [`crate::core::Core`] also takes 1 = grab).
+pub fn gripper_release(target_system: u8, target_component: u8) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        command: MavCmd::MAV_CMD_DO_GRIPPER,
+        param1: 1.0,
+        param2: 0.0,
+        target_system,
+        target_component,
+        ..Default::default()
     })
 }
 

@@ -210,9 +210,7 @@ mod tests {
     use crate::config::Config;
     use crate::core::{CoreSettings, SolverPlanner};
     use crate::model::ArmModel;
-    use mavlink::dialects::ardupilotmega::{
-        COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavModeFlag, MavType,
-    };
+    use mavlink::dialects::ardupilotmega::{HEARTBEAT_DATA, MavAutopilot, MavModeFlag, MavType};
     use test_bus::TestBus;
 
     const BAUD: u32 = 1_000_000;
@@ -313,14 +311,7 @@ mod tests {
         let mut rig = Rig::new();
         rig.wake(&[autopilot()]);
         rig.bus.bus.servo_mut(15).unwrap().faults.disconnected = true;
-        let release = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            command: MavCmd::MAV_CMD_DO_GRIPPER,
-            param1: 1.0,
-            param2: 0.0,
-            target_system: 1,
-            target_component: 191,
-            ..Default::default()
-        });
+        let release = crate::core::messages::gripper_release(1, 191);
         let (header, _) = autopilot();
         rig.wake(&[(header, release)]);
         assert_eq!(rig.daemon.poll_event(), None, "still waiting for the reply");

@@ -76,9 +76,7 @@ impl MavDecoder {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mavlink::dialects::ardupilotmega::{
-        COMMAND_LONG_DATA, HEARTBEAT_DATA, MavCmd, NAMED_VALUE_FLOAT_DATA,
-    };
+    use mavlink::dialects::ardupilotmega::{HEARTBEAT_DATA, NAMED_VALUE_FLOAT_DATA};
 
     fn header(system_id: u32) -> MavHeader {
         MavHeader {
@@ -92,14 +90,7 @@ mod tests {
     fn frames_round_trip_with_the_wires_sequence() {
         let (mut enc, mut dec) = (MavEncoder::default(), MavDecoder::default());
         let mut bytes = Vec::new();
-        let gripper = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            command: MavCmd::MAV_CMD_DO_GRIPPER,
-            param1: 1.0,
-            param2: 0.0,
-            target_system: 1,
-            target_component: 191,
-            ..Default::default()
-        });
+        let gripper = crate::core::messages::gripper_release(1, 191);
         enc.encode(header(255), &gripper, &mut bytes);
         enc.encode(
             header(1),

@@ -11,7 +11,7 @@ use std::path::Path;
 
 use mavlink::MavHeader;
 use mavlink::dialects::ardupilotmega::{
-    COMMAND_LONG_DATA, MavCmd, MavMessage, MavParamType, MavResult, PARAM_SET_DATA,
+    MavCmd, MavMessage, MavParamType, MavResult, PARAM_SET_DATA,
 };
 use sitl::scenario::Scenario;
 
@@ -24,6 +24,7 @@ use super::recorder::{Recorder, TRACE_HZ};
 use super::servo_bus::{DelayLine, ServoWire, TimedBus as _};
 use super::vehicle::{self, SimVehicle};
 use crate::config::Config;
+use crate::core::messages;
 use crate::daemon::servo_pipeline::ReadMode;
 use crate::daemon::{Daemon, Event};
 use crate::servo_setup;
@@ -178,24 +179,13 @@ impl Setup {
 }
 
 /// The GCS's messages to the daemon.
-fn param_set(target_system: u8, name: &str, value: f32) -> MavMessage {
+fn param_set(target_system: u8, target_component: u8, name: &str, value: f32) -> MavMessage {
     MavMessage::PARAM_SET(PARAM_SET_DATA {
         param_value: value,
         target_system,
-        target_component: 191,
+        target_component,
         param_id: name.into(),
         param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
-    })
-}
-
-fn gripper_release(target_system: u8, target_component: u8) -> MavMessage {
-    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        command: MavCmd::MAV_CMD_DO_GRIPPER,
-        param1: 1.0, // gripper instance
-        param2: 0.0, // release
-        target_system,
-        target_component,
-        ..Default::default()
     })
 }
 
@@ -248,6 +238,7 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
     let mut vehicle_system: Option<u8> = None;
     let mut enable_sent = false;
     let mut drop_sent = false;
+    let daemon_component = setup.config.mavlink.component_id;
     for k in 0..=steps {
         let now = vehicle.time_s();
         let t_scenario = now - scenario.settle_s;
@@ -255,7 +246,7 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
         links.from_autopilot.push(&onboard);
         links.at_gcs.push(&to_gcs);
         for (header, msg) in links.at_gcs.receive() {
-            operator.hears(&header, &msg, mode);
+            operator.hears(daemon_component, &header, &msg, mode);
         }
         for (header, msg) in links.from_autopilot.receive() {
             if let MavMessage::HEARTBEAT(_) = msg {
@@ -276,15 +267,17 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
                     ("AADC_TAU_OFS_R", e.tau_offset_nm[0]),
                     ("AADC_TAU_OFS_P", e.tau_offset_nm[1]),
                 ] {
-                    let set = param_set(target, name, value as f32);
+                    let set = param_set(target, daemon_component, name, value as f32);
                     links.gcs.encode(GCS, &set, &mut gcs_frames);
                 }
                 operator.calibrated = Some((t_scenario, e));
             }
             let on = if mode == Mode::Aadc { 1.0 } else { 0.0 };
-            links
-                .gcs
-                .encode(GCS, &param_set(target, "AADC_ENABLE", on), &mut gcs_frames);
+            links.gcs.encode(
+                GCS,
+                &param_set(target, daemon_component, "AADC_ENABLE", on),
+                &mut gcs_frames,
+            );
             enable_sent = true;
         }
         if !drop_sent
@@ -292,9 +285,11 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
                 .release_command_at_s()
                 .is_some_and(|t| t_scenario >= t)
         {
-            links
-                .gcs
-                .encode(GCS, &gripper_release(target, 191), &mut gcs_frames);
+            links.gcs.encode(
+                GCS,
+                &messages::gripper_release(target, daemon_component),
+                &mut gcs_frames,
+            );
             drop_sent = true;
         }
         links.gcs_bytes.push(&gcs_frames);
@@ -383,8 +378,9 @@ struct Operator {
 }
 
 impl Operator {
-    fn hears(&mut self, header: &MavHeader, msg: &MavMessage, mode: Mode) {
-        if header.component_id != 191 {
+    /// A message on the ground station's link; only the daemon's (`daemon_component`) count.
+    fn hears(&mut self, daemon_component: u8, header: &MavHeader, msg: &MavMessage, mode: Mode) {
+        if header.component_id != daemon_component {
             return;
         }
         match msg {
