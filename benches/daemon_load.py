@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import daemon_200hz  # noqa: E402
 from daemon_peers import free_udp_port  # noqa: E402
-from proc_sample import cpu_s, status_kb  # noqa: E402
+from proc_sample import cpu_s, peak_rss_mb, rss_mb  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 ROTOR_DEG = [90.0, -90.0, -30.0, 150.0, 30.0, -150.0]
@@ -84,9 +84,8 @@ def main():
             time.sleep(0.0005)
         cpu = cpu_s(run.pid) - cpu0
         wall = time.monotonic() - wall0
-        rss_peak = status_kb(run.pid, "VmHWM") / 1024
-        rss_now = status_kb(run.pid, "VmRSS") / 1024
-        active = sum(1 for s in states if s == 1.0) / max(len(states), 1)
+        rss_peak, rss_now = peak_rss_mb(run.pid), rss_mb(run.pid)
+        active = daemon_200hz.active_share(states)
         print(f"aadc run at 200 Hz over {wall:.1f} s: CPU {100 * cpu / wall:.2f} % of one core, "
               f"RSS {rss_now:.1f} MB (peak {rss_peak:.1f} MB), active {100 * active:.0f} % of telemetry samples")
     finally:

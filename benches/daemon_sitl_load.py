@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT / "benches"))
 
 import daemon_200hz  # noqa: E402
 from daemon_peers import free_udp_port  # noqa: E402
-from proc_sample import cpu_s, status_kb, switches, wait_for  # noqa: E402
+from proc_sample import cpu_s, peak_rss_mb, rss_mb, switches, wait_for  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 
@@ -85,9 +85,8 @@ def main():
         cpu = cpu_s(run.pid) - cpu0
         n_switches = switches(run.pid) - switches0
         wall = time.monotonic() - wall0
-        rss_peak = status_kb(run.pid, "VmHWM") / 1024
-        rss_now = status_kb(run.pid, "VmRSS") / 1024
-        active = sum(1 for s in states if s == 1.0) / max(len(states), 1)
+        rss_peak, rss_now = peak_rss_mb(run.pid), rss_mb(run.pid)
+        active = daemon_200hz.active_share(states)
         print(f"aadc run at 200 Hz against aadc-sitl over {wall:.1f} s: CPU {100 * cpu / wall:.2f} % of one "
               f"core, RSS {rss_now:.1f} MB (peak {rss_peak:.1f} MB), {n_switches / wall:.0f} context "
               f"switches/s, active in {100 * active:.0f} % of AADC_STATE samples")

@@ -36,6 +36,11 @@ def rss_mb(pid):
     return status_kb(pid, "VmRSS") / 1024
 
 
+def peak_rss_mb(pid):
+    """Peak resident memory so far, MB."""
+    return status_kb(pid, "VmHWM") / 1024
+
+
 def switches(pid):
     """Voluntary + involuntary context switches of the loop thread so far."""
     task = loop_task(pid)
