@@ -43,12 +43,15 @@ def daemon_params():
 class Autopilot:
     """The ArduPilot-like peer: streams heartbeat, attitude and PWM outputs, collects replies."""
 
-    def __init__(self, port, url=None):
-        """Sends to the daemon's `udpin:` port, or uses the pymavlink connection `url`."""
+    def __init__(self, port, url=None, signing_key=None):
+        """Sends to the daemon's `udpin:` port, or uses the pymavlink connection `url`; signs
+        what it sends with `signing_key` when given."""
         self.port = port
         self.mav = mavutil.mavlink_connection(
             url or f"udpout:127.0.0.1:{port}", source_system=AP_SYSID, source_component=1, dialect="ardupilotmega"
         )
+        if signing_key is not None:
+            self.mav.setup_signing(signing_key, sign_outgoing=True)
         self.streaming = True
         self.armed = True
         self.pwm = [HOVER_PWM] * 6  # the six motor outputs, µs
@@ -97,7 +100,10 @@ class Autopilot:
 
 
 def signing_lines(tmp_path, key):
-    """The `[mavlink]` line that has the daemon sign with `key` (written to a file in tmp_path)."""
+    """The `[mavlink]` line that has the daemon sign with `key` (written to a file in tmp_path);
+    none for no key."""
+    if key is None:
+        return ""
     key_file = tmp_path / "signing.key"
     key_file.write_text(key.hex() + "\n")
     return f'signing_key_file = "{key_file}"\n'

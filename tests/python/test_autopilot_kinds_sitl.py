@@ -8,14 +8,13 @@ the scenario's true disturbance from the SITL's truth file; and the same for the
 (deploy/quad-x.toml) given to both. A 12 s scenario per flight.
 """
 
-import csv
-import math
 import signal
 import subprocess
 import time
 import tomllib
 
 import pytest
+import sitl_truth
 from testbed import ROOT, BIN_DIR, free_udp_port
 
 SCENARIO = ROOT / "tests" / "scenarios" / "replay-short.toml"
@@ -93,34 +92,25 @@ def fly(tmp, kind):
             if p is not None and p.poll() is None:
                 p.kill()
                 p.wait()
-    truth = list(csv.DictReader(open(tmp / "truth.csv")))
+    truth = sitl_truth.read(tmp / "truth.csv")
     (log_file,) = list((tmp / "log").glob("*.csv"))
-    log = list(csv.DictReader(open(log_file)))
+    log = sitl_truth.read(log_file)
     return truth, log, daemon_start_s - ready_s
 
 
 def tracking_error(truth, log, offset_s):
     """RMS of τ̂_lum − disturbance (roll, pitch) over the disturbed part, and the disturbance's."""
-    truth_t = [float(r["t_s"]) for r in truth]
-
-    def disturbance(t):
-        i = min(range(len(truth_t)), key=lambda k: abs(truth_t[k] - t))
-        return float(truth[i]["dist_roll_nm"]), float(truth[i]["dist_pitch_nm"])
-
-    err = dist = n = 0.0
-    for r in log[::10]:
-        t = float(r["t_s"]) + offset_s - SETTLE_S
+    err, dist, n = sitl_truth.estimate_error(
+        truth,
+        log[::10],
+        lambda r: float(r["t_s"]) + offset_s - SETTLE_S,
+        (1.5, 9.0),
         # Idle (swing off, data fresh): a servo fault or a failsafe on a starved shared machine
         # (the SITL's own stalls) says nothing about how the motors were read.
-        if not 1.5 <= t <= 9.0 or r["tau_lum_x_nm"] == "" or r["state"] != "idle":
-            continue
-        d = disturbance(t)
-        est = float(r["tau_lum_x_nm"]), float(r["tau_lum_y_nm"])
-        err += sum((e - x) ** 2 for e, x in zip(est, d))
-        dist += sum(x * x for x in d)
-        n += 1
+        keep=lambda r: r["tau_lum_x_nm"] != "" and r["state"] == "idle",
+    )
     assert n > 40, f"{n} idle samples in the disturbed part"
-    return math.sqrt(err / n), math.sqrt(dist / n)
+    return err, dist
 
 
 @pytest.mark.parametrize("name,kind", [("px4", PX4), ("ardupilot", ARDUPILOT), ("quad-x", QUAD)])

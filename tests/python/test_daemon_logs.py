@@ -59,11 +59,9 @@ def csv_lines(logs):
 
 @pytest.mark.parametrize("signing", [False, True], ids=["unsigned", "signed"])
 def test_the_tlog_holds_every_frame_both_ways_and_pymavlink_reads_it(tmp_path, signing):
-    lines = signing_lines(tmp_path, KEY) if signing else ""
-    with start_daemon(tmp_path, lines) as (port, logs, run):
-        ap = Autopilot(port)
-        if signing:
-            ap.mav.setup_signing(KEY, sign_outgoing=True)
+    key = KEY if signing else None
+    with start_daemon(tmp_path, signing_lines(tmp_path, key)) as (port, logs, run):
+        ap = Autopilot(port, signing_key=key)
         t_start = time.time()
         assert ap.pump(5, lambda m: ap.from_daemon(m, "HEARTBEAT")) is not None
         ap.mav.mav.param_request_read_send(AP_SYSID, DAEMON_COMP, b"AADC_ENABLE", -1)

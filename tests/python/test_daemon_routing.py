@@ -96,11 +96,9 @@ def run_flood(ap, port, bind_ip="127.0.0.1"):
 
 @pytest.mark.parametrize("signing", [False, True], ids=["unsigned", "signed"])
 def test_a_flooding_peer_does_not_take_the_autopilots_stream(tmp_path, signing):
-    lines = signing_lines(tmp_path, KEY) if signing else ""
-    with start_daemon(tmp_path, lines) as (port, _, run):
-        ap = Autopilot(port)
-        if signing:
-            ap.mav.setup_signing(KEY, sign_outgoing=True)
+    key = KEY if signing else None
+    with start_daemon(tmp_path, signing_lines(tmp_path, key)) as (port, _, run):
+        ap = Autopilot(port, signing_key=key)
         states, heartbeats, flood = run_flood(ap, port)
         expected = TELEMETRY_HZ * FLOOD_S
         assert len(states) >= 0.8 * expected, f"{len(states)} AADC_STATE of ~{expected:.0f} reached the autopilot"

@@ -5,8 +5,6 @@ must follow the scenario's disturbance (the SITL's truth file gives it as a func
 scenario time), and two replays of one recording must write the same trace.
 """
 
-import csv
-import math
 import os
 import shutil
 import struct
@@ -19,6 +17,7 @@ from pathlib import Path
 os.environ["MAVLINK20"] = "1"  # before pymavlink is imported
 
 import pytest
+import sitl_truth
 from pymavlink import mavutil
 from testbed import ROOT, BIN_DIR, free_udp_port
 
@@ -96,7 +95,7 @@ def record_with_mavproxy(tmp):
 
 def arm_pose(tmp):
     """Where the SITL's arm stood: without a daemon on the link nothing moved it."""
-    truth = list(csv.DictReader(open(tmp / "truth.csv")))
+    truth = sitl_truth.read(tmp / "truth.csv")
     poses = {tuple(round(float(r[f"joint{j}_rad"]), 4) for j in range(1, 5)) for r in truth}
     assert len(poses) == 1, f"the arm moved: {sorted(poses)[:3]}"
     return ",".join(str(q) for q in poses.pop())
@@ -140,26 +139,15 @@ def check_tracking(tmp, tlog):
     for f in ("report.md", "torques.png", "joints.png", "overview.png"):
         assert (tmp / "out" / f).exists(), f
     first_unix, offset = boot_offset_s(tlog)
-    truth = list(csv.DictReader(open(tmp / "truth.csv")))
-    truth_t = [float(r["t_s"]) for r in truth]
-
-    def disturbance(t):
-        i = min(range(len(truth_t)), key=lambda k: abs(truth_t[k] - t))
-        return float(truth[i]["dist_roll_nm"]), float(truth[i]["dist_pitch_nm"])
-
-    err = dist = n = 0.0
-    rows = list(csv.DictReader(open(tmp / "out" / "trace.csv")))
-    for r in rows[::10]:
-        scenario_t = float(r["t_s"]) + first_unix - offset - SETTLE_S
-        if not 1.0 <= scenario_t <= 9.0:
-            continue
-        d = disturbance(scenario_t)
-        est = float(r["tau_lum_x_nm"]), float(r["tau_lum_y_nm"])
-        err += sum((e - x) ** 2 for e, x in zip(est, d))
-        dist += sum(x * x for x in d)
-        n += 1
+    truth = sitl_truth.read(tmp / "truth.csv")
+    rows = sitl_truth.read(tmp / "out" / "trace.csv")
+    err, dist, n = sitl_truth.estimate_error(
+        truth,
+        rows[::10],
+        lambda r: float(r["t_s"]) + first_unix - offset - SETTLE_S,
+        (1.0, 9.0),
+    )
     assert n > 50, f"{n} samples in the disturbed part"
-    err, dist = math.sqrt(err / n), math.sqrt(dist / n)
     print(f"{tlog.name}: replayed τ̂ error RMS {err:.4f} N·m against the disturbance's {dist:.4f}")
     # The observer's lag at its 8 rad/s bandwidth is most of this (measured: 0.10 of 0.90 N·m
     # from pymavlink's recording, 0.12 from MAVProxy's; an estimate that does not follow the
