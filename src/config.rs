@@ -78,6 +78,14 @@ impl Config {
                 },
             }
         })?;
+        if let Some(d) = crate::toml_arrays::dropped_values(text, &config) {
+            return Err(ConfigError::Invalid {
+                origin: origin.to_string(),
+                expected: d.expected(),
+                got: d.got(),
+                key: d.key,
+            });
+        }
         config.validate(origin)?;
         Ok(config)
     }

@@ -29,3 +29,4 @@ pub mod sim;
 pub mod solver;
 pub mod thrust_model;
 pub mod tlog;
+pub mod toml_arrays;

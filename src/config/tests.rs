@@ -96,6 +96,27 @@ fn wrong_array_length_is_an_error() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("w2") && e.contains("4"), "{e}");
+    // Longer than the key takes: refused, not cut to its first values.
+    for (text, key, expected) in [
+        (
+            "[observer]\nbandwidth_rad_s = [10.0, 10.0, 2.0, 7.0]\n",
+            "observer.bandwidth_rad_s",
+            "expected an array of 3 values, got 4 values [10.0, 10.0, 2.0, 7.0]",
+        ),
+        (
+            "[solver]\nw1 = [1.0, 1.0, 1.0, 9.0]\n",
+            "solver.w1",
+            "expected an array of 3 values, got 4 values [1.0, 1.0, 1.0, 9.0]",
+        ),
+    ] {
+        let e = Config::from_toml_str(text, "long.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(&format!("long.toml: key `{key}`: {expected}")),
+            "{e}"
+        );
+    }
 }
 
 #[test]

@@ -128,6 +128,14 @@ impl Family {
     pub fn from_toml(text: &str, origin: &str) -> anyhow::Result<Family> {
         let family: Family = toml::from_str(text)
             .map_err(|e| anyhow::anyhow!("family {origin}: {}", e.to_string().trim_end()))?;
+        if let Some(d) = crate::toml_arrays::dropped_values(text, &family) {
+            anyhow::bail!(
+                "family {origin}: `{}`: expected {}, got {}",
+                d.key,
+                d.expected(),
+                d.got()
+            );
+        }
         family
             .check()
             .map_err(|e| anyhow::anyhow!("family {origin}: {e}"))?;

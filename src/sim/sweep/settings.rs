@@ -33,8 +33,33 @@ fn kind_of(v: &toml::Value) -> &'static str {
     }
 }
 
-/// Replaces one key of `table`; the key must exist already, so a typo is an error.
-fn set_one(table: &mut toml::Table, assignment: &str, what: &str) -> anyhow::Result<()> {
+/// A new value that does not fit its key's shape, though of its kind (an array of two for a
+/// key of three numbers), said at the key with the shape: `message` is the reader's.
+fn misfit(key: &str, old: &toml::Value, new: &toml::Value, message: &str) -> anyhow::Error {
+    match (old, new) {
+        (toml::Value::Array(a), toml::Value::Array(b))
+            if a.len() != b.len() && message.starts_with("invalid length") =>
+        {
+            anyhow::anyhow!(
+                "`{key}`: expected an array of {} values like its present value {old}, got {} values {new}",
+                a.len(),
+                b.len()
+            )
+        }
+        _ => anyhow::anyhow!(
+            "`{key}`: expected {} like its present value {old}, got {new}: {message}",
+            kind_of(old)
+        ),
+    }
+}
+
+/// Replaces one key of `table`; the key must exist already, so a typo is an error. Returns
+/// the key, the value it held and the new one.
+fn set_one(
+    table: &mut toml::Table,
+    assignment: &str,
+    what: &str,
+) -> anyhow::Result<(String, toml::Value, toml::Value)> {
     let (key, value) = assignment.split_once('=').ok_or_else(|| {
         anyhow::anyhow!("`{assignment}`: expected KEY=VALUE, e.g. servos.max_joint_accel_rad_s2=10")
     })?;
@@ -51,8 +76,8 @@ fn set_one(table: &mut toml::Table, assignment: &str, what: &str) -> anyhow::Res
                 "`{key}`: expected {} like its present value {slot}, got {new}",
                 kind_of(slot)
             );
-            *slot = new;
-            return Ok(());
+            let old = std::mem::replace(slot, new.clone());
+            return Ok((key.to_string(), old, new));
         }
         here = here
             .get_mut(part)
@@ -75,7 +100,12 @@ pub fn apply<T: Serialize + DeserializeOwned>(
     }
     let mut table: toml::Table = toml::from_str(&text)?;
     for a in assignments {
-        set_one(&mut table, a, what)?;
+        let (key, old, new) = set_one(&mut table, a, what)?;
+        // Read back at once, so that a value the reader cannot take is named at this key,
+        // not at a line of the re-serialised text.
+        if let Err(e) = toml::Value::Table(table.clone()).try_into::<T>() {
+            return Err(misfit(&key, &old, &new, e.message()));
+        }
     }
     // The parser names its input ("family …", "configuration file …"): here the changes.
     let origin = format!("with {}", assignments.join(", "));
@@ -86,6 +116,7 @@ pub fn apply<T: Serialize + DeserializeOwned>(
 mod tests {
     use super::*;
     use crate::config::Config;
+    use crate::sim::sweep::family::Family;
 
     fn config(sets: &[&str]) -> anyhow::Result<Config> {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
@@ -126,6 +157,46 @@ mod tests {
                 .observer
                 .bandwidth_rad_s,
             [10.0, 10.0, 2.0]
+        );
+    }
+
+    #[test]
+    fn an_array_of_the_wrong_length_is_named_at_the_key_with_its_shape() {
+        let err = |sets: &[&str]| format!("{:#}", config(sets).unwrap_err());
+        // Too short: the reader refuses it; said at the key, not at a line of the file.
+        let short = err(&["observer.bandwidth_rad_s=[1, 2]"]);
+        assert_eq!(
+            short,
+            "`observer.bandwidth_rad_s`: expected an array of 3 values like its present value \
+             [8.0, 8.0, 2.0], got 2 values [1, 2]"
+        );
+        // Too long, likewise (a file's reader would cut it; it refuses that too).
+        let long = err(&["observer.bandwidth_rad_s=[1, 2, 3, 4]"]);
+        assert_eq!(
+            long,
+            "`observer.bandwidth_rad_s`: expected an array of 3 values like its present value \
+             [8.0, 8.0, 2.0], got 4 values [1, 2, 3, 4]"
+        );
+        // A list of any length stays one.
+        let family = |sets: &[&str]| {
+            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+            apply(&Family::default(), &sets, "the family", Family::from_toml)
+        };
+        assert_eq!(
+            family(&["payload_kg=[0.1, 0.2, 0.3, 0.4]"])
+                .unwrap()
+                .payload_kg,
+            [0.1, 0.2, 0.3, 0.4]
+        );
+        let drop = family(&["drop_at_s=[1, 2, 3]"]).unwrap_err().to_string();
+        assert!(
+            drop.starts_with("`drop_at_s`: expected an array of 2 values like its present value"),
+            "{drop}"
+        );
+        let kind = family(&["drop_at_s=[1, \"x\"]"]).unwrap_err().to_string();
+        assert!(
+            kind.starts_with("`drop_at_s`: expected an array like its present value [5.0, 25.0]"),
+            "{kind}"
         );
     }
 }
