@@ -22,7 +22,10 @@ use crate::config::{PulseUs, ThrustModelKind, VehicleConfig};
 
 /// The lowest and highest pulse any autopilot drives an ESC with (PX4's PWM_MAIN_MINn and
 /// PWM_MAIN_MAXn ranges: 800..1400 and 1600..2200 µs). A value outside is no motor command.
-pub const PWM_LIMITS_US: (f64, f64) = (800.0, 2200.0);
+pub const PWM_LIMITS_US: (f64, f64) = (
+    autopilot_params::px4::OUTPUT_MIN_RANGE_US.0,
+    autopilot_params::px4::OUTPUT_MAX_RANGE_US.1,
+);
 
 /// The most output channels one message can name: SERVO_OUTPUT_RAW port 0 carries outputs
 /// 1-16 (ArduPilot: port 1 is 17-32), PX4 has at most 16 PWM_MAIN outputs.
@@ -223,14 +226,14 @@ pub fn check_thrust_model(v: &VehicleConfig, motors: usize) -> Result<(), Output
             "an ESC pulse, µs",
         ),
         ThrustModelKind::Px4 => (
-            (800.0, 1400.0),
-            (1600.0, 2200.0),
+            autopilot_params::px4::OUTPUT_MIN_RANGE_US,
+            autopilot_params::px4::OUTPUT_MAX_RANGE_US,
             "PX4's PWM_MAIN_MINn, µs",
             "PX4's PWM_MAIN_MAXn, µs",
         ),
         ThrustModelKind::Ardupilot => (
-            PWM_LIMITS_US,
-            PWM_LIMITS_US,
+            autopilot_params::ardupilot::MOT_PWM_RANGE_US,
+            autopilot_params::ardupilot::MOT_PWM_RANGE_US,
             "ArduPilot's MOT_PWM_MIN as a pulse, µs; for 0 (= RC3_MIN) give RC3_MIN itself",
             "ArduPilot's MOT_PWM_MAX as a pulse, µs; for 0 (= RC3_MAX) give RC3_MAX itself",
         ),
@@ -243,7 +246,7 @@ pub fn check_thrust_model(v: &VehicleConfig, motors: usize) -> Result<(), Output
             range(
                 "thr_mdl_fac",
                 v.thr_mdl_fac,
-                (0.0, 1.0),
+                autopilot_params::px4::THR_MDL_FAC_RANGE,
                 "PX4's THR_MDL_FAC",
             )?;
         }
@@ -265,19 +268,19 @@ pub fn check_thrust_model(v: &VehicleConfig, motors: usize) -> Result<(), Output
             range(
                 "spin_min",
                 v.spin_min,
-                (0.0, 0.3),
+                autopilot_params::ardupilot::MOT_SPIN_MIN_RANGE,
                 "ArduPilot's MOT_SPIN_MIN",
             )?;
             range(
                 "spin_max",
                 v.spin_max,
-                (0.9, 1.0),
+                autopilot_params::ardupilot::MOT_SPIN_MAX_RANGE,
                 "ArduPilot's MOT_SPIN_MAX",
             )?;
             range(
                 "thrust_expo",
                 v.thrust_expo,
-                (-1.0, 1.0),
+                autopilot_params::ardupilot::MOT_THST_EXPO_RANGE,
                 "ArduPilot's MOT_THST_EXPO",
             )?;
         }

@@ -63,3 +63,12 @@ fn a_speed_out_of_range_is_refused_with_the_range() {
         );
     }
 }
+
+#[test]
+fn an_output_parameter_out_of_its_range_is_refused_with_the_range() {
+    let stderr = refused(&["--param", "THR_MDL_FAC=1e300"], "THR_MDL_FAC=1e300");
+    assert!(
+        stderr.contains("THR_MDL_FAC = 1e300: expected 0..=1"),
+        "{stderr}"
+    );
+}

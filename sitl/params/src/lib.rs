@@ -51,6 +51,31 @@ pub mod px4 {
 
     pub const OUTPUT_MIN_DEFAULT_US: f64 = 1000.0;
     pub const OUTPUT_MAX_DEFAULT_US: f64 = 2000.0;
+    /// The values PX4 takes for PWM_MAIN_MINn and PWM_MAIN_MAXn, µs (`pwm_out/module.yaml`).
+    pub const OUTPUT_MIN_RANGE_US: (f64, f64) = (800.0, 1400.0);
+    pub const OUTPUT_MAX_RANGE_US: (f64, f64) = (1600.0, 2200.0);
+    /// The values PX4 takes for THR_MDL_FAC.
+    pub const THR_MDL_FAC_RANGE: (f64, f64) = (0.0, 1.0);
+
+    /// The range PX4 takes for the output parameter `name` (a minimum or maximum pulse, the
+    /// thrust model factor), if it is one of those.
+    pub fn output_range(name: &str) -> Option<(f64, f64)> {
+        let numbered = |prefix: &str| {
+            name.strip_prefix(prefix).is_some_and(|n| {
+                n.parse::<usize>()
+                    .is_ok_and(|n| (1..=MAIN_OUTPUTS).contains(&n))
+            })
+        };
+        if name == THR_MDL_FAC.name {
+            Some(THR_MDL_FAC_RANGE)
+        } else if numbered("PWM_MAIN_MIN") {
+            Some(OUTPUT_MIN_RANGE_US)
+        } else if numbered("PWM_MAIN_MAX") {
+            Some(OUTPUT_MAX_RANGE_US)
+        } else {
+            None
+        }
+    }
 
     /// The thrust model factor: thrust = f·s² + (1 − f)·s of the output s (0..1).
     pub const THR_MDL_FAC: Param = param("THR_MDL_FAC", 0.0);
@@ -106,6 +131,27 @@ pub mod ardupilot {
     pub const MOT_SPIN_MAX: Param = param("MOT_SPIN_MAX", 0.95);
     /// The thrust curve's expo: thrust = e·a² + (1 − e)·a of the spin range's fraction a.
     pub const MOT_THST_EXPO: Param = param("MOT_THST_EXPO", 0.65);
+    /// The values Copter takes for MOT_PWM_MIN/MAX as pulses, µs (0, "the throttle
+    /// channel's", is not one: give that channel's pulse itself).
+    pub const MOT_PWM_RANGE_US: (f64, f64) = (800.0, 2200.0);
+    /// The values Copter takes for MOT_SPIN_MIN, MOT_SPIN_MAX and MOT_THST_EXPO.
+    pub const MOT_SPIN_MIN_RANGE: (f64, f64) = (0.0, 0.3);
+    pub const MOT_SPIN_MAX_RANGE: (f64, f64) = (0.9, 1.0);
+    pub const MOT_THST_EXPO_RANGE: (f64, f64) = (-1.0, 1.0);
+
+    /// The range Copter takes for the motor parameter `name` (the pulse range, the spin
+    /// range, the expo), if it is one of those.
+    pub fn output_range(name: &str) -> Option<(f64, f64)> {
+        [
+            (MOT_PWM_MIN, MOT_PWM_RANGE_US),
+            (MOT_PWM_MAX, MOT_PWM_RANGE_US),
+            (MOT_SPIN_MIN, MOT_SPIN_MIN_RANGE),
+            (MOT_SPIN_MAX, MOT_SPIN_MAX_RANGE),
+            (MOT_THST_EXPO, MOT_THST_EXPO_RANGE),
+        ]
+        .into_iter()
+        .find_map(|(p, range)| (p.name == name).then_some(range))
+    }
 
     /// Roll, pitch and yaw rate integrator limits (normalised torque).
     pub const ATC_RAT_RLL_IMAX: Param = param("ATC_RAT_RLL_IMAX", 0.5);

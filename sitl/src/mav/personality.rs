@@ -248,6 +248,13 @@ impl Personality {
         if !value.is_finite() {
             return Err(format!("{name} = {value} is not a number"));
         }
+        let range = match self.kind {
+            AutopilotKind::Px4 => px4::output_range(name),
+            AutopilotKind::ArduPilot => ap::output_range(name),
+        };
+        if let Some((lo, hi)) = range.filter(|(lo, hi)| !(*lo..=*hi).contains(&value)) {
+            return Err(format!("{name} = {value:?}: expected {lo}..={hi}"));
+        }
         p.value = value;
         Ok(())
     }
@@ -370,6 +377,49 @@ mod tests {
         assert!(twice(AutopilotKind::ArduPilot, "SERVO6_FUNCTION=0").contains("no output"));
         assert!(twice(AutopilotKind::Px4, "NOT_A_PARAM=1").contains("not a parameter"));
         assert!(twice(AutopilotKind::Px4, "THR_MDL_FAC").contains("NAME=VALUE"));
+        // An output parameter outside what its project takes, said with the range.
+        for (kind, setting, said) in [
+            (
+                AutopilotKind::Px4,
+                "THR_MDL_FAC=1e300",
+                "THR_MDL_FAC = 1e300: expected 0..=1",
+            ),
+            (
+                AutopilotKind::Px4,
+                "PWM_MAIN_MIN3=500",
+                "PWM_MAIN_MIN3 = 500.0: expected 800..=1400",
+            ),
+            (
+                AutopilotKind::Px4,
+                "PWM_MAIN_MAX8=2500",
+                "expected 1600..=2200",
+            ),
+            (
+                AutopilotKind::ArduPilot,
+                "MOT_SPIN_MAX=0.5",
+                "expected 0.9..=1",
+            ),
+            (
+                AutopilotKind::ArduPilot,
+                "MOT_THST_EXPO=-2",
+                "expected -1..=1",
+            ),
+            (
+                AutopilotKind::ArduPilot,
+                "MOT_PWM_MIN=0",
+                "expected 800..=2200",
+            ),
+        ] {
+            let err = twice(kind, setting);
+            assert!(err.contains(said), "{setting}: {err}");
+        }
+        // Within them, and the parameters without one (output functions), taken.
+        Personality::with_settings(
+            AutopilotKind::Px4,
+            &HEX,
+            &["THR_MDL_FAC=0.4".into(), "PWM_MAIN_MIN1=1100".into()],
+        )
+        .unwrap();
         // A swap is two settings that are only consistent together.
         let swapped = Personality::with_settings(
             AutopilotKind::Px4,
