@@ -59,6 +59,10 @@ pub struct Snapshot {
     pub rotor_power_w: PerRotor,
 }
 
+/// The supply voltage the ESC reports give (PX4's ESC_STATUS, ArduPilot's ESC_TELEMETRY), V:
+/// a 6S pack; each rotor's current is its power over it.
+const ESC_SUPPLY_V: f64 = 22.2;
+
 /// The streams, their message ids and PX4's onboard-mode default rates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Stream {
@@ -540,7 +544,6 @@ impl Endpoint {
             }
             Stream::EscStatus => {
                 // PX4: four ESCs per message in motor order; index 0 carries 1-4, 4 carries 5-8.
-                const VOLTS: f64 = 22.2;
                 let motors = outputs.motor_channels.len();
                 for block in 0..motors.div_ceil(4) {
                     let mut d = apm::ESC_STATUS_DATA {
@@ -552,8 +555,8 @@ impl Endpoint {
                         let motor = block * 4 + k;
                         if motor < motors {
                             d.rpm[k] = rpm(s.rotor_speed[motor]).round() as i32;
-                            d.voltage[k] = VOLTS as f32;
-                            d.current[k] = (s.rotor_power_w[motor] / VOLTS) as f32;
+                            d.voltage[k] = ESC_SUPPLY_V as f32;
+                            d.current[k] = (s.rotor_power_w[motor] / ESC_SUPPLY_V) as f32;
                         }
                     }
                     emit(MavMessage::ESC_STATUS(d));
@@ -562,7 +565,6 @@ impl Endpoint {
             Stream::EscTelemetry => {
                 // ArduPilot: slot k of group g is output channel 4g + k + 1; groups with no
                 // motor's ESC are not sent. rpm is unsigned, voltage cV, current cA.
-                const VOLTS: f64 = 22.2;
                 let mut groups = [[None::<usize>; 4]; CHANNELS / 4];
                 for (motor, &ch) in outputs.motor_channels.iter().enumerate() {
                     groups[ch / 4][ch % 4] = Some(motor);
@@ -576,8 +578,8 @@ impl Endpoint {
                     for (k, slot) in slots.iter().enumerate() {
                         if let Some(m) = *slot {
                             rpms[k] = rpm(s.rotor_speed[m]).round().clamp(0.0, 65535.0) as u16;
-                            volts[k] = (VOLTS * 100.0) as u16;
-                            amps[k] = (s.rotor_power_w[m] / VOLTS * 100.0).round() as u16;
+                            volts[k] = (ESC_SUPPLY_V * 100.0) as u16;
+                            amps[k] = (s.rotor_power_w[m] / ESC_SUPPLY_V * 100.0).round() as u16;
                             count[k] = (s.time_s * 10.0) as u16;
                         }
                     }
