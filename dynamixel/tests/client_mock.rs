@@ -16,6 +16,17 @@ fn client(ids: &[u8]) -> Client<MockTransport> {
     )
 }
 
+/// The servo, error code and alert bit of a servo's refusal; `None` for any other error.
+fn refusal(e: &ClientError) -> Option<(u8, ErrorCode, bool)> {
+    match e {
+        ClientError::Servo {
+            id,
+            error: ServoError::Refused { code, alert },
+        } => Some((*id, *code, *alert)),
+        _ => None,
+    }
+}
+
 #[tokio::test]
 async fn ping_scan_and_typed_registers() {
     let mut c = client(&IDS);
@@ -57,36 +68,12 @@ async fn refusals_are_typed() {
         .write_register(11, &xm430::OPERATING_MODE, 4)
         .await
         .unwrap_err();
-    assert!(
-        matches!(
-            e,
-            ClientError::Servo {
-                id: 11,
-                error: ServoError::Refused {
-                    code: ErrorCode::Access,
-                    alert: false
-                }
-            }
-        ),
-        "{e}"
-    );
+    assert_eq!(refusal(&e), Some((11, ErrorCode::Access, false)), "{e}");
     let e = c
         .write_register(11, &xm430::GOAL_POSITION, 4096)
         .await
         .unwrap_err();
-    assert!(
-        matches!(
-            e,
-            ClientError::Servo {
-                error: ServoError::Refused {
-                    code: ErrorCode::DataLimit,
-                    ..
-                },
-                ..
-            }
-        ),
-        "{e}"
-    );
+    assert_eq!(refusal(&e).map(|r| r.1), Some(ErrorCode::DataLimit), "{e}");
 }
 
 #[tokio::test]
@@ -198,19 +185,7 @@ async fn velocity_and_current_goals_in_physical_units() {
     assert!((v - 2.0).abs() < 0.02, "{v}");
     // Beyond the Velocity Limit (200 units ≈ 4.8 rad/s): the servo's Data Limit error.
     let e = c.set_goal_velocity_rad_s(1, 6.0).await.unwrap_err();
-    assert!(
-        matches!(
-            e,
-            ClientError::Servo {
-                error: ServoError::Refused {
-                    code: ErrorCode::DataLimit,
-                    ..
-                },
-                ..
-            }
-        ),
-        "{e}"
-    );
+    assert_eq!(refusal(&e).map(|r| r.1), Some(ErrorCode::DataLimit), "{e}");
     c.set_goal_current_a(1, 0.538).await.unwrap();
     assert_eq!(c.read_register(1, &xm430::GOAL_CURRENT).await.unwrap(), 200);
     assert!(matches!(
