@@ -290,11 +290,11 @@ const COMMENTS: &[(&str, &str)] = &[
     ),
     (
         "daemon.spin_home_yaw_rate_rad_s",
-        "Standing down, above this yaw rate the arm goes home until the spin is over, rad/s (a displaced arm's centrifugal load grows with the square of the rate).",
+        "Standing down, above this yaw rate the arm goes home at the return speed until the spin is over, rad/s (a displaced arm's centrifugal load grows with the square of the rate).",
     ),
     (
         "daemon.stand_down_torque_rate_nm_s",
-        "How fast the arm's roll/pitch torque may change going home in a spin and resuming the swing after one, N·m/s (an autopilot's rate integrator holds the arm's static torque and re-learns a faster change over seconds).",
+        "How fast the arm's roll/pitch torque may change going home while armed and resuming the swing after a spin, N·m/s (an autopilot's rate integrator holds the arm's static torque and re-learns a faster change over seconds).",
     ),
     (
         "daemon.authority_window_s",

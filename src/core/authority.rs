@@ -4,7 +4,8 @@
 //! rate integrators (`MC_PITCHRATE_I`, `ATC_RAT_PIT_I`) have learnt to hold. A fast change of
 //! the arm's torque is a step those integrators re-learn over seconds while the vehicle leans
 //! and drifts. So the swing stands down without a torque step ([`SpinGuard`]: the arm holds its
-//! pose, or goes home on [`super::safety::limit_torque_step`]), and when it resumes, its target
+//! pose; only in a spin so fast that the arm's centrifugal load outweighs its gravity torque
+//! does it go home, at the return speed), and when it resumes, its target
 //! torque goes from the one the arm makes to the one the swing wants at a bounded rate
 //! ([`TorqueSlew`]), until it has caught up; from then on the target is the swing's own again.
 
@@ -27,7 +28,7 @@ pub enum Stance {
     /// The swing stands down and the arm holds its pose: its torque stays what the
     /// autopilot's integrators hold.
     Hold,
-    /// The swing stands down and the arm goes home at the torque rate.
+    /// The swing stands down and the arm goes home at the return speed.
     Home,
 }
 
@@ -49,7 +50,11 @@ pub struct SpinLimits {
 /// integrating rate loop has learnt to hold; only a turn faster than `home_rad_s` sends it
 /// home, because the centrifugal load of an arm whose centre of mass is off the yaw axis grows
 /// with the square of the rate, and home is where that load is what it is without a swing.
-/// Once going home it goes on until the spin is over.
+/// That load then outweighs the gravity torque the integrators hold (at 10 rad/s, 5 cm off
+/// the axis, half of g), so the arm goes home at the return speed, not at the torque rate
+/// that eases a gravity torque: an arm held out for the 5 s that takes flipped a spinning
+/// vehicle the same flight without the swing kept level (README, "Spins"). Once going home it
+/// goes on until the spin is over.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SpinGuard {
     stance: Option<Stance>,

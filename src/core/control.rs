@@ -746,9 +746,10 @@ impl Control {
     }
 
     /// The swing standing down in a spin ([`SpinGuard`] says why and how), from the
-    /// commanded pose `from`; returns the goal. Held, the arm's torque stays; going home, it
-    /// changes no faster than an integrating rate loop follows. The resume starts from the
-    /// torque the arm then makes.
+    /// commanded pose `from`; returns the goal. Held, the arm's torque stays; going home, the
+    /// arm moves at the return speed, since in that spin the centrifugal load of an arm off the
+    /// yaw axis outweighs the gravity torque an integrating rate loop would want eased. The
+    /// resume starts from the torque the arm then makes.
     fn stand_down(
         &mut self,
         stance: Stance,
@@ -760,7 +761,12 @@ impl Control {
         self.branch.cancel();
         self.shaper = None;
         let goal = match stance {
-            Stance::Home => self.home_step_at_torque_rate(from, g_body, 0.0, dt, env),
+            Stance::Home => safety::limit_step(
+                from,
+                &env.settings.home_pose,
+                env.settings.return_speed_rad_s,
+                dt,
+            ),
             Stance::Hold | Stance::Swing => *from,
         };
         self.tau_target = self.arm.torque(&goal, self.load_kg(env.params), g_body);

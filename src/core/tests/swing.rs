@@ -308,26 +308,29 @@ fn in_a_spin_the_arm_holds_its_pose_and_its_torque_comes_back_at_the_configured_
 }
 
 #[test]
-fn a_fast_spin_sends_the_arm_home_at_the_torque_rate() {
+fn a_fast_spin_sends_the_arm_home_at_the_return_speed() {
     let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
     let s = rig.core.settings.clone();
-    let g = Vector3::new(0.0, 0.0, 9.81);
     rig.tau_lum = Vector3::new(0.3, -0.2, 0.0);
     rig.set_param("AADC_ENABLE", 1.0, false);
     rig.run(8.0);
+    let held = rig.core.commanded_pose().unwrap();
     rig.yaw_rate_rad_s = (s.spin_home_yaw_rate_rad_s + 1.0) as f32;
     let spin_start = rig.logs.len();
     rig.run(15.0);
-    let torques: Vec<Vector3<f64>> = rig.logs[spin_start - 1..]
+    let poses: Vec<[f64; 4]> = rig.logs[spin_start - 1..]
         .iter()
-        .map(|r| PointArm.torque(&r.q_cmd.unwrap(), 0.0, &g))
+        .map(|r| r.q_cmd.unwrap())
         .collect();
-    for w in torques.windows(2) {
-        let change = safety::tilt_torque_change_nm(&w[1], &w[0]);
-        assert!(
-            change <= s.stand_down_torque_rate_nm_s * 0.01 + 1e-9,
-            "{change} N·m"
-        );
+    // Every cycle a step of the return speed on the straight line home, until it is there:
+    // the centrifugal load of the displaced arm is not eased in at the torque rate.
+    let gap_rad = safety::max_joint_gap(&held, &s.home_pose);
+    let cycles = (gap_rad / (s.return_speed_rad_s * 0.01)).ceil() as usize;
+    for w in poses.windows(2) {
+        let step = safety::max_joint_gap(&w[0], &w[1]);
+        assert!(step <= s.return_speed_rad_s * 0.01 + 1e-9, "{step} rad");
     }
+    assert_eq!(poses[cycles + 1], s.home_pose, "home after {cycles} cycles");
+    assert_ne!(poses[cycles - 1], s.home_pose);
     assert_eq!(rig.core.commanded_pose(), Some(s.home_pose));
 }
