@@ -462,6 +462,14 @@ pub struct ServoConfig {
     pub read_timeout_ms: u64,
 }
 
+impl ServoConfig {
+    /// How much longer than the bus's own timing the host waits for a reply in the control
+    /// loop (`servos.read_timeout_ms`), s.
+    pub fn read_timeout_s(&self) -> f64 {
+        self.read_timeout_ms as f64 * 1e-3
+    }
+}
+
 impl Default for ServoConfig {
     fn default() -> Self {
         ServoConfig {

@@ -330,3 +330,11 @@ fn airframe_layouts_are_read_and_bad_ones_refused_with_the_key() {
         "{e}"
     );
 }
+
+#[test]
+fn the_servo_read_timeout_is_given_in_seconds() {
+    let mut servos = ServoConfig::default();
+    assert_eq!(servos.read_timeout_s(), 0.01);
+    servos.read_timeout_ms = 250;
+    assert_eq!(servos.read_timeout_s(), 0.25);
+}

@@ -183,7 +183,7 @@ pub async fn run_until(
     let key = config.signing_key()?;
     let setup = servo::BusSetup {
         servos: config.servos.clone(),
-        reply_margin_s: config.servos.read_timeout_ms as f64 * 1e-3,
+        reply_margin_s: config.servos.read_timeout_s(),
     };
     // The control loop polls the bus itself (see `servo_pipeline`): `open_bus` reopens it
     // for that after the start-up checks.

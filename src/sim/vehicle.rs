@@ -264,7 +264,7 @@ pub fn plant_params(config: &Config) -> anyhow::Result<PlantParams> {
 /// How the daemon's side waits for the servos: the configured baud and read timeout.
 pub fn servo_timing(config: &Config) -> Timing {
     Timing {
-        margin_s: config.servos.read_timeout_ms as f64 * 1e-3,
+        margin_s: config.servos.read_timeout_s(),
         ..Timing::new(config.servos.baud)
     }
 }
