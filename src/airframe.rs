@@ -35,11 +35,16 @@ impl Spin {
     }
 }
 
-/// One rotor: position in the body frame (m, FRD; z ignored) and spin.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// One rotor: position in the body frame (FRD, in the plane of the rotors) and spin; also a
+/// custom layout's entry in the configuration (`vehicle.rotors`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Rotor {
+    /// Forward of the body origin, m.
     pub x_m: f64,
+    /// Right of the body origin, m.
     pub y_m: f64,
+    /// Seen from above.
     pub spin: Spin,
 }
 

@@ -13,7 +13,8 @@ use std::path::{Path, PathBuf};
 
 pub use comments::to_commented_toml;
 
-use crate::airframe::geometry::{Layout, MotorNumbering, RotorConfig};
+use crate::airframe::Rotor;
+use crate::airframe::geometry::{Layout, MotorNumbering};
 
 /// Why a configuration could not be loaded.
 #[derive(Debug, thiserror::Error)]
@@ -145,7 +146,7 @@ pub struct VehicleConfig {
     /// Whose motor order a named layout follows.
     pub motor_numbering: MotorNumbering,
     /// A custom layout's rotors, motor 1 first.
-    pub rotors: Vec<RotorConfig>,
+    pub rotors: Vec<Rotor>,
     // What the autopilot's motor outputs mean (`crate::thrust_model`): motor i is on output
     // channel `output_channels[i-1]` (empty: on output i); the thrust curve and its parameters (the autopilot's own:
     // PX4 PWM_MAIN_MINn/MAXn and THR_MDL_FAC, ArduPilot MOT_PWM_MIN/MAX, MOT_SPIN_MIN/MAX,

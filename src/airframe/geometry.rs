@@ -40,18 +40,6 @@ pub enum MotorNumbering {
     Ardupilot,
 }
 
-/// One `[[vehicle.rotors]]` entry of a custom layout.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RotorConfig {
-    /// Forward of the body origin, m.
-    pub x_m: f64,
-    /// Right of the body origin, m.
-    pub y_m: f64,
-    /// Seen from above.
-    pub spin: Spin,
-}
-
 /// Why a layout cannot fly.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GeometryError {
@@ -173,7 +161,7 @@ pub fn rotors(
     layout: Layout,
     numbering: MotorNumbering,
     rotor_arm_m: f64,
-    custom: &[RotorConfig],
+    custom: &[Rotor],
     k_m: f64,
 ) -> Result<Vec<Rotor>, GeometryError> {
     let rotors: Vec<Rotor> = match table(layout, numbering) {
@@ -212,14 +200,7 @@ pub fn rotors(
                     });
                 }
             }
-            custom
-                .iter()
-                .map(|r| Rotor {
-                    x_m: r.x_m,
-                    y_m: r.y_m,
-                    spin: r.spin,
-                })
-                .collect()
+            custom.to_vec()
         }
     };
     check_allocation(&rotors, k_m)?;

@@ -198,9 +198,9 @@ fn roll_pitch_and_yaw_commands_move_the_motors_the_diagrams_say() {
     }
 }
 
-fn custom(spec: &[(f64, f64, Spin)]) -> Vec<RotorConfig> {
+fn custom(spec: &[(f64, f64, Spin)]) -> Vec<Rotor> {
     spec.iter()
-        .map(|&(x_m, y_m, spin)| RotorConfig { x_m, y_m, spin })
+        .map(|&(x_m, y_m, spin)| Rotor { x_m, y_m, spin })
         .collect()
 }
 
