@@ -144,7 +144,8 @@ pub struct CampaignArgs {
     /// Keep the cases an interrupted run of the same campaign into --out finished (its
     /// cases.partial.jsonl, or a finished campaign's sweep.json) and fly only the rest; the
     /// campaign (family, seed, count, shard, configuration, controller, scenarios) must be
-    /// the same. Without anything to resume, flies every case.
+    /// the same, and each kept case's scenario the one it would fly now. Without anything to
+    /// resume, flies every case.
     #[arg(long)]
     pub resume: bool,
     /// Where to write the campaign (created if missing).
@@ -223,7 +224,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let finished = if args.resume {
-        sweep::journal::finished(out, &campaign, shard)?
+        sweep::journal::finished(out, &campaign, shard, &config)?
     } else {
         Vec::new()
     };

@@ -20,6 +20,7 @@ use anyhow::Context as _;
 use serde::{Deserialize, Serialize};
 
 use super::{Campaign, Case, Shard, SweepFile, differences};
+use crate::config::Config;
 
 /// The journal's name in a campaign's `--out`.
 pub const FILE: &str = "cases.partial.jsonl";
@@ -98,11 +99,14 @@ fn line(value: &impl Serialize) -> String {
 
 /// The cases of `campaign`'s `shard` already flown into `dir`, for `--resume`: those of its
 /// journal, else (a campaign that finished) those of its `sweep.json`, else none. Refuses a
-/// directory that holds another campaign or slice, naming what differs.
+/// directory that holds another campaign or slice, naming what differs, and a case whose
+/// scenario is not the one the campaign gives it now under `config` (a scenario file edited
+/// since, or a build that draws a family otherwise).
 pub fn finished(
     dir: &Path,
     campaign: &Campaign,
     shard: Option<Shard>,
+    config: &Config,
 ) -> anyhow::Result<Vec<Case>> {
     let journal = dir.join(FILE);
     let sweep_json = dir.join("sweep.json");
@@ -134,6 +138,15 @@ pub fn finished(
             case.index,
             slice.index,
             slice.count
+        );
+        let now = campaign.scenario(case.index, config)?.to_toml();
+        anyhow::ensure!(
+            case.scenario == now,
+            "--resume: {}: case {} ({}) flew another scenario than this campaign gives it now \
+             (a scenario file changed, or another aadc build drew it); leave out --resume to start afresh",
+            origin.display(),
+            case.index,
+            case.name
         );
         kept.entry(case.index).or_insert(case);
     }
@@ -171,6 +184,18 @@ mod tests {
     use super::super::tests::{case_with, file};
     use super::*;
 
+    /// Case `index` of the test campaign with the scenario it draws.
+    fn flown(index: usize, ratio: f64) -> Case {
+        let campaign = file(None, vec![]).campaign;
+        Case {
+            scenario: campaign
+                .scenario(index, &Config::default())
+                .unwrap()
+                .to_toml(),
+            ..case_with(index, ratio)
+        }
+    }
+
     fn scratch(name: &str) -> PathBuf {
         let dir = std::env::temp_dir().join(format!("aadc-journal-{}-{name}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
@@ -182,21 +207,34 @@ mod tests {
     fn a_cut_last_line_is_ignored_and_the_rest_kept() {
         let dir = scratch("cut");
         let campaign = file(None, vec![]).campaign;
-        let journal = Journal::start(&dir, &campaign, None, &[case_with(3, 0.4)]).unwrap();
-        journal.append(&case_with(0, 0.2)).unwrap();
-        journal.append(&case_with(3, 0.4)).unwrap();
+        let journal = Journal::start(&dir, &campaign, None, &[flown(3, 0.4)]).unwrap();
+        journal.append(&flown(0, 0.2)).unwrap();
+        journal.append(&flown(3, 0.4)).unwrap();
         drop(journal);
         // A kill in the middle of a line.
         let mut text = std::fs::read_to_string(dir.join(FILE)).unwrap();
-        let cut = line(&case_with(1, 0.3));
+        let cut = line(&flown(1, 0.3));
         text.push_str(&cut[..cut.len() / 2]);
         std::fs::write(dir.join(FILE), &text).unwrap();
-        let kept = finished(&dir, &campaign, None).unwrap();
-        assert_eq!(kept, vec![case_with(0, 0.2), case_with(3, 0.4)]);
+        let kept = finished(&dir, &campaign, None, &Config::default()).unwrap();
+        assert_eq!(kept, vec![flown(0, 0.2), flown(3, 0.4)]);
         // A whole line that is not a case is corruption, not a kill: named, not skipped.
         std::fs::write(dir.join(FILE), text.replace(&cut[..cut.len() / 2], "{}\n")).unwrap();
-        let err = finished(&dir, &campaign, None).unwrap_err().to_string();
+        let err = finished(&dir, &campaign, None, &Config::default())
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("line 5 is not a case"), "{err}");
+        // A case that flew another scenario than the campaign now gives it (a scenario file
+        // edited, another build's draw) is not mixed in.
+        let edited = Case {
+            scenario: flown(1, 0.3).scenario,
+            ..flown(2, 0.3)
+        };
+        Journal::start(&dir, &campaign, None, &[edited]).unwrap();
+        let err = finished(&dir, &campaign, None, &Config::default())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("case 2 (c2) flew another scenario"), "{err}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -211,7 +249,9 @@ mod tests {
             family.duration_s = 4.0;
         }
         other.config = "[servos]\nmax_joint_accel_rad_s2 = 3.0\n".into();
-        let err = finished(&dir, &other, None).unwrap_err().to_string();
+        let err = finished(&dir, &other, None, &Config::default())
+            .unwrap_err()
+            .to_string();
         for what in [
             "family: duration_s = 30.0 there, 4.0 here",
             "seed: 1 there, 2 here",
@@ -223,7 +263,11 @@ mod tests {
         }
         // Nothing flown yet: nothing kept, no error.
         let empty = scratch("empty");
-        assert!(finished(&empty, &campaign, None).unwrap().is_empty());
+        assert!(
+            finished(&empty, &campaign, None, &Config::default())
+                .unwrap()
+                .is_empty()
+        );
         std::fs::remove_dir_all(&dir).unwrap();
         std::fs::remove_dir_all(&empty).unwrap();
     }

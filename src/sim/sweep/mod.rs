@@ -264,6 +264,16 @@ impl Campaign {
         })
     }
 
+    /// The scenario case `index` flies: the source's, with the campaign's controller over
+    /// its own.
+    pub fn scenario(&self, index: usize, config: &Config) -> anyhow::Result<Scenario> {
+        let mut scenario = self.source.scenario(index, config)?;
+        if let Some(c) = self.controller {
+            scenario.controller = c;
+        }
+        Ok(scenario)
+    }
+
     /// `count` cases drawn from `family` with the campaign seed `seed`, scored above the
     /// family's own no-swing floor.
     pub fn of_family(
@@ -616,10 +626,7 @@ fn machine_free(mut m: Metrics) -> Metrics {
 /// One case: no swing first; AADC too unless the case is excluded.
 fn fly_case(flight: &Flight<'_>, index: usize) -> anyhow::Result<Case> {
     let source = &flight.campaign.source;
-    let mut scenario = source.scenario(index, flight.config)?;
-    if let Some(c) = flight.campaign.controller {
-        scenario.controller = c;
-    }
+    let scenario = flight.campaign.scenario(index, flight.config)?;
     let context = || format!("case {index} ({})", scenario.name);
     let setup = Setup::with_config(&scenario, flight.config)
         .and_then(|s| s.with_command_latency_ms(flight.campaign.command_latency_ms))
