@@ -39,8 +39,9 @@ pub fn format_record(out: &mut String, r: &CycleRecord) {
     out.push('\n');
 }
 
-/// Appends `,v` (six decimals), or `,` alone for a value that is not finite.
-fn push_number(out: &mut String, v: f64) {
+/// Appends `,v` (six decimals), or `,` alone for a value that is not finite: a number column
+/// of the flight log, and of files that extend its rows (`aadc replay`'s trace).
+pub fn push_number(out: &mut String, v: f64) {
     if v.is_finite() {
         let _ = write!(out, ",{v:.6}");
     } else {

@@ -9,7 +9,6 @@ use sitl::autopilot::Controller;
 use sitl::scenario::Scenario;
 
 use crate::sim::Mode;
-use crate::sim::describe::describe;
 use crate::sim::output::{self, ScenarioSummary};
 use crate::sim::progress::ProgressBoard;
 use crate::sim::runner;
@@ -104,11 +103,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     ));
     let board = ProgressBoard::new();
     let records = runner::run_all(&setup, args.mode.modes(), &board)?;
-    let summary = ScenarioSummary {
-        name: scenario.name.clone(),
-        duration_s: scenario.duration_s,
-        description: describe(&scenario),
-    };
+    let summary = ScenarioSummary::of(&scenario);
     let command = format!(
         "aadc sim --scenario {} --mode {}{}{} --out {}{}{}",
         args.scenario,

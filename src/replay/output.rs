@@ -14,7 +14,7 @@ use std::path::Path;
 use super::drive::{ArmAssumption, Replay, Row};
 use super::input::Decoded;
 use crate::flightlog::read::{FlightLogData, LogRow};
-use crate::flightlog::{HEADER, format_record};
+use crate::flightlog::{HEADER, format_record, push_number};
 use crate::outdir::OutDir;
 use crate::postflight::{PoseTorque, figures, summary};
 use crate::solver::SolveStatus;
@@ -54,11 +54,7 @@ pub fn trace_csv(rows: &[Row]) -> String {
         format_record(&mut out, &record);
         out.pop(); // the newline
         for v in extra_values(row, recorded) {
-            if v.is_finite() {
-                let _ = write!(out, ",{v:.6}");
-            } else {
-                out.push(',');
-            }
+            push_number(&mut out, v);
         }
         out.push('\n');
     }

@@ -37,6 +37,17 @@ pub struct ScenarioSummary {
     pub description: String,
 }
 
+impl ScenarioSummary {
+    /// The summary of `scenario`: its name, duration and [`super::describe::describe`]'s lines.
+    pub fn of(scenario: &sitl::scenario::Scenario) -> ScenarioSummary {
+        ScenarioSummary {
+            name: scenario.name.clone(),
+            duration_s: scenario.duration_s,
+            description: super::describe::describe(scenario),
+        }
+    }
+}
+
 /// The scores written.
 pub struct Written {
     pub metrics: Vec<Metrics>,

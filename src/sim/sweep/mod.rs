@@ -25,7 +25,6 @@ use sitl::autopilot::Controller;
 use sitl::scenario::Scenario;
 
 use super::Mode;
-use super::describe::describe;
 use super::metrics::{Comparison, Metrics};
 use super::output::{self, ScenarioSummary};
 use super::runner::{self, Setup};
@@ -624,11 +623,7 @@ fn fly_case(flight: &Flight<'_>, index: usize) -> anyhow::Result<Case> {
     let setup = Setup::with_config(&scenario, flight.config)
         .and_then(|s| s.with_command_latency_ms(flight.campaign.command_latency_ms))
         .with_context(context)?;
-    let summary = ScenarioSummary {
-        name: scenario.name.clone(),
-        duration_s: scenario.duration_s,
-        description: describe(&scenario),
-    };
+    let summary = ScenarioSummary::of(&scenario);
     let mut runs = vec![runner::run(&setup, Mode::NoSwing, &mut |_| {}).with_context(context)?];
     let no_swing = output::score(&summary, &runs, setup.rotor_drag()).with_context(context)?;
     let excluded =
