@@ -5,11 +5,10 @@
 //! A run that stops part-way (an error, Ctrl-C, a full disk) must not leave files that look
 //! like a finished result, nor a finished result mixed with an earlier run's files: so
 //! [`OutDir::begin`] removes the old marker and the files of the tool's other layouts before
-//! anything is flown, every data and text file is written whole (into a hidden temporary
-//! file beside it, then renamed over the name, so a reader sees the old file or the new one,
-//! never a torn one), and [`OutDir::finish`] writes the marker last. The figures (PNG) are
-//! written in place by the plotting library, so a torn figure can stand only in a set that
-//! has no marker. [`say_on_interrupt`] makes SIGINT and
+//! anything is flown, every file is written whole (into a hidden temporary file beside it,
+//! then renamed over the name, so a reader sees the old file or the new one, never a torn
+//! one; the figures too, encoded in memory by `plot`), and [`OutDir::finish`] writes the
+//! marker last. [`say_on_interrupt`] makes SIGINT and
 //! SIGTERM say so before the process ends. A write killed between the two leaves its hidden
 //! temporary file: `begin` removes such leftovers (only names of that pattern) from the
 //! directory and its subdirectories (a layout's, such as `aadc/`, one level down).

@@ -6,6 +6,8 @@
 use std::path::Path;
 use std::sync::Once;
 
+use image::ImageEncoder as _;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 
 pub use plotters::style::RGBColor;
@@ -21,6 +23,27 @@ fn register_font() -> anyhow::Result<()> {
     ONCE.call_once(|| ok = plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
     anyhow::ensure!(ok, "the embedded DejaVu Sans font could not be loaded");
     Ok(())
+}
+
+/// Draws with `draw` on a bitmap of `size` pixels and writes it to `path` as a PNG whole
+/// ([`crate::outdir::write_whole`]): a run killed mid-figure leaves the old file or none, never
+/// a torn one.
+fn render_png(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        draw(&root)?;
+        root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    let mut png = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut png)
+        .write_image(&rgb, size.0, size.1, image::ColorType::Rgb8)
+        .map_err(|e| anyhow::anyhow!("encoding {}: {e}", path.display()))?;
+    crate::outdir::write_whole(path, &png)
 }
 
 /// One line of a panel: `(time s, value)` points, joined in order; a non-finite value breaks
@@ -223,14 +246,13 @@ pub fn draw_figure(
     } else {
         (t_range.0, t_range.0 + 1.0)
     };
-    let root = BitMapBackend::new(path, size).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
-    for (area, panel) in root.split_evenly((rows, cols)).iter().zip(panels) {
-        draw_panel(area, panel, t_range, "time (s)")?;
-    }
-    root.present()
-        .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
-    Ok(())
+    render_png(path, size, |root| {
+        root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+        for (area, panel) in root.split_evenly((rows, cols)).iter().zip(panels) {
+            draw_panel(area, panel, t_range, "time (s)")?;
+        }
+        Ok(())
+    })
 }
 
 /// Draws one panel whose horizontal axis is `x_label` over `x_range` (not time), e.g. a
@@ -242,12 +264,10 @@ pub fn draw_xy_figure(
     x_range: (f64, f64),
 ) -> anyhow::Result<()> {
     register_font()?;
-    let root = BitMapBackend::new(path, (900, 520)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
-    draw_panel(&root, panel, x_range, x_label)?;
-    root.present()
-        .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
-    Ok(())
+    render_png(path, (900, 520), |root| {
+        root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+        draw_panel(root, panel, x_range, x_label)
+    })
 }
 
 /// A set of points drawn as dots, one colour and legend entry.
@@ -273,56 +293,54 @@ pub fn draw_scatter_log_x(
         "a scatter needs 0 < x_min < x_max and y_min < y_max, got {x_range:?}, {y_range:?}"
     );
     register_font()?;
-    let root = BitMapBackend::new(path, (900, 520)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, (FAMILY, 20))
-        .margin(8)
-        .margin_right(24)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d((x_range.0..x_range.1).log_scale(), y_range.0..y_range.1)
-        .map_err(|e| anyhow::anyhow!("chart: {e}"))?;
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
-        .label_style((FAMILY, 14))
-        .axis_desc_style((FAMILY, 15))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(|e| anyhow::anyhow!("axes: {e}"))?;
-    let inside = |&(x, y): &(f64, f64)| {
-        (x_range.0..=x_range.1).contains(&x) && (y_range.0..=y_range.1).contains(&y)
-    };
-    let grey = RGBColor(40, 40, 40);
-    chart
-        .draw_series(DashedLineSeries::new(
-            [(x_range.0, reference_y), (x_range.1, reference_y)],
-            6,
-            4,
-            grey.stroke_width(2),
-        ))
-        .map_err(|e| anyhow::anyhow!("series: {e}"))?
-        .label(reference)
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 8, y)], grey.stroke_width(2)));
-    for d in dots {
-        let color = d.color;
+    render_png(path, (900, 520), |root| {
+        root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, (FAMILY, 20))
+            .margin(8)
+            .margin_right(24)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d((x_range.0..x_range.1).log_scale(), y_range.0..y_range.1)
+            .map_err(|e| anyhow::anyhow!("chart: {e}"))?;
         chart
-            .draw_series(
-                d.points
-                    .iter()
-                    .filter(|p| inside(p))
-                    .map(|&p| Circle::new(p, 4, color.filled())),
-            )
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc(y_label)
+            .label_style((FAMILY, 14))
+            .axis_desc_style((FAMILY, 15))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(|e| anyhow::anyhow!("axes: {e}"))?;
+        let inside = |&(x, y): &(f64, f64)| {
+            (x_range.0..=x_range.1).contains(&x) && (y_range.0..=y_range.1).contains(&y)
+        };
+        let grey = RGBColor(40, 40, 40);
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(x_range.0, reference_y), (x_range.1, reference_y)],
+                6,
+                4,
+                grey.stroke_width(2),
+            ))
             .map_err(|e| anyhow::anyhow!("series: {e}"))?
-            .label(&d.label)
-            .legend(move |(x, y)| Circle::new((x + 4, y), 4, color.filled()));
-    }
-    draw_legend(&mut chart)?;
-    root.present()
-        .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
-    Ok(())
+            .label(reference)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 8, y)], grey.stroke_width(2)));
+        for d in dots {
+            let color = d.color;
+            chart
+                .draw_series(
+                    d.points
+                        .iter()
+                        .filter(|p| inside(p))
+                        .map(|&p| Circle::new(p, 4, color.filled())),
+                )
+                .map_err(|e| anyhow::anyhow!("series: {e}"))?
+                .label(&d.label)
+                .legend(move |(x, y)| Circle::new((x + 4, y), 4, color.filled()));
+        }
+        draw_legend(&mut chart)
+    })
 }
 
 #[cfg(test)]
@@ -361,6 +379,17 @@ mod tests {
         draw_figure(&path, &[panel], (1, 1), (0.0, 10.0)).unwrap();
         let bytes = std::fs::read(&path).unwrap();
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+        // Decoded by an independent reader: the size asked for, the white background and
+        // the blue line drawn; and written whole: no temporary file is left beside it.
+        let decoded = image::load_from_memory(&bytes).unwrap().to_rgb8();
+        assert_eq!(decoded.dimensions(), (700, 330));
+        assert_eq!(decoded.get_pixel(1, 1).0, [255, 255, 255]);
+        assert!(decoded.pixels().any(|p| p.0 == [30, 90, 200]));
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["t.png"]);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
