@@ -25,14 +25,15 @@ fn register_font() -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Draws with `draw` on a bitmap of `size` pixels and writes it to `path` as a PNG whole
-/// ([`crate::outdir::write_whole`]): a run killed mid-figure leaves the old file or none, never
-/// a torn one.
+/// Draws with `draw` (in the embedded font) on a bitmap of `size` pixels and writes it to
+/// `path` as a PNG whole ([`crate::outdir::write_whole`]): a run killed mid-figure leaves the
+/// old file or none, never a torn one.
 fn render_png(
     path: &Path,
     size: (u32, u32),
     draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> anyhow::Result<()>,
 ) -> anyhow::Result<()> {
+    register_font()?;
     let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
     {
         let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
@@ -238,7 +239,6 @@ pub fn draw_figure(
     grid: (usize, usize),
     t_range: (f64, f64),
 ) -> anyhow::Result<()> {
-    register_font()?;
     let (rows, cols) = grid;
     let size = (700 * cols as u32, 330 * rows as u32);
     let t_range = if t_range.1 > t_range.0 {
@@ -263,7 +263,6 @@ pub fn draw_xy_figure(
     x_label: &str,
     x_range: (f64, f64),
 ) -> anyhow::Result<()> {
-    register_font()?;
     render_png(path, (900, 520), |root| {
         root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
         draw_panel(root, panel, x_range, x_label)
@@ -292,7 +291,6 @@ pub fn draw_scatter_log_x(
         x_range.0 > 0.0 && x_range.1 > x_range.0 && y_range.1 > y_range.0,
         "a scatter needs 0 < x_min < x_max and y_min < y_max, got {x_range:?}, {y_range:?}"
     );
-    register_font()?;
     render_png(path, (900, 520), |root| {
         root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
         let mut chart = ChartBuilder::on(root)

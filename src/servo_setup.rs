@@ -111,14 +111,19 @@ pub fn restore(servos: &ServoConfig) -> Vec<RegisterWrite> {
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_restore_writes_the_profile_then_torque_on_to_every_servo() {
-        let servos = ServoConfig {
+    /// Servos whose base has its own profile acceleration (21) apart from the others' (10).
+    fn profiled_servos() -> ServoConfig {
+        ServoConfig {
             profile_velocity_raw: 20,
             profile_acceleration_raw: 10,
             base_profile_acceleration_raw: 21,
             ..Default::default()
-        };
+        }
+    }
+
+    #[test]
+    fn a_restore_writes_the_profile_then_torque_on_to_every_servo() {
+        let servos = profiled_servos();
         let w = restore(&servos);
         let names: Vec<&str> = w.iter().map(|x| x.register.name).collect();
         assert_eq!(
@@ -138,12 +143,7 @@ mod tests {
 
     #[test]
     fn joints_in_position_mode_the_gripper_in_current_based_position_eeprom_first() {
-        let servos = ServoConfig {
-            profile_velocity_raw: 20,
-            profile_acceleration_raw: 10,
-            base_profile_acceleration_raw: 21,
-            ..Default::default()
-        };
+        let servos = profiled_servos();
         let p = plan(&servos);
         let value = |s: &ServoPlan, register| {
             s.settings
