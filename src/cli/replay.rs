@@ -87,12 +87,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         arm: args.arm,
         held_pose: args.arm_pose,
     };
+    // A recording that cannot be replayed is refused before DIR is touched.
+    let replay = drive::replay(&decoded.frames, &config, &options, &file)?;
     let out = output::begin(&args.out)?;
     crate::outdir::say_on_interrupt(&format!(
         "aadc: interrupted: {} holds no complete replay (its report.md is written last)",
         args.out.display()
     ));
-    let replay = drive::replay(&decoded.frames, &config, &options, &file)?;
     let command = std::env::args().collect::<Vec<_>>().join(" ");
     let head = output::ReportHead {
         file: &file,

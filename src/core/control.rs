@@ -126,8 +126,9 @@ pub struct Control {
     /// When each joint servo last answered (driver clock).
     last_answer_s: [Option<f64>; 4],
     servo_fault: Option<String>,
-    /// Whether the servos go where they are sent.
-    follow: safety::FollowWatch,
+    /// Whether the servos go where they are sent (`None`: not judged, see
+    /// [`Control::without_follow_watch`]).
+    follow: Option<safety::FollowWatch>,
     /// The last reading had every joint servo answering without a hardware alert.
     servos_clean: bool,
     branch: BranchEscape,
@@ -174,7 +175,7 @@ impl Control {
             misses: [0; 4],
             last_answer_s: [None; 4],
             servo_fault: None,
-            follow: safety::FollowWatch::default(),
+            follow: Some(safety::FollowWatch::default()),
             servos_clean: false,
             branch: BranchEscape::new(&settings.home_pose),
             spin: SpinGuard::default(),
@@ -198,6 +199,14 @@ impl Control {
     pub fn last_plan(&self) -> Option<&SwingPlan> {
         self.last_plan.as_ref()
     }
+
+    /// Stops judging whether the servos follow their goals; see [`Core::without_follow_watch`].
+    ///
+    /// [`Core::without_follow_watch`]: super::Core::without_follow_watch
+    pub fn without_follow_watch(&mut self) {
+        self.follow = None;
+    }
+
     pub fn hover_estimate(&self) -> Option<HoverEstimate> {
         self.hover.latest()
     }
@@ -477,7 +486,7 @@ impl Control {
         match self.q_cmd {
             Some(cmd) if self.state != SupervisorState::Fault => {
                 if let Some(j) = complete
-                    .then(|| self.follow.update(now_s, &cmd, &q))
+                    .then(|| self.follow.as_mut()?.update(now_s, &cmd, &q))
                     .flatten()
                 {
                     let id = s.joint_ids[j];
@@ -485,7 +494,7 @@ impl Control {
                         .get_or_insert_with(|| format!("servo {id} not following"));
                 }
             }
-            _ => self.follow.reset(),
+            _ => self.follow.iter_mut().for_each(safety::FollowWatch::reset),
         }
         // The arm's momentum needs every joint's velocity of this reading: otherwise it is
         // unknown, and the observer goes without it.

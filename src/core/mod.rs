@@ -184,6 +184,12 @@ impl Core {
     pub fn last_plan(&self) -> Option<&SwingPlan> {
         self.control.last_plan()
     }
+    /// Stops the check that each servo follows its goal, for a driver whose servo readings are
+    /// an assumption, not hardware: `aadc replay --arm held` answers that the arm stood still
+    /// while the replayed daemon commands it, and that gap is the assumption's, not a fault.
+    pub fn without_follow_watch(&mut self) {
+        self.control.without_follow_watch();
+    }
 
     /// When [`Core::handle_timeout`] next has something to do (if nothing wakes the driver
     /// before).

@@ -16,8 +16,13 @@
 //! and a recording has no bus to schedule; the core's own calling contract (`handle_*`,
 //! `handle_timeout`, `poll_outbox`, `poll_timeout`) is the same one the layer drives.
 
-use mavlink::dialects::ardupilotmega::{MavMessage, MavType};
+use mavlink::MessageData as _;
+use mavlink::dialects::ardupilotmega::{
+    ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, MavMessage, MavType,
+};
+use nalgebra::UnitQuaternion;
 
+use super::census::{self, Source};
 use super::input::Frame;
 use crate::config::Config;
 use crate::core::interface::joint_to_raw;
@@ -45,7 +50,8 @@ impl ArmAssumption {
                 "the arm stood still throughout (`--arm held`, at the home pose unless `--arm-pose` says \
                  otherwise: as in a flight with AADC_ENABLE = 0, where the daemon holds it at home), so the \
                  observer sees the torque of the arm the vehicle really carried; the commanded trajectory \
-                 goes on as if each shaped goal were reached"
+                 goes on as if each shaped goal were reached, and the daemon's check that each servo follows \
+                 its goal is off (the gap between goal and reading is this assumption's, not a fault)"
             }
             ArmAssumption::Follows => {
                 "the servos reached every goal the replayed daemon commanded, as its shaped trajectory \
@@ -100,6 +106,66 @@ pub struct Replay {
     pub params: Vec<(&'static str, f32)>,
     /// The recording daemon's own frames (not fed to the core).
     pub own_frames: usize,
+    /// Who sent what in the recording.
+    pub sources: Vec<Source>,
+    /// Senders whose ATTITUDE (Euler angles) the replay turned into ATTITUDE_QUATERNION, as
+    /// they sent none: `(system, component, frames)`.
+    pub attitude_from_euler: Vec<(u8, u8, usize)>,
+}
+
+/// ATTITUDE's Euler angles (roll about x, pitch about y, yaw about z, applied yaw first: the
+/// MAVLink convention) as the quaternion ATTITUDE_QUATERNION carries, same time and rates.
+pub fn attitude_as_quaternion(a: &ATTITUDE_DATA) -> ATTITUDE_QUATERNION_DATA {
+    let q =
+        UnitQuaternion::from_euler_angles(f64::from(a.roll), f64::from(a.pitch), f64::from(a.yaw));
+    ATTITUDE_QUATERNION_DATA {
+        time_boot_ms: a.time_boot_ms,
+        q1: q.w as f32,
+        q2: q.i as f32,
+        q3: q.j as f32,
+        q4: q.k as f32,
+        rollspeed: a.rollspeed,
+        pitchspeed: a.pitchspeed,
+        yawspeed: a.yawspeed,
+        repr_offset_q: [0.0; 4],
+    }
+}
+
+/// The frames the core is fed: as recorded, except that a sender that sent ATTITUDE and no
+/// ATTITUDE_QUATERNION has each ATTITUDE fed as ATTITUDE_QUATERNION. ArduPilot streams only
+/// ATTITUDE unless a link asks for the quaternion, so a ground station's log of it has no
+/// other attitude; the angles are the same estimate. Returns the senders so converted.
+fn with_quaternions(frames: &[Frame], sources: &[Source]) -> (Vec<Frame>, Vec<(u8, u8, usize)>) {
+    let converted: Vec<(u8, u8, usize)> = sources
+        .iter()
+        .filter(|s| {
+            s.count_of(&[ATTITUDE_QUATERNION_DATA::ID]) == 0 && s.count_of(&[ATTITUDE_DATA::ID]) > 0
+        })
+        .map(|s| {
+            (
+                s.system,
+                s.component,
+                s.count_of(&[ATTITUDE_DATA::ID]) as usize,
+            )
+        })
+        .collect();
+    let fed = frames
+        .iter()
+        .map(|f| match &f.message {
+            MavMessage::ATTITUDE(a)
+                if converted.iter().any(|c| {
+                    (u32::from(c.0), c.1) == (f.header.system_id, f.header.component_id)
+                }) =>
+            {
+                Frame {
+                    message: MavMessage::ATTITUDE_QUATERNION(attitude_as_quaternion(a)),
+                    ..f.clone()
+                }
+            }
+            _ => f.clone(),
+        })
+        .collect();
+    (fed, converted)
 }
 
 /// The configuration the daemon is replayed with: as `aadc sim`'s, the solver without its
@@ -224,7 +290,10 @@ pub fn replay(
         })?;
     }
     let servos = Servos::new(&settings, options.arm, options.held_pose);
-    let core = crate::sim::daemon::build(&config, 0.0)?;
+    let mut core = crate::sim::daemon::build(&config, 0.0)?;
+    if options.arm == ArmAssumption::Held {
+        core.without_follow_watch();
+    }
     let mut run = Run {
         core,
         servos,
@@ -243,6 +312,8 @@ pub fn replay(
     let Some(first) = frames.first() else {
         anyhow::bail!("{file}: no MAVLink frames to replay");
     };
+    let sources = census::of(frames);
+    let (fed, attitude_from_euler) = with_quaternions(frames, &sources);
     let t0 = first.unix_us;
     let mut now = 0.0;
     let mut result = Replay {
@@ -256,6 +327,8 @@ pub fn replay(
         recorded_sets: Vec::new(),
         times_back: 0,
         own_frames: 0,
+        sources,
+        attitude_from_euler,
         params: params::PARAMS
             .iter()
             .enumerate()
@@ -263,7 +336,7 @@ pub fn replay(
             .collect(),
     };
     let mut heartbeats: Vec<(u32, u8, MavType)> = Vec::new();
-    for f in frames {
+    for f in &fed {
         let t = f.unix_us.saturating_sub(t0) as f64 * 1e-6;
         if t < now {
             result.times_back += 1;
@@ -314,7 +387,7 @@ pub fn replay(
             .collect();
         anyhow::bail!(
             "{file}: no autopilot in the recording: {} frames, heartbeats from {} — none from an autopilot \
-             (a heartbeat with an autopilot type, not a ground station or onboard controller{})",
+             (a heartbeat with an autopilot type, not a ground station or onboard controller{}). Heard:{}",
             frames.len(),
             if seen.is_empty() {
                 "nobody".to_string()
@@ -325,9 +398,13 @@ pub fn replay(
                 format!(", of system {} as configured", settings.system_id)
             } else {
                 String::new()
-            }
+            },
+            census::heard(&result.sources, 8)
         );
     };
+    if let Some(why) = census::missing_inputs(&census::of(&fed), autopilot, &settings, file) {
+        anyhow::bail!(why);
+    }
     result.autopilot = autopilot;
     result.span_s = now;
     result.counters = run.core.counters().clone();

@@ -98,22 +98,36 @@ pub fn decode(bytes: &[u8], file: &str) -> anyhow::Result<Decoded> {
     anyhow::ensure!(!bytes.is_empty(), "{file}: empty file: not a tlog");
     let mut d = Decoded::default();
     let mut warnings = Vec::new();
+    // Where in the recording's time damage is: after the last whole record, from the first.
+    let mut first_us = None;
+    let mut last_us = None;
+    let when = |first: Option<u64>, last: Option<u64>| match (first, last) {
+        (Some(f), Some(l)) => format!(
+            " ({:.3} s into the recording)",
+            l.saturating_sub(f) as f64 * 1e-6
+        ),
+        _ => " (before the first record)".to_string(),
+    };
     for item in TlogReader::new(bytes) {
         let record = match item {
             Ok(r) => r,
             Err(TlogDamage::Skipped { offset, len }) => {
                 warnings.push(format!(
-                    "{file}: byte offset {offset}: {len} bytes are not a tlog record: skipped"
+                    "{file}: byte offset {offset}{}: {len} bytes are not a tlog record: skipped",
+                    when(first_us, last_us)
                 ));
                 continue;
             }
             Err(TlogDamage::Truncated { offset, len }) => {
                 warnings.push(format!(
-                    "{file}: byte offset {offset}: the last record is cut off ({len} bytes left): ignored"
+                    "{file}: byte offset {offset}{}: the last record is cut off ({len} bytes left): ignored",
+                    when(first_us, last_us)
                 ));
                 continue;
             }
         };
+        first_us.get_or_insert(record.unix_us);
+        last_us = Some(record.unix_us);
         match decode_frame(record.frame) {
             Ok((version, header, message, signed)) => {
                 if version == MavlinkVersion::V1 {
@@ -133,8 +147,9 @@ pub fn decode(bytes: &[u8], file: &str) -> anyhow::Result<Decoded> {
                 Err(i) => d.unknown.insert(i, (id, 1)),
             },
             Err(Undecodable::Bad(why)) => warnings.push(format!(
-                "{file}: byte offset {}: {why}: skipped ({} bytes)",
+                "{file}: byte offset {}{}: {why}: skipped ({} bytes)",
                 record.offset,
+                when(first_us, last_us),
                 TIMESTAMP_BYTES + record.frame.len()
             )),
         }

@@ -4,6 +4,9 @@
 //!   `solver_iterations`, and, when the recording has the daemon's own telemetry,
 //!   `rec_tau_lum_x_nm`..`rec_tau_lum_z_nm` (its τ̂_lum as flown). A pure function of the
 //!   recording, the configuration and the parameters: the same bytes every time;
+//! - `messages.csv` (`system,component,message,count,first_unix_s,last_unix_s`): who sent
+//!   what in the recording, each sender's messages counted by type with their first and last
+//!   arrival (UNIX s), to check against another reader of the same file;
 //! - `solve_times.csv` (`t_s,solve_us,iterations,status`): this machine's wall-clock solve
 //!   times, which vary from run to run;
 //! - the flight log's PNG figures and `report.md`.
@@ -11,6 +14,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use super::census::Source;
 use super::drive::{ArmAssumption, Replay, Row};
 use super::input::Decoded;
 use crate::flightlog::read::{FlightLogData, LogRow};
@@ -59,6 +63,62 @@ pub fn trace_csv(rows: &[Row]) -> String {
         out.push('\n');
     }
     out
+}
+
+/// `messages.csv`'s text.
+pub fn messages_csv(sources: &[Source]) -> String {
+    let mut out = String::from("system,component,message,count,first_unix_s,last_unix_s\n");
+    for s in sources {
+        for (name, n, first, last) in s.message_spans() {
+            let _ = writeln!(
+                out,
+                "{},{},{name},{n},{:.6},{:.6}",
+                s.system,
+                s.component,
+                first as f64 * 1e-6,
+                last as f64 * 1e-6
+            );
+        }
+    }
+    out
+}
+
+/// The report's account of who sent what, times from the recording's first record.
+fn sources_table(sources: &[Source]) -> String {
+    let t0 = sources.iter().map(|s| s.first_unix_us).min().unwrap_or(0);
+    let rel = |us: u64| us.saturating_sub(t0) as f64 * 1e-6;
+    let mut text = String::from(
+        "**The recording** (every sender; `messages.csv` has each message's count and span):\n\n\
+         | sender | frames | MAVLink 1 | signed | from (s) | to (s) | messages (most first) |\n\
+         |---|---|---|---|---|---|---|",
+    );
+    for s in sources {
+        let mut m: Vec<(&str, u64, u64, u64)> = s.message_spans();
+        m.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(b.0)));
+        let listed: Vec<String> = m
+            .iter()
+            .map(|&(name, n, first, last)| {
+                if last > first {
+                    let hz = (n - 1) as f64 / ((last - first) as f64 * 1e-6);
+                    format!("{name} ×{n} ({hz:.1} Hz)")
+                } else {
+                    format!("{name} ×{n}")
+                }
+            })
+            .collect();
+        let _ = write!(
+            text,
+            "\n| {} | {} | {} | {} | {:.2} | {:.2} | {} |",
+            s.who(),
+            s.frames(),
+            s.v1_frames,
+            s.signed_frames,
+            rel(s.first_unix_us),
+            rel(s.last_unix_us),
+            listed.join(", ")
+        );
+    }
+    text
 }
 
 fn solve_times_csv(rows: &[Row]) -> String {
@@ -147,6 +207,13 @@ fn head(h: &ReportHead<'_>, replay: &Replay) -> Vec<String> {
          done to the flight is `aadc sim`'s to show). The poses' torques assume the configured payload held.",
         h.arm.describe()
     ));
+    notes.push(sources_table(&replay.sources));
+    for (system, component, n) in &replay.attitude_from_euler {
+        notes.push(format!(
+            "{system}/{component} sent ATTITUDE (Euler angles) and no ATTITUDE_QUATERNION: its {n} ATTITUDE \
+             frames were fed to the core as ATTITUDE_QUATERNION (the same estimate, same time and rates)."
+        ));
+    }
     if let (ArmAssumption::Held, Some(q)) = (h.arm, h.held_pose) {
         notes.push(format!("The arm stood at {q:?} rad (`--arm-pose`)."));
     }
@@ -244,6 +311,7 @@ pub fn write(
 ) -> anyhow::Result<String> {
     out.write("trace.csv", trace_csv(&replay.rows).as_bytes())?;
     out.write("solve_times.csv", solve_times_csv(&replay.rows).as_bytes())?;
+    out.write("messages.csv", messages_csv(&replay.sources).as_bytes())?;
     let data = as_flight_log(&replay.rows, h.decoded.warnings.clone());
     let figures = figures::write_all(out.path(), &data, pose)?;
     let listed: Vec<(&str, &str)> = figures.iter().map(|f| (f.file, f.caption)).collect();

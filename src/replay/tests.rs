@@ -210,3 +210,96 @@ fn a_held_pose_beyond_the_joints_reach_is_refused() {
     // A pose in reach is taken, on the propeller plane's wrong side too (the swing's rule).
     replay(&d.frames, &Config::default(), &with_pose([0.0; 4]), "r").unwrap();
 }
+
+#[test]
+fn euler_angles_become_the_quaternion_of_the_same_rotation() {
+    use super::drive::attitude_as_quaternion;
+    use mavlink::dialects::ardupilotmega::ATTITUDE_DATA;
+    use nalgebra::{Rotation3, Vector3};
+    let (roll, pitch, yaw) = (0.3_f32, -0.2_f32, 2.5_f32);
+    let q = attitude_as_quaternion(&ATTITUDE_DATA {
+        time_boot_ms: 1234,
+        roll,
+        pitch,
+        yaw,
+        rollspeed: 0.1,
+        pitchspeed: -0.2,
+        yawspeed: 0.3,
+    });
+    // Body to earth as MAVLink defines the angles: yaw about z, then pitch about y, then roll
+    // about x, composed from the three elementary rotations.
+    let r = Rotation3::from_axis_angle(&Vector3::z_axis(), f64::from(yaw))
+        * Rotation3::from_axis_angle(&Vector3::y_axis(), f64::from(pitch))
+        * Rotation3::from_axis_angle(&Vector3::x_axis(), f64::from(roll));
+    let from_q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        f64::from(q.q1),
+        f64::from(q.q2),
+        f64::from(q.q3),
+        f64::from(q.q4),
+    ))
+    .to_rotation_matrix();
+    assert!(
+        (r.matrix() - from_q.matrix()).abs().max() < 1e-6,
+        "{r} {from_q}"
+    );
+    assert_eq!(q.time_boot_ms, 1234);
+    assert_eq!([q.rollspeed, q.pitchspeed, q.yawspeed], [0.1, -0.2, 0.3]);
+}
+
+/// A ground station's log of ArduPilot has ATTITUDE, not ATTITUDE_QUATERNION: the same
+/// recording with every quaternion sent as Euler angles replays to the same estimate.
+#[test]
+fn a_recording_with_euler_attitude_only_replays_as_with_quaternions() {
+    use mavlink::dialects::ardupilotmega::{ATTITUDE_DATA, MavMessage};
+    let d = decode(&recording(), "r.tlog").unwrap();
+    // The SITL's own ATTITUDE stream (as PX4's) goes: the quaternions' angles take its place.
+    let euler: Vec<_> = d
+        .frames
+        .iter()
+        .filter(|f| !matches!(f.message, MavMessage::ATTITUDE(_)))
+        .map(|f| match &f.message {
+            MavMessage::ATTITUDE_QUATERNION(a) => {
+                let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                    f64::from(a.q1),
+                    f64::from(a.q2),
+                    f64::from(a.q3),
+                    f64::from(a.q4),
+                ));
+                let (roll, pitch, yaw) = q.euler_angles();
+                let mut e = f.clone();
+                e.message = MavMessage::ATTITUDE(ATTITUDE_DATA {
+                    time_boot_ms: a.time_boot_ms,
+                    roll: roll as f32,
+                    pitch: pitch as f32,
+                    yaw: yaw as f32,
+                    rollspeed: a.rollspeed,
+                    pitchspeed: a.pitchspeed,
+                    yawspeed: a.yawspeed,
+                });
+                e
+            }
+            _ => f.clone(),
+        })
+        .collect();
+    let with_q = replay(&d.frames, &Config::default(), &options(&[]), "q").unwrap();
+    let with_e = replay(&euler, &Config::default(), &options(&[]), "e").unwrap();
+    assert!(with_q.attitude_from_euler.is_empty());
+    assert_eq!(with_e.attitude_from_euler.len(), 1);
+    assert_eq!(with_q.rows.len(), with_e.rows.len());
+    let worst = with_q
+        .rows
+        .iter()
+        .zip(&with_e.rows)
+        .map(|(a, b)| (a.record.tau_lum - b.record.tau_lum).abs().max())
+        .fold(0.0, f64::max);
+    let peak = with_q
+        .rows
+        .iter()
+        .map(|r| r.record.tau_lum.abs().max())
+        .fold(0.0, f64::max);
+    assert!(peak > 0.3, "the recording is disturbed: peak τ̂ {peak}");
+    assert!(
+        worst < 1e-3 * peak,
+        "τ̂ differs by {worst} N·m (peak {peak})"
+    );
+}

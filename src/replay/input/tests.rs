@@ -69,7 +69,7 @@ fn a_truncated_tlog_keeps_every_whole_record_and_names_the_offset() {
     let start = decode(&whole, "whole").unwrap().frames[4].offset;
     assert!(
         t.warnings[0].starts_with(&format!(
-            "cut.tlog: byte offset {start}: the last record is cut off"
+            "cut.tlog: byte offset {start} (0.030 s into the recording): the last record is cut off"
         )),
         "{:?}",
         t.warnings
@@ -88,7 +88,7 @@ fn damage_in_the_middle_is_skipped_to_the_next_record() {
     let fourth = t0.frames[3].offset;
     assert!(
         t.warnings[0].starts_with(&format!(
-            "d.tlog: byte offset {third}: a frame whose checksum does not match: skipped ({} bytes)",
+            "d.tlog: byte offset {third} (0.020 s into the recording): a frame whose checksum does not match: skipped ({} bytes)",
             fourth - third
         )),
         "{:?}",
@@ -101,7 +101,9 @@ fn damage_in_the_middle_is_skipped_to_the_next_record() {
     let t = decode(&bytes, "g.tlog").unwrap();
     assert_eq!(t.frames.len(), 4, "{:?}", t.warnings);
     assert!(
-        t.warnings[0].contains(&format!("byte offset {at}: 18 bytes are not a tlog record")),
+        t.warnings[0].contains(&format!(
+            "byte offset {at} (0.010 s into the recording): 18 bytes are not a tlog record"
+        )),
         "{:?}",
         t.warnings
     );
