@@ -287,10 +287,13 @@ pub fn check_thrust_model(v: &VehicleConfig, motors: usize) -> Result<(), Output
     }
     for i in 0..motors {
         let (min_us, max_us) = (v.pwm_min_us.motor(i), v.pwm_max_us.motor(i));
-        if max_us < min_us + 100.0 {
+        if !autopilot_params::pulse_span_ok(min_us, max_us) {
             return refuse(
                 "vehicle.pwm_max_us",
-                format!("at least 100 µs above vehicle.pwm_min_us = {min_us}"),
+                format!(
+                    "at least {} µs above vehicle.pwm_min_us = {min_us}",
+                    autopilot_params::MIN_PULSE_SPAN_US
+                ),
                 match (&v.pwm_min_us, &v.pwm_max_us) {
                     (PulseUs::All(_), PulseUs::All(_)) => max_us.to_string(),
                     _ => format!("{max_us} for motor {}", i + 1),

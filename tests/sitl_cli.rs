@@ -72,3 +72,23 @@ fn an_output_parameter_out_of_its_range_is_refused_with_the_range() {
         "{stderr}"
     );
 }
+
+#[test]
+fn a_pulse_range_with_its_maximum_not_above_its_minimum_is_refused() {
+    let stderr = refused(
+        &[
+            "--autopilot-kind",
+            "ardupilot",
+            "--param",
+            "MOT_PWM_MIN=1500",
+            "--param",
+            "MOT_PWM_MAX=1450",
+        ],
+        "MOT_PWM_MAX below MOT_PWM_MIN",
+    );
+    assert!(
+        stderr
+            .contains("MOT_PWM_MAX = 1450.0: expected at least 100 µs above MOT_PWM_MIN = 1500.0"),
+        "{stderr}"
+    );
+}

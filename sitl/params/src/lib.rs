@@ -10,6 +10,20 @@
 
 pub mod gain_scale;
 
+/// The least a motor's maximum pulse lies above its minimum, µs. Thrust is read off where the
+/// pulse sits between the two, so a narrower range makes a microsecond of jitter a large
+/// share of the thrust (at 100 µs, 1 %), and a maximum at or below the minimum no thrust curve
+/// at all.
+pub const MIN_PULSE_SPAN_US: f64 = 100.0;
+
+/// Whether a motor's pulse range, minimum `min_us` to maximum `max_us`, is one aadc flies:
+/// the maximum at least [`MIN_PULSE_SPAN_US`] above the minimum. The one rule for the
+/// daemon's configuration (`vehicle.pwm_min_us` / `pwm_max_us`) and the SITL's parameters
+/// (PX4's PWM_MAIN_MINn / MAXn, ArduPilot's MOT_PWM_MIN / MAX).
+pub fn pulse_span_ok(min_us: f64, max_us: f64) -> bool {
+    max_us >= min_us + MIN_PULSE_SPAN_US
+}
+
 /// One parameter: its name as the autopilot stores it, its default in the project's units.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Param {

@@ -214,6 +214,33 @@ impl Personality {
             self.set(name.trim(), value)?;
         }
         self.motor_channels()?;
+        self.check_pulse_spans()
+    }
+
+    /// Each output's pulse range against [`autopilot_params::pulse_span_ok`], the rule the
+    /// daemon's configuration is held to: a minimum and a maximum are only consistent
+    /// together, so they are checked once every setting is in.
+    fn check_pulse_spans(&self) -> Result<(), String> {
+        let pairs: Vec<(String, String)> = match self.kind {
+            AutopilotKind::Px4 => (1..=px4::MAIN_OUTPUTS)
+                .map(|n| (px4::output_min(n), px4::output_max(n)))
+                .collect(),
+            AutopilotKind::ArduPilot => {
+                vec![(ap::MOT_PWM_MIN.name.into(), ap::MOT_PWM_MAX.name.into())]
+            }
+        };
+        for (min_name, max_name) in pairs {
+            let (Some(min_us), Some(max_us)) = (self.param(&min_name), self.param(&max_name))
+            else {
+                continue;
+            };
+            if !autopilot_params::pulse_span_ok(min_us, max_us) {
+                return Err(format!(
+                    "{max_name} = {max_us:?}: expected at least {} µs above {min_name} = {min_us:?}",
+                    autopilot_params::MIN_PULSE_SPAN_US
+                ));
+            }
+        }
         Ok(())
     }
 
@@ -418,6 +445,32 @@ mod tests {
             AutopilotKind::Px4,
             &HEX,
             &["THR_MDL_FAC=0.4".into(), "PWM_MAIN_MIN1=1100".into()],
+        )
+        .unwrap();
+        // A pulse range is checked whole, with the rule the daemon's configuration has.
+        let flat = Personality::with_settings(
+            AutopilotKind::ArduPilot,
+            &HEX,
+            &["MOT_PWM_MIN=1500".into(), "MOT_PWM_MAX=1450".into()],
+        )
+        .unwrap_err();
+        assert!(
+            flat.contains(
+                "MOT_PWM_MAX = 1450.0: expected at least 100 µs above MOT_PWM_MIN = 1500.0"
+            ),
+            "{flat}"
+        );
+        let narrow = Personality::with_settings(
+            AutopilotKind::Px4,
+            &HEX,
+            &["PWM_MAIN_MIN4=1400".into(), "PWM_MAIN_MAX4=1600".into()],
+        );
+        assert!(narrow.is_ok(), "{narrow:?}");
+        // Raised in the order that passes through a narrow range on the way: taken.
+        Personality::with_settings(
+            AutopilotKind::ArduPilot,
+            &HEX,
+            &["MOT_PWM_MIN=1950".into(), "MOT_PWM_MAX=2100".into()],
         )
         .unwrap();
         // A swap is two settings that are only consistent together.
