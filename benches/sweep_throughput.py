@@ -39,9 +39,9 @@ def main():
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu_s = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     summary = json.loads(run.stdout.strip().splitlines()[-1].removeprefix("sweep-summary "))
-    cases = summary["summary"]["cases"]
+    cases = summary["cases_flown"]
     load = os.getloadavg()[0]
-    print(f"{cases} cases ({summary['runs']} runs) on {cores} cores in {wall_s:.1f} s wall, "
+    print(f"{cases} cases ({summary['sim_runs_flown']} simulation runs) on {cores} cores in {wall_s:.1f} s wall, "
           f"{cpu_s:.1f} s CPU; load average {load:.1f}")
     print(f"wall rate: {cases / wall_s:.2f} compare runs/s")
     print(f"CPU per compare run: {cpu_s / cases:.3f} s -> {cores * cases / cpu_s:.2f} compare runs/s "

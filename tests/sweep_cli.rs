@@ -327,6 +327,33 @@ fn an_interrupted_campaign_resumes_to_the_uninterrupted_one() {
         "{stderr}"
     );
     same_files(&whole, &cut, "resumed");
+    // The throughput counts what this invocation flew, the statistics the whole campaign.
+    let line = summary_line(&String::from_utf8_lossy(&resumed.stdout));
+    assert_eq!(line["summary"]["cases"], 10);
+    assert_eq!(line["cases_resumed"], kept);
+    assert_eq!(line["cases_flown"], 10 - kept);
+    let rate = line["compare_runs_per_s"].as_f64().unwrap() * line["wall_s"].as_f64().unwrap();
+    assert!((rate - (10 - kept) as f64).abs() < 1e-6, "{line}");
+    // Its simulation runs, from sweep.json: no swing for each flown case, AADC unless left out.
+    let file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(cut.join("sweep.json")).unwrap()).unwrap();
+    let kept_indices: Vec<u64> = text
+        .lines()
+        .skip(1)
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["index"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect();
+    let runs: usize = file["cases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|c| !kept_indices.contains(&c["index"].as_u64().unwrap()))
+        .map(|c| 1 + usize::from(!c["aadc"].is_null()))
+        .sum();
+    assert_eq!(line["sim_runs_flown"], runs);
 
     // A finished campaign resumes to itself, flying nothing.
     let again = aadc(&args.iter().map(String::as_str).collect::<Vec<_>>());
@@ -334,6 +361,16 @@ fn an_interrupted_campaign_resumes_to_the_uninterrupted_one() {
     assert!(
         stderr.contains("resuming: 10 cases flown before, 0 to fly"),
         "{stderr}"
+    );
+    let line = summary_line(&String::from_utf8_lossy(&again.stdout));
+    assert_eq!(
+        (
+            &line["cases_flown"],
+            &line["cases_resumed"],
+            &line["sim_runs_flown"]
+        ),
+        (&0.into(), &10.into(), &0.into()),
+        "{line}"
     );
     same_files(&whole, &cut, "resumed again");
 

@@ -53,7 +53,10 @@ checks OUT holds the same campaign, flies only the missing cases and writes what
 uninterrupted run writes (the file is removed once report.md is written).
 
 The last line on standard output is `sweep-summary {JSON}`: the statistics, the targets and
-the throughput, for scripts.";
+the throughput, for scripts. Of this invocation: `cases_flown` (cases it flew; on --resume not
+the kept ones), `cases_resumed` (kept from OUT/cases.partial.jsonl), `sim_runs_flown` (its
+simulation runs: no swing for each flown case, AADC unless the case was left out),
+`compare_runs_per_s` (cases_flown / wall_s). The whole campaign's counts are in `summary`.";
 
 /// Arguments of `aadc sweep`.
 #[derive(Debug, clap::Args)]
@@ -247,6 +250,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         finished,
         journal: Some(&journal),
     };
+    let kept: std::collections::BTreeSet<usize> = flight.finished.iter().map(|c| c.index).collect();
     let flying = sweep::to_fly(&flight);
     if args.resume {
         eprintln!(
@@ -260,7 +264,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let wall_s = started.elapsed().as_secs_f64();
     report::write(out_dir, &file, args.worst)?;
     journal.remove()?;
-    finish(&file, out, Some((wall_s, jobs, flying)), args.check)
+    let flown = || file.cases.iter().filter(|c| !kept.contains(&c.index));
+    let throughput = Throughput {
+        wall_s,
+        jobs,
+        cases_flown: flown().count(),
+        cases_resumed: kept.len(),
+        sim_runs_flown: flown().map(sweep::Case::sim_runs).sum(),
+    };
+    finish(&file, out, Some(throughput), args.check)
+}
+
+/// What one `aadc sweep` invocation flew and how fast: on `--resume` only the cases it flew
+/// itself, not those kept from the journal.
+struct Throughput {
+    wall_s: f64,
+    jobs: usize,
+    cases_flown: usize,
+    cases_resumed: usize,
+    sim_runs_flown: usize,
 }
 
 /// This process's command line with `--resume`, quoted for a POSIX shell.
@@ -297,7 +319,7 @@ fn merge(args: MergeArgs) -> anyhow::Result<()> {
 fn finish(
     file: &SweepFile,
     out: &Path,
-    timing: Option<(f64, usize, usize)>,
+    timing: Option<Throughput>,
     check: bool,
 ) -> anyhow::Result<()> {
     let summary = Summary::of(&file.cases);
@@ -333,16 +355,25 @@ fn finish(
         "targets_met": judged.iter().all(|j| j.met),
         "out": out.display().to_string(),
     });
-    if let Some((wall_s, jobs, flown)) = timing {
-        let runs = summary.cases + summary.scored;
+    if let Some(t) = timing {
+        let resumed = if t.cases_resumed > 0 {
+            format!(" ({} kept from before)", t.cases_resumed)
+        } else {
+            String::new()
+        };
         println!(
-            "wrote {} in {wall_s:.1} s: {} compare runs/s on {jobs} threads",
+            "wrote {} in {:.1} s: {} cases flown{resumed}, {} compare runs/s on {} threads",
             out.join("report.md").display(),
-            fmt_rate(flown, wall_s)
+            t.wall_s,
+            t.cases_flown,
+            fmt_rate(t.cases_flown, t.wall_s),
+            t.jobs
         );
-        line["wall_s"] = wall_s.into();
-        line["runs"] = runs.into();
-        line["compare_runs_per_s"] = (flown as f64 / wall_s).into();
+        line["wall_s"] = t.wall_s.into();
+        line["cases_flown"] = t.cases_flown.into();
+        line["cases_resumed"] = t.cases_resumed.into();
+        line["sim_runs_flown"] = t.sim_runs_flown.into();
+        line["compare_runs_per_s"] = (t.cases_flown as f64 / t.wall_s).into();
     } else {
         println!("wrote {}", out.join("report.md").display());
     }

@@ -417,6 +417,12 @@ pub struct Case {
 pub const LOST_YAW_RATE_RAD_S: f64 = 3.0;
 
 impl Case {
+    /// The simulation runs flying it took: the no-swing run, and the AADC run unless the
+    /// case was excluded.
+    pub fn sim_runs(&self) -> usize {
+        1 + usize::from(self.aadc.is_some())
+    }
+
     /// The no-swing flight lost yaw control (it spun past [`LOST_YAW_RATE_RAD_S`]): no hover to
     /// hold, and the swing stands down by design while the vehicle spins
     /// (`daemon.max_swing_yaw_rate_rad_s`), so the case compares two spinning flights and is
