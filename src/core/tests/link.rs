@@ -60,6 +60,48 @@ fn heartbeats_at_1_hz_and_streams_requested_from_the_learned_autopilot() {
     }
 }
 
+/// With `mavlink.system_id = 0` the daemon follows the first autopilot it hears; a second
+/// autopilot on the link changes nothing: not our system id, not the streams' target, not the
+/// data the cycle uses (when the first one stops, its data is lost though the second's goes on).
+#[test]
+fn the_first_autopilot_heard_is_followed_and_a_second_one_is_ignored() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(2.0);
+    assert_eq!(rig.core.state(), SupervisorState::Active);
+    assert_eq!(rig.core.autopilot_id(), Some((AP_SYS, AP_COMP)));
+    rig.take_sent();
+    let other = Rig::header(AP_SYS + 8, AP_COMP);
+    let second = |rig: &mut Rig| {
+        let hb = rig.heartbeat();
+        let act = rig.actuator_status();
+        let att = rig.attitude();
+        for msg in [hb, act, att] {
+            rig.core.handle_mavlink(rig.t, &other, &msg, false);
+        }
+    };
+    for _ in 0..100 {
+        second(&mut rig);
+        rig.run(0.01);
+    }
+    assert_eq!(rig.core.autopilot_id(), Some((AP_SYS, AP_COMP)));
+    assert_eq!(rig.core.mav_header().system_id, u32::from(AP_SYS));
+    let sent = rig.take_sent();
+    assert!(
+        sent.iter()
+            .all(|m| !matches!(m, MavMessage::COMMAND_LONG(c) if c.target_system != AP_SYS)),
+        "a request to the second autopilot: {sent:?}"
+    );
+    // The first autopilot goes quiet; the second's heartbeat and data do not stand in for it.
+    rig.autopilot_alive = false;
+    for _ in 0..300 {
+        second(&mut rig);
+        rig.run(0.01);
+    }
+    assert_eq!(rig.core.state(), SupervisorState::Failsafe);
+    assert_eq!(rig.core.autopilot_id(), Some((AP_SYS, AP_COMP)));
+}
+
 #[test]
 fn parameters_list_read_set_and_refuse_out_of_range() {
     let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
