@@ -169,7 +169,7 @@ const COMMENTS: &[(&str, &str)] = &[
     ),
     (
         "mavlink.system_id",
-        "Our system id; 0 = learn it from the autopilot's heartbeat.",
+        "Our system id, and the autopilot we follow; 0 = the first autopilot heard (its heartbeat's id), any other on the link ignored.",
     ),
     (
         "mavlink.component_id",
