@@ -10,7 +10,9 @@ const STX_V2: u8 = 0xFD;
 /// The size of a record's timestamp.
 pub const TIMESTAMP_BYTES: usize = 8;
 /// A timestamp more than this far from the previous record's (or, for the first record,
-/// outside 2000-2100) is not one: the reader is out of step.
+/// outside 2000-2100) is not one: the reader is out of step, unless the record is whole and
+/// the next one follows it (a clock set by days: a companion without a real-time clock
+/// booting at its last shutdown's time until NTP sets it).
 const PLAUSIBLE_JUMP_US: u64 = 86_400 * 1_000_000;
 const YEAR_2000_US: u64 = 946_684_800 * 1_000_000;
 const YEAR_2100_US: u64 = 4_102_444_800 * 1_000_000;
@@ -83,9 +85,13 @@ impl<'a> TlogReader<'a> {
             return Err(rest.len());
         };
         let unix_us = u64::from_be_bytes(stamp.try_into().expect("8 bytes"));
+        let in_century = (YEAR_2000_US..YEAR_2100_US).contains(&unix_us);
         let plausible = match self.last_unix_us {
-            Some(last) => unix_us.abs_diff(last) <= PLAUSIBLE_JUMP_US,
-            None => (YEAR_2000_US..YEAR_2100_US).contains(&unix_us),
+            Some(last) => {
+                unix_us.abs_diff(last) <= PLAUSIBLE_JUMP_US
+                    || in_century && self.chains(at, unix_us)
+            }
+            None => in_century,
         };
         let frame_start = &rest[TIMESTAMP_BYTES..];
         if frame_start.len() < 3 {
@@ -106,6 +112,31 @@ impl<'a> TlogReader<'a> {
             })),
             None => Err(rest.len()),
         }
+    }
+}
+
+impl TlogReader<'_> {
+    /// Whether a whole frame follows the timestamp `unix_us` at `at` and the next record
+    /// starts right after it within a day of it (or the file ends there).
+    fn chains(&self, at: usize, unix_us: u64) -> bool {
+        let frame_at = at + TIMESTAMP_BYTES;
+        let Some(len) = self.bytes.get(frame_at..).and_then(frame_len) else {
+            return false;
+        };
+        let next = frame_at + len;
+        if next == self.bytes.len() {
+            return true;
+        }
+        let Some(stamp) = self.bytes.get(next..next + TIMESTAMP_BYTES) else {
+            return false;
+        };
+        let next_us = u64::from_be_bytes(stamp.try_into().expect("8 bytes"));
+        next_us.abs_diff(unix_us) <= PLAUSIBLE_JUMP_US
+            && self
+                .bytes
+                .get(next + TIMESTAMP_BYTES..)
+                .and_then(frame_len)
+                .is_some_and(|l| next + TIMESTAMP_BYTES + l <= self.bytes.len())
     }
 }
 

@@ -23,6 +23,7 @@ use mavlink::dialects::ardupilotmega::{
 use nalgebra::UnitQuaternion;
 
 use super::census::{self, Source};
+use super::clock::{self, Clock};
 use super::input::Frame;
 use crate::config::Config;
 use crate::core::interface::joint_to_raw;
@@ -100,8 +101,8 @@ pub struct Replay {
     pub ignored_sets: Vec<(f64, String, f32)>,
     /// Recorded PARAM_SETs passed to the core: `(t s, name, value)`.
     pub recorded_sets: Vec<(f64, String, f32)>,
-    /// Records whose arrival time went back (replayed at the last time instead).
-    pub times_back: usize,
+    /// The replay's clock: the recorder's clock steps taken out, the silences kept.
+    pub clock: Clock,
     /// The parameters the replay started with, after `--set`: `(name, value)`.
     pub params: Vec<(&'static str, f32)>,
     /// The recording daemon's own frames (not fed to the core).
@@ -309,12 +310,12 @@ pub fn replay(
             .map_err(|e| anyhow::anyhow!("--set {name}={value}: {e}"))?;
         fixed.push(name.clone());
     }
-    let Some(first) = frames.first() else {
+    if frames.is_empty() {
         anyhow::bail!("{file}: no MAVLink frames to replay");
-    };
+    }
     let sources = census::of(frames);
     let (fed, attitude_from_euler) = with_quaternions(frames, &sources);
-    let t0 = first.unix_us;
+    let clock = clock::of(&fed);
     let mut now = 0.0;
     let mut result = Replay {
         rows: Vec::new(),
@@ -325,7 +326,7 @@ pub fn replay(
         span_s: 0.0,
         ignored_sets: Vec::new(),
         recorded_sets: Vec::new(),
-        times_back: 0,
+        clock: Clock::default(),
         own_frames: 0,
         sources,
         attitude_from_euler,
@@ -336,13 +337,8 @@ pub fn replay(
             .collect(),
     };
     let mut heartbeats: Vec<(u32, u8, MavType)> = Vec::new();
-    for f in &fed {
-        let t = f.unix_us.saturating_sub(t0) as f64 * 1e-6;
-        if t < now {
-            result.times_back += 1;
-        } else {
-            now = t;
-        }
+    for (f, &t) in fed.iter().zip(&clock.times_s) {
+        now = t;
         while run.core.poll_timeout() <= now {
             let due = run.core.poll_timeout();
             run.step(due);
@@ -406,6 +402,7 @@ pub fn replay(
         anyhow::bail!(why);
     }
     result.autopilot = autopilot;
+    result.clock = clock;
     result.span_s = now;
     result.counters = run.core.counters().clone();
     result.rows = run.rows;

@@ -3,11 +3,13 @@
 //! parameters: the typical use is to fly with `AADC_ENABLE = 0`, then replay with the swing on
 //! and other gains.
 //!
-//! `input` decodes the tlog, `census` says who sent what in it, `drive` runs the core over it (pure: frames in, cycle records
-//! out, no clock but the recording's), `output` writes the trace, figures and report. Only
-//! `output` and [`input::read`] touch files.
+//! `input` decodes the tlog, `census` says who sent what in it, `clock` takes the recorder's
+//! clock steps out of its arrival times, `drive` runs the core over it (pure: frames in, cycle
+//! records out, no clock but the recording's), `output` writes the trace, figures and report.
+//! Only `output` and [`input::read`] touch files.
 
 pub mod census;
+pub mod clock;
 pub mod drive;
 pub mod input;
 pub mod output;

@@ -84,7 +84,9 @@ pub fn messages_csv(sources: &[Source]) -> String {
 }
 
 /// The report's account of who sent what, times from the recording's first record.
-fn sources_table(sources: &[Source]) -> String {
+/// Rates are shown unless the recorder's clock stepped (`rates` false): arrival times across
+/// a step say nothing of one.
+fn sources_table(sources: &[Source], rates: bool) -> String {
     let t0 = sources.iter().map(|s| s.first_unix_us).min().unwrap_or(0);
     let rel = |us: u64| us.saturating_sub(t0) as f64 * 1e-6;
     let mut text = String::from(
@@ -98,7 +100,7 @@ fn sources_table(sources: &[Source]) -> String {
         let listed: Vec<String> = m
             .iter()
             .map(|&(name, n, first, last)| {
-                if last > first {
+                if rates && last > first {
                     let hz = (n - 1) as f64 / ((last - first) as f64 * 1e-6);
                     format!("{name} ×{n} ({hz:.1} Hz)")
                 } else {
@@ -207,7 +209,10 @@ fn head(h: &ReportHead<'_>, replay: &Replay) -> Vec<String> {
          done to the flight is `aadc sim`'s to show). The poses' torques assume the configured payload held.",
         h.arm.describe()
     ));
-    notes.push(sources_table(&replay.sources));
+    notes.push(sources_table(
+        &replay.sources,
+        replay.clock.steps.is_empty(),
+    ));
     for (system, component, n) in &replay.attitude_from_euler {
         notes.push(format!(
             "{system}/{component} sent ATTITUDE (Euler angles) and no ATTITUDE_QUATERNION: its {n} ATTITUDE \
@@ -255,10 +260,33 @@ fn head(h: &ReportHead<'_>, replay: &Replay) -> Vec<String> {
             list.join(", ")
         ));
     }
-    if replay.times_back > 0 {
+    let c = &replay.clock;
+    for step in &c.steps {
         notes.push(format!(
-            "{} records arrived with an earlier time than the one before; they were replayed at the last time.",
-            replay.times_back
+            "**The recorder's clock stepped** {} by {:.3} s at byte offset {} ({:.2} s into the replay): {}",
+            if step.by_s < 0.0 { "back" } else { "forward" },
+            step.by_s.abs(),
+            step.offset,
+            step.at_s,
+            if step.by_s < 0.0 {
+                "the replay goes on from the time before the step."
+            } else {
+                "the autopilot's boot time ran on as if no time had passed, so the step was taken out."
+            }
+        ));
+    }
+    for gap in &c.gaps {
+        notes.push(format!(
+            "No records for {:.2} s from {:.2} s (byte offset {}): replayed as a silence (the autopilot's boot \
+             time ran on as long, or nothing tells otherwise).",
+            gap.len_s, gap.at_s, gap.offset
+        ));
+    }
+    if c.reordered > 0 {
+        notes.push(format!(
+            "{} records arrived a little earlier than the one before (written out of order); they were \
+             replayed at the time before.",
+            c.reordered
         ));
     }
     if !replay.statustexts.is_empty() {

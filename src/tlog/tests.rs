@@ -97,3 +97,33 @@ fn a_file_that_is_not_a_tlog_is_one_skipped_run() {
     );
     assert_eq!(TlogReader::new(&[]).count(), 0);
 }
+
+#[test]
+fn a_clock_set_by_days_mid_file_keeps_every_record() {
+    // A companion's clock at its last shutdown's time, set by NTP three weeks later.
+    let mut bytes = Vec::new();
+    for i in 0..6u8 {
+        let step = if i >= 3 { 21 * 86_400 * 1_000_000 } else { 0 };
+        encode_record(&mut bytes, T0_US + u64::from(i) * 10_000 + step, &frame(i));
+    }
+    let records: Vec<_> = TlogReader::new(&bytes).collect::<Result<_, _>>().unwrap();
+    assert_eq!(records.len(), 6);
+    assert_eq!(records[3].unix_us, T0_US + 30_000 + 21 * 86_400 * 1_000_000);
+    // So is the last record alone after the step; a lone timestamp days away followed by no
+    // record is not.
+    let mut tail = file(3);
+    encode_record(&mut tail, T0_US + 21 * 86_400 * 1_000_000, &frame(3));
+    assert_eq!(TlogReader::new(&tail).filter(Result::is_ok).count(), 4);
+    let mut stray = file(3);
+    let at = stray.len();
+    stray.extend_from_slice(&(T0_US + 21 * 86_400 * 1_000_000).to_be_bytes());
+    stray.extend_from_slice(&frame(3)[..5]);
+    stray.extend_from_slice(b"rubbish after it");
+    stray.extend_from_slice(&file(2));
+    let items: Vec<_> = TlogReader::new(&stray).collect();
+    assert!(
+        matches!(items[3], Err(TlogDamage::Skipped { offset, .. }) if offset == at),
+        "{items:?}"
+    );
+    assert_eq!(items.iter().filter(|i| i.is_ok()).count(), 5);
+}

@@ -185,3 +185,67 @@ def test_a_log_that_cannot_drive_the_daemon_says_what_is_missing_and_who_was_hea
     assert 'SERVO_OUTPUT_RAW (mavlink.torque_source = "servo_output_raw")' in err, err
     assert "1/154 (MAV_TYPE_GIMBAL)" in err and "255/190 (MAV_TYPE_GCS)" in err, err
     assert not out.exists(), "a refused replay leaves no output directory"
+
+
+def written_counts(records):
+    written = Counter()
+    for _, frame, name in records:
+        system, component = (frame[5], frame[6]) if frame[0] == 0xFD else (frame[3], frame[4])
+        written[(system, component, name)] += 1
+    return dict(written)
+
+
+def shifted(records, from_index, by_s):
+    return b"".join(
+        struct.pack(">Q", t + (int(by_s * 1e6) if i >= from_index else 0)) + f
+        for i, (t, f, _) in enumerate(records)
+    )
+
+
+CLOCK_STEPS = {
+    # A ground station's clock set back an hour mid-flight.
+    "back-an-hour": (-3600.0, "stepped** back by 3600.000 s"),
+    # Set forward an hour.
+    "forward-an-hour": (3600.0, "stepped** forward by 3600.000 s"),
+    # A companion without a real-time clock, set by NTP three weeks on.
+    "forward-three-weeks": (21 * 86400.0, "stepped** forward by 1814400.000 s"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CLOCK_STEPS))
+def test_a_step_of_the_recorders_clock_is_taken_out_and_the_flight_replayed_whole(tmp_path, case):
+    by_s, said = CLOCK_STEPS[case]
+    log, config = px4_signed()
+    records = log.sorted()
+    tlog = tmp_path / "stepped.tlog"
+    tlog.write_bytes(shifted(records, len(records) // 2, by_s))
+    run = replay(tlog, tmp_path / "out", config)
+    assert "warning" not in run.stderr, run.stderr
+    assert counts(replay_account(tmp_path / "out")) == written_counts(records)
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert said in report, report[:3000]
+    trace = rows(tmp_path / "out")
+    span_s = float(trace[-1]["t_s"]) - float(trace[0]["t_s"])
+    assert abs(span_s - DURATION_S) < 0.5, f"replayed {span_s:.1f} s of a {DURATION_S} s flight"
+    assert sum(r["state"] == "active" for r in trace) > 0.9 * len(trace)
+
+
+def test_a_lost_link_is_replayed_as_the_silence_it_was(tmp_path):
+    """30 s without records while the autopilot's boot time ran on: no clock step; the
+    daemon sees its streams stop, as it did in flight."""
+    log, config = px4_signed()
+    records = log.sorted()
+    half = len(records) // 2
+    tlog = tmp_path / "lost.tlog"
+    # Records after the silence: the arrival and the boot time both 30 s on.
+    later = at.Log()
+    at.px4(later, DURATION_S, boot_s=95.0 + 30.0, signing_key=bytes(range(32)))
+    after = [(t + 30_000_000, f, n) for t, f, n in later.sorted()[half:]]
+    tlog.write_bytes(b"".join(struct.pack(">Q", t) + f for t, f, _ in records[:half] + after))
+    run = replay(tlog, tmp_path / "out", config)
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "stepped" not in report
+    assert "No records for 30." in report, report[:3000]
+    trace = rows(tmp_path / "out")
+    assert float(trace[-1]["t_s"]) > DURATION_S + 29
+    assert any(r["state"] == "failsafe" for r in trace), "the streams stopped for 30 s"
