@@ -117,3 +117,113 @@ fn a_file_that_is_not_a_flight_log_is_refused_by_name() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `text` without the named columns, as a version of the daemon that did not write them.
+fn without_columns(text: &str, drop: &[&str]) -> String {
+    let names: Vec<&str> = HEADER.split(',').collect();
+    let gone: Vec<usize> = drop
+        .iter()
+        .map(|d| names.iter().position(|n| n == d).unwrap())
+        .collect();
+    text.lines()
+        .map(|l| {
+            let kept: Vec<&str> = l
+                .split(',')
+                .enumerate()
+                .filter(|(i, _)| !gone.contains(i))
+                .map(|(_, c)| c)
+                .collect();
+            kept.join(",") + "\n"
+        })
+        .collect()
+}
+
+fn plot(log: &std::path::Path, out: &std::path::Path) -> (bool, String, String) {
+    let run = Command::new(env!("CARGO_BIN_EXE_aadc"))
+        .args(["log", "plot"])
+        .arg(log)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    (
+        run.status.success(),
+        String::from_utf8_lossy(&run.stdout).into_owned(),
+        String::from_utf8_lossy(&run.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn an_older_logs_missing_columns_and_a_tools_inf_cells_are_plotted_with_warnings() {
+    let dir = std::env::temp_dir().join(format!("aadc-log-plot-old-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    // An older daemon (no authority columns); a spreadsheet wrote `inf` into one cell and
+    // `nan` into another.
+    let mut text = without_columns(&flight_log(400), &["authority_roll", "authority_pitch"]);
+    let names: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let tau_y = names.iter().position(|n| *n == "tau_lum_y_nm").unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    for (k, value) in [(150, "inf"), (151, "nan")] {
+        let mut cells: Vec<&str> = lines[k + 1].split(',').collect();
+        cells[tau_y] = value;
+        lines[k + 1] = cells.join(",");
+    }
+    text = lines.join("\n") + "\n";
+    let log = dir.join("old.csv");
+    std::fs::write(&log, &text).unwrap();
+    let (ok, stdout, stderr) = plot(&log, &dir.join("plots"));
+    assert!(ok, "{stderr}");
+    assert!(
+        stderr.contains(
+            "old.csv: line 1: no column authority_roll, authority_pitch: shown as missing"
+        ),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("old.csv: column tau_lum_y_nm: 2 cells are not finite (inf or nan), the first on line 152"),
+        "{stderr}"
+    );
+    // The peak is the largest finite value (sin at its top, t ≈ 2.57 s), not the `inf`.
+    let peaks = stdout
+        .lines()
+        .find(|l| l.starts_with("| estimated lumped"))
+        .unwrap();
+    assert!(
+        peaks.contains("1.000 at 2.6 s") && !peaks.contains("inf"),
+        "{peaks}"
+    );
+    assert!(dir.join("plots").join("torques.png").exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn an_empty_log_and_one_with_no_cycles_are_refused_and_write_nothing() {
+    let dir = std::env::temp_dir().join(format!("aadc-log-plot-empty-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, text, why) in [
+        (
+            "empty.csv",
+            String::new(),
+            "empty.csv: empty file: not a flight log",
+        ),
+        (
+            "header.csv",
+            format!("{HEADER}\n"),
+            "header.csv: no readable cycles in the flight log",
+        ),
+    ] {
+        let log = dir.join(name);
+        std::fs::write(&log, text).unwrap();
+        let out = dir.join(format!("out-{name}"));
+        let (ok, _, stderr) = plot(&log, &out);
+        assert!(!ok);
+        assert!(stderr.contains(why), "{stderr}");
+        assert!(
+            !out.exists(),
+            "{name}: a refused log leaves no output directory"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

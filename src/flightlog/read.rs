@@ -120,18 +120,21 @@ pub fn parse(bytes: &[u8], file: &str) -> anyhow::Result<FlightLogData> {
         .collect();
     data.extra_columns = extra_cols.iter().map(|&i| names[i].to_string()).collect();
     let mut line_no = 1;
+    let mut ignored = Vec::new();
+    // Per column: cells that are `inf` or `nan` written out, and where the first was.
+    let mut non_finite: Vec<(u64, Option<(usize, usize)>)> = vec![(0, None); names.len()];
     for (offset, line, complete) in lines {
         line_no += 1;
-        let at = format!("{file}: line {line_no} (byte offset {offset})");
+        let at = || format!("{file}: line {line_no} (byte offset {offset})");
         if !complete {
-            data.warnings.push(format!(
-                "{at}: the last line is incomplete (the log was cut off mid-write): ignored"
+            ignored.push(format!(
+                "{}: the last line is incomplete (the log was cut off mid-write): ignored",
+                at()
             ));
             break;
         }
         let Ok(text) = std::str::from_utf8(line) else {
-            data.warnings
-                .push(format!("{at}: not text (invalid UTF-8): ignored"));
+            ignored.push(format!("{}: not text (invalid UTF-8): ignored", at()));
             continue;
         };
         let text = text.trim_end_matches('\r');
@@ -147,11 +150,47 @@ pub fn parse(bytes: &[u8], file: &str) -> anyhow::Result<FlightLogData> {
             status_col,
             &extra_cols,
         ) {
-            Ok(row) => data.rows.push(row),
-            Err(why) => data.warnings.push(format!("{at}: {why}: ignored")),
+            Ok(row) => {
+                data.rows.push(row);
+                for (i, f) in text.split(',').enumerate() {
+                    if i != state_col && Some(i) != status_col && spells_non_finite(f) {
+                        let e = &mut non_finite[i];
+                        e.0 += 1;
+                        e.1.get_or_insert((line_no, offset));
+                    }
+                }
+            }
+            Err(why) => ignored.push(format!("{}: {why}: ignored", at())),
+        }
+    }
+    if ignored.len() > LISTED_LINES {
+        let more = ignored.len() - LISTED_LINES;
+        ignored.truncate(LISTED_LINES);
+        ignored.push(format!("{file}: and {more} more lines ignored"));
+    }
+    data.warnings.extend(ignored);
+    for (i, (n, first)) in non_finite.iter().enumerate() {
+        if let Some((line, offset)) = first {
+            data.warnings.push(format!(
+                "{file}: column {}: {n} cells are not finite (inf or nan), the first on line {line} \
+                 (byte offset {offset}): shown as gaps, left out of the peaks and percentiles",
+                names[i]
+            ));
         }
     }
     Ok(data)
+}
+
+/// Most ignored lines listed one by one; the rest are counted in a last warning.
+const LISTED_LINES: usize = 20;
+
+/// Whether a cell spells a number that is not finite: Rust reads `inf`, `infinity` and `nan`
+/// (any case, signed), and no finite number starts with `i` or `n`.
+fn spells_non_finite(cell: &str) -> bool {
+    cell.trim_start_matches(['+', '-'])
+        .bytes()
+        .next()
+        .is_some_and(|c| matches!(c.to_ascii_lowercase(), b'i' | b'n'))
 }
 
 fn parse_row(
@@ -324,6 +363,69 @@ mod tests {
             data.warnings
         );
         assert!(data.warnings[0].contains("not a number"));
+    }
+
+    /// `log(n)` with the cell of column `col` on data line `k` (from 0) replaced by `value`.
+    fn with_cell(n: usize, cells: &[(usize, &str, &str)]) -> String {
+        let text = log(n);
+        let names: Vec<&str> = HEADER.split(',').collect();
+        let mut lines: Vec<Vec<String>> = text
+            .lines()
+            .map(|l| l.split(',').map(str::to_string).collect())
+            .collect();
+        for (k, col, value) in cells {
+            let i = names.iter().position(|n| n == col).unwrap();
+            lines[k + 1][i] = value.to_string();
+        }
+        lines.iter().map(|l| l.join(",") + "\n").collect()
+    }
+
+    #[test]
+    fn cells_that_are_not_finite_are_gaps_with_one_warning_per_column() {
+        let text = with_cell(
+            6,
+            &[
+                (2, "tau_lum_x_nm", "inf"),
+                (3, "tau_lum_x_nm", "-Infinity"),
+                (4, "qx", "NaN"),
+            ],
+        );
+        let data = parse(text.as_bytes(), "f.csv").unwrap();
+        assert_eq!(data.rows.len(), 6, "every line is still used");
+        assert!(data.rows[2].tau_lum_nm[0].is_infinite());
+        assert!(data.rows[4].attitude[1].is_nan());
+        assert_eq!(data.warnings.len(), 2, "{:?}", data.warnings);
+        let third = text.match_indices('\n').nth(2).unwrap().0 + 1;
+        assert_eq!(
+            data.warnings[1],
+            format!(
+                "f.csv: column tau_lum_x_nm: 2 cells are not finite (inf or nan), the first on line 4 \
+                 (byte offset {third}): shown as gaps, left out of the peaks and percentiles"
+            )
+        );
+        assert!(data.warnings[0].starts_with("f.csv: column qx: 1 cells"));
+        // Empty cells are the log's own "unknown": no warning.
+        assert!(
+            parse(log(6).as_bytes(), "f.csv")
+                .unwrap()
+                .warnings
+                .is_empty()
+        );
+    }
+
+    #[test]
+    fn a_log_whose_every_line_is_refused_lists_twenty_and_counts_the_rest() {
+        // A newer version's state name on every line.
+        let cells: Vec<(usize, &str, &str)> = (0..50).map(|k| (k, "state", "standby")).collect();
+        let data = parse(with_cell(50, &cells).as_bytes(), "new.csv").unwrap();
+        assert!(data.rows.is_empty());
+        assert_eq!(data.warnings.len(), 21);
+        assert!(
+            data.warnings[0].contains("unknown state `standby`"),
+            "{}",
+            data.warnings[0]
+        );
+        assert_eq!(data.warnings[20], "new.csv: and 30 more lines ignored");
     }
 
     #[test]
