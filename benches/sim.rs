@@ -5,7 +5,6 @@
 use std::time::Instant;
 
 use aadc::sim::Mode;
-use aadc::sim::describe::describe;
 use aadc::sim::output::{self, ScenarioSummary};
 use aadc::sim::progress::ProgressBoard;
 use aadc::sim::runner::{Setup, run_all};
@@ -16,11 +15,7 @@ fn sim2_compare(c: &mut Criterion) {
     let scenario = Scenario::builtin("sim2").unwrap();
     let setup = Setup::new(&scenario, None).unwrap();
     let out = std::env::temp_dir().join(format!("aadc-bench-sim-{}", std::process::id()));
-    let summary = ScenarioSummary {
-        name: scenario.name.clone(),
-        duration_s: scenario.duration_s,
-        description: describe(&scenario),
-    };
+    let summary = ScenarioSummary::of(&scenario);
     let limits = (setup.config.arm.q_min_rad, setup.config.arm.q_max_rad);
     let mut group = c.benchmark_group("sim");
     group.sample_size(10);

@@ -5,7 +5,7 @@ use nalgebra::{Matrix4, UnitQuaternion, Vector4};
 
 use crate::arm::{JointState, V3};
 use crate::autopilot::{Autopilot, AutopilotParams, Controller, Measurement, Output, Setpoint};
-use crate::plant::{BodyState, Plant, PlantParams};
+use crate::plant::{BodyState, ExternalLoad, Plant, PlantParams};
 use crate::scenario::Scenario;
 use crate::sensors::Gyro;
 use crate::truth::TruthRow;
@@ -175,9 +175,14 @@ impl Flight {
         }
         self.release_if_due();
         let ts = self.scenario_time();
-        let dist = self.scenario.disturbance(ts + 0.5 * self.dt);
+        let mid_s = ts + 0.5 * self.dt;
+        let load = ExternalLoad {
+            torque_body_nm: self.scenario.disturbance(mid_s),
+            force_world_n: self.scenario.force(mid_s),
+            force_at_body_m: self.scenario.force_at_m.into(),
+        };
         let cmd = self.autopilot.output().rotor_cmd;
-        self.plant.step(self.dt, &cmd, joints_end, dist);
+        self.plant.step(self.dt, &cmd, joints_end, load);
         self.steps += 1;
         self.release_if_due();
     }
@@ -345,6 +350,59 @@ mod tests {
                     "{controller} seed {seed}: hover wandered {worst} m"
                 );
             }
+        }
+    }
+
+    /// A steady wind: a force north at the body's origin (the bare vehicle's centre of mass).
+    /// Once the loop has settled the vehicle is at rest, so the rotors' thrust must balance
+    /// gravity and the force: its
+    /// horizontal part is the force reversed, whatever the cascade (Newton, not the
+    /// controller's tuning), and with the arm's mass hanging below that centre the force also
+    /// turns the vehicle, which the autopilot must answer with the rotors' torque.
+    #[test]
+    fn in_a_steady_wind_the_thrust_leans_against_the_force() {
+        let force_n = 2.0;
+        let wind = Scenario::from_toml(&format!(
+            "name = \"wind\"\nduration_s = 40.0\nload_kg = 0.4\n[[disturbance]]\naxis = \"north\"\n\
+             kind = \"step\"\namplitude_n = {force_n}\nstart_s = 0.0\nend_s = 40.0\n"
+        ))
+        .unwrap();
+        for controller in Controller::ALL {
+            let scenario = Scenario {
+                controller,
+                ..wind.clone()
+            };
+            let mut config = FlightConfig::for_scenario(&scenario);
+            config.gyro_noise = false;
+            let mut flight = Flight::new(config, scenario, JointState::default()).unwrap();
+            let calm = flight.plant().rotor_wrench().1;
+            let settle = flight.scenario().settle_s + 40.0;
+            fly(&mut flight, settle, |_| {});
+            let plant = flight.plant();
+            let body = plant.body();
+            let rot = UnitQuaternion::new_normalize(body.attitude);
+            let (thrust_b, torque_b) = plant.rotor_wrench();
+            let thrust_w = rot * thrust_b;
+            assert!(
+                body.velocity.norm() < 1e-3,
+                "{controller}: {}",
+                body.velocity
+            );
+            assert!(
+                (thrust_w.x + force_n).abs() < 0.01 * force_n && thrust_w.y.abs() < 0.01 * force_n,
+                "{controller}: horizontal thrust {thrust_w} against {force_n} N north"
+            );
+            // Nose up (positive pitch) to lean the thrust south.
+            let (_, pitch, _) = plant.euler();
+            let expected = (force_n / thrust_w.z.abs()).atan();
+            assert!(
+                (pitch - expected).abs() < 0.02 * expected,
+                "{controller}: pitch {pitch} rad, expected {expected}"
+            );
+            assert!(
+                (torque_b - calm).norm() > 0.05,
+                "{controller}: the rotors' torque did not change ({calm} -> {torque_b})"
+            );
         }
     }
 

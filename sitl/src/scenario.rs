@@ -33,20 +33,47 @@ pub enum ScenarioError {
     UnknownBuiltin(String),
 }
 
-/// The body axis a disturbance torque acts about.
+/// What a disturbance term acts along: a torque about a body axis (N·m), or a force along a
+/// horizontal world axis (N, the wind's drag on the vehicle, applied at the scenario's
+/// `force_at_m`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Axis {
     Roll,
     Pitch,
     Yaw,
+    North,
+    East,
 }
 
 impl Axis {
+    /// The name a scenario file gives the axis.
+    pub fn name(self) -> &'static str {
+        match self {
+            Axis::Roll => "roll",
+            Axis::Pitch => "pitch",
+            Axis::Yaw => "yaw",
+            Axis::North => "north",
+            Axis::East => "east",
+        }
+    }
+
+    /// Whether the term is a force (N) rather than a torque (N·m).
+    pub fn is_force(self) -> bool {
+        matches!(self, Axis::North | Axis::East)
+    }
+
+    /// The unit of the term's amplitude.
+    pub fn unit(self) -> &'static str {
+        if self.is_force() { "N" } else { "N·m" }
+    }
+
+    /// The component of the body-frame torque (roll, pitch, yaw) or of the world-frame force
+    /// (north, east, down) the term adds to.
     fn index(self) -> usize {
         match self {
-            Axis::Roll => 0,
-            Axis::Pitch => 1,
+            Axis::Roll | Axis::North => 0,
+            Axis::Pitch | Axis::East => 1,
             Axis::Yaw => 2,
         }
     }
@@ -90,6 +117,9 @@ pub const TURBULENCE_GRID_PER_CORNER: f64 = 100.0;
 /// 1 ms step, so a thousand cost it about as much as the rest of the step, and a million
 /// would slow `aadc sim` a thousandfold and let `aadc-sitl` fall behind real time.
 pub const MAX_DISTURBANCES: usize = 1000;
+
+/// The farthest from the body's origin a force may act, m: no multirotor is larger.
+pub const MAX_FORCE_ARM_M: f64 = 5.0;
 
 /// The most grid points one turbulence term may take (8 bytes each).
 const TURBULENCE_MAX_POINTS: usize = 4_000_000;
@@ -138,39 +168,40 @@ impl Turbulence {
     }
 }
 
-/// One torque term on the body, N·m about a body axis.
+/// One disturbance term: a torque about a body axis or a force along a world axis.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Disturbance {
     pub axis: Axis,
     pub profile: Profile,
-    /// The sine's peak, the step's level, the turbulence's RMS, N·m.
-    pub amplitude_nm: f64,
+    /// The sine's peak, the step's level, the turbulence's RMS, in the axis's unit
+    /// ([`Axis::unit`]: N·m for a torque, N for a force).
+    pub amplitude: f64,
     pub start_s: f64,
     pub end_s: f64,
 }
 
 impl Disturbance {
-    /// The torque at scenario time `t` (N·m, about `self.axis`).
+    /// The term at scenario time `t`, in the axis's unit.
     pub fn value(&self, t: f64) -> f64 {
         if !(self.start_s <= t && t <= self.end_s) {
             return 0.0;
         }
         match &self.profile {
-            Profile::Step => self.amplitude_nm,
+            Profile::Step => self.amplitude,
             Profile::Sine { period_s } => {
-                self.amplitude_nm * (2.0 * PI * (t - self.start_s) / period_s).sin()
+                self.amplitude * (2.0 * PI * (t - self.start_s) / period_s).sin()
             }
             Profile::Turbulence(turbulence) => {
-                self.amplitude_nm * turbulence.unit_at(t - self.start_s)
+                self.amplitude * turbulence.unit_at(t - self.start_s)
             }
         }
     }
 
-    /// A turbulence term: RMS `rms_nm`, drawn from `seed`, covering `[start_s, end_s]` (but
-    /// generated no further than `horizon_s`, the end of the scenario).
+    /// A turbulence term: RMS `rms` (in the axis's unit), drawn from `seed`, covering
+    /// `[start_s, end_s]` (but generated no further than `horizon_s`, the end of the scenario).
     pub fn turbulence(
         axis: Axis,
-        rms_nm: f64,
+        rms: f64,
         corner_hz: f64,
         seed: u64,
         (start_s, end_s): (f64, f64),
@@ -180,7 +211,7 @@ impl Disturbance {
         Ok(Self {
             axis,
             profile: Profile::Turbulence(Turbulence::new(corner_hz, seed, span_s)?),
-            amplitude_nm: rms_nm,
+            amplitude: rms,
             start_s,
             end_s,
         })
@@ -200,6 +231,10 @@ pub struct Scenario {
     /// Scenario time at which the gripper opens and the payload falls away.
     pub drop_load_at_s: Option<f64>,
     pub disturbances: Vec<Disturbance>,
+    /// Where the force terms act, m in the body frame from its origin (the bare vehicle's
+    /// centre of mass): the centre of pressure of the vehicle's drag. Off the system's centre
+    /// of mass (the arm and payload hang below the origin) a force also turns the vehicle.
+    pub force_at_m: [f64; 3],
     /// The autopilot cascade that flies the vehicle.
     pub controller: Controller,
     /// The simulated vehicle where it differs from the configuration's: the keys of a
@@ -226,13 +261,16 @@ struct ScenarioFile {
     #[serde(default)]
     disturbance: Vec<DisturbanceFile>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    force_at_m: Option<[f64; 3]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     vehicle: Option<toml::Table>,
     #[serde(skip_serializing_if = "Option::is_none")]
     arm: Option<toml::Table>,
 }
 
 /// One `[[disturbance]]`: `amplitude_nm` for a sine (with `period_s`) or a step, `rms_nm`,
-/// `corner_hz` and `seed` for turbulence.
+/// `corner_hz` and `seed` for turbulence; a force term (`axis = "north" | "east"`) takes
+/// `amplitude_n` and `rms_n` instead.
 #[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct DisturbanceFile {
@@ -241,9 +279,13 @@ struct DisturbanceFile {
     #[serde(skip_serializing_if = "Option::is_none")]
     amplitude_nm: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    amplitude_n: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     period_s: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     rms_nm: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    rms_n: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     corner_hz: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -347,6 +389,7 @@ impl Scenario {
                 load_kg: 0.4,
                 drop_load_at_s: Some(10.0),
                 disturbances: vec![],
+                force_at_m: [0.0; 3],
                 controller: Controller::Paper,
                 vehicle: None,
                 arm: None,
@@ -363,18 +406,19 @@ impl Scenario {
                     Disturbance {
                         axis: Axis::Roll,
                         profile: Profile::Sine { period_s: 10.0 },
-                        amplitude_nm: -0.6,
+                        amplitude: -0.6,
                         start_s: 10.0,
                         end_s: 25.0,
                     },
                     Disturbance {
                         axis: Axis::Pitch,
                         profile: Profile::Sine { period_s: 30.0 },
-                        amplitude_nm: 1.2,
+                        amplitude: 1.2,
                         start_s: 5.0,
                         end_s: 20.0,
                     },
                 ],
+                force_at_m: [0.0; 3],
                 controller: Controller::Paper,
                 vehicle: None,
                 arm: None,
@@ -435,6 +479,18 @@ impl Scenario {
             .enumerate()
             .map(|(i, d)| d.validate(i, duration_s))
             .collect::<Result<Vec<_>, _>>()?;
+        let force_at_m = file.force_at_m.unwrap_or_default();
+        if let Some(x) = force_at_m
+            .iter()
+            .find(|x| !(x.is_finite() && x.abs() <= MAX_FORCE_ARM_M))
+        {
+            return Err(field_error(
+                "force_at_m",
+                format!(
+                    "{x} is no point on the vehicle: each coordinate within ±{MAX_FORCE_ARM_M} m of the body's origin"
+                ),
+            ));
+        }
         Ok(Scenario {
             name: file.name,
             duration_s,
@@ -442,6 +498,7 @@ impl Scenario {
             load_kg,
             drop_load_at_s,
             disturbances,
+            force_at_m,
             controller: file.controller.unwrap_or_default(),
             vehicle: file.vehicle,
             arm: file.arm,
@@ -449,16 +506,35 @@ impl Scenario {
     }
 
     /// The disturbance torque on the body (N·m, body frame) at scenario time `t`;
-    /// zero during the pre-roll.
+    /// zero during the pre-roll. The force terms are not in it ([`Scenario::force`]).
     pub fn disturbance(&self, t: f64) -> Vector3<f64> {
-        let mut tau = Vector3::zeros();
+        self.sum(t, false)
+    }
+
+    /// The disturbance force on the vehicle (N, world frame: north, east, down) at scenario
+    /// time `t`, acting at `force_at_m`; zero during the pre-roll.
+    pub fn force(&self, t: f64) -> Vector3<f64> {
+        self.sum(t, true)
+    }
+
+    fn sum(&self, t: f64, forces: bool) -> Vector3<f64> {
+        let mut total = Vector3::zeros();
         if t < 0.0 {
-            return tau;
+            return total;
         }
-        for d in &self.disturbances {
-            tau[d.axis.index()] += d.value(t);
+        for d in self
+            .disturbances
+            .iter()
+            .filter(|d| d.axis.is_force() == forces)
+        {
+            total[d.axis.index()] += d.value(t);
         }
-        tau
+        total
+    }
+
+    /// Whether any term is a force.
+    pub fn has_forces(&self) -> bool {
+        self.disturbances.iter().any(|d| d.axis.is_force())
     }
 
     /// The scenario in the file format [`Scenario::from_toml`] reads back to the same scenario.
@@ -471,6 +547,7 @@ impl Scenario {
             drop_load_at_s: self.drop_load_at_s,
             controller: (self.controller != Controller::Paper).then_some(self.controller),
             disturbance: self.disturbances.iter().map(DisturbanceFile::of).collect(),
+            force_at_m: (self.force_at_m != [0.0; 3]).then_some(self.force_at_m),
             vehicle: self.vehicle.clone(),
             arm: self.arm.clone(),
         };
@@ -484,6 +561,24 @@ impl Scenario {
 }
 
 impl DisturbanceFile {
+    /// The amplitude and RMS fields in the axis's unit, and the two of the other unit, which
+    /// the term must not have: (name, value) pairs.
+    #[allow(clippy::type_complexity)]
+    fn unit_fields(
+        &self,
+    ) -> (
+        [(&'static str, Option<f64>); 2],
+        [(&'static str, Option<f64>); 2],
+    ) {
+        let torque = [("amplitude_nm", self.amplitude_nm), ("rms_nm", self.rms_nm)];
+        let force = [("amplitude_n", self.amplitude_n), ("rms_n", self.rms_n)];
+        if self.axis.is_force() {
+            (force, torque)
+        } else {
+            (torque, force)
+        }
+    }
+
     /// `horizon_s`: the scenario's end, as far as a turbulence term is generated.
     fn validate(&self, i: usize, horizon_s: f64) -> Result<Disturbance, ScenarioError> {
         let name = |f: &str| format!("disturbance[{i}].{f}");
@@ -501,6 +596,20 @@ impl DisturbanceFile {
                 Ok(())
             }
         };
+        let ([(amplitude_key, amplitude), (rms_key, rms)], other_unit) = self.unit_fields();
+        for (key, value) in other_unit {
+            if value.is_some() {
+                let (what, unit) = if self.axis.is_force() {
+                    ("a force", "amplitude_n / rms_n, in N")
+                } else {
+                    ("a torque", "amplitude_nm / rms_nm, in N·m")
+                };
+                return Err(field_error(
+                    name(key),
+                    format!("axis = \"{}\" is {what}: give {unit}", self.axis.name()),
+                ));
+            }
+        }
         let start_s = finite(&name("start_s"), self.start_s)?;
         let end_s = finite(&name("end_s"), self.end_s)?;
         if end_s < start_s {
@@ -513,15 +622,15 @@ impl DisturbanceFile {
             forbid("period_s", self.period_s.is_some())?;
         }
         if self.kind == Kind::Turbulence {
-            forbid("amplitude_nm", self.amplitude_nm.is_some())?;
-            let rms_nm = non_negative(&name("rms_nm"), required("rms_nm", self.rms_nm)?)?;
+            forbid(amplitude_key, amplitude.is_some())?;
+            let rms = non_negative(&name(rms_key), required(rms_key, rms)?)?;
             let corner_hz = positive(&name("corner_hz"), required("corner_hz", self.corner_hz)?)?;
             let seed = self
                 .seed
                 .ok_or_else(|| field_error(name("seed"), "required for kind = \"turbulence\""))?;
             return Disturbance::turbulence(
                 self.axis,
-                rms_nm,
+                rms,
                 corner_hz,
                 seed,
                 (start_s, end_s),
@@ -529,13 +638,10 @@ impl DisturbanceFile {
             )
             .map_err(|problem| field_error(name("corner_hz"), problem));
         }
-        forbid("rms_nm", self.rms_nm.is_some())?;
+        forbid(rms_key, rms.is_some())?;
         forbid("corner_hz", self.corner_hz.is_some())?;
         forbid("seed", self.seed.is_some())?;
-        let amplitude_nm = finite(
-            &name("amplitude_nm"),
-            required("amplitude_nm", self.amplitude_nm)?,
-        )?;
+        let amplitude = finite(&name(amplitude_key), required(amplitude_key, amplitude)?)?;
         let profile = match self.kind {
             Kind::Sine => Profile::Sine {
                 period_s: positive(&name("period_s"), required("period_s", self.period_s)?)?,
@@ -545,7 +651,7 @@ impl DisturbanceFile {
         Ok(Disturbance {
             axis: self.axis,
             profile,
-            amplitude_nm,
+            amplitude,
             start_s,
             end_s,
         })
@@ -559,12 +665,18 @@ impl DisturbanceFile {
             Profile::Turbulence(t) => (Kind::Turbulence, None, Some(t.corner_hz), Some(t.seed)),
         };
         let turbulent = kind == Kind::Turbulence;
+        let force = d.axis.is_force();
+        let level = |turbulence: bool, is_force: bool| {
+            (turbulent == turbulence && force == is_force).then_some(d.amplitude)
+        };
         Self {
             axis: d.axis,
             kind,
-            amplitude_nm: (!turbulent).then_some(d.amplitude_nm),
+            amplitude_nm: level(false, false),
+            amplitude_n: level(false, true),
             period_s,
-            rms_nm: turbulent.then_some(d.amplitude_nm),
+            rms_nm: level(true, false),
+            rms_n: level(true, true),
             corner_hz,
             seed,
             start_s: d.start_s,
@@ -821,6 +933,85 @@ end_s = 2000.0
             assert_eq!(Scenario::from_toml(&text).unwrap(), s, "{text}");
         }
         assert!(turbulent().to_toml().contains("kind = \"turbulence\""));
+    }
+
+    const WINDY: &str = r#"
+name = "windy"
+duration_s = 30.0
+load_kg = 0.0
+force_at_m = [0.0, 0.0, -0.05]
+[[disturbance]]
+axis = "north"
+kind = "step"
+amplitude_n = 2.5
+start_s = 1.0
+end_s = 20.0
+[[disturbance]]
+axis = "east"
+kind = "turbulence"
+rms_n = 1.0
+corner_hz = 0.3
+seed = 4
+start_s = 0.0
+end_s = 30.0
+[[disturbance]]
+axis = "roll"
+kind = "step"
+amplitude_nm = 0.2
+start_s = 0.0
+end_s = 30.0
+"#;
+
+    #[test]
+    fn force_terms_are_forces_and_torque_terms_torques() {
+        let s = Scenario::from_toml(WINDY).unwrap();
+        assert_eq!(s.force_at_m, [0.0, 0.0, -0.05]);
+        assert!(s.has_forces());
+        assert_eq!(s.disturbance(5.0), Vector3::new(0.2, 0.0, 0.0));
+        let f = s.force(5.0);
+        assert_eq!((f.x, f.z), (2.5, 0.0));
+        assert!(f.y != 0.0 && f.y.abs() < 6.0, "{f}");
+        assert_eq!(s.force(25.0).x, 0.0);
+        assert_eq!(s.force(-1.0), Vector3::zeros());
+        let text = s.to_toml();
+        assert!(
+            text.contains("amplitude_n = 2.5") && text.contains("rms_n = 1.0"),
+            "{text}"
+        );
+        assert_eq!(Scenario::from_toml(&text).unwrap(), s);
+        assert!(!Scenario::builtin("sim2").unwrap().has_forces());
+    }
+
+    #[test]
+    fn a_force_term_takes_newtons_and_a_torque_term_newton_metres() {
+        let term = |axis: &str, level: &str| {
+            format!(
+                "name = \"a\"\nduration_s = 10.0\nload_kg = 0.0\n[[disturbance]]\naxis = \"{axis}\"\n\
+                 kind = \"step\"\n{level}\nstart_s = 0.0\nend_s = 1.0\n"
+            )
+        };
+        let err = Scenario::from_toml(&term("east", "amplitude_nm = 1.0")).unwrap_err();
+        assert!(
+            err.to_string().contains("disturbance[0].amplitude_nm")
+                && err.to_string().contains("give amplitude_n / rms_n, in N"),
+            "{err}"
+        );
+        let err = Scenario::from_toml(&term("pitch", "amplitude_n = 1.0")).unwrap_err();
+        assert!(
+            err.to_string().contains("disturbance[0].amplitude_n`")
+                && err.to_string().contains("is a torque"),
+            "{err}"
+        );
+        assert_eq!(
+            field_of(&term("north", "")),
+            "disturbance[0].amplitude_n",
+            "a force step needs its level"
+        );
+        for bad in ["[0.0, 0.0, 6.0]", "[nan, 0.0, 0.0]"] {
+            let text =
+                format!("name = \"a\"\nduration_s = 10.0\nload_kg = 0.0\nforce_at_m = {bad}\n");
+            assert_eq!(field_of(&text), "force_at_m", "{bad}");
+        }
     }
 
     #[test]

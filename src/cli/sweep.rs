@@ -25,7 +25,8 @@ in any campaign size, shard or thread count. A family draws, all uniform and ind
 `disturbances` terms (an integer range), each on an axis of `axes`, of a kind of `kinds`
 (repeat an entry to weight it): `sine` (peak in ±`amplitude_nm`, period in `period_s`),
 `step` (level in ±`amplitude_nm`), `turbulence` (RMS in `rms_nm`, corner in `corner_hz`);
-each active from a start in [0, duration_s - min_active_s] to an end in
+on the force axes `north` and `east` (the wind's drag, at `force_at_m` in the body frame) the
+same with `amplitude_n` and `rms_n`, in N; each active from a start in [0, duration_s - min_active_s] to an end in
 [start + min_active_s, duration_s]; a payload of `payload_kg` (a list), released with
 probability `drop_probability` at a time in `drop_at_s`. Cases whose no-swing peak offset is
 below `min_no_swing_offset_m` (nothing to win, e.g. yaw alone) are counted, left out; cases
@@ -39,8 +40,10 @@ carries them as its [vehicle] and [arm] tables.
 
 Built-in families: `random` (1-4 sines of period 4-30 s and steps on roll/pitch/yaw, up to
 0.8 N·m each; payload 0/0.2/0.4 kg, dropped in a third of the flights with one; 30 s after
-20 s settling) and `turbulence` (1-3 turbulence terms, RMS 0.05-0.3 N·m, corner 0.1-1 Hz, on
-for at least 10 s). `--family FILE` reads a TOML of the same keys (missing keys: `random`'s);
+20 s settling), `turbulence` (1-3 turbulence terms, RMS 0.05-0.3 N·m, corner 0.1-1 Hz, on
+for at least 10 s) and `wind` (1-3 horizontal forces, north or east, at the body's origin,
+the bare vehicle's centre of mass: sines and steps of 0.5-4 N, turbulence of 0.3-2 N RMS).
+`--family FILE` reads a TOML of the same keys (missing keys: `random`'s);
 `aadc sweep --print-family NAME` prints one to start from.
 
 Across machines: `--shard K/N` flies the cases i with i mod N = K (0 <= K < N) and writes
@@ -86,7 +89,7 @@ pub struct MergeArgs {
 
 #[derive(Debug, clap::Args)]
 pub struct CampaignArgs {
-    /// A built-in family (`random`, `turbulence`) or a family TOML file.
+    /// A built-in family (`random`, `turbulence`, `wind`) or a family TOML file.
     #[arg(
         long,
         value_name = "NAME|FILE",

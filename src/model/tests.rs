@@ -227,7 +227,7 @@ fn momentum_matches_the_sitl_plant_reaction() {
             h,
             &[0.0; sitl::rotors::MAX_ROTORS],
             &state_at(k as f64 * h),
-            nalgebra::Vector3::zeros(),
+            sitl::plant::ExternalLoad::default(),
         );
     }
     let mid = state_at(steps as f64 * h);

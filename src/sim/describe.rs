@@ -2,15 +2,7 @@
 
 use std::fmt::Write as _;
 
-use sitl::scenario::{Axis, Profile, Scenario};
-
-fn axis_name(axis: Axis) -> &'static str {
-    match axis {
-        Axis::Roll => "roll",
-        Axis::Pitch => "pitch",
-        Axis::Yaw => "yaw",
-    }
-}
+use sitl::scenario::{Disturbance, Profile, Scenario};
 
 pub fn describe(s: &Scenario) -> String {
     let mut out = String::new();
@@ -25,30 +17,53 @@ pub fn describe(s: &Scenario) -> String {
             "The gripper opens at t = {t} s and the payload falls free."
         );
     }
-    if !s.disturbances.is_empty() {
+    let torques: Vec<_> = s
+        .disturbances
+        .iter()
+        .filter(|d| !d.axis.is_force())
+        .collect();
+    let forces: Vec<_> = s
+        .disturbances
+        .iter()
+        .filter(|d| d.axis.is_force())
+        .collect();
+    if !torques.is_empty() {
         let _ = writeln!(out, "\nDisturbance torques on the body:\n");
+        list_terms(&mut out, &torques);
     }
-    for d in &s.disturbances {
+    if !forces.is_empty() {
+        let [x, y, z] = s.force_at_m;
+        let _ = writeln!(
+            out,
+            "\nDisturbance forces on the vehicle (world frame), at ({x}, {y}, {z}) m in the body frame:\n"
+        );
+        list_terms(&mut out, &forces);
+    }
+    out
+}
+
+fn list_terms(out: &mut String, terms: &[&Disturbance]) {
+    for d in terms {
+        let unit = d.axis.unit();
         let shape = match &d.profile {
             Profile::Sine { period_s } => format!(
-                "{} sin(2π (t − {}) / {period_s}) N·m",
-                d.amplitude_nm, d.start_s
+                "{} sin(2π (t − {}) / {period_s}) {unit}",
+                d.amplitude, d.start_s
             ),
-            Profile::Step => format!("{} N·m", d.amplitude_nm),
+            Profile::Step => format!("{} {unit}", d.amplitude),
             Profile::Turbulence(t) => format!(
-                "turbulence of RMS {} N·m, corner {} Hz (seed {})",
-                d.amplitude_nm, t.corner_hz, t.seed
+                "turbulence of RMS {} {unit}, corner {} Hz (seed {})",
+                d.amplitude, t.corner_hz, t.seed
             ),
         };
         let _ = writeln!(
             out,
             "- {}: {shape} for {} ≤ t ≤ {} s",
-            axis_name(d.axis),
+            d.axis.name(),
             d.start_s,
             d.end_s
         );
     }
-    out
 }
 
 #[cfg(test)]

@@ -35,6 +35,8 @@ pub struct ScenarioSummary {
     pub duration_s: f64,
     /// Markdown lines describing it.
     pub description: String,
+    /// Whether it has force terms (not in the trace's disturbance torque).
+    pub has_forces: bool,
 }
 
 impl ScenarioSummary {
@@ -44,6 +46,7 @@ impl ScenarioSummary {
             name: scenario.name.clone(),
             duration_s: scenario.duration_s,
             description: super::describe::describe(scenario),
+            has_forces: scenario.has_forces(),
         }
     }
 }
@@ -165,6 +168,7 @@ pub fn write(
     let text = report::render(&ReportInput {
         command: command.to_string(),
         scenario_description: scenario.description.clone(),
+        has_forces: scenario.has_forces,
         runs: runs
             .iter()
             .zip(&metrics)

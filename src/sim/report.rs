@@ -23,6 +23,8 @@ pub struct ReportInput<'a> {
     pub command: String,
     /// A few lines describing the scenario (markdown).
     pub scenario_description: String,
+    /// Whether the scenario has force terms, whose moment the disturbance rows leave out.
+    pub has_forces: bool,
     /// One run, or no-swing then AADC.
     pub runs: Vec<ReportRun<'a>>,
     pub comparison: Option<&'a Comparison>,
@@ -123,7 +125,7 @@ fn peak_roll_pitch(rows: &[&TraceRow], f: impl Fn(&TraceRow) -> [f64; 2]) -> f64
 
 /// How much of the true disturbance the commanded swing cancelled: the numbers that show
 /// whether a missed target is the arm's authority or the controller.
-fn authority(out: &mut String, run: &ReportRun<'_>) {
+fn authority(out: &mut String, run: &ReportRun<'_>, has_forces: bool) {
     let rows = measured(run);
     if rows.is_empty() {
         return;
@@ -147,6 +149,14 @@ fn authority(out: &mut String, run: &ReportRun<'_>) {
         out,
         "\n## Disturbance against the arm (aadc run, roll/pitch, N·m)\n"
     );
+    if has_forces {
+        let _ = writeln!(
+            out,
+            "The scenario's forces are not in the disturbance rows: their moment depends on \
+             where the vehicle's centre of mass is, which the arm moves; the observer's \
+             estimate includes it.\n"
+        );
+    }
     let _ = writeln!(out, "| | peak | RMS |\n|---|---|---|");
     for (label, f) in [
         (
@@ -286,7 +296,7 @@ pub fn render(input: &ReportInput<'_>) -> String {
         }
     }
     if let Some(aadc) = input.runs.iter().find(|r| r.metrics.mode == "aadc") {
-        authority(&mut out, aadc);
+        authority(&mut out, aadc, input.has_forces);
     }
     effort(&mut out, input);
     if !input.figures.is_empty() {
@@ -337,6 +347,7 @@ mod tests {
         let text = render(&ReportInput {
             command: "aadc sim --scenario sim2 --mode compare --out x".into(),
             scenario_description: "test".into(),
+            has_forces: false,
             runs: vec![
                 ReportRun {
                     metrics: &ns,

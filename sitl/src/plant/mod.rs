@@ -128,7 +128,34 @@ pub struct Plant {
     load_kg: f64,
     /// Inputs of the last step, held for sensor evaluation.
     rotor_cmd: PerRotor,
-    disturbance: V3,
+    disturbance: ExternalLoad,
+}
+
+/// What acts on the vehicle from outside besides gravity: the scenario's disturbance torque
+/// (body frame) and force (world frame, at a point of the body: the wind's drag).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ExternalLoad {
+    pub torque_body_nm: V3,
+    pub force_world_n: V3,
+    /// Where the force acts, from B's origin in B, m.
+    pub force_at_body_m: V3,
+}
+
+impl ExternalLoad {
+    /// A torque alone.
+    pub fn torque(torque_body_nm: V3) -> Self {
+        Self {
+            torque_body_nm,
+            ..Self::default()
+        }
+    }
+
+    /// The force (in B) and the moment about B's origin, for a body at attitude `rot`.
+    fn wrench_body(&self, rot: &M3) -> (V3, V3) {
+        let force_b = rot.tr_mul(&self.force_world_n);
+        let moment = self.torque_body_nm + self.force_at_body_m.cross(&force_b);
+        (force_b, moment)
+    }
 }
 
 impl Plant {
@@ -146,7 +173,7 @@ impl Plant {
             joints,
             load_kg,
             rotor_cmd: [0.0; MAX_ROTORS],
-            disturbance: V3::zeros(),
+            disturbance: ExternalLoad::default(),
         }
     }
 
@@ -196,8 +223,15 @@ impl Plant {
 
     /// Advances by `h` seconds. Rotor commands are held over the step (the
     /// motors lag behind them); the joints move from their present state to
-    /// `joints_end` along a quintic; the disturbance torque (body frame) is held.
-    pub fn step(&mut self, h: f64, rotor_cmd: &PerRotor, joints_end: &JointState, disturbance: V3) {
+    /// `joints_end` along a quintic; the external load is held (its force keeps its world
+    /// direction as the body turns).
+    pub fn step(
+        &mut self,
+        h: f64,
+        rotor_cmd: &PerRotor,
+        joints_end: &JointState,
+        disturbance: ExternalLoad,
+    ) {
         let cmd = self.params.rotors.commands(rotor_cmd);
         let path = JointPath::new(&self.joints, joints_end, h);
         let decay_half = (-0.5 * h / self.params.rotors.tau_s).exp();
@@ -255,7 +289,7 @@ impl Plant {
         y: &BodyState,
         speeds: &PerRotor,
         frame: &ArmFrame,
-        dist: &V3,
+        dist: &ExternalLoad,
     ) -> BodyState {
         let rot = y.rotation();
         let (lin_body, ang) = self.accelerations(y, &rot, speeds, frame, dist);
@@ -269,7 +303,7 @@ impl Plant {
         rot: &M3,
         speeds: &PerRotor,
         frame: &ArmFrame,
-        dist: &V3,
+        dist: &ExternalLoad,
     ) -> (V3, V3) {
         let p = &self.params;
         let w = y.rate;
@@ -297,9 +331,10 @@ impl Plant {
         }
 
         let (f_rot, t_rot) = p.rotors.wrench(speeds);
+        let (f_ext, t_ext) = dist.wrench_body(rot);
         let (mass, s) = (frame.mass, &frame.first_moment);
-        let rhs_f = f_rot + mass * g_b - f_bias;
-        let rhs_t = t_rot + s.cross(&g_b) + dist - t_bias;
+        let rhs_f = f_rot + f_ext + mass * g_b - f_bias;
+        let rhs_t = t_rot + s.cross(&g_b) + t_ext - t_bias;
         let ang = frame.inertia_com_inv * (rhs_t - s.cross(&rhs_f) / mass);
         let lin = (rhs_f + s.cross(&ang)) / mass;
         (lin, ang)

@@ -103,7 +103,7 @@ fn momenta_and_com_conserved_while_the_arm_swings_fast() {
     let offset0 = plant.body().position - start.com;
     for k in 1..=steps {
         let t = k as f64 * H;
-        plant.step(H, &[0.0; MAX_ROTORS], &swing(t), V3::zeros());
+        plant.step(H, &[0.0; MAX_ROTORS], &swing(t), ExternalLoad::default());
         if k % 50 == 0 {
             let now = invariants(&plant);
             worst_p = worst_p.max((now.p - start.p).norm() / start.p.norm());
@@ -128,6 +128,53 @@ fn momenta_and_com_conserved_while_the_arm_swings_fast() {
     );
 }
 
+/// The momentum theorem for an external force: a constant world-frame force at a point off
+/// the body's origin, the arm swinging and the body tumbling, no gravity, rotors off. The
+/// linear momentum must grow by F·T and the angular momentum about the NED origin by the
+/// integral of the point's world position × F (the point tracked from the body's state).
+#[test]
+fn an_external_force_changes_the_momenta_as_newton_says() {
+    let params = PlantParams {
+        gravity: 0.0,
+        ..PlantParams::default()
+    };
+    let mut plant = Plant::new(params, swing(0.0), 0.4);
+    plant.set_body(tumbling_body());
+    let load = ExternalLoad {
+        torque_body_nm: V3::zeros(),
+        force_world_n: V3::new(3.0, -2.0, 1.0),
+        force_at_body_m: V3::new(0.05, -0.1, 0.2),
+    };
+    let start = invariants(&plant);
+    let point = |plant: &Plant| {
+        let b = plant.body();
+        b.position + UnitQuaternion::new_normalize(b.attitude) * load.force_at_body_m
+    };
+    let mut impulse_moment = V3::zeros();
+    let steps = 3000;
+    for k in 1..=steps {
+        let before = point(&plant).cross(&load.force_world_n);
+        plant.step(H, &[0.0; MAX_ROTORS], &swing(k as f64 * H), load);
+        impulse_moment += 0.5 * H * (before + point(&plant).cross(&load.force_world_n));
+    }
+    let end = invariants(&plant);
+    let t = steps as f64 * H;
+    let dp = end.p - start.p;
+    let dh = end.h - start.h;
+    assert!(
+        (dp - load.force_world_n * t).norm() <= 1e-6 * dp.norm(),
+        "linear momentum changed by {dp}, F·T = {}",
+        load.force_world_n * t
+    );
+    assert!(
+        (dh - impulse_moment).norm() <= 1e-4 * impulse_moment.norm(),
+        "angular momentum changed by {dh}, the force's moment gave {impulse_moment}"
+    );
+    // The point of application matters: at the origin the moment would differ.
+    let at_origin = V3::new(1.0, -2.0, -10.0).cross(&load.force_world_n) * t;
+    assert!((dh - at_origin).norm() > 1e-2, "{dh} vs {at_origin}");
+}
+
 #[test]
 fn energy_conserved_with_rotors_off_and_joints_locked() {
     let pose = JointState {
@@ -142,7 +189,7 @@ fn energy_conserved_with_rotors_off_and_joints_locked() {
     let mut worst = 0.0f64;
     let mut max_kinetic = start.kinetic;
     for k in 1..=5000 {
-        plant.step(H, &[0.0; MAX_ROTORS], &pose, V3::zeros());
+        plant.step(H, &[0.0; MAX_ROTORS], &pose, ExternalLoad::default());
         if k % 50 == 0 {
             let now = invariants(&plant);
             max_kinetic = max_kinetic.max(now.kinetic);
@@ -190,7 +237,7 @@ fn steady_gravity_torque_is_the_hover_torque() {
         // The disturbance torque cancels method.md's hover torque exactly:
         // the vehicle must then stay at rest.
         let tau = hover_torque(&plant, pose, load);
-        plant.step(H, &[hover; MAX_ROTORS], pose, -tau);
+        plant.step(H, &[hover; MAX_ROTORS], pose, ExternalLoad::torque(-tau));
         let (lin, ang) = plant.current_accelerations();
         assert!(
             lin.norm() < 1e-9,
@@ -202,7 +249,7 @@ fn steady_gravity_torque_is_the_hover_torque() {
         );
         assert!(plant.body().rate.norm() < 1e-12);
         // Without that torque the vehicle does tip: the check is not vacuous.
-        plant.step(H, &[hover; MAX_ROTORS], pose, V3::zeros());
+        plant.step(H, &[hover; MAX_ROTORS], pose, ExternalLoad::default());
         let (_, ang) = plant.current_accelerations();
         assert!(ang.norm() > 1e-3);
     }
@@ -226,7 +273,7 @@ fn rotors_follow_a_first_order_lag_and_the_speed_limit() {
     let mut plant = Plant::new(PlantParams::default(), JointState::default(), 0.0);
     let cmd = [2000.0, 500.0, 500.0, 500.0, 500.0, f64::NAN, 700.0, 700.0];
     for _ in 0..20 {
-        plant.step(H, &cmd, &JointState::default(), V3::zeros());
+        plant.step(H, &cmd, &JointState::default(), ExternalLoad::default());
     }
     let s = plant.rotor_speeds();
     // After one time constant (20 ms): 1 - e^-1 of the way.

@@ -12,6 +12,8 @@
 //!   - `sine`: amplitude magnitude in `amplitude_nm`, random sign, period in `period_s`;
 //!   - `step`: level magnitude in `amplitude_nm`, random sign;
 //!   - `turbulence`: RMS in `rms_nm`, corner in `corner_hz`, its own seed;
+//!   - on a force axis (`north`, `east`: the wind's drag, acting at `force_at_m`) the same
+//!     with `amplitude_n` and `rms_n`, in N;
 //!   - active from a start uniform in `[0, duration_s − min_active_s]` to an end uniform in
 //!     `[start + min_active_s, duration_s]`;
 //! - a payload of `payload_kg` (a list); with a payload, with probability `drop_probability`
@@ -58,6 +60,12 @@ pub struct Family {
     pub period_s: [f64; 2],
     /// A turbulence term's RMS, N·m.
     pub rms_nm: [f64; 2],
+    /// A force term's sine peak or step level, N.
+    pub amplitude_n: [f64; 2],
+    /// A force term's turbulence RMS, N.
+    pub rms_n: [f64; 2],
+    /// Where the force terms act, m from the body's origin in the body frame.
+    pub force_at_m: [f64; 3],
     pub corner_hz: [f64; 2],
     /// The shortest a term is active.
     pub min_active_s: f64,
@@ -90,6 +98,9 @@ impl Default for Family {
             amplitude_nm: [0.1, 0.8],
             period_s: [4.0, 30.0],
             rms_nm: [0.05, 0.3],
+            amplitude_n: [0.5, 4.0],
+            rms_n: [0.3, 2.0],
+            force_at_m: [0.0; 3],
             corner_hz: [0.1, 1.0],
             min_active_s: 3.0,
             payload_kg: vec![0.0, 0.2, 0.4],
@@ -104,12 +115,16 @@ impl Default for Family {
 }
 
 /// The built-in families' names, for `--family NAME`.
-pub const PRESETS: [&str; 2] = ["random", "turbulence"];
+pub const PRESETS: [&str; 3] = ["random", "turbulence", "wind"];
 
 impl Family {
-    /// A built-in family: `random` (the default) or `turbulence`: 1-3 turbulence terms on
+    /// A built-in family: `random` (the default); `turbulence`: 1-3 turbulence terms on
     /// roll, pitch and yaw (RMS 0.05-0.3 N·m, corner 0.1-1 Hz), each on for at least 10 s,
-    /// with the same payloads and drops.
+    /// with the same payloads and drops; `wind`: 1-3 horizontal forces at the body's origin
+    /// (the bare vehicle's centre of mass), north or east, sines and steps of 0.5-4 N and
+    /// turbulence of 0.3-2 N RMS, the same payloads and drops: the wind's drag, which the
+    /// autopilot answers by tilting, and which turns the vehicle too, the arm's mass hanging
+    /// below the origin.
     pub fn preset(name: &str) -> Option<Family> {
         match name {
             "random" => Some(Family::default()),
@@ -118,6 +133,13 @@ impl Family {
                 disturbances: [1, 3],
                 kinds: vec![Kind::Turbulence],
                 min_active_s: 10.0,
+                ..Family::default()
+            }),
+            "wind" => Some(Family {
+                name: "wind".into(),
+                disturbances: [1, 3],
+                axes: vec![Axis::North, Axis::East],
+                kinds: vec![Kind::Sine, Kind::Step, Kind::Turbulence],
                 ..Family::default()
             }),
             _ => None,
@@ -187,6 +209,16 @@ impl Family {
         range("amplitude_nm", self.amplitude_nm, 0.0)?;
         range("period_s", self.period_s, f64::MIN_POSITIVE)?;
         range("rms_nm", self.rms_nm, 0.0)?;
+        range("amplitude_n", self.amplitude_n, 0.0)?;
+        range("rms_n", self.rms_n, 0.0)?;
+        anyhow::ensure!(
+            self.force_at_m
+                .iter()
+                .all(|x| x.is_finite() && x.abs() <= sitl::scenario::MAX_FORCE_ARM_M),
+            "`force_at_m` = {:?}: expected each coordinate within ±{} m",
+            self.force_at_m,
+            sitl::scenario::MAX_FORCE_ARM_M
+        );
         range("corner_hz", self.corner_hz, f64::MIN_POSITIVE)?;
         anyhow::ensure!(
             self.min_active_s.is_finite()
@@ -285,6 +317,7 @@ impl Family {
             load_kg,
             drop_load_at_s,
             disturbances,
+            force_at_m: self.force_at_m,
             controller: Controller::default(),
             vehicle: None,
             arm: None,
@@ -304,15 +337,20 @@ impl Family {
                 -magnitude
             }
         };
+        let (amplitude_range, rms_range) = if axis.is_force() {
+            (self.amplitude_n, self.rms_n)
+        } else {
+            (self.amplitude_nm, self.rms_nm)
+        };
         match kind {
             Kind::Sine => {
-                let amplitude_nm = signed(rng, self.amplitude_nm);
+                let amplitude = signed(rng, amplitude_range);
                 Disturbance {
                     axis,
                     profile: Profile::Sine {
                         period_s: uniform(rng, self.period_s),
                     },
-                    amplitude_nm,
+                    amplitude,
                     start_s,
                     end_s,
                 }
@@ -320,17 +358,17 @@ impl Family {
             Kind::Step => Disturbance {
                 axis,
                 profile: Profile::Step,
-                amplitude_nm: signed(rng, self.amplitude_nm),
+                amplitude: signed(rng, amplitude_range),
                 start_s,
                 end_s,
             },
             Kind::Turbulence => {
-                let rms_nm = uniform(rng, self.rms_nm);
+                let rms = uniform(rng, rms_range);
                 let corner_hz = uniform(rng, self.corner_hz);
                 let seed = rng.random::<u64>() >> 1;
                 Disturbance::turbulence(
                     axis,
-                    rms_nm,
+                    rms,
                     corner_hz,
                     seed,
                     (start_s, end_s),
@@ -383,7 +421,7 @@ mod tests {
                 drops += 1;
             }
             for d in &s.disturbances {
-                assert!((0.1..=0.8).contains(&d.amplitude_nm.abs()), "{d:?}");
+                assert!((0.1..=0.8).contains(&d.amplitude.abs()), "{d:?}");
                 assert!(d.start_s >= 0.0 && d.end_s <= 30.0);
                 assert!(d.end_s - d.start_s >= 3.0 - 1e-12);
                 match d.profile {
@@ -399,6 +437,36 @@ mod tests {
         assert!(counts[1..].iter().all(|&c| c > 60), "{counts:?}");
         // A third of the two thirds with a payload.
         assert!((50..130).contains(&drops), "{drops}");
+    }
+
+    #[test]
+    fn the_wind_family_draws_forces_only() {
+        let f = Family::preset("wind").unwrap();
+        let (mut sines, mut steps, mut gusts) = (0, 0, 0);
+        for i in 0..200 {
+            let s = f.draw(3, i);
+            assert!(!s.disturbances.is_empty() && s.disturbances.len() <= 3);
+            assert_eq!(s.disturbance(10.0), nalgebra::Vector3::zeros());
+            for d in &s.disturbances {
+                assert!(d.axis.is_force(), "{d:?}");
+                match d.profile {
+                    Profile::Sine { .. } => sines += 1,
+                    Profile::Step => steps += 1,
+                    Profile::Turbulence(_) => gusts += 1,
+                }
+                let range = if matches!(d.profile, Profile::Turbulence(_)) {
+                    0.3..=2.0
+                } else {
+                    0.5..=4.0
+                };
+                assert!(range.contains(&d.amplitude.abs()), "{d:?}");
+            }
+            assert_eq!(Scenario::from_toml(&s.to_toml()).unwrap(), s);
+        }
+        assert!(
+            sines > 50 && steps > 50 && gusts > 50,
+            "{sines} {steps} {gusts}"
+        );
     }
 
     #[test]

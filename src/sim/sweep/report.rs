@@ -199,7 +199,7 @@ fn by_timescale(out: &mut String, cases: &[Case]) {
         return;
     }
     out.push_str(
-        "## By the disturbance's timescale\n\nThe scored cases grouped by the roll/pitch term of the largest RMS torque in each: a sine's period, a turbulence term's 1 / corner_hz, or a step. The arm answers a torque about 0.45 s late: below a period of about 3 s it cancels little, below 2 s it adds (README, \"Where the swing cannot help\").\n\n",
+        "## By the disturbance's timescale\n\nThe scored cases grouped by the roll/pitch term of the largest RMS torque in each (without one, the force term of the largest RMS force): a sine's period, a turbulence term's 1 / corner_hz, or a step. The arm answers a torque about 0.45 s late: below a period of about 3 s it cancels little, below 2 s it adds (README, \"Where the swing cannot help\").\n\n",
     );
     out.push_str(
         "| dominant term | cases | max offset: median | p90 | worst | worse than no swing |\n",

@@ -8,7 +8,7 @@
 //! torque: a sine's period, a turbulence term's `1 / corner_hz`; steps apart), so a user can
 //! read off the band their own job's torques fall in.
 
-use sitl::scenario::{Axis, Profile, Scenario};
+use sitl::scenario::{Axis, Disturbance, Profile, Scenario};
 
 use super::Case;
 use super::stats::Distribution;
@@ -35,21 +35,29 @@ impl Pace {
 }
 
 /// The pace of `scenario`'s roll/pitch term of the largest RMS torque (a sine's peak over
-/// √2, a step's level, a turbulence term's RMS); `None` without a roll or pitch term.
+/// √2, a step's level, a turbulence term's RMS); in a scenario without one, of its force term
+/// of the largest RMS force (the wind tilts the vehicle as a torque would); `None` without
+/// either.
 pub fn dominant_pace(scenario: &Scenario) -> Option<Pace> {
-    scenario
-        .disturbances
-        .iter()
-        .filter(|d| d.axis != Axis::Yaw)
-        .map(|d| match &d.profile {
-            Profile::Sine { period_s } => {
-                (d.amplitude_nm.abs() / 2f64.sqrt(), Pace::Sine(*period_s))
-            }
-            Profile::Step => (d.amplitude_nm.abs(), Pace::Step),
-            Profile::Turbulence(t) => (d.amplitude_nm.abs(), Pace::Turbulence(1.0 / t.corner_hz)),
-        })
-        .max_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|(_, pace)| pace)
+    let largest = |terms: &mut dyn Iterator<Item = &Disturbance>| {
+        terms
+            .map(|d| match &d.profile {
+                Profile::Sine { period_s } => {
+                    (d.amplitude.abs() / 2f64.sqrt(), Pace::Sine(*period_s))
+                }
+                Profile::Step => (d.amplitude.abs(), Pace::Step),
+                Profile::Turbulence(t) => (d.amplitude.abs(), Pace::Turbulence(1.0 / t.corner_hz)),
+            })
+            .max_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|(_, pace)| pace)
+    };
+    let terms = &scenario.disturbances;
+    largest(
+        &mut terms
+            .iter()
+            .filter(|d| matches!(d.axis, Axis::Roll | Axis::Pitch)),
+    )
+    .or_else(|| largest(&mut terms.iter().filter(|d| d.axis.is_force())))
 }
 
 /// Each case with the pace of its scenario ([`dominant_pace`]; `None` for a scenario that
@@ -124,7 +132,7 @@ pub fn rows(paces: &[(Option<Pace>, &Case)]) -> Vec<Row> {
             .collect(),
     ));
     groups.push((
-        "no roll/pitch term (yaw, a payload drop)".into(),
+        "no roll/pitch torque or force term (yaw, a payload drop)".into(),
         paces
             .iter()
             .filter(|(p, _)| p.is_none())
@@ -195,6 +203,27 @@ mod tests {
         );
         assert_eq!(pace_of(&sine("yaw", 0.8, 1.0)), None);
         assert_eq!(pace_of(""), None);
+        // Without a roll/pitch torque the largest force leads; with one, the torque does.
+        let wind = |axis, peak: f64, period: f64| {
+            term(
+                axis,
+                "sine",
+                &format!("amplitude_n = {peak}\nperiod_s = {period}"),
+            )
+        };
+        let force_step = term("east", "step", "amplitude_n = 1.0");
+        assert_eq!(
+            pace_of(&(wind("north", 2.0, 6.0) + &force_step)),
+            Some(Pace::Sine(6.0))
+        );
+        assert_eq!(
+            pace_of(&(wind("north", 1.0, 6.0) + &force_step)),
+            Some(Pace::Step)
+        );
+        assert_eq!(
+            pace_of(&(wind("north", 3.0, 6.0) + &sine("roll", 0.1, 9.0))),
+            Some(Pace::Sine(9.0))
+        );
     }
 
     #[test]
@@ -232,7 +261,7 @@ mod tests {
                 "2–3 s",
                 "10 s and slower",
                 "steps",
-                "no roll/pitch term (yaw, a payload drop)"
+                "no roll/pitch torque or force term (yaw, a payload drop)"
             ]
         );
         let counts: Vec<usize> = rows.iter().map(|r| r.cases).collect();
