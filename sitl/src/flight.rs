@@ -95,7 +95,12 @@ impl Flight {
             ..JointState::default()
         };
         let plant = Plant::new(config.plant, still, scenario.load_kg);
-        let gyro = Gyro::new(config.gyro_noise, config.autopilot.rate_hz, config.seed);
+        let gyro = Gyro::new(
+            config.gyro_noise,
+            scenario.gyro_noise_rad_s_per_rt_hz,
+            config.autopilot.rate_hz,
+            config.seed,
+        );
         let control_period = 1.0 / config.autopilot.rate_hz;
         let autopilot = Autopilot::new(config.autopilot, config.setpoint);
         let mut flight = Flight {
@@ -402,6 +407,38 @@ mod tests {
             assert!(
                 (torque_b - calm).norm() > 0.05,
                 "{controller}: the rotors' torque did not change ({calm} -> {torque_b})"
+            );
+        }
+    }
+
+    /// The scenario's gyro noise density is the noise the autopilot (and the daemon) reads:
+    /// the spread of gyro − true rate over the control ticks is density·√rate.
+    #[test]
+    fn the_gyro_reads_the_scenarios_noise() {
+        for density in [crate::sensors::GYRO_NOISE_DENSITY, 3e-3] {
+            let scenario = Scenario::from_toml(&format!(
+                "name = \"n\"\nduration_s = 2.0\nsettle_s = 0.0\nload_kg = 0.0\n\
+                 gyro_noise_rad_s_per_rt_hz = {density}\n"
+            ))
+            .unwrap();
+            let config = FlightConfig::for_scenario(&scenario);
+            let rate_hz = config.autopilot.rate_hz;
+            let mut flight = Flight::new(config, scenario, JointState::default()).unwrap();
+            let (mut last, mut sum_sq, mut n) = (flight.gyro(), 0.0, 0usize);
+            let mut truth = flight.plant().body().rate;
+            fly(&mut flight, 2.0, |f| {
+                if f.gyro() != last {
+                    sum_sq += (f.gyro() - truth).norm_squared();
+                    n += 3;
+                    last = f.gyro();
+                }
+                truth = f.plant().body().rate;
+            });
+            let spread = (sum_sq / n as f64).sqrt();
+            let expected = density * rate_hz.sqrt();
+            assert!(
+                (spread / expected - 1.0).abs() < 0.05,
+                "{density}: spread {spread} rad/s, expected {expected} ({n} samples)"
             );
         }
     }

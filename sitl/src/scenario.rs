@@ -15,6 +15,7 @@ use rand_distr::{Distribution as _, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::autopilot::Controller;
+use crate::sensors::GYRO_NOISE_DENSITY;
 
 /// Default settling pre-roll (method.md): trimmed hover, not measured.
 pub const DEFAULT_SETTLE_S: f64 = 20.0;
@@ -117,6 +118,10 @@ pub const TURBULENCE_GRID_PER_CORNER: f64 = 100.0;
 /// 1 ms step, so a thousand cost it about as much as the rest of the step, and a million
 /// would slow `aadc sim` a thousandfold and let `aadc-sitl` fall behind real time.
 pub const MAX_DISTURBANCES: usize = 1000;
+
+/// The largest gyro noise density a scenario may give, rad/s/√Hz: 300 times the built-in
+/// figure, σ = 2 rad/s per sample at 400 Hz, already a vehicle no autopilot can hold.
+pub const MAX_GYRO_NOISE_RAD_S_PER_RT_HZ: f64 = 0.1;
 
 /// The farthest from the body's origin a force may act, m: no multirotor is larger.
 pub const MAX_FORCE_ARM_M: f64 = 5.0;
@@ -235,6 +240,10 @@ pub struct Scenario {
     /// centre of mass): the centre of pressure of the vehicle's drag. Off the system's centre
     /// of mass (the arm and payload hang below the origin) a force also turns the vehicle.
     pub force_at_m: [f64; 3],
+    /// The gyro's white-noise density, rad/s/√Hz ([`GYRO_NOISE_DENSITY`] unless the file
+    /// says): a vibrating airframe's residual after the autopilot's filters is many times
+    /// the sensor's own.
+    pub gyro_noise_rad_s_per_rt_hz: f64,
     /// The autopilot cascade that flies the vehicle.
     pub controller: Controller,
     /// The simulated vehicle where it differs from the configuration's: the keys of a
@@ -262,6 +271,8 @@ struct ScenarioFile {
     disturbance: Vec<DisturbanceFile>,
     #[serde(skip_serializing_if = "Option::is_none")]
     force_at_m: Option<[f64; 3]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    gyro_noise_rad_s_per_rt_hz: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     vehicle: Option<toml::Table>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -390,6 +401,7 @@ impl Scenario {
                 drop_load_at_s: Some(10.0),
                 disturbances: vec![],
                 force_at_m: [0.0; 3],
+                gyro_noise_rad_s_per_rt_hz: GYRO_NOISE_DENSITY,
                 controller: Controller::Paper,
                 vehicle: None,
                 arm: None,
@@ -419,6 +431,7 @@ impl Scenario {
                     },
                 ],
                 force_at_m: [0.0; 3],
+                gyro_noise_rad_s_per_rt_hz: GYRO_NOISE_DENSITY,
                 controller: Controller::Paper,
                 vehicle: None,
                 arm: None,
@@ -491,6 +504,22 @@ impl Scenario {
                 ),
             ));
         }
+        let gyro_noise_rad_s_per_rt_hz = file.gyro_noise_rad_s_per_rt_hz.map_or(
+            Ok(GYRO_NOISE_DENSITY),
+            |d| {
+                let d = non_negative("gyro_noise_rad_s_per_rt_hz", d)?;
+                if d > MAX_GYRO_NOISE_RAD_S_PER_RT_HZ {
+                    return Err(field_error(
+                        "gyro_noise_rad_s_per_rt_hz",
+                        format!(
+                            "{d} rad/s/√Hz is no gyro: at most {MAX_GYRO_NOISE_RAD_S_PER_RT_HZ} \
+                             (the built-in {GYRO_NOISE_DENSITY} is a pessimistic sensor's)"
+                        ),
+                    ));
+                }
+                Ok(d)
+            },
+        )?;
         Ok(Scenario {
             name: file.name,
             duration_s,
@@ -499,6 +528,7 @@ impl Scenario {
             drop_load_at_s,
             disturbances,
             force_at_m,
+            gyro_noise_rad_s_per_rt_hz,
             controller: file.controller.unwrap_or_default(),
             vehicle: file.vehicle,
             arm: file.arm,
@@ -548,6 +578,8 @@ impl Scenario {
             controller: (self.controller != Controller::Paper).then_some(self.controller),
             disturbance: self.disturbances.iter().map(DisturbanceFile::of).collect(),
             force_at_m: (self.force_at_m != [0.0; 3]).then_some(self.force_at_m),
+            gyro_noise_rad_s_per_rt_hz: (self.gyro_noise_rad_s_per_rt_hz != GYRO_NOISE_DENSITY)
+                .then_some(self.gyro_noise_rad_s_per_rt_hz),
             vehicle: self.vehicle.clone(),
             arm: self.arm.clone(),
         };
@@ -980,6 +1012,22 @@ end_s = 30.0
         );
         assert_eq!(Scenario::from_toml(&text).unwrap(), s);
         assert!(!Scenario::builtin("sim2").unwrap().has_forces());
+    }
+
+    #[test]
+    fn the_gyro_noise_is_the_built_in_sensors_unless_the_file_says() {
+        let base = "name = \"a\"\nduration_s = 10.0\nload_kg = 0.0\n";
+        let plain = Scenario::from_toml(base).unwrap();
+        assert_eq!(plain.gyro_noise_rad_s_per_rt_hz, GYRO_NOISE_DENSITY);
+        assert!(!plain.to_toml().contains("gyro_noise"));
+        let noisy =
+            Scenario::from_toml(&format!("{base}gyro_noise_rad_s_per_rt_hz = 0.003\n")).unwrap();
+        assert_eq!(noisy.gyro_noise_rad_s_per_rt_hz, 0.003);
+        assert_eq!(Scenario::from_toml(&noisy.to_toml()).unwrap(), noisy);
+        for bad in ["-1e-4", "0.5", "inf"] {
+            let text = format!("{base}gyro_noise_rad_s_per_rt_hz = {bad}\n");
+            assert_eq!(field_of(&text), "gyro_noise_rad_s_per_rt_hz", "{bad}");
+        }
     }
 
     #[test]

@@ -19,9 +19,10 @@ pub struct Gyro {
 }
 
 impl Gyro {
-    /// White noise of `GYRO_NOISE_DENSITY` sampled at `rate_hz`, or none.
-    pub fn new(enabled: bool, rate_hz: f64, seed: u64) -> Gyro {
-        let sigma = GYRO_NOISE_DENSITY * rate_hz.max(0.0).sqrt();
+    /// White noise of `density` (rad/s/√Hz, e.g. [`GYRO_NOISE_DENSITY`]) sampled at
+    /// `rate_hz`, or none.
+    pub fn new(enabled: bool, density: f64, rate_hz: f64, seed: u64) -> Gyro {
+        let sigma = density * rate_hz.max(0.0).sqrt();
         Gyro {
             noise: match Normal::new(0.0, sigma) {
                 Ok(n) if enabled && sigma > 0.0 => Some((n, ChaCha8Rng::seed_from_u64(seed))),
@@ -49,8 +50,8 @@ mod tests {
 
     #[test]
     fn seeded_noise_has_the_configured_spread_and_repeats() {
-        let mut a = Gyro::new(true, 250.0, 7);
-        let mut b = Gyro::new(true, 250.0, 7);
+        let mut a = Gyro::new(true, GYRO_NOISE_DENSITY, 250.0, 7);
+        let mut b = Gyro::new(true, GYRO_NOISE_DENSITY, 250.0, 7);
         let n = 20000;
         let mut sum_sq = 0.0;
         for _ in 0..n {
@@ -61,7 +62,7 @@ mod tests {
         let rms = (sum_sq / (3.0 * n as f64)).sqrt();
         let sigma = GYRO_NOISE_DENSITY * 250f64.sqrt();
         assert!((rms / sigma - 1.0).abs() < 0.02, "{rms} vs {sigma}");
-        let mut off = Gyro::new(false, 250.0, 7);
+        let mut off = Gyro::new(false, GYRO_NOISE_DENSITY, 250.0, 7);
         assert_eq!(off.sample(&V3::new(1.0, 2.0, 3.0)), V3::new(1.0, 2.0, 3.0));
     }
 }

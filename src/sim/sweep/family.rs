@@ -66,6 +66,9 @@ pub struct Family {
     pub rms_n: [f64; 2],
     /// Where the force terms act, m from the body's origin in the body frame.
     pub force_at_m: [f64; 3],
+    /// The simulated gyro's white-noise density, rad/s/√Hz (a vibrating airframe: several
+    /// times the built-in sensor's).
+    pub gyro_noise_rad_s_per_rt_hz: f64,
     pub corner_hz: [f64; 2],
     /// The shortest a term is active.
     pub min_active_s: f64,
@@ -101,6 +104,7 @@ impl Default for Family {
             amplitude_n: [0.5, 4.0],
             rms_n: [0.3, 2.0],
             force_at_m: [0.0; 3],
+            gyro_noise_rad_s_per_rt_hz: sitl::sensors::GYRO_NOISE_DENSITY,
             corner_hz: [0.1, 1.0],
             min_active_s: 3.0,
             payload_kg: vec![0.0, 0.2, 0.4],
@@ -211,6 +215,12 @@ impl Family {
         range("rms_nm", self.rms_nm, 0.0)?;
         range("amplitude_n", self.amplitude_n, 0.0)?;
         range("rms_n", self.rms_n, 0.0)?;
+        let most = sitl::scenario::MAX_GYRO_NOISE_RAD_S_PER_RT_HZ;
+        anyhow::ensure!(
+            (0.0..=most).contains(&self.gyro_noise_rad_s_per_rt_hz),
+            "`gyro_noise_rad_s_per_rt_hz` = {}: expected within [0, {most}]",
+            self.gyro_noise_rad_s_per_rt_hz
+        );
         anyhow::ensure!(
             self.force_at_m
                 .iter()
@@ -318,6 +328,7 @@ impl Family {
             drop_load_at_s,
             disturbances,
             force_at_m: self.force_at_m,
+            gyro_noise_rad_s_per_rt_hz: self.gyro_noise_rad_s_per_rt_hz,
             controller: Controller::default(),
             vehicle: None,
             arm: None,
