@@ -1,6 +1,8 @@
 //! `aadc run`'s shell in-process against the mock servo bus on a pty and a rust-mavlink
 //! autopilot peer over UDP: an overload injected into one servo while swinging must put the
-//! daemon in the fault state (STATUSTEXT, AADC_STATE 3) and stop all goal writes.
+//! daemon in the fault state (STATUSTEXT, AADC_STATE 3) and stop all goal writes; an
+//! input-voltage alarm (torque on) must not: a warning (STATUSTEXT, AADC_SWARN) while the arm
+//! keeps swinging, said again when it clears.
 
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -9,6 +11,7 @@ use aadc::config::Config;
 use aadc::shell::{RunOptions, run_until};
 use dynamixel::mock::MockBus;
 use dynamixel::mock::pty::{WallClock, serve_pty};
+use dynamixel::xm430::hardware_error::{INPUT_VOLTAGE, OVERLOAD};
 use mavlink::AsyncMavConnection as _;
 use mavlink::dialects::ardupilotmega::{
     ACTUATOR_OUTPUT_STATUS_DATA, ATTITUDE_QUATERNION_DATA, HEARTBEAT_DATA, MavAutopilot,
@@ -16,9 +19,6 @@ use mavlink::dialects::ardupilotmega::{
 };
 use mavlink::{MavHeader, MavlinkVersion};
 use tokio::time::{Instant, sleep};
-
-/// Hardware Error Status bit of an overload.
-const OVERLOAD: u8 = 0x20;
 
 fn free_udp_port() -> u16 {
     std::net::UdpSocket::bind("127.0.0.1:0")
@@ -32,166 +32,263 @@ fn name(field: &mavlink::types::CharArray<10>) -> &str {
     field.to_str().unwrap_or("")
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn an_overload_while_swinging_is_a_fault_that_stops_all_goal_writes() {
-    let dir = std::env::temp_dir().join(format!("aadc-fault-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let link = dir.join("ttyDXL");
-    let bus = Arc::new(Mutex::new(MockBus::new(&[11, 12, 13, 14, 15], 1_000_000)));
-    let _server = serve_pty(&link, bus.clone(), Arc::new(WallClock::new())).unwrap();
+type Peer = Arc<mavlink::AsyncConnection<MavMessage>>;
 
-    let port = free_udp_port();
-    // The mock shares a busy test machine: give its replies more time than a real bus needs.
-    let mut config = Config::default();
-    config.servos.read_timeout_ms = 50;
-    let options = RunOptions {
-        config,
-        log_dir: dir.join("logs"),
-        mavlink_url: format!("udpin:127.0.0.1:{port}"),
-        servo_path: link.to_string_lossy().into_owned(),
-        tlog: aadc::shell::TlogTarget::Off,
-    };
-    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
-    let daemon = tokio::spawn(run_until(options, async {
-        let _ = stop_rx.await;
-    }));
+/// `aadc run` swinging against the mock bus and the autopilot peer.
+struct Swinging {
+    bus: Arc<Mutex<MockBus>>,
+    peer: Peer,
+    streams: tokio::task::JoinHandle<()>,
+    stop_tx: tokio::sync::oneshot::Sender<()>,
+    daemon: tokio::task::JoinHandle<anyhow::Result<()>>,
+    dir: std::path::PathBuf,
+    _server: dynamixel::mock::pty::PtyServer,
+}
 
-    let mut peer = mavlink::connect_async::<MavMessage>(&format!("udpout:127.0.0.1:{port}"))
-        .await
-        .unwrap();
-    peer.set_protocol_version(MavlinkVersion::V2);
-    let peer = Arc::new(peer);
-    let header = MavHeader {
-        system_id: 1,
-        component_id: 1,
-        sequence: 0,
-    };
+/// Waits up to `within` for the NAMED_VALUE_FLOAT `name` at `want`; returns whether it came
+/// and the STATUSTEXTs meanwhile.
+async fn value_is(
+    peer: &Peer,
+    name_wanted: &str,
+    want: f32,
+    within: Duration,
+) -> (bool, Vec<String>) {
+    let deadline = Instant::now() + within;
+    let mut texts = Vec::new();
+    while Instant::now() < deadline {
+        let Ok(Ok((_, msg))) = tokio::time::timeout(Duration::from_millis(200), peer.recv()).await
+        else {
+            continue;
+        };
+        match msg {
+            MavMessage::NAMED_VALUE_FLOAT(v) if name(&v.name) == name_wanted && v.value == want => {
+                return (true, texts);
+            }
+            MavMessage::STATUSTEXT(s) => texts.push(s.text.to_str().unwrap_or("").to_string()),
+            _ => {}
+        }
+    }
+    (false, texts)
+}
 
-    // The autopilot: heartbeat at 1 Hz, attitude and outputs at 100 Hz.
-    let streams = {
-        let peer = peer.clone();
-        tokio::spawn(async move {
-            for k in 0u32.. {
-                if k % 100 == 0 {
-                    let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-                        mavtype: MavType::MAV_TYPE_HEXAROTOR,
-                        autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
-                        base_mode: MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+async fn state_is(peer: &Peer, want: f32, within: Duration) -> (bool, Vec<String>) {
+    value_is(peer, "AADC_STATE", want, within).await
+}
+
+/// The joints' goals in the mock, rad.
+fn goals(bus: &Mutex<MockBus>) -> Vec<f64> {
+    let bus = bus.lock().unwrap();
+    [11, 12, 13, 14]
+        .iter()
+        .map(|id| bus.servo(*id).unwrap().goal_position_rad())
+        .collect()
+}
+
+impl Swinging {
+    /// The daemon up, enabled and swinging, its arm moving.
+    async fn start(tag: &str) -> Swinging {
+        let dir = std::env::temp_dir().join(format!("aadc-fault-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let link = dir.join("ttyDXL");
+        let bus = Arc::new(Mutex::new(MockBus::new(&[11, 12, 13, 14, 15], 1_000_000)));
+        let server = serve_pty(&link, bus.clone(), Arc::new(WallClock::new())).unwrap();
+
+        let port = free_udp_port();
+        // The mock shares a busy test machine: give its replies more time than a real bus needs.
+        let mut config = Config::default();
+        config.servos.read_timeout_ms = 50;
+        let options = RunOptions {
+            config,
+            log_dir: dir.join("logs"),
+            mavlink_url: format!("udpin:127.0.0.1:{port}"),
+            servo_path: link.to_string_lossy().into_owned(),
+            tlog: aadc::shell::TlogTarget::Off,
+        };
+        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+        let daemon = tokio::spawn(run_until(options, async {
+            let _ = stop_rx.await;
+        }));
+
+        let mut peer = mavlink::connect_async::<MavMessage>(&format!("udpout:127.0.0.1:{port}"))
+            .await
+            .unwrap();
+        peer.set_protocol_version(MavlinkVersion::V2);
+        let peer = Arc::new(peer);
+        let header = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: 0,
+        };
+
+        // The autopilot: heartbeat at 1 Hz, attitude and outputs at 100 Hz.
+        let streams = {
+            let peer = peer.clone();
+            tokio::spawn(async move {
+                for k in 0u32.. {
+                    if k % 100 == 0 {
+                        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                            mavtype: MavType::MAV_TYPE_HEXAROTOR,
+                            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+                            base_mode: MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+                            ..Default::default()
+                        });
+                        let _ = peer.send(&header, &hb).await;
+                    }
+                    let ms = 1000 + 10 * k;
+                    let att = MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
+                        time_boot_ms: ms,
+                        q1: 1.0,
                         ..Default::default()
                     });
-                    let _ = peer.send(&header, &hb).await;
+                    // An imbalance whose direction turns, so the arm keeps moving while it swings.
+                    let phase = 0.5 * f64::from(k) * 0.01;
+                    let mut actuator = [0.0f32; 32];
+                    for (u, deg) in actuator
+                        .iter_mut()
+                        .zip([90.0f64, -90.0, -30.0, 150.0, 30.0, -150.0])
+                    {
+                        // PX4's pulse in µs (the paper vehicle: linear in rotor speed).
+                        *u = (1000.0 + 1000.0 * (0.77 + 0.03 * (deg.to_radians() - phase).cos()))
+                            as f32;
+                    }
+                    let act = MavMessage::ACTUATOR_OUTPUT_STATUS(ACTUATOR_OUTPUT_STATUS_DATA {
+                        time_usec: u64::from(ms) * 1000,
+                        active: 6,
+                        actuator,
+                    });
+                    let _ = peer.send(&header, &act).await;
+                    let _ = peer.send(&header, &att).await;
+                    sleep(Duration::from_millis(10)).await;
                 }
-                let ms = 1000 + 10 * k;
-                let att = MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
-                    time_boot_ms: ms,
-                    q1: 1.0,
-                    ..Default::default()
-                });
-                // An imbalance whose direction turns, so the arm keeps moving while it swings.
-                let phase = 0.5 * f64::from(k) * 0.01;
-                let mut actuator = [0.0f32; 32];
-                for (u, deg) in actuator
-                    .iter_mut()
-                    .zip([90.0f64, -90.0, -30.0, 150.0, 30.0, -150.0])
-                {
-                    // PX4's pulse in µs (the paper vehicle: linear in rotor speed).
-                    *u =
-                        (1000.0 + 1000.0 * (0.77 + 0.03 * (deg.to_radians() - phase).cos())) as f32;
-                }
-                let act = MavMessage::ACTUATOR_OUTPUT_STATUS(ACTUATOR_OUTPUT_STATUS_DATA {
-                    time_usec: u64::from(ms) * 1000,
-                    active: 6,
-                    actuator,
-                });
-                let _ = peer.send(&header, &act).await;
-                let _ = peer.send(&header, &att).await;
-                sleep(Duration::from_millis(10)).await;
-            }
-        })
-    };
+            })
+        };
 
-    let state_is = |peer: Arc<mavlink::AsyncConnection<MavMessage>>,
-                    want: f32,
-                    within: Duration| async move {
-        let deadline = Instant::now() + within;
-        let mut texts = Vec::new();
-        while Instant::now() < deadline {
-            let Ok(Ok((_, msg))) =
-                tokio::time::timeout(Duration::from_millis(200), peer.recv()).await
-            else {
-                continue;
-            };
-            match msg {
-                MavMessage::NAMED_VALUE_FLOAT(v)
-                    if name(&v.name) == "AADC_STATE" && v.value == want =>
-                {
-                    return (true, texts);
-                }
-                MavMessage::STATUSTEXT(s) => texts.push(s.text.to_str().unwrap_or("").to_string()),
-                _ => {}
-            }
+        // Idle first (AADC_ENABLE = 0), then enabled: active.
+        assert!(
+            state_is(&peer, 0.0, Duration::from_secs(20)).await.0,
+            "daemon never idle"
+        );
+        let enable = MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: 1.0,
+            target_system: 1,
+            target_component: 191,
+            param_id: "AADC_ENABLE".into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        });
+        peer.send(&header, &enable).await.unwrap();
+        assert!(
+            state_is(&peer, 1.0, Duration::from_secs(5)).await.0,
+            "never active"
+        );
+        sleep(Duration::from_secs(1)).await;
+        let before = goals(&bus);
+        sleep(Duration::from_millis(500)).await;
+        assert_ne!(
+            goals(&bus),
+            before,
+            "the arm should be moving while it swings"
+        );
+        Swinging {
+            bus,
+            peer,
+            streams,
+            stop_tx,
+            daemon,
+            dir,
+            _server: server,
         }
-        (false, texts)
-    };
+    }
 
-    // Idle first (AADC_ENABLE = 0), then enabled: active.
-    assert!(
-        state_is(peer.clone(), 0.0, Duration::from_secs(20)).await.0,
-        "daemon never idle"
-    );
-    let enable = MavMessage::PARAM_SET(PARAM_SET_DATA {
-        param_value: 1.0,
-        target_system: 1,
-        target_component: 191,
-        param_id: "AADC_ENABLE".into(),
-        param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
-    });
-    peer.send(&header, &enable).await.unwrap();
-    assert!(
-        state_is(peer.clone(), 1.0, Duration::from_secs(5)).await.0,
-        "never active"
-    );
-    let goals = |bus: &Mutex<MockBus>| -> Vec<f64> {
-        let bus = bus.lock().unwrap();
-        [11, 12, 13, 14]
-            .iter()
-            .map(|id| bus.servo(*id).unwrap().goal_position_rad())
-            .collect()
-    };
-    sleep(Duration::from_secs(1)).await;
-    let before = goals(&bus);
-    sleep(Duration::from_millis(500)).await;
-    assert_ne!(
-        goals(&bus),
-        before,
-        "the arm should be moving while it swings"
-    );
+    async fn stop(self) {
+        self.streams.abort();
+        self.stop_tx.send(()).unwrap();
+        self.daemon.await.unwrap().unwrap();
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
 
-    bus.lock()
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_overload_while_swinging_is_a_fault_that_stops_all_goal_writes() {
+    let f = Swinging::start("overload").await;
+    f.bus
+        .lock()
         .unwrap()
         .servo_mut(12)
         .unwrap()
         .inject_hardware_error(OVERLOAD);
-    let (fault, texts) = state_is(peer.clone(), 3.0, Duration::from_secs(3)).await;
+    let (fault, texts) = state_is(&f.peer, 3.0, Duration::from_secs(3)).await;
     assert!(
         fault,
         "no fault state after the overload; STATUSTEXT: {texts:?}"
     );
-    let (_, more) = state_is(peer.clone(), -1.0, Duration::from_millis(300)).await;
+    let (_, more) = state_is(&f.peer, -1.0, Duration::from_millis(300)).await;
     let all: Vec<&String> = texts.iter().chain(&more).collect();
     assert!(
         all.iter()
-            .any(|t| t.contains("-> fault") && t.contains("servo 12")),
+            .any(|t| t.contains("-> fault") && t.contains("servo 12 off: overload")),
         "STATUSTEXT: {all:?}"
     );
 
     // Hold: no servo gets a new goal from now on.
-    let held = goals(&bus);
+    let held = goals(&f.bus);
     sleep(Duration::from_secs(1)).await;
-    assert_eq!(goals(&bus), held, "goals changed in the fault state");
+    assert_eq!(goals(&f.bus), held, "goals changed in the fault state");
+    f.stop().await;
+}
 
-    streams.abort();
-    stop_tx.send(()).unwrap();
-    daemon.await.unwrap().unwrap();
-    let _ = std::fs::remove_dir_all(&dir);
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_input_voltage_alarm_while_swinging_is_a_warning_and_the_arm_swings_on() {
+    let f = Swinging::start("voltage").await;
+    f.bus
+        .lock()
+        .unwrap()
+        .servo_mut(12)
+        .unwrap()
+        .inject_hardware_error(INPUT_VOLTAGE);
+    let (warned, texts) = value_is(&f.peer, "AADC_SWARN", 1.0, Duration::from_secs(3)).await;
+    assert!(
+        warned,
+        "no AADC_SWARN 1 after the alarm; STATUSTEXT: {texts:?}"
+    );
+    let (_, more) = value_is(&f.peer, "", 0.0, Duration::from_millis(500)).await;
+    let all: Vec<&String> = texts.iter().chain(&more).collect();
+    assert!(
+        all.iter()
+            .any(|t| t == &"AADC: servo 12 voltage warning: swinging on"),
+        "STATUSTEXT: {all:?}"
+    );
+    assert!(
+        !all.iter().any(|t| t.contains("-> fault")),
+        "STATUSTEXT: {all:?}"
+    );
+    // Still swinging: active, the goals still moving.
+    assert!(
+        state_is(&f.peer, 1.0, Duration::from_secs(1)).await.0,
+        "not active"
+    );
+    let before = goals(&f.bus);
+    sleep(Duration::from_millis(500)).await;
+    assert_ne!(goals(&f.bus), before, "the arm stopped swinging");
+    // The alarm goes: the warning is said to have cleared.
+    f.bus
+        .lock()
+        .unwrap()
+        .servo_mut(12)
+        .unwrap()
+        .clear_hardware_error(INPUT_VOLTAGE);
+    let (cleared, texts) = value_is(&f.peer, "AADC_SWARN", 0.0, Duration::from_secs(3)).await;
+    assert!(cleared, "AADC_SWARN stayed; STATUSTEXT: {texts:?}");
+    let (_, more) = value_is(&f.peer, "", 0.0, Duration::from_millis(300)).await;
+    assert!(
+        texts
+            .iter()
+            .chain(&more)
+            .any(|t| t == "AADC: servo 12 warning cleared"),
+        "STATUSTEXT: {texts:?} {more:?}"
+    );
+    assert!(
+        state_is(&f.peer, 1.0, Duration::from_secs(1)).await.0,
+        "not active"
+    );
+    f.stop().await;
 }

@@ -285,6 +285,44 @@ pub mod hardware_error {
     pub const ENCODER: u8 = 1 << 3;
     pub const ELECTRICAL_SHOCK: u8 = 1 << 4;
     pub const OVERLOAD: u8 = 1 << 5;
+
+    /// Every bit with a short name (for a 50-character STATUSTEXT) and what it says
+    /// (e-manual, address 70).
+    pub const ALL: [(u8, &str, &str); 5] = [
+        (INPUT_VOLTAGE, "voltage", "input voltage out of range"),
+        (OVERHEATING, "overheat", "overheating"),
+        (ENCODER, "encoder", "motor encoder fault"),
+        (ELECTRICAL_SHOCK, "shock", "electrical shock"),
+        (OVERLOAD, "overload", "overload"),
+    ];
+
+    /// What the bits of `status` say, joined ("overheating, overload"; "unknown bits" for
+    /// bits the table does not name).
+    pub fn describe(status: u8) -> String {
+        names(status, |(_, _, long)| long, ", ")
+    }
+
+    /// The short names of the bits of `status`, joined ("overheat+overload").
+    pub fn short(status: u8) -> String {
+        names(status, |(_, short, _)| short, "+")
+    }
+
+    fn names(
+        status: u8,
+        name: fn(&(u8, &'static str, &'static str)) -> &'static str,
+        sep: &str,
+    ) -> String {
+        let mut named: Vec<&str> = ALL
+            .iter()
+            .filter(|(bit, _, _)| status & bit != 0)
+            .map(name)
+            .collect();
+        let known = ALL.iter().fold(0, |m, (bit, _, _)| m | bit);
+        if status & !known != 0 || named.is_empty() {
+            named.push("unknown bits");
+        }
+        named.join(sep)
+    }
 }
 
 /// Operating Mode values.

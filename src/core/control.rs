@@ -17,11 +17,12 @@ use super::calibration::{HoverCalibration, HoverEstimate, HoverSample};
 use super::effectiveness::{Authority, arm_tilt_torque};
 use super::inputs::{self, AttitudeSample, MotorReader};
 use super::interface::{
-    self, Counters, CycleRecord, ServoFailure, ServoReading, ServoReadings, ServoRequest,
-    SupervisorState,
+    self, Counters, CycleRecord, ServoFailure, ServoHealthReadings, ServoReading, ServoReadings,
+    ServoRequest, SupervisorState,
 };
 use super::link::Autopilot;
 use super::params::ParamValues;
+use super::servo_health::{self, HEALTH_READ_PERIOD_S, Verdict};
 use super::settings::{CoreSettings, RateSource};
 use super::supervisor::{self, Conditions};
 use super::trajectory::JointShaper;
@@ -50,6 +51,10 @@ const MAX_SAMPLE_LEAD_S: f64 = 0.25;
 /// servos this close to the command, on every joint (rad): then a large residual is the
 /// solver's, not the arm's lag.
 const CAUGHT_UP_RAD: f64 = 0.05;
+
+/// A health read put off this many of its periods (no gap between cycles long enough for it)
+/// goes out whatever it delays.
+const HEALTH_OVERDUE_PERIODS: f64 = 2.0;
 
 /// In failsafe the way home keeps at least this fraction of the return speed.
 const FAILSAFE_MIN_SPEED_FRACTION: f64 = 0.5;
@@ -128,8 +133,18 @@ pub struct Control {
     servo_fault: Option<String>,
     /// Whether the servos go where they are sent.
     follow: safety::FollowWatch,
-    /// The last reading had every joint servo answering without a hardware alert.
-    servos_clean: bool,
+    /// The last position reading had every joint servo answering.
+    positions_clean: bool,
+    /// The last health reading had every joint servo answering, none of them a fault.
+    health_clean: bool,
+    /// Each joint servo's Alert bit in the last position reading.
+    alerted: [bool; 4],
+    /// A health read is wanted at the next cycle (an Alert bit newly set), and when the
+    /// periodic one is next due (a period after the last answer).
+    health_now: bool,
+    health_due_s: Option<f64>,
+    /// The error bits each joint servo is warned of (kept its torque for), 0 for none.
+    warned: [u8; 4],
     branch: BranchEscape,
     /// Whether the vehicle spins (or has only just stopped) faster than the swing's hover
     /// model holds.
@@ -175,7 +190,12 @@ impl Control {
             last_answer_s: [None; 4],
             servo_fault: None,
             follow: safety::FollowWatch::default(),
-            servos_clean: false,
+            positions_clean: false,
+            health_clean: false,
+            alerted: [false; 4],
+            health_now: false,
+            health_due_s: None,
+            warned: [0; 4],
             branch: BranchEscape::new(&settings.home_pose),
             spin: SpinGuard::default(),
             slew: TorqueSlew::default(),
@@ -425,21 +445,23 @@ impl Control {
         let mut qd = [f64::NAN; 4];
         let mut complete = true;
         for (joint, id) in s.joint_ids.iter().enumerate() {
-            match readings
+            let outcome = readings
                 .outcomes
                 .iter()
                 .find(|(i, _)| i == id)
-                .map(|(_, r)| r)
-            {
+                .map(|(_, r)| r);
+            // The Alert bit says a hardware error stands, not which nor whether the torque is
+            // off: a newly set one brings the health read forward, which judges it.
+            let alert = matches!(
+                outcome,
                 Some(Ok(ServoReading {
                     hardware_alert: true,
                     ..
-                }))
-                | Some(Err(ServoFailure::HardwareAlert)) => {
-                    self.servo_fault
-                        .get_or_insert_with(|| format!("servo {id} hardware error"));
-                    complete = false;
-                }
+                })) | Some(Err(ServoFailure::HardwareAlert))
+            );
+            self.health_now |= alert && !self.alerted[joint];
+            self.alerted[joint] = alert;
+            match outcome {
                 Some(Ok(r)) => {
                     self.misses[joint] = 0;
                     self.last_answer_s[joint] = Some(now_s);
@@ -467,7 +489,7 @@ impl Control {
                 }
             }
         }
-        self.servos_clean = complete;
+        self.positions_clean = complete;
         if complete || self.q_meas.is_some() && q.iter().all(|v| v.is_finite()) {
             self.q_meas = Some(q);
         }
@@ -490,6 +512,66 @@ impl Control {
         // The arm's momentum needs every joint's velocity of this reading: otherwise it is
         // unknown, and the observer goes without it.
         self.qd_meas = qd.iter().all(|v| v.is_finite()).then_some(qd);
+    }
+
+    /// The outcome of a [`ServoRequest::ReadHealth`]: each joint servo judged by
+    /// [`servo_health::judge`]. A fault latches as a silent servo's does; a warning is said
+    /// once when it starts (and counted), and again when it ends, the swing going on.
+    pub fn handle_servo_health(
+        &mut self,
+        now_s: f64,
+        readings: &ServoHealthReadings,
+        env: &mut Env,
+    ) {
+        self.health_due_s = Some(now_s + HEALTH_READ_PERIOD_S);
+        let mut clean = true;
+        for (joint, id) in env.settings.joint_ids.iter().enumerate() {
+            let outcome = readings
+                .outcomes
+                .iter()
+                .find(|(i, _)| i == id)
+                .map(|(_, r)| r);
+            // No answer says nothing of the registers: the position reads judge silence.
+            let Some(Ok(health)) = outcome else {
+                clean = false;
+                continue;
+            };
+            match servo_health::judge(health) {
+                Verdict::Fault(cause) => {
+                    clean = false;
+                    self.servo_fault
+                        .get_or_insert_with(|| format!("servo {id} {}", cause.describe()));
+                }
+                Verdict::Warning { bits } => {
+                    if bits & !self.warned[joint] != 0 {
+                        env.counters.servo_warnings += 1;
+                        env.status(
+                            MavSeverity::MAV_SEVERITY_WARNING,
+                            &format!(
+                                "AADC: servo {id} {} warning: swinging on",
+                                xm430::hardware_error::short(bits)
+                            ),
+                        );
+                    }
+                    self.warned[joint] = bits;
+                }
+                Verdict::Healthy => {
+                    if self.warned[joint] != 0 {
+                        env.status(
+                            MavSeverity::MAV_SEVERITY_INFO,
+                            &format!("AADC: servo {id} warning cleared"),
+                        );
+                    }
+                    self.warned[joint] = 0;
+                }
+            }
+        }
+        self.health_clean = clean;
+    }
+
+    /// Joint servos warning now ([`Control::handle_servo_health`]).
+    pub fn servos_warning(&self) -> usize {
+        self.warned.iter().filter(|&&b| b != 0).count()
     }
 
     /// DEBUG_VECT and NAMED_VALUE_FLOAT telemetry, `t_s` after start.
@@ -519,6 +601,11 @@ impl Control {
             "AADC_STATE",
             ms,
             f32::from(self.state.code()),
+        ));
+        out.push(messages::named_value_float(
+            "AADC_SWARN",
+            ms,
+            self.servos_warning() as f32,
         ));
         if let Some(e) = self.hover.latest() {
             out.push(messages::named_value_float(
@@ -565,8 +652,12 @@ impl Control {
     ) {
         self.sample_since_cycle = false;
         // A latched servo fault clears only when someone has disabled swinging and every joint
-        // servo has answered cleanly since.
-        if self.state == SupervisorState::Fault && !env.params.enabled() && self.servos_clean {
+        // servo has answered cleanly since, its torque on and no fault in its registers.
+        if self.state == SupervisorState::Fault
+            && !env.params.enabled()
+            && self.positions_clean
+            && self.health_clean
+        {
             self.servo_fault = None;
         }
         let conditions = self.conditions(now_s, autopilot, env);
@@ -596,6 +687,23 @@ impl Control {
         env.outbox.servo.push(ServoRequest::ReadPositions {
             ids: env.settings.joint_ids.to_vec(),
         });
+        // The health read, when due (asked again each cycle until answered): in the gap
+        // before the next cycle's read, by three quarters of a period; overdue by two periods
+        // (a bus too slow for the gap), whenever it can.
+        let period_s = 1.0 / env.settings.cycle_hz;
+        let due_s = self.health_due_s.unwrap_or(now_s);
+        if self.health_now || now_s + 0.5 * period_s >= due_s {
+            self.health_now = false;
+            let overdue = now_s > due_s + HEALTH_OVERDUE_PERIODS * HEALTH_READ_PERIOD_S;
+            env.outbox.servo.push(ServoRequest::ReadHealth {
+                ids: env.settings.joint_ids.to_vec(),
+                by_s: if overdue {
+                    f64::INFINITY
+                } else {
+                    now_s + 0.75 * period_s
+                },
+            });
+        }
         env.outbox.log.push(CycleRecord {
             t_s,
             state: self.state,

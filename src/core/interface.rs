@@ -33,6 +33,12 @@ pub enum ServoRequest {
     ReadPositions { ids: Vec<u8> },
     /// Write Goal Position of the gripper servo (raw units).
     WriteGripper { id: u8, raw: i32 },
+    /// Read Shutdown, Torque Enable and Hardware Error Status of these servos (one block, as
+    /// [`ServoRequest::ReadPositions`] reads), after the cycle's position read, and only if by
+    /// the bus's timing it is answered by `by_s` (before the next cycle's read; infinite: in
+    /// any case); the outcome goes to [`crate::core::Core::handle_servo_health`]. A newer one
+    /// replaces one still waiting.
+    ReadHealth { ids: Vec<u8>, by_s: f64 },
     /// Sync Writes, in order, without replies: what a rebooted servo lost
     /// ([`crate::servo_setup::restore`]), sent when a servo fault stands.
     Restore { writes: Vec<RegisterWrite> },
@@ -66,7 +72,8 @@ pub struct ServoReading {
     /// Present Velocity (0.229 rpm per unit), when the read included it.
     pub velocity_raw: Option<i32>,
     /// The status packet's Alert bit: the servo has a hardware error (overload, overheating,
-    /// voltage...) and has turned its torque off or will.
+    /// voltage...); which, and whether its torque is off, its registers say
+    /// ([`ServoRequest::ReadHealth`]).
     pub hardware_alert: bool,
 }
 
@@ -74,6 +81,12 @@ pub struct ServoReading {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ServoReadings {
     pub outcomes: Vec<(u8, Result<ServoReading, ServoFailure>)>,
+}
+
+/// The outcome of one [`ServoRequest::ReadHealth`], per ID.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServoHealthReadings {
+    pub outcomes: Vec<(u8, Result<super::servo_health::ServoHealth, ServoFailure>)>,
 }
 
 /// The daemon's supervisor state (interfaces.md: AADC_STATE 0..3).
@@ -152,5 +165,8 @@ pub struct Counters {
     pub refused_unsigned: u64,
     pub solver_failures: u64,
     pub servo_misses: u64,
+    /// Servo warnings raised: a joint servo reporting an error bit it keeps its torque for
+    /// (an input-voltage alarm), counted once each time it starts.
+    pub servo_warnings: u64,
     pub branch_escapes: u64,
 }

@@ -23,6 +23,7 @@ mod link;
 pub(crate) mod messages;
 pub mod params;
 pub mod safety;
+pub mod servo_health;
 pub mod settings;
 mod supervisor;
 mod timers;
@@ -37,10 +38,11 @@ use nalgebra::{UnitQuaternion, Vector3};
 pub use adapters::SolverPlanner;
 pub use arm::{ArmPhysics, SwingPlan, SwingPlanner, SwingRequest};
 pub use interface::{
-    Counters, CycleRecord, RegisterWrite, ServoFailure, ServoReading, ServoReadings, ServoRequest,
-    SupervisorState,
+    Counters, CycleRecord, RegisterWrite, ServoFailure, ServoHealthReadings, ServoReading,
+    ServoReadings, ServoRequest, SupervisorState,
 };
 pub use messages::name_of;
+pub use servo_health::ServoHealth;
 pub use settings::{CoreSettings, RateSource, TorqueSource};
 
 use crate::observer::Eso;
@@ -265,6 +267,12 @@ impl Core {
     pub fn handle_servo_readings(&mut self, now_s: f64, readings: &ServoReadings) {
         self.control
             .handle_servo_readings(now_s, readings, &self.settings, &mut self.counters);
+    }
+
+    /// The outcome of a [`ServoRequest::ReadHealth`].
+    pub fn handle_servo_health(&mut self, now_s: f64, readings: &ServoHealthReadings) {
+        let (control, mut env) = control_env!(self);
+        control.handle_servo_health(now_s, readings, &mut env);
     }
 
     /// Runs whatever is due: the control cycle, heartbeat, telemetry, stream requests.

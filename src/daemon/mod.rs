@@ -113,6 +113,7 @@ impl Daemon {
         // The positions first, for the cycle; its goals then go out first, before any read.
         match self.servo.poll_outcome(now_s) {
             Some(BusEvent::Readings(r)) => self.core.handle_servo_readings(now_s, &r),
+            Some(BusEvent::Health(h)) => self.core.handle_servo_health(now_s, &h),
             Some(BusEvent::GripperFailed { id, error }) => {
                 self.events.push_back(Event::GripperFailed { id, error })
             }
@@ -303,6 +304,103 @@ mod tests {
             "{records} cycles in 51 ms at 100 Hz"
         );
         assert!(rig.daemon.poll_timeout() > rig.t - 0.001);
+    }
+
+    /// Each hardware error bit, raised in the simulated bus's servo 12 under its factory
+    /// Shutdown, and a reboot, through the bus schedule: the bits the servo turns its torque
+    /// off for (overheating, electrical shock, overload: off at once), the encoder's (torque
+    /// on) and a reboot (torque off, no error left: the servo still at its goal) are a fault
+    /// naming the servo within a
+    /// health read's period and two cycles; an input-voltage alarm is a warning, once, and the
+    /// arm goes on being commanded; cleared, the warning is said to be.
+    #[test]
+    fn each_hardware_error_bit_and_a_reboot_through_the_bus() {
+        use crate::core::SupervisorState;
+        use crate::core::servo_health::HEALTH_READ_PERIOD_S;
+        use dynamixel::xm430::hardware_error::{
+            ELECTRICAL_SHOCK, ENCODER, INPUT_VOLTAGE, OVERHEATING, OVERLOAD,
+        };
+        let texts = |sent: &[MavMessage]| -> Vec<String> {
+            sent.iter()
+                .filter_map(|m| match m {
+                    MavMessage::STATUSTEXT(s) => Some(crate::core::name_of(&s.text)),
+                    _ => None,
+                })
+                .collect()
+        };
+        let bound_s = HEALTH_READ_PERIOD_S + 0.02;
+        let faults: [(Option<u8>, &str); 5] = [
+            (Some(OVERHEATING), "servo 12 off: overheat"),
+            (Some(ENCODER), "servo 12 encoder"),
+            (Some(ELECTRICAL_SHOCK), "servo 12 off: shock"),
+            (Some(OVERLOAD), "servo 12 off: overload"),
+            (None, "servo 12 torque off"),
+        ];
+        for (bit, why) in faults {
+            let mut rig = Rig::new();
+            rig.wake(&[autopilot()]);
+            for _ in 0..300 {
+                rig.wake(&[]);
+            }
+            assert_eq!(rig.daemon.core().state(), SupervisorState::Idle);
+            let t0 = rig.t;
+            let servo = rig.bus.bus.servo_mut(12).unwrap();
+            match bit {
+                Some(b) => servo.inject_hardware_error(b),
+                None => servo.reboot(t0),
+            }
+            let mut sent = Vec::new();
+            while rig.daemon.core().state() != SupervisorState::Fault {
+                assert!(rig.t - t0 < bound_s, "{why}: no fault within {bound_s} s");
+                sent.extend(rig.wake(&[]));
+            }
+            sent.extend(rig.wake(&[]));
+            let said = texts(&sent);
+            assert!(
+                said.iter()
+                    .any(|t| *t == format!("AADC: idle -> fault: {why}")),
+                "{said:?}"
+            );
+        }
+        // The input-voltage alarm: no fault, the arm still commanded, one warning.
+        let mut rig = Rig::new();
+        rig.wake(&[autopilot()]);
+        for _ in 0..300 {
+            rig.wake(&[]);
+        }
+        let t0 = rig.t;
+        let goals = |rig: &Rig| rig.bus.bus.servo(12).unwrap().goal_position_rad();
+        let before = goals(&rig);
+        rig.bus
+            .bus
+            .servo_mut(12)
+            .unwrap()
+            .inject_hardware_error(INPUT_VOLTAGE);
+        let mut sent = Vec::new();
+        while rig.t - t0 < 1.0 {
+            sent.extend(rig.wake(&[]));
+        }
+        assert_eq!(rig.daemon.core().state(), SupervisorState::Idle);
+        assert_ne!(goals(&rig), before, "the warned servo still goes home");
+        let said = texts(&sent);
+        let warning = "AADC: servo 12 voltage warning: swinging on";
+        assert_eq!(said.iter().filter(|t| *t == warning).count(), 1, "{said:?}");
+        assert_eq!(rig.daemon.core().counters().servo_warnings, 1);
+        rig.bus
+            .bus
+            .servo_mut(12)
+            .unwrap()
+            .clear_hardware_error(INPUT_VOLTAGE);
+        let mut sent = Vec::new();
+        for _ in 0..200 {
+            sent.extend(rig.wake(&[]));
+        }
+        assert!(
+            texts(&sent).contains(&"AADC: servo 12 warning cleared".to_string()),
+            "{:?}",
+            texts(&sent)
+        );
+        assert_eq!(rig.daemon.core().state(), SupervisorState::Idle);
     }
 
     /// A gripper write the servo does not acknowledge comes out as an event for the driver.

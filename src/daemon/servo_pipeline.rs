@@ -18,7 +18,10 @@ use dynamixel::protocol::Instruction;
 use dynamixel::transaction::{Outcomes, ServoError, Timing, Transaction};
 use dynamixel::xm430;
 
-use crate::core::{RegisterWrite, ServoFailure, ServoReading, ServoReadings, ServoRequest};
+use crate::core::{
+    RegisterWrite, ServoFailure, ServoHealth, ServoHealthReadings, ServoReading, ServoReadings,
+    ServoRequest,
+};
 
 /// Appends a Sync Write of `register` (each servo its own value) to `out`; one that cannot be
 /// encoded is logged and left out.
@@ -49,6 +52,30 @@ const READ_BLOCK: (u16, u16) = {
     (v.address, (v.size + p.size) as u16)
 };
 
+/// What a health read takes from each servo: Shutdown (63) through Hardware Error Status (70),
+/// one 8-byte block (the two bytes between LED and Status Return Level are reserved and read
+/// as 0), for [`crate::core::servo_health`].
+const HEALTH_BLOCK: (u16, u16) = {
+    let (first, last) = (&xm430::SHUTDOWN, &xm430::HARDWARE_ERROR_STATUS);
+    (
+        first.address,
+        last.address + last.size as u16 - first.address,
+    )
+};
+
+/// Shutdown, Torque Enable and Hardware Error Status from one servo's [`HEALTH_BLOCK`] reply.
+fn decode_health(data: &[u8]) -> Option<ServoHealth> {
+    if data.len() != usize::from(HEALTH_BLOCK.1) {
+        return None;
+    }
+    let byte = |r: &xm430::Register| data[usize::from(r.address - HEALTH_BLOCK.0)];
+    Some(ServoHealth {
+        shutdown: byte(&xm430::SHUTDOWN),
+        torque_enabled: byte(&xm430::TORQUE_ENABLE) != 0,
+        hardware_error: byte(&xm430::HARDWARE_ERROR_STATUS),
+    })
+}
+
 /// Velocity and position from one servo's [`READ_BLOCK`] reply.
 fn decode_block(data: &[u8]) -> Option<(i32, i32)> {
     let (v, p) = (&xm430::PRESENT_VELOCITY, &xm430::PRESENT_POSITION);
@@ -71,7 +98,12 @@ pub enum ReadMode {
 impl ReadMode {
     /// The instruction that reads Present Velocity and Position of `ids` this way.
     pub fn instruction(self, ids: &[u8]) -> Instruction {
-        let ((address, length), ids) = (READ_BLOCK, ids.to_vec());
+        self.block_instruction(READ_BLOCK, ids)
+    }
+
+    /// The instruction that reads `length` bytes from `address` of each of `ids` this way.
+    fn block_instruction(self, (address, length): (u16, u16), ids: &[u8]) -> Instruction {
+        let ids = ids.to_vec();
         match self {
             ReadMode::Fast => Instruction::FastSyncRead {
                 address,
@@ -92,12 +124,15 @@ impl ReadMode {
 pub enum BusEvent {
     /// The outcome of a position read, for [`crate::core::Core::handle_servo_readings`].
     Readings(ServoReadings),
+    /// The outcome of a health read, for [`crate::core::Core::handle_servo_health`].
+    Health(ServoHealthReadings),
     /// A gripper write that was not acknowledged.
     GripperFailed { id: u8, error: String },
 }
 
 enum Expecting {
     Positions(Vec<u8>),
+    Health,
     Gripper(u8),
 }
 
@@ -108,7 +143,19 @@ struct InFlight {
     /// When its replies are off the bus if the servos answer as timed (the margin for a late
     /// host is the deadline's, not the bus's): writes without replies may go out from then.
     quiet_s: f64,
+    /// A wake-up at or after `quiet_s` has come with the replies not all in: a health read
+    /// waiting behind it next wakes the driver at the deadline, not again and again.
+    quiet_passed: bool,
     expecting: Expecting,
+}
+
+/// A queued [`ServoRequest::ReadHealth`].
+struct HealthRead {
+    ids: Vec<u8>,
+    /// It starts only if answered by then by its timing.
+    by_s: f64,
+    /// From its start to its replies off the bus, by its timing, and the guard after them.
+    busy_s: f64,
 }
 
 /// Added to the replies' wire time before a write goes out behind them: the request may
@@ -124,6 +171,9 @@ pub struct ServoPipeline {
     /// Sync Writes that go out before the next goals (a restore after a servo fault).
     restore: Vec<RegisterWrite>,
     read: Option<Vec<u8>>,
+    /// A health read, after the position read and only while it can be answered before the
+    /// next cycle's read is due: it never holds a cycle's positions back.
+    health: Option<HealthRead>,
     gripper: VecDeque<(u8, i32)>,
     in_flight: Option<InFlight>,
     /// The last instruction ended without all its replies, so late ones may still come.
@@ -140,6 +190,7 @@ impl ServoPipeline {
             goals: None,
             restore: Vec::new(),
             read: None,
+            health: None,
             gripper: VecDeque::new(),
             in_flight: None,
             late_replies: false,
@@ -156,6 +207,16 @@ impl ServoPipeline {
                 }
             }
             ServoRequest::ReadPositions { ids } => self.read = Some(ids),
+            ServoRequest::ReadHealth { ids, by_s } => {
+                let read = self.mode.block_instruction(HEALTH_BLOCK, &ids);
+                match Transaction::new(&read, &self.timing) {
+                    Ok(tx) => {
+                        let busy_s = tx.timeout_s() - self.timing.margin_s + BUS_QUIET_GUARD_S;
+                        self.health = Some(HealthRead { ids, by_s, busy_s });
+                    }
+                    Err(e) => tracing::error!("servo health read: {e}"),
+                }
+            }
             ServoRequest::WriteGripper { id, raw } => self.gripper.push_back((id, raw)),
             ServoRequest::Restore { writes } => self.restore.extend(writes),
         }
@@ -205,8 +266,9 @@ impl ServoPipeline {
     /// between [`ServoPipeline::poll_outcome`] and this call sends its goals first and one read
     /// after them (a read still queued from before coalesces with the cycle's).
     pub fn transmit(&mut self, now_s: f64, out: &mut Vec<u8>) {
-        if let Some(f) = &self.in_flight {
+        if let Some(f) = &mut self.in_flight {
             let quiet = now_s >= f.quiet_s;
+            f.quiet_passed |= quiet;
             if quiet {
                 self.write_goals(out);
             }
@@ -221,10 +283,14 @@ impl ServoPipeline {
                 data: raw.to_le_bytes().to_vec(),
             };
             Some((write, Expecting::Gripper(id)))
+        } else if let Some(ids) = self.read.take() {
+            Some((self.mode.instruction(&ids), Expecting::Positions(ids)))
         } else {
-            self.read
-                .take()
-                .map(|ids| (self.mode.instruction(&ids), Expecting::Positions(ids)))
+            let in_time = |h: &mut HealthRead| now_s + h.busy_s <= h.by_s;
+            self.health.take_if(in_time).map(|h| {
+                let read = self.mode.block_instruction(HEALTH_BLOCK, &h.ids);
+                (read, Expecting::Health)
+            })
         };
         if let Some((instruction, expecting)) = next {
             match Transaction::new(&instruction, &self.timing) {
@@ -238,6 +304,7 @@ impl ServoPipeline {
                         tx,
                         deadline_s,
                         quiet_s,
+                        quiet_passed: false,
                         expecting,
                     });
                 }
@@ -247,12 +314,26 @@ impl ServoPipeline {
     }
 
     /// When [`ServoPipeline::poll`] next has bytes to send if nothing arrives: goals waiting
-    /// for the bus to be quiet. Replies and deadlines wake nothing: the next cycle's poll
-    /// takes them.
+    /// for the bus to be quiet; a health read waiting for the instruction in flight, when its
+    /// replies should be in (then, if they are late, at its deadline), while it would still be
+    /// answered in time. Position replies wake
+    /// nothing: the next cycle's poll takes them. Were the health read to wait for the next
+    /// wake-up, a driver woken only by the samples would find the cycle's read there first,
+    /// every time.
     pub fn poll_timeout(&self) -> Option<f64> {
-        match &self.in_flight {
-            Some(f) if self.goals.is_some() || !self.restore.is_empty() => Some(f.quiet_s),
-            _ => None,
+        let f = self.in_flight.as_ref()?;
+        if self.goals.is_some() || !self.restore.is_empty() {
+            Some(f.quiet_s)
+        } else {
+            let wake_s = if f.quiet_passed {
+                f.deadline_s
+            } else {
+                f.quiet_s
+            };
+            self.health
+                .as_ref()
+                .filter(|h| wake_s + h.busy_s <= h.by_s)
+                .map(|_| wake_s)
         }
     }
 
@@ -283,6 +364,17 @@ impl ServoPipeline {
         match flight.expecting {
             Expecting::Positions(ids) => Some(BusEvent::Readings(ServoReadings {
                 outcomes: to_readings(&ids, Ok(outcomes)),
+            })),
+            Expecting::Health => Some(BusEvent::Health(ServoHealthReadings {
+                outcomes: outcomes
+                    .into_iter()
+                    .map(|(id, r)| {
+                        let health = r.map_err(failure_of).and_then(|reply| {
+                            decode_health(&reply.data).ok_or(ServoFailure::Corrupt)
+                        });
+                        (id, health)
+                    })
+                    .collect(),
             })),
             Expecting::Gripper(id) => outcomes.into_iter().find_map(|(_, r)| {
                 r.err().map(|e| BusEvent::GripperFailed {
@@ -316,20 +408,23 @@ pub fn to_readings(
                         }),
                         None => Err(ServoFailure::Corrupt),
                     },
-                    Err(ServoError::Refused { alert: true, .. }) => {
-                        Err(ServoFailure::HardwareAlert)
-                    }
-                    Err(ServoError::Timeout) => Err(ServoFailure::NoReply),
-                    Err(
-                        ServoError::Corrupt(_)
-                        | ServoError::CorruptFastBlock
-                        | ServoError::Length { .. },
-                    ) => Err(ServoFailure::Corrupt),
-                    Err(e) => Err(ServoFailure::Other(e.to_string())),
+                    Err(e) => Err(failure_of(e)),
                 };
                 (id, reading)
             })
             .collect(),
+    }
+}
+
+/// A servo's failed part of an instruction in the core's terms.
+fn failure_of(e: ServoError) -> ServoFailure {
+    match e {
+        ServoError::Refused { alert: true, .. } => ServoFailure::HardwareAlert,
+        ServoError::Timeout => ServoFailure::NoReply,
+        ServoError::Corrupt(_) | ServoError::CorruptFastBlock | ServoError::Length { .. } => {
+            ServoFailure::Corrupt
+        }
+        e => ServoFailure::Other(e.to_string()),
     }
 }
 

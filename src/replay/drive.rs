@@ -22,8 +22,8 @@ use super::input::Frame;
 use crate::config::Config;
 use crate::core::interface::joint_to_raw;
 use crate::core::{
-    Core, CoreSettings, Counters, CycleRecord, ServoReading, ServoReadings, ServoRequest, name_of,
-    params,
+    Core, CoreSettings, Counters, CycleRecord, ServoHealth, ServoHealthReadings, ServoReading,
+    ServoReadings, ServoRequest, name_of, params,
 };
 
 /// Where the replay says the arm was when the core reads the servos.
@@ -181,6 +181,14 @@ impl Run {
                 ServoRequest::ReadPositions { ids } => {
                     let readings = self.servos.read(&ids);
                     self.core.handle_servo_readings(now_s, &readings);
+                }
+                // The flight log holds no servo registers: the servos are taken as well.
+                ServoRequest::ReadHealth { ids, .. } => {
+                    let outcomes = ids.into_iter().map(|id| (id, Ok(ServoHealth::WELL)));
+                    let health = ServoHealthReadings {
+                        outcomes: outcomes.collect(),
+                    };
+                    self.core.handle_servo_health(now_s, &health);
                 }
                 ServoRequest::WriteGripper { .. } | ServoRequest::Restore { .. } => {}
             }

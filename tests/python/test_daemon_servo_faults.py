@@ -6,9 +6,9 @@ pymavlink autopilot: what the README promises for servo faults, in the real shel
 - a silent servo and a second of corrupt replies are each a fault (AADC_STATE 3, STATUSTEXT),
   which clears by the README's rule (AADC_ENABLE 0 once the servos answer cleanly again);
 - an overload is a fault naming the servo;
-- a servo that reboots mid-flight (torque off, profile lost) and stays behind its goals is a
-  fault naming it; the fault torques it on again with its profile, and once cleared the arm
-  swings again without another fault;
+- a servo that reboots mid-flight (torque off, profile lost) is a fault naming it (its
+  Torque Enable read back); the fault torques it on again with its profile, and once cleared
+  the arm swings again without another fault;
 - SIGTERM and SIGINT leave the arm held: torque on, the last goal kept (read back from the
   mock's registers with ROBOTIS's SDK after the daemon has exited).
 """
@@ -162,12 +162,13 @@ def test_a_servo_that_reboots_mid_flight_is_a_fault_that_restores_its_torque(tmp
         ap.pump(1.0)
         t = time.monotonic()
         cue(bus, '{ at_s = 0.0, ids = [12], kind = "reboot" }')
-        # A roll torque (motors 1 and 2 sit at +-90 degrees): the swing moves the arm, and
-        # servo 12, its torque off, stays where it was.
-        ap.pwm = [HOVER_PWM + 60, HOVER_PWM - 60] + [HOVER_PWM] * 4
-        assert state_is(ap, 3.0, 8) is not None, texts_since(ap, t)
+        # At rest where it was sent (the mock does not sag under gravity): noticed by its
+        # Torque Enable, read every 0.1 s, not by its position (1.5 s: a loaded test machine).
+        assert state_is(ap, 3.0, 1.5) is not None, texts_since(ap, t)
         ap.pump(0.3)
-        assert "AADC: active -> fault: servo 12 not following" in texts_since(ap, t), texts_since(ap, t)
+        assert "AADC: active -> fault: servo 12 torque off" in texts_since(ap, t), texts_since(ap, t)
+        # A roll torque (motors 1 and 2 sit at +-90 degrees), for the swing once cleared.
+        ap.pwm = [HOVER_PWM + 60, HOVER_PWM - 60] + [HOVER_PWM] * 4
         set_enable(ap, 0.0)
         assert state_is(ap, 0.0, 3) is not None, texts_since(ap, t)
         active(ap)

@@ -149,6 +149,16 @@ impl MockServo {
         }
     }
 
+    /// Clears hardware error bits the servo kept its torque for (not in Shutdown), as a
+    /// firmware would that clears such a bit once its cause ends (the supply back in range).
+    /// The reference documents only Reboot clearing the register, so this is for a client's
+    /// tests of what it does when the bit goes; bits Shutdown selects stay until a Reboot.
+    pub fn clear_hardware_error(&mut self, bits: u8) {
+        let kept = bits & !(self.get(&xm430::SHUTDOWN) as u8);
+        let left = self.hardware_error() & !kept;
+        self.set(&xm430::HARDWARE_ERROR_STATUS, i64::from(left));
+    }
+
     fn torque_off(&mut self, now: f64) {
         let p = self.motion.at(now).position;
         self.motion.push(Motion::hold(now, p));
@@ -540,6 +550,29 @@ mod tests {
         write_u32(&mut s, &xm430::GOAL_POSITION, 3000, 0.0).unwrap();
         s.advance(5.0);
         assert_eq!(s.get(&xm430::PRESENT_POSITION), 2048);
+    }
+
+    /// Each bit as the factory Shutdown (0x34) treats it: overheating, electrical shock and
+    /// overload turn the torque off; the input voltage and the encoder leave it on. Only the
+    /// bits kept torque for can be cleared short of a Reboot.
+    #[test]
+    fn each_hardware_error_bit_under_the_factory_shutdown() {
+        use xm430::hardware_error::*;
+        for (bit, torque_stays) in [
+            (INPUT_VOLTAGE, true),
+            (OVERHEATING, false),
+            (ENCODER, true),
+            (ELECTRICAL_SHOCK, false),
+            (OVERLOAD, false),
+        ] {
+            let mut s = servo();
+            s.write(xm430::TORQUE_ENABLE.address, &[1], 0.0).unwrap();
+            s.inject_hardware_error(bit);
+            assert_eq!(s.torque_enabled(), torque_stays, "bit 0x{bit:02x}");
+            assert!(s.alert() && s.hardware_error() == bit);
+            s.clear_hardware_error(bit);
+            assert_eq!(s.alert(), !torque_stays, "bit 0x{bit:02x} cleared");
+        }
     }
 
     #[test]

@@ -256,7 +256,7 @@ fn telemetry_at_20_hz_with_the_interface_names() {
             })
             .count()
     };
-    for name in ["TAU_LUM", "TAU_CMD", "AADC_US", "AADC_STATE"] {
+    for name in ["TAU_LUM", "TAU_CMD", "AADC_US", "AADC_STATE", "AADC_SWARN"] {
         assert!((39..=41).contains(&count(name)), "{name}: {}", count(name));
     }
 }

@@ -136,9 +136,43 @@ fn settings(torque_source: TorqueSource) -> CoreSettings {
 enum ServoMode {
     Follow,
     Silent,
+    /// Servo 12 overloaded: the Alert bit in its replies, its torque off; the rest follow.
     Alert,
-    /// Servo 12 answers but ignores its goals (torque off after a reboot); the rest follow.
+    /// Servo 12 answers but ignores its goals, its torque off after a reboot (no error left);
+    /// the rest follow. Torqued on again (a restore) it follows.
     Limp,
+    /// Servo 12 answers with its torque on but stays where it is (its goals never reach it);
+    /// the rest follow.
+    Stuck,
+    /// Servo 12 has an input-voltage alarm: the Alert bit in its replies, its torque on; it
+    /// follows, as the rest do.
+    LowVoltage,
+}
+
+impl ServoMode {
+    /// What servo `id`'s registers hold in this mode.
+    fn health(self, id: u8) -> Result<ServoHealth, ServoFailure> {
+        use dynamixel::xm430::hardware_error::{INPUT_VOLTAGE, OVERLOAD};
+        let well = ServoHealth::WELL;
+        Ok(match self {
+            ServoMode::Silent => return Err(ServoFailure::NoReply),
+            _ if id != 12 => well,
+            ServoMode::Follow | ServoMode::Stuck => well,
+            ServoMode::Alert => ServoHealth {
+                torque_enabled: false,
+                hardware_error: OVERLOAD,
+                ..well
+            },
+            ServoMode::Limp => ServoHealth {
+                torque_enabled: false,
+                ..well
+            },
+            ServoMode::LowVoltage => ServoHealth {
+                hardware_error: INPUT_VOLTAGE,
+                ..well
+            },
+        })
+    }
 }
 
 /// The core, a simulated autopilot that holds the vehicle level by putting the whole
@@ -331,8 +365,11 @@ impl Rig {
                 ServoRequest::WriteGoals { goals } => {
                     for (id, raw) in goals {
                         let j = (*id - 11) as usize;
-                        let limp = self.servo_mode == ServoMode::Limp && *id == 12;
-                        if matches!(self.servo_mode, ServoMode::Follow | ServoMode::Limp) && !limp {
+                        let held = matches!(self.servo_mode, ServoMode::Limp | ServoMode::Stuck)
+                            && *id == 12;
+                        let moves =
+                            !matches!(self.servo_mode, ServoMode::Silent | ServoMode::Alert);
+                        if moves && !held {
                             self.servo_raw[j] = *raw;
                         }
                     }
@@ -343,12 +380,14 @@ impl Rig {
                         .map(|id| {
                             let raw = self.servo_raw[(*id - 11) as usize];
                             let r = match self.servo_mode {
-                                ServoMode::Follow | ServoMode::Limp => Ok(ServoReading {
-                                    position_raw: raw,
-                                    velocity_raw: Some(0),
-                                    hardware_alert: false,
-                                }),
-                                ServoMode::Alert => Ok(ServoReading {
+                                ServoMode::Follow | ServoMode::Limp | ServoMode::Stuck => {
+                                    Ok(ServoReading {
+                                        position_raw: raw,
+                                        velocity_raw: Some(0),
+                                        hardware_alert: false,
+                                    })
+                                }
+                                ServoMode::Alert | ServoMode::LowVoltage => Ok(ServoReading {
                                     position_raw: raw,
                                     velocity_raw: Some(0),
                                     hardware_alert: *id == 12,
@@ -360,6 +399,14 @@ impl Rig {
                         .collect();
                     self.core
                         .handle_servo_readings(self.t, &ServoReadings { outcomes });
+                }
+                ServoRequest::ReadHealth { ids, .. } => {
+                    let outcomes = ids
+                        .iter()
+                        .map(|id| (*id, self.servo_mode.health(*id)))
+                        .collect();
+                    self.core
+                        .handle_servo_health(self.t, &ServoHealthReadings { outcomes });
                 }
                 // Torque on again: a limp servo follows from then on.
                 ServoRequest::Restore { .. } if self.servo_mode == ServoMode::Limp => {

@@ -227,19 +227,80 @@ fn a_servo_that_stops_answering_is_a_fault_after_a_tenth_of_a_second() {
     );
 }
 
-/// A servo that answers cleanly but stays where it is while its goal moves on (its torque
-/// off after a reboot on a supply dip) is a fault naming it; the fault restores what a reboot
-/// loses (the profile, torque on: the servo holds), and in fault nothing is commanded. Cleared
-/// by the README's rule, the arm goes home and swings again without another fault.
+/// A servo that rebooted where it stood (a dip of its supply: torque off, no error left) is a
+/// fault naming it within a health read's period and a cycle or two, though it is still at its
+/// goal (on a real arm the joint then sags under the arm's weight); the fault restores what a
+/// reboot loses (the profile, torque on: the servo holds), and in fault nothing is commanded.
+/// Cleared by the README's rule, the arm goes home and swings again without another fault.
 #[test]
-fn a_servo_that_answers_but_does_not_follow_its_goal_is_a_fault_that_restores_it() {
+fn a_servo_that_rebooted_at_its_goal_is_a_fault_that_restores_it() {
     let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
     rig.tau_lum = Vector3::new(0.0, -0.6, 0.0);
     rig.set_param("AADC_ENABLE", 1.0, false);
     rig.run(3.0);
     assert_eq!(rig.core.state(), SupervisorState::Active);
+    let rebooted_at = rig.logs.len();
     rig.servo_mode = ServoMode::Limp;
-    // The disturbance turns: the swing sends the arm elsewhere, servo 12 stays.
+    rig.run(0.5);
+    let fault_at = rig
+        .logs
+        .iter()
+        .position(|r| r.state == SupervisorState::Fault)
+        .expect("a fault");
+    let late_s = 0.01 * (fault_at - rebooted_at) as f64;
+    assert!(
+        late_s <= servo_health::HEALTH_READ_PERIOD_S + 0.03,
+        "fault {late_s} s after the reboot"
+    );
+    assert!(
+        rig.status_texts()
+            .iter()
+            .any(|t| t == "AADC: active -> fault: servo 12 torque off"),
+        "{:?}",
+        rig.status_texts()
+    );
+    let writes_before = rig.goal_writes().len();
+    rig.run(1.0);
+    assert_eq!(rig.goal_writes().len(), writes_before);
+    let restores: Vec<_> = rig
+        .servo_requests
+        .iter()
+        .filter_map(|r| match r {
+            ServoRequest::Restore { writes } => Some(writes),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(restores, [&rig.core.settings.servo_restore]);
+    rig.set_param("AADC_ENABLE", 0.0, false);
+    rig.run(4.0);
+    assert_eq!(rig.core.state(), SupervisorState::Idle);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    // The disturbance turns: the swing sends the arm elsewhere, and servo 12 follows.
+    rig.tau_lum = Vector3::new(0.0, 0.6, 0.0);
+    rig.run(4.0);
+    assert_eq!(rig.core.state(), SupervisorState::Active);
+    assert_eq!(
+        rig.status_texts()
+            .iter()
+            .filter(|t| t.contains("-> fault"))
+            .count(),
+        1,
+        "{:?}",
+        rig.status_texts()
+    );
+}
+
+/// A servo that answers with its torque on but stays where it is while its goal moves on
+/// (goals that never reach it) is a fault naming it, [`safety::FOLLOW_TIMEOUT_S`] after it
+/// fell [`safety::FOLLOW_GAP_RAD`] behind.
+#[test]
+fn a_servo_that_answers_but_does_not_follow_its_goal_is_a_fault() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    rig.tau_lum = Vector3::new(0.0, -0.6, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(3.0);
+    assert_eq!(rig.core.state(), SupervisorState::Active);
+    rig.servo_mode = ServoMode::Stuck;
     rig.tau_lum = Vector3::new(0.0, 0.6, 0.0);
     rig.run(6.0);
     assert_eq!(rig.core.state(), SupervisorState::Fault);
@@ -269,30 +330,67 @@ fn a_servo_that_answers_but_does_not_follow_its_goal_is_a_fault_that_restores_it
         (safety::FOLLOW_TIMEOUT_S - 0.02..=safety::FOLLOW_TIMEOUT_S + 0.05).contains(&late_s),
         "fault {late_s} s after the gap"
     );
-    let writes_before = rig.goal_writes().len();
-    rig.run(1.0);
-    assert_eq!(rig.goal_writes().len(), writes_before);
-    let restores: Vec<_> = rig
-        .servo_requests
-        .iter()
-        .filter_map(|r| match r {
-            ServoRequest::Restore { writes } => Some(writes),
-            _ => None,
-        })
-        .collect();
-    assert_eq!(restores, [&rig.core.settings.servo_restore]);
-    rig.set_param("AADC_ENABLE", 0.0, false);
-    rig.run(4.0);
-    assert_eq!(rig.core.state(), SupervisorState::Idle);
+}
+
+/// An input-voltage alarm with the torque on (a battery sagging under load) is no fault: the
+/// swing goes on, a STATUSTEXT says it once when it starts and once when it clears, the
+/// counter counts each start, and AADC_SWARN says how many joint servos warn now.
+#[test]
+fn an_input_voltage_alarm_with_the_torque_on_is_a_warning_and_the_swing_goes_on() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    rig.tau_lum = Vector3::new(0.0, -0.6, 0.0);
     rig.set_param("AADC_ENABLE", 1.0, false);
-    rig.run(4.0);
+    rig.run(3.0);
+    rig.take_sent();
+    rig.servo_mode = ServoMode::LowVoltage;
+    // The disturbance turns: the arm keeps working.
+    rig.tau_lum = Vector3::new(0.0, 0.6, 0.0);
+    let writes_before = rig.goal_writes().len();
+    rig.run(2.0);
     assert_eq!(rig.core.state(), SupervisorState::Active);
+    assert!(rig.goal_writes().len() > writes_before + 150, "goals go on");
+    let warnings = |rig: &Rig| {
+        rig.status_texts()
+            .iter()
+            .filter(|t| t.as_str() == "AADC: servo 12 voltage warning: swinging on")
+            .count()
+    };
+    assert_eq!(warnings(&rig), 1, "{:?}", rig.status_texts());
+    assert_eq!(rig.core.counters().servo_warnings, 1);
+    let swarn = |sent: &[MavMessage]| -> Vec<f32> {
+        sent.iter()
+            .filter_map(|m| match m {
+                MavMessage::NAMED_VALUE_FLOAT(n) if messages::name_of(&n.name) == "AADC_SWARN" => {
+                    Some(n.value)
+                }
+                _ => None,
+            })
+            .collect()
+    };
+    assert_eq!(swarn(&rig.sent).last(), Some(&1.0));
+    // The alarm clears: said once, the count stays, the telemetry goes back to 0.
+    rig.servo_mode = ServoMode::Follow;
+    rig.run(0.5);
+    assert_eq!(swarn(&rig.sent).last(), Some(&0.0));
     assert_eq!(
         rig.status_texts()
             .iter()
-            .filter(|t| t.contains("-> fault"))
+            .filter(|t| t.as_str() == "AADC: servo 12 warning cleared")
             .count(),
-        1,
+        1
+    );
+    // Again: a second warning. Then the servo drops its torque as well: a fault.
+    rig.servo_mode = ServoMode::LowVoltage;
+    rig.run(0.5);
+    assert_eq!(rig.core.counters().servo_warnings, 2);
+    assert_eq!(rig.core.state(), SupervisorState::Active);
+    rig.servo_mode = ServoMode::Limp;
+    rig.run(0.3);
+    assert_eq!(rig.core.state(), SupervisorState::Fault);
+    assert!(
+        !rig.status_texts()
+            .iter()
+            .any(|t| t.contains("not following")),
         "{:?}",
         rig.status_texts()
     );

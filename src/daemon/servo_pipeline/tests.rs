@@ -14,6 +14,8 @@ struct Loop {
     bus: TestBus,
     /// What each wake-up wrote.
     sent: Vec<Vec<u8>>,
+    /// Reply bytes delivered.
+    received: usize,
 }
 
 impl Loop {
@@ -22,6 +24,7 @@ impl Loop {
             pipeline: ServoPipeline::new(Timing::new(BAUD), mode),
             bus: TestBus::new(BAUD),
             sent: Vec::new(),
+            received: 0,
         }
     }
 
@@ -37,6 +40,7 @@ impl Loop {
     /// The replies that have arrived by `t` go in.
     fn deliver(&mut self, t: f64) {
         for bytes in self.bus.arrived(t) {
+            self.received += bytes.len();
             self.pipeline.on_bytes(&bytes);
         }
     }
@@ -365,4 +369,161 @@ fn reading_only_while_bytes_are_awaited_loses_nothing() {
         reads_awaited < reads_every,
         "{reads_awaited} reads against {reads_every}"
     );
+}
+
+/// A health read goes out once the position read is answered and reads each servo's
+/// Shutdown, Torque Enable and Hardware Error Status as the servo holds them (an input-voltage
+/// alarm with the torque on, an overload that turned it off, a reboot), by either read.
+#[test]
+fn a_health_read_follows_the_position_read_and_reads_each_servos_registers() {
+    use crate::core::ServoHealth;
+    use dynamixel::xm430::hardware_error::{INPUT_VOLTAGE, OVERLOAD};
+    for mode in [ReadMode::Fast, ReadMode::Plain] {
+        let mut l = Loop::new(mode);
+        let bus = &mut l.bus.bus;
+        bus.servo_mut(12)
+            .unwrap()
+            .inject_hardware_error(INPUT_VOLTAGE);
+        bus.servo_mut(13).unwrap().inject_hardware_error(OVERLOAD);
+        bus.servo_mut(14).unwrap().reboot(0.0);
+        l.cycle(2048);
+        l.pipeline.submit(ServoRequest::ReadHealth {
+            ids: IDS.to_vec(),
+            by_s: f64::INFINITY,
+        });
+        l.wake(0.0);
+        let quiet_s = l.pipeline.poll_timeout().expect("the health read waits");
+        positions(l.wake(quiet_s));
+        let (request, before) = (l.sent.last().unwrap().len(), l.received);
+        let mut health = None;
+        for k in 1..20 {
+            if let Some(event) = l.wake(quiet_s + 0.001 * f64::from(k)) {
+                health = Some(event);
+                break;
+            }
+        }
+        let Some(BusEvent::Health(h)) = health else {
+            panic!("{mode:?}: expected the health read's outcome, got {health:?}");
+        };
+        // Its cost on the bus: 18 + 56 bytes by Fast Sync Read (0.74 ms at 1 Mbaud, 10 bits a
+        // byte), 18 + 4 × 19 by Sync Read.
+        let replies = l.received - before;
+        let want = match mode {
+            ReadMode::Fast => (18, 56),
+            ReadMode::Plain => (18, 76),
+        };
+        assert_eq!((request, replies), want, "{mode:?}");
+        for (id, r) in &h.outcomes {
+            let s = l.bus.bus.servo(*id).unwrap();
+            let want = ServoHealth {
+                shutdown: s.get(&xm430::SHUTDOWN) as u8,
+                torque_enabled: s.torque_enabled(),
+                hardware_error: s.hardware_error(),
+            };
+            assert_eq!(r.as_ref(), Ok(&want), "{mode:?} servo {id}");
+        }
+        let by_id = |id| h.outcomes.iter().find(|(i, _)| *i == id).unwrap().1.clone();
+        assert_eq!(by_id(11), Ok(ServoHealth::WELL));
+        assert_eq!(
+            by_id(12),
+            Ok(ServoHealth {
+                hardware_error: INPUT_VOLTAGE,
+                ..ServoHealth::WELL
+            })
+        );
+        assert_eq!(
+            by_id(13),
+            Ok(ServoHealth {
+                torque_enabled: false,
+                hardware_error: OVERLOAD,
+                ..ServoHealth::WELL
+            })
+        );
+        assert_eq!(
+            by_id(14),
+            Ok(ServoHealth {
+                torque_enabled: false,
+                ..ServoHealth::WELL
+            })
+        );
+    }
+}
+
+/// A health read never holds a cycle's read back: it goes after the position read, and only
+/// if by the bus's timing it is answered by its `by_s`; behind a read whose replies are late
+/// it wakes the driver once when they should be in, then at the deadline, not at every poll
+/// in between; once it could no longer be answered in time it waits for the next gap.
+#[test]
+fn a_health_read_goes_only_in_the_gap_before_the_next_cycle() {
+    let health = |by_s| ServoRequest::ReadHealth {
+        ids: IDS.to_vec(),
+        by_s,
+    };
+    // Servo 14 answers 6 ms late; the health read must be answered by 20 ms.
+    let mut l = Loop::with_a_late_read();
+    l.pipeline.submit(health(0.020));
+    let quiet_s = l
+        .pipeline
+        .poll_timeout()
+        .expect("a wake-up for the health read");
+    assert_eq!(l.wake(quiet_s), None, "servo 14's reply is late");
+    let deadline_s = l.pipeline.poll_timeout().expect("then the deadline");
+    assert!(deadline_s > quiet_s + 0.005, "{quiet_s} then {deadline_s}");
+    let mut t = quiet_s;
+    let readings = loop {
+        t += 0.001;
+        if let Some(e) = l.wake(t) {
+            break e;
+        }
+    };
+    assert_eq!(positions(Some(readings)).len(), 4);
+    let health_out = |l: &Loop| l.sent.last().is_some_and(|b| b.len() > 8 && b[7] == 0x8A);
+    assert!(health_out(&l), "the health read follows the positions");
+    // The health read is late too: the next cycle's read waits for it, once.
+    l.cycle(2048);
+    let mut events = Vec::new();
+    for k in 1..80 {
+        events.extend(l.wake(t + 0.0005 * f64::from(k)));
+        if events.len() == 2 {
+            break;
+        }
+    }
+    assert!(
+        matches!(
+            events.as_slice(),
+            [BusEvent::Health(_), BusEvent::Readings(_)]
+        ),
+        "{events:?}"
+    );
+
+    // A health read that cannot be answered by its time stays queued, wakes nothing, and goes
+    // in the next gap that has room.
+    let mut l = Loop::new(ReadMode::Fast);
+    let until_event = |l: &mut Loop, from_s: f64| {
+        let mut t = from_s;
+        loop {
+            t += 0.0005;
+            assert!(t < from_s + 0.02, "nothing came");
+            if let Some(e) = l.wake(t) {
+                return (t, e);
+            }
+        }
+    };
+    l.cycle(2048);
+    l.wake(0.0);
+    l.pipeline.submit(health(0.0015));
+    assert_eq!(l.pipeline.poll_timeout(), None, "no room before 1.5 ms");
+    let (t, readings) = until_event(&mut l, 0.0);
+    positions(Some(readings));
+    assert!(!health_out(&l), "not sent past its time");
+    l.cycle(2048);
+    l.wake(t + 0.005);
+    l.pipeline.submit(health(t + 0.020));
+    let (t, readings) = until_event(&mut l, t + 0.005);
+    positions(Some(readings));
+    assert!(health_out(&l), "sent in the next gap");
+    match until_event(&mut l, t) {
+        (_, BusEvent::Health(h)) => assert_eq!(h.outcomes.len(), 4),
+        other => panic!("{other:?}"),
+    }
 }

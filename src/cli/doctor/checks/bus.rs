@@ -5,15 +5,6 @@ use super::Expectations;
 use crate::cli::doctor::findings::{Finding, Topic};
 use crate::cli::doctor::observations::{AdapterLatency, BusObservation, ServoFound, ServoState};
 
-/// Hardware Error Status bits (XM430 e-manual, address 70) and what causes each.
-const HARDWARE_ERRORS: [(u8, &str); 5] = [
-    (0, "input voltage out of range"),
-    (2, "overheating"),
-    (3, "motor encoder fault"),
-    (4, "electrical shock"),
-    (5, "overload"),
-];
-
 pub fn check(expect: &Expectations, bus: &BusObservation) -> Vec<Finding> {
     let (path, adapter, servos) = match bus {
         BusObservation::CouldNotOpen { path, error } => {
@@ -106,21 +97,12 @@ fn check_state(expect: &Expectations, id: u8, s: &ServoState) -> Finding {
         );
     }
     if s.hardware_error != 0 {
-        let causes: Vec<&str> = HARDWARE_ERRORS
-            .iter()
-            .filter(|(bit, _)| s.hardware_error & (1 << bit) != 0)
-            .map(|(_, name)| *name)
-            .collect();
         return Finding::problem(
             topic,
             format!(
                 "ID {id} reports a hardware error (0x{:02x}: {}) and has shut its torque off",
                 s.hardware_error,
-                if causes.is_empty() {
-                    "unknown bits".to_string()
-                } else {
-                    causes.join(", ")
-                }
+                dynamixel::xm430::hardware_error::describe(s.hardware_error)
             ),
             format!(
                 "remove the cause (12 V supply, let it cool, free the joint), then reboot it: \
