@@ -139,11 +139,20 @@ fn without_columns(text: &str, drop: &[&str]) -> String {
 }
 
 fn plot(log: &std::path::Path, out: &std::path::Path) -> (bool, String, String) {
+    plot_with(log, out, &[])
+}
+
+fn plot_with(
+    log: &std::path::Path,
+    out: &std::path::Path,
+    extra: &[&str],
+) -> (bool, String, String) {
     let run = Command::new(env!("CARGO_BIN_EXE_aadc"))
         .args(["log", "plot"])
         .arg(log)
         .arg("--out")
         .arg(out)
+        .args(extra)
         .output()
         .unwrap();
     (
@@ -225,5 +234,38 @@ fn an_empty_log_and_one_with_no_cycles_are_refused_and_write_nothing() {
             "{name}: a refused log leaves no output directory"
         );
     }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_time_window_plots_only_its_cycles_and_says_so() {
+    let dir = std::env::temp_dir().join(format!("aadc-log-plot-window-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let log = dir.join("w.csv");
+    std::fs::write(&log, flight_log(400)).unwrap();
+    // 1.5 to 2.5 s: 101 cycles, all active (the log is active from 1.00 to 2.99 s).
+    let (ok, stdout, stderr) = plot_with(&log, &dir.join("w"), &["--from", "1.5", "--to", "2.5"]);
+    assert!(ok, "{stderr}");
+    assert!(
+        stdout.contains("Plotted 101 of the log's 400 cycles: t = 1.50 to 2.50 s (`--from`/`--to`) of the log's 0.00 to 3.99 s."),
+        "{stdout}"
+    );
+    assert!(stdout.contains("**Duration** 1.00 s"), "{stdout}");
+    assert!(
+        stdout.contains("| active | 1.00 | 100.0 % | 1 |"),
+        "{stdout}"
+    );
+    // A window the log does not reach, and one back to front, are refused by what they are.
+    let (ok, _, stderr) = plot_with(&log, &dir.join("none"), &["--from", "10"]);
+    assert!(!ok);
+    assert!(
+        stderr.contains(
+            "w.csv: no cycles between 10 and inf s (--from/--to): the log runs from 0.00 to 3.99 s"
+        ),
+        "{stderr}"
+    );
+    let (_, _, stderr) = plot_with(&log, &dir.join("back"), &["--from", "3", "--to", "1"]);
+    assert!(stderr.contains("--from 3 is after --to 1"), "{stderr}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

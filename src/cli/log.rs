@@ -33,6 +33,48 @@ pub struct PlotArgs {
     /// computed with (default: the built-in one).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// Plot only the cycles from this time on, s (the log's `t_s`).
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub from: Option<f64>,
+    /// Plot only the cycles up to this time, s.
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub to: Option<f64>,
+}
+
+/// Keeps the rows of `data` within `[from, to]` (either end open); returns what the summary
+/// says of the window, or why it holds nothing.
+fn window(
+    data: &mut read::FlightLogData,
+    from: Option<f64>,
+    to: Option<f64>,
+    file: &str,
+) -> anyhow::Result<Option<String>> {
+    if from.is_none() && to.is_none() {
+        return Ok(None);
+    }
+    let (lo, hi) = (
+        from.unwrap_or(f64::NEG_INFINITY),
+        to.unwrap_or(f64::INFINITY),
+    );
+    anyhow::ensure!(
+        lo.is_finite() || hi.is_finite(),
+        "--from/--to: times must be finite numbers of seconds"
+    );
+    anyhow::ensure!(lo <= hi, "--from {lo} is after --to {hi}");
+    let first = data.rows.first().map_or(f64::NAN, |r| r.t_s);
+    let last = data.rows.last().map_or(f64::NAN, |r| r.t_s);
+    let all = data.rows.len();
+    data.rows.retain(|r| (lo..=hi).contains(&r.t_s));
+    anyhow::ensure!(
+        !data.rows.is_empty(),
+        "{file}: no cycles between {lo} and {hi} s (--from/--to): the log runs from {first:.2} to {last:.2} s"
+    );
+    Ok(Some(format!(
+        "Plotted {} of the log's {all} cycles: t = {:.2} to {:.2} s (`--from`/`--to`) of the log's {first:.2} to {last:.2} s.",
+        data.rows.len(),
+        data.rows[0].t_s,
+        data.rows[data.rows.len() - 1].t_s,
+    )))
 }
 
 /// Runs `aadc log`.
@@ -44,7 +86,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 fn plot(args: PlotArgs) -> anyhow::Result<()> {
     let config = Config::load_or_default(args.config.as_deref())?;
-    let data = read::read(&args.log)?;
+    let mut data = read::read(&args.log)?;
     for w in &data.warnings {
         eprintln!("aadc: warning: {w}");
     }
@@ -53,15 +95,22 @@ fn plot(args: PlotArgs) -> anyhow::Result<()> {
         "{}: no readable cycles in the flight log",
         args.log.display()
     );
+    let windowed = window(
+        &mut data,
+        args.from,
+        args.to,
+        &args.log.display().to_string(),
+    )?;
     let pose = PoseTorque::new(&config);
     let name = args.log.file_name().map_or_else(
         || args.log.display().to_string(),
         |n| n.to_string_lossy().into_owned(),
     );
-    let notes = [format!(
+    let mut notes: Vec<String> = windowed.into_iter().collect();
+    notes.push(format!(
         "The poses' torques assume the configured payload ({} kg) held throughout: the log does not record the gripper.",
         pose.load_kg
-    )];
+    ));
     let text = postflight::write_summary_and_figures(
         &args.out,
         &format!("Flight log `{name}`"),
