@@ -16,6 +16,8 @@
 //! and a recording has no bus to schedule; the core's own calling contract (`handle_*`,
 //! `handle_timeout`, `poll_outbox`, `poll_timeout`) is the same one the layer drives.
 
+use std::borrow::Cow;
+
 use mavlink::MessageData as _;
 use mavlink::dialects::ardupilotmega::{
     ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, MavMessage, MavType,
@@ -110,9 +112,13 @@ pub struct Replay {
     /// Who sent what in the recording.
     pub sources: Vec<Source>,
     /// Senders whose ATTITUDE (Euler angles) the replay turned into ATTITUDE_QUATERNION, as
-    /// they sent none: `(system, component, frames)`.
-    pub attitude_from_euler: Vec<(u8, u8, usize)>,
+    /// they sent none.
+    pub attitude_from_euler: EulerSenders,
 }
+
+/// Senders whose ATTITUDE the replay feeds as ATTITUDE_QUATERNION: `(system, component,
+/// frames)`.
+pub type EulerSenders = Vec<(u8, u8, usize)>;
 
 /// ATTITUDE's Euler angles (roll about x, pitch about y, yaw about z, applied yaw first: the
 /// MAVLink convention) as the quaternion ATTITUDE_QUATERNION carries, same time and rates.
@@ -136,8 +142,11 @@ pub fn attitude_as_quaternion(a: &ATTITUDE_DATA) -> ATTITUDE_QUATERNION_DATA {
 /// ATTITUDE_QUATERNION has each ATTITUDE fed as ATTITUDE_QUATERNION. ArduPilot streams only
 /// ATTITUDE unless a link asks for the quaternion, so a ground station's log of it has no
 /// other attitude; the angles are the same estimate. Returns the senders so converted.
-fn with_quaternions(frames: &[Frame], sources: &[Source]) -> (Vec<Frame>, Vec<(u8, u8, usize)>) {
-    let converted: Vec<(u8, u8, usize)> = sources
+fn with_quaternions<'a>(
+    frames: &'a [Frame],
+    sources: &[Source],
+) -> (Cow<'a, [Frame]>, EulerSenders) {
+    let converted: EulerSenders = sources
         .iter()
         .filter(|s| {
             s.count_of(&[ATTITUDE_QUATERNION_DATA::ID]) == 0 && s.count_of(&[ATTITUDE_DATA::ID]) > 0
@@ -150,6 +159,9 @@ fn with_quaternions(frames: &[Frame], sources: &[Source]) -> (Vec<Frame>, Vec<(u
             )
         })
         .collect();
+    if converted.is_empty() {
+        return (Cow::Borrowed(frames), converted);
+    }
     let fed = frames
         .iter()
         .map(|f| match &f.message {
@@ -166,7 +178,7 @@ fn with_quaternions(frames: &[Frame], sources: &[Source]) -> (Vec<Frame>, Vec<(u
             _ => f.clone(),
         })
         .collect();
-    (fed, converted)
+    (Cow::Owned(fed), converted)
 }
 
 /// The configuration the daemon is replayed with: as `aadc sim`'s, the solver without its
