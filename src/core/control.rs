@@ -131,8 +131,9 @@ pub struct Control {
     /// When each joint servo last answered (driver clock).
     last_answer_s: [Option<f64>; 4],
     servo_fault: Option<String>,
-    /// Whether the servos go where they are sent.
-    follow: safety::FollowWatch,
+    /// Whether the servos go where they are sent (`None`: not judged, see
+    /// [`Control::without_follow_watch`]).
+    follow: Option<safety::FollowWatch>,
     /// The last position reading had every joint servo answering.
     positions_clean: bool,
     /// The last health reading had every joint servo answering, none of them a fault.
@@ -189,7 +190,7 @@ impl Control {
             misses: [0; 4],
             last_answer_s: [None; 4],
             servo_fault: None,
-            follow: safety::FollowWatch::default(),
+            follow: Some(safety::FollowWatch::default()),
             positions_clean: false,
             health_clean: false,
             alerted: [false; 4],
@@ -218,6 +219,14 @@ impl Control {
     pub fn last_plan(&self) -> Option<&SwingPlan> {
         self.last_plan.as_ref()
     }
+
+    /// Stops judging whether the servos follow their goals; see [`Core::without_follow_watch`].
+    ///
+    /// [`Core::without_follow_watch`]: super::Core::without_follow_watch
+    pub fn without_follow_watch(&mut self) {
+        self.follow = None;
+    }
+
     pub fn hover_estimate(&self) -> Option<HoverEstimate> {
         self.hover.latest()
     }
@@ -493,13 +502,14 @@ impl Control {
         if complete || self.q_meas.is_some() && q.iter().all(|v| v.is_finite()) {
             self.q_meas = Some(q);
         }
-        // A servo that answers but does not go where it is sent (torque off after a reboot,
-        // goals lost) is a fault too; in fault nothing is sent, so nothing is judged.
+        // A servo that answers but does not go where it is sent (goals lost; a reboot's torque
+        // off is read from its registers) is a fault too; in fault nothing is sent, so nothing
+        // is judged.
         // A reading with a joint missing leaves the watch as it was (silence has its rule).
         match self.q_cmd {
             Some(cmd) if self.state != SupervisorState::Fault => {
                 if let Some(j) = complete
-                    .then(|| self.follow.update(now_s, &cmd, &q))
+                    .then(|| self.follow.as_mut()?.update(now_s, &cmd, &q))
                     .flatten()
                 {
                     let id = s.joint_ids[j];
@@ -507,7 +517,7 @@ impl Control {
                         .get_or_insert_with(|| format!("servo {id} not following"));
                 }
             }
-            _ => self.follow.reset(),
+            _ => self.follow.iter_mut().for_each(safety::FollowWatch::reset),
         }
         // The arm's momentum needs every joint's velocity of this reading: otherwise it is
         // unknown, and the observer goes without it.
