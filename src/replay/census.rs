@@ -14,12 +14,12 @@ use std::fmt::Write as _;
 
 use mavlink::MavlinkVersion;
 use mavlink::Message as _;
-use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage, MavType};
+use mavlink::dialects::ardupilotmega::{HEARTBEAT_DATA, MavAutopilot, MavMessage, MavType};
 
 use super::input::Frame;
 use crate::config::TorqueSource;
 use crate::core::CoreSettings;
-use crate::core::inputs::{TORQUE_SOURCES, torque_source_message, torque_source_messages};
+use crate::core::inputs::{self, TORQUE_SOURCES, torque_source_message, torque_source_messages};
 
 /// One sender in the recording.
 #[derive(Debug, Clone, PartialEq)]
@@ -138,6 +138,24 @@ pub fn heard(sources: &[Source], most: usize) -> String {
         let _ = write!(out, "\n  {}: {}{more}", s.who(), listed.join(", "));
     }
     out
+}
+
+/// The senders other than `followed` whose heartbeat is an autopilot's (by the daemon's own
+/// rule, [`inputs::is_autopilot`]): a ground station's log of several vehicles.
+pub fn other_autopilots(sources: &[Source], followed: (u8, u8)) -> Vec<&Source> {
+    sources
+        .iter()
+        .filter(|s| (s.system, s.component) != followed)
+        .filter(|s| {
+            s.heartbeat.is_some_and(|(mavtype, autopilot)| {
+                inputs::is_autopilot(&HEARTBEAT_DATA {
+                    mavtype,
+                    autopilot,
+                    ..Default::default()
+                })
+            })
+        })
+        .collect()
 }
 
 /// The configuration key's value that names a torque source.

@@ -14,7 +14,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::census::Source;
+use super::census::{self, Source};
 use super::drive::{ArmAssumption, Replay, Row};
 use super::input::Decoded;
 use crate::flightlog::read::{FlightLogData, LogRow};
@@ -213,6 +213,17 @@ fn head(h: &ReportHead<'_>, replay: &Replay) -> Vec<String> {
         &replay.sources,
         replay.clock.steps.is_empty(),
     ));
+    let others: Vec<String> = census::other_autopilots(&replay.sources, replay.autopilot)
+        .iter()
+        .map(|s| s.who())
+        .collect();
+    if !others.is_empty() {
+        notes.push(format!(
+            "Also heard, not followed (the daemon follows the first autopilot heard): {}. To replay \
+             another, set `mavlink.system_id` to its system in the configuration (`--config`).",
+            others.join(", ")
+        ));
+    }
     for (system, component, n) in &replay.attitude_from_euler {
         notes.push(format!(
             "{system}/{component} sent ATTITUDE (Euler angles) and no ATTITUDE_QUATERNION: its {n} ATTITUDE \

@@ -249,3 +249,23 @@ def test_a_lost_link_is_replayed_as_the_silence_it_was(tmp_path):
     trace = rows(tmp_path / "out")
     assert float(trace[-1]["t_s"]) > DURATION_S + 29
     assert any(r["state"] == "failsafe" for r in trace), "the streams stopped for 30 s"
+
+
+def test_a_log_of_two_vehicles_follows_the_first_names_the_other_and_replays_either(tmp_path):
+    log = at.Log()
+    at.px4(log, DURATION_S, boot_s=95.0)
+    at.ardupilot(log, DURATION_S, boot_s=612.0, system=2)
+    at.gcs(log, DURATION_S)
+    tlog = tmp_path / "two.tlog"
+    tlog.write_bytes(log.bytes())
+    replay(tlog, tmp_path / "first", PX4_CONFIG)
+    report = (tmp_path / "first" / "report.md").read_text()
+    assert "from autopilot 1/1" in report
+    assert "Also heard, not followed (the daemon follows the first autopilot heard): " \
+           "2/1 (MAV_AUTOPILOT_ARDUPILOTMEGA, MAV_TYPE_HEXAROTOR)" in report, report[:3000]
+    second = tmp_path / "second.toml"
+    second.write_text(ARDUPILOT_CONFIG.read_text().replace("system_id = 0", "system_id = 2", 1))
+    replay(tlog, tmp_path / "second", second)
+    report = (tmp_path / "second" / "report.md").read_text()
+    assert "from autopilot 2/1" in report, report[:3000]
+    assert "2/1 sent ATTITUDE (Euler angles)" in report

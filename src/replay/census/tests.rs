@@ -116,3 +116,25 @@ fn a_recording_without_the_needed_streams_says_which_what_came_instead_and_the_f
     let settings = CoreSettings::from_config(&config).unwrap();
     assert_eq!(missing_inputs(&of(&frames), (1, 1), &settings, "t"), None);
 }
+
+#[test]
+fn other_vehicles_on_the_link_are_named_by_the_daemons_rule() {
+    let mut frames = ardupilot_gcs_link();
+    let px4 = heartbeat(MavType::MAV_TYPE_QUADROTOR, MavAutopilot::MAV_AUTOPILOT_PX4);
+    frames.push(frame(1200, 2, 1, px4));
+    let gimbal = heartbeat(
+        MavType::MAV_TYPE_GIMBAL,
+        MavAutopilot::MAV_AUTOPILOT_INVALID,
+    );
+    frames.push(frame(1300, 1, 154, gimbal));
+    let sources = of(&frames);
+    let others: Vec<String> = other_autopilots(&sources, (1, 1))
+        .iter()
+        .map(|s| s.who())
+        .collect();
+    assert_eq!(others, ["2/1 (MAV_AUTOPILOT_PX4, MAV_TYPE_QUADROTOR)"]);
+    assert_eq!(
+        other_autopilots(&sources, (2, 1))[0].who(),
+        sources[0].who()
+    );
+}
