@@ -87,8 +87,9 @@ fn lead_over_boot(
         let b = boot_time_s(&f.message)?;
         let sender = (f.header.system_id, f.header.component_id);
         let &(_, b0, t0) = seen.iter().find(|s| s.0 == sender)?;
-        // A reboot restarts the boot clock: it tells nothing.
-        (b >= b0).then(|| (t_of(f) - t0) - (b - b0))
+        // A reboot restarts the boot clock, and one that stands still (a ground station's
+        // SYSTEM_TIME without a boot time) is none: neither tells.
+        (b > b0).then(|| (t_of(f) - t0) - (b - b0))
     })
 }
 
@@ -132,7 +133,7 @@ pub fn of(frames: &[Frame]) -> Clock {
             clock.reordered += 1;
             t = now_s;
         }
-        if let Some(b) = boot_time_s(&f.message) {
+        if let Some(b) = boot_time_s(&f.message).filter(|b| *b > 0.0) {
             let sender = (f.header.system_id, f.header.component_id);
             match seen.iter_mut().find(|s| s.0 == sender) {
                 Some(s) => (s.1, s.2) = (b, t),

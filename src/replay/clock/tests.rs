@@ -118,3 +118,37 @@ fn a_step_back_with_no_boot_time_to_tell_goes_on_from_the_time_before() {
     assert!(close(c.times_s[k], c.times_s[k - 1]));
     assert!(close(c.times_s[k + 1] - c.times_s[k], 0.1));
 }
+
+#[test]
+fn a_boot_time_that_stands_still_tells_nothing_across_a_silence() {
+    use mavlink::dialects::ardupilotmega::SYSTEM_TIME_DATA;
+    // A lost link of 30 s; the ground station's SYSTEM_TIME (boot time 0, or stuck) is the
+    // first boot-timed frame after it.
+    let mut points = run(50, 0, 600_000);
+    points.extend(run(50, 35_000_000, 635_000));
+    let frames = flight(&points);
+    let gcs_time = |arrival_us: u64, boot_ms: u32| Frame {
+        unix_us: T0_US + arrival_us,
+        offset: 0,
+        version: MavlinkVersion::V2,
+        header: MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: 0,
+        },
+        message: MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
+            time_boot_ms: boot_ms,
+            ..Default::default()
+        }),
+        signed: false,
+    };
+    for boot_ms in [0, 7] {
+        let mut f = frames.clone();
+        // After the last record before the silence, and first after it.
+        f.insert(100, gcs_time(35_000_000 - 1, boot_ms));
+        f.insert(100, gcs_time(4_950_000, boot_ms));
+        let c = of(&f);
+        assert!(c.steps.is_empty(), "boot time {boot_ms}: {c:?}");
+        assert_eq!(c.gaps.len(), 1, "{c:?}");
+    }
+}
