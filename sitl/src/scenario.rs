@@ -592,16 +592,13 @@ impl Scenario {
     }
 }
 
+/// A term's amplitude and RMS fields of one unit, as (key, value) pairs.
+type LevelFields = [(&'static str, Option<f64>); 2];
+
 impl DisturbanceFile {
     /// The amplitude and RMS fields in the axis's unit, and the two of the other unit, which
-    /// the term must not have: (name, value) pairs.
-    #[allow(clippy::type_complexity)]
-    fn unit_fields(
-        &self,
-    ) -> (
-        [(&'static str, Option<f64>); 2],
-        [(&'static str, Option<f64>); 2],
-    ) {
+    /// the term must not have.
+    fn unit_fields(&self) -> (LevelFields, LevelFields) {
         let torque = [("amplitude_nm", self.amplitude_nm), ("rms_nm", self.rms_nm)];
         let force = [("amplitude_n", self.amplitude_n), ("rms_n", self.rms_n)];
         if self.axis.is_force() {
