@@ -454,11 +454,7 @@ impl Control {
         let mut qd = [f64::NAN; 4];
         let mut complete = true;
         for (joint, id) in s.joint_ids.iter().enumerate() {
-            let outcome = readings
-                .outcomes
-                .iter()
-                .find(|(i, _)| i == id)
-                .map(|(_, r)| r);
+            let outcome = readings.of(*id);
             // The Alert bit says a hardware error stands, not which nor whether the torque is
             // off: a newly set one brings the health read forward, which judges it.
             let alert = matches!(
@@ -536,11 +532,7 @@ impl Control {
         self.health_due_s = Some(now_s + HEALTH_READ_PERIOD_S);
         let mut clean = true;
         for (joint, id) in env.settings.joint_ids.iter().enumerate() {
-            let outcome = readings
-                .outcomes
-                .iter()
-                .find(|(i, _)| i == id)
-                .map(|(_, r)| r);
+            let outcome = readings.of(*id);
             // No answer says nothing of the registers: the position reads judge silence.
             let Some(Ok(health)) = outcome else {
                 clean = false;

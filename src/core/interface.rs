@@ -77,17 +77,24 @@ pub struct ServoReading {
     pub hardware_alert: bool,
 }
 
-/// The outcome of one [`ServoRequest::ReadPositions`], per ID.
+/// The outcome of one read of several servos, per ID.
 #[derive(Debug, Clone, PartialEq)]
-pub struct ServoReadings {
-    pub outcomes: Vec<(u8, Result<ServoReading, ServoFailure>)>,
+pub struct Readings<T> {
+    pub outcomes: Vec<(u8, Result<T, ServoFailure>)>,
 }
 
-/// The outcome of one [`ServoRequest::ReadHealth`], per ID.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ServoHealthReadings {
-    pub outcomes: Vec<(u8, Result<super::servo_health::ServoHealth, ServoFailure>)>,
+impl<T> Readings<T> {
+    /// Servo `id`'s outcome, if the read asked it.
+    pub fn of(&self, id: u8) -> Option<&Result<T, ServoFailure>> {
+        self.outcomes.iter().find(|(i, _)| *i == id).map(|(_, r)| r)
+    }
 }
+
+/// The outcome of one [`ServoRequest::ReadPositions`].
+pub type ServoReadings = Readings<ServoReading>;
+
+/// The outcome of one [`ServoRequest::ReadHealth`].
+pub type ServoHealthReadings = Readings<super::servo_health::ServoHealth>;
 
 /// The daemon's supervisor state (interfaces.md: AADC_STATE 0..3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
