@@ -2,7 +2,8 @@
 //! autopilot peer over UDP: an overload injected into one servo while swinging must put the
 //! daemon in the fault state (STATUSTEXT, AADC_STATE 3) and stop all goal writes; an
 //! input-voltage alarm (torque on) must not: a warning (STATUSTEXT, AADC_SWARN) while the arm
-//! keeps swinging, said again when it clears.
+//! keeps swinging, said again when it clears; servos that refuse a read across the control
+//! table's undefined 66-67 still have a reboot (torque off) seen as a fault in time.
 
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -10,7 +11,7 @@ use std::time::Duration;
 use aadc::config::Config;
 use aadc::shell::{RunOptions, run_until};
 use dynamixel::mock::MockBus;
-use dynamixel::mock::pty::{WallClock, serve_pty};
+use dynamixel::mock::pty::{BusClock as _, WallClock, serve_pty};
 use dynamixel::xm430::hardware_error::{INPUT_VOLTAGE, OVERLOAD};
 use mavlink::AsyncMavConnection as _;
 use mavlink::dialects::ardupilotmega::{
@@ -42,6 +43,7 @@ struct Swinging {
     stop_tx: tokio::sync::oneshot::Sender<()>,
     daemon: tokio::task::JoinHandle<anyhow::Result<()>>,
     dir: std::path::PathBuf,
+    clock: WallClock,
     _server: dynamixel::mock::pty::PtyServer,
 }
 
@@ -87,11 +89,17 @@ fn goals(bus: &Mutex<MockBus>) -> Vec<f64> {
 impl Swinging {
     /// The daemon up, enabled and swinging, its arm moving.
     async fn start(tag: &str) -> Swinging {
+        Swinging::start_on(tag, MockBus::new(&[11, 12, 13, 14, 15], 1_000_000)).await
+    }
+
+    /// The same on `bus`.
+    async fn start_on(tag: &str, bus: MockBus) -> Swinging {
         let dir = std::env::temp_dir().join(format!("aadc-fault-{tag}-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let link = dir.join("ttyDXL");
-        let bus = Arc::new(Mutex::new(MockBus::new(&[11, 12, 13, 14, 15], 1_000_000)));
-        let server = serve_pty(&link, bus.clone(), Arc::new(WallClock::new())).unwrap();
+        let bus = Arc::new(Mutex::new(bus));
+        let clock = WallClock::new();
+        let server = serve_pty(&link, bus.clone(), Arc::new(clock)).unwrap();
 
         let port = free_udp_port();
         // The mock shares a busy test machine: give its replies more time than a real bus needs.
@@ -195,6 +203,7 @@ impl Swinging {
             stop_tx,
             daemon,
             dir,
+            clock,
             _server: server,
         }
     }
@@ -289,6 +298,48 @@ async fn an_input_voltage_alarm_while_swinging_is_a_warning_and_the_arm_swings_o
     assert!(
         state_is(&f.peer, 1.0, Duration::from_secs(1)).await.0,
         "not active"
+    );
+    f.stop().await;
+}
+
+/// Servos that refuse a read across the undefined 66-67 (as ROBOTIS's e-manual allows the
+/// Access error for): start-up finds it and the daemon reads Torque Enable and Hardware Error
+/// Status apart, so a servo that reboots mid-swing (torque off, no error left) is still a
+/// fault within the README's bound (a health period and two cycles, 0.3 s at worst; given
+/// 1 s here for a loaded test machine, still short of the follow watch's 2 s), by its cause.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_reboot_on_servos_that_refuse_the_health_block_is_a_fault_in_time() {
+    let mut bus = MockBus::new(&[11, 12, 13, 14, 15], 1_000_000);
+    for id in [11, 12, 13, 14, 15] {
+        bus.servo_mut(id).unwrap().faults.strict_reads = true;
+    }
+    let f = Swinging::start_on("strict", bus).await;
+    {
+        let mut bus = f.bus.lock().unwrap();
+        let now_s = f.clock.now_s();
+        bus.servo_mut(12).unwrap().reboot(now_s);
+    }
+    let rebooted = Instant::now();
+    let (fault, texts) = state_is(&f.peer, 3.0, Duration::from_secs(3)).await;
+    let late = rebooted.elapsed();
+    assert!(
+        fault,
+        "no fault state after the reboot; STATUSTEXT: {texts:?}"
+    );
+    assert!(
+        late < Duration::from_secs(1),
+        "fault {late:?} after the reboot"
+    );
+    let (_, more) = state_is(&f.peer, -1.0, Duration::from_millis(300)).await;
+    let all: Vec<&String> = texts.iter().chain(&more).collect();
+    assert!(
+        all.iter()
+            .any(|t| t.contains("-> fault") && t.contains("servo 12 torque off")),
+        "STATUSTEXT: {all:?}"
+    );
+    assert!(
+        !all.iter().any(|t| t.contains("refuses health read")),
+        "STATUSTEXT: {all:?}"
     );
     f.stop().await;
 }

@@ -146,6 +146,8 @@ pub struct Control {
     health_due_s: Option<f64>,
     /// The error bits each joint servo is warned of (kept its torque for), 0 for none.
     warned: [u8; 4],
+    /// Each joint servo has refused a health read (said once: its registers go unjudged).
+    health_refused: [bool; 4],
     branch: BranchEscape,
     /// Whether the vehicle spins (or has only just stopped) faster than the swing's hover
     /// model holds.
@@ -197,6 +199,7 @@ impl Control {
             health_now: false,
             health_due_s: None,
             warned: [0; 4],
+            health_refused: [false; 4],
             branch: BranchEscape::new(&settings.home_pose),
             spin: SpinGuard::default(),
             slew: TorqueSlew::default(),
@@ -533,6 +536,16 @@ impl Control {
         let mut clean = true;
         for (joint, id) in env.settings.joint_ids.iter().enumerate() {
             let outcome = readings.of(*id);
+            // A refusal is said once, loudly: the torque-off check is blind for that servo
+            // (a servo that refuses the daemon's form; start-up probes it, so this is new).
+            if let Some(Err(ServoFailure::Refused { error_number })) = outcome
+                && !std::mem::replace(&mut self.health_refused[joint], true)
+            {
+                env.status(
+                    MavSeverity::MAV_SEVERITY_ERROR,
+                    &format!("AADC: servo {id} refuses health read (error {error_number})"),
+                );
+            }
             // No answer says nothing of the registers: the position reads judge silence.
             let Some(Ok(health)) = outcome else {
                 clean = false;

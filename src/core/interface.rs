@@ -61,6 +61,10 @@ pub enum ServoFailure {
     /// The servo refused the instruction with its Alert bit set (a hardware error stands).
     #[error("hardware error")]
     HardwareAlert,
+    /// The servo refused the read with this Protocol 2.0 error number (7: Access): it
+    /// answers, but not that read.
+    #[error("refused (error {error_number})")]
+    Refused { error_number: u8 },
     #[error("{0}")]
     Other(String),
 }

@@ -27,7 +27,8 @@ use dynamixel::xm430::hardware_error;
 /// too slow for the gap gets it anyway once two periods overdue. So a servo that rebooted is
 /// noticed within this and a cycle or two, three periods at worst. At 1 Mbaud a Fast Sync
 /// Read of the 8 bytes from four servos is 74 bytes on the wire, about 0.74 ms: 0.7 % of the
-/// bus at this period.
+/// bus at this period (servos that refuse that block are read in two, 0.92 ms, 0.9 %:
+/// [`crate::daemon::servo_pipeline::HealthForm`]).
 pub const HEALTH_READ_PERIOD_S: f64 = 0.1;
 
 /// One servo's Shutdown, Torque Enable and Hardware Error Status registers.
@@ -108,6 +109,77 @@ impl FaultCause {
             FaultCause::Encoder => hardware_error::short(hardware_error::ENCODER),
         }
     }
+}
+
+impl FaultCause {
+    /// The error bits behind it (0: a torque off with none, a reboot).
+    pub fn bits(&self) -> u8 {
+        match *self {
+            FaultCause::TorqueOff { hardware_error } => hardware_error,
+            FaultCause::Shutdown { bits } => bits,
+            FaultCause::Encoder => hardware_error::ENCODER,
+        }
+    }
+
+    /// What it is in full words, for a log line or `aadc doctor`, with any other bits of the
+    /// servo's `hardware_error` named after it.
+    pub fn explain(&self, hardware_error: u8) -> String {
+        let cause = match *self {
+            FaultCause::TorqueOff { hardware_error: 0 } => {
+                "its torque is off with no error bit (it rebooted, or was turned off)".to_string()
+            }
+            FaultCause::TorqueOff { hardware_error } => format!(
+                "it has shut its torque off on 0x{hardware_error:02x}: {}",
+                hardware_error::describe(hardware_error)
+            ),
+            FaultCause::Shutdown { bits } => format!(
+                "0x{bits:02x}: {}, which its Shutdown register turns the torque off for",
+                hardware_error::describe(bits)
+            ),
+            FaultCause::Encoder => format!(
+                "0x{:02x}: {}: the position it reports and holds to cannot be trusted",
+                hardware_error::ENCODER,
+                hardware_error::describe(hardware_error::ENCODER)
+            ),
+        };
+        match hardware_error & !self.bits() {
+            0 => cause,
+            rest => format!(
+                "{cause}; also 0x{rest:02x}: {}",
+                hardware_error::describe(rest)
+            ),
+        }
+    }
+}
+
+/// What to do about a fault of servo `id`: its error bits stand until a Reboot.
+pub fn fault_fix(id: u8) -> String {
+    format!(
+        "remove the cause (12 V supply, let it cool, free the joint), then reboot it: \
+         `aadc servo reboot {id}` or power-cycle"
+    )
+}
+
+/// What a [`Verdict::Warning`]'s bits mean and what to check: the input voltage is the
+/// supply (a battery sagging under load, a weak BEC); another bit is one taken out of
+/// Shutdown, which the servo keeps its torque for.
+pub fn warning_meaning(bits: u8) -> String {
+    let mut parts = Vec::new();
+    if bits & hardware_error::INPUT_VOLTAGE != 0 {
+        parts.push(
+            "input voltage out of range: the servo supply sags (or is too high): check the \
+             battery and the servos' 12 V BEC"
+                .to_string(),
+        );
+    }
+    let rest = bits & !hardware_error::INPUT_VOLTAGE;
+    if rest != 0 {
+        parts.push(format!(
+            "{}: not in its Shutdown register, so the servo keeps its torque for it",
+            hardware_error::describe(rest)
+        ));
+    }
+    parts.join("; ")
 }
 
 #[cfg(test)]
@@ -235,5 +307,34 @@ mod tests {
         );
         assert_eq!(text(health(FACTORY, false, OVERLOAD)), "off: overload");
         assert_eq!(text(health(FACTORY, true, ENCODER)), "encoder");
+    }
+
+    #[test]
+    fn the_long_words_name_the_bits_and_the_warnings_say_what_to_check() {
+        let cause = |h| match judge(&h) {
+            Verdict::Fault(c) => c,
+            v => panic!("{v:?}"),
+        };
+        let overload = cause(health(FACTORY, true, OVERLOAD | INPUT_VOLTAGE));
+        assert_eq!(overload.bits(), OVERLOAD);
+        let text = overload.explain(OVERLOAD | INPUT_VOLTAGE);
+        assert!(
+            text.starts_with("0x20: overload")
+                && text.ends_with("also 0x01: input voltage out of range"),
+            "{text}"
+        );
+        assert!(!overload.explain(OVERLOAD).contains("also"));
+        let rebooted = cause(health(FACTORY, false, 0));
+        assert_eq!(rebooted.bits(), 0);
+        assert!(rebooted.explain(0).contains("rebooted"));
+        assert_eq!(cause(health(0, true, ENCODER)).bits(), ENCODER);
+        assert!(fault_fix(12).contains("aadc servo reboot 12"));
+        assert!(warning_meaning(INPUT_VOLTAGE).contains("battery"));
+        let both = warning_meaning(INPUT_VOLTAGE | OVERHEATING);
+        assert!(
+            both.contains("battery") && both.contains("overheating"),
+            "{both}"
+        );
+        assert!(!warning_meaning(OVERLOAD).contains("battery"));
     }
 }

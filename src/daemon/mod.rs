@@ -17,7 +17,7 @@ use mavlink::MavHeader;
 use mavlink::dialects::ardupilotmega::{MavMessage, MavSeverity};
 
 use crate::core::{Core, CycleRecord, Outbox};
-use servo_pipeline::{BusEvent, ReadMode, ServoPipeline};
+use servo_pipeline::{BusEvent, ReadForms, ServoPipeline};
 
 /// What a driver should report that is not a MAVLink message or a log record.
 #[derive(Debug, Clone, PartialEq)]
@@ -64,11 +64,11 @@ pub struct Daemon {
 }
 
 impl Daemon {
-    /// `timing` and `mode`: how the servos answer, as start-up found them.
-    pub fn new(core: Core, timing: Timing, mode: ReadMode) -> Self {
+    /// `timing` and `forms`: how the servos answer, as start-up found them.
+    pub fn new(core: Core, timing: Timing, forms: ReadForms) -> Self {
         Self {
             core,
-            servo: ServoPipeline::new(timing, mode),
+            servo: ServoPipeline::new(timing, forms),
             servo_tx: Vec::with_capacity(128),
             servo_tx_ends: VecDeque::with_capacity(4),
             servo_tx_sent: 0,
@@ -186,9 +186,9 @@ impl Daemon {
     /// Replaces the bus schedule after the servo port was reopened: whatever was in flight on
     /// the old port is forgotten (its silence is the core's to judge), and the servos answer
     /// as the new start-up found them.
-    pub fn reset_servo_bus(&mut self, timing: Timing, mode: ReadMode) {
+    pub fn reset_servo_bus(&mut self, timing: Timing, forms: ReadForms) {
         self.superseded_before += self.servo.superseded_goals();
-        self.servo = ServoPipeline::new(timing, mode);
+        self.servo = ServoPipeline::new(timing, forms);
         self.servo_tx.clear();
         self.servo_tx_ends.clear();
         self.servo_tx_sent = 0;
@@ -239,7 +239,7 @@ mod tests {
                 ..Timing::new(BAUD)
             };
             Self {
-                daemon: Daemon::new(core, timing, ReadMode::Fast),
+                daemon: Daemon::new(core, timing, ReadForms::FAST_BLOCK),
                 bus: TestBus::new(BAUD),
                 t: 0.0,
             }

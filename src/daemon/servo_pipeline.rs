@@ -53,8 +53,10 @@ const READ_BLOCK: (u16, u16) = {
 };
 
 /// What a health read takes from each servo: Shutdown (63) through Hardware Error Status (70),
-/// one 8-byte block (the two bytes between LED and Status Return Level are reserved and read
-/// as 0), for [`crate::core::servo_health`].
+/// one 8-byte block, for [`crate::core::servo_health`]. The two bytes between LED and Status
+/// Return Level (66-67) are not defined: the servos tried so far read them as 0, but ROBOTIS's
+/// e-manual lists "reading an address that has not been defined" under the Access error, so a
+/// servo may refuse the block ([`HealthForm`]).
 const HEALTH_BLOCK: (u16, u16) = {
     let (first, last) = (&xm430::SHUTDOWN, &xm430::HARDWARE_ERROR_STATUS);
     (
@@ -63,17 +65,106 @@ const HEALTH_BLOCK: (u16, u16) = {
     )
 };
 
-/// Shutdown, Torque Enable and Hardware Error Status from one servo's [`HEALTH_BLOCK`] reply.
-fn decode_health(data: &[u8]) -> Option<ServoHealth> {
-    if data.len() != usize::from(HEALTH_BLOCK.1) {
-        return None;
+/// The reads of [`HealthForm::Apart`]: Torque Enable, then Hardware Error Status.
+const APART_READS: [(u16, u16); 2] = [
+    (
+        xm430::TORQUE_ENABLE.address,
+        xm430::TORQUE_ENABLE.size as u16,
+    ),
+    (
+        xm430::HARDWARE_ERROR_STATUS.address,
+        xm430::HARDWARE_ERROR_STATUS.size as u16,
+    ),
+];
+
+/// How the health registers are read, as start-up found the servos answer
+/// ([`crate::shell::servo::start_up`] probes the block).
+///
+/// Bus time of one health read of four servos at 1 Mbaud (10 bits a byte, the
+/// [`Timing`] model, Return Delay Time 0), measured by this module's tests: the block by
+/// Fast Sync Read is 18 + 56 bytes, 0.74 ms (by Sync Read 18 + 76, 0.94 ms); apart, two Fast
+/// Sync Reads of one byte are 2 × (18 + 28) bytes, 0.92 ms (by Sync Read 2 × (18 + 48),
+/// 1.32 ms), and one more turn of the bus (a USB frame's latency on a real adapter). Both fit
+/// the gap after a cycle's position read at 200 Hz; at [`HEALTH_READ_PERIOD_S`] the form
+/// apart takes 0.9 % of the bus.
+///
+/// [`HEALTH_READ_PERIOD_S`]: crate::core::servo_health::HEALTH_READ_PERIOD_S
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum HealthForm {
+    /// Shutdown through Hardware Error Status in one read ([`HEALTH_BLOCK`]), the gap at
+    /// 66-67 included.
+    Block,
+    /// For servos that refuse the block: Torque Enable, then Hardware Error Status, two reads
+    /// without the gap; Shutdown (EEPROM, locked while the torque is on) as start-up read it
+    /// from each servo, `(id, Shutdown)`.
+    Apart { shutdown: Vec<(u8, u8)> },
+}
+
+impl HealthForm {
+    /// The blocks `(address, length)` one health read reads from each servo, in order.
+    fn reads(&self) -> &'static [(u16, u16)] {
+        match self {
+            HealthForm::Block => std::slice::from_ref(&HEALTH_BLOCK),
+            HealthForm::Apart { .. } => &APART_READS,
+        }
     }
-    let byte = |r: &xm430::Register| data[usize::from(r.address - HEALTH_BLOCK.0)];
-    Some(ServoHealth {
-        shutdown: byte(&xm430::SHUTDOWN),
-        torque_enabled: byte(&xm430::TORQUE_ENABLE) != 0,
-        hardware_error: byte(&xm430::HARDWARE_ERROR_STATUS),
-    })
+
+    /// Servo `id`'s [`ServoHealth`] from its data of every read, one after another.
+    fn decode(&self, id: u8, data: &[u8]) -> Option<ServoHealth> {
+        let want: u16 = self.reads().iter().map(|(_, len)| len).sum();
+        if data.len() != usize::from(want) {
+            return None;
+        }
+        match self {
+            HealthForm::Block => {
+                let byte = |r: &xm430::Register| data[usize::from(r.address - HEALTH_BLOCK.0)];
+                Some(ServoHealth {
+                    shutdown: byte(&xm430::SHUTDOWN),
+                    torque_enabled: byte(&xm430::TORQUE_ENABLE) != 0,
+                    hardware_error: byte(&xm430::HARDWARE_ERROR_STATUS),
+                })
+            }
+            HealthForm::Apart { shutdown } => Some(ServoHealth {
+                shutdown: shutdown.iter().find(|(i, _)| *i == id)?.1,
+                torque_enabled: data[0] != 0,
+                hardware_error: data[1],
+            }),
+        }
+    }
+
+    /// The instructions that read `ids` this form, in order.
+    pub fn instructions(&self, mode: ReadMode, ids: &[u8]) -> Vec<Instruction> {
+        self.reads()
+            .iter()
+            .map(|&block| mode.block_instruction(block, ids))
+            .collect()
+    }
+}
+
+/// How start-up found the servos answer: the position reads' mode and the health reads' form.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ReadForms {
+    pub positions: ReadMode,
+    pub health: HealthForm,
+}
+
+impl ReadForms {
+    /// Fast Sync Read and the health block: what firmware v45 or later answers, and what a
+    /// driver without real servos (the simulation) uses.
+    pub const FAST_BLOCK: ReadForms = ReadForms {
+        positions: ReadMode::Fast,
+        health: HealthForm::Block,
+    };
+}
+
+impl std::fmt::Display for ReadForms {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let health = match self.health {
+            HealthForm::Block => "the health registers in one block",
+            HealthForm::Apart { .. } => "the health registers apart",
+        };
+        write!(f, "{:?} Sync Read, {health}", self.positions)
+    }
 }
 
 /// Velocity and position from one servo's [`READ_BLOCK`] reply.
@@ -132,7 +223,7 @@ pub enum BusEvent {
 
 enum Expecting {
     Positions(Vec<u8>),
-    Health,
+    Health(HealthRead),
     Gripper(u8),
 }
 
@@ -149,13 +240,25 @@ struct InFlight {
     expecting: Expecting,
 }
 
-/// A queued [`ServoRequest::ReadHealth`].
+/// A queued [`ServoRequest::ReadHealth`], or one part way through its reads.
 struct HealthRead {
     ids: Vec<u8>,
-    /// It starts only if answered by then by its timing.
+    /// It (and each further read of it) starts only if answered by then by its timing.
     by_s: f64,
-    /// From its start to its replies off the bus, by its timing, and the guard after them.
-    busy_s: f64,
+    /// Each read's time from its start to its replies off the bus, by its timing, and the
+    /// guard after them.
+    read_busy_s: Vec<f64>,
+    /// The reads of [`HealthForm::reads`] done.
+    done: usize,
+    /// Each servo's data of the reads done, one after another, or its first failure.
+    data: Vec<(u8, Result<Vec<u8>, ServoFailure>)>,
+}
+
+impl HealthRead {
+    /// From the start of its next read to the replies of its last off the bus.
+    fn busy_s(&self) -> f64 {
+        self.read_busy_s[self.done..].iter().sum()
+    }
 }
 
 /// Added to the replies' wire time before a write goes out behind them: the request may
@@ -167,6 +270,7 @@ pub const BUS_QUIET_GUARD_S: f64 = 0.001;
 pub struct ServoPipeline {
     timing: Timing,
     mode: ReadMode,
+    health_form: HealthForm,
     goals: Option<Vec<(u8, i32)>>,
     /// Sync Writes that go out before the next goals (a restore after a servo fault).
     restore: Vec<RegisterWrite>,
@@ -183,10 +287,11 @@ pub struct ServoPipeline {
 }
 
 impl ServoPipeline {
-    pub fn new(timing: Timing, mode: ReadMode) -> Self {
+    pub fn new(timing: Timing, forms: ReadForms) -> Self {
         Self {
             timing,
-            mode,
+            mode: forms.positions,
+            health_form: forms.health,
             goals: None,
             restore: Vec::new(),
             read: None,
@@ -208,11 +313,23 @@ impl ServoPipeline {
             }
             ServoRequest::ReadPositions { ids } => self.read = Some(ids),
             ServoRequest::ReadHealth { ids, by_s } => {
-                let read = self.mode.block_instruction(HEALTH_BLOCK, &ids);
-                match Transaction::new(&read, &self.timing) {
-                    Ok(tx) => {
-                        let busy_s = tx.timeout_s() - self.timing.margin_s + BUS_QUIET_GUARD_S;
-                        self.health = Some(HealthRead { ids, by_s, busy_s });
+                let reads = self.health_form.instructions(self.mode, &ids);
+                let busy: Result<Vec<f64>, _> = reads
+                    .iter()
+                    .map(|read| {
+                        Transaction::new(read, &self.timing)
+                            .map(|tx| tx.timeout_s() - self.timing.margin_s + BUS_QUIET_GUARD_S)
+                    })
+                    .collect();
+                match busy {
+                    Ok(read_busy_s) => {
+                        self.health = Some(HealthRead {
+                            data: ids.iter().map(|id| (*id, Ok(Vec::new()))).collect(),
+                            ids,
+                            by_s,
+                            read_busy_s,
+                            done: 0,
+                        });
                     }
                     Err(e) => tracing::error!("servo health read: {e}"),
                 }
@@ -275,7 +392,11 @@ impl ServoPipeline {
             return;
         }
         self.write_goals(out);
-        let next = if let Some((id, raw)) = self.gripper.pop_front() {
+        let in_time = |h: &mut HealthRead| now_s + h.busy_s() <= h.by_s;
+        // A health read part way through its reads goes on before anything else queues in.
+        let next = if let Some(h) = self.health.take_if(|h| h.done > 0 && in_time(h)) {
+            Some(self.health_instruction(h))
+        } else if let Some((id, raw)) = self.gripper.pop_front() {
             let reg = &xm430::GOAL_POSITION;
             let write = Instruction::Write {
                 id,
@@ -286,11 +407,8 @@ impl ServoPipeline {
         } else if let Some(ids) = self.read.take() {
             Some((self.mode.instruction(&ids), Expecting::Positions(ids)))
         } else {
-            let in_time = |h: &mut HealthRead| now_s + h.busy_s <= h.by_s;
-            self.health.take_if(in_time).map(|h| {
-                let read = self.mode.block_instruction(HEALTH_BLOCK, &h.ids);
-                (read, Expecting::Health)
-            })
+            let h = self.health.take_if(in_time);
+            h.map(|h| self.health_instruction(h))
         };
         if let Some((instruction, expecting)) = next {
             match Transaction::new(&instruction, &self.timing) {
@@ -332,9 +450,51 @@ impl ServoPipeline {
             };
             self.health
                 .as_ref()
-                .filter(|h| wake_s + h.busy_s <= h.by_s)
+                .filter(|h| wake_s + h.busy_s() <= h.by_s)
                 .map(|_| wake_s)
         }
+    }
+
+    /// The next read of a health read, and what it expects.
+    fn health_instruction(&self, h: HealthRead) -> (Instruction, Expecting) {
+        let block = self.health_form.reads()[h.done];
+        (
+            self.mode.block_instruction(block, &h.ids),
+            Expecting::Health(h),
+        )
+    }
+
+    /// A health read's part done with `outcomes`: the read's outcome once its last part is
+    /// in; else it waits for its next read (unless a newer one has replaced it).
+    fn health_part_done(&mut self, mut h: HealthRead, outcomes: Outcomes) -> Option<BusEvent> {
+        for (id, so_far) in &mut h.data {
+            let Ok(bytes) = so_far else { continue };
+            *so_far = match outcomes.iter().find(|(i, _)| i == id) {
+                Some((_, Ok(reply))) => {
+                    bytes.extend_from_slice(&reply.data);
+                    continue;
+                }
+                Some((_, Err(e))) => Err(health_failure_of(e.clone())),
+                None => Err(ServoFailure::NoReply),
+            };
+        }
+        h.done += 1;
+        if h.done < h.read_busy_s.len() {
+            self.health.get_or_insert(h);
+            return None;
+        }
+        let form = &self.health_form;
+        Some(BusEvent::Health(ServoHealthReadings {
+            outcomes: h
+                .data
+                .into_iter()
+                .map(|(id, data)| {
+                    let health =
+                        data.and_then(|d| form.decode(id, &d).ok_or(ServoFailure::Corrupt));
+                    (id, health)
+                })
+                .collect(),
+        }))
     }
 
     /// Appends the restore's Sync Writes and the newest goals' to `out`, if any wait.
@@ -365,17 +525,7 @@ impl ServoPipeline {
             Expecting::Positions(ids) => Some(BusEvent::Readings(ServoReadings {
                 outcomes: to_readings(&ids, Ok(outcomes)),
             })),
-            Expecting::Health => Some(BusEvent::Health(ServoHealthReadings {
-                outcomes: outcomes
-                    .into_iter()
-                    .map(|(id, r)| {
-                        let health = r.map_err(failure_of).and_then(|reply| {
-                            decode_health(&reply.data).ok_or(ServoFailure::Corrupt)
-                        });
-                        (id, health)
-                    })
-                    .collect(),
-            })),
+            Expecting::Health(h) => self.health_part_done(h, outcomes),
             Expecting::Gripper(id) => outcomes.into_iter().find_map(|(_, r)| {
                 r.err().map(|e| BusEvent::GripperFailed {
                     id,
@@ -413,6 +563,18 @@ pub fn to_readings(
                 (id, reading)
             })
             .collect(),
+    }
+}
+
+/// A servo's failed part of a health read in the core's terms: a refusal is one whatever the
+/// Alert bit (a health read of defined registers is never refused but for the form), so the
+/// core can say so ([`crate::core::Core::handle_servo_health`]).
+fn health_failure_of(e: ServoError) -> ServoFailure {
+    match e {
+        ServoError::Refused { code, .. } => ServoFailure::Refused {
+            error_number: code.number(),
+        },
+        e => failure_of(e),
     }
 }
 

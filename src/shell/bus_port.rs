@@ -12,7 +12,7 @@ use dynamixel::transaction::Timing;
 use tokio::task::JoinHandle;
 
 use super::servo::{self, BusSetup};
-use crate::daemon::servo_pipeline::ReadMode;
+use crate::daemon::servo_pipeline::ReadForms;
 
 /// First wait before reopening, and the longest.
 const FIRST_RETRY_S: f64 = 0.1;
@@ -22,21 +22,25 @@ const MAX_RETRY_S: f64 = 2.0;
 pub struct OpenBus {
     pub port: PolledPort,
     pub timing: Timing,
-    pub mode: ReadMode,
+    pub reads: ReadForms,
 }
 
 /// Opens the bus at `path`, runs the start-up checks and set-up ([`servo::start_up`]), then
 /// reopens it for polling (the control loop reads it without a reactor).
 pub async fn open_bus(path: &str, baud: u32, setup: &BusSetup) -> anyhow::Result<OpenBus> {
     let mut client = servo::open(path, baud)?;
-    let mode = servo::start_up(&mut client, setup)
+    let reads = servo::start_up(&mut client, setup)
         .await
         .with_context(|| format!("servo bus {path}"))?;
     let timing = *client.timing();
     drop(client);
     let port = dynamixel::port::open_polled(path.as_ref(), baud)
         .with_context(|| format!("servo bus {path}"))?;
-    Ok(OpenBus { port, timing, mode })
+    Ok(OpenBus {
+        port,
+        timing,
+        reads,
+    })
 }
 
 /// Bounded exponential back-off: `FIRST_RETRY_S`, doubling, at most `MAX_RETRY_S`.
@@ -107,7 +111,7 @@ impl BusPort {
         path: &str,
         baud: u32,
         setup: &BusSetup,
-    ) -> Option<(Timing, ReadMode)> {
+    ) -> Option<(Timing, ReadForms)> {
         let BusPort::Lost {
             backoff,
             attempt,
@@ -133,7 +137,7 @@ impl BusPort {
                 match outcome {
                     Ok(bus) => {
                         *self = BusPort::Open(bus.port);
-                        Some((bus.timing, bus.mode))
+                        Some((bus.timing, bus.reads))
                     }
                     Err(e) => {
                         if *failures == 0 {

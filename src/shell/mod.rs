@@ -188,10 +188,10 @@ pub async fn run_until(
     // The control loop polls the bus itself (see `servo_pipeline`): `open_bus` reopens it
     // for that after the start-up checks.
     let opened = bus_port::open_bus(&options.servo_path, config.servos.baud, &setup).await?;
-    let mode = opened.mode;
     tracing::info!(
-        "servos {:?} ready ({mode:?} Sync Read)",
-        setup.servos.joint_ids
+        "servos {:?} ready ({})",
+        setup.servos.joint_ids,
+        opened.reads
     );
     let allow = AllowList::parse(&config.mavlink.allow_from)
         .map_err(|e| anyhow::anyhow!("mavlink.allow_from: {e}"))?;
@@ -208,7 +208,7 @@ pub async fn run_until(
     let arm = Box::new(ArmModel::new(config));
     let planner = Box::new(SolverPlanner::new(config).context("swing solver")?);
     let core = Core::new(settings, arm, planner, now())?;
-    let mut daemon = Daemon::new(core, opened.timing, mode);
+    let mut daemon = Daemon::new(core, opened.timing, opened.reads);
     let unix_s = SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
@@ -286,14 +286,11 @@ pub async fn run_until(
                     Err(e) => port.lose(now(), &options.servo_path, &e),
                 }
             }
-            if let Some((timing, mode)) =
+            if let Some((timing, reads)) =
                 port.poll_reopen(wake_s, &options.servo_path, config.servos.baud, &setup)
             {
-                daemon.reset_servo_bus(timing, mode);
-                tracing::info!(
-                    "servo bus {} reopened ({mode:?} Sync Read)",
-                    options.servo_path
-                );
+                tracing::info!("servo bus {} reopened ({reads})", options.servo_path);
+                daemon.reset_servo_bus(timing, reads);
                 daemon.notify(MavSeverity::MAV_SEVERITY_NOTICE, "AADC: servo bus reopened");
             }
             daemon.handle_timeout(wake_s);

@@ -25,7 +25,7 @@ use super::servo_bus::{DelayLine, ServoWire, TimedBus as _};
 use super::vehicle::{self, SimVehicle};
 use crate::config::Config;
 use crate::core::messages;
-use crate::daemon::servo_pipeline::ReadMode;
+use crate::daemon::servo_pipeline::ReadForms;
 use crate::daemon::{Daemon, Event};
 use crate::servo_setup;
 
@@ -231,7 +231,7 @@ pub fn run(setup: &Setup, mode: Mode, progress: &mut dyn FnMut(f64)) -> anyhow::
         servo_replies: Vec::new(),
         to_bus: DelayLine::new(setup.command_latency_s),
     };
-    let mut daemon = Daemon::new(core, start_up.timing(), ReadMode::Fast);
+    let mut daemon = Daemon::new(core, start_up.timing(), ReadForms::FAST_BLOCK);
     let mut gripper_failures = Vec::new();
     let mut recorder = Recorder::default();
     let mut operator = Operator::default();

@@ -118,10 +118,14 @@ def write_with_retries(packets, port, servo, address, value, tries=5):
 
 @pytest.fixture
 def mockbus(tmp_path):
+    yield from start_mockbus(tmp_path)
+
+
+def start_mockbus(tmp_path, *extra):
     """dxl-mockbus with every servo's Return Delay Time set to 0 except those listed later."""
     link = tmp_path / "dxl"
     proc = subprocess.Popen(
-        [BIN_DIR / "dxl-mockbus", "--link", str(link), "--ids", ",".join(map(str, SERVO_IDS))],
+        [BIN_DIR / "dxl-mockbus", "--link", str(link), "--ids", ",".join(map(str, SERVO_IDS)), *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     assert proc.stdout.readline().strip() == "ready"
@@ -131,7 +135,9 @@ def mockbus(tmp_path):
         assert port.openPort() and port.setBaudRate(1_000_000)
         packets = PacketHandler(2.0)
         for servo in ids:
-            assert write_with_retries(packets, port, servo, RETURN_DELAY_TIME, value) == (0, 0), servo
+            result, error = write_with_retries(packets, port, servo, RETURN_DELAY_TIME, value)
+            # The Alert bit (0x80) says a hardware error stands, not that the write failed.
+            assert (result, error & 0x7F) == (0, 0), servo
         port.closePort()
 
     set_return_delay(SERVO_IDS, 0)
@@ -235,6 +241,30 @@ def test_a_servo_with_its_default_return_delay_is_named(mockbus):
     assert done.returncode != 0
     p = problems(done.stdout)
     assert len(p) == 1 and p[0].startswith("PROBLEM servo 13") and "500 µs" in p[0], done.stdout
+    assert took < 5.0, took
+
+
+def test_servo_errors_are_judged_by_the_daemons_rule_on_servos_that_refuse_undefined_reads(tmp_path):
+    """An overload is a problem with its fix; an input-voltage alarm a note (the swing runs);
+    servos that refuse reads across the control table's gaps are still read."""
+    faults = tmp_path / "faults.toml"
+    faults.write_text(
+        '[[fault]]\nat_s = 0.0\nkind = "strict_reads"\n'
+        '[[fault]]\nat_s = 0.0\nids = [12]\nkind = "input_voltage"\n'
+        '[[fault]]\nat_s = 0.0\nids = [13]\nkind = "overload"\n'
+    )
+    bus = start_mockbus(tmp_path, "--faults", str(faults))
+    link, _ = next(bus)
+    port = free_udp_port()
+    done, took = run_against(FakeAutopilot(port), link, port)
+    next(bus, None)
+    assert done.returncode != 0
+    p = problems(done.stdout)
+    assert len(p) == 1 and p[0].startswith("PROBLEM servo 13") and "overload" in p[0], done.stdout
+    assert "aadc servo reboot 13" in done.stdout, done.stdout
+    note = [line for line in done.stdout.splitlines() if "servo 12" in line]
+    assert note and "input voltage" in note[0] and "swing will run" in note[0], done.stdout
+    assert "battery" in done.stdout, done.stdout
     assert took < 5.0, took
 
 

@@ -34,8 +34,8 @@ struct Args {
     #[arg(long)]
     record: Option<PathBuf>,
     /// Play the timed fault script FILE (TOML `[[fault]]` tables: at_s, optional until_s
-    /// and ids, kind = silent | drop | corrupt | delay | no_fast_read | model | overload |
-    /// overheating | electrical_shock | encoder | input_voltage | reboot); times count from
+    /// and ids, kind = silent | drop | corrupt | delay | no_fast_read | strict_reads | model |
+    /// overload | overheating | electrical_shock | encoder | input_voltage | reboot); times count from
     /// the `ready` line. Each fault is announced on stderr as it happens.
     #[arg(long, value_name = "FILE")]
     faults: Option<PathBuf>,

@@ -17,7 +17,11 @@
 //!
 //! Kinds that last (`until_s` allowed): `silent` (unplugged: hears nothing, says nothing),
 //! `drop` (obeys, but its replies are lost), `corrupt`, `delay` (with `delay_ms`),
-//! `no_fast_read` (firmware without Fast Sync/Bulk Read), `model` (answers as model `model`).
+//! `no_fast_read` (firmware without Fast Sync/Bulk Read), `model` (answers as model `model`),
+//! `strict_reads` (refuses with the Access error any read that touches an address no register
+//! covers, such as 66-67 between LED and Status Return Level: ROBOTIS's e-manual lists
+//! "reading an address that has not been defined" under that error; by default such gaps
+//! read as 0).
 //! Events at one instant: `overload`, `overheating`, `electrical_shock`, `encoder`,
 //! `input_voltage` (Hardware Error Status bits, cleared only by a Reboot instruction, as on
 //! the real servo) and `reboot` (power cycle: RAM defaults, error cleared, torque off).
@@ -67,6 +71,7 @@ pub enum Kind {
     Corrupt,
     Delay,
     NoFastRead,
+    StrictReads,
     Model,
     Overload,
     Overheating,
@@ -97,6 +102,7 @@ impl Kind {
             Kind::Corrupt => "corrupt",
             Kind::Delay => "delay",
             Kind::NoFastRead => "no_fast_read",
+            Kind::StrictReads => "strict_reads",
             Kind::Model => "model",
             Kind::Overload => "overload",
             Kind::Overheating => "overheating",
@@ -144,6 +150,7 @@ impl Change {
                 Kind::Corrupt => f.corrupt_replies = count,
                 Kind::Delay => f.extra_delay_s = if self.on { self.delay_s } else { 0.0 },
                 Kind::NoFastRead => f.no_fast_read = self.on,
+                Kind::StrictReads => f.strict_reads = self.on,
                 Kind::Model => s.set_model_number(if self.on {
                     self.model
                 } else {
@@ -483,5 +490,40 @@ mod tests {
         // Servo 11's block only: shorter than the full two-block reply.
         assert_eq!(reply_len(&mut bus, fast, 0.1), vec![8 + 8]);
         assert_eq!(reply_len(&mut bus, plain, 0.2), vec![15, 15]);
+    }
+
+    #[test]
+    fn a_strict_servo_refuses_a_read_across_the_gap_while_the_fault_lasts() {
+        let text = "[[fault]]\nat_s = 1.0\nuntil_s = 2.0\nids = [12]\nkind = \"strict_reads\"\n";
+        let mut script = FaultScript::parse(text).unwrap();
+        let mut bus = MockBus::new(&[11, 12], 1_000_000);
+        let read_block = |bus: &mut MockBus, id, t_s| {
+            let mut bytes = Vec::new();
+            Instruction::Read {
+                id,
+                address: xm430::SHUTDOWN.address,
+                length: 8,
+            }
+            .encode_into(&mut bytes)
+            .unwrap();
+            let replies = bus.receive(&bytes, t_s);
+            let mut decoder = Decoder::new();
+            decoder.push(&replies[0].1);
+            let status = Status::from_packet(decoder.next_packet().unwrap().unwrap()).unwrap();
+            status.error.code()
+        };
+        assert_eq!(read_block(&mut bus, 12, 0.5), None);
+        script.apply_due(&mut bus, 1.0);
+        assert_eq!(
+            read_block(&mut bus, 12, 1.1),
+            Some(crate::protocol::ErrorCode::Access)
+        );
+        assert_eq!(read_block(&mut bus, 11, 1.2), None, "only servo 12");
+        script.apply_due(&mut bus, 2.0);
+        assert_eq!(read_block(&mut bus, 12, 2.1), None);
+        assert_eq!(
+            script.changes()[0].to_string(),
+            "servo 12: strict_reads starts"
+        );
     }
 }

@@ -25,6 +25,10 @@ pub struct Faults {
     pub disconnected: bool,
     /// Firmware without Fast Sync/Bulk Read (before v45): takes no part in them.
     pub no_fast_read: bool,
+    /// Refuses (Access error) a read that touches an address no register covers (the gap
+    /// at 66-67, say), as ROBOTIS's e-manual lists "reading an address that has not been
+    /// defined" under the Access error; by default gaps read as 0.
+    pub strict_reads: bool,
 }
 
 /// A simulated servo.
@@ -82,6 +86,11 @@ impl MockServo {
 
     pub fn hardware_error(&self) -> u8 {
         self.get(&xm430::HARDWARE_ERROR_STATUS) as u8
+    }
+
+    /// An error bit its Shutdown register selects stands: its torque stays off until a Reboot.
+    pub fn shut_down(&self) -> bool {
+        self.hardware_error() & self.get(&xm430::SHUTDOWN) as u8 != 0
     }
 
     /// The alert bit every status packet carries while a hardware error stands.
@@ -201,10 +210,15 @@ impl MockServo {
         );
     }
 
-    /// Read `length` bytes from `address`. Gaps between registers read as 0.
+    /// Read `length` bytes from `address`. Gaps between registers read as 0, or are refused
+    /// with [`Faults::strict_reads`].
     pub fn read(&mut self, address: u16, length: u16, now: f64) -> Result<Vec<u8>, ErrorCode> {
         let end = usize::from(address) + usize::from(length);
         if length == 0 || end > TABLE_LEN {
+            return Err(ErrorCode::Access);
+        }
+        let undefined = |a: u16| xm430::register_covering(a).is_none();
+        if self.faults.strict_reads && (address..address + length).any(undefined) {
             return Err(ErrorCode::Access);
         }
         self.advance(now.max(self.now_s));
@@ -299,7 +313,9 @@ impl MockServo {
     fn apply(&mut self, r: &Register, value: i64, now: f64) {
         if r.address == xm430::TORQUE_ENABLE.address {
             match (value, self.torque_enabled()) {
-                (1, false) if self.alert() => return, // a shut-down servo stays off until Reboot
+                // A shut-down servo (an error bit its Shutdown selects) stays off until a
+                // Reboot; one with a bit it keeps its torque for (the input voltage) takes it.
+                (1, false) if self.shut_down() => return,
                 (1, false) => {
                     // Torque on: hold where the shaft is.
                     let p = self.motion.at(now).position;
@@ -499,6 +515,21 @@ mod tests {
             Err(ErrorCode::DataLength)
         );
         assert_eq!(s.read(140, 10, 0.0), Err(ErrorCode::Access));
+        // The gap at 66-67: read as 0, or refused by a strict servo; the registers either
+        // side of it read either way.
+        let (shutdown, block) = (xm430::SHUTDOWN.address, 8);
+        assert_eq!(
+            s.read(shutdown, block, 0.0).map(|d| d[3..5].to_vec()),
+            Ok(vec![0, 0])
+        );
+        s.faults.strict_reads = true;
+        assert_eq!(s.read(shutdown, block, 0.0), Err(ErrorCode::Access));
+        assert_eq!(s.read(66, 1, 0.0), Err(ErrorCode::Access));
+        assert_eq!(s.read(shutdown, 3, 0.0), Ok(vec![0x34, 0, 0]));
+        assert_eq!(
+            s.read(xm430::STATUS_RETURN_LEVEL.address, 3, 0.0),
+            Ok(vec![2, 0, 0])
+        );
         // All or nothing: a good Velocity I Gain and a bad Velocity P Gain in one write.
         assert_eq!(
             s.write(xm430::VELOCITY_I_GAIN.address, &[0, 0, 0xFF, 0xFF], 0.0),
@@ -569,6 +600,14 @@ mod tests {
             s.write(xm430::TORQUE_ENABLE.address, &[1], 0.0).unwrap();
             s.inject_hardware_error(bit);
             assert_eq!(s.torque_enabled(), torque_stays, "bit 0x{bit:02x}");
+            // Torque on again: taken only where the servo did not shut down.
+            s.write(xm430::TORQUE_ENABLE.address, &[0], 0.0).unwrap();
+            s.write(xm430::TORQUE_ENABLE.address, &[1], 0.0).unwrap();
+            assert_eq!(
+                s.torque_enabled(),
+                torque_stays,
+                "bit 0x{bit:02x}, torque on"
+            );
             assert!(s.alert() && s.hardware_error() == bit);
             s.clear_hardware_error(bit);
             assert_eq!(s.alert(), !torque_stays, "bit 0x{bit:02x} cleared");

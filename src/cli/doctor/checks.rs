@@ -183,6 +183,7 @@ pub(crate) mod fixtures {
             model_number: 1020,
             firmware: 48,
             return_delay_raw: 0,
+            shutdown: 0x34,
             hardware_error: 0,
         };
         Observations {

@@ -1,6 +1,7 @@
 //! The thin I/O side of the servo check: the adapter's latency timer from sysfs, then a ping
-//! and two register reads per configured servo, and for the silent ones a ping at the other
-//! standard bauds.
+//! and three register reads per configured servo (one register a read: a servo may refuse a
+//! read across the control table's undefined addresses), and for the silent ones a ping at
+//! the other standard bauds.
 
 use std::path::Path;
 
@@ -81,15 +82,18 @@ async fn probe<T: AsyncRead + AsyncWrite + Unpin>(client: &mut Client<T>, id: u8
     let mut read = async |reg| client.read_register(id, reg).await;
     let registers = async {
         let return_delay = read(&xm430::RETURN_DELAY_TIME).await?;
+        let shutdown = read(&xm430::SHUTDOWN).await?;
         let hardware_error = read(&xm430::HARDWARE_ERROR_STATUS).await?;
-        Ok::<_, ClientError>((return_delay, hardware_error))
+        Ok::<_, ClientError>((return_delay, shutdown, hardware_error))
     };
+    let byte = |v: i64| u8::try_from(v).unwrap_or(u8::MAX);
     match registers.await {
-        Ok((return_delay, hardware_error)) => ServoFound::Answered(ServoState {
+        Ok((return_delay, shutdown, hardware_error)) => ServoFound::Answered(ServoState {
             model_number: info.model,
             firmware: info.firmware,
-            return_delay_raw: u8::try_from(return_delay).unwrap_or(u8::MAX),
-            hardware_error: u8::try_from(hardware_error).unwrap_or(u8::MAX),
+            return_delay_raw: byte(return_delay),
+            shutdown: byte(shutdown),
+            hardware_error: byte(hardware_error),
         }),
         Err(e) => ServoFound::ReadFailed(e.to_string()),
     }

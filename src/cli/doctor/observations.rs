@@ -116,6 +116,8 @@ pub struct ServoState {
     pub firmware: u8,
     /// Return Delay Time register, units of 2 µs.
     pub return_delay_raw: u8,
+    /// Shutdown register: the error bits it turns its torque off for.
+    pub shutdown: u8,
     /// Hardware Error Status register bits.
     pub hardware_error: u8,
 }

@@ -147,6 +147,8 @@ enum ServoMode {
     /// Servo 12 has an input-voltage alarm: the Alert bit in its replies, its torque on; it
     /// follows, as the rest do.
     LowVoltage,
+    /// Servo 12 refuses the health read (Access): it follows, as the rest do.
+    RefusesHealth,
 }
 
 impl ServoMode {
@@ -158,6 +160,7 @@ impl ServoMode {
             ServoMode::Silent => return Err(ServoFailure::NoReply),
             _ if id != 12 => well,
             ServoMode::Follow | ServoMode::Stuck => well,
+            ServoMode::RefusesHealth => return Err(ServoFailure::Refused { error_number: 7 }),
             ServoMode::Alert => ServoHealth {
                 torque_enabled: false,
                 hardware_error: OVERLOAD,
@@ -380,13 +383,14 @@ impl Rig {
                         .map(|id| {
                             let raw = self.servo_raw[(*id - 11) as usize];
                             let r = match self.servo_mode {
-                                ServoMode::Follow | ServoMode::Limp | ServoMode::Stuck => {
-                                    Ok(ServoReading {
-                                        position_raw: raw,
-                                        velocity_raw: Some(0),
-                                        hardware_alert: false,
-                                    })
-                                }
+                                ServoMode::Follow
+                                | ServoMode::Limp
+                                | ServoMode::Stuck
+                                | ServoMode::RefusesHealth => Ok(ServoReading {
+                                    position_raw: raw,
+                                    velocity_raw: Some(0),
+                                    hardware_alert: false,
+                                }),
                                 ServoMode::Alert | ServoMode::LowVoltage => Ok(ServoReading {
                                     position_raw: raw,
                                     velocity_raw: Some(0),

@@ -396,6 +396,32 @@ fn an_input_voltage_alarm_with_the_torque_on_is_a_warning_and_the_swing_goes_on(
     );
 }
 
+/// A servo that refuses the health read leaves its torque-off check blind: said once, loudly
+/// (an error STATUSTEXT), while the swing goes on on its position reads.
+#[test]
+fn a_refused_health_read_is_said_once_and_the_swing_goes_on() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    rig.tau_lum = Vector3::new(0.0, -0.6, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(3.0);
+    rig.servo_mode = ServoMode::RefusesHealth;
+    rig.run(1.0);
+    assert_eq!(rig.core.state(), SupervisorState::Active);
+    let said = |rig: &Rig| {
+        rig.status_texts()
+            .iter()
+            .filter(|t| t.as_str() == "AADC: servo 12 refuses health read (error 7)")
+            .count()
+    };
+    assert_eq!(said(&rig), 1, "{:?}", rig.status_texts());
+    let error = rig.sent.iter().any(|m| {
+        matches!(m, MavMessage::STATUSTEXT(t)
+            if t.severity == MavSeverity::MAV_SEVERITY_ERROR
+                && t.text.to_str().unwrap_or("").contains("refuses health read"))
+    });
+    assert!(error, "an error STATUSTEXT");
+}
+
 #[test]
 fn nothing_is_commanded_before_the_servos_have_been_read() {
     let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));

@@ -20,8 +20,15 @@ struct Loop {
 
 impl Loop {
     fn new(mode: ReadMode) -> Self {
+        Loop::with_forms(ReadForms {
+            positions: mode,
+            health: HealthForm::Block,
+        })
+    }
+
+    fn with_forms(forms: ReadForms) -> Self {
         Self {
-            pipeline: ServoPipeline::new(Timing::new(BAUD), mode),
+            pipeline: ServoPipeline::new(Timing::new(BAUD), forms),
             bus: TestBus::new(BAUD),
             sent: Vec::new(),
             received: 0,
@@ -371,81 +378,70 @@ fn reading_only_while_bytes_are_awaited_loses_nothing() {
     );
 }
 
+/// Servo 12 gets an input-voltage alarm (torque on), 13 an overload that turns it off, 14
+/// reboots (torque off, no error).
+fn injure(bus: &mut dynamixel::mock::MockBus) {
+    use dynamixel::xm430::hardware_error::{INPUT_VOLTAGE, OVERLOAD};
+    bus.servo_mut(12)
+        .unwrap()
+        .inject_hardware_error(INPUT_VOLTAGE);
+    bus.servo_mut(13).unwrap().inject_hardware_error(OVERLOAD);
+    bus.servo_mut(14).unwrap().reboot(0.0);
+}
+
+/// A health read's outcome says what [`injure`] did, servo 14 with Shutdown `shutdown_14`.
+fn assert_injured(h: &ServoHealthReadings, shutdown_14: u8, what: &str) {
+    use crate::core::ServoHealth;
+    use dynamixel::xm430::hardware_error::{INPUT_VOLTAGE, OVERLOAD};
+    let well = ServoHealth::WELL;
+    let want = [
+        (11, well),
+        (
+            12,
+            ServoHealth {
+                hardware_error: INPUT_VOLTAGE,
+                ..well
+            },
+        ),
+        (
+            13,
+            ServoHealth {
+                torque_enabled: false,
+                hardware_error: OVERLOAD,
+                ..well
+            },
+        ),
+        (
+            14,
+            ServoHealth {
+                shutdown: shutdown_14,
+                torque_enabled: false,
+                hardware_error: 0,
+            },
+        ),
+    ];
+    for (id, health) in want {
+        assert_eq!(h.of(id), Some(&Ok(health)), "{what} servo {id}");
+    }
+}
+
 /// A health read goes out once the position read is answered and reads each servo's
 /// Shutdown, Torque Enable and Hardware Error Status as the servo holds them (an input-voltage
 /// alarm with the torque on, an overload that turned it off, a reboot), by either read.
 #[test]
 fn a_health_read_follows_the_position_read_and_reads_each_servos_registers() {
-    use crate::core::ServoHealth;
-    use dynamixel::xm430::hardware_error::{INPUT_VOLTAGE, OVERLOAD};
     for mode in [ReadMode::Fast, ReadMode::Plain] {
         let mut l = Loop::new(mode);
-        let bus = &mut l.bus.bus;
-        bus.servo_mut(12)
-            .unwrap()
-            .inject_hardware_error(INPUT_VOLTAGE);
-        bus.servo_mut(13).unwrap().inject_hardware_error(OVERLOAD);
-        bus.servo_mut(14).unwrap().reboot(0.0);
-        l.cycle(2048);
-        l.pipeline.submit(ServoRequest::ReadHealth {
-            ids: IDS.to_vec(),
-            by_s: f64::INFINITY,
-        });
-        l.wake(0.0);
-        let quiet_s = l.pipeline.poll_timeout().expect("the health read waits");
-        positions(l.wake(quiet_s));
-        let (request, before) = (l.sent.last().unwrap().len(), l.received);
-        let mut health = None;
-        for k in 1..20 {
-            if let Some(event) = l.wake(quiet_s + 0.001 * f64::from(k)) {
-                health = Some(event);
-                break;
-            }
-        }
-        let Some(BusEvent::Health(h)) = health else {
-            panic!("{mode:?}: expected the health read's outcome, got {health:?}");
-        };
+        injure(&mut l.bus.bus);
+        let (h, parts) = one_health_read(&mut l);
         // Its cost on the bus: 18 + 56 bytes by Fast Sync Read (0.74 ms at 1 Mbaud, 10 bits a
         // byte), 18 + 4 × 19 by Sync Read.
-        let replies = l.received - before;
         let want = match mode {
             ReadMode::Fast => (18, 56),
             ReadMode::Plain => (18, 76),
         };
-        assert_eq!((request, replies), want, "{mode:?}");
-        for (id, r) in &h.outcomes {
-            let s = l.bus.bus.servo(*id).unwrap();
-            let want = ServoHealth {
-                shutdown: s.get(&xm430::SHUTDOWN) as u8,
-                torque_enabled: s.torque_enabled(),
-                hardware_error: s.hardware_error(),
-            };
-            assert_eq!(r.as_ref(), Ok(&want), "{mode:?} servo {id}");
-        }
-        let by_id = |id| h.outcomes.iter().find(|(i, _)| *i == id).unwrap().1.clone();
-        assert_eq!(by_id(11), Ok(ServoHealth::WELL));
-        assert_eq!(
-            by_id(12),
-            Ok(ServoHealth {
-                hardware_error: INPUT_VOLTAGE,
-                ..ServoHealth::WELL
-            })
-        );
-        assert_eq!(
-            by_id(13),
-            Ok(ServoHealth {
-                torque_enabled: false,
-                hardware_error: OVERLOAD,
-                ..ServoHealth::WELL
-            })
-        );
-        assert_eq!(
-            by_id(14),
-            Ok(ServoHealth {
-                torque_enabled: false,
-                ..ServoHealth::WELL
-            })
-        );
+        assert_eq!(parts, vec![want], "{mode:?}");
+        assert_injured(&h, 0x34, &format!("{mode:?}"));
     }
 }
 
@@ -525,5 +521,88 @@ fn a_health_read_goes_only_in_the_gap_before_the_next_cycle() {
     match until_event(&mut l, t) {
         (_, BusEvent::Health(h)) => assert_eq!(h.outcomes.len(), 4),
         other => panic!("{other:?}"),
+    }
+}
+
+/// A cycle and a health read of every joint from 0; the health read's outcome, and the bytes
+/// each of its reads' requests and replies took on the bus.
+fn one_health_read(l: &mut Loop) -> (ServoHealthReadings, Vec<(usize, usize)>) {
+    l.cycle(2048);
+    l.pipeline.submit(ServoRequest::ReadHealth {
+        ids: IDS.to_vec(),
+        by_s: f64::INFINITY,
+    });
+    l.wake(0.0);
+    let quiet_s = l.pipeline.poll_timeout().expect("the health read waits");
+    positions(l.wake(quiet_s));
+    let mut parts = Vec::new();
+    let mut part = (l.sent.last().unwrap().len(), l.received);
+    for k in 1..40 {
+        let sent_before = l.sent.len();
+        let event = l.wake(quiet_s + 0.001 * f64::from(k));
+        if l.sent.len() > sent_before && !l.sent.last().unwrap().is_empty() {
+            parts.push((part.0, l.received - part.1));
+            part = (l.sent.last().unwrap().len(), l.received);
+        }
+        if let Some(event) = event {
+            let BusEvent::Health(h) = event else {
+                panic!("expected the health read's outcome, got {event:?}");
+            };
+            parts.push((part.0, l.received - part.1));
+            return (h, parts);
+        }
+    }
+    panic!("no health read outcome");
+}
+
+/// Servos that refuse a read across the undefined 66-67: read apart (Torque Enable, then
+/// Hardware Error Status, with Shutdown as start-up read it), the registers come as the
+/// servos hold them, by either read, for the bus time the module documents.
+#[test]
+fn the_health_read_apart_reads_each_servos_registers_from_strict_servos() {
+    for mode in [ReadMode::Fast, ReadMode::Plain] {
+        let shutdown = vec![(11, 0x34), (12, 0x34), (13, 0x34), (14, 0x35)];
+        let mut l = Loop::with_forms(ReadForms {
+            positions: mode,
+            health: HealthForm::Apart { shutdown },
+        });
+        for id in IDS {
+            l.bus.bus.servo_mut(id).unwrap().faults.strict_reads = true;
+        }
+        injure(&mut l.bus.bus);
+        let (h, parts) = one_health_read(&mut l);
+        // Two reads of one byte: 2 × (18 + 28) bytes by Fast Sync Read (0.92 ms at 1 Mbaud, 10
+        // bits a byte), 2 × (18 + 4 × 12) by Sync Read (1.32 ms).
+        let want = match mode {
+            ReadMode::Fast => vec![(18, 28); 2],
+            ReadMode::Plain => vec![(18, 48); 2],
+        };
+        assert_eq!(parts, want, "{mode:?}");
+        assert_injured(&h, 0x35, &format!("{mode:?}, Shutdown as start-up read it"));
+    }
+}
+
+/// The block from a strict servo is refused: its outcome says so (error 7, Access), with the
+/// Alert bit or without, for the core to say; the others' registers come as ever.
+#[test]
+fn a_refused_health_block_is_a_refusal_whatever_the_alert_bit() {
+    use dynamixel::xm430::hardware_error::OVERLOAD;
+    for mode in [ReadMode::Fast, ReadMode::Plain] {
+        let mut l = Loop::new(mode);
+        let bus = &mut l.bus.bus;
+        for id in [12, 13] {
+            bus.servo_mut(id).unwrap().faults.strict_reads = true;
+        }
+        bus.servo_mut(13).unwrap().inject_hardware_error(OVERLOAD);
+        let (h, parts) = one_health_read(&mut l);
+        assert_eq!(parts.len(), 1);
+        assert!(h.of(11).unwrap().is_ok(), "{h:?}");
+        for id in [12, 13] {
+            assert_eq!(
+                h.of(id),
+                Some(&Err(ServoFailure::Refused { error_number: 7 })),
+                "{mode:?} servo {id}"
+            );
+        }
     }
 }

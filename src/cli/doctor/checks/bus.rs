@@ -1,9 +1,13 @@
 //! The servo bus: the adapter's latency timer, and each configured servo's presence, model,
-//! baud, Return Delay Time and hardware error bits.
+//! baud, Return Delay Time and hardware error bits. The bits are judged by the daemon's own
+//! rule ([`servo_health::judge`]) as the daemon will once its start-up turns the torque on
+//! (the doctor runs with the daemon stopped, the torque often off): a fault is a problem, a
+//! warning (an input-voltage alarm) is a note, the swing running with it.
 
 use super::Expectations;
 use crate::cli::doctor::findings::{Finding, Topic};
 use crate::cli::doctor::observations::{AdapterLatency, BusObservation, ServoFound, ServoState};
+use crate::core::servo_health::{self, ServoHealth, Verdict};
 
 pub fn check(expect: &Expectations, bus: &BusObservation) -> Vec<Finding> {
     let (path, adapter, servos) = match bus {
@@ -96,18 +100,19 @@ fn check_state(expect: &Expectations, id: u8, s: &ServoState) -> Finding {
              servo, or give the servo at this ID another ID",
         );
     }
-    if s.hardware_error != 0 {
+    let verdict = servo_health::judge(&ServoHealth {
+        shutdown: s.shutdown,
+        torque_enabled: true,
+        hardware_error: s.hardware_error,
+    });
+    if let Verdict::Fault(cause) = verdict {
         return Finding::problem(
             topic,
             format!(
-                "ID {id} reports a hardware error (0x{:02x}: {}) and has shut its torque off",
-                s.hardware_error,
-                dynamixel::xm430::hardware_error::describe(s.hardware_error)
+                "ID {id} reports a hardware error: {}",
+                cause.explain(s.hardware_error)
             ),
-            format!(
-                "remove the cause (12 V supply, let it cool, free the joint), then reboot it: \
-                 `aadc servo reboot {id}` or power-cycle"
-            ),
+            servo_health::fault_fix(id),
         );
     }
     if s.return_delay_raw != 0 {
@@ -118,6 +123,17 @@ fn check_state(expect: &Expectations, id: u8, s: &ServoState) -> Finding {
                 2 * u32::from(s.return_delay_raw)
             ),
             "`aadc servo setup` writes the configured settings (Return Delay Time 0, address 9)",
+        );
+    }
+    if let Verdict::Warning { bits } = verdict {
+        return Finding::note(
+            topic,
+            format!(
+                "ID {id} reports 0x{bits:02x} ({}), a warning: the servo keeps its torque for \
+                 it and the swing will run",
+                dynamixel::xm430::hardware_error::describe(bits)
+            ),
+            servo_health::warning_meaning(bits),
         );
     }
     Finding::ok(
@@ -157,6 +173,7 @@ mod tests {
             model_number,
             firmware: 48,
             return_delay_raw,
+            shutdown: 0x34,
             hardware_error,
         })
     }
@@ -178,6 +195,11 @@ mod tests {
         );
         assert!(p.fix.contains("aadc servo reboot 15"), "{}", p.fix);
 
+        // The encoder leaves the torque on but is a fault by the daemon's rule too.
+        let p = the_problem(&with_servo(14, state(1020, 0, 0b1000))).clone();
+        assert!(p.what.contains("encoder"), "{}", p.what);
+        assert!(p.fix.contains("aadc servo reboot 14"), "{}", p.fix);
+
         let p = the_problem(&with_servo(12, ServoFound::AtOtherBaud(57_600))).clone();
         assert!(p.what.contains("57600"), "{}", p.what);
         // Baud Rate code 3 is 1 Mbps.
@@ -190,6 +212,39 @@ mod tests {
 
         let p = the_problem(&with_servo(14, ServoFound::Silent)).clone();
         assert!(p.fix.contains("12 V"), "{}", p.fix);
+    }
+
+    /// An input-voltage alarm alone is a note, not a problem: the daemon swings on with it. The
+    /// same bit under a Shutdown that selects it is a problem (the servo drops its torque).
+    #[test]
+    fn an_input_voltage_alarm_is_a_note_that_says_the_swing_runs_and_what_to_check() {
+        let f = with_servo(12, state(1020, 0, 0b1));
+        assert!(f.iter().all(|f| f.severity != Severity::Problem), "{f:#?}");
+        let note = f.iter().find(|f| f.topic == Topic::Servo(12)).unwrap();
+        assert_eq!(note.severity, Severity::Note);
+        assert!(
+            note.what.contains("input voltage") && note.what.contains("swing will run"),
+            "{}",
+            note.what
+        );
+        assert!(note.fix.contains("battery"), "{}", note.fix);
+        // A Return Delay Time problem is not hidden behind the note.
+        let p = the_problem(&with_servo(12, state(1020, 250, 0b1))).clone();
+        assert!(p.what.contains("500 µs"), "{}", p.what);
+
+        let strict = ServoFound::Answered(ServoState {
+            model_number: 1020,
+            firmware: 48,
+            return_delay_raw: 0,
+            shutdown: 0x35,
+            hardware_error: 0b1,
+        });
+        let p = the_problem(&with_servo(12, strict)).clone();
+        assert!(
+            p.what.contains("input voltage") && p.what.contains("Shutdown"),
+            "{}",
+            p.what
+        );
     }
 
     #[test]
