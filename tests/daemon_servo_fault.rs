@@ -328,7 +328,7 @@ async fn a_reboot_on_servos_that_refuse_the_health_block_is_a_fault_in_time() {
     );
     assert!(
         late < Duration::from_secs(1),
-        "fault {late:?} after the reboot"
+        "fault {late:?} after the reboot; STATUSTEXT: {texts:?}"
     );
     let (_, more) = state_is(&f.peer, -1.0, Duration::from_millis(300)).await;
     let all: Vec<&String> = texts.iter().chain(&more).collect();

@@ -322,6 +322,12 @@ impl ServoPipeline {
                     })
                     .collect();
                 match busy {
+                    // One part way through its reads goes on, by the newer one's time: the
+                    // core asks each cycle until answered, and a read of two parts that
+                    // started again at each request would never end on a late host.
+                    Ok(_) if self.health.as_ref().is_some_and(|h| h.done > 0) => {
+                        self.health.iter_mut().for_each(|h| h.by_s = by_s);
+                    }
                     Ok(read_busy_s) => {
                         self.health = Some(HealthRead {
                             data: ids.iter().map(|id| (*id, Ok(Vec::new()))).collect(),
@@ -465,7 +471,7 @@ impl ServoPipeline {
     }
 
     /// A health read's part done with `outcomes`: the read's outcome once its last part is
-    /// in; else it waits for its next read (unless a newer one has replaced it).
+    /// in; else it waits for its next read, by the time of a newer one asked meanwhile.
     fn health_part_done(&mut self, mut h: HealthRead, outcomes: Outcomes) -> Option<BusEvent> {
         for (id, so_far) in &mut h.data {
             let Ok(bytes) = so_far else { continue };
@@ -480,7 +486,10 @@ impl ServoPipeline {
         }
         h.done += 1;
         if h.done < h.read_busy_s.len() {
-            self.health.get_or_insert(h);
+            if let Some(newer) = self.health.take() {
+                h.by_s = newer.by_s;
+            }
+            self.health = Some(h);
             return None;
         }
         let form = &self.health_form;

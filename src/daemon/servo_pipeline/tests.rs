@@ -606,3 +606,54 @@ fn a_refused_health_block_is_a_refusal_whatever_the_alert_bit() {
         }
     }
 }
+
+/// The core asks for the health read each cycle until it is answered: a read apart asked
+/// again while its first part is in flight, and again once that is done, goes on with its
+/// second part rather than starting over (which on a late host would never end).
+#[test]
+fn a_health_read_apart_asked_again_part_way_goes_on() {
+    let shutdown = IDS.iter().map(|id| (*id, 0x34)).collect();
+    let mut l = Loop::with_forms(ReadForms {
+        positions: ReadMode::Fast,
+        health: HealthForm::Apart { shutdown },
+    });
+    let ask = |l: &mut Loop| {
+        l.pipeline.submit(ServoRequest::ReadHealth {
+            ids: IDS.to_vec(),
+            by_s: f64::INFINITY,
+        })
+    };
+    l.cycle(2048);
+    ask(&mut l);
+    l.wake(0.0);
+    let quiet_s = l.pipeline.poll_timeout().expect("the health read waits");
+    positions(l.wake(quiet_s));
+    // The address each Fast Sync Read of the health asks for.
+    let address =
+        |b: &Vec<u8>| (b.len() > 9 && b[7] == 0x8A).then(|| u16::from_le_bytes([b[8], b[9]]));
+    let mut asked: Vec<u16> = l.sent.iter().filter_map(address).collect();
+    assert_eq!(asked, vec![xm430::TORQUE_ENABLE.address]);
+    ask(&mut l);
+    let mut event = None;
+    for k in 1..40 {
+        event = l.wake(quiet_s + 0.0005 * f64::from(k));
+        if event.is_some() {
+            break;
+        }
+        if let Some(a) = l.sent.last().and_then(address) {
+            asked.push(a);
+            ask(&mut l);
+        }
+    }
+    assert_eq!(
+        asked,
+        vec![
+            xm430::TORQUE_ENABLE.address,
+            xm430::HARDWARE_ERROR_STATUS.address
+        ]
+    );
+    let Some(BusEvent::Health(h)) = event else {
+        panic!("no health read outcome: {event:?}");
+    };
+    assert!(h.outcomes.iter().all(|(_, r)| r.is_ok()), "{h:?}");
+}
