@@ -164,39 +164,62 @@ impl Swinging {
         };
 
         // Idle first (AADC_ENABLE = 0), then enabled: active.
-        assert!(
-            state_is(&peer, 0.0, Duration::from_secs(20)).await.0,
-            "daemon never idle"
-        );
-        let enable = MavMessage::PARAM_SET(PARAM_SET_DATA {
-            param_value: 1.0,
-            target_system: 1,
-            target_component: 191,
-            param_id: "AADC_ENABLE".into(),
-            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
-        });
-        peer.send(&header, &enable).await.unwrap();
-        assert!(
-            state_is(&peer, 1.0, Duration::from_secs(5)).await.0,
-            "never active"
-        );
-        sleep(Duration::from_secs(1)).await;
-        let before = goals(&bus);
-        sleep(Duration::from_millis(500)).await;
-        assert_ne!(
-            goals(&bus),
-            before,
-            "the arm should be moving while it swings"
-        );
-        Swinging {
-            bus,
-            peer,
-            streams,
-            stop_tx,
-            daemon,
-            dir,
-            _server: server,
+        let (idle, texts) = state_is(&peer, 0.0, Duration::from_secs(20)).await;
+        assert!(idle, "daemon never idle; STATUSTEXT: {texts:?}");
+        let set_enable = |value: f32| {
+            MavMessage::PARAM_SET(PARAM_SET_DATA {
+                param_value: value,
+                target_system: 1,
+                target_component: 191,
+                param_id: "AADC_ENABLE".into(),
+                param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+            })
+        };
+        // The mock answers from a thread of this test process: on a machine loaded enough to
+        // hold that thread off the CPU for 0.1 s, the daemon rightly faults on the silence
+        // before anything is injected. That is no part of what is tested here, so start-up
+        // clears such a fault the documented way (AADC_ENABLE 0 once the servos answer) and
+        // tries again; anything else, or three such faults, fails.
+        let mut seen = Vec::new();
+        for _attempt in 0..3 {
+            peer.send(&header, &set_enable(1.0)).await.unwrap();
+            let (active, texts) = state_is(&peer, 1.0, Duration::from_secs(5)).await;
+            seen.extend(texts);
+            if active {
+                let (_, texts) = state_is(&peer, -1.0, Duration::from_secs(1)).await;
+                seen.extend(texts);
+                let before = goals(&bus);
+                let (_, texts) = state_is(&peer, -1.0, Duration::from_millis(500)).await;
+                seen.extend(texts);
+                let moved = goals(&bus) != before;
+                let starved = seen.iter().any(|t| t.contains("stopped answering"));
+                if moved && !starved {
+                    return Swinging {
+                        bus,
+                        peer,
+                        streams,
+                        stop_tx,
+                        daemon,
+                        dir,
+                        _server: server,
+                    };
+                }
+                assert!(
+                    starved,
+                    "the arm should be moving while it swings; STATUSTEXT: {seen:?}"
+                );
+            }
+            assert!(
+                seen.iter().any(|t| t.contains("stopped answering")),
+                "never active; STATUSTEXT: {seen:?}"
+            );
+            eprintln!("the mock was held off the CPU, starting again: {seen:?}");
+            seen.clear();
+            peer.send(&header, &set_enable(0.0)).await.unwrap();
+            let (idle, texts) = state_is(&peer, 0.0, Duration::from_secs(5)).await;
+            assert!(idle, "the fault did not clear; STATUSTEXT: {texts:?}");
         }
+        panic!("the mock was held off the CPU three times");
     }
 
     async fn stop(self) {
