@@ -21,10 +21,11 @@ enum Command {
     #[cfg(feature = "sim")]
     Sim(aadc::cli::sim::Args),
     /// A Monte-Carlo campaign: many scenarios flown in compare mode on all cores, with the
-    /// distribution of the ratios, a report and the worst cases (`aadc sweep merge` for shards).
+    /// distribution of the ratios, a report and the worst cases (`aadc sweep merge` for shards,
+    /// `aadc sweep diff` to compare two campaigns case by case).
     #[cfg(feature = "sim")]
     #[command(long_about = aadc::cli::sweep::ABOUT)]
-    Sweep(aadc::cli::sweep::Args),
+    Sweep(Box<aadc::cli::sweep::Args>),
     /// Solve the swing NLP for JSON lines read from standard input.
     Solve(aadc::cli::solve::Args),
     /// Print the arm model's torque and centres of mass for one pose.
@@ -50,7 +51,7 @@ fn main() -> std::process::ExitCode {
         #[cfg(feature = "sim")]
         Command::Sim(a) => aadc::cli::sim::run(a),
         #[cfg(feature = "sim")]
-        Command::Sweep(a) => aadc::cli::sweep::run(a),
+        Command::Sweep(a) => aadc::cli::sweep::run(*a),
         Command::Solve(a) => aadc::cli::solve::run(a),
         Command::Model(a) => aadc::cli::model::run(a),
         Command::Config(a) => aadc::cli::config::run(a),

@@ -269,6 +269,18 @@ pub fn draw_xy_figure(
     })
 }
 
+/// A log axis's tick: three significant digits at most, no trailing zeros (the tick values
+/// are products of floats: `0.30000000000000004` is written `0.3`).
+fn log_tick_label(x: f64) -> String {
+    let digits = (2 - x.abs().log10().floor() as i32).max(0) as usize;
+    let text = format!("{x:.digits$}");
+    if text.contains('.') {
+        text.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        text
+    }
+}
+
 /// A set of points drawn as dots, one colour and legend entry.
 pub struct Dots {
     pub label: String,
@@ -303,6 +315,7 @@ pub fn draw_scatter_log_x(
             .map_err(|e| anyhow::anyhow!("chart: {e}"))?;
         chart
             .configure_mesh()
+            .x_label_formatter(&|x| log_tick_label(*x))
             .x_desc(x_label)
             .y_desc(y_label)
             .label_style((FAMILY, 14))
@@ -343,6 +356,17 @@ pub fn draw_scatter_log_x(
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn log_ticks_are_written_short() {
+        use super::log_tick_label as l;
+        assert_eq!(l(0.30000000000000004), "0.3");
+        assert_eq!(l(0.7000000000000001), "0.7");
+        assert_eq!(l(1.0), "1");
+        assert_eq!(l(0.05), "0.05");
+        assert_eq!(l(20.000000000000004), "20");
+        assert_eq!(l(150.0), "150");
+    }
+
     use super::*;
 
     #[test]

@@ -96,6 +96,46 @@ fn summary_line(stdout: &str) -> serde_json::Value {
     serde_json::from_str(json).unwrap()
 }
 
+/// Flies the scenario file `scenario` (a campaign's worst case or a diff's loss) under
+/// `aadc sim` with `config`, and returns its max-offset ratio beside the one `sweep_json`
+/// recorded for the case of that name.
+fn fly_again(
+    scenario: &Path,
+    config: &Path,
+    sweep_json: &Path,
+    out: &Path,
+) -> (serde_json::Value, serde_json::Value) {
+    let text = std::fs::read_to_string(scenario).unwrap();
+    let name = text
+        .lines()
+        .find_map(|l| l.strip_prefix("name = "))
+        .unwrap()
+        .trim_matches('"');
+    let recorded: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(sweep_json).unwrap()).unwrap();
+    let case = recorded["cases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["name"] == name)
+        .unwrap();
+    ok(&[
+        "sim",
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let comparison: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("comparison.json")).unwrap()).unwrap();
+    (
+        comparison["max_horizontal_offset_m"].clone(),
+        case["comparison"]["max_horizontal_offset_m"].clone(),
+    )
+}
+
 #[test]
 fn sharded_and_merged_is_the_unsharded_campaign() {
     let dir = scratch("shards");
@@ -134,41 +174,18 @@ fn sharded_and_merged_is_the_unsharded_campaign() {
     );
 
     // The worst case re-runs under `aadc sim` to the ratio the campaign recorded.
-    let sweep: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(whole.join("sweep.json")).unwrap()).unwrap();
     let worst = std::fs::read_dir(whole.join("worst"))
         .unwrap()
         .map(|e| e.unwrap().path())
         .min()
         .unwrap();
-    let text = std::fs::read_to_string(&worst).unwrap();
-    let name = text
-        .lines()
-        .find_map(|l| l.strip_prefix("name = "))
-        .unwrap()
-        .trim_matches('"');
-    let case = sweep["cases"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|c| c["name"] == name)
-        .unwrap();
-    let rerun = dir.join("rerun");
-    ok(&[
-        "sim",
-        "--scenario",
-        worst.to_str().unwrap(),
-        "--config",
-        whole.join("config.toml").to_str().unwrap(),
-        "--out",
-        rerun.to_str().unwrap(),
-    ]);
-    let comparison: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(rerun.join("comparison.json")).unwrap()).unwrap();
-    assert_eq!(
-        comparison["max_horizontal_offset_m"],
-        case["comparison"]["max_horizontal_offset_m"]
+    let (flown, recorded) = fly_again(
+        &worst,
+        &whole.join("config.toml"),
+        &whole.join("sweep.json"),
+        &dir.join("rerun"),
     );
+    assert_eq!(flown, recorded);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -385,5 +402,138 @@ fn an_interrupted_campaign_resumes_to_the_uninterrupted_one() {
         "{err}"
     );
     same_files(&whole, &cut, "refused");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Two campaigns of the same cases, the second with a slower arm: `aadc sweep diff` pairs them,
+/// its distributions are each campaign's own, a loss it writes flies under `aadc sim` to the
+/// ratio NEW recorded, and campaigns of other cases are refused with the fix.
+#[test]
+fn a_diff_pairs_the_cases_and_its_losses_fly_again() {
+    let dir = scratch("diff");
+    let (base, new) = (dir.join("base"), dir.join("new"));
+    let base_summary = summary_line(&campaign(&base, &[]));
+    let new_summary = summary_line(&campaign(
+        &new,
+        &["--set", "servos.max_joint_accel_rad_s2=1"],
+    ));
+    let out = dir.join("diff");
+    let stdout = ok(&[
+        "sweep",
+        "diff",
+        base.to_str().unwrap(),
+        new.join("sweep.json").to_str().unwrap(),
+        "--tolerance",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let last = stdout.lines().last().unwrap();
+    let diff: serde_json::Value =
+        serde_json::from_str(last.strip_prefix("sweep-diff ").expect("a diff line")).unwrap();
+    let differences = diff["differences"].to_string();
+    assert!(
+        differences.contains("servos.max_joint_accel_rad_s2 = 3.0 there, 1.0 here"),
+        "{differences}"
+    );
+    let scored = |s: &serde_json::Value| s["summary"]["scored"].as_u64().unwrap();
+    assert_eq!(
+        scored(&base_summary),
+        scored(&new_summary),
+        "the same cases"
+    );
+    assert_eq!(diff["paired"].as_u64().unwrap(), scored(&base_summary));
+    let offset = &diff["figures"][0];
+    assert_eq!(offset["field"], "max_horizontal_offset_m");
+    assert_eq!(
+        offset["base"]["median"],
+        base_summary["summary"]["ratios"]["max_horizontal_offset_m"]["median"]
+    );
+    assert_eq!(
+        offset["new"]["median"],
+        new_summary["summary"]["ratios"]["max_horizontal_offset_m"]["median"]
+    );
+    let counted = ["better", "same", "worse"]
+        .iter()
+        .map(|k| offset[k].as_u64().unwrap())
+        .sum::<u64>();
+    assert_eq!(counted, scored(&base_summary));
+    for f in [
+        "diff.md",
+        "diff.json",
+        "cdf.png",
+        "change.png",
+        "base.toml",
+        "new.toml",
+    ] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+
+    // A slower arm loses somewhere; its worst loss flies again to NEW's ratio.
+    assert!(offset["worse"].as_u64().unwrap() > 0, "{offset}");
+    let loss = std::fs::read_dir(out.join("losses"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .min()
+        .unwrap();
+    let (flown, recorded_ratio) = fly_again(
+        &loss,
+        &out.join("new.toml"),
+        &new.join("sweep.json"),
+        &dir.join("rerun"),
+    );
+    assert_eq!(flown, recorded_ratio);
+    let recorded: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(new.join("sweep.json")).unwrap()).unwrap();
+
+    // --check fails on a case that became worse than no swing (here one edited to be).
+    let mut edited = recorded.clone();
+    let scored_case = (0..5)
+        .find(|&i| {
+            let case = &recorded["cases"][i];
+            let r = &case["comparison"]["max_horizontal_offset_m"];
+            let spun = case["no_swing"]["max_yaw_rate_rad_s"].as_f64().unwrap() > 3.0;
+            !spun && r.as_f64().is_some_and(|r| r <= 1.0)
+        })
+        .expect("a scored case no worse than no swing");
+    edited["cases"][scored_case]["comparison"]["max_horizontal_offset_m"] = 1.5.into();
+    let edited_path = dir.join("edited.json");
+    std::fs::write(&edited_path, serde_json::to_vec(&edited).unwrap()).unwrap();
+    let check = |new_json: &Path| {
+        aadc(&[
+            "sweep",
+            "diff",
+            new.to_str().unwrap(),
+            new_json.to_str().unwrap(),
+            "--check",
+            "--out",
+            dir.join("checked").to_str().unwrap(),
+        ])
+    };
+    assert!(check(&new.join("sweep.json")).status.success());
+    let err = String::from_utf8(check(&edited_path).stderr).unwrap();
+    assert!(err.contains("--check: 1 case(s)"), "{err}");
+
+    // A campaign whose case 2 flew another scenario is not a pair.
+    let mut other = recorded.clone();
+    other["cases"][2]["scenario"] = "name = \"else\"\n".into();
+    let other_path = dir.join("other.json");
+    std::fs::write(&other_path, serde_json::to_vec(&other).unwrap()).unwrap();
+    let err = failure(&[
+        "sweep",
+        "diff",
+        base.to_str().unwrap(),
+        other_path.to_str().unwrap(),
+        "--out",
+        dir.join("refused").to_str().unwrap(),
+    ]);
+    assert!(
+        err.contains("did not fly the same cases") && err.contains("case 2"),
+        "{err}"
+    );
+    assert!(
+        !dir.join("refused").exists(),
+        "nothing written for a refusal"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

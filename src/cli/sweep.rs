@@ -1,5 +1,5 @@
-//! `aadc sweep`: a Monte-Carlo campaign of compare runs, and `aadc sweep merge` for the
-//! shards of one.
+//! `aadc sweep`: a Monte-Carlo campaign of compare runs, `aadc sweep merge` for the shards of
+//! one, and `aadc sweep diff` for two campaigns of the same cases.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -75,6 +75,47 @@ pub struct Args {
 pub enum SweepCommand {
     /// Combine the shards' sweep.json into the campaign's report, as an unsharded run writes it.
     Merge(MergeArgs),
+    /// Compare two campaigns of the same cases (flown under two configurations, controllers
+    /// or latencies) case by case: diff.md, diff.json, cdf.png, change.png, losses/*.toml.
+    #[command(long_about = DIFF_ABOUT)]
+    Diff(DiffArgs),
+}
+
+/// The long help of `aadc sweep diff`.
+const DIFF_ABOUT: &str = "\
+Compares two campaigns that flew the same cases (the same --family, --family-set, --seed and
+--count, or the same --scenarios) under two configurations, controllers or rig latencies, case
+by case: for each ratio AADC / no-swing, both campaigns' median / p90 / worst / cases worse
+than no swing over the cases scored in both, how many cases got better, stayed within
+--tolerance, or got worse, the median change NEW / BASE, and a two-sided sign test of better
+against worse (the chance of a split at least that uneven if the change did nothing). It
+names the cases that crossed no swing's max offset either way, and writes the largest losses
+as scenario files (losses/*.toml) with the commands that fly each as BASE and as NEW did
+(base.toml and new.toml are the two configurations). Writes diff.md (also printed),
+diff.json, cdf.png (both campaigns' distributions) and change.png (each case's change against
+its BASE ratio) into --out. The last line on standard output is `sweep-diff {JSON}`.
+--check exits non-zero when a case no worse than no swing in BASE is worse in NEW.";
+
+#[derive(Debug, clap::Args)]
+pub struct DiffArgs {
+    /// The campaign compared against: its sweep.json, or the directory holding it.
+    #[arg(value_name = "BASE")]
+    pub base: PathBuf,
+    /// The campaign judged: its sweep.json, or the directory holding it.
+    #[arg(value_name = "NEW")]
+    pub new: PathBuf,
+    /// Where to write the comparison (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// A case within this fraction of BASE's ratio counts as unchanged.
+    #[arg(long, default_value_t = sweep::diff::DEFAULT_TOLERANCE)]
+    pub tolerance: f64,
+    /// How many of the largest losses and gains to list (the losses also as scenario files).
+    #[arg(long, default_value_t = 5)]
+    pub top: usize,
+    /// Exit with an error when a case no worse than no swing in BASE is worse in NEW.
+    #[arg(long)]
+    pub check: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -213,8 +254,10 @@ fn campaign(args: &CampaignArgs, config: &Config) -> anyhow::Result<Campaign> {
 
 /// Runs `aadc sweep` (or `aadc sweep merge`).
 pub fn run(args: Args) -> anyhow::Result<()> {
-    if let Some(SweepCommand::Merge(m)) = args.command {
-        return merge(m);
+    match args.command {
+        Some(SweepCommand::Merge(m)) => return merge(m),
+        Some(SweepCommand::Diff(d)) => return diff(d),
+        None => {}
     }
     let args = args.campaign;
     if let Some(name) = &args.print_family {
@@ -316,6 +359,40 @@ fn merge(args: MergeArgs) -> anyhow::Result<()> {
     let merged = sweep::merge(files)?;
     report::write(report::begin(&args.out)?, &merged, args.worst)?;
     finish(&merged, &args.out, None, false)
+}
+
+/// A sweep.json given as the file or the directory that holds it.
+fn sweep_json(path: &Path) -> PathBuf {
+    if path.is_dir() {
+        path.join("sweep.json")
+    } else {
+        path.to_path_buf()
+    }
+}
+
+fn diff(args: DiffArgs) -> anyhow::Result<()> {
+    let (base_path, new_path) = (sweep_json(&args.base), sweep_json(&args.new));
+    let (base_name, new_name) = (
+        base_path.display().to_string(),
+        new_path.display().to_string(),
+    );
+    let (base, new) = (SweepFile::load(&base_path)?, SweepFile::load(&new_path)?);
+    let diff = sweep::diff::compare((&base_name, &base), (&new_name, &new), args.tolerance)?;
+    let sides = sweep::diff::Sides {
+        base: (&base_name, &base),
+        new: (&new_name, &new),
+        top: args.top,
+    };
+    sweep::diff::write(&args.out, &diff, &sides)?;
+    print!("{}", sweep::diff::render(&diff, &sides));
+    println!("written to {}", args.out.display());
+    println!("sweep-diff {}", serde_json::to_string(&diff)?);
+    anyhow::ensure!(
+        !args.check || diff.newly_worse.is_empty(),
+        "--check: {} case(s) no worse than no swing in BASE are worse in NEW",
+        diff.newly_worse.len()
+    );
+    Ok(())
 }
 
 /// Prints the table and the machine-readable summary line.

@@ -8,6 +8,7 @@
 //! a campaign cut into deterministic shards ([`Shard`]) on many machines and merged
 //! ([`merge`]) gives the same `sweep.json` and `report.md` as one run.
 
+pub mod diff;
 pub mod family;
 pub mod journal;
 pub mod report;

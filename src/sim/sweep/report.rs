@@ -244,8 +244,28 @@ fn worst_scenario(file: &SweepFile, case: &Case) -> String {
     out
 }
 
+/// `line` with the cumulative distribution of `values` as its points: a staircase, a step up
+/// of 1/n at each value, from 0 to 1.
+pub(super) fn staircase(mut line: Line, mut values: Vec<f64>) -> Line {
+    values.sort_by(f64::total_cmp);
+    let n = values.len() as f64;
+    line.points = values
+        .iter()
+        .enumerate()
+        .flat_map(|(i, &v)| [(v, i as f64 / n), (v, (i + 1) as f64 / n)])
+        .collect();
+    line
+}
+
+/// The dashed vertical line at a ratio of 1 (as good as no swing) of a ratio CDF.
+pub(super) fn as_no_swing() -> Line {
+    let mut line = Line::new("as no swing (1)", RGBColor(40, 40, 40), true);
+    line.points = vec![(1.0, 0.0), (1.0, 1.0)];
+    line
+}
+
 /// Where `cdf.png`'s ratio axis ends at the latest.
-const CDF_X_CUT: f64 = 3.0;
+pub(super) const CDF_X_CUT: f64 = 3.0;
 
 /// `cdf.png`: the cumulative distribution of each ratio of [`FIGURES`] over the scored
 /// cases, a staircase per figure, and a dashed line at 1 (as good as no swing).
@@ -261,22 +281,13 @@ fn write_cdf(path: &Path, cases: &[Case]) -> anyhow::Result<()> {
         .iter()
         .zip(COLORS)
         .map(|((field, name), color)| {
-            let mut sorted: Vec<f64> = cases.iter().filter_map(|c| c.ratio(field)).collect();
-            sorted.sort_by(f64::total_cmp);
-            let n = sorted.len() as f64;
-            let mut line = Line::new(format!("{name} ratio"), color, false);
-            line.points = sorted
-                .iter()
-                .enumerate()
-                .flat_map(|(i, &v)| [(v, i as f64 / n), (v, (i + 1) as f64 / n)])
-                .collect();
-            x_max = sorted.last().map_or(x_max, |&w| x_max.max(w));
+            let line = Line::new(format!("{name} ratio"), color, false);
+            let line = staircase(line, cases.iter().filter_map(|c| c.ratio(field)).collect());
+            x_max = line.points.last().map_or(x_max, |&(w, _)| x_max.max(w));
             line
         })
         .collect();
-    let mut no_swing = Line::new("as no swing (1)", RGBColor(40, 40, 40), true);
-    no_swing.points = vec![(1.0, 0.0), (1.0, 1.0)];
-    lines.push(no_swing);
+    lines.push(as_no_swing());
     // A few cases whose no-swing figure is tiny reach ratios of ten and more: cut the axis
     // so the bulk stays readable, and say so.
     let cut = x_max > CDF_X_CUT;
