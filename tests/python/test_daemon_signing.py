@@ -61,3 +61,30 @@ def test_a_wrong_key_is_not_a_signature(signed_daemon):
     reply = enable_reply(ap)
     assert reply is not None and reply.param_value == 0.0
     assert run.poll() is None
+
+
+def test_a_signed_frame_sent_again_is_refused(signed_daemon):
+    """A hostile network that captured a signed "AADC_ENABLE 1" and sends it again later (from
+    the autopilot's own address) must not switch the swing back on: MAVLink signing refuses a
+    timestamp not newer than the last one of that stream."""
+    ap, run = signed_daemon
+    assert ap.pump(5, lambda m: ap.from_daemon(m, "HEARTBEAT")) is not None
+    ap.mav.setup_signing(KEY, sign_outgoing=True)
+    enable = ap.mav.mav.param_set_encode(
+        AP_SYSID, DAEMON_COMP, b"AADC_ENABLE", 1.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32
+    )
+    captured = enable.pack(ap.mav.mav)  # signed with the link's next timestamp
+    ap.mav.mav.seq = (ap.mav.mav.seq + 1) % 256
+    ap.mav.write(captured)
+    reply = enable_reply(ap)
+    assert reply is not None and reply.param_value == 1.0, "the original frame is accepted"
+    ap.mav.mav.param_set_send(AP_SYSID, DAEMON_COMP, b"AADC_ENABLE", 0.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+    reply = enable_reply(ap)
+    assert reply is not None and reply.param_value == 0.0
+    ap.received.clear()
+    ap.mav.write(captured)  # the replay, byte for byte
+    time.sleep(0.3)
+    ap.mav.mav.param_request_read_send(AP_SYSID, DAEMON_COMP, b"AADC_ENABLE", -1)
+    reply = enable_reply(ap)
+    assert reply is not None and reply.param_value == 0.0, "the replayed frame switched the swing on"
+    assert run.poll() is None
