@@ -12,6 +12,9 @@ use plotters::prelude::*;
 
 pub use plotters::style::RGBColor;
 
+mod envelope;
+pub use envelope::Envelope;
+
 /// The embedded font (DejaVu Sans, licence in `sim/fonts/LICENSE-DejaVu.txt`): no system font
 /// lookup, so figures look the same on every machine.
 static FONT: &[u8] = include_bytes!("sim/fonts/DejaVuSans.ttf");
@@ -143,6 +146,30 @@ fn segments(points: &[(f64, f64)]) -> impl Iterator<Item = &[(f64, f64)]> {
         .filter(|s| !s.is_empty())
 }
 
+/// A run of points cut where it turns back vertically, each piece sharing its end with the
+/// next's start. A thick line is drawn with mitred corners, and a corner that turns nearly
+/// all the way back (a min/max envelope's zigzag, a noisy signal) makes a spike far beyond
+/// the data, out of the panel; a piece monotone in time and value turns at most square.
+fn monotone_pieces(seg: &[(f64, f64)]) -> impl Iterator<Item = &[(f64, f64)]> {
+    let mut start = 0;
+    let mut rising: Option<bool> = None;
+    let mut cuts = Vec::new();
+    for i in 1..seg.len() {
+        let up = match seg[i].1.partial_cmp(&seg[i - 1].1) {
+            Some(std::cmp::Ordering::Greater) => true,
+            Some(std::cmp::Ordering::Less) => false,
+            _ => continue,
+        };
+        if rising.is_some_and(|r| r != up) {
+            cuts.push(&seg[start..i]);
+            start = i - 1;
+        }
+        rising = Some(up);
+    }
+    cuts.push(&seg[start..]);
+    cuts.into_iter()
+}
+
 /// The legend of `chart`'s labelled series, in its upper right corner: every figure's alike.
 fn draw_legend<'a, CT: plotters::coord::CoordTranslate>(
     chart: &mut ChartContext<'a, BitMapBackend<'a>, CT>,
@@ -204,7 +231,7 @@ fn draw_panel(
         let style = l.color.stroke_width(2);
         let color = l.color;
         let mut drawn = false;
-        for seg in segments(&l.points) {
+        for seg in segments(&l.points).flat_map(monotone_pieces) {
             if l.dashed {
                 chart.draw_series(DashedLineSeries::new(seg.iter().copied(), 6, 4, style))
             } else {
@@ -356,6 +383,46 @@ mod tests {
         ];
         let segs: Vec<_> = segments(&pts).collect();
         assert_eq!(segs, vec![&pts[0..2], &pts[3..4]]);
+    }
+
+    #[test]
+    fn a_line_is_cut_where_it_turns_back() {
+        let pts = [
+            (0.0, 0.0),
+            (1.0, 1.0),
+            (2.0, 1.0),
+            (3.0, 2.0),
+            (4.0, -1.0),
+            (5.0, 3.0),
+        ];
+        let pieces: Vec<_> = monotone_pieces(&pts).collect();
+        assert_eq!(pieces, vec![&pts[0..4], &pts[3..5], &pts[4..6]]);
+        assert_eq!(monotone_pieces(&pts[..1]).count(), 1);
+    }
+
+    #[test]
+    fn a_zigzag_stays_inside_its_panel() {
+        // An envelope's zigzag: lowest and highest a few hundredths of a pixel apart.
+        let mut line = Line::new("dense", RGBColor(30, 90, 200), false);
+        line.points = (0..8000)
+            .map(|k| (0.001 * f64::from(k), if k % 2 == 0 { -1.0 } else { 1.0 }))
+            .collect();
+        let dir = std::env::temp_dir().join(format!("aadc-plot-zig-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("z.png");
+        draw_figure(
+            &path,
+            &[Panel::new("zigzag", "v", vec![line])],
+            (1, 1),
+            (0.0, 8.0),
+        )
+        .unwrap();
+        let png = image::open(&path).unwrap().to_rgb8();
+        std::fs::remove_dir_all(&dir).unwrap();
+        let blue = |y: u32| (0..png.width()).any(|x| png.get_pixel(x, y).0 == [30, 90, 200]);
+        // The line fills the plot area, and nothing of it reaches the title above it.
+        assert!(blue(png.height() / 2));
+        assert!(!(0..25).any(blue), "a spike out of the panel");
     }
 
     #[test]

@@ -269,3 +269,110 @@ fn a_time_window_plots_only_its_cycles_and_says_so() {
     assert!(stderr.contains("--from 3 is after --to 1"), "{stderr}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A long, irregular flight: a jittered clock (so the cycle intervals are many distinct
+/// values), solve times of six decimals packed closely (with a few slow ones), 60 spells of
+/// all four states, refused poses, two solver statuses, an `inf` cell, a damaged line and a
+/// torn last line. Its solve percentiles need the second pass (more than 32 distinct values
+/// in each's bin of `postflight::ranks`).
+fn irregular_flight_log() -> String {
+    let mut x = 0x2545_f491_4f6c_dd1du64;
+    let mut uniform = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut out = format!("{HEADER}\n");
+    for k in 0..60_000 {
+        let t = 0.01 * k as f64 + 2e-4 * uniform();
+        let state = match (k / 1000) % 6 {
+            0 | 3 => SupervisorState::Idle,
+            1 | 4 => SupervisorState::Active,
+            2 => SupervisorState::Failsafe,
+            _ => SupervisorState::Fault,
+        };
+        let active = state == SupervisorState::Active;
+        let d = (0.7 * t).sin() + if k == 33_333 { 4.0 } else { 0.0 };
+        let solve = if k % 1000 == 500 {
+            400.0 + uniform()
+        } else {
+            40.0 + 1.5 * uniform().powi(2)
+        };
+        format_record(
+            &mut out,
+            &CycleRecord {
+                t_s: t,
+                state,
+                attitude: [1.0, 0.0, 0.0, 0.0],
+                rates: Vector3::new(0.01 * d, -0.02, 0.0),
+                tau_lum: Vector3::new(0.3 * d, d, 0.0),
+                tau_target: Vector3::new(0.0, if active { -d } else { 0.0 }, 0.0),
+                q_cmd: (state != SupervisorState::Fault && k % 50 != 7).then_some([
+                    0.0,
+                    -1.0 + 0.3 * d,
+                    1.0,
+                    0.0,
+                ]),
+                q_meas: Some([0.0, -1.0 + 0.29 * d, 1.0, 0.0]),
+                solve_us: if active { solve } else { 0.0 },
+                solver_status: active.then_some(if k % 97 == 0 {
+                    aadc::solver::SolveStatus::IterationLimit
+                } else {
+                    aadc::solver::SolveStatus::Solved
+                }),
+                authority: [1.0; 2],
+            },
+        );
+    }
+    let mut lines: Vec<String> = out.lines().map(str::to_string).collect();
+    for (line, col, value) in [(20_001, 1, "standby"), (40_001, 9, "inf")] {
+        let mut cells: Vec<&str> = lines[line].split(',').collect();
+        cells[col] = value;
+        lines[line] = cells.join(",");
+    }
+    let text = lines.join("\n") + "\n";
+    text[..text.len() - 25].to_string()
+}
+
+/// The streamed summary is the one the whole log in memory gave, with and without a window:
+/// `tests/log_plot/irregular*.md` were written by the build of 115a741, which read the whole
+/// log and sorted its intervals and solve times. `AADC_WRITE_FIXTURE=FILE` writes the log to
+/// FILE, to write them again with another build.
+#[test]
+fn a_long_irregular_log_is_summarised_as_the_whole_log_in_memory_was() {
+    let dir = std::env::temp_dir().join(format!("aadc-log-plot-irr-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let log = dir.join("irregular.csv");
+    let text = irregular_flight_log();
+    std::fs::write(&log, &text).unwrap();
+    if let Ok(keep) = std::env::var("AADC_WRITE_FIXTURE") {
+        std::fs::write(keep, &text).unwrap();
+    }
+    let golden = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/log_plot");
+    for (name, window) in [
+        ("irregular.md", &[][..]),
+        (
+            "irregular-window.md",
+            &["--from", "95.5", "--to", "412"][..],
+        ),
+    ] {
+        // Run in the log's directory, so that the warnings name it as the golden files do.
+        let run = Command::new(env!("CARGO_BIN_EXE_aadc"))
+            .current_dir(&dir)
+            .args(["log", "plot", "irregular.csv", "--out", name])
+            .args(window)
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&run.stdout);
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let want = std::fs::read_to_string(golden.join(name)).unwrap();
+        assert_eq!(stdout, want, "{name}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -69,116 +69,239 @@ fn numeric_columns() -> impl Iterator<Item = &'static str> {
         .filter(|c| *c != "state" && *c != "solver_status")
 }
 
-/// Reads the flight log at `path`.
-pub fn read(path: &Path) -> anyhow::Result<FlightLogData> {
-    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    parse(&bytes, &path.display().to_string())
+/// Opens the flight log at `path` and reads its header; [`Reader::rows`] then streams its
+/// cycles, so a log of any length is read in the memory of one line.
+pub fn open(path: &Path) -> anyhow::Result<Reader<std::io::BufReader<std::fs::File>>> {
+    let file = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
+    Reader::new(
+        std::io::BufReader::with_capacity(1 << 16, file),
+        &path.display().to_string(),
+    )
 }
 
 /// Parses a flight log's bytes; `file` names it in errors and warnings.
+pub fn parse(bytes: &[u8], file: &str) -> anyhow::Result<FlightLogData> {
+    let reader = Reader::new(bytes, file)?;
+    let extra_columns = reader.extra_columns().to_vec();
+    let mut rows = Vec::new();
+    let done = reader.rows(|r| rows.push(r))?;
+    Ok(FlightLogData {
+        rows,
+        extra_columns,
+        warnings: done.warnings,
+    })
+}
+
+/// A flight log whose header is read, its cycles still to come.
 ///
 /// A log saved again by a spreadsheet (a UTF-8 byte order mark first, CRLF line ends) reads
 /// as the log itself.
-pub fn parse(bytes: &[u8], file: &str) -> anyhow::Result<FlightLogData> {
-    const BOM: &[u8] = b"\xef\xbb\xbf";
-    let mut lines = LineIter {
-        bytes,
-        at: if bytes.starts_with(BOM) { BOM.len() } else { 0 },
-    };
-    let Some((_, header, complete)) = lines.next() else {
-        anyhow::bail!("{file}: empty file: not a flight log");
-    };
-    let header = std::str::from_utf8(header)
-        .ok()
-        .filter(|h| complete && h.starts_with("t_s,"))
-        .with_context(|| {
-            format!(
-                "{file}: line 1 is not a flight log header (a flight log's first line starts with `t_s,state,`)"
-            )
-        })?;
-    let names: Vec<&str> = header.trim_end_matches('\r').split(',').collect();
-    let find = |name: &str| names.iter().position(|n| *n == name);
-    let (Some(t_col), Some(state_col)) = (find("t_s"), find("state")) else {
-        anyhow::bail!("{file}: line 1: the header has no `t_s` and `state` columns");
-    };
-    let numeric: Vec<Option<usize>> = numeric_columns().map(find).collect();
-    let status_col = find("solver_status");
-    let mut data = FlightLogData::default();
-    let missing: Vec<&str> = numeric_columns()
-        .zip(&numeric)
-        .filter(|(_, i)| i.is_none())
-        .map(|(n, _)| n)
-        .collect();
-    if !missing.is_empty() {
-        data.warnings.push(format!(
-            "{file}: line 1: no column {}: shown as missing",
-            missing.join(", ")
-        ));
-    }
-    let extra_cols: Vec<usize> = (0..names.len())
-        .filter(|i| !HEADER.split(',').any(|h| h == names[*i]))
-        .collect();
-    data.extra_columns = extra_cols.iter().map(|&i| names[i].to_string()).collect();
-    let mut line_no = 1;
-    let mut ignored = Vec::new();
-    // Per column: cells that are `inf` or `nan` written out, and where the first was.
-    let mut non_finite: Vec<(u64, Option<(usize, usize)>)> = vec![(0, None); names.len()];
-    for (offset, line, complete) in lines {
-        line_no += 1;
-        let at = || format!("{file}: line {line_no} (byte offset {offset})");
-        if !complete {
-            ignored.push(format!(
-                "{}: the last line is incomplete (the log was cut off mid-write): ignored",
-                at()
-            ));
-            break;
+pub struct Reader<R> {
+    input: R,
+    file: String,
+    names: Vec<String>,
+    t_col: usize,
+    state_col: usize,
+    /// Where each of [`numeric_columns`] is, if the file has it.
+    numeric: Vec<Option<usize>>,
+    status_col: Option<usize>,
+    extra_cols: Vec<usize>,
+    extra_columns: Vec<String>,
+    header_warnings: Vec<String>,
+    /// The byte offset of the next line.
+    offset: u64,
+}
+
+/// What reading every line of a log found besides its cycles.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Done {
+    /// What could not be read, each naming the file, line and byte offset.
+    pub warnings: Vec<String>,
+    /// How many cycles were read.
+    pub rows: u64,
+    /// The byte offset just past the last whole line: a second read of a log the daemon is
+    /// still writing stops there ([`Reader::until`]) and sees the same lines.
+    pub end_offset: u64,
+}
+
+impl<R: std::io::BufRead> Reader<R> {
+    /// Reads the header of the log `input`; `file` names it in errors and warnings.
+    pub fn new(mut input: R, file: &str) -> anyhow::Result<Self> {
+        const BOM: &[u8] = b"\xef\xbb\xbf";
+        let mut line = Vec::new();
+        let n = input
+            .read_until(b'\n', &mut line)
+            .with_context(|| format!("reading {file}"))?;
+        let body = line.strip_prefix(BOM).unwrap_or(&line);
+        if body.is_empty() {
+            anyhow::bail!("{file}: empty file: not a flight log");
         }
-        let Ok(text) = std::str::from_utf8(line) else {
-            ignored.push(format!("{}: not text (invalid UTF-8): ignored", at()));
-            continue;
+        let header = body
+            .strip_suffix(b"\n")
+            .and_then(|h| std::str::from_utf8(h).ok())
+            .filter(|h| h.starts_with("t_s,"))
+            .with_context(|| {
+                format!(
+                    "{file}: line 1 is not a flight log header (a flight log's first line starts with `t_s,state,`)"
+                )
+            })?;
+        let names: Vec<String> = header
+            .trim_end_matches('\r')
+            .split(',')
+            .map(str::to_string)
+            .collect();
+        let find = |name: &str| names.iter().position(|n| *n == name);
+        let (Some(t_col), Some(state_col)) = (find("t_s"), find("state")) else {
+            anyhow::bail!("{file}: line 1: the header has no `t_s` and `state` columns");
         };
-        let text = text.trim_end_matches('\r');
-        if text.is_empty() {
-            continue;
+        let numeric: Vec<Option<usize>> = numeric_columns().map(find).collect();
+        let status_col = find("solver_status");
+        let mut header_warnings = Vec::new();
+        let missing: Vec<&str> = numeric_columns()
+            .zip(&numeric)
+            .filter(|(_, i)| i.is_none())
+            .map(|(n, _)| n)
+            .collect();
+        if !missing.is_empty() {
+            header_warnings.push(format!(
+                "{file}: line 1: no column {}: shown as missing",
+                missing.join(", ")
+            ));
         }
-        match parse_row(
-            text,
-            &names,
+        let extra_cols: Vec<usize> = (0..names.len())
+            .filter(|i| !HEADER.split(',').any(|h| h == names[*i]))
+            .collect();
+        let extra_columns = extra_cols.iter().map(|&i| names[i].clone()).collect();
+        Ok(Self {
+            input,
+            file: file.to_string(),
+            names,
             t_col,
             state_col,
-            &numeric,
+            numeric,
             status_col,
-            &extra_cols,
-        ) {
-            Ok(row) => {
-                data.rows.push(row);
-                for (i, f) in text.split(',').enumerate() {
-                    if i != state_col && Some(i) != status_col && spells_non_finite(f) {
-                        let e = &mut non_finite[i];
-                        e.0 += 1;
-                        e.1.get_or_insert((line_no, offset));
+            extra_cols,
+            extra_columns,
+            header_warnings,
+            offset: n as u64,
+        })
+    }
+
+    /// Columns beyond the flight log's own, in file order.
+    pub fn extra_columns(&self) -> &[String] {
+        &self.extra_columns
+    }
+
+    /// Reads only the lines that end before byte `end` (a [`Done::end_offset`]).
+    pub fn until(self, end: u64) -> Reader<std::io::Take<R>> {
+        let limit = end.saturating_sub(self.offset);
+        Reader {
+            input: self.input.take(limit),
+            file: self.file,
+            names: self.names,
+            t_col: self.t_col,
+            state_col: self.state_col,
+            numeric: self.numeric,
+            status_col: self.status_col,
+            extra_cols: self.extra_cols,
+            extra_columns: self.extra_columns,
+            header_warnings: self.header_warnings,
+            offset: self.offset,
+        }
+    }
+
+    /// Gives every readable cycle to `row`, in file order; returns the warnings (the
+    /// header's first).
+    pub fn rows(mut self, mut row: impl FnMut(LogRow)) -> anyhow::Result<Done> {
+        let file = self.file.as_str();
+        let mut line_no = 1;
+        let mut ignored = Vec::new();
+        let mut more_ignored = 0usize;
+        let mut ignore = |why: String| {
+            if ignored.len() < LISTED_LINES {
+                ignored.push(why);
+            } else {
+                more_ignored += 1;
+            }
+        };
+        // Per column: cells that are `inf` or `nan` written out, and where the first was.
+        let mut non_finite: Vec<(u64, Option<(usize, u64)>)> = vec![(0, None); self.names.len()];
+        let mut rows = 0u64;
+        let mut line = Vec::new();
+        let mut end_offset = self.offset;
+        loop {
+            line.clear();
+            let n = self
+                .input
+                .read_until(b'\n', &mut line)
+                .with_context(|| format!("reading {file}"))?;
+            if n == 0 {
+                break;
+            }
+            let offset = self.offset;
+            self.offset += n as u64;
+            line_no += 1;
+            let at = || format!("{file}: line {line_no} (byte offset {offset})");
+            let Some(body) = line.strip_suffix(b"\n") else {
+                ignore(format!(
+                    "{}: the last line is incomplete (the log was cut off mid-write): ignored",
+                    at()
+                ));
+                break;
+            };
+            end_offset = self.offset;
+            let Ok(text) = std::str::from_utf8(body) else {
+                ignore(format!("{}: not text (invalid UTF-8): ignored", at()));
+                continue;
+            };
+            let text = text.trim_end_matches('\r');
+            if text.is_empty() {
+                continue;
+            }
+            match parse_row(
+                text,
+                &self.names,
+                self.t_col,
+                self.state_col,
+                &self.numeric,
+                self.status_col,
+                &self.extra_cols,
+            ) {
+                Ok(r) => {
+                    rows += 1;
+                    row(r);
+                    for (i, f) in text.split(',').enumerate() {
+                        if i != self.state_col && Some(i) != self.status_col && spells_non_finite(f)
+                        {
+                            let e = &mut non_finite[i];
+                            e.0 += 1;
+                            e.1.get_or_insert((line_no, offset));
+                        }
                     }
                 }
+                Err(why) => ignore(format!("{}: {why}: ignored", at())),
             }
-            Err(why) => ignored.push(format!("{}: {why}: ignored", at())),
         }
-    }
-    if ignored.len() > LISTED_LINES {
-        let more = ignored.len() - LISTED_LINES;
-        ignored.truncate(LISTED_LINES);
-        ignored.push(format!("{file}: and {more} more lines ignored"));
-    }
-    data.warnings.extend(ignored);
-    for (i, (n, first)) in non_finite.iter().enumerate() {
-        if let Some((line, offset)) = first {
-            data.warnings.push(format!(
-                "{file}: column {}: {n} cells are not finite (inf or nan), the first on line {line} \
-                 (byte offset {offset}): shown as gaps, left out of the peaks and percentiles",
-                names[i]
-            ));
+        let mut warnings = self.header_warnings;
+        warnings.extend(ignored);
+        if more_ignored > 0 {
+            warnings.push(format!("{file}: and {more_ignored} more lines ignored"));
         }
+        for (i, (n, first)) in non_finite.iter().enumerate() {
+            if let Some((line, offset)) = first {
+                warnings.push(format!(
+                    "{file}: column {}: {n} cells are not finite (inf or nan), the first on line {line} \
+                     (byte offset {offset}): shown as gaps, left out of the peaks and percentiles",
+                    self.names[i]
+                ));
+            }
+        }
+        Ok(Done {
+            warnings,
+            rows,
+            end_offset,
+        })
     }
-    Ok(data)
 }
 
 /// Most ignored lines listed one by one; the rest are counted in a last warning.
@@ -195,7 +318,7 @@ fn spells_non_finite(cell: &str) -> bool {
 
 fn parse_row(
     text: &str,
-    names: &[&str],
+    names: &[String],
     t_col: usize,
     state_col: usize,
     numeric: &[Option<usize>],
@@ -249,34 +372,6 @@ fn parse_row(
             .map(|&c| number(c))
             .collect::<Result<_, _>>()?,
     })
-}
-
-/// Lines with their byte offsets, and whether each ended with a newline.
-struct LineIter<'a> {
-    bytes: &'a [u8],
-    at: usize,
-}
-
-impl<'a> Iterator for LineIter<'a> {
-    type Item = (usize, &'a [u8], bool);
-
-    fn next(&mut self) -> Option<Self::Item> {
-        if self.at >= self.bytes.len() {
-            return None;
-        }
-        let start = self.at;
-        let rest = &self.bytes[start..];
-        match rest.iter().position(|&b| b == b'\n') {
-            Some(n) => {
-                self.at = start + n + 1;
-                Some((start, &rest[..n], true))
-            }
-            None => {
-                self.at = self.bytes.len();
-                Some((start, rest, false))
-            }
-        }
-    }
 }
 
 #[cfg(test)]

@@ -3,11 +3,13 @@
 //! `aadc replay` what the daemon would have done; both draw and summarise here.
 
 pub mod figures;
+pub mod ranks;
 pub mod summary;
 
 use nalgebra::{Quaternion, UnitQuaternion};
 
 use crate::config::Config;
+use crate::flightlog::read::{FlightLogData, LogRow};
 use crate::model::ArmModel;
 
 /// The arm model the logged poses' torques are computed with: the configuration's arm,
@@ -41,19 +43,70 @@ impl PoseTorque {
     }
 }
 
-/// Writes the figures of `data` and then `summary.md` into `out` (created if missing; see
-/// [`crate::outdir`]); returns the summary's text. `title` heads it, `notes` follow the title.
-pub fn write_summary_and_figures(
-    out: &std::path::Path,
-    title: &str,
-    data: &crate::flightlog::read::FlightLogData,
-    pose: &PoseTorque,
-    notes: &[String],
-) -> anyhow::Result<String> {
-    let out_dir = crate::outdir::OutDir::begin(out, "summary.md", &[])?;
-    let figures = figures::write_all(out, data, pose)?;
-    let listed: Vec<(&str, &str)> = figures.iter().map(|f| (f.file, f.caption)).collect();
-    let text = summary::render(title, data, notes, &listed);
-    out_dir.finish(text.as_bytes())?;
-    Ok(text)
+/// A log's figures and summary, gathered a cycle at a time ([`Gathered::push`]) in memory
+/// that does not grow with the log's length.
+pub struct Gathered<'a> {
+    stats: summary::Stats,
+    series: figures::Series<'a>,
+}
+
+impl<'a> Gathered<'a> {
+    /// For a log with `extra_columns`, the poses' torques computed with `pose`.
+    pub fn new(extra_columns: &[String], pose: &'a PoseTorque) -> Self {
+        Self {
+            stats: summary::Stats::default(),
+            series: figures::Series::new(extra_columns, pose),
+        }
+    }
+
+    /// Adds one cycle (rows in log order).
+    pub fn push(&mut self, r: &LogRow) {
+        self.stats.push(r);
+        self.series.push(r);
+    }
+
+    /// Finds the summary's median and percentiles: `second_pass` gives the rows again, in the
+    /// same order, for those the first pass could not pin exactly (see
+    /// [`summary::Stats::finish`]).
+    pub fn finish(
+        self,
+        second_pass: impl FnOnce(&mut dyn FnMut(&LogRow)) -> anyhow::Result<()>,
+    ) -> anyhow::Result<Ready<'a>> {
+        Ok(Ready {
+            done: self.stats.finish(second_pass)?,
+            series: self.series,
+        })
+    }
+
+    /// The rows of `data` (in memory, as a replay has them), gathered and finished.
+    pub fn of_rows(data: &FlightLogData, pose: &'a PoseTorque) -> anyhow::Result<Ready<'a>> {
+        let mut gathered = Self::new(&data.extra_columns, pose);
+        data.rows.iter().for_each(|r| gathered.push(r));
+        gathered.finish(|sink| {
+            data.rows.iter().for_each(sink);
+            Ok(())
+        })
+    }
+}
+
+/// A gathered log, ready to draw and summarise.
+pub struct Ready<'a> {
+    done: summary::Finished,
+    series: figures::Series<'a>,
+}
+
+impl Ready<'_> {
+    /// Writes the figures into `dir` and returns the summary that lists them: `title` heads
+    /// it, `notes` follow the title and the reader's `warnings` close it.
+    pub fn write(
+        self,
+        dir: &std::path::Path,
+        title: &str,
+        warnings: &[String],
+        notes: &[String],
+    ) -> anyhow::Result<String> {
+        let figures = self.series.write(dir, self.done.stats())?;
+        let listed: Vec<(&str, &str)> = figures.iter().map(|f| (f.file, f.caption)).collect();
+        Ok(summary::render(title, &self.done, warnings, notes, &listed))
+    }
 }

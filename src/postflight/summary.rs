@@ -1,17 +1,18 @@
 //! The summary of a flight log: how long, how much time in each state, every state change,
 //! faults and failsafes, refused poses, solver times, torque peaks, and what could not be
-//! read. Markdown, for `summary.md` and the terminal alike.
+//! read. Markdown, for `summary.md` and the terminal alike. Gathered a cycle at a time
+//! ([`Stats`]), so a flight of any length is summarised in bounded memory with the numbers a
+//! sort of all its rows would give.
 
 use std::fmt::Write as _;
 
+use super::ranks::{OrderStats, nearest_rank};
 use crate::core::SupervisorState;
-use crate::flightlog::read::{FlightLogData, LogRow};
+use crate::flightlog::read::LogRow;
 
 /// The value at nearest rank `p` (0..=1) of sorted, non-empty `sorted`.
 pub fn percentile(sorted: &[f64], p: f64) -> f64 {
-    let n = sorted.len();
-    let rank = ((p * n as f64).ceil() as usize).clamp(1, n);
-    sorted[rank - 1]
+    sorted[nearest_rank(sorted.len(), p) - 1]
 }
 
 /// The median of sorted, non-empty `sorted` (the mean of the middle two for an even count).
@@ -46,28 +47,31 @@ pub struct Spell {
     pub to_s: f64,
 }
 
-/// The log cut into spells of one state each; a spell lasts until the next one starts (the
-/// last until the last row).
-pub fn spells(rows: &[LogRow]) -> Vec<Spell> {
-    let mut out: Vec<Spell> = Vec::new();
-    for r in rows {
-        match out.last_mut() {
-            Some(s) if s.state == r.state => s.to_s = r.t_s,
-            Some(s) => {
-                s.to_s = r.t_s;
-                out.push(Spell {
-                    state: r.state,
-                    from_s: r.t_s,
-                    to_s: r.t_s,
-                });
-            }
-            None => out.push(Spell {
+/// Cuts a log into spells of one state each, a cycle at a time: a spell lasts until the
+/// next one starts (the last until the last row).
+fn extend_spells(spells: &mut Vec<Spell>, r: &LogRow) {
+    match spells.last_mut() {
+        Some(s) if s.state == r.state => s.to_s = r.t_s,
+        Some(s) => {
+            s.to_s = r.t_s;
+            spells.push(Spell {
                 state: r.state,
                 from_s: r.t_s,
                 to_s: r.t_s,
-            }),
+            });
         }
+        None => spells.push(Spell {
+            state: r.state,
+            from_s: r.t_s,
+            to_s: r.t_s,
+        }),
     }
+}
+
+/// The log cut into spells of one state each (see [`Stats::spells`]).
+pub fn spells(rows: &[LogRow]) -> Vec<Spell> {
+    let mut out = Vec::new();
+    rows.iter().for_each(|r| extend_spells(&mut out, r));
     out
 }
 
@@ -83,63 +87,190 @@ fn fmt_s(v: f64) -> String {
     format!("{v:.2}")
 }
 
-/// Runs of consecutive rows where `f` holds: `(first t, last t, rows)`.
-fn runs_where(rows: &[LogRow], f: impl Fn(&LogRow) -> bool) -> Vec<(f64, f64, usize)> {
-    let mut out: Vec<(f64, f64, usize)> = Vec::new();
-    let mut inside = false;
-    for r in rows {
-        let now = f(r);
-        match (now, inside, out.last_mut()) {
-            (true, true, Some(last)) => {
-                last.1 = r.t_s;
-                last.2 += 1;
-            }
-            (true, _, _) => out.push((r.t_s, r.t_s, 1)),
-            _ => {}
-        }
-        inside = now;
+/// The largest finite value by magnitude and its time; the earliest of equals.
+fn keep_peak(best: &mut Option<(f64, f64)>, v: f64, t_s: f64) {
+    if !v.is_finite() {
+        return;
     }
-    out
-}
-
-fn peak(rows: &[LogRow], f: impl Fn(&LogRow) -> f64) -> Option<(f64, f64)> {
-    rows.iter()
-        .map(|r| (f(r), r.t_s))
-        .filter(|(v, _)| v.is_finite())
-        .fold(None, |best: Option<(f64, f64)>, (v, t)| match best {
-            Some((b, _)) if b.abs() >= v.abs() => best,
-            _ => Some((v, t)),
-        })
+    match best {
+        Some((b, _)) if b.abs() >= v.abs() => {}
+        _ => *best = Some((v, t_s)),
+    }
 }
 
 /// Most state changes listed one by one; the rest are counted.
 const LISTED_CHANGES: usize = 25;
 
-/// The summary of `data`, titled `title`. `notes` are lines the caller adds (what a replay
-/// assumed, for instance); `figures` are `(file, caption)` of the PNGs written beside it.
+/// The percentiles of the solve times the summary shows (with the count and the maximum).
+const SOLVE_PERCENTILES: [f64; 3] = [0.5, 0.9, 0.99];
+
+/// What the summary says of a log, gathered a cycle at a time ([`Stats::push`]) in memory
+/// that does not grow with the log's length: counts, sums, peaks and the first and last
+/// times, the spells of each state (which grow with the state changes, not the cycles), and
+/// the cycle intervals and solve times as [`OrderStats`], whose median and percentiles are
+/// exact, from this pass alone or from a second one over the same rows ([`Stats::finish`]).
+#[derive(Debug, Clone, Default)]
+pub struct Stats {
+    rows: usize,
+    first_t_s: f64,
+    last_t_s: f64,
+    spells: Vec<Spell>,
+    intervals_s: OrderStats,
+    /// `(spells, cycles, first t)` of the cycles [`refused`], and whether the last one was.
+    refusals: (usize, usize, f64),
+    refusing: bool,
+    solve_us: OrderStats,
+    solve_max_us: f64,
+    /// Each solver status with its count, in the order first seen.
+    statuses: Vec<(String, usize)>,
+    /// Peak `(value, t)` of the estimated lumped and the target torque, per axis.
+    peaks: [[Option<(f64, f64)>; 3]; 2],
+}
+
+/// A solve time the summary counts: a cycle that solved.
+fn solved(r: &LogRow) -> Option<f64> {
+    (r.solve_us.is_finite() && r.solve_us > 0.0).then_some(r.solve_us)
+}
+
+impl Stats {
+    /// Counts one cycle (rows in log order).
+    pub fn push(&mut self, r: &LogRow) {
+        if self.rows == 0 {
+            self.first_t_s = r.t_s;
+        } else {
+            self.intervals_s.push(r.t_s - self.last_t_s);
+        }
+        self.rows += 1;
+        self.last_t_s = r.t_s;
+        extend_spells(&mut self.spells, r);
+        let now = refused(r);
+        if now {
+            if !self.refusing {
+                self.refusals.0 += 1;
+                if self.refusals.0 == 1 {
+                    self.refusals.2 = r.t_s;
+                }
+            }
+            self.refusals.1 += 1;
+        }
+        self.refusing = now;
+        if let Some(us) = solved(r) {
+            self.solve_us.push(us);
+            self.solve_max_us = self.solve_max_us.max(us);
+        }
+        if !r.solver_status.is_empty() {
+            match self
+                .statuses
+                .iter_mut()
+                .find(|(s, _)| *s == r.solver_status)
+            {
+                Some(e) => e.1 += 1,
+                None => self.statuses.push((r.solver_status.clone(), 1)),
+            }
+        }
+        for (a, (lum, target)) in r.tau_lum_nm.iter().zip(&r.tau_target_nm).enumerate() {
+            keep_peak(&mut self.peaks[0][a], *lum, r.t_s);
+            keep_peak(&mut self.peaks[1][a], *target, r.t_s);
+        }
+    }
+
+    /// The spells of each state, in log order.
+    pub fn spells(&self) -> &[Spell] {
+        &self.spells
+    }
+
+    /// `(first, last)` time of the rows, s, if there were any.
+    pub fn span_s(&self) -> Option<(f64, f64)> {
+        (self.rows > 0).then_some((self.first_t_s, self.last_t_s))
+    }
+
+    /// The median interval and the solve-time percentiles: from `second_pass` (which gives
+    /// [`Stats::push`]'s rows again, in the same order) only where the first pass does not
+    /// know them exactly. Errors are `second_pass`'s, or that it gave other rows.
+    pub fn finish(
+        self,
+        second_pass: impl FnOnce(&mut dyn FnMut(&LogRow)) -> anyhow::Result<()>,
+    ) -> anyhow::Result<Finished> {
+        let n_dt = self.intervals_s.len();
+        let n_solve = self.solve_us.len();
+        // The upper median of the intervals, as `sorted[n / 2]`.
+        let upper_median: Vec<usize> = (n_dt > 0).then_some(n_dt / 2 + 1).into_iter().collect();
+        let mut dt = self.intervals_s.query(&upper_median);
+        let ranks: Vec<usize> = if n_solve > 0 {
+            SOLVE_PERCENTILES
+                .iter()
+                .map(|p| nearest_rank(n_solve, *p))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let mut solve = self.solve_us.query(&ranks);
+        if dt.needs_second_pass() || solve.needs_second_pass() {
+            let (mut rows, mut last_t_s) = (0usize, f64::NAN);
+            second_pass(&mut |r: &LogRow| {
+                if rows > 0 {
+                    dt.push(r.t_s - last_t_s);
+                }
+                rows += 1;
+                last_t_s = r.t_s;
+                if let Some(us) = solved(r) {
+                    solve.push(us);
+                }
+            })?;
+            anyhow::ensure!(
+                rows == self.rows,
+                "the flight log changed while it was read ({} cycles, then {rows}): plot a copy of it",
+                self.rows
+            );
+        }
+        Ok(Finished {
+            median_interval_s: dt.values().first().copied(),
+            solve_percentiles_us: solve.values(),
+            stats: self,
+        })
+    }
+}
+
+/// [`Stats`] with its order statistics found: what [`render`] shows.
+#[derive(Debug, Clone)]
+pub struct Finished {
+    stats: Stats,
+    median_interval_s: Option<f64>,
+    /// The values of [`SOLVE_PERCENTILES`], µs; empty without solves.
+    solve_percentiles_us: Vec<f64>,
+}
+
+impl Finished {
+    pub fn stats(&self) -> &Stats {
+        &self.stats
+    }
+}
+
+/// The summary of a log, titled `title`, with the reader's `warnings`. `notes` are lines the
+/// caller adds (what a replay assumed, for instance); `figures` are `(file, caption)` of the
+/// PNGs written beside it.
 pub fn render(
     title: &str,
-    data: &FlightLogData,
+    done: &Finished,
+    warnings: &[String],
     notes: &[String],
     figures: &[(&str, &str)],
 ) -> String {
     let mut out = String::new();
-    let rows = &data.rows;
+    let stats = &done.stats;
     let _ = writeln!(out, "# {title}\n");
     for n in notes {
         let _ = writeln!(out, "{n}\n");
     }
-    let (Some(first), Some(last)) = (rows.first(), rows.last()) else {
+    let Some((first_t_s, last_t_s)) = stats.span_s() else {
         let _ = writeln!(out, "The log has no readable cycles.");
-        warnings(&mut out, data);
+        write_warnings(&mut out, warnings);
         return out;
     };
-    let duration = last.t_s - first.t_s;
-    let mut dts: Vec<f64> = rows.windows(2).map(|w| w[1].t_s - w[0].t_s).collect();
-    dts.sort_by(f64::total_cmp);
-    let rate = dts
-        .get(dts.len() / 2)
-        .filter(|d| **d > 0.0)
+    let duration = last_t_s - first_t_s;
+    let rate = done
+        .median_interval_s
+        .filter(|d| *d > 0.0)
         .map_or(String::new(), |d| {
             format!(" (one every {:.2} ms, {:.0} Hz)", d * 1e3, 1.0 / d)
         });
@@ -147,11 +278,11 @@ pub fn render(
         out,
         "**Duration** {} s (t = {} to {} s), {} cycles{rate}.\n",
         fmt_s(duration),
-        fmt_s(first.t_s),
-        fmt_s(last.t_s),
-        rows.len()
+        fmt_s(first_t_s),
+        fmt_s(last_t_s),
+        stats.rows
     );
-    let spells = spells(rows);
+    let spells = &stats.spells;
     let _ = writeln!(
         out,
         "## Time in each state\n\n| state | time (s) | share | spells |\n|---|---|---|---|"
@@ -175,7 +306,7 @@ pub fn render(
     let changes: Vec<(&Spell, &Spell)> = spells.windows(2).map(|w| (&w[0], &w[1])).collect();
     let _ = writeln!(out, "\n## State changes ({})\n", changes.len());
     if changes.is_empty() {
-        let _ = writeln!(out, "None: {} throughout.", first.state.name());
+        let _ = writeln!(out, "None: {} throughout.", spells[0].state.name());
     } else {
         let _ = writeln!(out, "| t (s) | from | to |\n|---|---|---|");
         for (a, b) in changes.iter().take(LISTED_CHANGES) {
@@ -208,23 +339,21 @@ pub fn render(
             fmt_s(s.to_s - s.from_s)
         );
     }
-    let refusals = runs_where(rows, refused);
+    let (refusals, cycles, first_refused_s) = stats.refusals;
     let _ = writeln!(out, "\n## Refused poses\n");
-    if refusals.is_empty() {
+    if refusals == 0 {
         let _ = writeln!(out, "None.");
     } else {
-        let cycles: usize = refusals.iter().map(|r| r.2).sum();
         let _ = writeln!(
             out,
-            "{cycles} cycles in {} spells commanded nothing although the arm's pose was known \
+            "{cycles} cycles in {refusals} spells commanded nothing although the arm's pose was known \
              (the pose check refused the goal); the first at {} s.",
-            refusals.len(),
-            fmt_s(refusals[0].0)
+            fmt_s(first_refused_s)
         );
     }
-    solver(&mut out, rows);
-    torques(&mut out, rows);
-    warnings(&mut out, data);
+    solver(&mut out, done);
+    torques(&mut out, stats);
+    write_warnings(&mut out, warnings);
     if !figures.is_empty() {
         let _ = writeln!(out, "\n## Figures\n");
         for (file, caption) in figures {
@@ -234,37 +363,24 @@ pub fn render(
     out
 }
 
-fn solver(out: &mut String, rows: &[LogRow]) {
-    let mut times: Vec<f64> = rows
-        .iter()
-        .map(|r| r.solve_us)
-        .filter(|v| v.is_finite() && *v > 0.0)
-        .collect();
+fn solver(out: &mut String, done: &Finished) {
     let _ = writeln!(out, "\n## Solver\n");
-    if times.is_empty() {
+    let [p50, p90, p99] = done.solve_percentiles_us[..] else {
         let _ = writeln!(out, "No solves (the swing never ran).");
         return;
-    }
-    times.sort_by(f64::total_cmp);
+    };
+    let stats = &done.stats;
     let _ = writeln!(
         out,
-        "| solves | median (µs) | p90 (µs) | p99 (µs) | max (µs) |\n|---|---|---|---|---|\n| {} | {:.1} | {:.1} | {:.1} | {:.1} |",
-        times.len(),
-        percentile(&times, 0.5),
-        percentile(&times, 0.9),
-        percentile(&times, 0.99),
-        times[times.len() - 1]
+        "| solves | median (µs) | p90 (µs) | p99 (µs) | max (µs) |\n|---|---|---|---|---|\n| {} | {p50:.1} | {p90:.1} | {p99:.1} | {:.1} |",
+        stats.solve_us.len(),
+        stats.solve_max_us,
     );
-    let mut statuses: Vec<(&str, usize)> = Vec::new();
-    for r in rows.iter().filter(|r| !r.solver_status.is_empty()) {
-        match statuses
-            .iter_mut()
-            .find(|(s, _)| *s == r.solver_status.as_str())
-        {
-            Some(e) => e.1 += 1,
-            None => statuses.push((r.solver_status.as_str(), 1)),
-        }
-    }
+    let mut statuses: Vec<(&str, usize)> = stats
+        .statuses
+        .iter()
+        .map(|(s, n)| (s.as_str(), *n))
+        .collect();
     statuses.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(b.0)));
     let list: Vec<String> = statuses.iter().map(|(s, n)| format!("{s} {n}")).collect();
     if !list.is_empty() {
@@ -272,33 +388,29 @@ fn solver(out: &mut String, rows: &[LogRow]) {
     }
 }
 
-fn torques(out: &mut String, rows: &[LogRow]) {
+fn torques(out: &mut String, stats: &Stats) {
     let _ = writeln!(
         out,
         "\n## Torque peaks (N·m)\n\n| | roll | pitch | yaw |\n|---|---|---|---|"
     );
-    for (label, f) in [
-        (
-            "estimated lumped",
-            (|r: &LogRow, a: usize| r.tau_lum_nm[a]) as fn(&LogRow, usize) -> f64,
-        ),
-        ("target (−τ̂ while active)", |r, a| r.tau_target_nm[a]),
-    ] {
-        let cells: Vec<String> = (0..3)
-            .map(|a| {
-                peak(rows, |r| f(r, a)).map_or("–".into(), |(v, t)| format!("{v:.3} at {t:.1} s"))
-            })
+    for (label, peaks) in ["estimated lumped", "target (−τ̂ while active)"]
+        .into_iter()
+        .zip(&stats.peaks)
+    {
+        let cells: Vec<String> = peaks
+            .iter()
+            .map(|p| p.map_or("–".into(), |(v, t)| format!("{v:.3} at {t:.1} s")))
             .collect();
         let _ = writeln!(out, "| {label} | {} |", cells.join(" | "));
     }
 }
 
-fn warnings(out: &mut String, data: &FlightLogData) {
-    if data.warnings.is_empty() {
+fn write_warnings(out: &mut String, warnings: &[String]) {
+    if warnings.is_empty() {
         return;
     }
     let _ = writeln!(out, "\n## Could not be read\n");
-    for w in &data.warnings {
+    for w in warnings {
         let _ = writeln!(out, "- {w}");
     }
 }
@@ -306,6 +418,7 @@ fn warnings(out: &mut String, data: &FlightLogData) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::flightlog::read::FlightLogData;
 
     fn row(t_s: f64, state: SupervisorState) -> LogRow {
         LogRow {
@@ -354,6 +467,19 @@ mod tests {
         }
     }
 
+    /// The summary of rows in memory, in two passes.
+    fn render_rows(title: &str, data: &FlightLogData, figures: &[(&str, &str)]) -> String {
+        let mut stats = Stats::default();
+        data.rows.iter().for_each(|r| stats.push(r));
+        let done = stats
+            .finish(|sink| {
+                data.rows.iter().for_each(sink);
+                Ok(())
+            })
+            .unwrap();
+        render(title, &done, &data.warnings, &[], figures)
+    }
+
     #[test]
     fn spells_and_times_add_up_to_the_duration() {
         let data = flight();
@@ -367,7 +493,7 @@ mod tests {
 
     #[test]
     fn the_summary_says_what_happened() {
-        let text = render("Flight", &flight(), &[], &[("state.png", "States")]);
+        let text = render_rows("Flight", &flight(), &[("state.png", "States")]);
         assert!(text.contains("**Duration** 20.00 s"), "{text}");
         assert!(
             text.contains("201 cycles (one every 100.00 ms, 10 Hz)"),

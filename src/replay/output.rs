@@ -20,7 +20,7 @@ use super::input::Decoded;
 use crate::flightlog::read::{FlightLogData, LogRow};
 use crate::flightlog::{HEADER, format_record, push_number};
 use crate::outdir::OutDir;
-use crate::postflight::{PoseTorque, figures, summary};
+use crate::postflight::{Gathered, PoseTorque};
 use crate::solver::SolveStatus;
 
 const PLAN_COLUMNS: [&str; 4] = ["q1_plan_rad", "q2_plan_rad", "q3_plan_rad", "q4_plan_rad"];
@@ -352,10 +352,13 @@ pub fn write(
     out.write("solve_times.csv", solve_times_csv(&replay.rows).as_bytes())?;
     out.write("messages.csv", messages_csv(&replay.sources).as_bytes())?;
     let data = as_flight_log(&replay.rows, h.decoded.warnings.clone());
-    let figures = figures::write_all(out.path(), &data, pose)?;
-    let listed: Vec<(&str, &str)> = figures.iter().map(|f| (f.file, f.caption)).collect();
     let title = format!("`aadc replay`: `{}`", h.file);
-    let text = summary::render(&title, &data, &head(h, replay), &listed);
+    let text = Gathered::of_rows(&data, pose)?.write(
+        out.path(),
+        &title,
+        &data.warnings,
+        &head(h, replay),
+    )?;
     out.finish(text.as_bytes())?;
     Ok(text)
 }
