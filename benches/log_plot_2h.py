@@ -50,7 +50,9 @@ def write_log(path, hours):
                    *(f"{-v:.6f}" if active else "0.000000" for v in tau),
                    *(f"{v:.6f}" for v in q), *(f"{v - 0.01:.6f}" for v in q),
                    f"{3.0 + (k % 7):.1f}" if active else "", "solved" if active else "",
-                   "1.000000", "1.000000"]
+                   "1.000000", "1.000000",
+                   # The propellers: the torque whole with the swing off, a fifth of it on.
+                   *(f"{(0.2 if active else 1.0) * v:.6f}" for v in tau), "35.000000"]
             f.write(",".join(row) + "\n")
     return n
 

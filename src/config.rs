@@ -57,6 +57,11 @@ pub struct Config {
 }
 
 impl Config {
+    /// The vehicle with its arm, without the payload, kg.
+    pub fn mass_with_arm_kg(&self) -> f64 {
+        self.vehicle.mass_kg + self.arm.links.iter().map(|l| l.mass_kg).sum::<f64>()
+    }
+
     /// Reads, parses and validates the TOML file at `path`.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Io {

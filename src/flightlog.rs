@@ -16,7 +16,8 @@ pub mod read;
 pub const HEADER: &str = "t_s,state,qw,qx,qy,qz,p_rad_s,q_rad_s,r_rad_s,\
 tau_lum_x_nm,tau_lum_y_nm,tau_lum_z_nm,tau_target_x_nm,tau_target_y_nm,tau_target_z_nm,\
 q1_cmd_rad,q2_cmd_rad,q3_cmd_rad,q4_cmd_rad,q1_meas_rad,q2_meas_rad,q3_meas_rad,q4_meas_rad,\
-solve_us,solver_status,authority_roll,authority_pitch";
+solve_us,solver_status,authority_roll,authority_pitch,\
+tau_prop_x_nm,tau_prop_y_nm,tau_prop_z_nm,thrust_n";
 
 /// How often buffered lines reach the file, at least.
 const FLUSH_INTERVAL_S: f64 = 1.0;
@@ -36,6 +37,10 @@ pub fn format_record(out: &mut String, r: &CycleRecord) {
     let status = r.solver_status.map_or("", SolveStatus::as_str);
     let _ = write!(out, ",{status}");
     r.authority.iter().for_each(|v| push_number(out, *v));
+    r.tau_prop
+        .iter()
+        .chain([&r.thrust_n])
+        .for_each(|v| push_number(out, *v));
     out.push('\n');
 }
 

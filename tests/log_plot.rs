@@ -32,6 +32,10 @@ fn flight_log(n: usize) -> String {
                 solve_us: if active { 50.0 + k as f64 } else { 0.0 },
                 solver_status: active.then_some(aadc::solver::SolveStatus::Solved),
                 authority: [1.0; 2],
+                // Hovering throughout; the propellers carry the pitch torque while the swing
+                // is off, a tenth of it while it is on.
+                tau_prop: Vector3::new(0.0, if active { 0.1 * d } else { 0.4 }, 0.0),
+                thrust_n: 35.0,
             },
         );
     }
@@ -76,6 +80,16 @@ fn a_torn_flight_log_is_plotted_and_the_tear_named() {
         "{stdout}"
     );
     assert!(stdout.contains("## Could not be read"), "{stdout}");
+    // The swing's effect: the propellers' 0.4 N·m with it off; with it on a tenth of |sin|,
+    // whose mean over the 2 s is (1 - cos 2) / 2 · 0.1 = 0.071 N·m (RMS 0.077).
+    assert!(
+        stdout.contains("| time flying | 2.0 s (200 cycles) | 2.0 s (199 cycles) |"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("| 0.071 / 0.077 | 0.400 / 0.400 |"),
+        "{stdout}"
+    );
     let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
     assert_eq!(summary, stdout);
     for png in [
@@ -322,6 +336,9 @@ fn irregular_flight_log() -> String {
                     aadc::solver::SolveStatus::Solved
                 }),
                 authority: [1.0; 2],
+                // As a daemon that did not log the propellers wrote it: empty cells.
+                tau_prop: Vector3::repeat(f64::NAN),
+                thrust_n: f64::NAN,
             },
         );
     }
@@ -337,7 +354,9 @@ fn irregular_flight_log() -> String {
 
 /// The streamed summary is the one the whole log in memory gave, with and without a window:
 /// `tests/log_plot/irregular*.md` were written by the build of 115a741, which read the whole
-/// log and sorted its intervals and solve times. `AADC_WRITE_FIXTURE=FILE` writes the log to
+/// log and sorted its intervals and solve times; since, only the log's four propeller columns
+/// (every line 4 bytes longer, so the warnings' byte offsets) and the summary's section on the
+/// swing's effect have been added to them. `AADC_WRITE_FIXTURE=FILE` writes the log to
 /// FILE, to write them again with another build.
 #[test]
 fn a_long_irregular_log_is_summarised_as_the_whole_log_in_memory_was() {

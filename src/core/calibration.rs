@@ -33,7 +33,7 @@ pub const SETTLE_S: f64 = 2.0;
 pub const WINDOW_S: f64 = 5.0;
 /// The tilt-corrected thrust must make at least this fraction of the weight for a ratio to
 /// mean anything (on the ground, or disarmed, it does not).
-const MIN_THRUST_FRACTION: f64 = 0.3;
+pub const MIN_THRUST_FRACTION: f64 = 0.3;
 
 /// One observer sample as the calibration sees it, with the corrections in force applied.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -71,9 +71,13 @@ pub struct HoverEstimate {
 /// makes of the motor outputs, times the scale in force. `None` if the thrust is too small to
 /// be a hover.
 pub fn thrust_scale(weight_n: f64, thrust_n: f64, cos_tilt: f64, scale_now: f64) -> Option<f64> {
-    let vertical = thrust_n * cos_tilt;
-    (weight_n > 0.0 && vertical >= MIN_THRUST_FRACTION * weight_n)
-        .then(|| scale_now * weight_n / vertical)
+    flying(weight_n, thrust_n, cos_tilt).then(|| scale_now * weight_n / (thrust_n * cos_tilt))
+}
+
+/// The thrust holds the vehicle up: its tilt-corrected part makes at least
+/// [`MIN_THRUST_FRACTION`] of `weight_n` (on the ground, or disarmed, it does not).
+pub fn flying(weight_n: f64, thrust_n: f64, cos_tilt: f64) -> bool {
+    weight_n > 0.0 && thrust_n * cos_tilt >= MIN_THRUST_FRACTION * weight_n
 }
 
 /// Sums over the window being averaged.

@@ -734,6 +734,14 @@ impl Control {
             solve_us,
             solver_status,
             authority: self.authority.authority().into(),
+            tau_prop: self
+                .tau_prop
+                .map_or(Vector3::repeat(f64::NAN), |(tau, _)| tau),
+            thrust_n: if self.tau_prop.is_some() {
+                self.thrust_n
+            } else {
+                f64::NAN
+            },
         });
     }
 

@@ -162,6 +162,12 @@ pub struct CycleRecord {
     /// The swing's authority over the observer's disturbance, roll and pitch (1 while it is
     /// not judged).
     pub authority: [f64; 2],
+    /// The propellers' torque of the latest motor report, as the observer is given it (body
+    /// frame, at the thrust-constant scale in force), N·m; NaN before the first report. What
+    /// the swing is for: with it on, this is what the propellers still have to make.
+    pub tau_prop: Vector3<f64>,
+    /// The total thrust of the same report, N; NaN before the first.
+    pub thrust_n: f64,
 }
 
 /// Counts of what the core refused or noticed, for tests, logs and `aadc doctor`.

@@ -135,7 +135,7 @@ impl CoreSettings {
             failsafe_timeout_s: d.failsafe_timeout_s,
             enable_at_start: d.enable_at_start,
             inertia: Matrix3::from_diagonal(&v.inertia_kg_m2.into()),
-            mass_kg: v.mass_kg + config.arm.links.iter().map(|l| l.mass_kg).sum::<f64>(),
+            mass_kg: config.mass_with_arm_kg(),
             gravity_m_s2: v.gravity_m_s2,
             output_channels: crate::thrust_model::output_channels(
                 &v.output_channels,

@@ -9,7 +9,8 @@ use std::path::Path;
 use anyhow::Context as _;
 
 use super::HEADER;
-use crate::core::SupervisorState;
+use crate::core::{CycleRecord, SupervisorState};
+use crate::solver::SolveStatus;
 
 /// One cycle of a flight log. Values the log left empty are NaN.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,11 +28,62 @@ pub struct LogRow {
     pub solver_status: String,
     /// The swing's authority, roll and pitch (NaN in a log written without it).
     pub authority: [f64; 2],
+    /// The propellers' torque and total thrust the daemon read from the motor outputs (NaN in
+    /// a log written without them).
+    pub tau_prop_nm: [f64; 3],
+    pub thrust_n: f64,
     /// The values of [`FlightLogData::extra_columns`], in that order.
     pub extra: Vec<f64>,
 }
 
 impl LogRow {
+    /// A cycle for tests: level, still, the arm at zero, nothing solved, the propellers making
+    /// a little torque at a hover's thrust of the default vehicle.
+    #[cfg(test)]
+    pub fn quiet(t_s: f64, state: SupervisorState) -> LogRow {
+        LogRow {
+            t_s,
+            state,
+            attitude: [1.0, 0.0, 0.0, 0.0],
+            rates_rad_s: [0.0; 3],
+            tau_lum_nm: [0.0; 3],
+            tau_target_nm: [0.0; 3],
+            q_cmd_rad: [0.0; 4],
+            q_meas_rad: [0.0; 4],
+            solve_us: 0.0,
+            solver_status: String::new(),
+            authority: [1.0; 2],
+            tau_prop_nm: [0.05, -0.02, 0.01],
+            thrust_n: 26.0,
+            extra: vec![],
+        }
+    }
+
+    /// The row a flight log holds for `record` (what reading its line back gives, but for
+    /// the six decimals the file keeps), with `extra` columns' values.
+    pub fn of_record(record: &CycleRecord, extra: Vec<f64>) -> LogRow {
+        let nan4 = [f64::NAN; 4];
+        LogRow {
+            t_s: record.t_s,
+            state: record.state,
+            attitude: record.attitude,
+            rates_rad_s: record.rates.into(),
+            tau_lum_nm: record.tau_lum.into(),
+            tau_target_nm: record.tau_target.into(),
+            q_cmd_rad: record.q_cmd.unwrap_or(nan4),
+            q_meas_rad: record.q_meas.unwrap_or(nan4),
+            solve_us: record.solve_us,
+            solver_status: record
+                .solver_status
+                .map_or("", SolveStatus::as_str)
+                .to_string(),
+            authority: record.authority,
+            tau_prop_nm: record.tau_prop.into(),
+            thrust_n: record.thrust_n,
+            extra,
+        }
+    }
+
     /// Roll, pitch, yaw (Euler ZYX, rad) of the attitude; NaN when the log has none.
     pub fn euler_rad(&self) -> [f64; 3] {
         let [w, x, y, z] = self.attitude;
@@ -352,7 +404,7 @@ fn parse_row(
         .map(|c| c.map_or(Ok(f64::NAN), number))
         .collect::<Result<_, _>>()?;
     // `values` follows HEADER's numeric columns: t_s, qw..qz, p..r, tau_lum, tau_target,
-    // q_cmd, q_meas, solve_us, authority.
+    // q_cmd, q_meas, solve_us, authority, tau_prop, thrust.
     let take = |from: usize| -> [f64; 4] { std::array::from_fn(|k| values[from + k]) };
     let take3 = |from: usize| -> [f64; 3] { std::array::from_fn(|k| values[from + k]) };
     Ok(LogRow {
@@ -367,6 +419,8 @@ fn parse_row(
         solve_us: values[22],
         solver_status: status_col.map_or(String::new(), |c| fields[c].to_string()),
         authority: [values[23], values[24]],
+        tau_prop_nm: take3(25),
+        thrust_n: values[28],
         extra: extra_cols
             .iter()
             .map(|&c| number(c))
@@ -402,6 +456,8 @@ mod tests {
                     solve_us: if k < 3 { 0.0 } else { 40.0 },
                     solver_status: (k >= 3).then_some(crate::solver::SolveStatus::Solved),
                     authority: [1.0, 0.25 * k as f64],
+                    tau_prop: nalgebra::Vector3::new(0.05, -0.02, 0.01),
+                    thrust_n: 26.0,
                 },
             );
         }
@@ -418,6 +474,7 @@ mod tests {
         assert_eq!(r.state, SupervisorState::Active);
         assert_eq!(r.rates_rad_s, [0.1, -0.2, 0.3]);
         assert_eq!(r.tau_lum_nm, [0.5, -0.25, 0.0]);
+        assert_eq!((r.tau_prop_nm, r.thrust_n), ([0.05, -0.02, 0.01], 26.0));
         assert_eq!(r.tau_target_nm, [-0.5, 0.25, 0.0]);
         assert_eq!(r.q_cmd_rad, [0.1, 0.2, 0.3, 0.4]);
         assert_eq!(r.q_meas_rad, [0.0; 4]);

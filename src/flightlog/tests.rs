@@ -15,6 +15,8 @@ fn record(t_s: f64) -> CycleRecord {
         solve_us: 17.0,
         solver_status: Some(SolveStatus::Solved),
         authority: [1.0, 0.5],
+        tau_prop: nalgebra::Vector3::new(0.05, -0.02, 0.01),
+        thrust_n: 26.0,
     }
 }
 
@@ -38,7 +40,18 @@ fn a_line_has_one_field_per_header_column_and_empty_unknowns() {
     assert_eq!(&fields[19..23], ["", "", "", ""]);
     assert_eq!(fields[23], "17.000000");
     assert_eq!(fields[24], "solved");
-    assert_eq!(&fields[25..], ["1.000000", "0.500000"]);
+    assert_eq!(&fields[25..27], ["1.000000", "0.500000"]);
+    assert_eq!(
+        &fields[27..],
+        ["0.050000", "-0.020000", "0.010000", "26.000000"]
+    );
+    // Before the first motor report the propellers' columns are empty.
+    let mut early = record(0.1);
+    early.tau_prop = nalgebra::Vector3::repeat(f64::NAN);
+    early.thrust_n = f64::NAN;
+    let mut line = String::new();
+    format_record(&mut line, &early);
+    assert!(line.ends_with(",,,,\n"), "{line}");
 }
 
 #[test]

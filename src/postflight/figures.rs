@@ -29,6 +29,7 @@ const TARGET: RGBColor = RGBColor(120, 60, 170);
 const COMMANDED: RGBColor = RGBColor(205, 70, 40);
 const MEASURED: RGBColor = RGBColor(40, 40, 40);
 const PLANNED: RGBColor = RGBColor(0, 150, 160);
+const PROPELLERS: RGBColor = RGBColor(230, 150, 0);
 const AXES: [&str; 3] = ["Roll", "Pitch", "Yaw"];
 
 /// A figure: its file, its caption, its grid.
@@ -56,7 +57,7 @@ pub const FIGURES: [Figure; 6] = [
     },
     Figure {
         file: "torques.png",
-        caption: "Torques: the estimated lumped torque, the target, and what the commanded and measured poses make (swing off shaded)",
+        caption: "Torques: the estimated lumped torque, the target, what the commanded and measured poses make, and the propellers' (swing off shaded)",
         grid: (2, 1),
     },
     Figure {
@@ -219,6 +220,9 @@ fn panels_for(file: &str, extra_columns: &[String]) -> Vec<Planned> {
                         d.meas_pose_nm[a]
                     }),
                 ];
+                lines.push(series("propellers", PROPELLERS, false, move |r, _| {
+                    r.tau_prop_nm[a]
+                }));
                 let recorded = ["rec_tau_lum_x_nm", "rec_tau_lum_y_nm"][a];
                 if let Some(c) = extra(recorded) {
                     lines.push(series(
@@ -364,18 +368,11 @@ mod tests {
     /// A row of a long log: level, still, one joint at `q1`.
     fn row(t_s: f64, q1: f64) -> LogRow {
         LogRow {
-            t_s,
-            state: SupervisorState::Active,
-            attitude: [1.0, 0.0, 0.0, 0.0],
-            rates_rad_s: [0.0; 3],
-            tau_lum_nm: [0.0; 3],
-            tau_target_nm: [0.0; 3],
             q_cmd_rad: [q1, -1.0, 1.0, 0.0],
             q_meas_rad: [q1, -1.0, 1.0, 0.0],
             solve_us: 40.0,
             solver_status: "solved".into(),
-            authority: [1.0; 2],
-            extra: vec![],
+            ..LogRow::quiet(t_s, SupervisorState::Active)
         }
     }
 

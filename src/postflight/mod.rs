@@ -2,6 +2,7 @@
 //! figures and a summary a person reads at a glance. `aadc log plot` shows a flown log,
 //! `aadc replay` what the daemon would have done; both draw and summarise here.
 
+pub mod effect;
 pub mod figures;
 pub mod ranks;
 pub mod summary;
@@ -19,6 +20,9 @@ pub struct PoseTorque {
     /// The payload assumed held throughout (the log does not say when the gripper opened).
     pub load_kg: f64,
     gravity_m_s2: f64,
+    /// What the vehicle weighs with its arm and that payload, N: the thrust that holds it up
+    /// ([`effect`] tells flight from the ground by it).
+    pub weight_n: f64,
 }
 
 impl PoseTorque {
@@ -27,6 +31,8 @@ impl PoseTorque {
             model: ArmModel::new(config),
             load_kg: config.arm.payload_kg,
             gravity_m_s2: config.vehicle.gravity_m_s2,
+            weight_n: (config.mass_with_arm_kg() + config.arm.payload_kg)
+                * config.vehicle.gravity_m_s2,
         }
     }
 
@@ -48,6 +54,9 @@ impl PoseTorque {
 pub struct Gathered<'a> {
     stats: summary::Stats,
     series: figures::Series<'a>,
+    /// `None` for a replay: its states are the replayed daemon's, its propellers the recorded
+    /// flight's, which flew under another daemon's swing (or none).
+    effect: Option<effect::SwingEffect>,
 }
 
 impl<'a> Gathered<'a> {
@@ -56,6 +65,7 @@ impl<'a> Gathered<'a> {
         Self {
             stats: summary::Stats::default(),
             series: figures::Series::new(extra_columns, pose),
+            effect: Some(effect::SwingEffect::new(pose.weight_n)),
         }
     }
 
@@ -63,6 +73,9 @@ impl<'a> Gathered<'a> {
     pub fn push(&mut self, r: &LogRow) {
         self.stats.push(r);
         self.series.push(r);
+        if let Some(e) = &mut self.effect {
+            e.push(r);
+        }
     }
 
     /// Finds the summary's median and percentiles: `second_pass` gives the rows again, in the
@@ -75,12 +88,15 @@ impl<'a> Gathered<'a> {
         Ok(Ready {
             done: self.stats.finish(second_pass)?,
             series: self.series,
+            effect: self.effect,
         })
     }
 
-    /// The rows of `data` (in memory, as a replay has them), gathered and finished.
-    pub fn of_rows(data: &FlightLogData, pose: &'a PoseTorque) -> anyhow::Result<Ready<'a>> {
+    /// A replay's rows (`data`, in memory), gathered and finished, without the swing's effect
+    /// (a replay's states are not those its propellers flew under).
+    pub fn of_replay(data: &FlightLogData, pose: &'a PoseTorque) -> anyhow::Result<Ready<'a>> {
         let mut gathered = Self::new(&data.extra_columns, pose);
+        gathered.effect = None;
         data.rows.iter().for_each(|r| gathered.push(r));
         gathered.finish(|sink| {
             data.rows.iter().for_each(sink);
@@ -93,6 +109,7 @@ impl<'a> Gathered<'a> {
 pub struct Ready<'a> {
     done: summary::Finished,
     series: figures::Series<'a>,
+    effect: Option<effect::SwingEffect>,
 }
 
 impl Ready<'_> {
@@ -107,6 +124,15 @@ impl Ready<'_> {
     ) -> anyhow::Result<String> {
         let figures = self.series.write(dir, self.done.stats())?;
         let listed: Vec<(&str, &str)> = figures.iter().map(|f| (f.file, f.caption)).collect();
-        Ok(summary::render(title, &self.done, warnings, notes, &listed))
+        let mut effect = String::new();
+        if let Some(e) = &self.effect {
+            e.render(&mut effect);
+        }
+        let sections = summary::Sections {
+            notes,
+            effect: &effect,
+            figures: &listed,
+        };
+        Ok(summary::render(title, &self.done, warnings, &sections))
     }
 }

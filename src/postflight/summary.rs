@@ -246,16 +246,23 @@ impl Finished {
     }
 }
 
-/// The summary of a log, titled `title`, with the reader's `warnings`. `notes` are lines the
-/// caller adds (what a replay assumed, for instance); `figures` are `(file, caption)` of the
-/// PNGs written beside it.
-pub fn render(
-    title: &str,
-    done: &Finished,
-    warnings: &[String],
-    notes: &[String],
-    figures: &[(&str, &str)],
-) -> String {
+/// What a summary shows besides its [`Finished`] counts.
+pub struct Sections<'a> {
+    /// Lines the caller adds after the title (what a replay assumed, for instance).
+    pub notes: &'a [String],
+    /// The swing's effect ([`super::effect`]), Markdown, after the torque peaks.
+    pub effect: &'a str,
+    /// `(file, caption)` of the PNGs written beside it.
+    pub figures: &'a [(&'a str, &'a str)],
+}
+
+/// The summary of a log, titled `title`, with the reader's `warnings`.
+pub fn render(title: &str, done: &Finished, warnings: &[String], sections: &Sections) -> String {
+    let Sections {
+        notes,
+        effect,
+        figures,
+    } = *sections;
     let mut out = String::new();
     let stats = &done.stats;
     let _ = writeln!(out, "# {title}\n");
@@ -353,6 +360,7 @@ pub fn render(
     }
     solver(&mut out, done);
     torques(&mut out, stats);
+    out.push_str(effect);
     write_warnings(&mut out, warnings);
     if !figures.is_empty() {
         let _ = writeln!(out, "\n## Figures\n");
@@ -421,20 +429,7 @@ mod tests {
     use crate::flightlog::read::FlightLogData;
 
     fn row(t_s: f64, state: SupervisorState) -> LogRow {
-        LogRow {
-            t_s,
-            state,
-            attitude: [1.0, 0.0, 0.0, 0.0],
-            rates_rad_s: [0.0; 3],
-            tau_lum_nm: [0.0; 3],
-            tau_target_nm: [0.0; 3],
-            q_cmd_rad: [0.0; 4],
-            q_meas_rad: [0.0; 4],
-            solve_us: 0.0,
-            solver_status: String::new(),
-            authority: [1.0; 2],
-            extra: vec![],
-        }
+        LogRow::quiet(t_s, state)
     }
 
     /// 10 s idle, 5 s active (one solve a cycle, 10..59 µs), 1 s failsafe, 4 s idle, at 10 Hz.
@@ -477,7 +472,12 @@ mod tests {
                 Ok(())
             })
             .unwrap();
-        render(title, &done, &data.warnings, &[], figures)
+        let sections = Sections {
+            notes: &[],
+            effect: "",
+            figures,
+        };
+        render(title, &done, &data.warnings, &sections)
     }
 
     #[test]

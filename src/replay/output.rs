@@ -141,27 +141,10 @@ fn solve_times_csv(rows: &[Row]) -> String {
 /// The replay as a flight log in memory (solve times included), for the figures and summary.
 pub fn as_flight_log(rows: &[Row], warnings: Vec<String>) -> FlightLogData {
     let recorded = has_recorded(rows);
-    let nan4 = [f64::NAN; 4];
     FlightLogData {
         rows: rows
             .iter()
-            .map(|r| {
-                let c = &r.record;
-                LogRow {
-                    t_s: c.t_s,
-                    state: c.state,
-                    attitude: c.attitude,
-                    rates_rad_s: c.rates.into(),
-                    tau_lum_nm: c.tau_lum.into(),
-                    tau_target_nm: c.tau_target.into(),
-                    q_cmd_rad: c.q_cmd.unwrap_or(nan4),
-                    q_meas_rad: c.q_meas.unwrap_or(nan4),
-                    solve_us: c.solve_us,
-                    solver_status: c.solver_status.map_or("", SolveStatus::as_str).to_string(),
-                    authority: c.authority,
-                    extra: extra_values(r, recorded),
-                }
-            })
+            .map(|r| LogRow::of_record(&r.record, extra_values(r, recorded)))
             .collect(),
         extra_columns: extra_columns(rows).iter().map(|c| c.to_string()).collect(),
         warnings,
@@ -353,7 +336,7 @@ pub fn write(
     out.write("messages.csv", messages_csv(&replay.sources).as_bytes())?;
     let data = as_flight_log(&replay.rows, h.decoded.warnings.clone());
     let title = format!("`aadc replay`: `{}`", h.file);
-    let text = Gathered::of_rows(&data, pose)?.write(
+    let text = Gathered::of_replay(&data, pose)?.write(
         out.path(),
         &title,
         &data.warnings,

@@ -288,6 +288,8 @@ mod tests {
                 solve_us: 0.0,
                 solver_status: None,
                 authority: [1.0; 2],
+                tau_prop: nalgebra::Vector3::new(0.05, -0.02, 0.01),
+                thrust_n: 26.0,
             },
         }
     }

@@ -18,7 +18,7 @@ FLIGHT_LOG_HEADER = (
     "t_s,state,qw,qx,qy,qz,p_rad_s,q_rad_s,r_rad_s,tau_lum_x_nm,tau_lum_y_nm,tau_lum_z_nm,"
     "tau_target_x_nm,tau_target_y_nm,tau_target_z_nm,q1_cmd_rad,q2_cmd_rad,q3_cmd_rad,q4_cmd_rad,"
     "q1_meas_rad,q2_meas_rad,q3_meas_rad,q4_meas_rad,solve_us,solver_status,authority_roll,"
-    "authority_pitch"
+    "authority_pitch,tau_prop_x_nm,tau_prop_y_nm,tau_prop_z_nm,thrust_n"
 )
 KEY = hashlib.sha256(b"aadc tlog test").digest()
 
