@@ -22,6 +22,7 @@ import json
 import math
 import os
 import signal
+import statistics
 import subprocess
 import time
 import tomllib
@@ -263,7 +264,8 @@ def flights(tmp_path_factory):
     on_rows, on_log, on_excuse = fly_sim2(tmp / "aadc", enable=True)
     off, on = peak_offset(off_rows), peak_offset(on_rows)
     print(f"sim2 end to end: peak horizontal offset {off:.4f} m without swing, {on:.4f} m with, ratio {on / off:.3f}")
-    return off_log, on_log, off, on, off_excuse or on_excuse
+    (on_log_path,) = (tmp / "aadc" / "log").glob("*.csv")
+    return off_log, on_log, off, on, off_excuse or on_excuse, on_log_path
 
 
 def rig_stalled(excuse):
@@ -274,7 +276,7 @@ def rig_stalled(excuse):
 
 
 def test_swing_stays_active_and_stable_in_sim2(flights):
-    off_log, on_log, off, on, excuse = flights
+    off_log, on_log, off, on, excuse, _ = flights
     rig_stalled(excuse)
     # The disabled daemon never swung; the enabled one stayed active (no fault, no failsafe)
     # while the vehicle flew. Its last second is left out: the SITL has exited and taken the
@@ -288,9 +290,46 @@ def test_swing_stays_active_and_stable_in_sim2(flights):
 
 
 def test_swing_halves_the_peak_offset_of_sim2(flights):
-    _, _, off, on, excuse = flights
+    _, _, off, on, excuse, _ = flights
     rig_stalled(excuse)
     assert on <= 0.5 * off, f"peak offset {on:.4f} m with the swing vs {off:.4f} m without"
+
+
+def propellers_roll_pitch_nm(row):
+    """The magnitude of the propellers' roll/pitch torque the daemon logged, or None."""
+    try:
+        return math.hypot(float(row["tau_prop_x_nm"]), float(row["tau_prop_y_nm"]))
+    except ValueError:
+        return None
+
+
+def test_the_flight_logs_say_the_propellers_worked_less(flights, tmp_path):
+    """What the daemon logs of the propellers halves with the swing on, in real time (the
+    issue's sim2 target for the mean control torque, measured from the daemon's own flight
+    log), and `aadc log plot` on that log tells the same figure for the swing's active part."""
+    off_log, on_log, _, _, excuse, on_log_path = flights
+    rig_stalled(excuse)
+    active = [r for r in while_flying(on_log) if r["state"] == "active"]
+    first_s, last_s = float(active[0]["t_s"]), float(active[-1]["t_s"])
+    # The same span of the flight without the swing (both daemons start as the SITL is ready).
+    off_span = [r for r in off_log if first_s <= float(r["t_s"]) <= last_s]
+    with_swing = [v for v in map(propellers_roll_pitch_nm, active) if v is not None]
+    without = [v for v in map(propellers_roll_pitch_nm, off_span) if v is not None]
+    assert len(with_swing) > 1000 and len(without) > 1000
+    on_mean, off_mean = statistics.fmean(with_swing), statistics.fmean(without)
+    print(f"propellers' roll/pitch torque, mean: {on_mean:.4f} N·m with the swing, {off_mean:.4f} without")
+    assert on_mean <= 0.5 * off_mean, f"{on_mean:.4f} N·m with the swing, {off_mean:.4f} without"
+
+    out = tmp_path / "plots"
+    run = subprocess.run(
+        [str(BIN_DIR / "aadc"), "log", "plot", str(on_log_path), "--out", str(out)],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert run.returncode == 0, run.stderr
+    row = next(l for l in run.stdout.splitlines() if l.startswith("| propellers' roll/pitch torque"))
+    tool_mean = float(row.split("|")[2].split("/")[0])
+    # The tool counts only cycles in flight; here the vehicle hovers throughout.
+    assert abs(tool_mean - on_mean) <= 0.002, f"log plot says {tool_mean}, the log {on_mean:.4f}"
 
 
 @pytest.fixture(scope="module")
