@@ -108,15 +108,16 @@ impl FrameKind {
     pub fn of_message_id(id: u32) -> FrameKind {
         use mavlink::MessageData;
         use mavlink::dialects::ardupilotmega::{
-            COMMAND_INT_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, PARAM_REQUEST_LIST_DATA,
-            PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
+            COMMAND_INT_DATA, COMMAND_LONG_DATA, FILE_TRANSFER_PROTOCOL_DATA, HEARTBEAT_DATA,
+            PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
         };
-        const REQUESTS: [u32; 5] = [
+        const REQUESTS: [u32; 6] = [
             PARAM_REQUEST_READ_DATA::ID,
             PARAM_REQUEST_LIST_DATA::ID,
             PARAM_SET_DATA::ID,
             COMMAND_INT_DATA::ID,
             COMMAND_LONG_DATA::ID,
+            FILE_TRANSFER_PROTOCOL_DATA::ID,
         ];
         if id == HEARTBEAT_DATA::ID {
             FrameKind::Heartbeat

@@ -243,6 +243,15 @@ impl Core {
                 }
             }
             MavMessage::PARAM_REQUEST_READ(r) => self.on_param_read(r),
+            MavMessage::FILE_TRANSFER_PROTOCOL(f)
+                if self
+                    .link
+                    .addressed_to_us(f.target_system, f.target_component) =>
+            {
+                let reply =
+                    messages::ftp_reply(&f.payload, (sender.system_id, sender.component_id));
+                self.outbox.mavlink.push(reply);
+            }
             MavMessage::PARAM_SET(s) => self.on_param_set(s, signed),
             MavMessage::COMMAND_LONG(c) => {
                 let p = [c.param1, c.param2, c.param3, c.param4];

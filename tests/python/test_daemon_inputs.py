@@ -2,6 +2,7 @@
 far in the future, a parameter set to a huge value. Neither may cost the swing, and a refusal
 must say why within one STATUSTEXT."""
 
+import struct
 import time
 
 from daemon_peers import AP_SYSID, DAEMON_COMP, Autopilot, mavutil, start_daemon
@@ -30,3 +31,28 @@ def test_a_huge_parameter_value_is_refused_with_its_reason_in_one_statustext(tmp
         ap.mav.mav.param_set_send(AP_SYSID, DAEMON_COMP, b"AADC_W1", 3.4e12, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
         text = ap.pump(3, lambda m: m.get_type() == "STATUSTEXT" and "AADC_W1" in m.text)
         assert text is not None and text.text == "AADC_W1 3.4e12 out of range [0.001, 1000]", text
+
+
+def test_a_file_transfer_request_is_answered_at_once(tmp_path):
+    """The daemon keeps no files, but a ground station that asks for one over MAVLink FTP (as
+    MAVProxy does for a parameter download, `@PARAM/param.pck`) gets an answer, not silence:
+    a NAK with FileNotFound for the open (then it falls back to PARAM_REQUEST_LIST), an ACK for
+    resetting the sessions; sequence number one on, the request's opcode echoed (pymavlink
+    decodes it)."""
+    with start_daemon(tmp_path) as (port, _, _):
+        ap = Autopilot(port)
+        assert ap.pump(5, lambda m: ap.from_daemon(m, "HEARTBEAT") and m.get_srcSystem() == AP_SYSID)
+        path = b"@PARAM/param.pck"
+        header = struct.pack("<HBBBBBBI", 41, 3, 4, len(path), 0, 0, 0, 0)  # seq 41, session 3, OpenFileRO
+        payload = list(header + path) + [0] * (251 - 12 - len(path))
+        for opcode_sent, opcode_back, error in [(4, 129, 10), (2, 128, None)]:
+            payload[3] = opcode_sent
+            ap.received.clear()
+            ap.mav.mav.file_transfer_protocol_send(0, AP_SYSID, DAEMON_COMP, payload)
+            reply = ap.pump(2, lambda m: m.get_type() == "FILE_TRANSFER_PROTOCOL")
+            assert reply is not None, f"no answer to FTP opcode {opcode_sent}"
+            seq, session, opcode, size, req_opcode = struct.unpack("<HBBBB", bytes(reply.payload[:6]))
+            assert (seq, session, opcode, req_opcode) == (42, 3, opcode_back, opcode_sent)
+            assert (reply.target_system, reply.target_component) == (AP_SYSID, 1)
+            if error is not None:
+                assert (size, reply.payload[12]) == (1, error)
