@@ -16,6 +16,11 @@ use crate::flightlog::read::LogRow;
 /// A gap between two cycles longer than this is a hole in the log, not flight time, s.
 const MAX_CYCLE_GAP_S: f64 = 0.5;
 
+/// Each side needs this much flight for the ratio of the two to mean something, s: a few
+/// periods of the slowest disturbance the swing follows, not the moments before the operator
+/// switched it on.
+pub const MIN_COMPARED_S: f64 = 5.0;
+
 /// Sums over the flying cycles of one side.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 struct Side {
@@ -77,11 +82,12 @@ impl SwingEffect {
 
     /// Counts one cycle (rows in log order).
     pub fn push(&mut self, r: &LogRow) {
+        // The time since the last cycle, counted only for a cycle that follows in step.
         let dt_s = self
             .last_t_s
-            .map_or(0.0, |t| r.t_s - t)
-            .clamp(0.0, MAX_CYCLE_GAP_S);
-        let dt_s = if dt_s >= MAX_CYCLE_GAP_S { 0.0 } else { dt_s };
+            .map(|t| r.t_s - t)
+            .filter(|dt| (0.0..MAX_CYCLE_GAP_S).contains(dt))
+            .unwrap_or(0.0);
         self.last_t_s = Some(r.t_s);
         let [tx, ty, _] = r.tau_prop_nm;
         let [_, x, y, _] = r.attitude;
@@ -159,7 +165,19 @@ impl SwingEffect {
             cell(off.rms_tilt_rad(), deg, 2),
             cell(max(off), deg, 2)
         );
-        if let (Some(a), Some(b)) = (on.mean_torque_nm(), off.mean_torque_nm())
+        let short = [("on", on), ("off", off)]
+            .into_iter()
+            .filter(|(_, s)| s.seconds < MIN_COMPARED_S)
+            .map(|(name, s)| format!("{:.1} s with it {name}", s.seconds))
+            .collect::<Vec<_>>();
+        if !short.is_empty() {
+            let _ = writeln!(
+                out,
+                "\nToo little flight to compare the two ({}; at least {MIN_COMPARED_S:.0} s each): \
+                 fly a stretch with `AADC_ENABLE` 0 and one with it 1 under the same conditions.",
+                short.join(", ")
+            );
+        } else if let (Some(a), Some(b)) = (on.mean_torque_nm(), off.mean_torque_nm())
             && b > 0.0
         {
             let _ = writeln!(
@@ -217,14 +235,14 @@ mod tests {
         // On the ground (idle thrust): none of it counts.
         push(&mut e, 100, &|t| row(t, Idle, 0.0, [0.5, 0.0], 0.1 * hover));
         // Flying, swing off: 0.3 N·m of roll, 3 deg of tilt; then active: (0.03, 0.04) N·m.
-        push(&mut e, 200, &|t| {
+        push(&mut e, 600, &|t| {
             row(t, Idle, 3f64.to_radians(), [0.3, 0.0], hover)
         });
-        push(&mut e, 100, &|t| {
+        push(&mut e, 550, &|t| {
             row(t, Active, 1f64.to_radians(), [0.03, 0.04], hover)
         });
-        assert_eq!((e.off.cycles, e.active.cycles), (200, 100));
-        assert!((e.off.seconds - 2.0).abs() < 0.02, "{}", e.off.seconds);
+        assert_eq!((e.off.cycles, e.active.cycles), (600, 550));
+        assert!((e.off.seconds - 6.0).abs() < 0.02, "{}", e.off.seconds);
         assert!((e.active.mean_torque_nm().unwrap() - 0.05).abs() < 1e-12);
         assert!((e.off.rms_torque_nm().unwrap() - 0.3).abs() < 1e-12);
         assert!((e.off.max_tilt_rad.to_degrees() - 3.0).abs() < 1e-9);
@@ -232,6 +250,27 @@ mod tests {
         e.render(&mut md);
         assert!(md.contains("| 0.050 / 0.050 | 0.300 / 0.300 |"), "{md}");
         assert!(md.contains("made 0.17 of the roll/pitch torque"), "{md}");
+        assert!(
+            md.contains("| time flying | 5.5 s (550 cycles) | 6.0 s (600 cycles) |"),
+            "{md}"
+        );
+        assert!(md.contains("| 1.00 / 1.00 | 3.00 / 3.00 |"), "{md}");
+        // A moment with the swing off before it was switched on is no comparison.
+        let mut brief = SwingEffect::new(hover);
+        let mut t = 0.0;
+        for (n, state) in [(40, Idle), (600, Active)] {
+            for _ in 0..n {
+                brief.push(&row(t, state, 0.0, [0.1, 0.0], hover));
+                t += 0.01;
+            }
+        }
+        let mut md = String::new();
+        brief.render(&mut md);
+        assert!(
+            md.contains("Too little flight to compare the two (0.4 s with it off"),
+            "{md}"
+        );
+        assert!(!md.contains(" made "), "{md}");
     }
 
     #[test]
