@@ -377,14 +377,14 @@ fn diff(args: DiffArgs) -> anyhow::Result<()> {
         new_path.display().to_string(),
     );
     let (base, new) = (SweepFile::load(&base_path)?, SweepFile::load(&new_path)?);
-    let diff = sweep::diff::compare((&base_name, &base), (&new_name, &new), args.tolerance)?;
+    let compared = sweep::diff::compare((&base_name, &base), (&new_name, &new), args.tolerance)?;
     let sides = sweep::diff::Sides {
         base: (&base_name, &base),
         new: (&new_name, &new),
         top: args.top,
     };
-    sweep::diff::write(&args.out, &diff, &sides)?;
-    print!("{}", sweep::diff::render(&diff, &sides));
+    print!("{}", sweep::diff::write(&args.out, &compared, &sides)?);
+    let diff = &compared.diff;
     println!("written to {}", args.out.display());
     println!("sweep-diff {}", serde_json::to_string(&diff)?);
     anyhow::ensure!(

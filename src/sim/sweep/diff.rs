@@ -97,7 +97,7 @@ fn scored(c: &Case) -> bool {
 }
 
 /// The two campaigns' cases paired by index, after checking they flew the same scenarios.
-pub fn pair<'a>(
+fn pair<'a>(
     (base_name, base): (&str, &'a SweepFile),
     (new_name, new): (&str, &'a SweepFile),
 ) -> anyhow::Result<(Vec<Pair<'a>>, usize)> {
@@ -204,12 +204,42 @@ fn figure_diff(pairs: &[Pair], field: &str, tolerance: f64) -> FigureDiff {
     }
 }
 
+/// A [`Diff`] with the pairs it was made from, for the report and the files.
+pub struct Compared<'a> {
+    pub diff: Diff,
+    pairs: Vec<Pair<'a>>,
+    /// The pairs with a defined change of the ranked figure, most worsened first (index
+    /// order among equals).
+    ranked: Vec<(Pair<'a>, f64)>,
+}
+
+impl<'a> Compared<'a> {
+    /// The `top` largest losses: worse by more than the tolerance, most worsened first.
+    fn losses(&self, top: usize) -> impl Iterator<Item = &(Pair<'a>, f64)> {
+        let tolerance = self.diff.tolerance;
+        self.ranked
+            .iter()
+            .filter(move |(_, c)| *c > 1.0 + tolerance)
+            .take(top)
+    }
+
+    /// The `top` largest gains: better by more than the tolerance, most improved first.
+    fn gains(&self, top: usize) -> impl Iterator<Item = &(Pair<'a>, f64)> {
+        let tolerance = self.diff.tolerance;
+        self.ranked
+            .iter()
+            .rev()
+            .filter(move |(_, c)| *c < 1.0 - tolerance)
+            .take(top)
+    }
+}
+
 /// Compares NEW against BASE over their paired cases.
-pub fn compare(
-    base: (&str, &SweepFile),
-    new: (&str, &SweepFile),
+pub fn compare<'a>(
+    base: (&str, &'a SweepFile),
+    new: (&str, &'a SweepFile),
     tolerance: f64,
-) -> anyhow::Result<Diff> {
+) -> anyhow::Result<Compared<'a>> {
     anyhow::ensure!(
         (0.0..1.0).contains(&tolerance),
         "--tolerance {tolerance}: give a fraction in [0, 1), e.g. 0.02 for 2 %"
@@ -224,7 +254,7 @@ pub fn compare(
         })
     };
     let crossings: Vec<Crossing> = pairs.iter().filter_map(crossing).collect();
-    Ok(Diff {
+    let diff = Diff {
         paired: pairs.len(),
         scored_in_one,
         differences: differences((&base.1.campaign, None), (&new.1.campaign, None)),
@@ -243,18 +273,17 @@ pub fn compare(
             .filter(|c| c.base > 1.0 && c.new <= 1.0)
             .cloned()
             .collect(),
-    })
-}
-
-/// The paired cases by the change of the ranked figure, most worsened first (index order
-/// among equals); cases without a defined change are left out.
-fn by_change<'a>(pairs: &[Pair<'a>]) -> Vec<(Pair<'a>, f64)> {
+    };
     let mut ranked: Vec<(Pair, f64)> = pairs
         .iter()
         .filter_map(|p| Some((*p, p.change(RANKED)?)))
         .collect();
     ranked.sort_by(|(a, x), (b, y)| y.total_cmp(x).then(a.base.index.cmp(&b.base.index)));
-    ranked
+    Ok(Compared {
+        diff,
+        pairs,
+        ranked,
+    })
 }
 
 fn fmt_opt(v: Option<f64>, digits: usize) -> String {
@@ -342,7 +371,8 @@ pub struct Sides<'a> {
 }
 
 /// `diff.md`.
-pub fn render(diff: &Diff, sides: &Sides) -> String {
+pub fn render(compared: &Compared, sides: &Sides) -> String {
+    let diff = &compared.diff;
     let (base_name, base) = sides.base;
     let (new_name, new) = sides.new;
     let mut out = String::new();
@@ -418,55 +448,40 @@ pub fn render(diff: &Diff, sides: &Sides) -> String {
         "- No longer worse than no swing: {}",
         list(&diff.no_longer_worse)
     );
-    if let Ok((pairs, _)) = pair(sides.base, sides.new) {
-        let ranked = by_change(&pairs);
-        let row = |out: &mut String, (p, c): &(Pair, f64), file: &str| {
-            let _ = writeln!(
-                out,
-                "| {} | {} | {} | {c:.3} | {file} |",
-                p.base.name,
-                fmt_opt(p.base.ratio(RANKED), 3),
-                fmt_opt(p.new.ratio(RANKED), 3)
-            );
-        };
-        let header = "| case | BASE | NEW | NEW / BASE | scenario |\n|---|---|---|---|---|";
-        let losses: Vec<&(Pair, f64)> = ranked
-            .iter()
-            .filter(|(_, c)| *c > 1.0 + diff.tolerance)
-            .take(sides.top)
-            .collect();
+    let row = |out: &mut String, (p, c): &(Pair, f64), file: &str| {
         let _ = writeln!(
             out,
-            "\n## Largest losses (max-offset ratio)\n\nEach is written as a scenario file with \
-             the commands that fly it as BASE and as NEW did (`base.toml` and `new.toml` here \
-             are the two configurations).\n"
+            "| {} | {} | {} | {c:.3} | {file} |",
+            p.base.name,
+            fmt_opt(p.base.ratio(RANKED), 3),
+            fmt_opt(p.new.ratio(RANKED), 3)
         );
-        if losses.is_empty() {
-            let _ = writeln!(out, "No case is worse by more than {pct:.0} %.");
-        } else {
-            let _ = writeln!(out, "{header}");
-            for (rank, entry) in losses.iter().enumerate() {
-                row(
-                    &mut out,
-                    entry,
-                    &format!("`{}`", loss_file(rank, entry.0.base)),
-                );
-            }
+    };
+    let header = "| case | BASE | NEW | NEW / BASE | scenario |\n|---|---|---|---|---|";
+    let _ = writeln!(
+        out,
+        "\n## Largest losses (max-offset ratio)\n\nEach is written as a scenario file with \
+         the commands that fly it as BASE and as NEW did (`base.toml` and `new.toml` here \
+         are the two configurations).\n"
+    );
+    let losses: Vec<_> = compared.losses(sides.top).collect();
+    if losses.is_empty() {
+        let _ = writeln!(out, "No case is worse by more than {pct:.0} %.");
+    } else {
+        let _ = writeln!(out, "{header}");
+        for (rank, entry) in losses.iter().enumerate() {
+            let file = format!("`{}`", loss_file(rank, entry.0.base));
+            row(&mut out, entry, &file);
         }
-        let gains: Vec<&(Pair, f64)> = ranked
-            .iter()
-            .rev()
-            .filter(|(_, c)| *c < 1.0 - diff.tolerance)
-            .take(sides.top)
-            .collect();
-        let _ = writeln!(out, "\n## Largest gains (max-offset ratio)\n");
-        if gains.is_empty() {
-            let _ = writeln!(out, "No case is better by more than {pct:.0} %.");
-        } else {
-            let _ = writeln!(out, "{header}");
-            for entry in gains {
-                row(&mut out, entry, "");
-            }
+    }
+    let _ = writeln!(out, "\n## Largest gains (max-offset ratio)\n");
+    let gains: Vec<_> = compared.gains(sides.top).collect();
+    if gains.is_empty() {
+        let _ = writeln!(out, "No case is better by more than {pct:.0} %.");
+    } else {
+        let _ = writeln!(out, "{header}");
+        for entry in gains {
+            row(&mut out, entry, "");
         }
     }
     out
@@ -542,31 +557,28 @@ fn write_cdf(path: &Path, pairs: &[Pair]) -> anyhow::Result<()> {
 }
 
 /// Writes `diff.md` (last), `diff.json`, `cdf.png`, `change.png`, `base.toml`, `new.toml`
-/// and the largest losses' scenario files under `losses/` into `out`.
-pub fn write(out: &Path, diff: &Diff, sides: &Sides) -> anyhow::Result<()> {
+/// and the largest losses' scenario files under `losses/` into `out`; returns `diff.md`'s text.
+pub fn write(out: &Path, compared: &Compared, sides: &Sides) -> anyhow::Result<String> {
     let dir = OutDir::begin(out, "diff.md", &[])?;
-    let (pairs, _) = pair(sides.base, sides.new)?;
-    let mut json = serde_json::to_string_pretty(diff)?;
+    let pairs = &compared.pairs;
+    let mut json = serde_json::to_string_pretty(&compared.diff)?;
     json.push('\n');
     dir.write("diff.json", json.as_bytes())?;
     dir.write("base.toml", sides.base.1.campaign.config.as_bytes())?;
     dir.write("new.toml", sides.new.1.campaign.config.as_bytes())?;
-    write_cdf(&dir.path().join("cdf.png"), &pairs)?;
-    write_change(&dir.path().join("change.png"), &pairs)?;
+    write_cdf(&dir.path().join("cdf.png"), pairs)?;
+    write_change(&dir.path().join("change.png"), pairs)?;
     let losses = dir.path().join("losses");
     if losses.exists() {
         std::fs::remove_dir_all(&losses)?;
     }
-    let ranked = by_change(&pairs);
-    let worse = ranked
-        .iter()
-        .filter(|(_, c)| *c > 1.0 + diff.tolerance)
-        .take(sides.top);
-    for (rank, (p, c)) in worse.enumerate() {
+    for (rank, (p, c)) in compared.losses(sides.top).enumerate() {
         let text = loss_scenario(p, *c, &sides.base.1.campaign, &sides.new.1.campaign);
         dir.write(loss_file(rank, p.base), text.as_bytes())?;
     }
-    dir.finish(render(diff, sides).as_bytes())
+    let text = render(compared, sides);
+    dir.finish(text.as_bytes())?;
+    Ok(text)
 }
 
 #[cfg(test)]
@@ -609,7 +621,8 @@ mod tests {
     fn cases_are_paired_counted_and_the_crossings_named() {
         let base = campaign_of(&[0.5, 0.9, 1.2, 0.6, 0.4]);
         let new = campaign_of(&[0.4, 1.1, 0.8, 0.6, 0.405]);
-        let d = compare(("a", &base), ("b", &new), 0.02).unwrap();
+        let compared = compare(("a", &base), ("b", &new), 0.02).unwrap();
+        let d = &compared.diff;
         assert_eq!(d.paired, 5);
         let offset = &d.figures[0];
         assert_eq!(offset.field, RANKED);
@@ -623,7 +636,7 @@ mod tests {
         // The changes 0.8, 1.0, 2/3, 1.0125, 1.222…: median 1.0.
         assert!((offset.median_change.unwrap() - 1.0).abs() < 1e-12);
         let md = render(
-            &d,
+            &compared,
             &Sides {
                 base: ("a", &base),
                 new: ("b", &new),
@@ -643,18 +656,22 @@ mod tests {
         let base = campaign_of(&[0.5, 0.9]);
         let mut other = campaign_of(&[0.5, 0.9]);
         other.cases[1].scenario = "name = \"else\"\n".into();
-        let e = compare(("a", &base), ("b", &other), 0.02).unwrap_err();
+        let e = compare(("a", &base), ("b", &other), 0.02)
+            .err()
+            .expect("refused");
         let msg = e.to_string();
         assert!(msg.contains("case 1 (c1) is another scenario"), "{msg}");
         assert!(msg.contains("the same --family"), "{msg}");
         let shorter = campaign_of(&[0.5]);
         let msg = compare(("a", &base), ("b", &shorter), 0.02)
-            .unwrap_err()
+            .err()
+            .expect("refused")
             .to_string();
         assert!(msg.contains("2 cases there, 1 here"), "{msg}");
         let shard = file(Some(super::super::Shard { index: 0, count: 2 }), vec![]);
         let msg = compare(("a", &base), ("s", &shard), 0.02)
-            .unwrap_err()
+            .err()
+            .expect("refused")
             .to_string();
         assert!(msg.contains("`aadc sweep merge` its shards first"), "{msg}");
     }
@@ -665,7 +682,8 @@ mod tests {
         let mut new = campaign_of(&[0.5, 0.9, 0.7]);
         new.cases[2].comparison = None;
         new.cases[2].aadc = None;
-        let d = compare(("a", &base), ("b", &new), 0.02).unwrap();
+        let compared = compare(("a", &base), ("b", &new), 0.02).unwrap();
+        let d = &compared.diff;
         assert_eq!((d.paired, d.scored_in_one), (2, 1));
     }
 
@@ -675,13 +693,13 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
         let base = campaign_of(&[0.5, 0.6, 0.7]);
         let new = campaign_of(&[0.8, 0.6, 0.71]);
-        let d = compare(("a", &base), ("b", &new), 0.02).unwrap();
+        let compared = compare(("a", &base), ("b", &new), 0.02).unwrap();
         let sides = Sides {
             base: ("a", &base),
             new: ("b", &new),
             top: 5,
         };
-        write(&dir, &d, &sides).unwrap();
+        write(&dir, &compared, &sides).unwrap();
         let loss = std::fs::read_to_string(dir.join("losses/01-c0.toml")).unwrap();
         assert!(loss.contains("--config base.toml"), "{loss}");
         assert!(loss.ends_with("name = \"c0\"\n"), "{loss}");
