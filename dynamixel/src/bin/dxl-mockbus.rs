@@ -6,44 +6,13 @@
 use anyhow::Context as _;
 use clap::Parser;
 use dynamixel::mock::MockBus;
+use dynamixel::mock::cli::Args;
 use dynamixel::mock::pty::{BusClock, WallClock, serve_pty_recorded};
 use dynamixel::mock::script::FaultScript;
 use dynamixel::record::Recorder;
 use std::io::Write;
-use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-
-#[derive(Parser)]
-#[command(
-    name = "dxl-mockbus",
-    version,
-    about = "Simulated DYNAMIXEL XM430-W350 servos on a pseudo-terminal"
-)]
-struct Args {
-    /// Path of the link to the pty that clients open (replaced if it exists).
-    #[arg(long)]
-    link: PathBuf,
-    /// Servo IDs on the bus.
-    #[arg(long, value_delimiter = ',', default_value = "11,12,13,14,15")]
-    ids: Vec<u8>,
-    /// Bus baud rate (the servos' Baud Rate register is set to match).
-    #[arg(long, default_value_t = 1_000_000)]
-    baud: u32,
-    /// Record the session (both directions, timed) to FILE in the `dxl-bus-recording v1` format.
-    #[arg(long)]
-    record: Option<PathBuf>,
-    /// Play the timed fault script FILE (TOML `[[fault]]` tables: at_s, optional until_s
-    /// and ids, kind = silent | drop | corrupt | delay | no_fast_read | strict_reads | model |
-    /// overload | overheating | electrical_shock | encoder | input_voltage | reboot); times count from
-    /// the `ready` line. Each fault is announced on stderr as it happens.
-    #[arg(long, value_name = "FILE")]
-    faults: Option<PathBuf>,
-    /// Also read faults from standard input, one a line as a TOML inline table, their times
-    /// counting from when the line is read: `{ at_s = 0, until_s = 1, ids = [13], kind = "silent" }`.
-    #[arg(long)]
-    faults_stdin: bool,
-}
 
 fn main() -> std::process::ExitCode {
     let args = Args::parse();

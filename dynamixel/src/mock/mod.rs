@@ -7,6 +7,7 @@
 //! last byte would have arrived. In a Sync/Bulk Read the servos answer in list order;
 //! a silent servo's slot is skipped (real firmware's behaviour here is unverified).
 
+pub mod cli;
 pub mod profile;
 pub mod pty;
 pub mod script;
