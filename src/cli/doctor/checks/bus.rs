@@ -29,7 +29,7 @@ pub fn check(expect: &Expectations, bus: &BusObservation) -> Vec<Finding> {
     let mut findings = vec![check_adapter(path, adapter)];
     for &id in &expect.servo_ids {
         let found = servos.iter().find(|(i, _)| *i == id).map(|(_, f)| f);
-        findings.push(check_servo(expect, id, found));
+        findings.extend(check_servo(expect, id, found));
     }
     findings
 }
@@ -55,9 +55,11 @@ fn check_adapter(path: &str, adapter: &AdapterLatency) -> Finding {
     }
 }
 
-fn check_servo(expect: &Expectations, id: u8, found: Option<&ServoFound>) -> Finding {
+/// What the probe found of one configured servo: one finding, or, for a servo that answered,
+/// every finding its registers give ([`check_state`]).
+fn check_servo(expect: &Expectations, id: u8, found: Option<&ServoFound>) -> Vec<Finding> {
     let topic = Topic::Servo(id);
-    match found.unwrap_or(&ServoFound::Silent) {
+    let finding = match found.unwrap_or(&ServoFound::Silent) {
         ServoFound::Silent => Finding::problem(
             topic,
             format!("ID {id} does not answer at {} baud", expect.servo_baud),
@@ -83,14 +85,18 @@ fn check_servo(expect: &Expectations, id: u8, found: Option<&ServoFound>) -> Fin
             format!("ID {id} answered a ping but reading its registers failed: {error}"),
             "check the bus wiring and termination; two servos with the same ID corrupt each other's replies",
         ),
-        ServoFound::Answered(state) => check_state(expect, id, state),
-    }
+        ServoFound::Answered(state) => return check_state(expect, id, state),
+    };
+    vec![finding]
 }
 
-fn check_state(expect: &Expectations, id: u8, s: &ServoState) -> Finding {
+/// A servo that answered: another model is the one finding (its registers mean other things);
+/// otherwise every one of a fault, a Return Delay Time that slows the reads, and a warning is
+/// its own finding, so fixing the first does not uncover the next only on the next run.
+fn check_state(expect: &Expectations, id: u8, s: &ServoState) -> Vec<Finding> {
     let topic = Topic::Servo(id);
     if s.model_number != expect.servo_model_number {
-        return Finding::problem(
+        return vec![Finding::problem(
             topic,
             format!(
                 "ID {id} is model {}, the configuration expects {}",
@@ -98,35 +104,36 @@ fn check_state(expect: &Expectations, id: u8, s: &ServoState) -> Finding {
             ),
             "the arm's model (mass, limits, units) is for the XM430-W350 (model 1020): fit that \
              servo, or give the servo at this ID another ID",
-        );
+        )];
     }
+    let mut findings = Vec::new();
     let verdict = servo_health::judge(&ServoHealth {
         shutdown: s.shutdown,
         torque_enabled: true,
         hardware_error: s.hardware_error,
     });
     if let Verdict::Fault(cause) = verdict {
-        return Finding::problem(
+        findings.push(Finding::problem(
             topic,
             format!(
                 "ID {id} reports a hardware error: {}",
                 cause.explain(s.hardware_error)
             ),
             servo_health::fault_fix(id),
-        );
+        ));
     }
     if s.return_delay_raw != 0 {
-        return Finding::problem(
+        findings.push(Finding::problem(
             topic,
             format!(
                 "ID {id} has Return Delay Time {} µs; every read of the arm waits that long per servo",
                 2 * u32::from(s.return_delay_raw)
             ),
             "`aadc servo setup` writes the configured settings (Return Delay Time 0, address 9)",
-        );
+        ));
     }
     if let Verdict::Warning { bits } = verdict {
-        return Finding::note(
+        findings.push(Finding::note(
             topic,
             format!(
                 "ID {id} reports 0x{bits:02x} ({}), a warning: the servo keeps its torque for \
@@ -134,15 +141,18 @@ fn check_state(expect: &Expectations, id: u8, s: &ServoState) -> Finding {
                 dynamixel::xm430::hardware_error::describe(bits)
             ),
             servo_health::warning_meaning(bits),
-        );
+        ));
     }
-    Finding::ok(
-        topic,
-        format!(
-            "ID {id}: model {}, firmware {}, Return Delay Time 0, no errors",
-            s.model_number, s.firmware
-        ),
-    )
+    if findings.is_empty() {
+        findings.push(Finding::ok(
+            topic,
+            format!(
+                "ID {id}: model {}, firmware {}, Return Delay Time 0, no errors",
+                s.model_number, s.firmware
+            ),
+        ));
+    }
+    findings
 }
 
 #[cfg(test)]
@@ -228,9 +238,15 @@ mod tests {
             note.what
         );
         assert!(note.fix.contains("battery"), "{}", note.fix);
-        // A Return Delay Time problem is not hidden behind the note.
-        let p = the_problem(&with_servo(12, state(1020, 250, 0b1))).clone();
-        assert!(p.what.contains("500 µs"), "{}", p.what);
+        // A Return Delay Time problem and the note are both said.
+        let f = with_servo(12, state(1020, 250, 0b1));
+        assert!(the_problem(&f).what.contains("500 µs"), "{f:#?}");
+        assert!(
+            f.iter().any(|f| f.severity == Severity::Note
+                && f.topic == Topic::Servo(12)
+                && f.what.contains("input voltage")),
+            "{f:#?}"
+        );
 
         let strict = ServoFound::Answered(ServoState {
             model_number: 1020,
@@ -245,6 +261,23 @@ mod tests {
             "{}",
             p.what
         );
+    }
+
+    /// Each of a servo's findings is its own: a fault does not hide a slow Return Delay Time,
+    /// nor either of them the voltage warning, and an otherwise sound servo has one "ok".
+    #[test]
+    fn every_finding_of_one_servo_is_said() {
+        let f = with_servo(13, state(1020, 250, 0b10_0001));
+        let of_13: Vec<_> = f.iter().filter(|f| f.topic == Topic::Servo(13)).collect();
+        assert_eq!(of_13.len(), 2, "{f:#?}");
+        assert!(of_13.iter().all(|f| f.severity == Severity::Problem));
+        assert!(of_13[0].what.contains("overload"), "{f:#?}");
+        assert!(of_13[1].what.contains("500 µs"), "{f:#?}");
+
+        let f = with_servo(13, state(1020, 0, 0));
+        let of_13: Vec<_> = f.iter().filter(|f| f.topic == Topic::Servo(13)).collect();
+        assert_eq!(of_13.len(), 1, "{f:#?}");
+        assert_eq!(of_13[0].severity, Severity::Ok);
     }
 
     #[test]

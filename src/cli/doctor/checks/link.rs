@@ -333,7 +333,7 @@ mod tests {
         });
         assert_eq!(f.len(), 1);
         assert_eq!(
-            (f[0].topic.clone(), f[0].severity),
+            (f[0].topic, f[0].severity),
             (Topic::Link, Severity::Problem)
         );
         for word in ["baud", "Onboard", "SERIALn_PROTOCOL = 2", "wiring"] {

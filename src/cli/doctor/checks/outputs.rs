@@ -128,7 +128,7 @@ pub fn check(expect: &Expectations, link: &LinkObservation) -> Vec<Finding> {
             _ => ("actuator_output_status\" (or \"esc_status", "px4"),
         };
         findings.push(Finding::problem(
-            topic.clone(),
+            topic,
             format!("mavlink.torque_source: this autopilot does not send {name}"),
             format!(
                 "set mavlink.torque_source = \"{source}\") and vehicle.thrust_model = \"{model}\""
@@ -146,7 +146,7 @@ pub fn check(expect: &Expectations, link: &LinkObservation) -> Vec<Finding> {
     }
     let mut disagree = |key: String, config: String, autopilot: String, fix: String| {
         findings.push(Finding::problem(
-            topic.clone(),
+            topic,
             format!("{key} = {config}, the autopilot has {autopilot}"),
             fix,
         ));
