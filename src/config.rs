@@ -528,6 +528,7 @@ pub struct DaemonConfig {
     pub authority_min: f64,
     pub authority_band_rad_s: f64,
     pub keep_arm_tilt_torque: bool,
+    pub swing_only_in_air: bool,
     pub log_dir: String,
     pub tlog: bool,
 }
@@ -565,6 +566,10 @@ impl Default for DaemonConfig {
             // "The arm's tilt torque"). Off: keeping it cuts the turbulence sweep's worse
             // cases under the paper's controller and PX4 but not under ArduPilot's.
             keep_arm_tilt_torque: false,
+            // On the ground the observer's "disturbance" is the ground's reaction: swinging
+            // against it moves the arm by the legs and the ground for nothing, and the
+            // take-off would start from that pose.
+            swing_only_in_air: true,
             log_dir: "aadc-logs".to_string(),
             tlog: true,
         }

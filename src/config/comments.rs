@@ -320,6 +320,10 @@ const COMMENTS: &[(&str, &str)] = &[
         "daemon.keep_arm_tilt_torque",
         "The swing leaves the arm's roll/pitch gravity torque that comes from the body's tilt (the part a held arm makes, a pendulum's) and cancels the disturbance and the arm's torque as if level (false: it cancels the arm's whole torque).",
     ),
+    (
+        "daemon.swing_only_in_air",
+        "The swing waits while the autopilot reports its vehicle on the ground, taking off or landing (EXTENDED_SYS_STATE's landed state; the arm goes home, as when disabled) and swings once it reports it in the air; an autopilot that does not report it, or stops for 5 s, is taken at its armed flag alone (false: armed is enough).",
+    ),
     ("daemon.log_dir", "Directory for flight logs."),
     (
         "daemon.tlog",

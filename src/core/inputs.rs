@@ -6,8 +6,8 @@ use mavlink::MessageData;
 use mavlink::dialects::ardupilotmega::{
     ACTUATOR_OUTPUT_STATUS_DATA, ATTITUDE_QUATERNION_DATA, ESC_STATUS_DATA,
     ESC_TELEMETRY_1_TO_4_DATA, ESC_TELEMETRY_5_TO_8_DATA, ESC_TELEMETRY_9_TO_12_DATA,
-    ESC_TELEMETRY_13_TO_16_DATA, HEARTBEAT_DATA, HIGHRES_IMU_DATA, MavAutopilot, MavMessage,
-    MavType, SERVO_OUTPUT_RAW_DATA,
+    ESC_TELEMETRY_13_TO_16_DATA, EXTENDED_SYS_STATE_DATA, HEARTBEAT_DATA, HIGHRES_IMU_DATA,
+    MavAutopilot, MavMessage, MavType, SERVO_OUTPUT_RAW_DATA,
 };
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
@@ -64,7 +64,7 @@ pub const TORQUE_SOURCES: [TorqueSource; 4] = [
 
 /// Whether the daemon takes messages with this id at all, whatever its configuration: a
 /// heartbeat, a request to it (parameters and commands, [`FrameKind::Request`]), the attitude,
-/// the raw gyro, any torque source. The link parses no other message (it still routes and
+/// the raw gyro, any torque source, the landed state. The link parses no other message (it still routes and
 /// records the frame): an autopilot streams many the daemon has no use for (ATTITUDE,
 /// LOCAL_POSITION_NED, ... at up to 100 Hz each), and decoding them cost more than the rest
 /// of their way.
@@ -72,6 +72,7 @@ pub fn is_taken(message_id: u32) -> bool {
     FrameKind::of_message_id(message_id) != FrameKind::Other
         || message_id == ATTITUDE_QUATERNION_DATA::ID
         || message_id == HIGHRES_IMU_DATA::ID
+        || message_id == EXTENDED_SYS_STATE_DATA::ID
         || TORQUE_SOURCES
             .iter()
             .any(|s| torque_source_messages(*s).contains(&message_id))

@@ -3,7 +3,10 @@
 //! for, re-asks for while they do not come and reports when they stop or resume.
 
 use mavlink::MavHeader;
-use mavlink::dialects::ardupilotmega::{HEARTBEAT_DATA, MavMessage, MavModeFlag};
+use mavlink::MessageData;
+use mavlink::dialects::ardupilotmega::{
+    EXTENDED_SYS_STATE_DATA, HEARTBEAT_DATA, MavLandedState, MavMessage, MavModeFlag,
+};
 
 use super::inputs::{self, StreamSpec};
 use super::messages;
@@ -11,6 +14,13 @@ use super::settings::CoreSettings;
 
 /// Interval between re-requests of a stream that does not come.
 const STREAM_REREQUEST_S: f64 = 2.0;
+/// Interval between re-requests of the landed state while it does not come: an autopilot
+/// may not send it at all, and nothing depends on it then.
+const LANDED_STATE_REREQUEST_S: f64 = 10.0;
+/// The rate the landed state is asked for (EXTENDED_SYS_STATE), Hz.
+const LANDED_STATE_HZ: f64 = 2.0;
+/// A landed state older than this says nothing any more, s.
+pub const LANDED_STATE_STALE_S: f64 = 5.0;
 
 /// Who sent a message.
 #[derive(Debug, Clone, Copy)]
@@ -26,6 +36,25 @@ pub struct Autopilot {
     pub component_id: u8,
     pub armed: bool,
     pub last_heartbeat_s: f64,
+    /// The last landed state it reported (EXTENDED_SYS_STATE) and when.
+    pub landed: Option<(MavLandedState, f64)>,
+}
+
+impl Autopilot {
+    /// Whether the autopilot says its vehicle is in the air: `None` when it says nothing
+    /// (no landed state yet, UNDEFINED, or none for [`LANDED_STATE_STALE_S`]). Taking off and
+    /// landing are not in the air: the vehicle is near the ground.
+    pub fn in_air(&self, now_s: f64) -> Option<bool> {
+        let (state, t_s) = self.landed?;
+        if now_s - t_s > LANDED_STATE_STALE_S {
+            return None;
+        }
+        match state {
+            MavLandedState::MAV_LANDED_STATE_UNDEFINED => None,
+            MavLandedState::MAV_LANDED_STATE_IN_AIR => Some(true),
+            _ => Some(false),
+        }
+    }
 }
 
 /// One requested input stream and when it last came.
@@ -46,6 +75,9 @@ pub struct Link {
     component_id: u8,
     autopilot: Option<Autopilot>,
     streams: Vec<Stream>,
+    /// The landed state, asked for beside the streams but needed by none of them (none when
+    /// `daemon.swing_only_in_air` is off).
+    landed_stream: Option<Stream>,
 }
 
 impl Link {
@@ -65,6 +97,17 @@ impl Link {
             component_id: settings.component_id,
             autopilot: None,
             streams,
+            landed_stream: settings.swing_only_in_air.then_some(Stream {
+                spec: StreamSpec {
+                    message_id: EXTENDED_SYS_STATE_DATA::ID,
+                    name: EXTENDED_SYS_STATE_DATA::NAME,
+                    rate_hz: LANDED_STATE_HZ,
+                    rate_key: "daemon.swing_only_in_air",
+                },
+                last_seen_s: None,
+                last_request_s: None,
+                reported_stopped: false,
+            }),
         }
     }
 
@@ -121,8 +164,30 @@ impl Link {
                 .base_mode
                 .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
             last_heartbeat_s: now_s,
+            landed: self.autopilot.and_then(|ap| ap.landed),
         });
         found
+    }
+
+    /// The autopilot's EXTENDED_SYS_STATE; returns what it now says of the air
+    /// ([`Autopilot::in_air`]) when that differs from what it said before.
+    pub fn on_extended_sys_state(
+        &mut self,
+        now_s: f64,
+        sender: &Sender,
+        state: &EXTENDED_SYS_STATE_DATA,
+    ) -> Option<Option<bool>> {
+        if !self.is_from_autopilot(sender) {
+            return None;
+        }
+        if let Some(s) = &mut self.landed_stream {
+            s.last_seen_s = Some(now_s);
+        }
+        let ap = self.autopilot.as_mut()?;
+        let before = ap.in_air(now_s);
+        ap.landed = Some((state.landed_state, now_s));
+        let after = ap.in_air(now_s);
+        (after != before).then_some(after)
     }
 
     /// A message of stream `message_id` came; returns the stream's name when it had been
@@ -157,20 +222,40 @@ impl Link {
                 s.reported_stopped = true;
                 stopped.push(s.spec.name);
             }
-            // Always once (the autopilot's own rate may be lower than ours), then while missing.
-            let due = match s.last_request_s {
-                None => true,
-                Some(t) => !fresh && now_s - t >= STREAM_REREQUEST_S,
-            };
-            if due {
-                s.last_request_s = Some(now_s);
-                out.push(messages::set_message_interval(
-                    s.spec.message_id,
-                    s.spec.rate_hz,
-                    ap.system_id,
-                    ap.component_id,
-                ));
-            }
+            s.request_if_due(now_s, fresh, STREAM_REREQUEST_S, &ap, out);
+        }
+        if let Some(s) = &mut self.landed_stream {
+            let fresh = s
+                .last_seen_s
+                .is_some_and(|t| now_s - t <= LANDED_STATE_STALE_S);
+            s.request_if_due(now_s, fresh, LANDED_STATE_REREQUEST_S, &ap, out);
+        }
+    }
+}
+
+impl Stream {
+    /// Asks for the stream once (the autopilot's own rate may be lower than ours), then every
+    /// `rerequest_s` while it is not `fresh`.
+    fn request_if_due(
+        &mut self,
+        now_s: f64,
+        fresh: bool,
+        rerequest_s: f64,
+        ap: &Autopilot,
+        out: &mut Vec<MavMessage>,
+    ) {
+        let due = match self.last_request_s {
+            None => true,
+            Some(t) => !fresh && now_s - t >= rerequest_s,
+        };
+        if due {
+            self.last_request_s = Some(now_s);
+            out.push(messages::set_message_interval(
+                self.spec.message_id,
+                self.spec.rate_hz,
+                ap.system_id,
+                ap.component_id,
+            ));
         }
     }
 }

@@ -3,8 +3,9 @@
 
 use mavlink::dialects::ardupilotmega::{
     COMMAND_ACK_DATA, COMMAND_LONG_DATA, DEBUG_VECT_DATA, FILE_TRANSFER_PROTOCOL_DATA,
-    HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavParamType, MavResult,
-    MavSeverity, MavState, MavType, NAMED_VALUE_FLOAT_DATA, PARAM_VALUE_DATA, STATUSTEXT_DATA,
+    HEARTBEAT_DATA, MavAutopilot, MavCmd, MavLandedState, MavMessage, MavModeFlag, MavParamType,
+    MavResult, MavSeverity, MavState, MavType, NAMED_VALUE_FLOAT_DATA, PARAM_VALUE_DATA,
+    STATUSTEXT_DATA,
 };
 use nalgebra::Vector3;
 
@@ -25,6 +26,18 @@ pub fn heartbeat(state: SupervisorState) -> MavMessage {
         system_status,
         mavlink_version: 3,
     })
+}
+
+/// What the swing makes of a new landed state (`in_air` as [`super::link::Autopilot::in_air`]
+/// gives it), to say in a STATUSTEXT.
+pub fn landed_state_text(in_air: Option<bool>, state: MavLandedState) -> &'static str {
+    match (in_air, state) {
+        (Some(true), _) => "AADC: in the air, the swing may run",
+        (None, _) => "AADC: landed state unknown, armed is enough",
+        (_, MavLandedState::MAV_LANDED_STATE_TAKEOFF) => "AADC: taking off, the swing waits",
+        (_, MavLandedState::MAV_LANDED_STATE_LANDING) => "AADC: landing, the swing waits",
+        _ => "AADC: on the ground, the swing waits",
+    }
 }
 
 /// STATUSTEXT, cut to the 50 characters one message carries.

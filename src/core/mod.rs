@@ -233,6 +233,14 @@ impl Core {
                 );
             }
             MavMessage::HEARTBEAT(_) => {}
+            MavMessage::EXTENDED_SYS_STATE(s) => {
+                if let Some(in_air) = self.link.on_extended_sys_state(now_s, sender, s)
+                    && self.settings.swing_only_in_air
+                {
+                    let text = messages::landed_state_text(in_air, s.landed_state);
+                    self.status(MavSeverity::MAV_SEVERITY_INFO, text);
+                }
+            }
             MavMessage::PARAM_REQUEST_LIST(r)
                 if self
                     .link

@@ -75,6 +75,9 @@ pub struct CoreSettings {
     pub authority: AuthorityLimits,
     /// The swing leaves the arm's tilt torque alone (`daemon.keep_arm_tilt_torque`).
     pub keep_arm_tilt_torque: bool,
+    /// The swing waits while the autopilot reports its vehicle not in the air
+    /// (`daemon.swing_only_in_air`).
+    pub swing_only_in_air: bool,
     /// This many consecutive failed reads of one servo make a fault.
     pub servo_miss_limit: u32,
     /// What a servo loses when it reboots, written when a servo fault stands
@@ -178,6 +181,7 @@ impl CoreSettings {
                 band_rad_s: config.daemon.authority_band_rad_s,
             },
             keep_arm_tilt_torque: config.daemon.keep_arm_tilt_torque,
+            swing_only_in_air: config.daemon.swing_only_in_air,
             servo_miss_limit: 3,
             servo_restore: crate::servo_setup::restore(s),
         })

@@ -9,6 +9,9 @@ pub struct Conditions {
     pub enabled: bool,
     /// The autopilot's heartbeat says armed.
     pub armed: bool,
+    /// The vehicle may be swung for: in the air, by the autopilot's landed state, or no
+    /// landed state to go by (`daemon.swing_only_in_air`).
+    pub in_air: bool,
     /// The autopilot's data has ever arrived complete (every input fresh at once): streams
     /// that start one after another at start-up are not a loss of data.
     pub data_seen: bool,
@@ -23,14 +26,14 @@ pub struct Conditions {
 /// The next state:
 /// - fault on a servo fault, from any state; it stays until the fault clears;
 /// - failsafe when data that was arriving stops;
-/// - active only while enabled, armed, with fresh data and a known pose;
+/// - active only while enabled, armed, in the air, with fresh data and a known pose;
 /// - idle otherwise.
 pub fn next_state(_current: SupervisorState, c: &Conditions) -> SupervisorState {
     if c.servo_fault {
         SupervisorState::Fault
     } else if c.data_seen && !c.data_fresh {
         SupervisorState::Failsafe
-    } else if c.enabled && c.armed && c.data_fresh && c.pose_known {
+    } else if c.enabled && c.armed && c.in_air && c.data_fresh && c.pose_known {
         SupervisorState::Active
     } else {
         SupervisorState::Idle
@@ -45,6 +48,7 @@ mod tests {
     const GOOD: Conditions = Conditions {
         enabled: true,
         armed: true,
+        in_air: true,
         data_seen: true,
         data_fresh: true,
         servo_fault: false,
@@ -54,6 +58,16 @@ mod tests {
     #[test]
     fn swings_only_when_enabled_armed_fresh_and_healthy() {
         assert_eq!(next_state(Idle, &GOOD), Active);
+        assert_eq!(
+            next_state(
+                Active,
+                &Conditions {
+                    in_air: false,
+                    ..GOOD
+                }
+            ),
+            Idle
+        );
         assert_eq!(
             next_state(
                 Active,

@@ -54,6 +54,8 @@ class Autopilot:
             self.mav.setup_signing(signing_key, sign_outgoing=True)
         self.streaming = True
         self.armed = True
+        # The landed state sent with each heartbeat (EXTENDED_SYS_STATE); None sends none.
+        self.landed_state = None
         self.pwm = [HOVER_PWM] * 6  # the six motor outputs, µs
         self.t0 = time.monotonic()
         self.next_hb = 0.0
@@ -76,6 +78,8 @@ class Autopilot:
                 0,
                 mavutil.mavlink.MAV_STATE_ACTIVE,
             )
+            if self.landed_state is not None:
+                m.extended_sys_state_send(mavutil.mavlink.MAV_VTOL_STATE_UNDEFINED, self.landed_state)
         if self.streaming and now >= self.next_data:
             self.next_data = now + 0.02
             t = self.ms()

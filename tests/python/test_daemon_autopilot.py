@@ -84,6 +84,41 @@ def state_values(ap, since):
     return [m.value for t, m in ap.received if t >= since and m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "AADC_STATE"]
 
 
+def test_the_swing_waits_for_the_autopilots_in_air_and_stops_for_its_landing(daemon):
+    """EXTENDED_SYS_STATE's landed state, as PX4's land detector and ArduPilot's
+    land_complete give it, gates the swing: asked for at 2 Hz; on the ground the enabled,
+    armed swing stays idle, in the air it runs, landing it is idle again."""
+    ap, _, _ = daemon
+    ap.landed_state = mavutil.mavlink.MAV_LANDED_STATE_ON_GROUND
+    assert ap.pump(5, lambda m: ap.from_daemon(m, "HEARTBEAT") and m.get_srcSystem() == AP_SYSID)
+    ap.mav.mav.param_set_send(AP_SYSID, DAEMON_COMP, b"AADC_ENABLE", 1.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+    since = time.monotonic()
+    ap.pump(4)
+    asked = [
+        m.param2
+        for _, m in ap.received
+        if m.get_type() == "COMMAND_LONG"
+        and m.command == mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+        and int(m.param1) == mavutil.mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
+    ]
+    assert asked and asked[0] == pytest.approx(500000), asked
+    states = state_values(ap, since)
+    assert states and set(states) == {0.0}, f"swung on the ground: {states}"
+    texts = [m.text for t, m in ap.received if m.get_type() == "STATUSTEXT"]
+    assert "AADC: on the ground, the swing waits" in texts, texts
+
+    ap.landed_state = mavutil.mavlink.MAV_LANDED_STATE_IN_AIR
+    active = ap.pump(5, lambda m: m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "AADC_STATE" and m.value == 1.0)
+    assert active is not None, "never active in the air"
+
+    ap.landed_state = mavutil.mavlink.MAV_LANDED_STATE_LANDING
+    idle = ap.pump(5, lambda m: m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "AADC_STATE" and m.value == 0.0)
+    assert idle is not None, "still swinging while landing"
+    ap.pump(0.3)
+    texts = [m.text for t, m in ap.received if m.get_type() == "STATUSTEXT"]
+    assert "AADC: landing, the swing waits" in texts, texts
+
+
 def test_link_cut_mid_flight_is_failsafe_with_statustext_and_clean_exit(daemon):
     ap, logs, run = daemon
     assert ap.pump(5, lambda m: ap.from_daemon(m, "HEARTBEAT") and m.get_srcSystem() == AP_SYSID)

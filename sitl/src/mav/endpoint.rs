@@ -75,9 +75,11 @@ enum Stream {
     ServoOutputRaw,
     EscStatus,
     EscTelemetry,
+    /// The landed state: the simulated vehicle is always flying, IN_AIR.
+    ExtendedSysState,
 }
 
-const STREAMS: [Stream; 9] = [
+const STREAMS: [Stream; 10] = [
     Stream::Heartbeat,
     Stream::Attitude,
     Stream::AttitudeQuaternion,
@@ -87,6 +89,7 @@ const STREAMS: [Stream; 9] = [
     Stream::ServoOutputRaw,
     Stream::EscStatus,
     Stream::EscTelemetry,
+    Stream::ExtendedSysState,
 ];
 
 impl Stream {
@@ -103,6 +106,7 @@ impl Stream {
             Stream::EscStatus => apm::ESC_STATUS_DATA::ID,
             // ArduPilot's MSG_ESC_TELEMETRY: one request sends every group of four.
             Stream::EscTelemetry => apm::ESC_TELEMETRY_1_TO_4_DATA::ID,
+            Stream::ExtendedSysState => apm::EXTENDED_SYS_STATE_DATA::ID,
         }
     }
     /// Whether this autopilot has the stream at all (ArduPilot sends no
@@ -125,6 +129,7 @@ impl Stream {
             Stream::ServoOutputRaw => 10.0,
             Stream::EscStatus => 10.0,
             Stream::EscTelemetry => 10.0,
+            Stream::ExtendedSysState => 1.0,
         }
     }
     fn from_message_id(id: u32, kind: AutopilotKind) -> Option<Stream> {
@@ -605,6 +610,12 @@ impl Endpoint {
                     }
                 }
             }
+            Stream::ExtendedSysState => emit(MavMessage::EXTENDED_SYS_STATE(
+                apm::EXTENDED_SYS_STATE_DATA {
+                    vtol_state: apm::MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+                    landed_state: apm::MavLandedState::MAV_LANDED_STATE_IN_AIR,
+                },
+            )),
         }
     }
 }

@@ -10,9 +10,10 @@ mod swing;
 
 use super::*;
 use mavlink::dialects::ardupilotmega::{
-    ACTUATOR_OUTPUT_STATUS_DATA, ATTITUDE_QUATERNION_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA,
-    HIGHRES_IMU_DATA, HighresImuUpdatedFlags, MavAutopilot, MavModeFlag, MavParamType, MavState,
-    MavType, PARAM_REQUEST_LIST_DATA, SERVO_OUTPUT_RAW_DATA,
+    ACTUATOR_OUTPUT_STATUS_DATA, ATTITUDE_QUATERNION_DATA, COMMAND_LONG_DATA,
+    EXTENDED_SYS_STATE_DATA, HEARTBEAT_DATA, HIGHRES_IMU_DATA, HighresImuUpdatedFlags,
+    MavAutopilot, MavLandedState, MavModeFlag, MavParamType, MavState, MavType, MavVtolState,
+    PARAM_REQUEST_LIST_DATA, SERVO_OUTPUT_RAW_DATA,
 };
 use nalgebra::{DMatrix, DVector};
 
@@ -185,6 +186,8 @@ struct Rig {
     t: f64,
     tau_lum: Vector3<f64>,
     armed: bool,
+    /// The landed state the autopilot sends with each heartbeat (none: it sends none).
+    landed: Option<MavLandedState>,
     autopilot_alive: bool,
     /// Whether the autopilot sends ATTITUDE_QUATERNION (its other streams go on regardless).
     attitude_alive: bool,
@@ -236,6 +239,7 @@ impl Rig {
             t: 0.0,
             tau_lum: Vector3::zeros(),
             armed: true,
+            landed: None,
             autopilot_alive: true,
             attitude_alive: true,
             servo_mode: ServoMode::Follow,
@@ -339,6 +343,13 @@ impl Rig {
                 if self.sample_ms.is_multiple_of(1000) {
                     let hb = self.heartbeat();
                     self.core.handle_mavlink(self.t, &ap, &hb, false);
+                    if let Some(landed_state) = self.landed {
+                        let state = MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+                            vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+                            landed_state,
+                        });
+                        self.core.handle_mavlink(self.t, &ap, &state, false);
+                    }
                 }
                 let act = self.actuator_status();
                 self.core.handle_mavlink(self.t, &ap, &act, false);

@@ -133,6 +133,67 @@ fn not_armed_means_no_swing() {
     assert!(rig.at_home());
 }
 
+/// The autopilot's landed state gates the swing: on the ground and while taking off the arm
+/// stays home, in the air it swings, landing it goes home; an autopilot that stops saying
+/// is taken at its armed flag. Each change of what the swing does is said once.
+#[test]
+fn the_swing_waits_for_the_air_and_goes_home_for_the_landing() {
+    use MavLandedState::*;
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    rig.landed = Some(MAV_LANDED_STATE_ON_GROUND);
+    rig.tau_lum = Vector3::new(0.3, -0.5, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(3.0);
+    assert_eq!(rig.core.state(), SupervisorState::Idle);
+    assert!(rig.at_home());
+    rig.landed = Some(MAV_LANDED_STATE_TAKEOFF);
+    rig.run(2.0);
+    assert_eq!(rig.core.state(), SupervisorState::Idle);
+    assert!(rig.at_home());
+    rig.landed = Some(MAV_LANDED_STATE_IN_AIR);
+    rig.run(3.0);
+    assert_eq!(rig.core.state(), SupervisorState::Active);
+    assert!(!rig.at_home());
+    rig.landed = Some(MAV_LANDED_STATE_LANDING);
+    rig.run(20.0);
+    assert_eq!(rig.core.state(), SupervisorState::Idle);
+    assert!(rig.at_home());
+    let said: Vec<_> = rig
+        .status_texts()
+        .into_iter()
+        .filter(|t| t.contains("swing waits") || t.contains("in the air"))
+        .collect();
+    assert_eq!(
+        said,
+        [
+            "AADC: on the ground, the swing waits",
+            "AADC: in the air, the swing may run",
+            "AADC: landing, the swing waits",
+        ]
+    );
+    // The autopilot stops saying: after 5 s its armed flag alone decides.
+    rig.landed = None;
+    rig.run(4.0);
+    assert_eq!(rig.core.state(), SupervisorState::Idle);
+    rig.run(3.0);
+    assert_eq!(rig.core.state(), SupervisorState::Active);
+}
+
+/// With `daemon.swing_only_in_air` off, armed is enough, and the landed state is not asked for.
+#[test]
+fn without_the_landed_state_gate_armed_is_enough() {
+    let mut s = settings(TorqueSource::ActuatorOutputStatus);
+    s.swing_only_in_air = false;
+    let mut rig = Rig::new(s);
+    rig.landed = Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND);
+    rig.tau_lum = Vector3::new(0.3, -0.5, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(3.0);
+    assert_eq!(rig.core.state(), SupervisorState::Active);
+    assert!(!rig.at_home());
+    assert!(!rig.status_texts().iter().any(|t| t.contains("the ground")),);
+}
+
 #[test]
 fn link_cut_gives_failsafe_statustext_and_a_slow_return_home() {
     let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
