@@ -6,20 +6,17 @@ scenario time), and two replays of one recording must write the same trace.
 """
 
 import os
-import shutil
 import struct
 import subprocess
 import sys
 import time
 import tomllib
-from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"  # before pymavlink is imported
 
-import pytest
 import sitl_truth
 from pymavlink import mavutil
-from testbed import ROOT, BIN_DIR, free_udp_port
+from testbed import ROOT, BIN_DIR, free_udp_port, mavproxy
 
 SCENARIO = ROOT / "tests" / "scenarios" / "replay-short.toml"
 SETTLE_S = tomllib.loads(SCENARIO.read_text())["settle_s"]
@@ -62,15 +59,12 @@ def record_with_pymavlink(tmp):
 
 
 def record_with_mavproxy(tmp):
-    mavproxy = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent))
-    if mavproxy is None:
-        pytest.skip("MAVProxy is not installed (tests/python/requirements.txt pins it)")
     port = free_udp_port()
     state = tmp / "mavproxy"
     state.mkdir()
     proxy = subprocess.Popen(
         [
-            sys.executable, mavproxy,
+            sys.executable, mavproxy(),
             f"--master=udpin:127.0.0.1:{port}",
             f"--state-basedir={state}",
             "--daemon", "--non-interactive",
