@@ -119,3 +119,62 @@ fn compare_writes_every_listed_file_complete() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The command `report.md` says reproduces the run flies it again to the same figures, with
+/// the simulated autopilot it played and its parameters.
+#[test]
+fn the_command_the_report_gives_repeats_the_run() {
+    let dir = std::env::temp_dir().join(format!("aadc-sim-again-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let scenario = dir.join("short.toml");
+    std::fs::write(&scenario, SCENARIO).unwrap();
+    let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/ardupilot.toml");
+    let sim = |args: &[String]| {
+        let run = Command::new(env!("CARGO_BIN_EXE_aadc"))
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            run.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+    };
+    let first = dir.join("first");
+    let args = [
+        "sim",
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "--config",
+        config.to_str().unwrap(),
+        "--autopilot-kind",
+        "ardupilot",
+        "--param",
+        "MOT_SPIN_MIN=0.1",
+        "--out",
+        first.to_str().unwrap(),
+    ];
+    sim(&args.map(String::from));
+    let report = std::fs::read_to_string(first.join("report.md")).unwrap();
+    let command = report
+        .split_once("Reproduce with `")
+        .and_then(|(_, rest)| rest.split_once('`'))
+        .map(|(command, _)| command)
+        .unwrap_or_else(|| panic!("no command in {report}"));
+    let again = dir.join("again");
+    let mut words: Vec<String> = command
+        .split_whitespace()
+        .skip(1)
+        .map(String::from)
+        .collect();
+    let out = words.iter().position(|w| w == "--out").unwrap() + 1;
+    words[out] = again.display().to_string();
+    sim(&words);
+    assert_eq!(
+        json(&again.join("comparison.json")),
+        json(&first.join("comparison.json")),
+        "`{command}` flew another run"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -96,14 +96,15 @@ fn summary_line(stdout: &str) -> serde_json::Value {
     serde_json::from_str(json).unwrap()
 }
 
-/// Flies the scenario file `scenario` (a campaign's worst case or a diff's loss) under
-/// `aadc sim` with `config`, and returns its max-offset ratio beside the one `sweep_json`
-/// recorded for the case of that name.
+/// Flies the scenario file `scenario` (a campaign's worst case or a diff's loss) with the
+/// `aadc sim` command its comment line beginning `marker` gives, in the directory `dir` that
+/// command's files are named from (THIS_FILE is the file), and returns its max-offset ratio
+/// beside the one `sweep_json` recorded for the case of that name.
 fn fly_again(
     scenario: &Path,
-    config: &Path,
+    marker: &str,
+    dir: &Path,
     sweep_json: &Path,
-    out: &Path,
 ) -> (serde_json::Value, serde_json::Value) {
     let text = std::fs::read_to_string(scenario).unwrap();
     let name = text
@@ -111,6 +112,30 @@ fn fly_again(
         .find_map(|l| l.strip_prefix("name = "))
         .unwrap()
         .trim_matches('"');
+    let command = text
+        .lines()
+        .find_map(|l| l.strip_prefix(marker))
+        .unwrap_or_else(|| panic!("no `{marker}` line in {}", scenario.display()));
+    let args: Vec<String> = command
+        .split_whitespace()
+        .skip_while(|w| *w != "aadc")
+        .skip(1)
+        .map(|w| match w {
+            "THIS_FILE" => scenario.display().to_string(),
+            w => w.to_string(),
+        })
+        .collect();
+    let out = args[args.iter().position(|a| a == "--out").expect("an --out") + 1].clone();
+    let run = Command::new(env!("CARGO_BIN_EXE_aadc"))
+        .args(&args)
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "`{command}` failed: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
     let recorded: serde_json::Value =
         serde_json::from_slice(&std::fs::read(sweep_json).unwrap()).unwrap();
     let case = recorded["cases"]
@@ -119,17 +144,9 @@ fn fly_again(
         .iter()
         .find(|c| c["name"] == name)
         .unwrap();
-    ok(&[
-        "sim",
-        "--scenario",
-        scenario.to_str().unwrap(),
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
     let comparison: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("comparison.json")).unwrap()).unwrap();
+        serde_json::from_slice(&std::fs::read(dir.join(out).join("comparison.json")).unwrap())
+            .unwrap();
     (
         comparison["max_horizontal_offset_m"].clone(),
         case["comparison"]["max_horizontal_offset_m"].clone(),
@@ -140,14 +157,26 @@ fn fly_again(
 fn sharded_and_merged_is_the_unsharded_campaign() {
     let dir = scratch("shards");
     let whole = dir.join("whole");
-    let stdout = campaign(&whole, &["--jobs", "2"]);
+    // Its commands 1 ms late: a worst case's re-run command must say so to fly it again.
+    let stdout = campaign(&whole, &["--jobs", "2", "--command-latency-ms", "1"]);
     let summary = summary_line(&stdout);
     assert_eq!(summary["summary"]["cases"], 5);
     assert!(summary["compare_runs_per_s"].as_f64().unwrap() > 0.0);
     // Shards on one thread each, merged in another order than they were flown.
     let shards: Vec<PathBuf> = (0..3).map(|k| dir.join(format!("shard{k}"))).collect();
     for (k, s) in shards.iter().enumerate() {
-        campaign(s, &["--shard", &format!("{k}/3"), "--jobs", "1"]);
+        let shard = format!("{k}/3");
+        campaign(
+            s,
+            &[
+                "--shard",
+                &shard,
+                "--jobs",
+                "1",
+                "--command-latency-ms",
+                "1",
+            ],
+        );
     }
     let merged = dir.join("merged");
     let jsons: Vec<String> = shards
@@ -179,12 +208,7 @@ fn sharded_and_merged_is_the_unsharded_campaign() {
         .map(|e| e.unwrap().path())
         .min()
         .unwrap();
-    let (flown, recorded) = fly_again(
-        &worst,
-        &whole.join("config.toml"),
-        &whole.join("sweep.json"),
-        &dir.join("rerun"),
-    );
+    let (flown, recorded) = fly_again(&worst, "# Re-run: ", &whole, &whole.join("sweep.json"));
     assert_eq!(flown, recorded);
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -476,12 +500,8 @@ fn a_diff_pairs_the_cases_and_its_losses_fly_again() {
         .map(|e| e.unwrap().path())
         .min()
         .unwrap();
-    let (flown, recorded_ratio) = fly_again(
-        &loss,
-        &out.join("new.toml"),
-        &new.join("sweep.json"),
-        &dir.join("rerun"),
-    );
+    let (flown, recorded_ratio) =
+        fly_again(&loss, "# and as NEW did:", &out, &new.join("sweep.json"));
     assert_eq!(flown, recorded_ratio);
     let recorded: serde_json::Value =
         serde_json::from_slice(&std::fs::read(new.join("sweep.json")).unwrap()).unwrap();

@@ -34,6 +34,9 @@ impl ModeArg {
     }
 }
 
+/// The autopilot the simulated vehicle plays unless `--autopilot-kind` says otherwise.
+const DEFAULT_AUTOPILOT_KIND: &str = "px4";
+
 /// Arguments of `aadc sim`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -54,7 +57,7 @@ pub struct Args {
     /// default: the paper vehicle, ACTUATOR_OUTPUT_STATUS in µs with PWM linear in rotor
     /// speed, which the default `vehicle.thrust_model = "speed_linear"` reads) or ardupilot
     /// (SERVO_OUTPUT_RAW and ESC_TELEMETRY_1_TO_4, ArduPilot's MOT_* defaults).
-    #[arg(long, default_value = "px4", value_parser = ["px4", "ardupilot"])]
+    #[arg(long, default_value = DEFAULT_AUTOPILOT_KIND, value_parser = ["px4", "ardupilot"])]
     pub autopilot_kind: String,
     /// One of the simulated autopilot's parameters, NAME=VALUE (repeatable), as `aadc-sitl --param`.
     #[arg(long = "param", value_name = "NAME=VALUE")]
@@ -123,7 +126,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         } else {
             ""
         }
-    );
+    ) + &autopilot_flags(&args.autopilot_kind, &args.params);
     let written = output::write(
         out,
         &summary,
@@ -146,6 +149,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     print_summary(&written, &args.out, started);
     Ok(())
+}
+
+/// `--autopilot-kind` (unless the default) and each `--param`, as the command gave them, for
+/// the command `report.md` says repeats the run.
+fn autopilot_flags(kind: &str, params: &[String]) -> String {
+    let kind = match kind {
+        DEFAULT_AUTOPILOT_KIND => String::new(),
+        other => format!(" --autopilot-kind {other}"),
+    };
+    params.iter().fold(kind, |s, p| s + " --param " + p)
 }
 
 fn print_summary(written: &output::Written, out: &std::path::Path, started: Instant) {

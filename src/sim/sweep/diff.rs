@@ -332,14 +332,6 @@ fn describe(campaign: &Campaign, cases: usize) -> String {
     format!("{source}; {controller}{latency}")
 }
 
-/// The flags that fly a case as the campaign flew it, beside `--config`.
-fn flags(campaign: &Campaign) -> String {
-    campaign
-        .controller
-        .map_or(String::new(), |c| format!(" --controller {c}"))
-        + &crate::sim::runner::latency_flag(campaign.command_latency_ms)
-}
-
 /// `losses/01-random-1-17.toml`.
 fn loss_file(rank: usize, case: &Case) -> String {
     format!("losses/{:02}-{}.toml", rank + 1, case.name)
@@ -349,15 +341,17 @@ fn loss_file(rank: usize, case: &Case) -> String {
 fn loss_scenario(pair: &Pair, change: f64, base: &Campaign, new: &Campaign) -> String {
     format!(
         "# aadc sweep diff: case {} ({}), max-offset ratio AADC / no-swing {} in BASE, {} in NEW \
-         ({change:.3}x).\n# Fly it as BASE did: aadc sim --scenario THIS_FILE --mode compare \
-         --config base.toml{}\n# and as NEW did:    aadc sim --scenario THIS_FILE --mode compare \
-         --config new.toml{}\n\n{}",
+         ({change:.3}x).\n# Fly it as BASE did: {}\n# and as NEW did:    {}\n\n{}",
         pair.base.index,
         pair.base.name,
         fmt_opt(pair.base.ratio(RANKED), 3),
         fmt_opt(pair.new.ratio(RANKED), 3),
-        flags(base),
-        flags(new),
+        base.sim_command(
+            "THIS_FILE",
+            "base.toml",
+            &format!("base-{}", pair.base.name)
+        ),
+        new.sim_command("THIS_FILE", "new.toml", &format!("new-{}", pair.base.name)),
         pair.base.scenario
     )
 }

@@ -264,6 +264,19 @@ impl Campaign {
         })
     }
 
+    /// The `aadc sim` command that flies a case of this campaign as the campaign flew it:
+    /// its `scenario` file with the configuration file `config`, into `out`. The controller
+    /// is in the case's scenario file too; the command latency is only here.
+    pub fn sim_command(&self, scenario: &str, config: &str, out: &str) -> String {
+        let controller = self
+            .controller
+            .map_or(String::new(), |c| format!(" --controller {c}"));
+        format!(
+            "aadc sim --scenario {scenario} --mode compare --config {config}{controller}{} --out {out}",
+            crate::sim::runner::latency_flag(self.command_latency_ms)
+        )
+    }
+
     /// The scenario case `index` flies: the source's, with the campaign's controller over
     /// its own.
     pub fn scenario(&self, index: usize, config: &Config) -> anyhow::Result<Scenario> {

@@ -165,8 +165,9 @@ pub fn render(file: &SweepFile, worst: usize) -> String {
     if file.shard.is_none() && !ranked.is_empty() {
         let _ = writeln!(
             out,
-            "## The {} worst cases by max offset ratio\n\nEach file re-runs its case: `aadc sim --scenario FILE --mode compare --config config.toml --out DIR`.\n",
-            worst.min(ranked.len())
+            "## The {} worst cases by max offset ratio\n\nEach file re-runs its case: `{}`.\n",
+            worst.min(ranked.len()),
+            file.campaign.sim_command("FILE", "config.toml", "DIR")
         );
         out.push_str(
             "| case | max offset | RMS offset | max tilt | control torque | no-swing max offset (m) | escapes | file |\n",
@@ -237,8 +238,9 @@ fn worst_scenario(file: &SweepFile, case: &Case) -> String {
     }
     let _ = writeln!(
         out,
-        ".\n# Re-run: aadc sim --scenario THIS_FILE --mode compare --config config.toml --out {}\n",
-        case.name
+        ".\n# Re-run: {}\n",
+        file.campaign
+            .sim_command("THIS_FILE", "config.toml", &case.name)
     );
     out.push_str(&case.scenario);
     out
