@@ -103,6 +103,7 @@ fn expectations(config: &Config) -> anyhow::Result<Expectations> {
         servo_model_number: dynamixel::xm430::MODEL_NUMBER,
         servo_baud: config.servos.baud,
         integrator_load: integrator_load(config)?,
+        landed_state: settings.swing_only_in_air,
     })
 }
 

@@ -18,7 +18,7 @@ const STREAM_REREQUEST_S: f64 = 2.0;
 /// may not send it at all, and nothing depends on it then.
 const LANDED_STATE_REREQUEST_S: f64 = 10.0;
 /// The rate the landed state is asked for (EXTENDED_SYS_STATE), Hz.
-const LANDED_STATE_HZ: f64 = 2.0;
+pub const LANDED_STATE_HZ: f64 = 2.0;
 /// A landed state older than this says nothing any more, s.
 pub const LANDED_STATE_STALE_S: f64 = 5.0;
 
@@ -41,19 +41,24 @@ pub struct Autopilot {
 }
 
 impl Autopilot {
-    /// Whether the autopilot says its vehicle is in the air: `None` when it says nothing
-    /// (no landed state yet, UNDEFINED, or none for [`LANDED_STATE_STALE_S`]). Taking off and
-    /// landing are not in the air: the vehicle is near the ground.
+    /// Whether the autopilot says its vehicle is in the air ([`landed_state_in_air`]): `None` when it says
+    /// nothing (no landed state yet, UNDEFINED, or none for [`LANDED_STATE_STALE_S`]).
     pub fn in_air(&self, now_s: f64) -> Option<bool> {
         let (state, t_s) = self.landed?;
         if now_s - t_s > LANDED_STATE_STALE_S {
             return None;
         }
-        match state {
-            MavLandedState::MAV_LANDED_STATE_UNDEFINED => None,
-            MavLandedState::MAV_LANDED_STATE_IN_AIR => Some(true),
-            _ => Some(false),
-        }
+        landed_state_in_air(state)
+    }
+}
+
+/// What a landed state says of the air: `None` for UNDEFINED; taking off and landing are not
+/// in the air (the vehicle is near the ground).
+pub fn landed_state_in_air(state: MavLandedState) -> Option<bool> {
+    match state {
+        MavLandedState::MAV_LANDED_STATE_UNDEFINED => None,
+        MavLandedState::MAV_LANDED_STATE_IN_AIR => Some(true),
+        _ => Some(false),
     }
 }
 

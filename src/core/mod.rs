@@ -41,6 +41,7 @@ pub use interface::{
     Counters, CycleRecord, RegisterWrite, ServoFailure, ServoHealthReadings, ServoReading,
     ServoReadings, ServoRequest, SupervisorState,
 };
+pub use link::{LANDED_STATE_HZ, landed_state_in_air};
 pub use messages::name_of;
 pub use servo_health::ServoHealth;
 pub use settings::{CoreSettings, RateSource, TorqueSource};

@@ -186,6 +186,9 @@ def test_ardupilot_with_the_deploy_configuration_is_ready_on_servo_output_raw(mo
     assert "(ArduPilot), armed" in done.stdout and "SERVO_OUTPUT_RAW at" in done.stdout, done.stdout
     assert "ok      torque source" in done.stdout, done.stdout
     assert 36 in ap.requests and 375 not in ap.requests
+    # This autopilot sends no EXTENDED_SYS_STATE though asked: a note, not a refusal.
+    assert 245 in ap.requests
+    assert "note    landed state: the autopilot sent no landed state" in done.stdout, done.stdout
     assert took < 5.0, took
 
 

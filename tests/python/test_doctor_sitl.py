@@ -145,6 +145,8 @@ def test_the_hovering_sitl_is_ready(sitl):
     # The SITL's motors hold its weight: the torque source agrees with the hover thrust.
     assert "ok      torque source" in done.stdout, done.stdout
     assert "(PX4), armed" in done.stdout
+    # The hovering SITL answers the daemon's request for its landed state.
+    assert "ok      landed state: the autopilot reports its landed state (IN_AIR)" in done.stdout, done.stdout
     assert took < 5.0, took
 
 

@@ -3,6 +3,7 @@
 
 mod bus;
 mod home;
+mod landed;
 mod link;
 pub mod outputs;
 mod thrust;
@@ -36,6 +37,9 @@ pub struct Expectations {
     pub servo_baud: u32,
     /// What the arm's static torque takes of the autopilot's rate integrators in a hover.
     pub integrator_load: IntegratorLoad,
+    /// The swing waits for the autopilot's IN_AIR (`daemon.swing_only_in_air`): its landed
+    /// state is asked for and judged.
+    pub landed_state: bool,
 }
 
 /// The parameters the doctor asks the autopilot for: the output mapping and thrust curve's,
@@ -54,6 +58,7 @@ pub fn diagnose(expect: &Expectations, seen: &Observations) -> Vec<Finding> {
     findings.extend(bus::check(expect, &seen.bus));
     findings.extend(home::check(&seen.home));
     findings.extend(tuning::check(&expect.integrator_load, &seen.link));
+    findings.extend(landed::check(expect, &seen.link));
     findings
 }
 
@@ -69,7 +74,9 @@ pub(crate) mod fixtures {
     use super::*;
     use crate::cli::doctor::observations::*;
     use mavlink::MessageData;
-    use mavlink::dialects::ardupilotmega::{ACTUATOR_OUTPUT_STATUS_DATA, ATTITUDE_QUATERNION_DATA};
+    use mavlink::dialects::ardupilotmega::{
+        ACTUATOR_OUTPUT_STATUS_DATA, ATTITUDE_QUATERNION_DATA, MavLandedState,
+    };
 
     pub fn expectations() -> Expectations {
         Expectations {
@@ -99,6 +106,7 @@ pub(crate) mod fixtures {
             servo_baud: 1_000_000,
             integrator_load: crate::cli::doctor::integrator_load(&crate::config::Config::default())
                 .unwrap(),
+            landed_state: true,
         }
     }
 
@@ -202,6 +210,7 @@ pub(crate) mod fixtures {
                 streams,
                 motor_samples: vec![hover_outputs(e.weight_n); 20],
                 autopilot_params: px4_params(),
+                landed_state: Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND),
             },
             bus: BusObservation::Probed {
                 path: "/dev/u2d2".into(),
@@ -240,7 +249,7 @@ mod tests {
         assert!(problems.is_empty(), "{problems:#?}");
         assert!(ready(&findings));
         // link, 2 streams, 2 timings, torque source, motor outputs, adapter, 5 servos, home
-        // pose, 4 tuning
-        assert_eq!(findings.len(), 18, "{findings:#?}");
+        // pose, 4 tuning, landed state
+        assert_eq!(findings.len(), 19, "{findings:#?}");
     }
 }

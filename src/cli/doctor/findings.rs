@@ -29,6 +29,8 @@ pub enum Topic {
     HomePose,
     /// What the autopilot's tuning means for the swing.
     Tuning,
+    /// Whether the swing can tell the ground from the air.
+    LandedState,
 }
 
 /// One conclusion in plain words, with what to do about it.
@@ -96,6 +98,7 @@ fn topic_label(topic: &Topic) -> String {
         Topic::Servo(id) => format!("servo {id}"),
         Topic::HomePose => "home pose".into(),
         Topic::Tuning => "autopilot tuning".into(),
+        Topic::LandedState => "landed state".into(),
     }
 }
 

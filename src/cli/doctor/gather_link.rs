@@ -4,9 +4,9 @@
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::{
-    COMMAND_LONG_DATA, MavCmd, MavMessage, PARAM_REQUEST_READ_DATA,
+    COMMAND_LONG_DATA, EXTENDED_SYS_STATE_DATA, MavCmd, MavMessage, PARAM_REQUEST_READ_DATA,
 };
-use mavlink::{AsyncMavConnection, MavHeader, Message};
+use mavlink::{AsyncMavConnection, MavHeader, Message, MessageData};
 use tokio::time::{Instant, timeout_at};
 
 use super::checks::{self, Expectations, ExpectedStream};
@@ -60,6 +60,19 @@ pub async fn gather(url: &str, component_id: u8, expect: &Expectations) -> LinkO
     own.system_id = u32::from(autopilot.system_id);
     send_heartbeat(&conn, &own).await;
     request_streams(&conn, &own, &autopilot, expect.streams.iter()).await;
+    if expect.landed_state {
+        // After the streams: the autopilot's acks answer the requests in order.
+        let (id, hz) = (EXTENDED_SYS_STATE_DATA::ID, crate::core::LANDED_STATE_HZ);
+        request_interval(
+            &conn,
+            &own,
+            autopilot.system_id,
+            autopilot.component_id,
+            id,
+            hz,
+        )
+        .await;
+    }
     let params = checks::params_to_read(autopilot.kind);
     request_params(&conn, &own, &autopilot, &params).await;
     let resend_at = Instant::now() + Duration::from_secs_f64(RESEND_AFTER_S);

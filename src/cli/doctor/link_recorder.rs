@@ -2,7 +2,9 @@
 //! gatherer feeds it decoded messages with the time they arrived.
 
 use mavlink::MavlinkVersion;
-use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, MavModeFlag, MavParamType, MavResult};
+use mavlink::dialects::ardupilotmega::{
+    MavCmd, MavLandedState, MavMessage, MavModeFlag, MavParamType, MavResult,
+};
 
 use super::observations::{
     Arrival, AutopilotHeartbeat, AutopilotKind, IntervalAnswer, LinkObservation, MotorSample,
@@ -28,6 +30,7 @@ pub struct LinkRecorder {
     motor_samples: Vec<MotorSample>,
     /// The autopilot's parameters that answered PARAM_REQUEST_READ, decoded.
     params: Vec<(String, f64)>,
+    landed_state: Option<MavLandedState>,
 }
 
 impl LinkRecorder {
@@ -51,6 +54,7 @@ impl LinkRecorder {
                 .collect(),
             motor_samples: vec![],
             params: vec![],
+            landed_state: None,
         }
     }
 
@@ -112,6 +116,12 @@ impl LinkRecorder {
             return;
         };
         if system_id != autopilot.system_id {
+            return;
+        }
+        if let MavMessage::EXTENDED_SYS_STATE(s) = msg {
+            if component_id == autopilot.component_id {
+                self.landed_state = Some(s.landed_state);
+            }
             return;
         }
         if let MavMessage::PARAM_VALUE(p) = msg {
@@ -186,6 +196,7 @@ impl LinkRecorder {
             streams: self.streams,
             motor_samples: self.motor_samples,
             autopilot_params: self.params,
+            landed_state: self.landed_state,
         }
     }
 }
@@ -320,6 +331,27 @@ mod tests {
         });
         r.record(V2, 1, 1, &status, 0.53);
         r.record(MavlinkVersion::V1, 1, 1, &attitude(520), 0.54);
+        let landed = |landed_state| {
+            MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+                vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+                landed_state,
+            })
+        };
+        r.record(
+            V2,
+            1,
+            1,
+            &landed(MavLandedState::MAV_LANDED_STATE_ON_GROUND),
+            0.55,
+        );
+        // Another component's (a gimbal's, say) is not the autopilot's.
+        r.record(
+            V2,
+            1,
+            154,
+            &landed(MavLandedState::MAV_LANDED_STATE_IN_AIR),
+            0.56,
+        );
         let LinkObservation::Listened {
             heartbeat,
             other_heartbeats,
@@ -327,11 +359,16 @@ mod tests {
             streams,
             motor_samples,
             window_s,
+            landed_state,
             ..
         } = r.finish(2.5, 2.0)
         else {
             panic!()
         };
+        assert_eq!(
+            landed_state,
+            Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND)
+        );
         assert!(heartbeat.unwrap().armed);
         assert_eq!((other_heartbeats, mavlink1_frames, window_s), (1, 1, 2.0));
         assert_eq!(streams[0].answer, IntervalAnswer::Accepted);

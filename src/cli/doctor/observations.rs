@@ -1,7 +1,7 @@
 //! What `aadc doctor` saw on the autopilot link and the servo bus: plain data, gathered by the
 //! I/O side and judged by `checks`, so every judgement can be tested on made-up observations.
 
-use mavlink::dialects::ardupilotmega::MavAutopilot;
+use mavlink::dialects::ardupilotmega::{MavAutopilot, MavLandedState};
 
 /// One message of a stream as it arrived.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -92,6 +92,8 @@ pub enum LinkObservation {
         motor_samples: Vec<MotorSample>,
         /// The autopilot's output-mapping and thrust-curve parameters that answered, decoded.
         autopilot_params: Vec<(String, f64)>,
+        /// The last landed state the autopilot sent (EXTENDED_SYS_STATE), if any.
+        landed_state: Option<MavLandedState>,
     },
 }
 

@@ -329,6 +329,7 @@ mod tests {
                 streams: vec![],
                 motor_samples: vec![],
                 autopilot_params: vec![],
+                landed_state: None,
             }
         });
         assert_eq!(f.len(), 1);
