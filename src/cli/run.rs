@@ -9,16 +9,16 @@ use crate::shell::{self, RunOptions};
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Configuration file (TOML, as `aadc config` prints); the built-in default without it.
-    #[arg(long)]
+    #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// Directory for the flight log CSV (default: the configuration's `daemon.log_dir`).
-    #[arg(long)]
+    #[arg(long, value_name = "DIR")]
     pub log_dir: Option<PathBuf>,
     /// Autopilot link, overriding the configuration (udpin:, udpout:, tcpout:, serial:PORT:BAUD).
-    #[arg(long)]
+    #[arg(long, value_name = "URL")]
     pub mavlink: Option<String>,
     /// Servo bus device, overriding the configuration.
-    #[arg(long)]
+    #[arg(long, value_name = "PATH")]
     pub servo: Option<String>,
     /// Record every MAVLink frame received and sent to this .tlog file (default: beside the
     /// flight log as aadc-<unix seconds>.tlog, unless the configuration's `daemon.tlog` is false).

@@ -16,16 +16,16 @@ use tokio::io::{AsyncRead, AsyncWrite};
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Configuration file (default: the built-in configuration).
-    #[arg(long, global = true)]
+    #[arg(long, global = true, value_name = "FILE")]
     config: Option<PathBuf>,
     /// Serial port of the bus (default: the configuration's `servos.path`).
-    #[arg(long, global = true)]
+    #[arg(long, global = true, value_name = "PATH")]
     servo: Option<PathBuf>,
     /// Baud rate (default: the configuration's `servos.baud`).
-    #[arg(long, global = true)]
+    #[arg(long, global = true, value_name = "N")]
     baud: Option<u32>,
     /// Extra wait for replies beyond the wire time, ms.
-    #[arg(long, global = true, default_value_t = 20)]
+    #[arg(long, global = true, value_name = "MS", default_value_t = 20)]
     margin_ms: u64,
     #[command(subcommand)]
     command: Command,
@@ -42,7 +42,8 @@ enum Command {
     Read {
         id: u8,
         register: String,
-        #[arg(long)]
+        /// Read N raw bytes from the register's address instead of the register.
+        #[arg(long, value_name = "N")]
         len: Option<u16>,
     },
     /// Write a raw value to a register (by name or address).

@@ -8,31 +8,31 @@ use std::path::PathBuf;
 #[command(name = "aadc-sitl", version)]
 pub struct Args {
     /// Built-in scenario (sim1, sim2) or a scenario TOML file.
-    #[arg(long)]
+    #[arg(long, value_name = "NAME|FILE")]
     pub scenario: String,
     /// The configuration whose `[vehicle]` and `[arm]` describe the simulated vehicle
     /// (default: the built-in paper hexarotor); the arm boots at its `servos.home_pose_rad`,
     /// where the daemon holds it while idle, as in `aadc sim`.
-    #[arg(long)]
+    #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// The onboard link, as PX4 SITL offers it to a companion computer.
-    #[arg(long, default_value = "udpout:127.0.0.1:14540")]
+    #[arg(long, value_name = "URL", default_value = "udpout:127.0.0.1:14540")]
     pub autopilot: String,
     /// The ground-station link.
-    #[arg(long, default_value = "udpin:0.0.0.0:14550")]
+    #[arg(long, value_name = "URL", default_value = "udpin:0.0.0.0:14550")]
     pub gcs: String,
     /// Where to link the servo bus pty (default: a temporary path, printed at start).
-    #[arg(long)]
+    #[arg(long, value_name = "PATH")]
     pub servo_link: Option<PathBuf>,
     /// Record the servo bus session (both directions, bus time) to this file, in the format
     /// `dxl-mockbus --record` writes and the replay tests read.
-    #[arg(long)]
+    #[arg(long, value_name = "FILE")]
     pub servo_record: Option<PathBuf>,
     /// Real-time factor, 0.01 to 100 (1 = wall clock).
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
     /// Write the true state as CSV here at exit.
-    #[arg(long)]
+    #[arg(long, value_name = "FILE")]
     pub truth_out: Option<PathBuf>,
     /// Turn the gyro noise off (it is on by default).
     #[arg(long)]

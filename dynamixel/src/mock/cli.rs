@@ -11,7 +11,7 @@ use std::path::PathBuf;
 )]
 pub struct Args {
     /// Path of the link to the pty that clients open (replaced if it exists).
-    #[arg(long)]
+    #[arg(long, value_name = "PATH")]
     pub link: PathBuf,
     /// Servo IDs on the bus.
     #[arg(long, value_delimiter = ',', default_value = "11,12,13,14,15")]
@@ -20,7 +20,7 @@ pub struct Args {
     #[arg(long, default_value_t = 1_000_000)]
     pub baud: u32,
     /// Record the session (both directions, timed) to FILE in the `dxl-bus-recording v1` format.
-    #[arg(long)]
+    #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
     /// Play the timed fault script FILE (TOML `[[fault]]` tables: at_s, optional until_s
     /// and ids, kind = silent | drop | corrupt | delay | no_fast_read | strict_reads | model |
