@@ -1,4 +1,5 @@
-//! `aadc sim` refuses a bad scenario file before flying anything, naming the field at fault.
+//! `aadc sim` refuses a bad scenario file before flying anything, naming the field at fault,
+//! and a simulated autopilot that never sends the stream the configuration reads.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -160,4 +161,33 @@ fn a_name_that_is_no_file_name_is_refused() {
         );
         assert!(!out.exists());
     }
+}
+
+#[test]
+fn an_autopilot_without_the_configured_torque_source_is_refused_with_the_fix() {
+    let out = scratch("torque-source").join("out");
+    let result = Command::new(env!("CARGO_BIN_EXE_aadc"))
+        .args([
+            "sim",
+            "--scenario",
+            "sim2",
+            "--autopilot-kind",
+            "ardupilot",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(!result.status.success(), "{stderr}");
+    for said in [
+        "sends no ACTUATOR_OUTPUT_STATUS",
+        "mavlink.torque_source = \"servo_output_raw\"",
+        "mavlink.torque_source = \"esc_telemetry\"",
+        "--config deploy/ardupilot.toml",
+    ] {
+        assert!(stderr.contains(said), "{said}: {stderr}");
+    }
+    assert!(!stderr.contains("esc_status"), "{stderr}");
+    assert!(!out.exists(), "nothing flown, nothing written");
 }

@@ -39,6 +39,14 @@ pub fn torque_source_message(source: TorqueSource) -> (u32, &'static str) {
     }
 }
 
+/// A torque source as `mavlink.torque_source` names it (`servo_output_raw`).
+pub fn torque_source_key(source: TorqueSource) -> String {
+    serde_json::to_value(source)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default()
+}
+
 /// Every message id a torque source arrives in.
 pub fn torque_source_messages(source: TorqueSource) -> &'static [u32] {
     match source {

@@ -17,9 +17,10 @@ use mavlink::Message as _;
 use mavlink::dialects::ardupilotmega::{HEARTBEAT_DATA, MavAutopilot, MavMessage, MavType};
 
 use super::input::Frame;
-use crate::config::TorqueSource;
 use crate::core::CoreSettings;
-use crate::core::inputs::{self, TORQUE_SOURCES, torque_source_message, torque_source_messages};
+use crate::core::inputs::{
+    self, TORQUE_SOURCES, torque_source_key, torque_source_message, torque_source_messages,
+};
 
 /// One sender in the recording.
 #[derive(Debug, Clone, PartialEq)]
@@ -159,13 +160,6 @@ pub fn other_autopilots(sources: &[Source], followed: (u8, u8)) -> Vec<&Source> 
 }
 
 /// The configuration key's value that names a torque source.
-fn torque_source_key(source: TorqueSource) -> String {
-    serde_json::to_value(source)
-        .ok()
-        .and_then(|v| v.as_str().map(str::to_string))
-        .unwrap_or_default()
-}
-
 /// Why the followed autopilot's streams cannot drive the configured daemon, if they cannot:
 /// a needed stream it never sent. The text names the stream, what the autopilot did send, and
 /// the fix.

@@ -142,11 +142,47 @@ impl Setup {
 
     /// The same flight with the vehicle playing `kind`, its parameters `settings` (`NAME=VALUE`)
     /// over those of [`vehicle::autopilot`].
+    /// The daemon's torque source must be a stream `kind` sends: without it the swing never
+    /// starts and the two runs are one.
     pub fn with_autopilot_kind(
         self,
         kind: AutopilotKind,
         settings: &[String],
     ) -> anyhow::Result<Self> {
+        use crate::core::inputs::{
+            TORQUE_SOURCES, torque_source_key, torque_source_message, torque_source_messages,
+        };
+        let sends = |source| {
+            torque_source_messages(source)
+                .iter()
+                .any(|&id| sitl::mav::endpoint::streams(kind, id))
+        };
+        let source = self.config.mavlink.torque_source;
+        if !sends(source) {
+            let offered: Vec<String> = TORQUE_SOURCES
+                .into_iter()
+                .filter(|&s| sends(s))
+                .map(|s| {
+                    format!(
+                        "{} (mavlink.torque_source = \"{}\")",
+                        torque_source_message(s).1,
+                        torque_source_key(s)
+                    )
+                })
+                .collect();
+            anyhow::bail!(
+                "the simulated autopilot (--autopilot-kind {kind}) sends no {}, which the \
+                 configuration reads (mavlink.torque_source = \"{}\"): the swing would never \
+                 start. Fly it with a configuration that reads what it sends: {}{}",
+                torque_source_message(source).1,
+                torque_source_key(source),
+                offered.join(", "),
+                match kind {
+                    AutopilotKind::ArduPilot => ", e.g. --config deploy/ardupilot.toml",
+                    AutopilotKind::Px4 => ", e.g. --config deploy/px4.toml",
+                }
+            );
+        }
         let autopilot = vehicle::autopilot(&self.truth, kind, self.scenario.controller, settings)?;
         Ok(self.with_autopilot(autopilot))
     }

@@ -139,6 +139,12 @@ impl Stream {
     }
 }
 
+/// Whether the autopilot `kind` plays sends the message `message_id` as a stream at all
+/// (ArduPilot has no ACTUATOR_OUTPUT_STATUS or ESC_STATUS, PX4 no ESC_TELEMETRY_*).
+pub fn streams(kind: AutopilotKind, message_id: u32) -> bool {
+    Stream::from_message_id(message_id, kind).is_some()
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Schedule {
     interval_s: Option<f64>,

@@ -48,6 +48,16 @@ impl std::str::FromStr for AutopilotKind {
     }
 }
 
+/// As `--autopilot-kind` takes it.
+impl std::fmt::Display for AutopilotKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            AutopilotKind::Px4 => "px4",
+            AutopilotKind::ArduPilot => "ardupilot",
+        })
+    }
+}
+
 /// One parameter as the autopilot stores it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Param {

@@ -4,7 +4,7 @@ use mavlink::dialects::ardupilotmega::{
 use mavlink::{MavHeader, MavlinkVersion, MessageData as _};
 
 use super::*;
-use crate::config::Config;
+use crate::config::{Config, TorqueSource};
 
 fn frame(t_ms: u64, system: u8, component: u8, message: MavMessage) -> Frame {
     Frame {
