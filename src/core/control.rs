@@ -131,6 +131,9 @@ pub struct Control {
     /// When each joint servo last answered (driver clock).
     last_answer_s: [Option<f64>; 4],
     servo_fault: Option<String>,
+    /// Hardware causes found by the health read after the fault latched on another (a servo
+    /// that stopped following before its overload was read), each said once.
+    later_fault_causes: Vec<String>,
     /// Whether the servos go where they are sent (`None`: not judged, see
     /// [`Control::without_follow_watch`]).
     follow: Option<safety::FollowWatch>,
@@ -192,6 +195,7 @@ impl Control {
             misses: [0; 4],
             last_answer_s: [None; 4],
             servo_fault: None,
+            later_fault_causes: Vec::new(),
             follow: Some(safety::FollowWatch::default()),
             positions_clean: false,
             health_clean: false,
@@ -554,8 +558,20 @@ impl Control {
             match servo_health::judge(health) {
                 Verdict::Fault(cause) => {
                     clean = false;
-                    self.servo_fault
-                        .get_or_insert_with(|| format!("servo {id} {}", cause.describe()));
+                    let text = format!("servo {id} {}", cause.describe());
+                    match &self.servo_fault {
+                        None => self.servo_fault = Some(text),
+                        Some(latched)
+                            if *latched != text && !self.later_fault_causes.contains(&text) =>
+                        {
+                            env.status(
+                                MavSeverity::MAV_SEVERITY_CRITICAL,
+                                &format!("AADC: {text}"),
+                            );
+                            self.later_fault_causes.push(text);
+                        }
+                        Some(_) => {}
+                    }
                 }
                 Verdict::Warning { bits } => {
                     if bits & !self.warned[joint] != 0 {
@@ -676,6 +692,7 @@ impl Control {
             && self.health_clean
         {
             self.servo_fault = None;
+            self.later_fault_causes.clear();
         }
         let conditions = self.conditions(now_s, autopilot, env);
         self.inputs_were_complete |= conditions.data_fresh;

@@ -393,6 +393,30 @@ fn a_servo_that_answers_but_does_not_follow_its_goal_is_a_fault() {
     );
 }
 
+/// A fault latched on a symptom (a servo that stopped following) and then read from the
+/// servo's registers (an overload) says the registers' cause too, once.
+#[test]
+fn a_hardware_cause_read_after_the_fault_latched_is_said_once() {
+    let mut rig = Rig::new(settings(TorqueSource::ActuatorOutputStatus));
+    rig.tau_lum = Vector3::new(0.0, -0.6, 0.0);
+    rig.set_param("AADC_ENABLE", 1.0, false);
+    rig.run(3.0);
+    rig.servo_mode = ServoMode::Stuck;
+    rig.tau_lum = Vector3::new(0.0, 0.6, 0.0);
+    rig.run(6.0);
+    assert_eq!(rig.core.state(), SupervisorState::Fault);
+    rig.servo_mode = ServoMode::Alert;
+    rig.run(2.0);
+    let texts = rig.status_texts();
+    let said = |text: &str| texts.iter().filter(|t| *t == text).count();
+    assert_eq!(
+        said("AADC: active -> fault: servo 12 not following"),
+        1,
+        "{texts:?}"
+    );
+    assert_eq!(said("AADC: servo 12 off: overload"), 1, "{texts:?}");
+}
+
 /// An input-voltage alarm with the torque on (a battery sagging under load) is no fault: the
 /// swing goes on, a STATUSTEXT says it once when it starts and once when it clears, the
 /// counter counts each start, and AADC_SWARN says how many joint servos warn now.
