@@ -322,7 +322,7 @@ const COMMENTS: &[(&str, &str)] = &[
     ),
     (
         "daemon.swing_only_in_air",
-        "The swing waits while the autopilot reports its vehicle on the ground, taking off or landing (EXTENDED_SYS_STATE's landed state; the arm goes home, as when disabled) and swings once it reports it in the air; an autopilot that does not report it, or stops for 5 s, is taken at its armed flag alone (false: armed is enough).",
+        "The swing waits while the autopilot reports its vehicle on the ground, taking off or landing (EXTENDED_SYS_STATE's landed state; the arm goes home, as when disabled) and swings once it reports it in the air; an autopilot that does not report it (or reports UNDEFINED) is taken at its armed flag alone, and one whose report stops coming is held to its last (false: armed is enough).",
     ),
     ("daemon.log_dir", "Directory for flight logs."),
     (

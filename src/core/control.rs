@@ -665,8 +665,7 @@ impl Control {
         Conditions {
             enabled: env.params.enabled(),
             armed: autopilot.is_some_and(|ap| ap.armed),
-            in_air: !s.swing_only_in_air
-                || autopilot.is_none_or(|ap| ap.in_air(now_s).unwrap_or(true)),
+            in_air: !s.swing_only_in_air || autopilot.is_none_or(|ap| ap.in_air().unwrap_or(true)),
             data_seen: self.inputs_were_complete || data_fresh,
             data_fresh,
             servo_fault: self.servo_fault.is_some(),

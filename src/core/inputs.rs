@@ -72,10 +72,10 @@ pub const TORQUE_SOURCES: [TorqueSource; 4] = [
 
 /// Whether the daemon takes messages with this id at all, whatever its configuration: a
 /// heartbeat, a request to it (parameters and commands, [`FrameKind::Request`]), the attitude,
-/// the raw gyro, any torque source, the landed state. The link parses no other message (it still routes and
-/// records the frame): an autopilot streams many the daemon has no use for (ATTITUDE,
-/// LOCAL_POSITION_NED, ... at up to 100 Hz each), and decoding them cost more than the rest
-/// of their way.
+/// the raw gyro, any torque source, the landed state. The link parses no other message (it
+/// still routes and records the frame): an autopilot streams many the daemon has no use for
+/// (ATTITUDE, LOCAL_POSITION_NED, ... at up to 100 Hz each), and decoding them cost more than
+/// the rest of their way.
 pub fn is_taken(message_id: u32) -> bool {
     FrameKind::of_message_id(message_id) != FrameKind::Other
         || message_id == ATTITUDE_QUATERNION_DATA::ID

@@ -19,8 +19,8 @@ const STREAM_REREQUEST_S: f64 = 2.0;
 const LANDED_STATE_REREQUEST_S: f64 = 10.0;
 /// The rate the landed state is asked for (EXTENDED_SYS_STATE), Hz.
 pub const LANDED_STATE_HZ: f64 = 2.0;
-/// A landed state older than this says nothing any more, s.
-pub const LANDED_STATE_STALE_S: f64 = 5.0;
+/// The landed state is asked for again when none has come for this long, s.
+const LANDED_STATE_STALE_S: f64 = 5.0;
 
 /// Who sent a message.
 #[derive(Debug, Clone, Copy)]
@@ -41,14 +41,12 @@ pub struct Autopilot {
 }
 
 impl Autopilot {
-    /// Whether the autopilot says its vehicle is in the air ([`landed_state_in_air`]): `None` when it says
-    /// nothing (no landed state yet, UNDEFINED, or none for [`LANDED_STATE_STALE_S`]).
-    pub fn in_air(&self, now_s: f64) -> Option<bool> {
-        let (state, t_s) = self.landed?;
-        if now_s - t_s > LANDED_STATE_STALE_S {
-            return None;
-        }
-        landed_state_in_air(state)
+    /// Whether the autopilot says its vehicle is in the air ([`landed_state_in_air`]), by the
+    /// last landed state it sent: `None` when it has sent none or UNDEFINED. A landed state
+    /// that stops coming holds (it is asked for again meanwhile): the stream lost on the way
+    /// does not make a vehicle on the ground one in the air.
+    pub fn in_air(&self) -> Option<bool> {
+        landed_state_in_air(self.landed?.0)
     }
 }
 
@@ -189,9 +187,9 @@ impl Link {
             s.last_seen_s = Some(now_s);
         }
         let ap = self.autopilot.as_mut()?;
-        let before = ap.in_air(now_s);
+        let before = ap.in_air();
         ap.landed = Some((state.landed_state, now_s));
-        let after = ap.in_air(now_s);
+        let after = ap.in_air();
         (after != before).then_some(after)
     }
 

@@ -134,8 +134,8 @@ fn not_armed_means_no_swing() {
 }
 
 /// The autopilot's landed state gates the swing: on the ground and while taking off the arm
-/// stays home, in the air it swings, landing it goes home; an autopilot that stops saying
-/// is taken at its armed flag. Each change of what the swing does is said once.
+/// stays home, in the air it swings, landing it goes home; a landed state that stops coming
+/// holds, and is asked for again. Each change of what the swing does is said once.
 #[test]
 fn the_swing_waits_for_the_air_and_goes_home_for_the_landing() {
     use MavLandedState::*;
@@ -171,11 +171,25 @@ fn the_swing_waits_for_the_air_and_goes_home_for_the_landing() {
             "AADC: landing, the swing waits",
         ]
     );
-    // The autopilot stops saying: after 5 s its armed flag alone decides.
+    // The landed state stops coming: the last one (landing) holds, and it is asked for again.
     rig.landed = None;
-    rig.run(4.0);
+    rig.take_sent();
+    rig.run(16.0);
     assert_eq!(rig.core.state(), SupervisorState::Idle);
-    rig.run(3.0);
+    let asked = rig
+        .take_sent()
+        .iter()
+        .filter(|m| {
+            matches!(m, MavMessage::COMMAND_LONG(c)
+                if c.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
+                    && c.param1 == <EXTENDED_SYS_STATE_DATA as mavlink::MessageData>::ID as f32
+                    && c.param2 == 500_000.0)
+        })
+        .count();
+    assert!((1..=2).contains(&asked), "asked {asked} times in 16 s");
+    // UNDEFINED says nothing: the armed flag alone decides.
+    rig.landed = Some(MAV_LANDED_STATE_UNDEFINED);
+    rig.run(2.0);
     assert_eq!(rig.core.state(), SupervisorState::Active);
 }
 
