@@ -36,8 +36,8 @@ pub struct Autopilot {
     pub component_id: u8,
     pub armed: bool,
     pub last_heartbeat_s: f64,
-    /// The last landed state it reported (EXTENDED_SYS_STATE) and when.
-    pub landed: Option<(MavLandedState, f64)>,
+    /// The last landed state it reported (EXTENDED_SYS_STATE).
+    pub landed: Option<MavLandedState>,
 }
 
 impl Autopilot {
@@ -46,7 +46,7 @@ impl Autopilot {
     /// that stops coming holds (it is asked for again meanwhile): the stream lost on the way
     /// does not make a vehicle on the ground one in the air.
     pub fn in_air(&self) -> Option<bool> {
-        landed_state_in_air(self.landed?.0)
+        landed_state_in_air(self.landed?)
     }
 }
 
@@ -188,7 +188,7 @@ impl Link {
         }
         let ap = self.autopilot.as_mut()?;
         let before = ap.in_air();
-        ap.landed = Some((state.landed_state, now_s));
+        ap.landed = Some(state.landed_state);
         let after = ap.in_air();
         (after != before).then_some(after)
     }
